@@ -1,0 +1,14 @@
+//! Physics only: slider-crank geometry, inerters, the device with friction, the isolator and its
+//! non-dimensional form. No solver code lives here.
+
+pub mod device;
+pub mod error;
+pub mod geometry;
+pub mod inerter;
+pub mod isolator;
+
+pub use device::{CrankDevice, ForceParts, FrictionLaw, HarmonicMotion, TestRecord};
+pub use error::ModelError;
+pub use geometry::{Coefficients, CrankGeometry};
+pub use inerter::{AnyInerter, ClassicInerter, CrankInerter, Inerter, InertiaTerms, NoInerter};
+pub use isolator::{Isolator, NondimIsolator, Scales, SiInerter};

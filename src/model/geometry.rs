@@ -240,7 +240,7 @@ mod tests {
     fn b_matches_eq18_as_printed() {
         let g = CrankGeometry::new(15.0, 100.0, 99.5).unwrap();
         for i in 0..=100 {
-            let x = -14.5 + 29.0 * f64::from(i) / 100.0;
+            let x = -15.4 + 29.8 * f64::from(i) / 100.0; // stroke is (-15.5, 14.5)
             let (mine, paper) = (g.b(x), b_eq18(&g, x));
             assert!((mine - paper).abs() <= 1e-9 * paper.abs().max(1e-12), "x={x}");
         }

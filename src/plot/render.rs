@@ -1,0 +1,427 @@
+//! Drawing a [`Figure`] to PNG and SVG with one house style, from the same code for both.
+//!
+//! Text uses DejaVu Sans registered from the `dejavu` crate's bytes, so no system font or
+//! fontconfig is needed. Files are written to a temporary name and renamed: whole or not at all.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::register_font;
+use thiserror::Error;
+
+use super::figure::{Figure, HeatMap, LegendPosition, LineStyle, MarkerKind, Panel};
+
+/// Errors while drawing or writing a figure.
+#[derive(Debug, Error)]
+pub enum PlotError {
+    /// The drawing backend failed.
+    #[error("drawing {path}: {message}")]
+    Draw {
+        /// The file being drawn.
+        path: PathBuf,
+        /// What the backend said.
+        message: String,
+    },
+    /// The figure description is unusable (e.g. a log axis with a non-positive end).
+    #[error("figure {path}: {message}")]
+    Invalid {
+        /// The file being drawn.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing the file failed.
+    #[error("writing {path}: {source}")]
+    Io {
+        /// The file being written.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// The house palette (Okabe-Ito, safe for colour-blind readers), black first.
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 0, 0),
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(120, 120, 120),
+];
+
+/// The font family every figure uses.
+const FONT: &str = "sans-serif";
+/// Text sizes in pixels: figure title, panel title, axis titles, tick labels, legend.
+const SIZES: (u32, u32, u32, u32, u32) = (30, 24, 22, 18, 18);
+/// Line width of data series in pixels.
+const LINE_WIDTH: u32 = 3;
+
+fn colour(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bytes are compiled in and valid; a failure here would leave text unavailable and
+        // be reported by the first drawing call, so it is not an error of its own.
+        let _ = register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
+        let _ = register_font(FONT, FontStyle::Bold, dejavu::sans::bold());
+        let _ = register_font(FONT, FontStyle::Italic, dejavu::sans::oblique());
+    });
+}
+
+/// Draws `figure` to `<stem>.png` and `<stem>.svg`, returning the two paths.
+pub fn render(figure: &Figure, stem: &Path) -> Result<[PathBuf; 2], PlotError> {
+    register_fonts();
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    validate(figure, &png)?;
+
+    let tmp_png = temp_name(&png);
+    {
+        let root = BitMapBackend::new(&tmp_png, figure.size).into_drawing_area();
+        draw_figure(figure, root, &png)?;
+    }
+    let mut svg_text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg_text, figure.size).into_drawing_area();
+        draw_figure(figure, root, &svg)?;
+    }
+    let tmp_svg = temp_name(&svg);
+    std::fs::write(&tmp_svg, svg_text).map_err(|source| PlotError::Io {
+        path: svg.clone(),
+        source,
+    })?;
+    for (tmp, path) in [(&tmp_png, &png), (&tmp_svg, &svg)] {
+        std::fs::rename(tmp, path).map_err(|source| PlotError::Io {
+            path: path.clone(),
+            source,
+        })?;
+    }
+    Ok([png, svg])
+}
+
+/// A temporary sibling name that keeps the extension (the bitmap encoder reads it).
+fn temp_name(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".tmp-{}", name.unwrap_or_default()))
+}
+
+fn validate(figure: &Figure, path: &Path) -> Result<(), PlotError> {
+    let invalid = |message: String| PlotError::Invalid {
+        path: path.to_owned(),
+        message,
+    };
+    if figure.panels.len() > figure.grid.0 * figure.grid.1 {
+        return Err(invalid("more panels than grid cells".into()));
+    }
+    for p in &figure.panels {
+        for a in [&p.x, &p.y] {
+            let ok = a.min.is_finite() && a.max.is_finite() && a.min < a.max;
+            if !ok || (a.log && a.min <= 0.0) {
+                return Err(invalid(format!(
+                    "axis `{}` of panel `{}` has an unusable range [{}, {}]",
+                    a.label, p.title, a.min, a.max
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn draw_figure<DB: DrawingBackend>(
+    figure: &Figure,
+    root: DrawingArea<DB, Shift>,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let err = |e: &dyn std::fmt::Display| PlotError::Draw {
+        path: path.to_owned(),
+        message: e.to_string(),
+    };
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let area = if figure.title.is_empty() {
+        root.clone()
+    } else {
+        root.titled(&figure.title, (FONT, SIZES.0).into_font())
+            .map_err(|e| err(&e))?
+    };
+    let cells = area.split_evenly(figure.grid);
+    for (panel, cell) in figure.panels.iter().zip(cells.iter()) {
+        draw_panel(panel, cell).map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Tick label for an axis value: compact, without trailing zeros.
+fn tick(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if !(1e-3..1e5).contains(&a) {
+        return format!("{v:.0e}");
+    }
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_owned()
+}
+
+type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+    let (area, bar) = match panel.heat_map {
+        Some(_) => {
+            let w = area.dim_in_pixel().0;
+            let (a, b) = area.split_horizontally(w.saturating_sub(150));
+            (a, Some(b))
+        }
+        None => (area.clone(), None),
+    };
+    let (x, y) = (&panel.x, &panel.y);
+    // One code path for the four scale combinations: map data to an internal linear coordinate.
+    let fx = |v: f64| if x.log { v.log10() } else { v };
+    let fy = |v: f64| if y.log { v.log10() } else { v };
+    let mut chart = ChartBuilder::on(&area)
+        .caption(&panel.title, (FONT, SIZES.1))
+        .margin(14)
+        .x_label_area_size(64)
+        .y_label_area_size(96)
+        .build_cartesian_2d(fx(x.min)..fx(x.max), fy(y.min)..fy(y.max))?;
+    // On a log axis the internal coordinate is log10(value): label whole decades only.
+    let label = |log: bool, v: f64| {
+        if !log {
+            tick(v)
+        } else if (v - v.round()).abs() < 1e-6 {
+            tick(10f64.powf(v.round()))
+        } else {
+            String::new()
+        }
+    };
+    let xfmt = |v: &f64| label(x.log, *v);
+    let yfmt = |v: &f64| label(y.log, *v);
+    let count = |a: &super::figure::Axis| {
+        if a.log {
+            ((a.max.log10() - a.min.log10()).ceil() as usize + 1).max(2)
+        } else {
+            8
+        }
+    };
+    chart
+        .configure_mesh()
+        .x_desc(&x.label)
+        .y_desc(&y.label)
+        .axis_desc_style((FONT, SIZES.2))
+        .label_style((FONT, SIZES.3))
+        .x_labels(count(x))
+        .y_labels(count(y))
+        .x_label_formatter(&xfmt)
+        .y_label_formatter(&yfmt)
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()?;
+
+    if let Some(h) = &panel.heat_map {
+        let (lo, hi) = value_range(h);
+        for (j, row) in h.values.iter().enumerate() {
+            for (i, &v) in row.iter().enumerate() {
+                if !v.is_finite() || i + 1 >= h.x_edges.len() || j + 1 >= h.y_edges.len() {
+                    continue;
+                }
+                let c = viridis((v - lo) / (hi - lo));
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [
+                        (fx(h.x_edges[i]), fy(h.y_edges[j])),
+                        (fx(h.x_edges[i + 1]), fy(h.y_edges[j + 1])),
+                    ],
+                    c.filled(),
+                )))?;
+            }
+        }
+    }
+
+    let mut labelled = false;
+    for s in &panel.series {
+        let c = colour(s.colour);
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|(a, b)| a.is_finite() && b.is_finite() && (!x.log || *a > 0.0) && (!y.log || *b > 0.0))
+            .map(|&(a, b)| (fx(a), fy(b)))
+            .collect();
+        let style = c.stroke_width(LINE_WIDTH);
+        let anno = match s.style {
+            LineStyle::Solid => chart.draw_series(LineSeries::new(pts, style))?,
+            LineStyle::Dashed => chart.draw_series(DashedLineSeries::new(pts, 12, 8, style))?,
+            LineStyle::Dotted => chart.draw_series(DashedLineSeries::new(pts, 3, 6, style))?,
+        };
+        if let Some(label) = &s.label {
+            labelled = true;
+            let dashed = s.style;
+            anno.label(label).legend(move |(px, py)| {
+                let (dash, gap) = match dashed {
+                    LineStyle::Solid => (30, 0),
+                    LineStyle::Dashed => (12, 8),
+                    LineStyle::Dotted => (3, 6),
+                };
+                DashedPathElement::new(vec![(px, py), (px + 30, py)], dash, gap, style)
+            });
+        }
+    }
+
+    for m in &panel.markers {
+        let c = colour(m.colour);
+        let at = (fx(m.at.0), fy(m.at.1));
+        if !(at.0.is_finite() && at.1.is_finite()) {
+            continue;
+        }
+        match m.kind {
+            MarkerKind::Fold => chart.draw_series(std::iter::once(Circle::new(at, 7, c.filled())))?,
+            MarkerKind::PeriodDoubling => {
+                chart.draw_series(std::iter::once(TriangleMarker::new(at, 9, c.filled())))?
+            }
+            MarkerKind::NeimarkSacker => {
+                chart.draw_series(std::iter::once(Cross::new(at, 8, c.stroke_width(3))))?
+            }
+            MarkerKind::BranchPoint => {
+                chart.draw_series(std::iter::once(Circle::new(at, 8, c.stroke_width(3))))?
+            }
+            MarkerKind::DeadPoint => chart.draw_series(std::iter::once(
+                EmptyElement::at(at) + Rectangle::new([(-7, -7), (7, 7)], c.filled()),
+            ))?,
+            MarkerKind::Point => chart.draw_series(std::iter::once(Circle::new(at, 3, c.filled())))?,
+        };
+    }
+
+    for a in &panel.arrows {
+        let c = colour(a.colour).stroke_width(LINE_WIDTH);
+        let (p, q) = (
+            chart.backend_coord(&(fx(a.from.0), fy(a.from.1))),
+            chart.backend_coord(&(fx(a.to.0), fy(a.to.1))),
+        );
+        let base = chart.plotting_area().get_base_pixel();
+        let (p, q) = ((p.0 - base.0, p.1 - base.1), (q.0 - base.0, q.1 - base.1));
+        let plot = chart.plotting_area().strip_coord_spec();
+        plot.draw(&PathElement::new(vec![p, q], c))?;
+        let (dx, dy) = ((q.0 - p.0) as f64, (q.1 - p.1) as f64);
+        let len = dx.hypot(dy).max(1.0);
+        let (ux, uy) = (dx / len, dy / len);
+        let head = |s: f64| {
+            (
+                q.0 - (14.0 * ux - s * 7.0 * uy).round() as i32,
+                q.1 - (14.0 * uy + s * 7.0 * ux).round() as i32,
+            )
+        };
+        plot.draw(&Polygon::new(vec![q, head(1.0), head(-1.0)], colour(a.colour).filled()))?;
+    }
+
+    if labelled {
+        let pos = match panel.legend {
+            LegendPosition::UpperLeft => SeriesLabelPosition::UpperLeft,
+            LegendPosition::UpperRight => SeriesLabelPosition::UpperRight,
+            LegendPosition::LowerLeft => SeriesLabelPosition::LowerLeft,
+            LegendPosition::LowerRight => SeriesLabelPosition::LowerRight,
+        };
+        chart
+            .configure_series_labels()
+            .position(pos)
+            .margin(12)
+            .legend_area_size(40)
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(150, 150, 150))
+            .label_font((FONT, SIZES.4))
+            .draw()?;
+    }
+
+    if let (Some(h), Some(bar)) = (&panel.heat_map, bar) {
+        draw_colour_bar(h, &bar)?;
+    }
+    Ok(())
+}
+
+fn value_range(h: &HeatMap) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in h.values.iter().flatten().filter(|v| v.is_finite()) {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi <= lo {
+        hi = lo + 1.0;
+    }
+    (lo, hi)
+}
+
+fn draw_colour_bar<DB: DrawingBackend>(h: &HeatMap, area: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+    let (lo, hi) = value_range(h);
+    let mut chart = ChartBuilder::on(area)
+        .margin_top(60)
+        .margin_bottom(78)
+        .margin_right(10)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..1.0, lo..hi)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .disable_x_axis()
+        .y_desc(&h.label)
+        .axis_desc_style((FONT, SIZES.3))
+        .label_style((FONT, SIZES.3))
+        .y_labels(6)
+        .y_label_formatter(&|v| tick(*v))
+        .draw()?;
+    let n = 100;
+    for k in 0..n {
+        let (a, b) = (
+            lo + (hi - lo) * k as f64 / n as f64,
+            lo + (hi - lo) * (k + 1) as f64 / n as f64,
+        );
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            viridis((k as f64 + 0.5) / n as f64).filled(),
+        )))?;
+    }
+    Ok(())
+}
+
+/// The viridis colour map at t in [0, 1] (piecewise-linear through eight anchors).
+fn viridis(t: f64) -> RGBColor {
+    const ANCHORS: [(u8, u8, u8); 8] = [
+        (68, 1, 84),
+        (70, 50, 126),
+        (54, 92, 141),
+        (39, 127, 142),
+        (31, 161, 135),
+        (74, 193, 109),
+        (160, 218, 57),
+        (253, 231, 37),
+    ];
+    let t = t.clamp(0.0, 1.0) * (ANCHORS.len() - 1) as f64;
+    let i = (t.floor() as usize).min(ANCHORS.len() - 2);
+    let f = t - i as f64;
+    let mix = |a: u8, b: u8| (f64::from(a) + f * (f64::from(b) - f64::from(a))).round() as u8;
+    let (a, b) = (ANCHORS[i], ANCHORS[i + 1]);
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_are_compact() {
+        assert_eq!(tick(0.1), "0.1");
+        assert_eq!(tick(10.0), "10");
+        assert_eq!(tick(2.5), "2.5");
+        assert_eq!(tick(1e-6), "1e-6");
+    }
+}

@@ -162,7 +162,7 @@ fn draw_figure<DB: DrawingBackend>(
 
 /// Tick label for an axis value: compact, without trailing zeros.
 fn tick(v: f64) -> String {
-    if v == 0.0 {
+    if v.abs() < 1e-10 {
         return "0".into();
     }
     let a = v.abs();
@@ -185,7 +185,8 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
         }
         None => (area.clone(), None),
     };
-    let (x, y) = (&panel.x, &panel.y);
+    let x = &panel.x;
+    let y = &with_legend_headroom(panel, area.dim_in_pixel().1);
     // One code path for the four scale combinations: map data to an internal linear coordinate.
     let fx = |v: f64| if x.log { v.log10() } else { v };
     let fy = |v: f64| if y.log { v.log10() } else { v };
@@ -235,7 +236,7 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
                 if !v.is_finite() || i + 1 >= h.x_edges.len() || j + 1 >= h.y_edges.len() {
                     continue;
                 }
-                let c = viridis((v - lo) / (hi - lo));
+                let c = colour_map(v, lo, hi);
                 chart.draw_series(std::iter::once(Rectangle::new(
                     [
                         (fx(h.x_edges[i]), fy(h.y_edges[j])),
@@ -258,7 +259,19 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
             .collect();
         let style = c.stroke_width(LINE_WIDTH);
         let anno = match s.style {
-            LineStyle::Solid => chart.draw_series(LineSeries::new(pts, style))?,
+            LineStyle::Solid => {
+                // The bitmap backend fills thick paths even-odd, so a path that retraces itself
+                // (a conservative force loop) would cancel out: draw each monotone run apart.
+                let runs = monotone_runs(&pts);
+                let mut last = None;
+                for run in runs {
+                    last = Some(chart.draw_series(LineSeries::new(run, style))?);
+                }
+                match last {
+                    Some(a) => a,
+                    None => chart.draw_series(LineSeries::new(Vec::new(), style))?,
+                }
+            }
             LineStyle::Dashed => chart.draw_series(DashedLineSeries::new(pts, 12, 8, style))?,
             LineStyle::Dotted => chart.draw_series(DashedLineSeries::new(pts, 3, 6, style))?,
         };
@@ -346,6 +359,53 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
     Ok(())
 }
 
+/// Pixel height of one legend row and of the legend's margins.
+const LEGEND_ROW: u32 = 30;
+
+/// The y axis raised so that a legend in an upper corner sits above the data, which the axis was
+/// fitted to: no legend hides data.
+fn with_legend_headroom(panel: &Panel, area_height: u32) -> super::figure::Axis {
+    let rows = panel.series.iter().filter(|s| s.label.is_some()).count() as u32;
+    let upper = matches!(panel.legend, LegendPosition::UpperLeft | LegendPosition::UpperRight);
+    let mut y = panel.y.clone();
+    if rows == 0 || !upper || panel.heat_map.is_some() {
+        return y;
+    }
+    let plot_px = f64::from(area_height.saturating_sub(40 + 64 + 28).max(100));
+    let legend_px = f64::from(rows * LEGEND_ROW + 40);
+    let f = (legend_px / plot_px).min(0.6);
+    if y.log {
+        let (lo, hi) = (y.min.log10(), y.max.log10());
+        y.max = 10f64.powf(hi + (hi - lo) * f / (1.0 - f));
+    } else {
+        y.max += (y.max - y.min) * f / (1.0 - f);
+    }
+    y
+}
+
+/// Splits a polyline where its x direction reverses; consecutive runs share their end point.
+fn monotone_runs(pts: &[(f64, f64)]) -> Vec<Vec<(f64, f64)>> {
+    let mut runs = Vec::new();
+    let mut run: Vec<(f64, f64)> = Vec::new();
+    let mut dir = 0.0f64;
+    for &p in pts {
+        if let Some(&q) = run.last() {
+            let d = (p.0 - q.0).signum();
+            if d != 0.0 && dir != 0.0 && d != dir {
+                runs.push(std::mem::replace(&mut run, vec![q]));
+            }
+            if d != 0.0 {
+                dir = d;
+            }
+        }
+        run.push(p);
+    }
+    if !run.is_empty() {
+        runs.push(run);
+    }
+    runs
+}
+
 fn value_range(h: &HeatMap) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in h.values.iter().flatten().filter(|v| v.is_finite()) {
@@ -387,10 +447,28 @@ fn draw_colour_bar<DB: DrawingBackend>(h: &HeatMap, area: &DrawingArea<DB, Shift
         );
         chart.draw_series(std::iter::once(Rectangle::new(
             [(0.0, a), (1.0, b)],
-            viridis((k as f64 + 0.5) / n as f64).filled(),
+            colour_map(a + 0.5 * (b - a), lo, hi).filled(),
         )))?;
     }
     Ok(())
+}
+
+/// The house colour map: a diverging blue-white-red map centred on zero for signed data,
+/// viridis otherwise.
+fn colour_map(v: f64, lo: f64, hi: f64) -> RGBColor {
+    if lo < 0.0 && hi > 0.0 {
+        let m = lo.abs().max(hi);
+        let t = (v / m).clamp(-1.0, 1.0);
+        let (end, w) = if t < 0.0 {
+            ((33.0, 102.0, 172.0), -t)
+        } else {
+            ((178.0, 24.0, 43.0), t)
+        };
+        let mix = |e: f64| (247.0 + w * (e - 247.0)).round() as u8;
+        RGBColor(mix(end.0), mix(end.1), mix(end.2))
+    } else {
+        viridis((v - lo) / (hi - lo))
+    }
 }
 
 /// The viridis colour map at t in [0, 1] (piecewise-linear through eight anchors).

@@ -1,0 +1,77 @@
+//! Studies: TOML specifications in `studies/` turned into results, data files and figures.
+
+pub mod loops;
+pub mod output;
+pub mod table2;
+
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+use crate::model::ModelError;
+use crate::plot::PlotError;
+
+/// Errors of the study layer: reading specs, invalid parameters, writing results.
+#[derive(Debug, Error)]
+pub enum StudyError {
+    /// The study file could not be read.
+    #[error("reading {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The study file is not valid TOML for this study (unknown key, wrong type, missing key).
+    #[error("{path}: {message}")]
+    Spec {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said, naming the key.
+        message: String,
+    },
+    /// A parameter of the study is invalid.
+    #[error("{context}: {source}")]
+    Model {
+        /// Where in the study the parameter sits.
+        context: String,
+        /// The model's complaint.
+        source: ModelError,
+    },
+    /// Writing a result file failed.
+    #[error("writing {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Encoding a CSV or JSON result failed.
+    #[error("encoding {path}: {message}")]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// The encoder's message.
+        message: String,
+    },
+    /// Drawing a figure failed.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+/// Reads and parses a TOML study file, rejecting unknown keys and wrong types.
+pub fn read_spec<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, StudyError> {
+    let text = std::fs::read_to_string(path).map_err(|source| StudyError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    parse_spec(&text, path)
+}
+
+/// Parses TOML text as a study spec; `path` is used in messages only.
+pub fn parse_spec<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T, StudyError> {
+    toml::from_str(text).map_err(|e| StudyError::Spec {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })
+}

@@ -121,9 +121,14 @@ pub fn run(spec: &LoopsSpec, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
     if spec.samples_per_cycle < 16 {
         return Err(spec_error("samples_per_cycle", "must be at least 16"));
     }
+    // Build every figure first so that a bad entry anywhere leaves no output at all.
+    let built = spec
+        .figures
+        .iter()
+        .map(|f| build(spec, f))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut written = Vec::new();
-    for f in &spec.figures {
-        let (name, figure, records) = build(spec, f)?;
+    for (name, figure, records) in built {
         for (label, rec) in &records {
             let path = out.join("data").join(format!("{name}_{label}.csv"));
             write_csv(&path, &rows(rec))?;

@@ -4,6 +4,7 @@
 //! optimisation -> studies; [`plot`] draws results and knows nothing of solvers.
 #![warn(missing_docs)]
 
+pub mod linalg;
 pub mod model;
 pub mod plot;
 pub mod study;

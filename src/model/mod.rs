@@ -6,9 +6,11 @@ pub mod error;
 pub mod geometry;
 pub mod inerter;
 pub mod isolator;
+pub mod oscillator;
 
 pub use device::{CrankDevice, ForceParts, FrictionLaw, HarmonicMotion, TestRecord};
 pub use error::ModelError;
 pub use geometry::{Coefficients, CrankGeometry};
 pub use inerter::{AnyInerter, ClassicInerter, CrankInerter, Inerter, InertiaTerms, NoInerter};
 pub use isolator::{Isolator, NondimIsolator, Scales, SiInerter};
+pub use oscillator::{classic_transmissibility, Duffing, ForcedOscillator, Linear, Partials};

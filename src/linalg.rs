@@ -1,0 +1,128 @@
+//! Dense linear algebra on faer with preallocated workspace: an in-place partial-pivot LU that
+//! Newton iterations reuse without allocating, and Floquet multipliers from faer's eigenvalues.
+
+use std::mem::MaybeUninit;
+
+use dyn_stack::MemStack;
+use faer::linalg::lu::partial_pivoting::{factor, solve};
+use faer::perm::PermRef;
+use faer::{c64, Mat, Par};
+
+/// A reusable LU factorisation with partial pivoting of an n x n matrix.
+#[derive(Debug)]
+pub struct DenseLu {
+    lu: Mat<f64>,
+    fwd: Vec<usize>,
+    bwd: Vec<usize>,
+    transpositions: usize,
+    work: Vec<MaybeUninit<u8>>,
+}
+
+impl DenseLu {
+    /// Workspace for n x n systems with one right-hand side.
+    pub fn new(n: usize) -> Self {
+        let req = factor::lu_in_place_scratch::<usize, f64>(n, n, Par::Seq, Default::default())
+            .or(solve::solve_in_place_scratch::<usize, f64>(n, 1, Par::Seq));
+        Self {
+            lu: Mat::zeros(n, n),
+            fwd: vec![0; n],
+            bwd: vec![0; n],
+            transpositions: 0,
+            work: vec![MaybeUninit::uninit(); req.unaligned_bytes_required()],
+        }
+    }
+
+    /// The matrix to be factored: fill it, then call [`DenseLu::factor`].
+    pub fn matrix_mut(&mut self) -> &mut Mat<f64> {
+        &mut self.lu
+    }
+
+    /// Factors the matrix in place. Returns false if a pivot is zero or not finite (singular).
+    pub fn factor(&mut self) -> bool {
+        if self.lu.col_iter().any(|c| c.iter().any(|v| !v.is_finite())) {
+            return false;
+        }
+        let stack = MemStack::new(&mut self.work);
+        let (info, _) = factor::lu_in_place(
+            self.lu.as_mut(),
+            &mut self.fwd,
+            &mut self.bwd,
+            Par::Seq,
+            stack,
+            Default::default(),
+        );
+        self.transpositions = info.transposition_count;
+        (0..self.lu.nrows()).all(|i| {
+            let p = self.lu[(i, i)];
+            p != 0.0 && p.is_finite()
+        })
+    }
+
+    /// Solves A x = b in place (b becomes x), with the last factorisation.
+    pub fn solve_in_place(&mut self, b: &mut [f64]) {
+        let n = self.lu.nrows();
+        let perm = PermRef::new_checked(&self.fwd, &self.bwd, n);
+        let rhs = faer::MatMut::from_column_major_slice_mut(b, n, 1);
+        let stack = MemStack::new(&mut self.work);
+        solve::solve_in_place(self.lu.as_ref(), self.lu.as_ref(), perm, rhs, Par::Seq, stack);
+    }
+
+    /// Sign of the determinant of the last factored matrix (+1 or -1; 0 if singular).
+    pub fn determinant_sign(&self) -> f64 {
+        let mut sign = if self.transpositions % 2 == 0 { 1.0 } else { -1.0 };
+        for i in 0..self.lu.nrows() {
+            let p = self.lu[(i, i)];
+            if p == 0.0 {
+                return 0.0;
+            }
+            if p < 0.0 {
+                sign = -sign;
+            }
+        }
+        sign
+    }
+}
+
+/// Eigenvalues of a real square matrix (Floquet multipliers of a monodromy matrix), sorted by
+/// decreasing modulus, then by real part. `None` if the eigenvalue solver fails.
+pub fn multipliers(m: &Mat<f64>) -> Option<Vec<c64>> {
+    let mut ev = m.eigenvalues().ok()?;
+    ev.sort_by(|a, b| {
+        b.norm()
+            .total_cmp(&a.norm())
+            .then(b.re.total_cmp(&a.re))
+    });
+    Some(ev)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lu_solves_and_reports_determinant_sign() {
+        let mut lu = DenseLu::new(3);
+        let a = [[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [3.0, 0.0, 1.0]];
+        for i in 0..3 {
+            for j in 0..3 {
+                lu.matrix_mut()[(i, j)] = a[i][j];
+            }
+        }
+        assert!(lu.factor());
+        let x = [1.0, -2.0, 0.5];
+        let mut b: Vec<f64> = (0..3).map(|i| (0..3).map(|j| a[i][j] * x[j]).sum()).collect();
+        lu.solve_in_place(&mut b);
+        for i in 0..3 {
+            assert!((b[i] - x[i]).abs() < 1e-14);
+        }
+        // det = 0*(1-0) - 2*(1-0) + 1*(0-3) = -5
+        assert_eq!(lu.determinant_sign(), -1.0);
+    }
+
+    #[test]
+    fn multipliers_are_sorted_by_modulus() {
+        let m = Mat::from_fn(2, 2, |i, j| [[0.5, 0.0], [0.0, -2.0]][i][j]);
+        let ev = multipliers(&m).unwrap();
+        assert!((ev[0].re + 2.0).abs() < 1e-14 && (ev[1].re - 0.5).abs() < 1e-14);
+    }
+}

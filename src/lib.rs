@@ -4,7 +4,10 @@
 //! optimisation -> studies; [`plot`] draws results and knows nothing of solvers.
 #![warn(missing_docs)]
 
+pub mod continuation;
+pub mod hb;
 pub mod linalg;
 pub mod model;
 pub mod plot;
+pub mod response;
 pub mod study;

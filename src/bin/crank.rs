@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
-use crank_inerter::study::{self, loops, table2};
+use crank_inerter::study::frc::{FrcSpec, HarmonicsChoice, InerterChoice, Method};
+use crank_inerter::study::{self, frc, loops, table2};
 
 /// Nonlinear dynamics of crank-inerter vibration isolators.
 #[derive(Debug, Parser)]
@@ -27,6 +28,16 @@ enum Command {
         #[arg(long, default_value = "figures")]
         out: PathBuf,
     },
+    /// Frequency response of one isolator: every branch, its stability and its events.
+    Frc(FrcArgs),
+    /// Runs a study file (e.g. studies/fig15.toml) and draws its figure.
+    Study {
+        /// The study file.
+        spec: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "figures")]
+        out: PathBuf,
+    },
     /// Table 2: inertance and negative stiffness at X = 11, 12, 13 mm beside the paper's values.
     Table2 {
         /// Print JSON instead of a table.
@@ -35,8 +46,140 @@ enum Command {
     },
 }
 
+/// Parameters of a frequency response (non-dimensional, eq 32); defaults are Fig. 15's.
+#[derive(Debug, clap::Args)]
+struct FrcArgs {
+    /// Inerter: crank, classic or none.
+    #[arg(long, value_enum, default_value = "crank")]
+    inerter: InerterArg,
+    /// Nominal inertance-to-mass ratio mu_in (>= 0).
+    #[arg(long, default_value_t = 0.5)]
+    mu_in: f64,
+    /// Damping ratio xi (>= 0).
+    #[arg(long, default_value_t = 0.02)]
+    xi: f64,
+    /// L = l / r (> 1).
+    #[arg(long, default_value_t = 10.0)]
+    l_ratio: f64,
+    /// X_B0 = x_B0 / r, in (L - 1, L + 1).
+    #[arg(long, default_value_t = 10.0)]
+    xb0_ratio: f64,
+    /// Force amplitude F_e = f_e / (k r) (> 0).
+    #[arg(long, default_value_t = 0.05)]
+    fe: f64,
+    /// Lower end of the Omega range (> 0).
+    #[arg(long, default_value_t = 0.1)]
+    omega_min: f64,
+    /// Upper end of the Omega range (> omega-min).
+    #[arg(long, default_value_t = 10.0)]
+    omega_max: f64,
+    /// Solver: hb.
+    #[arg(long, value_enum, default_value = "hb")]
+    method: MethodArg,
+    /// Harmonics: a number >= 1 or "auto".
+    #[arg(long, default_value = "auto")]
+    harmonics: String,
+    /// Tolerance of --harmonics auto (share of the top half of the harmonics).
+    #[arg(long, default_value_t = 1e-7)]
+    harmonics_tol: f64,
+    /// Stop a branch this fraction of the crank radius before a dead point.
+    #[arg(long, default_value_t = 0.01)]
+    dead_point_margin: f64,
+    /// Write frc.csv (every point) and frc_summary.json here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the JSON summary to stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum InerterArg {
+    Crank,
+    Classic,
+    None,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum MethodArg {
+    Hb,
+}
+
+impl FrcArgs {
+    fn spec(&self) -> Result<FrcSpec> {
+        let harmonics = if self.harmonics == "auto" {
+            HarmonicsChoice::default()
+        } else {
+            match self.harmonics.parse::<usize>() {
+                Ok(h) if h >= 1 => HarmonicsChoice::Fixed(h),
+                _ => anyhow::bail!(
+                    "`--harmonics` = {} is outside the allowed range: a whole number >= 1 or \"auto\"",
+                    self.harmonics
+                ),
+            }
+        };
+        Ok(FrcSpec {
+            label: "frc".into(),
+            inerter: match self.inerter {
+                InerterArg::Crank => InerterChoice::Crank,
+                InerterArg::Classic => InerterChoice::Classic,
+                InerterArg::None => InerterChoice::None,
+            },
+            mu_in: self.mu_in,
+            xi: self.xi,
+            l_ratio: self.l_ratio,
+            xb0_ratio: self.xb0_ratio,
+            fe: self.fe,
+            omega_min: self.omega_min,
+            omega_max: self.omega_max,
+            method: match self.method {
+                MethodArg::Hb => Method::Hb,
+            },
+            harmonics,
+            harmonics_tol: self.harmonics_tol,
+            dead_point_margin: self.dead_point_margin,
+        })
+    }
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Frc(args) => {
+            let spec = args.spec()?;
+            let resp = spec.run()?;
+            if let Some(dir) = &args.out {
+                for p in frc::write_response(&resp, dir, "frc")? {
+                    eprintln!("wrote {}", p.display());
+                }
+            }
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&resp.summary())?);
+            } else {
+                for (i, b) in resp.branches.iter().enumerate() {
+                    println!(
+                        "branch {i}: {} points, H = {}, ends: {:?} ({})",
+                        b.points.len(),
+                        b.harmonics,
+                        b.end_reason,
+                        b.end_message
+                    );
+                    for e in &b.events {
+                        println!(
+                            "  {:?} at Omega = {:.10}, TR = {:.6}, y in [{:.6}, {:.6}], stable after: {}",
+                            e.kind, e.omega, e.tr, e.y_min, e.y_max, e.stable_after
+                        );
+                    }
+                }
+            }
+        }
+        Command::Study { spec, out } => {
+            let s: frc::Fig15Spec = study::read_spec(&spec)?;
+            let (_, written) = frc::run_fig15(&s, &out)
+                .with_context(|| format!("running the study {}", spec.display()))?;
+            for p in written {
+                println!("wrote {}", p.display());
+            }
+        }
         Command::Loops { spec, out } => {
             let s: loops::LoopsSpec = study::read_spec(&spec)?;
             let written = loops::run(&s, &out)

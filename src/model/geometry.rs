@@ -127,9 +127,10 @@ impl CrankGeometry {
         2.0 * self.r
     }
 
-    /// The stroke kept `margin` (a fraction of the full stroke 2r) away from each dead point.
+    /// The stroke kept `margin` (a fraction of the crank radius r, the one-sided stroke) away
+    /// from each dead point: margin 0.01 with x_b0 = l gives |x| <= 0.99 r.
     pub fn usable_stroke(&self, margin: f64) -> (f64, f64) {
-        let m = margin * self.stroke_length();
+        let m = margin * self.r;
         (self.dead_point_lower() + m, self.dead_point_upper() - m)
     }
 

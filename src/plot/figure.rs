@@ -187,13 +187,24 @@ impl Panel {
         style: LineStyle,
         points: Vec<(f64, f64)>,
     ) -> Self {
+        self.add_line(label, colour, style, points);
+        self
+    }
+
+    /// Adds a line.
+    pub fn add_line(
+        &mut self,
+        label: Option<&str>,
+        colour: usize,
+        style: LineStyle,
+        points: Vec<(f64, f64)>,
+    ) {
         self.series.push(Series {
             label: label.map(str::to_owned),
             colour,
             style,
             points,
         });
-        self
     }
 }
 

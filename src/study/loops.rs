@@ -377,7 +377,7 @@ fn loops_figure(
     ))
 }
 
-/// Fig. 5: f_I1 over (x, x'') and f_I2 over (x, x') as heat maps over 90 % of the stroke.
+/// Fig. 5: f_I1 over (x, x'') and f_I2 over (x, x') as heat maps over 95 % of the stroke.
 fn maps(
     spec: &LoopsSpec,
     name: &str,
@@ -434,7 +434,7 @@ fn maps(
         label: "f_I2 [N]".into(),
     });
     let title = format!(
-        "Inertia force parts, r = {} mm, l = {} mm, x_B0 = {} mm, R = {} mm, m0 = {} kg (90 % of the stroke)",
+        "Inertia force parts, r = {} mm, l = {} mm, x_B0 = {} mm, R = {} mm, m0 = {} kg (95 % of the stroke)",
         mm(d.geometry.r()),
         mm(d.geometry.l()),
         mm(d.geometry.x_b0()),

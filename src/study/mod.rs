@@ -1,5 +1,6 @@
 //! Studies: TOML specifications in `studies/` turned into results, data files and figures.
 
+pub mod frc;
 pub mod loops;
 pub mod output;
 pub mod table2;
@@ -37,6 +38,14 @@ pub enum StudyError {
         context: String,
         /// The model's complaint.
         source: ModelError,
+    },
+    /// A solver could not start (a failure along a branch is a result, not an error).
+    #[error("{context}: {message}")]
+    Solver {
+        /// Which computation.
+        context: String,
+        /// The solver's message.
+        message: String,
     },
     /// Writing a result file failed.
     #[error("writing {path}: {source}")]

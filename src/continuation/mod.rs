@@ -1,0 +1,603 @@
+//! Generic pseudo-arclength continuation: it knows only a residual r(x, p), its Jacobians and one
+//! parameter p. Harmonic balance, shooting and later two-parameter problems all use it.
+//!
+//! Predictor: the unit tangent. Corrector: Newton on the bordered (Keller) system
+//! [r(x, p); t . (u - u_pred)] = 0, solved with faer's LU. Step control: corrector iterations
+//! and the angle between successive tangents. Events: folds (the tangent's p component changes
+//! sign), simple branch points (the bordered determinant changes sign), and the problem's own
+//! monitors (period doubling, dead points, ...), each located by a bracketing secant search.
+
+mod options;
+
+pub use options::ContinuationOptions;
+
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::linalg::DenseLu;
+
+/// A problem's test function, sampled at every point: continuation locates its sign changes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MonitorSpec {
+    /// Name used in events.
+    pub name: &'static str,
+    /// True if a zero ends the branch (e.g. the response reaches a dead-point margin).
+    pub terminal: bool,
+}
+
+/// What continuation needs from a problem: a residual in n unknowns and one parameter.
+pub trait Problem {
+    /// The problem's own failure (e.g. the state left the model's domain).
+    type Error: std::error::Error;
+    /// Number of unknowns n (without the parameter).
+    fn dim(&self) -> usize;
+    /// r(x, p), n values.
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), Self::Error>;
+    /// r(x, p), dr/dx (n x n) and dr/dp (n values).
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), Self::Error>;
+    /// The problem's monitors.
+    fn monitors(&self) -> &[MonitorSpec] {
+        &[]
+    }
+    /// Evaluates the monitors at a converged point.
+    fn evaluate_monitors(&mut self, _x: &[f64], _p: f64, _out: &mut [f64]) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
+
+/// A converged point of a branch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// The unknowns.
+    pub x: Vec<f64>,
+    /// The parameter.
+    pub p: f64,
+    /// The parameter component of the unit tangent (zero at a fold).
+    pub tangent_p: f64,
+    /// Newton iterations the corrector took.
+    pub iterations: usize,
+    /// Residual norm at convergence.
+    pub residual: f64,
+    /// The problem's monitor values.
+    pub monitors: Vec<f64>,
+}
+
+/// What kind of event continuation found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// A fold (limit point) in the parameter.
+    Fold,
+    /// A simple branch point (the bordered Jacobian changes determinant sign).
+    BranchPoint,
+    /// A zero of the problem's monitor with this index.
+    Monitor(usize),
+}
+
+/// A located event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// The kind.
+    pub kind: EventKind,
+    /// Index of the branch point just before the event.
+    pub after: usize,
+    /// The located point.
+    pub point: Point,
+    /// False if the location search did not meet its tolerance (the point is the best found).
+    pub converged: bool,
+}
+
+/// Why a branch ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "reason")]
+pub enum EndReason {
+    /// The parameter reached a bound (the last point sits on it).
+    ParameterBound,
+    /// The maximum number of points was reached.
+    MaxPoints,
+    /// A terminal monitor reached zero (the last point is the located zero).
+    Terminal {
+        /// Index of the monitor.
+        monitor: usize,
+    },
+    /// The continuation failed; the points before the failure are kept.
+    Failure {
+        /// What happened, with where.
+        message: String,
+    },
+}
+
+/// A traced branch: its points in order, the events on it and how it ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Branch {
+    /// Points in arclength order.
+    pub points: Vec<Point>,
+    /// Events in arclength order.
+    pub events: Vec<Event>,
+    /// How the branch ended.
+    pub end: EndReason,
+}
+
+/// Errors that stop continuation before it has a branch.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ContinuationError {
+    /// An option is out of its allowed range.
+    #[error("continuation option `{field}` = {value} is outside the allowed range {allowed}")]
+    InvalidOption {
+        /// The option.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+    /// Newton did not converge at the starting point.
+    #[error("the corrector diverged at p = {p}: residual {residual:.3e} after {iterations} iterations")]
+    CorrectorDiverged {
+        /// The parameter.
+        p: f64,
+        /// The last residual norm.
+        residual: f64,
+        /// Iterations taken.
+        iterations: usize,
+    },
+    /// The Jacobian is singular at the starting point.
+    #[error("singular Jacobian at p = {p}")]
+    Singular {
+        /// The parameter.
+        p: f64,
+    },
+    /// The problem failed at the starting point.
+    #[error("the problem failed at p = {p}: {message}")]
+    Problem {
+        /// The parameter.
+        p: f64,
+        /// The problem's message.
+        message: String,
+    },
+}
+
+/// Preallocated work arrays of the corrector.
+struct Work {
+    n: usize,
+    r: Vec<f64>,
+    jx: Mat<f64>,
+    jp: Vec<f64>,
+    lu: DenseLu,
+    rhs: Vec<f64>,
+    u: Vec<f64>,
+}
+
+impl Work {
+    fn new(n: usize) -> Self {
+        Self {
+            n,
+            r: vec![0.0; n],
+            jx: Mat::zeros(n, n),
+            jp: vec![0.0; n],
+            lu: DenseLu::new(n + 1),
+            rhs: vec![0.0; n + 1],
+            u: vec![0.0; n + 1],
+        }
+    }
+
+    /// Fills the bordered matrix [[jx, jp], [row]] and factors it.
+    fn factor_bordered(&mut self, row: &[f64]) -> bool {
+        let n = self.n;
+        let m = self.lu.matrix_mut();
+        for j in 0..n {
+            for i in 0..n {
+                m[(i, j)] = self.jx[(i, j)];
+            }
+            m[(n, j)] = row[j];
+        }
+        for i in 0..n {
+            m[(i, n)] = self.jp[i];
+        }
+        m[(n, n)] = row[n];
+        self.lu.factor()
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|a| a * a).sum::<f64>().sqrt()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Newton at fixed p: corrects x in place. Returns the iterations and residual norm.
+pub fn newton<P: Problem>(
+    problem: &mut P,
+    x: &mut [f64],
+    p: f64,
+    opts: &ContinuationOptions,
+) -> Result<(usize, f64), ContinuationError> {
+    let n = problem.dim();
+    let mut w = Work::new(n);
+    let mut e = vec![0.0; n + 1];
+    e[n] = 1.0;
+    let mut res = f64::INFINITY;
+    for it in 0..=opts.max_iterations {
+        problem
+            .jacobian(x, p, &mut w.r, &mut w.jx, &mut w.jp)
+            .map_err(|err| ContinuationError::Problem {
+                p,
+                message: err.to_string(),
+            })?;
+        res = norm(&w.r);
+        if !res.is_finite() {
+            break;
+        }
+        // The bordered system with the row e_p keeps p fixed.
+        if !w.factor_bordered(&e) {
+            return Err(ContinuationError::Singular { p });
+        }
+        for i in 0..n {
+            w.rhs[i] = -w.r[i];
+        }
+        w.rhs[n] = 0.0;
+        w.lu.solve_in_place(&mut w.rhs);
+        let step = norm(&w.rhs[..n]);
+        if res < opts.residual_tol && step < opts.step_tol {
+            return Ok((it, res));
+        }
+        for i in 0..n {
+            x[i] += w.rhs[i];
+        }
+    }
+    Err(ContinuationError::CorrectorDiverged {
+        p,
+        residual: res,
+        iterations: opts.max_iterations,
+    })
+}
+
+/// Outcome of one corrector run.
+struct Corrected {
+    iterations: usize,
+    residual: f64,
+}
+
+/// The tracer: problem, options and work arrays.
+struct Tracer<'a, P: Problem> {
+    problem: &'a mut P,
+    opts: &'a ContinuationOptions,
+    w: Work,
+}
+
+impl<P: Problem> Tracer<'_, P> {
+    /// Newton on the bordered system from u_pred along `t`; u (in w.u) ends on the hyperplane
+    /// t . (u - u_pred) = 0.
+    fn correct(&mut self, u_pred: &[f64], t: &[f64]) -> Result<Corrected, String> {
+        let n = self.w.n;
+        self.w.u.copy_from_slice(u_pred);
+        let mut res = f64::INFINITY;
+        for it in 0..=self.opts.max_iterations {
+            let (x, p) = self.w.u.split_at(n);
+            let p = p[0];
+            self.problem
+                .jacobian(x, p, &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
+                .map_err(|e| e.to_string())?;
+            res = norm(&self.w.r);
+            if !res.is_finite() {
+                return Err(format!("non-finite residual at p = {p}"));
+            }
+            if !self.w.factor_bordered(t) {
+                return Err(format!("singular bordered Jacobian at p = {p}"));
+            }
+            for i in 0..n {
+                self.w.rhs[i] = -self.w.r[i];
+            }
+            let mut c = 0.0;
+            for i in 0..=n {
+                c += t[i] * (self.w.u[i] - u_pred[i]);
+            }
+            self.w.rhs[n] = -c;
+            self.w.lu.solve_in_place(&mut self.w.rhs);
+            let step = norm(&self.w.rhs);
+            if res < self.opts.residual_tol && step < self.opts.step_tol {
+                return Ok(Corrected {
+                    iterations: it,
+                    residual: res,
+                });
+            }
+            for i in 0..=n {
+                self.w.u[i] += self.w.rhs[i];
+            }
+        }
+        Err(format!(
+            "corrector diverged at p = {}: residual {res:.3e} after {} iterations",
+            self.w.u[n], self.opts.max_iterations
+        ))
+    }
+
+    /// The unit tangent at w.u (Jacobians of the last corrector iteration must be current),
+    /// oriented along `previous`; also returns the sign of the bordered determinant.
+    fn tangent(&mut self, previous: &[f64]) -> Result<(Vec<f64>, f64), String> {
+        let n = self.w.n;
+        let (x, p) = self.w.u.split_at(n);
+        self.problem
+            .jacobian(x, p[0], &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
+            .map_err(|e| e.to_string())?;
+        if !self.w.factor_bordered(previous) {
+            return Err(format!("singular bordered Jacobian at p = {}", self.w.u[n]));
+        }
+        let sign = self.w.lu.determinant_sign();
+        let mut t = vec![0.0; n + 1];
+        t[n] = 1.0;
+        self.w.lu.solve_in_place(&mut t);
+        let s = norm(&t);
+        if !s.is_finite() || s == 0.0 {
+            return Err(format!("no tangent at p = {}", self.w.u[n]));
+        }
+        t.iter_mut().for_each(|v| *v /= s);
+        Ok((t, sign))
+    }
+
+    fn point(&mut self, c: &Corrected, tangent_p: f64) -> Result<Point, String> {
+        let n = self.w.n;
+        let mut monitors = vec![0.0; self.problem.monitors().len()];
+        let (x, p) = self.w.u.split_at(n);
+        self.problem
+            .evaluate_monitors(x, p[0], &mut monitors)
+            .map_err(|e| e.to_string())?;
+        Ok(Point {
+            x: x.to_vec(),
+            p: p[0],
+            tangent_p,
+            iterations: c.iterations,
+            residual: c.residual,
+            monitors,
+        })
+    }
+
+    /// Locates a zero of `f` between the branch point `a` (tangent `ta`) and a point at
+    /// arclength `s_b` along `ta`, where f changes sign, by the Illinois variant of regula falsi
+    /// on the arclength. Returns the located point and whether the tolerance was met.
+    fn locate(
+        &mut self,
+        a: &Point,
+        ta: &[f64],
+        s_b: f64,
+        f_a: f64,
+        f_b: f64,
+        f: &dyn Fn(&Point) -> f64,
+    ) -> Result<(Point, bool), String> {
+        let n = self.w.n;
+        let mut ua = a.x.clone();
+        ua.push(a.p);
+        let (mut s0, mut f0, mut s1, mut f1) = (0.0, f_a, s_b, f_b);
+        let mut side = 0i32;
+        let mut best: Option<Point> = None;
+        let mut last_p = f64::NAN;
+        for _ in 0..60 {
+            let s = if (f1 - f0).abs() > 0.0 {
+                s1 - f1 * (s1 - s0) / (f1 - f0)
+            } else {
+                0.5 * (s0 + s1)
+            };
+            let pred: Vec<f64> = (0..=n).map(|i| ua[i] + s * ta[i]).collect();
+            let c = self.correct(&pred, ta)?;
+            let (t, _) = self.tangent(ta)?;
+            let pt = self.point(&c, t[n])?;
+            let fs = f(&pt);
+            let done = (pt.p - last_p).abs() < 0.1 * self.opts.event_tol
+                || (s1 - s0).abs() < 1e-14
+                || fs == 0.0;
+            last_p = pt.p;
+            best = Some(pt);
+            if done {
+                return Ok((best.unwrap_or_else(|| a.clone()), true));
+            }
+            if (fs > 0.0) == (f1 > 0.0) {
+                s1 = s;
+                f1 = fs;
+                if side == 1 {
+                    f0 *= 0.5;
+                }
+                side = 1;
+            } else {
+                s0 = s;
+                f0 = fs;
+                if side == -1 {
+                    f1 *= 0.5;
+                }
+                side = -1;
+            }
+        }
+        Ok((best.unwrap_or_else(|| a.clone()), false))
+    }
+}
+
+/// Traces a branch from the approximate solution `x0` at parameter `p0`, starting in the
+/// direction of increasing p if `direction > 0`, decreasing otherwise.
+pub fn trace<P: Problem>(
+    problem: &mut P,
+    x0: &[f64],
+    p0: f64,
+    direction: f64,
+    opts: &ContinuationOptions,
+) -> Result<Branch, ContinuationError> {
+    opts.validate()?;
+    let n = problem.dim();
+    let mut x = x0.to_vec();
+    let (iterations, residual) = newton(problem, &mut x, p0, opts)?;
+    let mut tr = Tracer {
+        problem,
+        opts,
+        w: Work::new(n),
+    };
+    tr.w.u[..n].copy_from_slice(&x);
+    tr.w.u[n] = p0;
+    let mut e = vec![0.0; n + 1];
+    e[n] = direction.signum();
+    let (mut t, mut det_sign) = tr
+        .tangent(&e)
+        .map_err(|message| ContinuationError::Problem { p: p0, message })?;
+    let start = Corrected {
+        iterations,
+        residual,
+    };
+    let first = tr
+        .point(&start, t[n])
+        .map_err(|message| ContinuationError::Problem { p: p0, message })?;
+    let mut branch = Branch {
+        points: vec![first],
+        events: Vec::new(),
+        end: EndReason::MaxPoints,
+    };
+    let mut h = opts.initial_step;
+    let terminal: Vec<bool> = tr.problem.monitors().iter().map(|m| m.terminal).collect();
+
+    while branch.points.len() < opts.max_points {
+        let last = branch.points.last().cloned().unwrap_or_else(|| unreachable!());
+        let mut u0 = last.x.clone();
+        u0.push(last.p);
+        let pred: Vec<f64> = (0..=n).map(|i| u0[i] + h * t[i]).collect();
+        let step = tr.correct(&pred, &t).and_then(|c| {
+            let (tn, sign) = tr.tangent(&t)?;
+            Ok((c, tn, sign))
+        });
+        let (c, tn, sign) = match step {
+            Ok(v) if dot(&v.1, &t).clamp(-1.0, 1.0).acos() <= opts.max_angle => v,
+            outcome => {
+                h *= 0.5;
+                if h < opts.min_step {
+                    let why = match outcome {
+                        Err(m) => m,
+                        Ok(_) => "the tangent turned too sharply".into(),
+                    };
+                    branch.end = EndReason::Failure {
+                        message: format!(
+                            "step too small ({h:.2e}) at p = {}: {why}",
+                            last.p
+                        ),
+                    };
+                    return Ok(branch);
+                }
+                continue;
+            }
+        };
+        let pt = match tr.point(&c, tn[n]) {
+            Ok(pt) => pt,
+            Err(m) => {
+                branch.end = EndReason::Failure { message: m };
+                return Ok(branch);
+            }
+        };
+        let s_b = h;
+        let idx = branch.points.len() - 1;
+
+        // Events between `last` and `pt`, located along the old tangent.
+        let mut stop: Option<EndReason> = None;
+        let mut found: Vec<Event> = Vec::new();
+        if last.tangent_p * pt.tangent_p < 0.0 {
+            let r = tr.locate(&last, &t, s_b, last.tangent_p, pt.tangent_p, &|q| q.tangent_p);
+            if let Ok((q, ok)) = r {
+                found.push(Event {
+                    kind: EventKind::Fold,
+                    after: idx,
+                    point: q,
+                    converged: ok,
+                });
+            }
+        }
+        if sign * det_sign < 0.0 {
+            found.push(Event {
+                kind: EventKind::BranchPoint,
+                after: idx,
+                point: pt.clone(),
+                converged: false,
+            });
+        }
+        for k in 0..last.monitors.len() {
+            let (fa, fb) = (last.monitors[k], pt.monitors[k]);
+            if fa * fb < 0.0 {
+                let r = tr.locate(&last, &t, s_b, fa, fb, &|q| q.monitors[k]);
+                if let Ok((q, ok)) = r {
+                    if terminal[k] && stop.is_none() {
+                        stop = Some(EndReason::Terminal { monitor: k });
+                    }
+                    found.push(Event {
+                        kind: EventKind::Monitor(k),
+                        after: idx,
+                        point: q,
+                        converged: ok,
+                    });
+                }
+            }
+        }
+        // Parameter bounds.
+        for bound in [opts.p_min, opts.p_max] {
+            if (last.p - bound) * (pt.p - bound) < 0.0 || pt.p == bound {
+                let r = tr.locate(&last, &t, s_b, last.p - bound, pt.p - bound, &|q| q.p - bound);
+                if let Ok((q, _)) = r {
+                    found.push(Event {
+                        kind: EventKind::Monitor(usize::MAX),
+                        after: idx,
+                        point: q,
+                        converged: true,
+                    });
+                    stop = Some(EndReason::ParameterBound);
+                }
+            }
+        }
+        found.sort_by(|a, b| {
+            let d = |e: &Event| dot_point(&e.point, &last, &t);
+            d(a).total_cmp(&d(b))
+        });
+        if let Some(end) = stop {
+            // Keep events up to the first stopping one; the stopping point ends the branch.
+            for ev in found {
+                let stops = match (&ev.kind, &end) {
+                    (EventKind::Monitor(usize::MAX), EndReason::ParameterBound) => true,
+                    (EventKind::Monitor(k), EndReason::Terminal { monitor }) => k == monitor,
+                    _ => false,
+                };
+                if stops {
+                    if !matches!(ev.kind, EventKind::Monitor(usize::MAX)) {
+                        branch.events.push(ev.clone());
+                    }
+                    branch.points.push(ev.point);
+                    branch.end = end;
+                    return Ok(branch);
+                }
+                branch.events.push(ev);
+            }
+            branch.end = end;
+            return Ok(branch);
+        }
+        branch.events.extend(found);
+        branch.points.push(pt);
+        t = tn;
+        det_sign = sign;
+        // Step control from the corrector's effort.
+        if c.iterations <= opts.target_iterations.saturating_sub(1) {
+            h = (h * 1.5).min(opts.max_step);
+        } else if c.iterations > opts.target_iterations {
+            h = (h * 0.6).max(opts.min_step);
+        }
+    }
+    branch.end = EndReason::MaxPoints;
+    Ok(branch)
+}
+
+/// Arclength position of an event point along the step from `last` (for ordering events).
+fn dot_point(p: &Point, last: &Point, t: &[f64]) -> f64 {
+    let n = p.x.len();
+    let mut s = 0.0;
+    for i in 0..n {
+        s += (p.x[i] - last.x[i]) * t[i];
+    }
+    s + (p.p - last.p) * t[n]
+}

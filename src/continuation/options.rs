@@ -1,0 +1,102 @@
+//! Options of pseudo-arclength continuation, with documented defaults, validated once.
+
+use serde::{Deserialize, Serialize};
+
+use super::ContinuationError;
+
+/// Options of [`super::trace`]. Steps are arclengths in the joint (x, p) space.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ContinuationOptions {
+    /// First step (default 0.01).
+    pub initial_step: f64,
+    /// Smallest step before the branch is given up (default 1e-9).
+    pub min_step: f64,
+    /// Largest step (default 0.05).
+    pub max_step: f64,
+    /// Lower bound of the parameter: the branch ends on it (default -inf).
+    pub p_min: f64,
+    /// Upper bound of the parameter (default +inf).
+    pub p_max: f64,
+    /// Largest number of points per branch (default 5000).
+    pub max_points: usize,
+    /// Newton converges when the residual 2-norm is below this (default 1e-10)...
+    pub residual_tol: f64,
+    /// ...and the Newton step 2-norm below this (default 1e-9).
+    pub step_tol: f64,
+    /// Most Newton iterations per correction (default 12).
+    pub max_iterations: usize,
+    /// Iterations the step control aims for: fewer grow the step, more shrink it (default 4).
+    pub target_iterations: usize,
+    /// Largest angle between successive unit tangents, radians (default 0.15).
+    pub max_angle: f64,
+    /// Tolerance on the parameter of a located event (default 1e-11).
+    pub event_tol: f64,
+}
+
+impl Default for ContinuationOptions {
+    fn default() -> Self {
+        Self {
+            initial_step: 0.01,
+            min_step: 1e-9,
+            max_step: 0.05,
+            p_min: f64::NEG_INFINITY,
+            p_max: f64::INFINITY,
+            max_points: 5000,
+            residual_tol: 1e-10,
+            step_tol: 1e-9,
+            max_iterations: 12,
+            target_iterations: 4,
+            max_angle: 0.15,
+            event_tol: 1e-11,
+        }
+    }
+}
+
+impl ContinuationOptions {
+    /// Checks every option against its allowed range.
+    pub fn validate(&self) -> Result<(), ContinuationError> {
+        let bad = |field, value, allowed| {
+            Err(ContinuationError::InvalidOption {
+                field,
+                value,
+                allowed,
+            })
+        };
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !pos(self.min_step) {
+            return bad("min_step", self.min_step, "> 0");
+        }
+        if !(pos(self.max_step) && self.max_step >= self.min_step) {
+            return bad("max_step", self.max_step, ">= min_step");
+        }
+        if !(self.initial_step >= self.min_step && self.initial_step <= self.max_step) {
+            return bad("initial_step", self.initial_step, "[min_step, max_step]");
+        }
+        if self.p_min.is_nan() || self.p_max.is_nan() || self.p_min >= self.p_max {
+            return bad("p_max", self.p_max, "> p_min");
+        }
+        if self.max_points < 2 {
+            return bad("max_points", self.max_points as f64, ">= 2");
+        }
+        if !pos(self.residual_tol) {
+            return bad("residual_tol", self.residual_tol, "> 0");
+        }
+        if !pos(self.step_tol) {
+            return bad("step_tol", self.step_tol, "> 0");
+        }
+        if self.max_iterations == 0 {
+            return bad("max_iterations", 0.0, ">= 1");
+        }
+        if self.target_iterations == 0 {
+            return bad("target_iterations", 0.0, ">= 1");
+        }
+        if !(pos(self.max_angle) && self.max_angle < std::f64::consts::FRAC_PI_2) {
+            return bad("max_angle", self.max_angle, "(0, pi/2)");
+        }
+        if !pos(self.event_tol) {
+            return bad("event_tol", self.event_tol, "> 0");
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,345 @@
+//! Harmonic balance of a forced oscillator with alternating frequency-time (AFT) evaluation.
+//!
+//! Unknowns x = [c0, a1, b1, ..., aH, bH] of y(theta) = c0 + sum_k a_k cos(k theta) +
+//! b_k sin(k theta), theta = Omega tau. The residual is the projection of
+//! y'' + 2 xi y' + y + g(y, y', y'') - F cos(theta) on the same harmonics: linear terms exactly in
+//! the frequency domain, g by sampling N points per period and a real FFT. The Jacobian is the
+//! exact derivative of this discrete residual: the spectra of dg/dy, dg/dy', dg/dy'' convolved
+//! with each basis function (circular indices), O(H^2) after three FFTs.
+//!
+//! Oversampling: N is the smallest power of two >= 8 (H + 1), four times the 2H + 1 samples that
+//! Nyquist needs. g is rational in y, so it has harmonics of every order and aliasing never
+//! vanishes; with N >= 8(H + 1) the first harmonics that fold back onto the retained ones are
+//! those above 7H, whose share is far below the truncation error at H, and the Jacobian's
+//! convolution (which reaches 2H) stays alias-free as well.
+
+use std::sync::Arc;
+
+use faer::Mat;
+use realfft::num_complex::Complex;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+
+use super::HbError;
+use crate::model::ForcedOscillator;
+
+type C = Complex<f64>;
+
+/// Samples per period for H harmonics (see the module documentation).
+pub fn samples_for(harmonics: usize) -> usize {
+    (8 * (harmonics + 1)).next_power_of_two().max(16)
+}
+
+/// Harmonic balance workspace for one oscillator and one H: FFT plans and every buffer.
+pub struct HarmonicBalance<'m, O: ForcedOscillator> {
+    /// The oscillator.
+    pub model: &'m O,
+    h: usize,
+    n: usize,
+    fwd: Arc<dyn RealToComplex<f64>>,
+    inv: Arc<dyn ComplexToReal<f64>>,
+    spec: Vec<C>,
+    scratch_f: Vec<C>,
+    scratch_i: Vec<C>,
+    /// Time samples of g, dg/dy, dg/dv, dg/da, dg/dOmega (FFT inputs, overwritten by it).
+    time: [Vec<f64>; 5],
+    /// Samples of y, dy/dtheta, d2y/dtheta2.
+    y: Vec<f64>,
+    yt: Vec<f64>,
+    ytt: Vec<f64>,
+    /// Normalised spectra of g, dg/dy, dg/dv, dg/da and dg/dOmega.
+    sg: Vec<C>,
+    sgy: Vec<C>,
+    sgv: Vec<C>,
+    sga: Vec<C>,
+    sgo: Vec<C>,
+}
+
+impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
+    /// A workspace for `harmonics` harmonics (H >= 1) with the default oversampling.
+    pub fn new(model: &'m O, harmonics: usize) -> Result<Self, HbError> {
+        Self::with_samples(model, harmonics, samples_for(harmonics))
+    }
+
+    /// A workspace with an explicit number of samples per period (even, >= 2H + 2).
+    pub fn with_samples(model: &'m O, harmonics: usize, samples: usize) -> Result<Self, HbError> {
+        if harmonics == 0 || harmonics > 10_000 {
+            return Err(HbError::InvalidOption {
+                field: "harmonics",
+                value: harmonics as f64,
+                allowed: "[1, 10000]",
+            });
+        }
+        if samples % 2 != 0 || samples < 2 * harmonics + 2 {
+            return Err(HbError::InvalidOption {
+                field: "samples",
+                value: samples as f64,
+                allowed: "even and >= 2H + 2",
+            });
+        }
+        let mut planner = RealFftPlanner::<f64>::new();
+        let fwd = planner.plan_fft_forward(samples);
+        let inv = planner.plan_fft_inverse(samples);
+        let m = samples / 2 + 1;
+        Ok(Self {
+            model,
+            h: harmonics,
+            n: samples,
+            scratch_f: fwd.make_scratch_vec(),
+            scratch_i: inv.make_scratch_vec(),
+            fwd,
+            inv,
+            spec: vec![C::default(); m],
+            time: std::array::from_fn(|_| vec![0.0; samples]),
+            y: vec![0.0; samples],
+            yt: vec![0.0; samples],
+            ytt: vec![0.0; samples],
+            sg: vec![C::default(); m],
+            sgy: vec![C::default(); m],
+            sgv: vec![C::default(); m],
+            sga: vec![C::default(); m],
+            sgo: vec![C::default(); m],
+        })
+    }
+
+    /// Number of harmonics H.
+    pub fn harmonics(&self) -> usize {
+        self.h
+    }
+
+    /// Number of unknowns 2H + 1.
+    pub fn dim(&self) -> usize {
+        2 * self.h + 1
+    }
+
+    /// Samples per period N.
+    pub fn samples(&self) -> usize {
+        self.n
+    }
+
+    /// Inverse real FFT of the coefficients scaled by (i k)^order into `out`.
+    fn synth(&mut self, x: &[f64], order: u32, which: u8) {
+        self.spec.iter_mut().for_each(|c| *c = C::default());
+        if order == 0 {
+            self.spec[0] = C::new(x[0], 0.0);
+        }
+        for k in 1..=self.h {
+            let z = C::new(x[2 * k - 1], -x[2 * k - 1 + 1]) * 0.5;
+            let ik = C::new(0.0, k as f64);
+            self.spec[k] = match order {
+                0 => z,
+                1 => z * ik,
+                _ => z * ik * ik,
+            };
+        }
+        let out = match which {
+            0 => &mut self.y,
+            1 => &mut self.yt,
+            _ => &mut self.ytt,
+        };
+        // The spectrum is Hermitian by construction (real DC, zero Nyquist), so this cannot fail.
+        let _ = self
+            .inv
+            .process_with_scratch(&mut self.spec, out, &mut self.scratch_i);
+    }
+
+    /// Forward real FFT of time buffer `which`, normalised by 1/N, into its spectrum.
+    fn analyse(&mut self, which: u8) {
+        let input = &mut self.time[which as usize];
+        let out = match which {
+            0 => &mut self.sg,
+            1 => &mut self.sgy,
+            2 => &mut self.sgv,
+            3 => &mut self.sga,
+            _ => &mut self.sgo,
+        };
+        let _ = self
+            .fwd
+            .process_with_scratch(input, out, &mut self.scratch_f);
+        let s = 1.0 / self.n as f64;
+        out.iter_mut().for_each(|c| *c *= s);
+    }
+
+    /// Samples y, y', y'' at the current coefficients and checks them against the stroke.
+    fn sample(&mut self, x: &[f64], omega: f64) -> Result<(), HbError> {
+        if x.iter().any(|v| !v.is_finite()) || !omega.is_finite() {
+            return Err(HbError::NotFinite { omega });
+        }
+        self.synth(x, 0, 0);
+        self.synth(x, 1, 1);
+        self.synth(x, 2, 2);
+        if let Some((lo, hi)) = self.model.stroke() {
+            for &y in &self.y {
+                if !(y > lo && y < hi) {
+                    return Err(HbError::BeyondDeadPoint { omega, y });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the linear part and the projection of the sampled g (in `sg`) into r.
+    fn assemble_residual(&self, x: &[f64], omega: f64, r: &mut [f64]) {
+        let xi = self.model.xi();
+        r[0] = x[0] + self.sg[0].re;
+        for k in 1..=self.h {
+            let (a, b) = (x[2 * k - 1], x[2 * k]);
+            let kw = k as f64 * omega;
+            let d = 1.0 - kw * kw;
+            r[2 * k - 1] = d * a + 2.0 * xi * kw * b + 2.0 * self.sg[k].re;
+            r[2 * k] = d * b - 2.0 * xi * kw * a - 2.0 * self.sg[k].im;
+        }
+        r[1] -= self.model.forcing();
+    }
+
+    /// The HB residual at coefficients x and frequency omega.
+    pub fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError> {
+        self.sample(x, omega)?;
+        for i in 0..self.n {
+            let (y, v, a) = (self.y[i], omega * self.yt[i], omega * omega * self.ytt[i]);
+            self.time[0][i] = self.model.nonlinear(y, v, a).g;
+        }
+        self.analyse(0);
+        self.assemble_residual(x, omega, r);
+        check_finite(r, omega)
+    }
+
+    /// Residual, Jacobian dr/dx and derivative dr/dOmega, exact for the discrete AFT.
+    pub fn jacobian(
+        &mut self,
+        x: &[f64],
+        omega: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jw: &mut [f64],
+    ) -> Result<(), HbError> {
+        self.sample(x, omega)?;
+        let n = self.n;
+        // Sample g and its partials once, then one FFT each.
+        for i in 0..n {
+            let (y, v, a) = (self.y[i], omega * self.yt[i], omega * omega * self.ytt[i]);
+            let p = self.model.nonlinear(y, v, a);
+            self.time[0][i] = p.g;
+            self.time[1][i] = p.dy;
+            self.time[2][i] = p.dv;
+            self.time[3][i] = p.da;
+            // dg/dOmega, since v = Omega y_theta and a = Omega^2 y_thetatheta.
+            self.time[4][i] = p.dv * self.yt[i] + 2.0 * omega * p.da * self.ytt[i];
+        }
+        for pass in 0..5u8 {
+            self.analyse(pass);
+        }
+        self.assemble_residual(x, omega, r);
+        check_finite(r, omega)?;
+
+        let xi = self.model.xi();
+        let h = self.h;
+        let dim = self.dim();
+        // Column of c0: dg/dy itself.
+        for j in 0..=h {
+            let z = self.coef(&self.sgy, j as i64);
+            put(jx, j, 0, z);
+        }
+        for k in 1..=h {
+            let kk = k as i64;
+            let kw = k as f64 * omega;
+            let k2w2 = kw * kw;
+            for j in 0..=h {
+                let jj = j as i64;
+                let gym = self.coef(&self.sgy, jj - kk);
+                let gyp = self.coef(&self.sgy, jj + kk);
+                let gam = self.coef(&self.sga, jj - kk);
+                let gap = self.coef(&self.sga, jj + kk);
+                let gvm = self.coef(&self.sgv, jj - kk);
+                let gvp = self.coef(&self.sgv, jj + kk);
+                let wm = gym - gam * k2w2;
+                let wp = gyp - gap * k2w2;
+                let half = 0.5;
+                let inv_2i = C::new(0.0, -0.5);
+                // a_k: W cos(k theta) - k Omega G_v sin(k theta)
+                let pa = (wm + wp) * half - (gvm - gvp) * inv_2i * kw;
+                // b_k: W sin(k theta) + k Omega G_v cos(k theta)
+                let pb = (wm - wp) * inv_2i + (gvm + gvp) * (half * kw);
+                put(jx, j, 2 * k - 1, pa);
+                put(jx, j, 2 * k, pb);
+            }
+        }
+        // Linear part.
+        jx[(0, 0)] += 1.0;
+        for k in 1..=h {
+            let kw = k as f64 * omega;
+            let d = 1.0 - kw * kw;
+            jx[(2 * k - 1, 2 * k - 1)] += d;
+            jx[(2 * k - 1, 2 * k)] += 2.0 * xi * kw;
+            jx[(2 * k, 2 * k - 1)] -= 2.0 * xi * kw;
+            jx[(2 * k, 2 * k)] += d;
+        }
+        // dr/dOmega.
+        jw[0] = self.sgo[0].re;
+        for k in 1..=h {
+            let (a, b) = (x[2 * k - 1], x[2 * k]);
+            let kf = k as f64;
+            jw[2 * k - 1] = -2.0 * kf * kf * omega * a + 2.0 * xi * kf * b + 2.0 * self.sgo[k].re;
+            jw[2 * k] = -2.0 * kf * kf * omega * b - 2.0 * xi * kf * a - 2.0 * self.sgo[k].im;
+        }
+        debug_assert_eq!(jx.nrows(), dim);
+        Ok(())
+    }
+
+    /// The normalised complex coefficient of harmonic m (any integer) of a sampled signal.
+    fn coef(&self, s: &[C], m: i64) -> C {
+        let n = self.n as i64;
+        let m = m.rem_euclid(n);
+        if m <= n / 2 {
+            s[m as usize]
+        } else {
+            s[(n - m) as usize].conj()
+        }
+    }
+}
+
+/// Writes the harmonic-j projection z (complex coefficient) into rows of column `col`.
+fn put(jx: &mut Mat<f64>, j: usize, col: usize, z: C) {
+    if j == 0 {
+        jx[(0, col)] = z.re;
+    } else {
+        jx[(2 * j - 1, col)] = 2.0 * z.re;
+        jx[(2 * j, col)] = -2.0 * z.im;
+    }
+}
+
+fn check_finite(r: &[f64], omega: f64) -> Result<(), HbError> {
+    if r.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(HbError::NotFinite { omega })
+    }
+}
+
+/// Evaluates y, dy/dtheta and d2y/dtheta2 of HB coefficients at `m` equally spaced phases,
+/// exactly (the Fourier series is band-limited), by an inverse FFT of length m.
+pub fn evaluate(x: &[f64], m: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let h = (x.len() - 1) / 2;
+    let m = m.max(2 * h + 2).next_multiple_of(2);
+    let mut planner = RealFftPlanner::<f64>::new();
+    let inv = planner.plan_fft_inverse(m);
+    let mut scratch = inv.make_scratch_vec();
+    let mut out = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
+    for (order, o) in out.iter_mut().enumerate() {
+        let mut spec = vec![C::default(); m / 2 + 1];
+        if order == 0 {
+            spec[0] = C::new(x[0], 0.0);
+        }
+        for k in 1..=h {
+            let z = C::new(x[2 * k - 1], -x[2 * k]) * 0.5;
+            let ik = C::new(0.0, k as f64);
+            spec[k] = match order {
+                0 => z,
+                1 => z * ik,
+                _ => z * ik * ik,
+            };
+        }
+        let _ = inv.process_with_scratch(&mut spec, o, &mut scratch);
+    }
+    let [y, yt, ytt] = out;
+    (y, yt, ytt)
+}

@@ -1,0 +1,105 @@
+//! Stability of a harmonic-balance solution by the monodromy of the linearised equation.
+//!
+//! Along the HB solution y(theta) the variation d obeys
+//!   (1 + g_a) d'' + (2 xi + g_v) d' + (1 + g_y) d = 0,
+//! a 2 x 2 linear system with periodic coefficients. Its monodromy matrix comes from classic RK4
+//! over one period on a grid where the coefficients are known exactly (the Fourier series is
+//! band-limited, so an inverse FFT evaluates it anywhere); the Floquet multipliers are its
+//! eigenvalues. We prefer this to Hill's method: it costs one pass over a grid and a 2 x 2
+//! eigenproblem per point, where Hill needs the eigenvalues of a (4H + 2)-square matrix and a
+//! sorting heuristic to pick the 2 physical exponents out of them.
+
+use faer::{c64, Mat};
+use serde::{Deserialize, Serialize};
+
+use super::aft::evaluate;
+use crate::linalg::multipliers;
+use crate::model::ForcedOscillator;
+
+/// Floquet data of a periodic solution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Floquet {
+    /// Monodromy matrix, row-major 2 x 2.
+    pub monodromy: [[f64; 2]; 2],
+    /// Multipliers (re, im), by decreasing modulus.
+    pub multipliers: Vec<(f64, f64)>,
+}
+
+impl Floquet {
+    /// True if every multiplier lies strictly inside the unit circle.
+    pub fn stable(&self) -> bool {
+        self.multipliers.iter().all(|&(re, im)| re.hypot(im) < 1.0)
+    }
+
+    /// det(I + M): changes sign when a real multiplier crosses -1 (period doubling).
+    pub fn period_doubling_test(&self) -> f64 {
+        let m = &self.monodromy;
+        (1.0 + m[0][0]) * (1.0 + m[1][1]) - m[0][1] * m[1][0]
+    }
+
+    /// det(M) - 1: the squared modulus of a complex pair minus one (Neimark-Sacker when the pair
+    /// is complex).
+    pub fn neimark_sacker_test(&self) -> f64 {
+        let m = &self.monodromy;
+        m[0][0] * m[1][1] - m[0][1] * m[1][0] - 1.0
+    }
+
+    /// det(M - I): changes sign when a real multiplier crosses +1 (fold).
+    pub fn fold_test(&self) -> f64 {
+        let m = &self.monodromy;
+        (m[0][0] - 1.0) * (m[1][1] - 1.0) - m[0][1] * m[1][0]
+    }
+
+    /// True if the multipliers are a complex-conjugate pair.
+    pub fn complex_pair(&self) -> bool {
+        self.multipliers.iter().any(|&(_, im)| im.abs() > 1e-12)
+    }
+}
+
+/// Monodromy and multipliers of the HB solution `x` at `omega`, with `steps` RK4 steps.
+pub fn floquet<O: ForcedOscillator>(model: &O, x: &[f64], omega: f64, steps: usize) -> Option<Floquet> {
+    let m = 2 * steps.max(8);
+    let (y, yt, ytt) = evaluate(x, m);
+    let m = y.len();
+    let xi = model.xi();
+    // Coefficients of d'' = -(k d + c d') at each grid phase.
+    let mut k = vec![0.0; m + 1];
+    let mut c = vec![0.0; m + 1];
+    for i in 0..m {
+        let (v, a) = (omega * yt[i], omega * omega * ytt[i]);
+        let p = model.nonlinear(y[i], v, a);
+        let mass = 1.0 + p.da;
+        k[i] = (1.0 + p.dy) / mass;
+        c[i] = (2.0 * xi + p.dv) / mass;
+    }
+    k[m] = k[0];
+    c[m] = c[0];
+    let period = 2.0 * std::f64::consts::PI / omega;
+    let h = period / (m / 2) as f64;
+    let f = |i: usize, z: [f64; 2]| [z[1], -k[i] * z[0] - c[i] * z[1]];
+    let mut cols = [[1.0, 0.0], [0.0, 1.0]];
+    for col in cols.iter_mut() {
+        let mut z = *col;
+        for s in 0..m / 2 {
+            let (i0, i1, i2) = (2 * s, 2 * s + 1, 2 * s + 2);
+            let k1 = f(i0, z);
+            let k2 = f(i1, [z[0] + 0.5 * h * k1[0], z[1] + 0.5 * h * k1[1]]);
+            let k3 = f(i1, [z[0] + 0.5 * h * k2[0], z[1] + 0.5 * h * k2[1]]);
+            let k4 = f(i2, [z[0] + h * k3[0], z[1] + h * k3[1]]);
+            for j in 0..2 {
+                z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+            }
+        }
+        *col = z;
+    }
+    let monodromy = [[cols[0][0], cols[1][0]], [cols[0][1], cols[1][1]]];
+    if monodromy.iter().flatten().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mat = Mat::from_fn(2, 2, |i, j| monodromy[i][j]);
+    let mu: Vec<c64> = multipliers(&mat)?;
+    Some(Floquet {
+        monodromy,
+        multipliers: mu.iter().map(|z| (z.re, z.im)).collect(),
+    })
+}

@@ -1,0 +1,550 @@
+//! Harmonic balance: periodic responses of a [`ForcedOscillator`] as Fourier coefficients,
+//! continued in Omega by the generic [`crate::continuation`] code, with stability from the
+//! monodromy of the linearised equation ([`floquet`]).
+
+pub mod aft;
+pub mod floquet;
+
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::continuation::{
+    self, ContinuationError, ContinuationOptions, EndReason as CEnd, EventKind as CEvent,
+    MonitorSpec, Problem,
+};
+use crate::model::ForcedOscillator;
+use crate::response::{
+    EndReason, EventKind, FrequencyResponse, ResponseBranch, ResponseEvent, ResponsePoint,
+};
+use aft::HarmonicBalance;
+
+/// Errors of the harmonic-balance layer.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum HbError {
+    /// An option is out of range.
+    #[error("harmonic-balance option `{field}` = {value} is outside the allowed range {allowed}")]
+    InvalidOption {
+        /// The option.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+    /// The trial response crossed a dead point (outside the model's domain).
+    #[error("at Omega = {omega} the trial response reaches y = {y}, beyond a dead point")]
+    BeyondDeadPoint {
+        /// Frequency.
+        omega: f64,
+        /// The offending displacement.
+        y: f64,
+    },
+    /// A non-finite number appeared.
+    #[error("non-finite value in the harmonic balance at Omega = {omega}")]
+    NotFinite {
+        /// Frequency.
+        omega: f64,
+    },
+    /// Continuation could not start.
+    #[error(transparent)]
+    Continuation(#[from] ContinuationError),
+}
+
+/// How many harmonics to use.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Harmonics {
+    /// Exactly this many.
+    Fixed(usize),
+    /// Double H from `start` (up to `max`) until, at every point of a branch, the upper half of
+    /// the harmonics carries less than `tol` of the response's (root-sum-square) amplitude.
+    Auto {
+        /// Tolerance on the share of the top half of the harmonics.
+        tol: f64,
+        /// First H tried.
+        start: usize,
+        /// Largest H allowed.
+        max: usize,
+    },
+}
+
+/// Options of the harmonic-balance frequency response.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HbOptions {
+    /// Harmonics (default: auto, tol 1e-7, from 8 up to 256).
+    pub harmonics: Harmonics,
+    /// RK4 steps per period for the monodromy (default 0: 2N, twice the AFT samples).
+    pub stability_steps: usize,
+    /// Continuation options (bounds are set from the Omega range).
+    pub continuation: ContinuationOptions,
+}
+
+impl Default for HbOptions {
+    fn default() -> Self {
+        Self {
+            harmonics: Harmonics::Auto {
+                tol: 1e-7,
+                start: 8,
+                max: 256,
+            },
+            stability_steps: 0,
+            continuation: ContinuationOptions::default(),
+        }
+    }
+}
+
+/// What frequency response to compute.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrcRequest {
+    /// Lower end of the Omega range (> 0).
+    pub omega_min: f64,
+    /// Upper end of the Omega range (> omega_min).
+    pub omega_max: f64,
+    /// A branch stops when the motion comes within this fraction of the crank radius r (the
+    /// one-sided stroke) of a dead point: 0.01 stops at |Y| = 0.99 when X_B0 = L.
+    pub dead_point_margin: f64,
+}
+
+impl FrcRequest {
+    /// Checks the request.
+    pub fn validate(&self) -> Result<(), HbError> {
+        let bad = |field, value, allowed| Err(HbError::InvalidOption { field, value, allowed });
+        if !(self.omega_min.is_finite() && self.omega_min > 0.0) {
+            return bad("omega_min", self.omega_min, "> 0");
+        }
+        if !(self.omega_max.is_finite() && self.omega_max > self.omega_min) {
+            return bad("omega_max", self.omega_max, "> omega_min");
+        }
+        if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 1.0) {
+            return bad("dead_point_margin", self.dead_point_margin, "[0, 1)");
+        }
+        Ok(())
+    }
+
+    /// The usable stroke (lo, hi) of a model under this request's margin.
+    pub fn limits<O: ForcedOscillator>(&self, model: &O) -> Option<(f64, f64)> {
+        model.stroke().map(|(lo, hi)| {
+            let m = self.dead_point_margin * 0.5 * (hi - lo);
+            (lo + m, hi - m)
+        })
+    }
+}
+
+/// Index of the monitors of [`HbProblem`].
+const DEAD_UPPER: usize = 0;
+const DEAD_LOWER: usize = 1;
+const PERIOD_DOUBLING: usize = 2;
+const NEIMARK_SACKER: usize = 3;
+
+const MONITORS: [MonitorSpec; 4] = [
+    MonitorSpec {
+        name: "dead_point_upper",
+        terminal: true,
+    },
+    MonitorSpec {
+        name: "dead_point_lower",
+        terminal: true,
+    },
+    MonitorSpec {
+        name: "period_doubling",
+        terminal: false,
+    },
+    MonitorSpec {
+        name: "neimark_sacker",
+        terminal: false,
+    },
+];
+
+/// Harmonic balance as a continuation problem in Omega, with dead-point and bifurcation monitors.
+pub struct HbProblem<'m, O: ForcedOscillator> {
+    hb: HarmonicBalance<'m, O>,
+    limits: Option<(f64, f64)>,
+    steps: usize,
+}
+
+impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
+    /// A problem with H harmonics; `limits` is the usable stroke for the dead-point monitors.
+    pub fn new(model: &'m O, harmonics: usize, limits: Option<(f64, f64)>, steps: usize) -> Result<Self, HbError> {
+        let hb = HarmonicBalance::new(model, harmonics)?;
+        let steps = if steps == 0 { 2 * hb.samples() } else { steps };
+        Ok(Self { hb, limits, steps })
+    }
+
+    /// The HB workspace.
+    pub fn hb(&mut self) -> &mut HarmonicBalance<'m, O> {
+        &mut self.hb
+    }
+
+    /// All outputs at a solution.
+    pub fn outputs(&self, x: &[f64], omega: f64) -> ResponsePoint {
+        outputs(self.hb.model, x, omega, self.limits_raw(), self.steps)
+    }
+
+    fn limits_raw(&self) -> Option<(f64, f64)> {
+        self.hb.model.stroke()
+    }
+}
+
+impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
+    type Error = HbError;
+
+    fn dim(&self) -> usize {
+        self.hb.dim()
+    }
+
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), HbError> {
+        self.hb.residual(x, p, r)
+    }
+
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), HbError> {
+        self.hb.jacobian(x, p, r, jx, jp)
+    }
+
+    fn monitors(&self) -> &[MonitorSpec] {
+        &MONITORS
+    }
+
+    fn evaluate_monitors(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<(), HbError> {
+        let (y_max, y_min) = extremes(x);
+        let (lo, hi) = self.limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+        out[DEAD_UPPER] = if hi.is_finite() { hi - y_max } else { 1.0 };
+        out[DEAD_LOWER] = if lo.is_finite() { y_min - lo } else { 1.0 };
+        let f = floquet::floquet(self.hb.model, x, p, self.steps).ok_or(HbError::NotFinite { omega: p })?;
+        out[PERIOD_DOUBLING] = f.period_doubling_test();
+        out[NEIMARK_SACKER] = f.neimark_sacker_test();
+        Ok(())
+    }
+}
+
+/// Value and the first four theta-derivatives of the Fourier series x at phase theta.
+fn series(x: &[f64], theta: f64) -> [f64; 5] {
+    let mut d = [x[0], 0.0, 0.0, 0.0, 0.0];
+    for k in 1..=(x.len() - 1) / 2 {
+        let (a, b) = (x[2 * k - 1], x[2 * k]);
+        let kf = k as f64;
+        let (s, c) = (kf * theta).sin_cos();
+        let (p, q) = (a * c + b * s, -a * s + b * c);
+        d[0] += p;
+        d[1] += kf * q;
+        d[2] -= kf * kf * p;
+        d[3] -= kf * kf * kf * q;
+        d[4] += kf.powi(4) * p;
+    }
+    d
+}
+
+/// Refines an extremum of f(theta) (given f', f'') by Newton from a grid estimate.
+fn refine(mut theta: f64, f: impl Fn(f64) -> (f64, f64, f64)) -> f64 {
+    let (mut best, _, _) = f(theta);
+    let start = best;
+    let t0 = theta;
+    for _ in 0..8 {
+        let (_, d1, d2) = f(theta);
+        if d2 == 0.0 {
+            break;
+        }
+        let next = theta - d1 / d2;
+        if (next - t0).abs() > 0.1 {
+            break;
+        }
+        theta = next;
+        if d1.abs() < 1e-15 {
+            break;
+        }
+    }
+    let (v, _, _) = f(theta);
+    // Keep the refined value only if it improves the grid value (same kind of extremum).
+    if (v - start).abs() < 1e-3 * (1.0 + start.abs()) {
+        best = v;
+    }
+    best
+}
+
+/// Largest and smallest y over a period (grid of 8(2H + 1) phases, then Newton).
+pub fn extremes(x: &[f64]) -> (f64, f64) {
+    let h = (x.len() - 1) / 2;
+    let m = (16 * (h + 1)).next_power_of_two();
+    let (y, _, _) = aft::evaluate(x, m);
+    let dt = 2.0 * std::f64::consts::PI / y.len() as f64;
+    let (imax, imin) = argmax_argmin(&y);
+    let f = |t: f64| {
+        let d = series(x, t);
+        (d[0], d[1], d[2])
+    };
+    let y_max = refine(imax as f64 * dt, f).max(y[imax]);
+    let y_min = refine(imin as f64 * dt, f).min(y[imin]);
+    (y_max, y_min)
+}
+
+fn argmax_argmin(v: &[f64]) -> (usize, usize) {
+    let mut imax = 0;
+    let mut imin = 0;
+    for (i, &val) in v.iter().enumerate() {
+        if val > v[imax] {
+            imax = i;
+        }
+        if val < v[imin] {
+            imin = i;
+        }
+    }
+    (imax, imin)
+}
+
+/// TR, displacement extremes, inerter force peak and stability of the HB solution x at omega.
+pub fn outputs<O: ForcedOscillator>(
+    model: &O,
+    x: &[f64],
+    omega: f64,
+    stroke: Option<(f64, f64)>,
+    steps: usize,
+) -> ResponsePoint {
+    let h = (x.len() - 1) / 2;
+    let fe = model.forcing();
+    let w2 = omega * omega;
+    // First harmonic of F_T = F cos(theta) - y'' (eq 33 with eq 32), exact in the HB sense.
+    let tr_h1 = (fe + w2 * x[1]).hypot(w2 * x[2]) / fe;
+    let m = (16 * (h + 1)).next_power_of_two();
+    let (y, yt, ytt) = aft::evaluate(x, m);
+    let dt = 2.0 * std::f64::consts::PI / y.len() as f64;
+    let ft: Vec<f64> = (0..y.len())
+        .map(|i| (fe * (i as f64 * dt).cos() - w2 * ytt[i]).abs())
+        .collect();
+    let (imax, _) = argmax_argmin(&ft);
+    let ft_peak = refine(imax as f64 * dt, |t| {
+        let d = series(x, t);
+        let (s, c) = t.sin_cos();
+        let f = fe * c - w2 * d[2];
+        let sg = f.signum();
+        (sg * f, sg * (-fe * s - w2 * d[3]), sg * (-fe * c - w2 * d[4]))
+    })
+    .max(ft[imax]);
+    let force_peak = (0..y.len())
+        .map(|i| model.nonlinear(y[i], omega * yt[i], w2 * ytt[i]).g.abs())
+        .fold(0.0, f64::max);
+    let (y_max, y_min) = extremes(x);
+    let fl = floquet::floquet(model, x, omega, steps);
+    ResponsePoint {
+        omega,
+        tr_peak: ft_peak / fe,
+        tr_h1,
+        y_max,
+        y_min,
+        upper_dead_point_distance: stroke.map(|(_, hi)| hi - y_max),
+        lower_dead_point_distance: stroke.map(|(lo, _)| y_min - lo),
+        inerter_force_peak: force_peak,
+        stable: fl.as_ref().is_some_and(|f| f.stable()),
+        multipliers: fl.map(|f| f.multipliers).unwrap_or_default(),
+        harmonics: h,
+        tail_share: Some(tail_share(x)),
+    }
+}
+
+/// Share of the response's amplitude carried by the upper half of the harmonics.
+pub fn tail_share(x: &[f64]) -> f64 {
+    let h = (x.len() - 1) / 2;
+    let amp = |k: usize| x[2 * k - 1].hypot(x[2 * k]);
+    let total: f64 = (1..=h).map(|k| amp(k).powi(2)).sum::<f64>().sqrt();
+    let tail: f64 = (h / 2 + 1..=h).map(|k| amp(k).powi(2)).sum::<f64>().sqrt();
+    if total > 0.0 {
+        tail / total
+    } else {
+        0.0
+    }
+}
+
+/// A first guess at Omega: the response of the oscillator linearised about y = 0.
+fn linear_guess<O: ForcedOscillator>(model: &O, omega: f64, harmonics: usize) -> Vec<f64> {
+    let p = model.nonlinear(0.0, 0.0, 0.0);
+    let mass = 1.0 + p.da;
+    let stiff = 1.0 + p.dy;
+    let damp = 2.0 * model.xi() + p.dv;
+    let (re, im) = (stiff - mass * omega * omega, damp * omega);
+    let d = re * re + im * im;
+    let mut x = vec![0.0; 2 * harmonics + 1];
+    x[1] = model.forcing() * re / d;
+    x[2] = model.forcing() * im / d;
+    x
+}
+
+/// Traces one branch with H harmonics from the linear guess at `omega0`.
+fn trace_branch<O: ForcedOscillator>(
+    model: &O,
+    req: &FrcRequest,
+    opts: &HbOptions,
+    harmonics: usize,
+    omega0: f64,
+    direction: f64,
+) -> Result<ResponseBranch, HbError> {
+    let limits = req.limits(model);
+    let mut problem = HbProblem::new(model, harmonics, limits, opts.stability_steps)?;
+    let mut copts = opts.continuation.clone();
+    copts.p_min = req.omega_min;
+    copts.p_max = req.omega_max;
+    let x0 = linear_guess(model, omega0, harmonics);
+    let branch = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
+    Ok(convert(&problem, &branch, harmonics, limits))
+}
+
+/// Turns a continuation branch into a response branch with outputs and classified events.
+fn convert<O: ForcedOscillator>(
+    problem: &HbProblem<'_, O>,
+    branch: &continuation::Branch,
+    harmonics: usize,
+    limits: Option<(f64, f64)>,
+) -> ResponseBranch {
+    let points: Vec<ResponsePoint> = branch
+        .points
+        .iter()
+        .map(|p| problem.outputs(&p.x, p.p))
+        .collect();
+    let mut events = Vec::new();
+    for e in &branch.events {
+        let kind = match e.kind {
+            CEvent::Fold => EventKind::Fold,
+            CEvent::BranchPoint => EventKind::BranchPoint,
+            CEvent::Monitor(DEAD_UPPER) | CEvent::Monitor(DEAD_LOWER) => EventKind::DeadPoint,
+            CEvent::Monitor(PERIOD_DOUBLING) => EventKind::PeriodDoubling,
+            CEvent::Monitor(NEIMARK_SACKER) => {
+                let f = floquet::floquet(problem.hb.model, &e.point.x, e.point.p, problem.steps);
+                if !f.is_some_and(|f| f.complex_pair()) {
+                    continue; // a neutral saddle (real multipliers with product 1), no bifurcation
+                }
+                EventKind::NeimarkSacker
+            }
+            CEvent::Monitor(_) => continue,
+        };
+        let out = problem.outputs(&e.point.x, e.point.p);
+        let next = points.get(e.after + 1).unwrap_or(&out);
+        events.push(ResponseEvent {
+            kind,
+            omega: e.point.p,
+            tr: out.tr_peak,
+            y_max: out.y_max,
+            y_min: out.y_min,
+            stable_after: if kind == EventKind::DeadPoint { out.stable } else { next.stable },
+            located: e.converged,
+        });
+    }
+    // Every change of stability must sit at a located bifurcation; report any that does not.
+    for i in 1..points.len() {
+        if points[i].stable != points[i - 1].stable {
+            let explained = branch.events.iter().any(|e| {
+                e.after == i - 1
+                    && matches!(
+                        e.kind,
+                        CEvent::Fold | CEvent::Monitor(PERIOD_DOUBLING) | CEvent::Monitor(NEIMARK_SACKER)
+                    )
+            });
+            let terminal_end = i == points.len() - 1 && matches!(branch.end, CEnd::Terminal { .. });
+            if !explained && !terminal_end {
+                events.push(ResponseEvent {
+                    kind: EventKind::StabilityChange,
+                    omega: points[i].omega,
+                    tr: points[i].tr_peak,
+                    y_max: points[i].y_max,
+                    y_min: points[i].y_min,
+                    stable_after: points[i].stable,
+                    located: false,
+                });
+            }
+        }
+    }
+    let (end_reason, end_message) = match &branch.end {
+        CEnd::ParameterBound => (EndReason::Range, "reached the end of the Omega range".to_owned()),
+        CEnd::Terminal { .. } => {
+            let last = points.last();
+            let (lo, hi) = limits.unwrap_or((f64::NAN, f64::NAN));
+            (
+                EndReason::DeadPoint,
+                format!(
+                    "the motion reached the dead-point margin at Omega = {:.6} (y in [{:.6}, {:.6}], usable stroke [{lo:.4}, {hi:.4}])",
+                    last.map_or(f64::NAN, |p| p.omega),
+                    last.map_or(f64::NAN, |p| p.y_min),
+                    last.map_or(f64::NAN, |p| p.y_max),
+                ),
+            )
+        }
+        CEnd::MaxPoints => (EndReason::Failure, "the maximum number of points was reached".to_owned()),
+        CEnd::Failure { message } => (EndReason::Failure, message.clone()),
+    };
+    ResponseBranch {
+        end_reason,
+        end_message,
+        harmonics,
+        points,
+        events,
+    }
+}
+
+/// True if two branches end and start at the same solution (one is the other traced back).
+fn same_end(a: &ResponseBranch, b: &ResponseBranch) -> bool {
+    match (a.points.last(), b.points.first()) {
+        (Some(p), Some(q)) => {
+            (p.omega - q.omega).abs() < 1e-9 && (p.tr_peak - q.tr_peak).abs() < 1e-6 * (1.0 + p.tr_peak)
+        }
+        _ => false,
+    }
+}
+
+/// Every branch over [omega_min, omega_max]: continuation from both ends, merged where they
+/// are one branch, with H chosen per branch when `opts.harmonics` is automatic.
+pub fn frequency_response<O: ForcedOscillator>(
+    model: &O,
+    req: &FrcRequest,
+    opts: &HbOptions,
+) -> Result<FrequencyResponse, HbError> {
+    req.validate()?;
+    opts.continuation.validate()?;
+    let run = |omega0: f64, dir: f64| -> Result<ResponseBranch, HbError> {
+        match opts.harmonics {
+            Harmonics::Fixed(h) => trace_branch(model, req, opts, h, omega0, dir),
+            Harmonics::Auto { tol, start, max } => {
+                if !(tol > 0.0 && tol < 1.0) {
+                    return Err(HbError::InvalidOption {
+                        field: "harmonics.tol",
+                        value: tol,
+                        allowed: "(0, 1)",
+                    });
+                }
+                let mut h = start.max(2);
+                loop {
+                    let b = trace_branch(model, req, opts, h, omega0, dir)?;
+                    let worst = b
+                        .points
+                        .iter()
+                        .filter_map(|p| p.tail_share)
+                        .fold(0.0, f64::max);
+                    if worst < tol || 2 * h > max {
+                        return Ok(b);
+                    }
+                    h *= 2;
+                }
+            }
+        }
+    };
+    let up = run(req.omega_min, 1.0)?;
+    let down = run(req.omega_max, -1.0)?;
+    let mut branches = vec![up.clone()];
+    let duplicate = same_end(&up, &down) || same_end(&down, &up) || (up.end_reason == EndReason::Range
+        && down.end_reason == EndReason::Range
+        && up.points.last().is_some_and(|p| (p.omega - req.omega_max).abs() < 1e-12));
+    if !duplicate {
+        branches.push(down);
+    }
+    Ok(FrequencyResponse {
+        method: "hb".into(),
+        omega_min: req.omega_min,
+        omega_max: req.omega_max,
+        dead_point_margin: req.dead_point_margin,
+        branches,
+    })
+}
+

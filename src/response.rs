@@ -1,0 +1,203 @@
+//! Frequency responses as plain data, the same for every method (harmonic balance, shooting):
+//! branches of periodic responses, their points, their events and how each ended.
+
+use serde::{Deserialize, Serialize};
+
+/// How TR is defined for a non-sinusoidal response.
+///
+/// `tr_peak` = max over a period of |F_T| / F_e (the figure's and the summary's TR);
+/// `tr_h1` = amplitude of the first harmonic of F_T over F_e.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResponsePoint {
+    /// Forcing frequency Omega.
+    pub omega: f64,
+    /// Peak transmissibility max |F_T| / F_e (eqs 33-34).
+    pub tr_peak: f64,
+    /// First-harmonic transmissibility |F_T,1| / F_e.
+    pub tr_h1: f64,
+    /// Largest displacement over the period.
+    pub y_max: f64,
+    /// Smallest displacement over the period.
+    pub y_min: f64,
+    /// Distance from y_max to the upper dead point (None without a stroke limit).
+    pub upper_dead_point_distance: Option<f64>,
+    /// Distance from y_min to the lower dead point (None without a stroke limit).
+    pub lower_dead_point_distance: Option<f64>,
+    /// Peak of |F_I| over the period, the inerter force (non-dimensional, eq 33's inertia part).
+    pub inerter_force_peak: f64,
+    /// True if every Floquet multiplier lies inside the unit circle.
+    pub stable: bool,
+    /// Floquet multipliers (re, im) by decreasing modulus.
+    pub multipliers: Vec<(f64, f64)>,
+    /// Harmonics used (HB) or 0 (time-domain methods).
+    pub harmonics: usize,
+    /// HB only: share of the amplitude in the upper half of the harmonics (convergence check).
+    pub tail_share: Option<f64>,
+}
+
+/// The kinds of events on a branch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// Saddle-node fold: a real multiplier through +1.
+    Fold,
+    /// Period doubling: a real multiplier through -1.
+    PeriodDoubling,
+    /// Neimark-Sacker: a complex pair leaves the unit circle.
+    NeimarkSacker,
+    /// Simple branch point.
+    BranchPoint,
+    /// The response reached the dead-point margin: the branch stops here.
+    DeadPoint,
+    /// Stability changed between two points with no bifurcation located there.
+    StabilityChange,
+}
+
+/// An event on a branch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResponseEvent {
+    /// The kind.
+    pub kind: EventKind,
+    /// Frequency.
+    pub omega: f64,
+    /// Peak transmissibility there.
+    pub tr: f64,
+    /// Largest displacement there.
+    pub y_max: f64,
+    /// Smallest displacement there.
+    pub y_min: f64,
+    /// Stability of the branch just after the event (in arclength order).
+    pub stable_after: bool,
+    /// False if the location did not reach its tolerance.
+    pub located: bool,
+}
+
+/// How a branch ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReason {
+    /// It reached an end of the Omega range.
+    Range,
+    /// The motion came within the margin of a dead point.
+    DeadPoint,
+    /// The solver failed (see the message); points before it are kept.
+    Failure,
+}
+
+/// A (frequency, TR) pair.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Peak {
+    /// Frequency.
+    pub omega: f64,
+    /// Transmissibility (tr_peak).
+    pub tr: f64,
+}
+
+/// One branch of periodic responses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResponseBranch {
+    /// How it ended.
+    pub end_reason: EndReason,
+    /// Why, in words (where and what for a failure or a dead point).
+    pub end_message: String,
+    /// Harmonics used (0 for time-domain methods).
+    pub harmonics: usize,
+    /// Points in arclength order.
+    pub points: Vec<ResponsePoint>,
+    /// Events in arclength order.
+    pub events: Vec<ResponseEvent>,
+}
+
+impl ResponseBranch {
+    /// The highest tr_peak among stable points.
+    pub fn peak(&self) -> Option<Peak> {
+        peak(self.points.iter().filter(|p| p.stable))
+    }
+
+    /// The highest tr_peak among all points.
+    pub fn peak_all(&self) -> Option<Peak> {
+        peak(self.points.iter())
+    }
+
+    /// The largest |y| on the branch.
+    pub fn y_max(&self) -> f64 {
+        self.points
+            .iter()
+            .map(|p| p.y_max.abs().max(p.y_min.abs()))
+            .fold(0.0, f64::max)
+    }
+}
+
+fn peak<'a>(points: impl Iterator<Item = &'a ResponsePoint>) -> Option<Peak> {
+    points
+        .max_by(|a, b| a.tr_peak.total_cmp(&b.tr_peak))
+        .map(|p| Peak {
+            omega: p.omega,
+            tr: p.tr_peak,
+        })
+}
+
+/// A whole frequency response: every branch found over the range.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrequencyResponse {
+    /// "hb" or "shooting".
+    pub method: String,
+    /// Lower end of the Omega range.
+    pub omega_min: f64,
+    /// Upper end of the Omega range.
+    pub omega_max: f64,
+    /// Dead-point margin, as a fraction of the crank radius (the one-sided stroke).
+    pub dead_point_margin: f64,
+    /// The branches.
+    pub branches: Vec<ResponseBranch>,
+}
+
+/// The JSON summary of a frequency response (`crank frc --json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// One entry per branch.
+    pub branches: Vec<BranchSummary>,
+}
+
+/// The summary of one branch.
+#[derive(Debug, Clone, Serialize)]
+pub struct BranchSummary {
+    /// "range", "dead_point" or "failure".
+    pub end_reason: EndReason,
+    /// Why it ended, in words.
+    pub end_message: String,
+    /// Number of points.
+    pub points: usize,
+    /// Harmonics used.
+    pub harmonics: usize,
+    /// Largest |y|.
+    pub y_max: f64,
+    /// Highest TR among stable points.
+    pub peak: Option<Peak>,
+    /// Highest TR among all points.
+    pub peak_all: Option<Peak>,
+    /// The events.
+    pub events: Vec<ResponseEvent>,
+}
+
+impl FrequencyResponse {
+    /// The summary printed by `--json`.
+    pub fn summary(&self) -> Summary {
+        Summary {
+            branches: self
+                .branches
+                .iter()
+                .map(|b| BranchSummary {
+                    end_reason: b.end_reason,
+                    end_message: b.end_message.clone(),
+                    points: b.points.len(),
+                    harmonics: b.harmonics,
+                    y_max: b.y_max(),
+                    peak: b.peak(),
+                    peak_all: b.peak_all(),
+                    events: b.events.clone(),
+                })
+                .collect(),
+        }
+    }
+}

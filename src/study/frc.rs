@@ -1,0 +1,379 @@
+//! Frequency-response studies: one isolator's response by a chosen method (`crank frc`), and the
+//! Fig. 15 comparison of several isolators (`crank study studies/fig15.toml`).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::output::{write_csv, write_json};
+use super::StudyError;
+use crate::hb::{self, FrcRequest, Harmonics, HbOptions};
+use crate::model::{classic_transmissibility, NondimIsolator};
+use crate::plot::{render, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+use crate::response::{EventKind, FrequencyResponse};
+
+/// Which inerter the isolator has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum InerterChoice {
+    /// The crank inerter (eq 32).
+    #[default]
+    Crank,
+    /// A classic inerter of constant inertance mu_in.
+    Classic,
+    /// No inerter.
+    None,
+}
+
+/// Which periodic solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Harmonic balance with AFT and pseudo-arclength continuation.
+    #[default]
+    Hb,
+}
+
+/// Harmonics as written in a study or on the command line: a number or "auto".
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum HarmonicsChoice {
+    /// A fixed number.
+    Fixed(usize),
+    /// "auto".
+    Auto(AutoWord),
+}
+
+/// The word "auto".
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoWord {
+    /// Choose H for the tolerance.
+    Auto,
+}
+
+impl Default for HarmonicsChoice {
+    fn default() -> Self {
+        HarmonicsChoice::Auto(AutoWord::Auto)
+    }
+}
+
+/// One frequency-response computation, non-dimensional (eq 32), with defaults from Fig. 15.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrcSpec {
+    /// Legend label.
+    pub label: String,
+    /// The inerter.
+    pub inerter: InerterChoice,
+    /// Nominal inertance-to-mass ratio mu_in.
+    pub mu_in: f64,
+    /// Damping ratio xi.
+    pub xi: f64,
+    /// L = l / r.
+    pub l_ratio: f64,
+    /// X_B0 = x_B0 / r.
+    pub xb0_ratio: f64,
+    /// F_e = f_e / (k r).
+    pub fe: f64,
+    /// Lower end of the Omega range.
+    pub omega_min: f64,
+    /// Upper end of the Omega range.
+    pub omega_max: f64,
+    /// Solver.
+    pub method: Method,
+    /// Harmonics for HB.
+    pub harmonics: HarmonicsChoice,
+    /// Tolerance of the automatic choice of H (share of the top half of the harmonics).
+    pub harmonics_tol: f64,
+    /// Dead-point margin as a fraction of the crank radius.
+    pub dead_point_margin: f64,
+}
+
+impl Default for FrcSpec {
+    fn default() -> Self {
+        Self {
+            label: String::new(),
+            inerter: InerterChoice::Crank,
+            mu_in: 0.5,
+            xi: 0.02,
+            l_ratio: 10.0,
+            xb0_ratio: 10.0,
+            fe: 0.05,
+            omega_min: 0.1,
+            omega_max: 10.0,
+            method: Method::Hb,
+            harmonics: HarmonicsChoice::default(),
+            harmonics_tol: 1e-7,
+            dead_point_margin: 0.01,
+        }
+    }
+}
+
+impl FrcSpec {
+    /// The isolator, validated (each error names its field).
+    pub fn isolator(&self) -> Result<NondimIsolator, StudyError> {
+        let ctx = |source| StudyError::Model {
+            context: format!("frequency response `{}`", self.label),
+            source,
+        };
+        match self.inerter {
+            InerterChoice::Crank => {
+                NondimIsolator::crank(self.mu_in, self.xi, self.l_ratio, self.xb0_ratio, self.fe)
+            }
+            InerterChoice::Classic => NondimIsolator::classic(self.mu_in, self.xi, self.fe),
+            InerterChoice::None => NondimIsolator::uncontrolled(self.xi, self.fe),
+        }
+        .map_err(ctx)
+    }
+
+    fn hb_options(&self) -> Result<HbOptions, StudyError> {
+        let harmonics = match self.harmonics {
+            HarmonicsChoice::Fixed(0) => {
+                return Err(invalid("harmonics", "0", "a whole number >= 1 or \"auto\""))
+            }
+            HarmonicsChoice::Fixed(h) if h > 10_000 => {
+                return Err(invalid("harmonics", &h.to_string(), "[1, 10000] or \"auto\""))
+            }
+            HarmonicsChoice::Fixed(h) => Harmonics::Fixed(h),
+            HarmonicsChoice::Auto(_) => {
+                if !(self.harmonics_tol > 0.0 && self.harmonics_tol < 1.0) {
+                    return Err(invalid("harmonics_tol", &self.harmonics_tol.to_string(), "(0, 1)"));
+                }
+                Harmonics::Auto {
+                    tol: self.harmonics_tol,
+                    start: 8,
+                    max: 256,
+                }
+            }
+        };
+        Ok(HbOptions {
+            harmonics,
+            ..HbOptions::default()
+        })
+    }
+
+    /// Computes the frequency response.
+    pub fn run(&self) -> Result<FrequencyResponse, StudyError> {
+        let iso = self.isolator()?;
+        let req = FrcRequest {
+            omega_min: self.omega_min,
+            omega_max: self.omega_max,
+            dead_point_margin: self.dead_point_margin,
+        };
+        let opts = self.hb_options()?;
+        let solve = || match self.method {
+            Method::Hb => hb::frequency_response(&iso, &req, &opts),
+        };
+        solve().map_err(|e| StudyError::Solver {
+            context: format!("frequency response `{}`", self.label),
+            message: e.to_string(),
+        })
+    }
+}
+
+fn invalid(field: &str, value: &str, allowed: &str) -> StudyError {
+    StudyError::Spec {
+        path: PathBuf::from("frequency response"),
+        message: format!("`{field}` = {value} is outside the allowed range {allowed}"),
+    }
+}
+
+/// One CSV row per point of a frequency response.
+#[derive(Debug, Clone, Serialize)]
+pub struct CsvRow {
+    /// Branch index.
+    pub branch: usize,
+    /// Frequency.
+    pub omega: f64,
+    /// Peak TR.
+    pub tr_peak: f64,
+    /// First-harmonic TR.
+    pub tr_h1: f64,
+    /// Largest y.
+    pub y_max: f64,
+    /// Smallest y.
+    pub y_min: f64,
+    /// Stability.
+    pub stable: bool,
+    /// Peak inerter force.
+    pub inerter_force_peak: f64,
+    /// Harmonics.
+    pub harmonics: usize,
+}
+
+/// The CSV rows of a response.
+pub fn csv_rows(resp: &FrequencyResponse) -> Vec<CsvRow> {
+    resp.branches
+        .iter()
+        .enumerate()
+        .flat_map(|(i, b)| {
+            b.points.iter().map(move |p| CsvRow {
+                branch: i,
+                omega: p.omega,
+                tr_peak: p.tr_peak,
+                tr_h1: p.tr_h1,
+                y_max: p.y_max,
+                y_min: p.y_min,
+                stable: p.stable,
+                inerter_force_peak: p.inerter_force_peak,
+                harmonics: p.harmonics,
+            })
+        })
+        .collect()
+}
+
+/// Writes `<dir>/<stem>.csv` (every point) and `<dir>/<stem>_summary.json`.
+pub fn write_response(resp: &FrequencyResponse, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, StudyError> {
+    let csv = dir.join(format!("{stem}.csv"));
+    let json = dir.join(format!("{stem}_summary.json"));
+    write_csv(&csv, &csv_rows(resp))?;
+    write_json(&json, &resp.summary())?;
+    Ok(vec![csv, json])
+}
+
+/// The Fig. 15 study: several isolators over one range, a full and a zoomed panel.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fig15Spec {
+    /// Output file stem.
+    pub name: String,
+    /// Omega range of the zoomed panel.
+    pub zoom: [f64; 2],
+    /// The curves.
+    pub curves: Vec<FrcSpec>,
+}
+
+/// Runs the Fig. 15 study: responses, CSV and JSON data, and the figure.
+pub fn run_fig15(spec: &Fig15Spec, out: &Path) -> Result<(Vec<FrequencyResponse>, Vec<PathBuf>), StudyError> {
+    if !(spec.zoom[0] > 0.0 && spec.zoom[1] > spec.zoom[0]) {
+        return Err(invalid("zoom", &format!("{:?}", spec.zoom), "[lo, hi] with 0 < lo < hi"));
+    }
+    let responses: Vec<FrequencyResponse> = spec
+        .curves
+        .iter()
+        .map(FrcSpec::run)
+        .collect::<Result<_, _>>()?;
+    let mut written = Vec::new();
+    for (c, r) in spec.curves.iter().zip(&responses) {
+        let stem = format!("{}_{}", spec.name, slug(&c.label));
+        written.extend(write_response(r, &out.join("data"), &stem)?);
+    }
+    let figure = fig15_figure(spec, &responses);
+    written.extend(render(&figure, &out.join(&spec.name))?);
+    Ok((responses, written))
+}
+
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' })
+        .collect()
+}
+
+/// Splits a branch into runs of equal stability: (stable, points).
+fn runs(points: &[(f64, f64, bool)]) -> Vec<(bool, Vec<(f64, f64)>)> {
+    let mut out: Vec<(bool, Vec<(f64, f64)>)> = Vec::new();
+    for &(x, y, s) in points {
+        match out.last_mut() {
+            Some((st, pts)) if *st == s => pts.push((x, y)),
+            Some((_, pts)) => {
+                let joint = *pts.last().unwrap_or(&(x, y));
+                out.push((s, vec![joint, (x, y)]));
+            }
+            None => out.push((s, vec![(x, y)])),
+        }
+    }
+    out
+}
+
+fn marker_kind(k: EventKind) -> MarkerKind {
+    match k {
+        EventKind::Fold => MarkerKind::Fold,
+        EventKind::PeriodDoubling => MarkerKind::PeriodDoubling,
+        EventKind::NeimarkSacker => MarkerKind::NeimarkSacker,
+        EventKind::BranchPoint => MarkerKind::BranchPoint,
+        EventKind::DeadPoint => MarkerKind::DeadPoint,
+        EventKind::StabilityChange => MarkerKind::Point,
+    }
+}
+
+fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
+    let (lo, hi) = (
+        spec.curves.iter().map(|c| c.omega_min).fold(f64::INFINITY, f64::min),
+        spec.curves.iter().map(|c| c.omega_max).fold(0.0, f64::max),
+    );
+    let tr_all = responses
+        .iter()
+        .flat_map(|r| r.branches.iter().flat_map(|b| b.points.iter().map(|p| p.tr_peak)));
+    let (mut tmin, mut tmax) = (f64::INFINITY, 0.0f64);
+    for t in tr_all {
+        tmin = tmin.min(t);
+        tmax = tmax.max(t);
+    }
+    let tmin = 10f64.powf(tmin.max(1e-6).log10().floor());
+    let tmax = 10f64.powf(tmax.max(tmin * 10.0).log10().ceil());
+    let mut full = Panel::new(
+        "(a) force transmissibility, Omega in [0.1, 10]",
+        Axis::log("frequency ratio Omega = omega / omega_0", lo, hi),
+        Axis::log("force transmissibility TR = max|F_T| / F_e", tmin, tmax),
+    );
+    let zoom_tr = responses
+        .iter()
+        .flat_map(|r| r.branches.iter().flat_map(|b| b.points.iter()))
+        .filter(|p| p.omega >= spec.zoom[0] && p.omega <= spec.zoom[1])
+        .map(|p| p.tr_peak);
+    let mut zoom = Panel::new(
+        "(b) resonance region",
+        Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),
+        Axis::fit("TR = max|F_T| / F_e", zoom_tr.chain([0.0])),
+    );
+    full.legend = LegendPosition::UpperRight;
+    zoom.legend = LegendPosition::UpperRight;
+    for (ci, (c, r)) in spec.curves.iter().zip(responses).enumerate() {
+        for (bi, b) in r.branches.iter().enumerate() {
+            let pts: Vec<(f64, f64, bool)> = b.points.iter().map(|p| (p.omega, p.tr_peak, p.stable)).collect();
+            let mut labelled_solid = bi > 0;
+            let mut labelled_dashed = false;
+            for (stable, run) in runs(&pts) {
+                let style = if stable { LineStyle::Solid } else { LineStyle::Dashed };
+                let label = if stable && !labelled_solid {
+                    labelled_solid = true;
+                    Some(c.label.clone())
+                } else if !stable && !labelled_dashed && ci == 0 {
+                    labelled_dashed = true;
+                    Some(format!("{} (unstable)", c.label))
+                } else {
+                    None
+                };
+                full.add_line(label.as_deref(), ci, style, run.clone());
+                zoom.add_line(label.as_deref(), ci, style, run);
+            }
+            for e in &b.events {
+                let m = Marker {
+                    at: (e.omega, e.tr),
+                    kind: marker_kind(e.kind),
+                    colour: ci,
+                };
+                full.markers.push(m.clone());
+                zoom.markers.push(m);
+            }
+        }
+    }
+    // The analytic classic-inerter curve, as an independent reference.
+    if let Some(c) = spec.curves.iter().find(|c| c.inerter == InerterChoice::Classic) {
+        let n = 400;
+        let pts: Vec<(f64, f64)> = (0..=n)
+            .map(|i| {
+                let w = lo * (hi / lo).powf(i as f64 / n as f64);
+                (w, classic_transmissibility(c.mu_in, c.xi, w))
+            })
+            .collect();
+        full = full.line(Some("classic, analytic (section 6)"), 7, LineStyle::Dotted, pts);
+    }
+    Figure {
+        title: "Force transmissibility of isolators with mu_in = 0.5, xi = 0.02, F_e = 0.05 (Fig. 15)".into(),
+        panels: vec![full, zoom],
+        grid: (1, 2),
+        size: (2000, 820),
+    }
+}

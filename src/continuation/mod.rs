@@ -525,7 +525,7 @@ pub fn trace<P: Problem>(
             if fa * fb < 0.0 {
                 let r = tr.locate(&last, &t, s_b, fa, fb, &|q| q.monitors[k]);
                 if let Ok((q, ok)) = r {
-                    if terminal[k] && stop.is_none() {
+                    if terminal[k] {
                         stop = Some(EndReason::Terminal { monitor: k });
                     }
                     found.push(Event {
@@ -556,15 +556,15 @@ pub fn trace<P: Problem>(
             let d = |e: &Event| dot_point(&e.point, &last, &t);
             d(a).total_cmp(&d(b))
         });
-        if let Some(end) = stop {
-            // Keep events up to the first stopping one; the stopping point ends the branch.
-            for ev in found {
-                let stops = match (&ev.kind, &end) {
-                    (EventKind::Monitor(usize::MAX), EndReason::ParameterBound) => true,
-                    (EventKind::Monitor(k), EndReason::Terminal { monitor }) => k == monitor,
-                    _ => false,
+        if stop.is_some() {
+            // The first stopping event in arclength order ends the branch on its point.
+            for ev in found.drain(..) {
+                let end = match ev.kind {
+                    EventKind::Monitor(usize::MAX) => Some(EndReason::ParameterBound),
+                    EventKind::Monitor(k) if terminal[k] => Some(EndReason::Terminal { monitor: k }),
+                    _ => None,
                 };
-                if stops {
+                if let Some(end) = end {
                     if !matches!(ev.kind, EventKind::Monitor(usize::MAX)) {
                         branch.events.push(ev.clone());
                     }
@@ -574,8 +574,6 @@ pub fn trace<P: Problem>(
                 }
                 branch.events.push(ev);
             }
-            branch.end = end;
-            return Ok(branch);
         }
         branch.events.extend(found);
         branch.points.push(pt);

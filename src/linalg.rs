@@ -64,12 +64,23 @@ impl DenseLu {
         let perm = PermRef::new_checked(&self.fwd, &self.bwd, n);
         let rhs = faer::MatMut::from_column_major_slice_mut(b, n, 1);
         let stack = MemStack::new(&mut self.work);
-        solve::solve_in_place(self.lu.as_ref(), self.lu.as_ref(), perm, rhs, Par::Seq, stack);
+        solve::solve_in_place(
+            self.lu.as_ref(),
+            self.lu.as_ref(),
+            perm,
+            rhs,
+            Par::Seq,
+            stack,
+        );
     }
 
     /// Sign of the determinant of the last factored matrix (+1 or -1; 0 if singular).
     pub fn determinant_sign(&self) -> f64 {
-        let mut sign = if self.transpositions % 2 == 0 { 1.0 } else { -1.0 };
+        let mut sign = if self.transpositions % 2 == 0 {
+            1.0
+        } else {
+            -1.0
+        };
         for i in 0..self.lu.nrows() {
             let p = self.lu[(i, i)];
             if p == 0.0 {
@@ -87,11 +98,7 @@ impl DenseLu {
 /// decreasing modulus, then by real part. `None` if the eigenvalue solver fails.
 pub fn multipliers(m: &Mat<f64>) -> Option<Vec<c64>> {
     let mut ev = m.eigenvalues().ok()?;
-    ev.sort_by(|a, b| {
-        b.norm()
-            .total_cmp(&a.norm())
-            .then(b.re.total_cmp(&a.re))
-    });
+    ev.sort_by(|a, b| b.norm().total_cmp(&a.norm()).then(b.re.total_cmp(&a.re)));
     Some(ev)
 }
 
@@ -110,7 +117,9 @@ mod tests {
         }
         assert!(lu.factor());
         let x = [1.0, -2.0, 0.5];
-        let mut b: Vec<f64> = (0..3).map(|i| (0..3).map(|j| a[i][j] * x[j]).sum()).collect();
+        let mut b: Vec<f64> = (0..3)
+            .map(|i| (0..3).map(|j| a[i][j] * x[j]).sum())
+            .collect();
         lu.solve_in_place(&mut b);
         for i in 0..3 {
             assert!((b[i] - x[i]).abs() < 1e-14);

@@ -40,14 +40,24 @@ fn run_loops(dir: &Path, spec: &str) -> Output {
     let path = dir.join("spec.toml");
     std::fs::write(&path, spec).unwrap();
     let out = dir.join("out");
-    crank(&["loops", "--spec", path.to_str().unwrap(), "--out", out.to_str().unwrap()])
+    crank(&[
+        "loops",
+        "--spec",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
 }
 
 #[test]
 fn loops_runs_on_a_good_spec() {
     let dir = scratch("good");
     let out = run_loops(&dir, &loops_spec(GOOD_DEVICE, ""));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(dir.join("out/t.png").exists() && dir.join("out/t.svg").exists());
     assert!(dir.join("out/data/t_record.csv").exists());
 }
@@ -66,15 +76,24 @@ fn loops_rejects_bad_specs_naming_the_field() {
             vec!["x_b0", "(0.085, 0.115)"],
         ),
         (
-            loops_spec(&GOOD_DEVICE.replace("flywheel_mass = 1.0", "flywheel_mass = -1.0"), ""),
+            loops_spec(
+                &GOOD_DEVICE.replace("flywheel_mass = 1.0", "flywheel_mass = -1.0"),
+                "",
+            ),
             vec!["flywheel_mass"],
         ),
         (
-            loops_spec(&GOOD_DEVICE.replace("flywheel_mass = 1.0", "flywheel_mass = nan"), ""),
+            loops_spec(
+                &GOOD_DEVICE.replace("flywheel_mass = 1.0", "flywheel_mass = nan"),
+                "",
+            ),
             vec!["flywheel_mass"],
         ),
         (
-            loops_spec(&GOOD_DEVICE.replace("flywheel_mass = 1.0", "flywheel_mass = \"heavy\""), ""),
+            loops_spec(
+                &GOOD_DEVICE.replace("flywheel_mass = 1.0", "flywheel_mass = \"heavy\""),
+                "",
+            ),
             vec!["flywheel_mass"],
         ),
         (
@@ -88,7 +107,10 @@ fn loops_rejects_bad_specs_naming_the_field() {
         let written: Vec<_> = std::fs::read_dir(dir.join("out"))
             .map(|d| d.flatten().map(|e| e.file_name()).collect())
             .unwrap_or_default();
-        assert!(written.is_empty(), "partial output left behind: {written:?}");
+        assert!(
+            written.is_empty(),
+            "partial output left behind: {written:?}"
+        );
     }
 }
 

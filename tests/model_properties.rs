@@ -113,18 +113,48 @@ fn invalid_inputs_name_their_field() {
     let cases: Vec<(Result<(), ModelError>, &str)> = vec![
         (CrankGeometry::new(0.0, 0.1, 0.1).map(|_| ()), "r"),
         (CrankGeometry::new(0.015, 0.015, 0.015).map(|_| ()), "l"),
-        (CrankGeometry::new(0.015, f64::INFINITY, 0.1).map(|_| ()), "l"),
+        (
+            CrankGeometry::new(0.015, f64::INFINITY, 0.1).map(|_| ()),
+            "l",
+        ),
         (CrankGeometry::new(0.015, 0.1, 0.085).map(|_| ()), "x_b0"),
         (CrankGeometry::new(0.015, 0.1, f64::NAN).map(|_| ()), "x_b0"),
-        (CrankDevice::new(g, -1.0, 0.13, 0.0, 0.0).map(|_| ()), "flywheel_mass"),
-        (CrankDevice::new(g, 1.0, 0.0, 0.0, 0.0).map(|_| ()), "flywheel_radius"),
-        (CrankDevice::new(g, 1.0, 0.13, -1.0, 0.0).map(|_| ()), "crankshaft_inertia"),
-        (CrankDevice::new(g, 1.0, 0.13, 0.0, f64::NAN).map(|_| ()), "friction"),
-        (NondimIsolator::crank(0.5, -0.1, 10.0, 10.0, 0.05).map(|_| ()), "xi"),
-        (NondimIsolator::crank(0.5, 0.02, 1.0, 1.0, 0.05).map(|_| ()), "l_ratio"),
-        (NondimIsolator::crank(0.5, 0.02, 10.0, 11.0, 0.05).map(|_| ()), "xb0_ratio"),
-        (NondimIsolator::crank(-0.5, 0.02, 10.0, 10.0, 0.05).map(|_| ()), "mu_in"),
-        (NondimIsolator::classic(0.5, 0.02, f64::NAN).map(|_| ()), "f_e"),
+        (
+            CrankDevice::new(g, -1.0, 0.13, 0.0, 0.0).map(|_| ()),
+            "flywheel_mass",
+        ),
+        (
+            CrankDevice::new(g, 1.0, 0.0, 0.0, 0.0).map(|_| ()),
+            "flywheel_radius",
+        ),
+        (
+            CrankDevice::new(g, 1.0, 0.13, -1.0, 0.0).map(|_| ()),
+            "crankshaft_inertia",
+        ),
+        (
+            CrankDevice::new(g, 1.0, 0.13, 0.0, f64::NAN).map(|_| ()),
+            "friction",
+        ),
+        (
+            NondimIsolator::crank(0.5, -0.1, 10.0, 10.0, 0.05).map(|_| ()),
+            "xi",
+        ),
+        (
+            NondimIsolator::crank(0.5, 0.02, 1.0, 1.0, 0.05).map(|_| ()),
+            "l_ratio",
+        ),
+        (
+            NondimIsolator::crank(0.5, 0.02, 10.0, 11.0, 0.05).map(|_| ()),
+            "xb0_ratio",
+        ),
+        (
+            NondimIsolator::crank(-0.5, 0.02, 10.0, 10.0, 0.05).map(|_| ()),
+            "mu_in",
+        ),
+        (
+            NondimIsolator::classic(0.5, 0.02, f64::NAN).map(|_| ()),
+            "f_e",
+        ),
     ];
     for (result, expected) in cases {
         let err = result.expect_err(expected);

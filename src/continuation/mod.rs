@@ -47,15 +47,20 @@ pub trait Problem {
     fn monitors(&self) -> &[MonitorSpec] {
         &[]
     }
-    /// Evaluates the monitors at a converged point.
-    fn evaluate_monitors(&mut self, _x: &[f64], _p: f64, _out: &mut [f64]) -> Result<(), Self::Error> {
-        Ok(())
-    }
+    /// What the problem reports at each converged point (its outputs), kept with the point.
+    type Info: Clone + std::fmt::Debug;
+    /// Describes a converged point: fills the monitor values and returns the point's info.
+    fn inspect(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        monitors: &mut [f64],
+    ) -> Result<Self::Info, Self::Error>;
 }
 
-/// A converged point of a branch.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Point {
+/// A converged point of a branch, with the problem's info `I`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point<I> {
     /// The unknowns.
     pub x: Vec<f64>,
     /// The parameter.
@@ -68,6 +73,8 @@ pub struct Point {
     pub residual: f64,
     /// The problem's monitor values.
     pub monitors: Vec<f64>,
+    /// The problem's description of the point.
+    pub info: I,
 }
 
 /// What kind of event continuation found.
@@ -83,14 +90,14 @@ pub enum EventKind {
 }
 
 /// A located event.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Event {
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event<I> {
     /// The kind.
     pub kind: EventKind,
     /// Index of the branch point just before the event.
     pub after: usize,
     /// The located point.
-    pub point: Point,
+    pub point: Point<I>,
     /// False if the location search did not meet its tolerance (the point is the best found).
     pub converged: bool,
 }
@@ -116,12 +123,12 @@ pub enum EndReason {
 }
 
 /// A traced branch: its points in order, the events on it and how it ended.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Branch {
+#[derive(Debug, Clone, PartialEq)]
+pub struct Branch<I> {
     /// Points in arclength order.
-    pub points: Vec<Point>,
+    pub points: Vec<Point<I>>,
     /// Events in arclength order.
-    pub events: Vec<Event>,
+    pub events: Vec<Event<I>>,
     /// How the branch ended.
     pub end: EndReason,
 }
@@ -140,7 +147,9 @@ pub enum ContinuationError {
         allowed: &'static str,
     },
     /// Newton did not converge at the starting point.
-    #[error("the corrector diverged at p = {p}: residual {residual:.3e} after {iterations} iterations")]
+    #[error(
+        "the corrector diverged at p = {p}: residual {residual:.3e} after {iterations} iterations"
+    )]
     CorrectorDiverged {
         /// The parameter.
         p: f64,
@@ -174,6 +183,8 @@ struct Work {
     lu: DenseLu,
     rhs: Vec<f64>,
     u: Vec<f64>,
+    /// True when jx, jp were evaluated at u.
+    fresh: bool,
 }
 
 impl Work {
@@ -186,6 +197,7 @@ impl Work {
             lu: DenseLu::new(n + 1),
             rhs: vec![0.0; n + 1],
             u: vec![0.0; n + 1],
+            fresh: false,
         }
     }
 
@@ -193,10 +205,8 @@ impl Work {
     fn factor_bordered(&mut self, row: &[f64]) -> bool {
         let n = self.n;
         let m = self.lu.matrix_mut();
+        m.as_mut().submatrix_mut(0, 0, n, n).copy_from(&self.jx);
         for j in 0..n {
-            for i in 0..n {
-                m[(i, j)] = self.jx[(i, j)];
-            }
             m[(n, j)] = row[j];
         }
         for i in 0..n {
@@ -281,6 +291,7 @@ impl<P: Problem> Tracer<'_, P> {
     fn correct(&mut self, u_pred: &[f64], t: &[f64]) -> Result<Corrected, String> {
         let n = self.w.n;
         self.w.u.copy_from_slice(u_pred);
+        self.w.fresh = false;
         let mut res = f64::INFINITY;
         for it in 0..=self.opts.max_iterations {
             let (x, p) = self.w.u.split_at(n);
@@ -306,6 +317,7 @@ impl<P: Problem> Tracer<'_, P> {
             self.w.lu.solve_in_place(&mut self.w.rhs);
             let step = norm(&self.w.rhs);
             if res < self.opts.residual_tol && step < self.opts.step_tol {
+                self.w.fresh = true;
                 return Ok(Corrected {
                     iterations: it,
                     residual: res,
@@ -321,14 +333,17 @@ impl<P: Problem> Tracer<'_, P> {
         ))
     }
 
-    /// The unit tangent at w.u (Jacobians of the last corrector iteration must be current),
-    /// oriented along `previous`; also returns the sign of the bordered determinant.
+    /// The unit tangent at w.u, oriented along `previous`; also returns the sign of the
+    /// bordered determinant. A converged corrector leaves the Jacobians current at w.u (it stops
+    /// before applying its last, negligible step), so they are not evaluated again.
     fn tangent(&mut self, previous: &[f64]) -> Result<(Vec<f64>, f64), String> {
         let n = self.w.n;
-        let (x, p) = self.w.u.split_at(n);
-        self.problem
-            .jacobian(x, p[0], &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
-            .map_err(|e| e.to_string())?;
+        if !self.w.fresh {
+            let (x, p) = self.w.u.split_at(n);
+            self.problem
+                .jacobian(x, p[0], &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
+                .map_err(|e| e.to_string())?;
+        }
         if !self.w.factor_bordered(previous) {
             return Err(format!("singular bordered Jacobian at p = {}", self.w.u[n]));
         }
@@ -344,12 +359,13 @@ impl<P: Problem> Tracer<'_, P> {
         Ok((t, sign))
     }
 
-    fn point(&mut self, c: &Corrected, tangent_p: f64) -> Result<Point, String> {
+    fn point(&mut self, c: &Corrected, tangent_p: f64) -> Result<Point<P::Info>, String> {
         let n = self.w.n;
         let mut monitors = vec![0.0; self.problem.monitors().len()];
         let (x, p) = self.w.u.split_at(n);
-        self.problem
-            .evaluate_monitors(x, p[0], &mut monitors)
+        let info = self
+            .problem
+            .inspect(x, p[0], &mut monitors)
             .map_err(|e| e.to_string())?;
         Ok(Point {
             x: x.to_vec(),
@@ -358,6 +374,7 @@ impl<P: Problem> Tracer<'_, P> {
             iterations: c.iterations,
             residual: c.residual,
             monitors,
+            info,
         })
     }
 
@@ -366,19 +383,19 @@ impl<P: Problem> Tracer<'_, P> {
     /// on the arclength. Returns the located point and whether the tolerance was met.
     fn locate(
         &mut self,
-        a: &Point,
+        a: &Point<P::Info>,
         ta: &[f64],
         s_b: f64,
         f_a: f64,
         f_b: f64,
-        f: &dyn Fn(&Point) -> f64,
-    ) -> Result<(Point, bool), String> {
+        f: &dyn Fn(&Point<P::Info>) -> f64,
+    ) -> Result<(Point<P::Info>, bool), String> {
         let n = self.w.n;
         let mut ua = a.x.clone();
         ua.push(a.p);
         let (mut s0, mut f0, mut s1, mut f1) = (0.0, f_a, s_b, f_b);
         let mut side = 0i32;
-        let mut best: Option<Point> = None;
+        let mut best: Option<Point<P::Info>> = None;
         let mut last_p = f64::NAN;
         for _ in 0..60 {
             let s = if (f1 - f0).abs() > 0.0 {
@@ -427,7 +444,7 @@ pub fn trace<P: Problem>(
     p0: f64,
     direction: f64,
     opts: &ContinuationOptions,
-) -> Result<Branch, ContinuationError> {
+) -> Result<Branch<P::Info>, ContinuationError> {
     opts.validate()?;
     let n = problem.dim();
     let mut x = x0.to_vec();
@@ -460,7 +477,11 @@ pub fn trace<P: Problem>(
     let terminal: Vec<bool> = tr.problem.monitors().iter().map(|m| m.terminal).collect();
 
     while branch.points.len() < opts.max_points {
-        let last = branch.points.last().cloned().unwrap_or_else(|| unreachable!());
+        let last = branch
+            .points
+            .last()
+            .cloned()
+            .unwrap_or_else(|| unreachable!());
         let mut u0 = last.x.clone();
         u0.push(last.p);
         let pred: Vec<f64> = (0..=n).map(|i| u0[i] + h * t[i]).collect();
@@ -478,10 +499,7 @@ pub fn trace<P: Problem>(
                         Ok(_) => "the tangent turned too sharply".into(),
                     };
                     branch.end = EndReason::Failure {
-                        message: format!(
-                            "step too small ({h:.2e}) at p = {}: {why}",
-                            last.p
-                        ),
+                        message: format!("step too small ({h:.2e}) at p = {}: {why}", last.p),
                     };
                     return Ok(branch);
                 }
@@ -500,9 +518,11 @@ pub fn trace<P: Problem>(
 
         // Events between `last` and `pt`, located along the old tangent.
         let mut stop: Option<EndReason> = None;
-        let mut found: Vec<Event> = Vec::new();
+        let mut found: Vec<Event<P::Info>> = Vec::new();
         if last.tangent_p * pt.tangent_p < 0.0 {
-            let r = tr.locate(&last, &t, s_b, last.tangent_p, pt.tangent_p, &|q| q.tangent_p);
+            let r = tr.locate(&last, &t, s_b, last.tangent_p, pt.tangent_p, &|q| {
+                q.tangent_p
+            });
             if let Ok((q, ok)) = r {
                 found.push(Event {
                     kind: EventKind::Fold,
@@ -540,7 +560,9 @@ pub fn trace<P: Problem>(
         // Parameter bounds.
         for bound in [opts.p_min, opts.p_max] {
             if (last.p - bound) * (pt.p - bound) < 0.0 || pt.p == bound {
-                let r = tr.locate(&last, &t, s_b, last.p - bound, pt.p - bound, &|q| q.p - bound);
+                let r = tr.locate(&last, &t, s_b, last.p - bound, pt.p - bound, &|q| {
+                    q.p - bound
+                });
                 if let Ok((q, _)) = r {
                     found.push(Event {
                         kind: EventKind::Monitor(usize::MAX),
@@ -553,7 +575,7 @@ pub fn trace<P: Problem>(
             }
         }
         found.sort_by(|a, b| {
-            let d = |e: &Event| dot_point(&e.point, &last, &t);
+            let d = |e: &Event<P::Info>| dot_point(&e.point, &last, &t);
             d(a).total_cmp(&d(b))
         });
         if stop.is_some() {
@@ -561,7 +583,9 @@ pub fn trace<P: Problem>(
             for ev in found.drain(..) {
                 let end = match ev.kind {
                     EventKind::Monitor(usize::MAX) => Some(EndReason::ParameterBound),
-                    EventKind::Monitor(k) if terminal[k] => Some(EndReason::Terminal { monitor: k }),
+                    EventKind::Monitor(k) if terminal[k] => {
+                        Some(EndReason::Terminal { monitor: k })
+                    }
                     _ => None,
                 };
                 if let Some(end) = end {
@@ -591,7 +615,7 @@ pub fn trace<P: Problem>(
 }
 
 /// Arclength position of an event point along the step from `last` (for ordering events).
-fn dot_point(p: &Point, last: &Point, t: &[f64]) -> f64 {
+fn dot_point<I>(p: &Point<I>, last: &Point<I>, t: &[f64]) -> f64 {
     let n = p.x.len();
     let mut s = 0.0;
     for i in 0..n {

@@ -20,9 +20,9 @@ pub struct ContinuationOptions {
     pub p_max: f64,
     /// Largest number of points per branch (default 5000).
     pub max_points: usize,
-    /// Newton converges when the residual 2-norm is below this (default 1e-10)...
+    /// Newton converges when the residual 2-norm is below this (default 1e-12)...
     pub residual_tol: f64,
-    /// ...and the Newton step 2-norm below this (default 1e-9).
+    /// ...and the Newton step 2-norm below this (default 1e-10).
     pub step_tol: f64,
     /// Most Newton iterations per correction (default 12).
     pub max_iterations: usize,
@@ -43,8 +43,8 @@ impl Default for ContinuationOptions {
             p_min: f64::NEG_INFINITY,
             p_max: f64::INFINITY,
             max_points: 5000,
-            residual_tol: 1e-10,
-            step_tol: 1e-9,
+            residual_tol: 1e-12,
+            step_tol: 1e-10,
             max_iterations: 12,
             target_iterations: 4,
             max_angle: 0.15,

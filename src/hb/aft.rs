@@ -7,7 +7,7 @@
 //! exact derivative of this discrete residual: the spectra of dg/dy, dg/dy', dg/dy'' convolved
 //! with each basis function (circular indices), O(H^2) after three FFTs.
 //!
-//! Oversampling: N is the smallest power of two >= 8 (H + 1), four times the 2H + 1 samples that
+//! Oversampling: N = 8 (H + 1), about four times the 2H + 1 samples that
 //! Nyquist needs. g is rational in y, so it has harmonics of every order and aliasing never
 //! vanishes; with N >= 8(H + 1) the first harmonics that fold back onto the retained ones are
 //! those above 7H, whose share is far below the truncation error at H, and the Jacobian's
@@ -26,7 +26,7 @@ type C = Complex<f64>;
 
 /// Samples per period for H harmonics (see the module documentation).
 pub fn samples_for(harmonics: usize) -> usize {
-    (8 * (harmonics + 1)).next_power_of_two().max(16)
+    (8 * (harmonics + 1)).max(16)
 }
 
 /// Harmonic balance workspace for one oscillator and one H: FFT plans and every buffer.
@@ -315,31 +315,70 @@ fn check_finite(r: &[f64], omega: f64) -> Result<(), HbError> {
     }
 }
 
-/// Evaluates y, dy/dtheta and d2y/dtheta2 of HB coefficients at `m` equally spaced phases,
-/// exactly (the Fourier series is band-limited), by an inverse FFT of length m.
-pub fn evaluate(x: &[f64], m: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-    let h = (x.len() - 1) / 2;
-    let m = m.max(2 * h + 2).next_multiple_of(2);
-    let mut planner = RealFftPlanner::<f64>::new();
-    let inv = planner.plan_fft_inverse(m);
-    let mut scratch = inv.make_scratch_vec();
-    let mut out = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
-    for (order, o) in out.iter_mut().enumerate() {
-        let mut spec = vec![C::default(); m / 2 + 1];
-        if order == 0 {
-            spec[0] = C::new(x[0], 0.0);
+/// Exact evaluation of a band-limited Fourier series on a grid of m phases by an inverse real FFT
+/// with a cached plan: y, dy/dtheta and d2y/dtheta2 at theta_i = 2 pi i / m.
+pub struct Dense {
+    inv: Arc<dyn ComplexToReal<f64>>,
+    scratch: Vec<C>,
+    spec: Vec<C>,
+    /// y at the grid phases.
+    pub y: Vec<f64>,
+    /// dy/dtheta at the grid phases.
+    pub yt: Vec<f64>,
+    /// d2y/dtheta2 at the grid phases.
+    pub ytt: Vec<f64>,
+}
+
+impl Dense {
+    /// A grid of m phases (rounded up to an even number).
+    pub fn new(m: usize) -> Self {
+        let m = m.max(4).next_multiple_of(2);
+        let inv = RealFftPlanner::<f64>::new().plan_fft_inverse(m);
+        Self {
+            scratch: inv.make_scratch_vec(),
+            spec: vec![C::default(); m / 2 + 1],
+            inv,
+            y: vec![0.0; m],
+            yt: vec![0.0; m],
+            ytt: vec![0.0; m],
         }
-        for k in 1..=h {
-            let z = C::new(x[2 * k - 1], -x[2 * k]) * 0.5;
-            let ik = C::new(0.0, k as f64);
-            spec[k] = match order {
-                0 => z,
-                1 => z * ik,
-                _ => z * ik * ik,
-            };
-        }
-        let _ = inv.process_with_scratch(&mut spec, o, &mut scratch);
     }
-    let [y, yt, ytt] = out;
-    (y, yt, ytt)
+
+    /// Number of grid phases.
+    pub fn len(&self) -> usize {
+        self.y.len()
+    }
+
+    /// True if the grid is empty (never: at least 4 phases).
+    pub fn is_empty(&self) -> bool {
+        self.y.is_empty()
+    }
+
+    /// Evaluates the series with coefficients x (H must be below m / 2).
+    pub fn eval(&mut self, x: &[f64]) {
+        let h = ((x.len() - 1) / 2).min(self.spec.len().saturating_sub(2));
+        for order in 0..3 {
+            self.spec.iter_mut().for_each(|c| *c = C::default());
+            if order == 0 {
+                self.spec[0] = C::new(x[0], 0.0);
+            }
+            for k in 1..=h {
+                let z = C::new(x[2 * k - 1], -x[2 * k]) * 0.5;
+                let ik = C::new(0.0, k as f64);
+                self.spec[k] = match order {
+                    0 => z,
+                    1 => z * ik,
+                    _ => z * ik * ik,
+                };
+            }
+            let out = match order {
+                0 => &mut self.y,
+                1 => &mut self.yt,
+                _ => &mut self.ytt,
+            };
+            let _ = self
+                .inv
+                .process_with_scratch(&mut self.spec, out, &mut self.scratch);
+        }
+    }
 }

@@ -12,7 +12,6 @@
 use faer::{c64, Mat};
 use serde::{Deserialize, Serialize};
 
-use super::aft::evaluate;
 use crate::linalg::multipliers;
 use crate::model::ForcedOscillator;
 
@@ -50,16 +49,39 @@ impl Floquet {
         (m[0][0] - 1.0) * (m[1][1] - 1.0) - m[0][1] * m[1][0]
     }
 
+    /// prod(1 + mu_i) - the general form of det(I + M) from the multipliers.
+    pub fn multipliers_period_doubling_test(mu: &[(f64, f64)]) -> f64 {
+        let mut z = (1.0, 0.0);
+        for &(re, im) in mu {
+            z = (z.0 * (1.0 + re) - z.1 * im, z.0 * im + z.1 * (1.0 + re));
+        }
+        z.0
+    }
+
+    /// prod(mu_i) - 1, the general form of det(M) - 1.
+    pub fn multipliers_neimark_sacker_test(mu: &[(f64, f64)]) -> f64 {
+        let mut z = (1.0, 0.0);
+        for &(re, im) in mu {
+            z = (z.0 * re - z.1 * im, z.0 * im + z.1 * re);
+        }
+        z.0 - 1.0
+    }
+
     /// True if the multipliers are a complex-conjugate pair.
     pub fn complex_pair(&self) -> bool {
         self.multipliers.iter().any(|&(_, im)| im.abs() > 1e-12)
     }
 }
 
-/// Monodromy and multipliers of the HB solution `x` at `omega`, with `steps` RK4 steps.
-pub fn floquet<O: ForcedOscillator>(model: &O, x: &[f64], omega: f64, steps: usize) -> Option<Floquet> {
-    let m = 2 * steps.max(8);
-    let (y, yt, ytt) = evaluate(x, m);
+/// Monodromy and multipliers of a periodic solution given on a grid of m (even) phases
+/// theta_i = 2 pi i / m by y, dy/dtheta and d2y/dtheta2, at frequency omega: m / 2 RK4 steps.
+pub fn floquet<O: ForcedOscillator>(
+    model: &O,
+    y: &[f64],
+    yt: &[f64],
+    ytt: &[f64],
+    omega: f64,
+) -> Option<Floquet> {
     let m = y.len();
     let xi = model.xi();
     // Coefficients of d'' = -(k d + c d') at each grid phase.

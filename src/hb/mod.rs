@@ -109,7 +109,13 @@ pub struct FrcRequest {
 impl FrcRequest {
     /// Checks the request.
     pub fn validate(&self) -> Result<(), HbError> {
-        let bad = |field, value, allowed| Err(HbError::InvalidOption { field, value, allowed });
+        let bad = |field, value, allowed| {
+            Err(HbError::InvalidOption {
+                field,
+                value,
+                allowed,
+            })
+        };
         if !(self.omega_min.is_finite() && self.omega_min > 0.0) {
             return bad("omega_min", self.omega_min, "> 0");
         }
@@ -156,19 +162,34 @@ const MONITORS: [MonitorSpec; 4] = [
     },
 ];
 
-/// Harmonic balance as a continuation problem in Omega, with dead-point and bifurcation monitors.
+/// Harmonic balance as a continuation problem in Omega, with dead-point and bifurcation monitors;
+/// each converged point is described by a [`ResponsePoint`].
 pub struct HbProblem<'m, O: ForcedOscillator> {
     hb: HarmonicBalance<'m, O>,
     limits: Option<(f64, f64)>,
-    steps: usize,
+    dense: aft::Dense,
 }
 
 impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
-    /// A problem with H harmonics; `limits` is the usable stroke for the dead-point monitors.
-    pub fn new(model: &'m O, harmonics: usize, limits: Option<(f64, f64)>, steps: usize) -> Result<Self, HbError> {
+    /// A problem with H harmonics; `limits` is the usable stroke for the dead-point monitors;
+    /// `steps` RK4 steps per period for the monodromy (0: the default, max(2N, 1024)).
+    pub fn new(
+        model: &'m O,
+        harmonics: usize,
+        limits: Option<(f64, f64)>,
+        steps: usize,
+    ) -> Result<Self, HbError> {
         let hb = HarmonicBalance::new(model, harmonics)?;
-        let steps = if steps == 0 { 2 * hb.samples() } else { steps };
-        Ok(Self { hb, limits, steps })
+        let steps = if steps == 0 {
+            (2 * hb.samples()).max(1024)
+        } else {
+            steps
+        };
+        Ok(Self {
+            dense: aft::Dense::new(2 * steps),
+            hb,
+            limits,
+        })
     }
 
     /// The HB workspace.
@@ -177,17 +198,14 @@ impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
     }
 
     /// All outputs at a solution.
-    pub fn outputs(&self, x: &[f64], omega: f64) -> ResponsePoint {
-        outputs(self.hb.model, x, omega, self.limits_raw(), self.steps)
-    }
-
-    fn limits_raw(&self) -> Option<(f64, f64)> {
-        self.hb.model.stroke()
+    pub fn outputs(&mut self, x: &[f64], omega: f64) -> ResponsePoint {
+        outputs(self.hb.model, x, omega, &mut self.dense)
     }
 }
 
 impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
     type Error = HbError;
+    type Info = ResponsePoint;
 
     fn dim(&self) -> usize {
         self.hb.dim()
@@ -212,15 +230,17 @@ impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
         &MONITORS
     }
 
-    fn evaluate_monitors(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<(), HbError> {
-        let (y_max, y_min) = extremes(x);
+    fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<ResponsePoint, HbError> {
+        let pt = self.outputs(x, p);
+        if pt.multipliers.is_empty() {
+            return Err(HbError::NotFinite { omega: p });
+        }
         let (lo, hi) = self.limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
-        out[DEAD_UPPER] = if hi.is_finite() { hi - y_max } else { 1.0 };
-        out[DEAD_LOWER] = if lo.is_finite() { y_min - lo } else { 1.0 };
-        let f = floquet::floquet(self.hb.model, x, p, self.steps).ok_or(HbError::NotFinite { omega: p })?;
-        out[PERIOD_DOUBLING] = f.period_doubling_test();
-        out[NEIMARK_SACKER] = f.neimark_sacker_test();
-        Ok(())
+        out[DEAD_UPPER] = if hi.is_finite() { hi - pt.y_max } else { 1.0 };
+        out[DEAD_LOWER] = if lo.is_finite() { pt.y_min - lo } else { 1.0 };
+        out[PERIOD_DOUBLING] = floquet::Floquet::multipliers_period_doubling_test(&pt.multipliers);
+        out[NEIMARK_SACKER] = floquet::Floquet::multipliers_neimark_sacker_test(&pt.multipliers);
+        Ok(pt)
     }
 }
 
@@ -241,96 +261,88 @@ fn series(x: &[f64], theta: f64) -> [f64; 5] {
     d
 }
 
-/// Refines an extremum of f(theta) (given f', f'') by Newton from a grid estimate.
-fn refine(mut theta: f64, f: impl Fn(f64) -> (f64, f64, f64)) -> f64 {
-    let (mut best, _, _) = f(theta);
-    let start = best;
-    let t0 = theta;
-    for _ in 0..8 {
-        let (_, d1, d2) = f(theta);
-        if d2 == 0.0 {
-            break;
+/// Refines a maximum of f(theta) (with f', f'') by Newton from a grid maximum at `theta`
+/// (grid spacing `dt`); keeps the grid value if Newton leaves the neighbouring cells.
+fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> (f64, f64, f64)) -> f64 {
+    let mut t = theta;
+    for _ in 0..10 {
+        let (_, d1, d2) = f(t);
+        if !(d2 < 0.0) {
+            return grid_value;
         }
-        let next = theta - d1 / d2;
-        if (next - t0).abs() > 0.1 {
-            break;
+        let next = t - d1 / d2;
+        if (next - theta).abs() > dt {
+            return grid_value;
         }
-        theta = next;
-        if d1.abs() < 1e-15 {
+        let done = (next - t).abs() < 1e-14;
+        t = next;
+        if done {
             break;
         }
     }
-    let (v, _, _) = f(theta);
-    // Keep the refined value only if it improves the grid value (same kind of extremum).
-    if (v - start).abs() < 1e-3 * (1.0 + start.abs()) {
-        best = v;
-    }
-    best
+    f(t).0.max(grid_value)
 }
 
-/// Largest and smallest y over a period (grid of 8(2H + 1) phases, then Newton).
-pub fn extremes(x: &[f64]) -> (f64, f64) {
-    let h = (x.len() - 1) / 2;
-    let m = (16 * (h + 1)).next_power_of_two();
-    let (y, _, _) = aft::evaluate(x, m);
-    let dt = 2.0 * std::f64::consts::PI / y.len() as f64;
-    let (imax, imin) = argmax_argmin(&y);
-    let f = |t: f64| {
-        let d = series(x, t);
-        (d[0], d[1], d[2])
-    };
-    let y_max = refine(imax as f64 * dt, f).max(y[imax]);
-    let y_min = refine(imin as f64 * dt, f).min(y[imin]);
-    (y_max, y_min)
-}
-
-fn argmax_argmin(v: &[f64]) -> (usize, usize) {
-    let mut imax = 0;
-    let mut imin = 0;
-    for (i, &val) in v.iter().enumerate() {
-        if val > v[imax] {
-            imax = i;
-        }
-        if val < v[imin] {
-            imin = i;
-        }
-    }
-    (imax, imin)
+fn argmax(v: impl Iterator<Item = f64>) -> (usize, f64) {
+    v.enumerate()
+        .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, x)| {
+            if x > bv {
+                (i, x)
+            } else {
+                (bi, bv)
+            }
+        })
 }
 
 /// TR, displacement extremes, inerter force peak and stability of the HB solution x at omega.
+/// `dense` is the grid used for the extrema (refined by Newton on the series) and the monodromy.
 pub fn outputs<O: ForcedOscillator>(
     model: &O,
     x: &[f64],
     omega: f64,
-    stroke: Option<(f64, f64)>,
-    steps: usize,
+    dense: &mut aft::Dense,
 ) -> ResponsePoint {
     let h = (x.len() - 1) / 2;
     let fe = model.forcing();
     let w2 = omega * omega;
     // First harmonic of F_T = F cos(theta) - y'' (eq 33 with eq 32), exact in the HB sense.
     let tr_h1 = (fe + w2 * x[1]).hypot(w2 * x[2]) / fe;
-    let m = (16 * (h + 1)).next_power_of_two();
-    let (y, yt, ytt) = aft::evaluate(x, m);
-    let dt = 2.0 * std::f64::consts::PI / y.len() as f64;
-    let ft: Vec<f64> = (0..y.len())
-        .map(|i| (fe * (i as f64 * dt).cos() - w2 * ytt[i]).abs())
-        .collect();
-    let (imax, _) = argmax_argmin(&ft);
-    let ft_peak = refine(imax as f64 * dt, |t| {
-        let d = series(x, t);
+    dense.eval(x);
+    let m = dense.len();
+    let dt = 2.0 * std::f64::consts::PI / m as f64;
+    let phase = |i: usize| i as f64 * dt;
+    // Peak of |F_T| with F_T = F cos(theta) - Omega^2 y_thetatheta.
+    let ft = |t: f64, d: &[f64; 5], sg: f64| {
         let (s, c) = t.sin_cos();
-        let f = fe * c - w2 * d[2];
-        let sg = f.signum();
-        (sg * f, sg * (-fe * s - w2 * d[3]), sg * (-fe * c - w2 * d[4]))
-    })
-    .max(ft[imax]);
-    let force_peak = (0..y.len())
-        .map(|i| model.nonlinear(y[i], omega * yt[i], w2 * ytt[i]).g.abs())
+        (
+            sg * (fe * c - w2 * d[2]),
+            sg * (-fe * s - w2 * d[3]),
+            sg * (-fe * c - w2 * d[4]),
+        )
+    };
+    let (imax, vmax) = argmax((0..m).map(|i| (fe * phase(i).cos() - w2 * dense.ytt[i]).abs()));
+    let sg = (fe * phase(imax).cos() - w2 * dense.ytt[imax]).signum();
+    let ft_peak = refine_max(phase(imax), dt, vmax, |t| ft(t, &series(x, t), sg));
+    let (iy, vy) = argmax(dense.y.iter().copied());
+    let y_max = refine_max(phase(iy), dt, vy, |t| {
+        let d = series(x, t);
+        (d[0], d[1], d[2])
+    });
+    let (iy, vy) = argmax(dense.y.iter().map(|v| -v));
+    let y_min = -refine_max(phase(iy), dt, vy, |t| {
+        let d = series(x, t);
+        (-d[0], -d[1], -d[2])
+    });
+    let force_peak = (0..m)
+        .map(|i| {
+            model
+                .nonlinear(dense.y[i], omega * dense.yt[i], w2 * dense.ytt[i])
+                .g
+                .abs()
+        })
         .fold(0.0, f64::max);
-    let (y_max, y_min) = extremes(x);
-    let fl = floquet::floquet(model, x, omega, steps);
+    let fl = floquet::floquet(model, &dense.y, &dense.yt, &dense.ytt, omega);
+    let stroke = model.stroke();
     ResponsePoint {
         omega,
         tr_peak: ft_peak / fe,
@@ -390,21 +402,16 @@ fn trace_branch<O: ForcedOscillator>(
     copts.p_max = req.omega_max;
     let x0 = linear_guess(model, omega0, harmonics);
     let branch = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
-    Ok(convert(&problem, &branch, harmonics, limits))
+    Ok(convert(&branch, harmonics, limits))
 }
 
 /// Turns a continuation branch into a response branch with outputs and classified events.
-fn convert<O: ForcedOscillator>(
-    problem: &HbProblem<'_, O>,
-    branch: &continuation::Branch,
+fn convert(
+    branch: &continuation::Branch<ResponsePoint>,
     harmonics: usize,
     limits: Option<(f64, f64)>,
 ) -> ResponseBranch {
-    let points: Vec<ResponsePoint> = branch
-        .points
-        .iter()
-        .map(|p| problem.outputs(&p.x, p.p))
-        .collect();
+    let points: Vec<ResponsePoint> = branch.points.iter().map(|p| p.info.clone()).collect();
     let mut events = Vec::new();
     for e in &branch.events {
         let kind = match e.kind {
@@ -413,23 +420,26 @@ fn convert<O: ForcedOscillator>(
             CEvent::Monitor(DEAD_UPPER) | CEvent::Monitor(DEAD_LOWER) => EventKind::DeadPoint,
             CEvent::Monitor(PERIOD_DOUBLING) => EventKind::PeriodDoubling,
             CEvent::Monitor(NEIMARK_SACKER) => {
-                let f = floquet::floquet(problem.hb.model, &e.point.x, e.point.p, problem.steps);
-                if !f.is_some_and(|f| f.complex_pair()) {
+                if !e.point.info.multipliers.iter().any(|m| m.1.abs() > 1e-12) {
                     continue; // a neutral saddle (real multipliers with product 1), no bifurcation
                 }
                 EventKind::NeimarkSacker
             }
             CEvent::Monitor(_) => continue,
         };
-        let out = problem.outputs(&e.point.x, e.point.p);
-        let next = points.get(e.after + 1).unwrap_or(&out);
+        let out = &e.point.info;
+        let next = points.get(e.after + 1).unwrap_or(out);
         events.push(ResponseEvent {
             kind,
             omega: e.point.p,
             tr: out.tr_peak,
             y_max: out.y_max,
             y_min: out.y_min,
-            stable_after: if kind == EventKind::DeadPoint { out.stable } else { next.stable },
+            stable_after: if kind == EventKind::DeadPoint {
+                out.stable
+            } else {
+                next.stable
+            },
             located: e.converged,
         });
     }
@@ -440,7 +450,9 @@ fn convert<O: ForcedOscillator>(
                 e.after == i - 1
                     && matches!(
                         e.kind,
-                        CEvent::Fold | CEvent::Monitor(PERIOD_DOUBLING) | CEvent::Monitor(NEIMARK_SACKER)
+                        CEvent::Fold
+                            | CEvent::Monitor(PERIOD_DOUBLING)
+                            | CEvent::Monitor(NEIMARK_SACKER)
                     )
             });
             let terminal_end = i == points.len() - 1 && matches!(branch.end, CEnd::Terminal { .. });
@@ -458,7 +470,10 @@ fn convert<O: ForcedOscillator>(
         }
     }
     let (end_reason, end_message) = match &branch.end {
-        CEnd::ParameterBound => (EndReason::Range, "reached the end of the Omega range".to_owned()),
+        CEnd::ParameterBound => (
+            EndReason::Range,
+            "reached the end of the Omega range".to_owned(),
+        ),
         CEnd::Terminal { .. } => {
             let last = points.last();
             let (lo, hi) = limits.unwrap_or((f64::NAN, f64::NAN));
@@ -472,7 +487,10 @@ fn convert<O: ForcedOscillator>(
                 ),
             )
         }
-        CEnd::MaxPoints => (EndReason::Failure, "the maximum number of points was reached".to_owned()),
+        CEnd::MaxPoints => (
+            EndReason::Failure,
+            "the maximum number of points was reached".to_owned(),
+        ),
         CEnd::Failure { message } => (EndReason::Failure, message.clone()),
     };
     ResponseBranch {
@@ -488,7 +506,8 @@ fn convert<O: ForcedOscillator>(
 fn same_end(a: &ResponseBranch, b: &ResponseBranch) -> bool {
     match (a.points.last(), b.points.first()) {
         (Some(p), Some(q)) => {
-            (p.omega - q.omega).abs() < 1e-9 && (p.tr_peak - q.tr_peak).abs() < 1e-6 * (1.0 + p.tr_peak)
+            (p.omega - q.omega).abs() < 1e-9
+                && (p.tr_peak - q.tr_peak).abs() < 1e-6 * (1.0 + p.tr_peak)
         }
         _ => false,
     }
@@ -533,9 +552,14 @@ pub fn frequency_response<O: ForcedOscillator>(
     let up = run(req.omega_min, 1.0)?;
     let down = run(req.omega_max, -1.0)?;
     let mut branches = vec![up.clone()];
-    let duplicate = same_end(&up, &down) || same_end(&down, &up) || (up.end_reason == EndReason::Range
-        && down.end_reason == EndReason::Range
-        && up.points.last().is_some_and(|p| (p.omega - req.omega_max).abs() < 1e-12));
+    let duplicate = same_end(&up, &down)
+        || same_end(&down, &up)
+        || (up.end_reason == EndReason::Range
+            && down.end_reason == EndReason::Range
+            && up
+                .points
+                .last()
+                .is_some_and(|p| (p.omega - req.omega_max).abs() < 1e-12));
     if !duplicate {
         branches.push(down);
     }
@@ -548,3 +572,9 @@ pub fn frequency_response<O: ForcedOscillator>(
     })
 }
 
+/// y, dy/dtheta and d2y/dtheta2 of HB coefficients at m equally spaced phases (exact).
+pub fn series_grid(x: &[f64], m: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut d = aft::Dense::new(m);
+    d.eval(x);
+    (d.y, d.yt, d.ytt)
+}

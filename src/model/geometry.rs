@@ -201,9 +201,9 @@ impl CrankGeometry {
         let s = r2 + l2 - u2;
         let a = n * n / (u2 * d);
         let g = 1.0 / u + 2.0 * u * s / d - 2.0 * u / n;
-        let dg = -1.0 / u2 + (2.0 * (r2 + l2) - 6.0 * u2) / d - 8.0 * u2 * s * s / (d * d)
-            - 2.0 / n
-            + 4.0 * u2 / (n * n);
+        let dg =
+            -1.0 / u2 + (2.0 * (r2 + l2) - 6.0 * u2) / d - 8.0 * u2 * s * s / (d * d) - 2.0 / n
+                + 4.0 * u2 / (n * n);
         let b = a * g;
         Coefficients {
             a,
@@ -243,7 +243,10 @@ mod tests {
         for i in 0..=100 {
             let x = -15.4 + 29.8 * f64::from(i) / 100.0; // stroke is (-15.5, 14.5)
             let (mine, paper) = (g.b(x), b_eq18(&g, x));
-            assert!((mine - paper).abs() <= 1e-9 * paper.abs().max(1e-12), "x={x}");
+            assert!(
+                (mine - paper).abs() <= 1e-9 * paper.abs().max(1e-12),
+                "x={x}"
+            );
         }
     }
 

@@ -130,10 +130,7 @@ impl Isolator {
 
     /// The residual of eq 27 at time t, forcing frequency omega (rad/s): zero on a solution.
     pub fn residual(&self, y: f64, v: f64, acc: f64, t: f64, omega: f64) -> f64 {
-        self.mass * acc
-            + self.si_inerter().force(y, v, acc)
-            + self.damping * v
-            + self.stiffness * y
+        self.mass * acc + self.si_inerter().force(y, v, acc) + self.damping * v + self.stiffness * y
             - self.force_amplitude * (omega * t).cos()
     }
 

@@ -4,5 +4,7 @@
 pub mod figure;
 pub mod render;
 
-pub use figure::{Arrow, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel, Series};
+pub use figure::{
+    Arrow, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel, Series,
+};
 pub use render::{render, PlotError, PALETTE};

@@ -254,7 +254,9 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
         let pts: Vec<(f64, f64)> = s
             .points
             .iter()
-            .filter(|(a, b)| a.is_finite() && b.is_finite() && (!x.log || *a > 0.0) && (!y.log || *b > 0.0))
+            .filter(|(a, b)| {
+                a.is_finite() && b.is_finite() && (!x.log || *a > 0.0) && (!y.log || *b > 0.0)
+            })
             .map(|&(a, b)| (fx(a), fy(b)))
             .collect();
         let style = c.stroke_width(LINE_WIDTH);
@@ -296,7 +298,9 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
             continue;
         }
         match m.kind {
-            MarkerKind::Fold => chart.draw_series(std::iter::once(Circle::new(at, 7, c.filled())))?,
+            MarkerKind::Fold => {
+                chart.draw_series(std::iter::once(Circle::new(at, 7, c.filled())))?
+            }
             MarkerKind::PeriodDoubling => {
                 chart.draw_series(std::iter::once(TriangleMarker::new(at, 9, c.filled())))?
             }
@@ -309,7 +313,9 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
             MarkerKind::DeadPoint => chart.draw_series(std::iter::once(
                 EmptyElement::at(at) + Rectangle::new([(-7, -7), (7, 7)], c.filled()),
             ))?,
-            MarkerKind::Point => chart.draw_series(std::iter::once(Circle::new(at, 3, c.filled())))?,
+            MarkerKind::Point => {
+                chart.draw_series(std::iter::once(Circle::new(at, 3, c.filled())))?
+            }
         };
     }
 
@@ -332,7 +338,10 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
                 q.1 - (14.0 * uy + s * 7.0 * ux).round() as i32,
             )
         };
-        plot.draw(&Polygon::new(vec![q, head(1.0), head(-1.0)], colour(a.colour).filled()))?;
+        plot.draw(&Polygon::new(
+            vec![q, head(1.0), head(-1.0)],
+            colour(a.colour).filled(),
+        ))?;
     }
 
     if labelled {
@@ -366,7 +375,10 @@ const LEGEND_ROW: u32 = 30;
 /// fitted to: no legend hides data.
 fn with_legend_headroom(panel: &Panel, area_height: u32) -> super::figure::Axis {
     let rows = panel.series.iter().filter(|s| s.label.is_some()).count() as u32;
-    let upper = matches!(panel.legend, LegendPosition::UpperLeft | LegendPosition::UpperRight);
+    let upper = matches!(
+        panel.legend,
+        LegendPosition::UpperLeft | LegendPosition::UpperRight
+    );
     let mut y = panel.y.clone();
     if rows == 0 || !upper || panel.heat_map.is_some() {
         return y;
@@ -421,7 +433,10 @@ fn value_range(h: &HeatMap) -> (f64, f64) {
     (lo, hi)
 }
 
-fn draw_colour_bar<DB: DrawingBackend>(h: &HeatMap, area: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+fn draw_colour_bar<DB: DrawingBackend>(
+    h: &HeatMap,
+    area: &DrawingArea<DB, Shift>,
+) -> DrawResult<DB> {
     let (lo, hi) = value_range(h);
     let mut chart = ChartBuilder::on(area)
         .margin_top(60)

@@ -133,12 +133,20 @@ impl FrcSpec {
                 return Err(invalid("harmonics", "0", "a whole number >= 1 or \"auto\""))
             }
             HarmonicsChoice::Fixed(h) if h > 10_000 => {
-                return Err(invalid("harmonics", &h.to_string(), "[1, 10000] or \"auto\""))
+                return Err(invalid(
+                    "harmonics",
+                    &h.to_string(),
+                    "[1, 10000] or \"auto\"",
+                ))
             }
             HarmonicsChoice::Fixed(h) => Harmonics::Fixed(h),
             HarmonicsChoice::Auto(_) => {
                 if !(self.harmonics_tol > 0.0 && self.harmonics_tol < 1.0) {
-                    return Err(invalid("harmonics_tol", &self.harmonics_tol.to_string(), "(0, 1)"));
+                    return Err(invalid(
+                        "harmonics_tol",
+                        &self.harmonics_tol.to_string(),
+                        "(0, 1)",
+                    ));
                 }
                 Harmonics::Auto {
                     tol: self.harmonics_tol,
@@ -224,7 +232,11 @@ pub fn csv_rows(resp: &FrequencyResponse) -> Vec<CsvRow> {
 }
 
 /// Writes `<dir>/<stem>.csv` (every point) and `<dir>/<stem>_summary.json`.
-pub fn write_response(resp: &FrequencyResponse, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, StudyError> {
+pub fn write_response(
+    resp: &FrequencyResponse,
+    dir: &Path,
+    stem: &str,
+) -> Result<Vec<PathBuf>, StudyError> {
     let csv = dir.join(format!("{stem}.csv"));
     let json = dir.join(format!("{stem}_summary.json"));
     write_csv(&csv, &csv_rows(resp))?;
@@ -245,9 +257,16 @@ pub struct Fig15Spec {
 }
 
 /// Runs the Fig. 15 study: responses, CSV and JSON data, and the figure.
-pub fn run_fig15(spec: &Fig15Spec, out: &Path) -> Result<(Vec<FrequencyResponse>, Vec<PathBuf>), StudyError> {
+pub fn run_fig15(
+    spec: &Fig15Spec,
+    out: &Path,
+) -> Result<(Vec<FrequencyResponse>, Vec<PathBuf>), StudyError> {
     if !(spec.zoom[0] > 0.0 && spec.zoom[1] > spec.zoom[0]) {
-        return Err(invalid("zoom", &format!("{:?}", spec.zoom), "[lo, hi] with 0 < lo < hi"));
+        return Err(invalid(
+            "zoom",
+            &format!("{:?}", spec.zoom),
+            "[lo, hi] with 0 < lo < hi",
+        ));
     }
     let responses: Vec<FrequencyResponse> = spec
         .curves
@@ -266,7 +285,13 @@ pub fn run_fig15(spec: &Fig15Spec, out: &Path) -> Result<(Vec<FrequencyResponse>
 
 fn slug(s: &str) -> String {
     s.chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
         .collect()
 }
 
@@ -299,12 +324,17 @@ fn marker_kind(k: EventKind) -> MarkerKind {
 
 fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
     let (lo, hi) = (
-        spec.curves.iter().map(|c| c.omega_min).fold(f64::INFINITY, f64::min),
+        spec.curves
+            .iter()
+            .map(|c| c.omega_min)
+            .fold(f64::INFINITY, f64::min),
         spec.curves.iter().map(|c| c.omega_max).fold(0.0, f64::max),
     );
-    let tr_all = responses
-        .iter()
-        .flat_map(|r| r.branches.iter().flat_map(|b| b.points.iter().map(|p| p.tr_peak)));
+    let tr_all = responses.iter().flat_map(|r| {
+        r.branches
+            .iter()
+            .flat_map(|b| b.points.iter().map(|p| p.tr_peak))
+    });
     let (mut tmin, mut tmax) = (f64::INFINITY, 0.0f64);
     for t in tr_all {
         tmin = tmin.min(t);
@@ -331,11 +361,19 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
     zoom.legend = LegendPosition::UpperRight;
     for (ci, (c, r)) in spec.curves.iter().zip(responses).enumerate() {
         for (bi, b) in r.branches.iter().enumerate() {
-            let pts: Vec<(f64, f64, bool)> = b.points.iter().map(|p| (p.omega, p.tr_peak, p.stable)).collect();
+            let pts: Vec<(f64, f64, bool)> = b
+                .points
+                .iter()
+                .map(|p| (p.omega, p.tr_peak, p.stable))
+                .collect();
             let mut labelled_solid = bi > 0;
             let mut labelled_dashed = false;
             for (stable, run) in runs(&pts) {
-                let style = if stable { LineStyle::Solid } else { LineStyle::Dashed };
+                let style = if stable {
+                    LineStyle::Solid
+                } else {
+                    LineStyle::Dashed
+                };
                 let label = if stable && !labelled_solid {
                     labelled_solid = true;
                     Some(c.label.clone())
@@ -360,7 +398,11 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
         }
     }
     // The analytic classic-inerter curve, as an independent reference.
-    if let Some(c) = spec.curves.iter().find(|c| c.inerter == InerterChoice::Classic) {
+    if let Some(c) = spec
+        .curves
+        .iter()
+        .find(|c| c.inerter == InerterChoice::Classic)
+    {
         let n = 400;
         let pts: Vec<(f64, f64)> = (0..=n)
             .map(|i| {
@@ -368,10 +410,17 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
                 (w, classic_transmissibility(c.mu_in, c.xi, w))
             })
             .collect();
-        full = full.line(Some("classic, analytic (section 6)"), 7, LineStyle::Dotted, pts);
+        full = full.line(
+            Some("classic, analytic (section 6)"),
+            7,
+            LineStyle::Dotted,
+            pts,
+        );
     }
     Figure {
-        title: "Force transmissibility of isolators with mu_in = 0.5, xi = 0.02, F_e = 0.05 (Fig. 15)".into(),
+        title:
+            "Force transmissibility of isolators with mu_in = 0.5, xi = 0.02, F_e = 0.05 (Fig. 15)"
+                .into(),
         panels: vec![full, zoom],
         grid: (1, 2),
         size: (2000, 820),

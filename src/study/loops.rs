@@ -184,10 +184,11 @@ fn test<'a>(
     frequency: f64,
 ) -> Result<(&'a CrankDevice, TestRecord), StudyError> {
     let d = device(spec, key)?;
-    let motion = HarmonicMotion::new(amplitude, frequency, d).map_err(|source| StudyError::Model {
-        context: format!("test of device `{key}`"),
-        source,
-    })?;
+    let motion =
+        HarmonicMotion::new(amplitude, frequency, d).map_err(|source| StudyError::Model {
+            context: format!("test of device `{key}`"),
+            source,
+        })?;
     Ok((
         d,
         simulate_test(d, &motion, 1, spec.samples_per_cycle, spec.friction_law),
@@ -251,7 +252,11 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
                     let mut p = Panel::new(title, Axis::fit(xl, xs.iter().copied()), faxis.clone());
                     p.legend = LegendPosition::UpperLeft;
                     for (label, c, style, g) in &parts {
-                        let pts = xs.iter().zip(&rec.force).map(|(&x, fp)| (x, g(fp))).collect();
+                        let pts = xs
+                            .iter()
+                            .zip(&rec.force)
+                            .map(|(&x, fp)| (x, g(fp)))
+                            .collect();
                         p = p.line(Some(label), *c, *style, pts);
                     }
                     p
@@ -284,7 +289,11 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
         } => {
             let mut recs = Vec::new();
             for &a in amplitudes {
-                recs.push((format!("X{}mm", mm(a)), a, test(spec, device, a, *frequency)?.1));
+                recs.push((
+                    format!("X{}mm", mm(a)),
+                    a,
+                    test(spec, device, a, *frequency)?.1,
+                ));
             }
             let d = self::device(spec, device)?;
             let title = format!(
@@ -292,7 +301,12 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
                 d.flywheel_mass,
                 mm(d.geometry.x_b0())
             );
-            loops_figure(name, title, recs.into_iter().map(|(l, a, r)| (l, format!("X = {} mm", mm(a)), r)))
+            loops_figure(
+                name,
+                title,
+                recs.into_iter()
+                    .map(|(l, a, r)| (l, format!("X = {} mm", mm(a)), r)),
+            )
         }
         FigureSpec::Devices {
             name,
@@ -303,7 +317,11 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
             let mut recs = Vec::new();
             for key in devices {
                 let (d, rec) = test(spec, key, *amplitude, *frequency)?;
-                let label = format!("m0 = {} kg, x_B0 = {} mm", d.flywheel_mass, mm(d.geometry.x_b0()));
+                let label = format!(
+                    "m0 = {} kg, x_B0 = {} mm",
+                    d.flywheel_mass,
+                    mm(d.geometry.x_b0())
+                );
                 recs.push((key.clone(), label, rec));
             }
             let title = format!(
@@ -320,7 +338,11 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
         } => {
             let mut recs = Vec::new();
             for &fr in frequencies {
-                recs.push((format!("{fr}Hz"), format!("{fr} Hz"), test(spec, device, *amplitude, fr)?.1));
+                recs.push((
+                    format!("{fr}Hz"),
+                    format!("{fr} Hz"),
+                    test(spec, device, *amplitude, fr)?.1,
+                ));
             }
             let d = self::device(spec, device)?;
             let title = format!(
@@ -347,7 +369,10 @@ fn loops_figure(
     recs: impl IntoIterator<Item = (String, String, TestRecord)>,
 ) -> Result<Built, StudyError> {
     let recs: Vec<_> = recs.into_iter().collect();
-    let xs = || recs.iter().flat_map(|(_, _, r)| r.x.iter().map(|x| x * 1e3));
+    let xs = || {
+        recs.iter()
+            .flat_map(|(_, _, r)| r.x.iter().map(|x| x * 1e3))
+    };
     let fs = recs
         .iter()
         .flat_map(|(_, _, r)| r.force.iter().flat_map(|f| [f.inertia, f.total]));
@@ -359,7 +384,10 @@ fn loops_figure(
     b.legend = LegendPosition::UpperLeft;
     for (i, (_, label, r)) in recs.iter().enumerate() {
         let pts = |g: fn(&crate::model::ForceParts) -> f64| {
-            r.x.iter().zip(&r.force).map(|(x, f)| (x * 1e3, g(f))).collect()
+            r.x.iter()
+                .zip(&r.force)
+                .map(|(x, f)| (x * 1e3, g(f)))
+                .collect()
         };
         a = a.line(Some(label), i, LineStyle::Solid, pts(|f| f.inertia));
         b = b.line(Some(label), i, LineStyle::Solid, pts(|f| f.total));
@@ -397,7 +425,11 @@ fn maps(
     }
     let d = device(spec, key)?;
     let (lo, hi) = d.geometry.usable_stroke(0.05);
-    let edges = |a: f64, b: f64| (0..=cells).map(|i| a + (b - a) * i as f64 / cells as f64).collect::<Vec<_>>();
+    let edges = |a: f64, b: f64| {
+        (0..=cells)
+            .map(|i| a + (b - a) * i as f64 / cells as f64)
+            .collect::<Vec<_>>()
+    };
     let centre = |e: &[f64], i: usize| 0.5 * (e[i] + e[i + 1]);
     let xe = edges(lo, hi);
     let xe_mm: Vec<f64> = xe.iter().map(|x| x * 1e3).collect();
@@ -406,7 +438,11 @@ fn maps(
     let law = spec.friction_law;
     let field = |ye: &[f64], g: &dyn Fn(f64, f64) -> f64| {
         (0..cells)
-            .map(|j| (0..cells).map(|i| g(centre(&xe, i), centre(ye, j))).collect())
+            .map(|j| {
+                (0..cells)
+                    .map(|i| g(centre(&xe, i), centre(ye, j)))
+                    .collect()
+            })
             .collect::<Vec<Vec<f64>>>()
     };
     let f1 = field(&ae, &|x, a| d.force(x, 0.0, a, law).f_i1);

@@ -78,7 +78,10 @@ pub fn read_spec<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Study
 }
 
 /// Parses TOML text as a study spec; `path` is used in messages only.
-pub fn parse_spec<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T, StudyError> {
+pub fn parse_spec<T: serde::de::DeserializeOwned>(
+    text: &str,
+    path: &Path,
+) -> Result<T, StudyError> {
     toml::from_str(text).map_err(|e| StudyError::Spec {
         path: path.to_owned(),
         message: e.to_string(),

@@ -6,7 +6,11 @@ use serde::Serialize;
 use crate::model::{CrankDevice, CrankGeometry, ModelError};
 
 /// The paper's Table 2: (X in mm, m_in in kg, k_in in N/mm).
-pub const PAPER: [(f64, f64, f64); 3] = [(11.0, 199.8, -31.6), (12.0, 356.9, -56.4), (13.0, 409.8, -64.7)];
+pub const PAPER: [(f64, f64, f64); 3] = [
+    (11.0, 199.8, -31.6),
+    (12.0, 356.9, -56.4),
+    (13.0, 409.8, -64.7),
+];
 
 /// One row of a reading.
 #[derive(Debug, Clone, Serialize)]
@@ -99,7 +103,9 @@ pub fn compute() -> Result<Table2, ModelError> {
                 let (x, amp) = (side * x_mm * 1e-3, x_mm * 1e-3);
                 // At x = +-X the factor (x - X^2/x) of eq 22 vanishes: m_in = I_m a(X).
                 let m = device.harmonic_inertance(x, amp).unwrap_or(f64::NAN);
-                let k = device.harmonic_negative_stiffness(x, amp, omega).unwrap_or(f64::NAN);
+                let k = device
+                    .harmonic_negative_stiffness(x, amp, omega)
+                    .unwrap_or(f64::NAN);
                 Row {
                     amplitude_mm: x_mm,
                     inertance_kg: m,

@@ -1,0 +1,277 @@
+//! Harmonic balance against independent truth: analytic responses (linear, classic inerter,
+//! mu_in = 0), the closed-form single-harmonic Duffing folds, finite-difference Jacobians, and
+//! convergence in H on Fig. 15's parameters.
+
+use crank_inerter::continuation::ContinuationOptions;
+use crank_inerter::hb::aft::HarmonicBalance;
+use crank_inerter::hb::{frequency_response, FrcRequest, Harmonics, HbOptions};
+use crank_inerter::model::{classic_transmissibility, Duffing, Linear, NondimIsolator};
+use crank_inerter::response::{EndReason, EventKind, FrequencyResponse};
+use faer::Mat;
+
+fn fig15_request() -> FrcRequest {
+    FrcRequest {
+        omega_min: 0.1,
+        omega_max: 10.0,
+        dead_point_margin: 0.01,
+    }
+}
+
+fn fixed(h: usize) -> HbOptions {
+    HbOptions {
+        harmonics: Harmonics::Fixed(h),
+        ..HbOptions::default()
+    }
+}
+
+#[test]
+fn classic_inerter_matches_analytic_transmissibility() {
+    let iso = NondimIsolator::classic(0.5, 0.02, 0.05).unwrap();
+    let r = frequency_response(&iso, &fig15_request(), &fixed(3)).unwrap();
+    assert_eq!(r.branches.len(), 1, "one branch across the range");
+    let b = &r.branches[0];
+    assert_eq!(b.end_reason, EndReason::Range);
+    assert!(b.points.len() > 50);
+    assert!((b.points[0].omega - 0.1).abs() < 1e-12);
+    assert!((b.points.last().unwrap().omega - 10.0).abs() < 1e-9);
+    for p in &b.points {
+        let exact = classic_transmissibility(0.5, 0.02, p.omega);
+        assert!(
+            (p.tr_peak - exact).abs() < 1e-9 * exact,
+            "Omega {}: {} vs {exact}",
+            p.omega,
+            p.tr_peak
+        );
+        assert!((p.tr_h1 - exact).abs() < 1e-9 * exact);
+        assert!(p.stable);
+    }
+}
+
+#[test]
+fn crank_with_zero_inertance_matches_uncontrolled_isolator() {
+    // F_e = 0.01 keeps the uncontrolled resonance (amplitude F_e / 2 xi = 0.25) inside the stroke.
+    let iso = NondimIsolator::crank(0.0, 0.02, 10.0, 10.0, 0.01).unwrap();
+    let r = frequency_response(&iso, &fig15_request(), &fixed(3)).unwrap();
+    assert_eq!(r.branches.len(), 1);
+    for p in &r.branches[0].points {
+        let exact = classic_transmissibility(0.0, 0.02, p.omega);
+        assert!(
+            (p.tr_peak - exact).abs() < 1e-9 * exact,
+            "Omega {}",
+            p.omega
+        );
+    }
+}
+
+#[test]
+fn linear_oscillator_residual_vanishes_at_exact_response() {
+    let lin = Linear {
+        xi: 0.05,
+        forcing: 0.3,
+    };
+    let mut hb = HarmonicBalance::new(&lin, 5).unwrap();
+    for &w in &[0.3, 1.0, 2.7] {
+        let (a, b) = lin.steady_state(w);
+        let mut x = vec![0.0; 11];
+        x[1] = a;
+        x[2] = b;
+        let mut r = vec![0.0; 11];
+        hb.residual(&x, w, &mut r).unwrap();
+        assert!(r.iter().all(|v| v.abs() < 1e-15), "{r:?}");
+    }
+}
+
+/// Random HB coefficients of a response whose largest |y| is `peak`, with a decaying spectrum.
+fn random_state(seed: u64, h: usize, peak: f64) -> Vec<f64> {
+    let mut s = seed;
+    let mut rnd = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s % 1_000_000) as f64 / 1_000_000.0 - 0.5
+    };
+    let mut x: Vec<f64> = (0..2 * h + 1)
+        .map(|i| rnd() * 0.6f64.powi(((i + 1) / 2) as i32))
+        .collect();
+    x[0] *= 0.2;
+    let (y, _, _) = crank_inerter::hb::series_grid(&x, 4096);
+    let m = y.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    x.iter_mut().for_each(|v| *v *= peak / m);
+    x
+}
+
+#[test]
+fn analytic_jacobian_matches_finite_differences() {
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let h = 7;
+    let n = 2 * h + 1;
+    let mut hb = HarmonicBalance::new(&iso, h).unwrap();
+    for (seed, peak, w) in [
+        (1u64, 0.5, 0.7),
+        (7, 0.9, 1.3),
+        (11, 0.99, 0.55),
+        (23, 0.995, 0.75),
+    ] {
+        let x = random_state(seed, h, peak);
+        let mut r = vec![0.0; n];
+        let mut jx = Mat::zeros(n, n);
+        let mut jw = vec![0.0; n];
+        hb.jacobian(&x, w, &mut r, &mut jx, &mut jw).unwrap();
+        let scale = (0..n)
+            .flat_map(|i| (0..n).map(move |j| (i, j)))
+            .map(|(i, j)| jx[(i, j)].abs())
+            .fold(0.0, f64::max);
+        let fd = |f: &mut dyn FnMut(f64) -> Vec<f64>, step: f64| -> Vec<f64> {
+            let (p, m) = (f(step), f(-step));
+            let (p2, m2) = (f(step / 2.0), f(-step / 2.0));
+            (0..n)
+                .map(|i| (4.0 * (p2[i] - m2[i]) / step - (p[i] - m[i]) / (2.0 * step)) / 3.0)
+                .collect()
+        };
+        for j in 0..n {
+            let mut f = |d: f64| {
+                let mut xp = x.clone();
+                xp[j] += d;
+                let mut rp = vec![0.0; n];
+                hb.residual(&xp, w, &mut rp).unwrap();
+                rp
+            };
+            let col = fd(&mut f, 1e-5 * (1.0 - peak).max(1e-3));
+            for i in 0..n {
+                let err = (col[i] - jx[(i, j)]).abs();
+                assert!(
+                    err < 1e-6 * scale,
+                    "seed {seed} J[{i},{j}] = {} vs fd {}",
+                    jx[(i, j)],
+                    col[i]
+                );
+            }
+        }
+        let mut f = |d: f64| {
+            let mut rp = vec![0.0; n];
+            hb.residual(&x, w + d, &mut rp).unwrap();
+            rp
+        };
+        let col = fd(&mut f, 1e-5);
+        let wscale = jw.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for i in 0..n {
+            assert!((col[i] - jw[i]).abs() < 1e-6 * wscale, "dR/dOmega[{i}]");
+        }
+    }
+}
+
+#[test]
+fn duffing_single_harmonic_folds_match_closed_form() {
+    let d = Duffing {
+        xi: 0.05,
+        alpha: 0.5,
+        forcing: 0.2,
+    };
+    let req = FrcRequest {
+        omega_min: 0.5,
+        omega_max: 2.5,
+        dead_point_margin: 0.01,
+    };
+    let r = frequency_response(&d, &req, &fixed(1)).unwrap();
+    let folds: Vec<_> = r
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .filter(|e| e.kind == EventKind::Fold)
+        .collect();
+    assert_eq!(folds.len(), 2, "a hardening Duffing curve has two folds");
+    // At H = 1 the amplitude A = y_max and Omega obey the closed-form relation; at a fold,
+    // Omega(A) is extremal, so neighbouring amplitudes give frequencies on one side only.
+    for f in folds {
+        let a = f.y_max;
+        let ws = d.single_harmonic_frequencies(a);
+        let on_curve = ws.iter().any(|w| (w - f.omega).abs() < 1e-9);
+        assert!(
+            on_curve,
+            "fold at {} not on the closed-form curve {ws:?}",
+            f.omega
+        );
+        let near = |amp: f64| {
+            d.single_harmonic_frequencies(amp)
+                .into_iter()
+                .min_by(|x, y| (x - f.omega).abs().total_cmp(&(y - f.omega).abs()))
+                .unwrap_or(f64::NAN)
+        };
+        let (lo, hi) = (
+            near(a * (1.0 - 1e-4)) - f.omega,
+            near(a * (1.0 + 1e-4)) - f.omega,
+        );
+        assert!(
+            lo * hi > 0.0 || lo.abs() < 1e-12 || hi.abs() < 1e-12,
+            "not an extremum"
+        );
+    }
+}
+
+fn events(r: &FrequencyResponse) -> Vec<(EventKind, f64, f64)> {
+    r.branches
+        .iter()
+        .flat_map(|b| b.events.iter().map(|e| (e.kind, e.omega, e.tr)))
+        .collect()
+}
+
+#[test]
+fn fig15_events_do_not_depend_on_harmonics() {
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let a = frequency_response(&iso, &fig15_request(), &fixed(32)).unwrap();
+    let b = frequency_response(&iso, &fig15_request(), &fixed(64)).unwrap();
+    let (ea, eb) = (events(&a), events(&b));
+    assert_eq!(ea.len(), eb.len());
+    assert!(
+        ea.len() >= 4,
+        "fold, period doubling and dead points: {ea:?}"
+    );
+    for ((ka, wa, ta), (kb, wb, tb)) in ea.iter().zip(&eb) {
+        assert_eq!(ka, kb);
+        assert!((wa - wb).abs() < 1e-8, "{ka:?}: {wa} vs {wb}");
+        assert!((ta - tb).abs() < 1e-6 * ta, "{ka:?}: TR {ta} vs {tb}");
+    }
+    // No change of stability happens away from a located bifurcation.
+    assert!(ea.iter().all(|e| e.0 != EventKind::StabilityChange));
+}
+
+#[test]
+fn fig15_matches_independent_shooting_reference() {
+    // Reference: single shooting with DOP853 (rtol 1e-11) and Newton on the periodicity and
+    // bifurcation conditions, in both the Y and the crank-angle form (tests/reference/README.md).
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let r = frequency_response(&iso, &fig15_request(), &fixed(48)).unwrap();
+    let ev = events(&r);
+    let fold = ev.iter().find(|e| e.0 == EventKind::Fold).expect("a fold");
+    let pd = ev
+        .iter()
+        .find(|e| e.0 == EventKind::PeriodDoubling)
+        .expect("a period doubling");
+    assert!((fold.1 - 0.7585186564).abs() < 1e-9, "fold at {}", fold.1);
+    assert!((fold.2 - 6.466797096).abs() < 1e-6, "TR at fold {}", fold.2);
+    assert!(
+        (pd.1 - 0.5697239294).abs() < 1e-9,
+        "period doubling at {}",
+        pd.1
+    );
+}
+
+#[test]
+fn options_are_validated() {
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let bad = FrcRequest {
+        omega_min: 2.0,
+        omega_max: 1.0,
+        dead_point_margin: 0.01,
+    };
+    let e = frequency_response(&iso, &bad, &fixed(8)).unwrap_err();
+    assert!(e.to_string().contains("omega_max"), "{e}");
+    let mut opts = fixed(8);
+    opts.continuation = ContinuationOptions {
+        max_step: -1.0,
+        ..ContinuationOptions::default()
+    };
+    let e = frequency_response(&iso, &fig15_request(), &opts).unwrap_err();
+    assert!(e.to_string().contains("max_step"), "{e}");
+    assert!(HarmonicBalance::new(&iso, 0).is_err());
+}

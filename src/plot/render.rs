@@ -260,22 +260,29 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
             .map(|&(a, b)| (fx(a), fy(b)))
             .collect();
         let style = c.stroke_width(LINE_WIDTH);
-        let anno = match s.style {
-            LineStyle::Solid => {
-                // The bitmap backend fills thick paths even-odd, so a path that retraces itself
-                // (a conservative force loop) would cancel out: draw each monotone run apart.
-                let runs = monotone_runs(&pts);
-                let mut last = None;
-                for run in runs {
-                    last = Some(chart.draw_series(LineSeries::new(run, style))?);
+        let bounds = (fx(x.min), fx(x.max), fy(y.min), fy(y.max));
+        let mut last = None;
+        for piece in clip(&pts, bounds) {
+            last = Some(match s.style {
+                LineStyle::Solid => {
+                    // The bitmap backend fills thick paths even-odd, so a path that retraces
+                    // itself (a conservative force loop) would cancel out: draw monotone runs.
+                    let mut a = None;
+                    for run in monotone_runs(&piece) {
+                        a = Some(chart.draw_series(LineSeries::new(run, style))?);
+                    }
+                    match a {
+                        Some(a) => a,
+                        None => chart.draw_series(LineSeries::new(Vec::new(), style))?,
+                    }
                 }
-                match last {
-                    Some(a) => a,
-                    None => chart.draw_series(LineSeries::new(Vec::new(), style))?,
-                }
-            }
-            LineStyle::Dashed => chart.draw_series(DashedLineSeries::new(pts, 12, 8, style))?,
-            LineStyle::Dotted => chart.draw_series(DashedLineSeries::new(pts, 3, 6, style))?,
+                LineStyle::Dashed => chart.draw_series(DashedLineSeries::new(piece, 12, 8, style))?,
+                LineStyle::Dotted => chart.draw_series(DashedLineSeries::new(piece, 3, 6, style))?,
+            });
+        }
+        let anno = match last {
+            Some(a) => a,
+            None => chart.draw_series(LineSeries::new(Vec::new(), style))?,
         };
         if let Some(label) = &s.label {
             labelled = true;
@@ -393,6 +400,58 @@ fn with_legend_headroom(panel: &Panel, area_height: u32) -> super::figure::Axis 
         y.max += (y.max - y.min) * f / (1.0 - f);
     }
     y
+}
+
+/// Clips a polyline to the box (x0, x1, y0, y1): the visible pieces, cut where they leave it.
+fn clip(pts: &[(f64, f64)], b: (f64, f64, f64, f64)) -> Vec<Vec<(f64, f64)>> {
+    let inside = |p: (f64, f64)| p.0 >= b.0 && p.0 <= b.1 && p.1 >= b.2 && p.1 <= b.3;
+    // Liang-Barsky: the part of segment p-q inside the box, if any.
+    let segment = |p: (f64, f64), q: (f64, f64)| -> Option<((f64, f64), (f64, f64))> {
+        let (dx, dy) = (q.0 - p.0, q.1 - p.1);
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for (pk, qk) in [(-dx, p.0 - b.0), (dx, b.1 - p.0), (-dy, p.1 - b.2), (dy, b.3 - p.1)] {
+            if pk == 0.0 {
+                if qk < 0.0 {
+                    return None;
+                }
+            } else {
+                let t = qk / pk;
+                if pk < 0.0 {
+                    t0 = t0.max(t);
+                } else {
+                    t1 = t1.min(t);
+                }
+            }
+        }
+        (t0 <= t1).then(|| ((p.0 + t0 * dx, p.1 + t0 * dy), (p.0 + t1 * dx, p.1 + t1 * dy)))
+    };
+    if pts.len() == 1 {
+        return if inside(pts[0]) { vec![pts.to_vec()] } else { Vec::new() };
+    }
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    for w in pts.windows(2) {
+        match segment(w[0], w[1]) {
+            Some((a, c)) => {
+                if cur.is_empty() {
+                    cur.push(a);
+                }
+                cur.push(c);
+                if !inside(w[1]) {
+                    out.push(std::mem::take(&mut cur));
+                }
+            }
+            None => {
+                if !cur.is_empty() {
+                    out.push(std::mem::take(&mut cur));
+                }
+            }
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
 }
 
 /// Splits a polyline where its x direction reverses; consecutive runs share their end point.

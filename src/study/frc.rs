@@ -341,7 +341,7 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
         tmax = tmax.max(t);
     }
     let tmin = 10f64.powf(tmin.max(1e-6).log10().floor());
-    let tmax = 10f64.powf(tmax.max(tmin * 10.0).log10().ceil());
+    let tmax = (1.3 * tmax).max(tmin * 10.0);
     let mut full = Panel::new(
         "(a) force transmissibility, Omega in [0.1, 10]",
         Axis::log("frequency ratio Omega = omega / omega_0", lo, hi),
@@ -353,21 +353,21 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
         .filter(|p| p.omega >= spec.zoom[0] && p.omega <= spec.zoom[1])
         .map(|p| p.tr_peak);
     let mut zoom = Panel::new(
-        "(b) resonance region",
+        "(b) resonance region   ● fold   ▲ period doubling   ■ dead-point margin",
         Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),
         Axis::fit("TR = max|F_T| / F_e", zoom_tr.chain([0.0])),
     );
     full.legend = LegendPosition::UpperRight;
     zoom.legend = LegendPosition::UpperRight;
     for (ci, (c, r)) in spec.curves.iter().zip(responses).enumerate() {
-        for (bi, b) in r.branches.iter().enumerate() {
+        let mut labelled_solid = false;
+        let mut labelled_dashed = false;
+        for b in &r.branches {
             let pts: Vec<(f64, f64, bool)> = b
                 .points
                 .iter()
                 .map(|p| (p.omega, p.tr_peak, p.stable))
                 .collect();
-            let mut labelled_solid = bi > 0;
-            let mut labelled_dashed = false;
             for (stable, run) in runs(&pts) {
                 let style = if stable {
                     LineStyle::Solid
@@ -377,7 +377,7 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
                 let label = if stable && !labelled_solid {
                     labelled_solid = true;
                     Some(c.label.clone())
-                } else if !stable && !labelled_dashed && ci == 0 {
+                } else if !stable && !labelled_dashed {
                     labelled_dashed = true;
                     Some(format!("{} (unstable)", c.label))
                 } else {

@@ -397,6 +397,8 @@ impl<P: Problem> Tracer<'_, P> {
         let mut side = 0i32;
         let mut best: Option<Point<P::Info>> = None;
         let mut last_p = f64::NAN;
+        let mut last_s = f64::NAN;
+        let scale = f_a.abs().max(f_b.abs());
         for _ in 0..60 {
             let s = if (f1 - f0).abs() > 0.0 {
                 s1 - f1 * (s1 - s0) / (f1 - f0)
@@ -408,10 +410,12 @@ impl<P: Problem> Tracer<'_, P> {
             let (t, _) = self.tangent(ta)?;
             let pt = self.point(&c, t[n])?;
             let fs = f(&pt);
-            let done = (pt.p - last_p).abs() < 0.1 * self.opts.event_tol
-                || (s1 - s0).abs() < 1e-14
-                || fs == 0.0;
+            // Converged when the arclength has settled (not only the parameter, which is
+            // insensitive to the arclength at a fold) and the parameter meets its tolerance.
+            let settled = (s - last_s).abs() < 1e-10 && (pt.p - last_p).abs() < 0.1 * self.opts.event_tol;
+            let done = settled || (s1 - s0).abs() < 1e-14 || fs.abs() <= 1e-14 * scale;
             last_p = pt.p;
+            last_s = s;
             best = Some(pt);
             if done {
                 return Ok((best.unwrap_or_else(|| a.clone()), true));

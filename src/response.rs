@@ -109,9 +109,43 @@ pub struct ResponseBranch {
 }
 
 impl ResponseBranch {
-    /// The highest tr_peak among stable points.
+    /// The highest tr_peak among stable responses: stable points, and the bifurcations that
+    /// bound a stable part (where the stable response ends, its TR is a supremum).
     pub fn peak(&self) -> Option<Peak> {
-        peak(self.points.iter().filter(|p| p.stable))
+        let points = self
+            .points
+            .iter()
+            .filter(|p| p.stable)
+            .map(|p| (p.omega, p.tr_peak));
+        let bounds = self.stability_bounds().map(|e| (e.omega, e.tr));
+        points
+            .chain(bounds)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(omega, tr)| Peak { omega, tr })
+    }
+
+    /// The largest |y| over stable responses (points and the bifurcations bounding them).
+    pub fn y_max_stable(&self) -> f64 {
+        let points = self
+            .points
+            .iter()
+            .filter(|p| p.stable)
+            .map(|p| (p.y_max, p.y_min));
+        let bounds = self.stability_bounds().map(|e| (e.y_max, e.y_min));
+        points
+            .chain(bounds)
+            .map(|(a, b)| a.abs().max(b.abs()))
+            .fold(0.0, f64::max)
+    }
+
+    /// Events where a stable part of the branch ends (fold, period doubling, Neimark-Sacker).
+    fn stability_bounds(&self) -> impl Iterator<Item = &ResponseEvent> + Clone {
+        self.events.iter().filter(|e| {
+            matches!(
+                e.kind,
+                EventKind::Fold | EventKind::PeriodDoubling | EventKind::NeimarkSacker
+            )
+        })
     }
 
     /// The highest tr_peak among all points.

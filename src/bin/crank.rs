@@ -138,6 +138,7 @@ impl FrcArgs {
             harmonics,
             harmonics_tol: self.harmonics_tol,
             dead_point_margin: self.dead_point_margin,
+            ..FrcSpec::default()
         })
     }
 }

@@ -183,8 +183,10 @@ struct Work {
     lu: DenseLu,
     rhs: Vec<f64>,
     u: Vec<f64>,
-    /// True when jx, jp were evaluated at u.
+    /// True when jx, jp were evaluated at u (and factored with `factored_row`).
     fresh: bool,
+    /// The last row of the bordered matrix last factored.
+    factored_row: Option<Vec<f64>>,
 }
 
 impl Work {
@@ -198,12 +200,17 @@ impl Work {
             rhs: vec![0.0; n + 1],
             u: vec![0.0; n + 1],
             fresh: false,
+            factored_row: None,
         }
     }
 
     /// Fills the bordered matrix [[jx, jp], [row]] and factors it.
     fn factor_bordered(&mut self, row: &[f64]) -> bool {
         let n = self.n;
+        match &mut self.factored_row {
+            Some(r) => r.copy_from_slice(row),
+            None => self.factored_row = Some(row.to_vec()),
+        }
         let m = self.lu.matrix_mut();
         m.as_mut().submatrix_mut(0, 0, n, n).copy_from(&self.jx);
         for j in 0..n {
@@ -344,7 +351,10 @@ impl<P: Problem> Tracer<'_, P> {
                 .jacobian(x, p[0], &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
                 .map_err(|e| e.to_string())?;
         }
-        if !self.w.factor_bordered(previous) {
+        // After a converged correction along `previous`, the factored bordered matrix is
+        // already [[jx, jp], [previous]] at u: reuse it.
+        let reuse = self.w.fresh && self.w.factored_row.as_deref() == Some(previous);
+        if !reuse && !self.w.factor_bordered(previous) {
             return Err(format!("singular bordered Jacobian at p = {}", self.w.u[n]));
         }
         let sign = self.w.lu.determinant_sign();
@@ -412,7 +422,8 @@ impl<P: Problem> Tracer<'_, P> {
             let fs = f(&pt);
             // Converged when the arclength has settled (not only the parameter, which is
             // insensitive to the arclength at a fold) and the parameter meets its tolerance.
-            let settled = (s - last_s).abs() < 1e-10 && (pt.p - last_p).abs() < 0.1 * self.opts.event_tol;
+            let settled =
+                (s - last_s).abs() < 1e-10 && (pt.p - last_p).abs() < 0.1 * self.opts.event_tol;
             let done = settled || (s1 - s0).abs() < 1e-14 || fs.abs() <= 1e-14 * scale;
             last_p = pt.p;
             last_s = s;

@@ -12,7 +12,7 @@ pub struct ContinuationOptions {
     pub initial_step: f64,
     /// Smallest step before the branch is given up (default 1e-9).
     pub min_step: f64,
-    /// Largest step (default 0.02: fine enough to draw the branch without visible corners).
+    /// Largest step (default 0.05; studies that draw branches use 0.02).
     pub max_step: f64,
     /// Lower bound of the parameter: the branch ends on it (default -inf).
     pub p_min: f64,
@@ -39,7 +39,7 @@ impl Default for ContinuationOptions {
         Self {
             initial_step: 0.01,
             min_step: 1e-9,
-            max_step: 0.02,
+            max_step: 0.05,
             p_min: f64::NEG_INFINITY,
             p_max: f64::INFINITY,
             max_points: 5000,

@@ -74,8 +74,11 @@ pub enum Harmonics {
 pub struct HbOptions {
     /// Harmonics (default: auto, tol 1e-7, from 8 up to 256).
     pub harmonics: Harmonics,
-    /// RK4 steps per period for the monodromy (default 0: 2N, twice the AFT samples).
+    /// RK4 steps per period for the monodromy (default 0: max(2N, 512), N the AFT samples).
     pub stability_steps: usize,
+    /// Compute Floquet stability at every point (default true). Without it no point is
+    /// reported stable and period doublings are not detected.
+    pub stability: bool,
     /// Continuation options (bounds are set from the Omega range).
     pub continuation: ContinuationOptions,
 }
@@ -89,6 +92,7 @@ impl Default for HbOptions {
                 max: 256,
             },
             stability_steps: 0,
+            stability: true,
             continuation: ContinuationOptions::default(),
         }
     }
@@ -168,11 +172,12 @@ pub struct HbProblem<'m, O: ForcedOscillator> {
     hb: HarmonicBalance<'m, O>,
     limits: Option<(f64, f64)>,
     dense: aft::Dense,
+    stability: bool,
 }
 
 impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
     /// A problem with H harmonics; `limits` is the usable stroke for the dead-point monitors;
-    /// `steps` RK4 steps per period for the monodromy (0: the default, max(2N, 1024)).
+    /// `steps` RK4 steps per period for the monodromy (0: the default, max(2N, 512)).
     pub fn new(
         model: &'m O,
         harmonics: usize,
@@ -189,7 +194,14 @@ impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
             dense: aft::Dense::new(2 * steps),
             hb,
             limits,
+            stability: true,
         })
+    }
+
+    /// Switches the Floquet analysis at each point on or off.
+    pub fn with_stability(mut self, on: bool) -> Self {
+        self.stability = on;
+        self
     }
 
     /// The HB workspace.
@@ -199,7 +211,7 @@ impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
 
     /// All outputs at a solution.
     pub fn outputs(&mut self, x: &[f64], omega: f64) -> ResponsePoint {
-        outputs(self.hb.model, x, omega, &mut self.dense)
+        outputs(self.hb.model, x, omega, &mut self.dense, self.stability)
     }
 }
 
@@ -232,14 +244,21 @@ impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
 
     fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<ResponsePoint, HbError> {
         let pt = self.outputs(x, p);
-        if pt.multipliers.is_empty() {
+        if self.stability && pt.multipliers.is_empty() {
             return Err(HbError::NotFinite { omega: p });
         }
         let (lo, hi) = self.limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
         out[DEAD_UPPER] = if hi.is_finite() { hi - pt.y_max } else { 1.0 };
         out[DEAD_LOWER] = if lo.is_finite() { pt.y_min - lo } else { 1.0 };
-        out[PERIOD_DOUBLING] = floquet::Floquet::multipliers_period_doubling_test(&pt.multipliers);
-        out[NEIMARK_SACKER] = floquet::Floquet::multipliers_neimark_sacker_test(&pt.multipliers);
+        if self.stability {
+            out[PERIOD_DOUBLING] =
+                floquet::Floquet::multipliers_period_doubling_test(&pt.multipliers);
+            out[NEIMARK_SACKER] =
+                floquet::Floquet::multipliers_neimark_sacker_test(&pt.multipliers);
+        } else {
+            out[PERIOD_DOUBLING] = 1.0;
+            out[NEIMARK_SACKER] = -1.0;
+        }
         Ok(pt)
     }
 }
@@ -301,6 +320,7 @@ pub fn outputs<O: ForcedOscillator>(
     x: &[f64],
     omega: f64,
     dense: &mut aft::Dense,
+    stability: bool,
 ) -> ResponsePoint {
     let h = (x.len() - 1) / 2;
     let fe = model.forcing();
@@ -341,7 +361,11 @@ pub fn outputs<O: ForcedOscillator>(
                 .abs()
         })
         .fold(0.0, f64::max);
-    let fl = floquet::floquet(model, &dense.y, &dense.yt, &dense.ytt, omega);
+    let fl = if stability {
+        floquet::floquet(model, &dense.y, &dense.yt, &dense.ytt, omega)
+    } else {
+        None
+    };
     let stroke = model.stroke();
     ResponsePoint {
         omega,
@@ -396,7 +420,8 @@ fn trace_branch<O: ForcedOscillator>(
     direction: f64,
 ) -> Result<ResponseBranch, HbError> {
     let limits = req.limits(model);
-    let mut problem = HbProblem::new(model, harmonics, limits, opts.stability_steps)?;
+    let mut problem = HbProblem::new(model, harmonics, limits, opts.stability_steps)?
+        .with_stability(opts.stability);
     let mut copts = opts.continuation.clone();
     copts.p_min = req.omega_min;
     copts.p_max = req.omega_max;

@@ -276,8 +276,12 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
                         None => chart.draw_series(LineSeries::new(Vec::new(), style))?,
                     }
                 }
-                LineStyle::Dashed => chart.draw_series(DashedLineSeries::new(piece, 12, 8, style))?,
-                LineStyle::Dotted => chart.draw_series(DashedLineSeries::new(piece, 3, 6, style))?,
+                LineStyle::Dashed => {
+                    chart.draw_series(DashedLineSeries::new(piece, 12, 8, style))?
+                }
+                LineStyle::Dotted => {
+                    chart.draw_series(DashedLineSeries::new(piece, 3, 6, style))?
+                }
             });
         }
         let anno = match last {
@@ -409,7 +413,12 @@ fn clip(pts: &[(f64, f64)], b: (f64, f64, f64, f64)) -> Vec<Vec<(f64, f64)>> {
     let segment = |p: (f64, f64), q: (f64, f64)| -> Option<((f64, f64), (f64, f64))> {
         let (dx, dy) = (q.0 - p.0, q.1 - p.1);
         let (mut t0, mut t1) = (0.0f64, 1.0f64);
-        for (pk, qk) in [(-dx, p.0 - b.0), (dx, b.1 - p.0), (-dy, p.1 - b.2), (dy, b.3 - p.1)] {
+        for (pk, qk) in [
+            (-dx, p.0 - b.0),
+            (dx, b.1 - p.0),
+            (-dy, p.1 - b.2),
+            (dy, b.3 - p.1),
+        ] {
             if pk == 0.0 {
                 if qk < 0.0 {
                     return None;
@@ -423,10 +432,19 @@ fn clip(pts: &[(f64, f64)], b: (f64, f64, f64, f64)) -> Vec<Vec<(f64, f64)>> {
                 }
             }
         }
-        (t0 <= t1).then(|| ((p.0 + t0 * dx, p.1 + t0 * dy), (p.0 + t1 * dx, p.1 + t1 * dy)))
+        (t0 <= t1).then(|| {
+            (
+                (p.0 + t0 * dx, p.1 + t0 * dy),
+                (p.0 + t1 * dx, p.1 + t1 * dy),
+            )
+        })
     };
     if pts.len() == 1 {
-        return if inside(pts[0]) { vec![pts.to_vec()] } else { Vec::new() };
+        return if inside(pts[0]) {
+            vec![pts.to_vec()]
+        } else {
+            Vec::new()
+        };
     }
     let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
     let mut cur: Vec<(f64, f64)> = Vec::new();

@@ -88,6 +88,8 @@ pub struct FrcSpec {
     pub harmonics_tol: f64,
     /// Dead-point margin as a fraction of the crank radius.
     pub dead_point_margin: f64,
+    /// Largest continuation step (arclength in coefficients and Omega); smaller draws smoother.
+    pub max_step: f64,
 }
 
 impl Default for FrcSpec {
@@ -106,6 +108,7 @@ impl Default for FrcSpec {
             harmonics: HarmonicsChoice::default(),
             harmonics_tol: 1e-7,
             dead_point_margin: 0.01,
+            max_step: 0.05,
         }
     }
 }
@@ -155,8 +158,15 @@ impl FrcSpec {
                 }
             }
         };
+        let mut continuation = crate::continuation::ContinuationOptions::default();
+        if !(self.max_step.is_finite() && self.max_step > 0.0 && self.max_step <= 1.0) {
+            return Err(invalid("max_step", &self.max_step.to_string(), "(0, 1]"));
+        }
+        continuation.max_step = self.max_step;
+        continuation.initial_step = continuation.initial_step.min(self.max_step);
         Ok(HbOptions {
             harmonics,
+            continuation,
             ..HbOptions::default()
         })
     }
@@ -278,6 +288,10 @@ pub fn run_fig15(
         let stem = format!("{}_{}", spec.name, slug(&c.label));
         written.extend(write_response(r, &out.join("data"), &stem)?);
     }
+    let summary = fig15_summary(spec, &responses);
+    let path = out.join("data").join(format!("{}_summary.json", spec.name));
+    write_json(&path, &summary)?;
+    written.push(path);
     let figure = fig15_figure(spec, &responses);
     written.extend(render(&figure, &out.join(&spec.name))?);
     Ok((responses, written))
@@ -425,4 +439,88 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
         grid: (1, 2),
         size: (2000, 820),
     }
+}
+
+/// Where a response's TR (tr_peak) crosses a reference curve, by linear interpolation between
+/// neighbouring points: (branch, Omega, TR, stable).
+pub fn crossings(resp: &FrequencyResponse, reference: impl Fn(f64) -> f64) -> Vec<Crossing> {
+    let mut out = Vec::new();
+    for (bi, b) in resp.branches.iter().enumerate() {
+        for w in b.points.windows(2) {
+            let (d0, d1) = (
+                w[0].tr_peak - reference(w[0].omega),
+                w[1].tr_peak - reference(w[1].omega),
+            );
+            if d0 * d1 < 0.0 {
+                let t = d0 / (d0 - d1);
+                let omega = w[0].omega + t * (w[1].omega - w[0].omega);
+                out.push(Crossing {
+                    branch: bi,
+                    omega,
+                    tr: reference(omega),
+                    stable: w[0].stable && w[1].stable,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// A crossing of two transmissibility curves.
+#[derive(Debug, Clone, Serialize)]
+pub struct Crossing {
+    /// Branch of the response.
+    pub branch: usize,
+    /// Frequency (linear interpolation between points spaced at most 0.02 in arclength).
+    pub omega: f64,
+    /// TR there.
+    pub tr: f64,
+    /// Whether the response is stable there.
+    pub stable: bool,
+}
+
+/// Per-curve digest of the Fig. 15 study.
+#[derive(Debug, Clone, Serialize)]
+pub struct CurveDigest {
+    /// The curve's label.
+    pub label: String,
+    /// Highest TR over stable responses (all branches).
+    pub peak_stable: Option<crate::response::Peak>,
+    /// Largest |y| reached by a stable response.
+    pub y_max_stable: f64,
+    /// Crossings with the uncontrolled isolator's analytic TR.
+    pub crossings_with_uncontrolled: Vec<Crossing>,
+    /// The branch summaries.
+    pub summary: crate::response::Summary,
+}
+
+fn fig15_summary(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Vec<CurveDigest> {
+    spec.curves
+        .iter()
+        .zip(responses)
+        .map(|(c, r)| {
+            let peak_stable = r
+                .branches
+                .iter()
+                .filter_map(|b| b.peak())
+                .max_by(|a, b| a.tr.total_cmp(&b.tr));
+            let y_max_stable = r
+                .branches
+                .iter()
+                .map(|b| b.y_max_stable())
+                .fold(0.0, f64::max);
+            let xi = c.xi;
+            CurveDigest {
+                label: c.label.clone(),
+                peak_stable,
+                y_max_stable,
+                crossings_with_uncontrolled: if c.inerter == InerterChoice::None {
+                    Vec::new()
+                } else {
+                    crossings(r, |w| classic_transmissibility(0.0, xi, w))
+                },
+                summary: r.summary(),
+            }
+        })
+        .collect()
 }

@@ -124,3 +124,129 @@ fn table2_prints_json_beside_the_paper() {
     assert_eq!(rows[1]["paper_inertance_kg"], 356.9);
     assert!(rows[1]["inertance_kg"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn frc_rejects_bad_flags_naming_the_field() {
+    let dir = scratch("frc-bad");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
+        (vec!["--xi", "-0.1"], vec!["xi", ">= 0"]),
+        (vec!["--l-ratio", "1.0"], vec!["l_ratio", "> 1"]),
+        (vec!["--xb0-ratio", "11.5"], vec!["xb0_ratio", "(9, 11)"]),
+        (
+            vec!["--omega-min", "2", "--omega-max", "1"],
+            vec!["omega_max", "> omega_min"],
+        ),
+        (vec!["--harmonics", "0"], vec!["--harmonics"]),
+        (vec!["--harmonics", "many"], vec!["--harmonics"]),
+        (vec!["--fe", "nan"], vec!["f_e"]),
+        (vec!["--mu-in", "-1"], vec!["mu_in"]),
+        (
+            vec!["--dead-point-margin", "1.5"],
+            vec!["dead_point_margin"],
+        ),
+        (vec!["--inerter", "magic"], vec!["--inerter"]),
+    ];
+    for (flags, words) in cases {
+        let mut args = vec!["frc", "--out", o, "--json"];
+        args.extend(flags);
+        let res = crank(&args);
+        assert_fails_naming(&res, &words);
+        assert!(!out.exists() || std::fs::read_dir(&out).unwrap().next().is_none());
+    }
+}
+
+#[test]
+fn frc_json_summary_has_the_documented_keys() {
+    let res = crank(&["frc", "--inerter", "classic", "--harmonics", "3", "--json"]);
+    assert!(
+        res.status.success(),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+    let b = &v["branches"][0];
+    for key in [
+        "end_reason",
+        "points",
+        "harmonics",
+        "y_max",
+        "peak",
+        "peak_all",
+        "events",
+    ] {
+        assert!(b.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(b["end_reason"], "range");
+    assert_eq!(b["harmonics"], 3);
+}
+
+#[test]
+fn study_rejects_bad_files_and_leaves_nothing() {
+    let dir = scratch("study-bad");
+    let good = "name = \"f\"\nzoom = [0.5, 1.2]\n[[curves]]\nlabel = \"c\"\ninerter = \"classic\"\nharmonics = 3\n";
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        (
+            good.replace("harmonics = 3", "harmonics = 3\nharmonix = 4"),
+            vec!["harmonix"],
+        ),
+        (
+            good.replace("harmonics = 3", "harmonics = 0"),
+            vec!["harmonics"],
+        ),
+        (good.replace("harmonics = 3", "xi = \"small\""), vec!["xi"]),
+        (good.replace("harmonics = 3", "xi = -1.0"), vec!["xi"]),
+        (
+            good.replace(
+                "inerter = \"classic\"",
+                "inerter = \"crank\"\nl_ratio = 0.5",
+            ),
+            vec!["l_ratio"],
+        ),
+        (
+            good.replace(
+                "inerter = \"classic\"",
+                "inerter = \"crank\"\nxb0_ratio = 12.0",
+            ),
+            vec!["xb0_ratio"],
+        ),
+        (
+            good.replace("harmonics = 3", "omega_min = 3.0\nomega_max = 1.0"),
+            vec!["omega_max"],
+        ),
+        (
+            good.replace("zoom = [0.5, 1.2]", "zoom = [1.2, 0.5]"),
+            vec!["zoom"],
+        ),
+    ];
+    for (spec, words) in cases {
+        let path = dir.join("s.toml");
+        std::fs::write(&path, spec).unwrap();
+        let out = dir.join("out");
+        let res = crank(&[
+            "study",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_fails_naming(&res, &words);
+        assert!(!out.exists(), "output left behind");
+    }
+    // And the good file works.
+    let path = dir.join("s.toml");
+    std::fs::write(&path, good).unwrap();
+    let out = dir.join("out");
+    let res = crank(&[
+        "study",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        res.status.success(),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    assert!(out.join("f.png").exists() && out.join("f.svg").exists());
+}

@@ -53,25 +53,25 @@ struct FrcArgs {
     #[arg(long, value_enum, default_value = "crank")]
     inerter: InerterArg,
     /// Nominal inertance-to-mass ratio mu_in (>= 0).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     mu_in: f64,
     /// Damping ratio xi (>= 0).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     xi: f64,
     /// L = l / r (> 1).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     l_ratio: f64,
     /// X_B0 = x_B0 / r, in (L - 1, L + 1).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     xb0_ratio: f64,
     /// Force amplitude F_e = f_e / (k r) (> 0).
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
     fe: f64,
     /// Lower end of the Omega range (> 0).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     omega_min: f64,
     /// Upper end of the Omega range (> omega-min).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     omega_max: f64,
     /// Solver: hb.
     #[arg(long, value_enum, default_value = "hb")]
@@ -80,10 +80,10 @@ struct FrcArgs {
     #[arg(long, default_value = "auto")]
     harmonics: String,
     /// Tolerance of --harmonics auto (share of the top half of the harmonics).
-    #[arg(long, default_value_t = 1e-7)]
+    #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
     harmonics_tol: f64,
     /// Stop a branch this fraction of the crank radius before a dead point.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     dead_point_margin: f64,
     /// Write frc.csv (every point) and frc_summary.json here.
     #[arg(long)]

@@ -266,6 +266,9 @@ pub fn newton<P: Problem>(
         w.lu.solve_in_place(&mut w.rhs);
         let step = norm(&w.rhs[..n]);
         if res < opts.residual_tol && step < opts.step_tol {
+            for i in 0..n {
+                x[i] += w.rhs[i];
+            }
             return Ok((it, res));
         }
         for i in 0..n {
@@ -296,23 +299,42 @@ impl<P: Problem> Tracer<'_, P> {
     /// Newton on the bordered system from u_pred along `t`; u (in w.u) ends on the hyperplane
     /// t . (u - u_pred) = 0.
     fn correct(&mut self, u_pred: &[f64], t: &[f64]) -> Result<Corrected, String> {
+        // Newton-chord: the bordered Jacobian is factored at the predictor and reused while the
+        // residual falls at least fourfold per iteration; otherwise it is refreshed.
         let n = self.w.n;
         self.w.u.copy_from_slice(u_pred);
         self.w.fresh = false;
         let mut res = f64::INFINITY;
+        let mut refresh = true;
         for it in 0..=self.opts.max_iterations {
             let (x, p) = self.w.u.split_at(n);
             let p = p[0];
-            self.problem
-                .jacobian(x, p, &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
-                .map_err(|e| e.to_string())?;
+            let previous = res;
+            if refresh {
+                self.problem
+                    .jacobian(x, p, &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
+                    .map_err(|e| e.to_string())?;
+            } else {
+                self.problem
+                    .residual(x, p, &mut self.w.r)
+                    .map_err(|e| e.to_string())?;
+            }
             res = norm(&self.w.r);
             if !res.is_finite() {
                 return Err(format!("non-finite residual at p = {p}"));
             }
-            if !self.w.factor_bordered(t) {
+            if !refresh && res > 0.25 * previous {
+                // Slow chord convergence: refresh the Jacobian here and redo this iteration.
+                self.problem
+                    .jacobian(x, p, &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
+                    .map_err(|e| e.to_string())?;
+                refresh = true;
+            }
+            if refresh && !self.w.factor_bordered(t) {
                 return Err(format!("singular bordered Jacobian at p = {p}"));
             }
+            let jacobian_here = refresh;
+            refresh = false;
             for i in 0..n {
                 self.w.rhs[i] = -self.w.r[i];
             }
@@ -324,7 +346,13 @@ impl<P: Problem> Tracer<'_, P> {
             self.w.lu.solve_in_place(&mut self.w.rhs);
             let step = norm(&self.w.rhs);
             if res < self.opts.residual_tol && step < self.opts.step_tol {
-                self.w.fresh = true;
+                // Apply the last (tiny) correction too: a chord iterate is only linearly
+                // convergent, so its error is about this step. The Jacobian, evaluated within
+                // step_tol of the result, still serves the tangent.
+                for i in 0..=n {
+                    self.w.u[i] += self.w.rhs[i];
+                }
+                self.w.fresh = jacobian_here;
                 return Ok(Corrected {
                     iterations: it,
                     residual: res,

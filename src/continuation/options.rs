@@ -12,7 +12,8 @@ pub struct ContinuationOptions {
     pub initial_step: f64,
     /// Smallest step before the branch is given up (default 1e-9).
     pub min_step: f64,
-    /// Largest step (default 0.05; studies that draw branches use 0.02).
+    /// Largest step (default 0.2; the tangent-angle limit keeps curved parts finely resolved;
+    /// studies that draw branches use 0.02).
     pub max_step: f64,
     /// Lower bound of the parameter: the branch ends on it (default -inf).
     pub p_min: f64,
@@ -26,7 +27,8 @@ pub struct ContinuationOptions {
     pub step_tol: f64,
     /// Most Newton iterations per correction (default 12).
     pub max_iterations: usize,
-    /// Iterations the step control aims for: fewer grow the step, more shrink it (default 4).
+    /// Newton-chord iterations the step control aims for: fewer grow the step, more shrink it
+    /// (default 6).
     pub target_iterations: usize,
     /// Largest angle between successive unit tangents, radians (default 0.15).
     pub max_angle: f64,
@@ -39,14 +41,14 @@ impl Default for ContinuationOptions {
         Self {
             initial_step: 0.01,
             min_step: 1e-9,
-            max_step: 0.05,
+            max_step: 0.2,
             p_min: f64::NEG_INFINITY,
             p_max: f64::INFINITY,
             max_points: 5000,
             residual_tol: 1e-12,
             step_tol: 1e-10,
             max_iterations: 12,
-            target_iterations: 4,
+            target_iterations: 6,
             max_angle: 0.15,
             event_tol: 1e-11,
         }

@@ -52,6 +52,8 @@ pub struct HarmonicBalance<'m, O: ForcedOscillator> {
     sgv: Vec<C>,
     sga: Vec<C>,
     sgo: Vec<C>,
+    /// Two-sided spectra of dg/dy, dg/da, dg/dv on harmonics -2H..2H, for the Jacobian.
+    ext: [Vec<C>; 3],
 }
 
 impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
@@ -98,6 +100,7 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
             sgv: vec![C::default(); m],
             sga: vec![C::default(); m],
             sgo: vec![C::default(); m],
+            ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
         })
     }
 
@@ -234,31 +237,33 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
         let xi = self.model.xi();
         let h = self.h;
         let dim = self.dim();
+        // Two-sided spectra of dg/dy, dg/da, dg/dv on harmonics -2H..2H (offset 2H).
+        let off = 2 * h as i64;
+        for m in -off..=off {
+            let i = (m + off) as usize;
+            self.ext[0][i] = self.coef(&self.sgy, m);
+            self.ext[1][i] = self.coef(&self.sga, m);
+            self.ext[2][i] = self.coef(&self.sgv, m);
+        }
+        let [ey, ea, ev] = &self.ext;
+        let o = 2 * h;
         // Column of c0: dg/dy itself.
         for j in 0..=h {
-            let z = self.coef(&self.sgy, j as i64);
-            put(jx, j, 0, z);
+            put(jx, j, 0, ey[o + j]);
         }
+        let inv_2i = C::new(0.0, -0.5);
         for k in 1..=h {
-            let kk = k as i64;
             let kw = k as f64 * omega;
             let k2w2 = kw * kw;
             for j in 0..=h {
-                let jj = j as i64;
-                let gym = self.coef(&self.sgy, jj - kk);
-                let gyp = self.coef(&self.sgy, jj + kk);
-                let gam = self.coef(&self.sga, jj - kk);
-                let gap = self.coef(&self.sga, jj + kk);
-                let gvm = self.coef(&self.sgv, jj - kk);
-                let gvp = self.coef(&self.sgv, jj + kk);
-                let wm = gym - gam * k2w2;
-                let wp = gyp - gap * k2w2;
-                let half = 0.5;
-                let inv_2i = C::new(0.0, -0.5);
+                let (m, p) = (o + j - k, o + j + k);
+                let wm = ey[m] - ea[m] * k2w2;
+                let wp = ey[p] - ea[p] * k2w2;
+                let (gvm, gvp) = (ev[m], ev[p]);
                 // a_k: W cos(k theta) - k Omega G_v sin(k theta)
-                let pa = (wm + wp) * half - (gvm - gvp) * inv_2i * kw;
+                let pa = (wm + wp) * 0.5 - (gvm - gvp) * inv_2i * kw;
                 // b_k: W sin(k theta) + k Omega G_v cos(k theta)
-                let pb = (wm - wp) * inv_2i + (gvm + gvp) * (half * kw);
+                let pb = (wm - wp) * inv_2i + (gvm + gvp) * (0.5 * kw);
                 put(jx, j, 2 * k - 1, pa);
                 put(jx, j, 2 * k, pb);
             }
@@ -286,8 +291,17 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
     }
 
     /// The normalised complex coefficient of harmonic m (any integer) of a sampled signal.
+    #[inline]
     fn coef(&self, s: &[C], m: i64) -> C {
         let n = self.n as i64;
+        // |m| <= 2H <= N/2 with the default oversampling: no wrap-around.
+        if m.abs() <= n / 2 {
+            return if m >= 0 {
+                s[m as usize]
+            } else {
+                s[(-m) as usize].conj()
+            };
+        }
         let m = m.rem_euclid(n);
         if m <= n / 2 {
             s[m as usize]

@@ -82,23 +82,30 @@ pub fn floquet<O: ForcedOscillator>(
     ytt: &[f64],
     omega: f64,
 ) -> Option<Floquet> {
-    let m = y.len();
     let xi = model.xi();
-    // Coefficients of d'' = -(k d + c d') at each grid phase.
-    let mut k = vec![0.0; m + 1];
-    let mut c = vec![0.0; m + 1];
-    for i in 0..m {
-        let (v, a) = (omega * yt[i], omega * omega * ytt[i]);
-        let p = model.nonlinear(y[i], v, a);
-        let mass = 1.0 + p.da;
-        k[i] = (1.0 + p.dy) / mass;
-        c[i] = (2.0 * xi + p.dv) / mass;
-    }
-    k[m] = k[0];
-    c[m] = c[0];
+    let (k, c): (Vec<f64>, Vec<f64>) = (0..y.len())
+        .map(|i| {
+            let p = model.nonlinear(y[i], omega * yt[i], omega * omega * ytt[i]);
+            linear_coefficients(xi, &p)
+        })
+        .unzip();
+    floquet_from_coefficients(&k, &c, omega)
+}
+
+/// The coefficients (k, c) of the variational equation d'' + c d' + k d = 0 at one instant.
+pub fn linear_coefficients(xi: f64, p: &crate::model::Partials) -> (f64, f64) {
+    let mass = 1.0 + p.da;
+    ((1.0 + p.dy) / mass, (2.0 * xi + p.dv) / mass)
+}
+
+/// Monodromy of d'' + c(theta) d' + k(theta) d = 0 from k, c on m equally spaced phases of one
+/// period 2 pi / omega (m / 2 RK4 steps, midpoints on the odd phases).
+pub fn floquet_from_coefficients(k: &[f64], c: &[f64], omega: f64) -> Option<Floquet> {
+    let m = k.len();
+    let at = |v: &[f64], i: usize| v[i % m];
     let period = 2.0 * std::f64::consts::PI / omega;
     let h = period / (m / 2) as f64;
-    let f = |i: usize, z: [f64; 2]| [z[1], -k[i] * z[0] - c[i] * z[1]];
+    let f = |i: usize, z: [f64; 2]| [z[1], -at(k, i) * z[0] - at(c, i) * z[1]];
     let mut cols = [[1.0, 0.0], [0.0, 1.0]];
     for col in cols.iter_mut() {
         let mut z = *col;

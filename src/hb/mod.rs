@@ -266,10 +266,13 @@ impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
 /// Value and the first four theta-derivatives of the Fourier series x at phase theta.
 fn series(x: &[f64], theta: f64) -> [f64; 5] {
     let mut d = [x[0], 0.0, 0.0, 0.0, 0.0];
+    // cos(k theta), sin(k theta) by the angle-addition recurrence (one sin_cos in all).
+    let (s1, c1) = theta.sin_cos();
+    let (mut s, mut c) = (0.0, 1.0);
     for k in 1..=(x.len() - 1) / 2 {
+        (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
         let (a, b) = (x[2 * k - 1], x[2 * k]);
         let kf = k as f64;
-        let (s, c) = (kf * theta).sin_cos();
         let (p, q) = (a * c + b * s, -a * s + b * c);
         d[0] += p;
         d[1] += kf * q;
@@ -353,16 +356,21 @@ pub fn outputs<O: ForcedOscillator>(
         let d = series(x, t);
         (-d[0], -d[1], -d[2])
     });
-    let force_peak = (0..m)
-        .map(|i| {
-            model
-                .nonlinear(dense.y[i], omega * dense.yt[i], w2 * dense.ytt[i])
-                .g
-                .abs()
-        })
-        .fold(0.0, f64::max);
+    // One pass over the grid: the inerter force and the variational coefficients.
+    let xi = model.xi();
+    let mut force_peak = 0.0f64;
+    let (mut kk, mut cc) = (Vec::with_capacity(m), Vec::with_capacity(m));
+    for i in 0..m {
+        let p = model.nonlinear(dense.y[i], omega * dense.yt[i], w2 * dense.ytt[i]);
+        force_peak = force_peak.max(p.g.abs());
+        if stability {
+            let (k, c) = floquet::linear_coefficients(xi, &p);
+            kk.push(k);
+            cc.push(c);
+        }
+    }
     let fl = if stability {
-        floquet::floquet(model, &dense.y, &dense.yt, &dense.ytt, omega)
+        floquet::floquet_from_coefficients(&kk, &cc, omega)
     } else {
         None
     };

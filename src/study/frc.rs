@@ -108,7 +108,7 @@ impl Default for FrcSpec {
             harmonics: HarmonicsChoice::default(),
             harmonics_tol: 1e-7,
             dead_point_margin: 0.01,
-            max_step: 0.05,
+            max_step: 0.2,
         }
     }
 }

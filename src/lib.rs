@@ -3,6 +3,8 @@
 //! Rooms, with arrows pointing one way: [`model`] (physics) -> solvers -> continuation ->
 //! optimisation -> studies; [`plot`] draws results and knows nothing of solvers.
 #![warn(missing_docs)]
+// Index loops mirror the equations (harmonic k, sample i) and are kept as written.
+#![allow(clippy::needless_range_loop)]
 
 pub mod continuation;
 pub mod hb;

@@ -76,7 +76,7 @@ impl DenseLu {
 
     /// Sign of the determinant of the last factored matrix (+1 or -1; 0 if singular).
     pub fn determinant_sign(&self) -> f64 {
-        let mut sign = if self.transpositions % 2 == 0 {
+        let mut sign = if self.transpositions.is_multiple_of(2) {
             1.0
         } else {
             -1.0

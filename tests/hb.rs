@@ -91,7 +91,7 @@ fn random_state(seed: u64, h: usize, peak: f64) -> Vec<f64> {
         (s % 1_000_000) as f64 / 1_000_000.0 - 0.5
     };
     let mut x: Vec<f64> = (0..2 * h + 1)
-        .map(|i| rnd() * 0.6f64.powi(((i + 1) / 2) as i32))
+        .map(|i| rnd() * 0.6f64.powi(i.div_ceil(2) as i32))
         .collect();
     x[0] *= 0.2;
     let (y, _, _) = crank_inerter::hb::series_grid(&x, 4096);

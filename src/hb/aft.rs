@@ -71,7 +71,7 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
                 allowed: "[1, 10000]",
             });
         }
-        if samples % 2 != 0 || samples < 2 * harmonics + 2 {
+        if !samples.is_multiple_of(2) || samples < 2 * harmonics + 2 {
             return Err(HbError::InvalidOption {
                 field: "samples",
                 value: samples as f64,

@@ -289,7 +289,7 @@ fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> (f64, f64
     let mut t = theta;
     for _ in 0..10 {
         let (_, d1, d2) = f(t);
-        if !(d2 < 0.0) {
+        if d2.is_nan() || d2 >= 0.0 {
             return grid_value;
         }
         let next = t - d1 / d2;

@@ -53,7 +53,7 @@ impl CrankGeometry {
     pub fn new(r: f64, l: f64, x_b0: f64) -> Result<Self, ModelError> {
         positive("r", r)?;
         finite("l", l)?;
-        if !(l > r) {
+        if l <= r {
             return Err(ModelError::OutOfRange {
                 field: "l",
                 value: l,
@@ -67,7 +67,7 @@ impl CrankGeometry {
     /// The non-dimensional geometry of eqs 30-31: r = 1, l = L, x_b0 = X_B0.
     pub fn nondimensional(l_ratio: f64, xb0_ratio: f64) -> Result<Self, ModelError> {
         finite("l_ratio", l_ratio)?;
-        if !(l_ratio > 1.0) {
+        if l_ratio <= 1.0 {
             return Err(ModelError::OutOfRange {
                 field: "l_ratio",
                 value: l_ratio,

@@ -432,7 +432,7 @@ fn clip(pts: &[(f64, f64)], b: (f64, f64, f64, f64)) -> Vec<Vec<(f64, f64)>> {
                 }
             }
         }
-        (t0 <= t1).then(|| {
+        (t0 <= t1).then_some({
             (
                 (p.0 + t0 * dx, p.1 + t0 * dy),
                 (p.0 + t1 * dx, p.1 + t1 * dy),

@@ -167,6 +167,14 @@ fn rows(rec: &TestRecord) -> Vec<Row> {
 
 type Built = (String, Figure, Vec<(String, TestRecord)>);
 
+/// One line of a test figure: label, colour, style and the force part it shows.
+type PartLine = (
+    &'static str,
+    usize,
+    LineStyle,
+    fn(&crate::model::ForceParts) -> f64,
+);
+
 fn device<'a>(spec: &'a LoopsSpec, key: &str) -> Result<&'a CrankDevice, StudyError> {
     spec.devices.get(key).ok_or_else(|| StudyError::Spec {
         path: PathBuf::from("loops study"),
@@ -218,20 +226,19 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
             frequency,
         } => {
             let (d, rec) = test(spec, device, *amplitude, *frequency)?;
-            let parts: Vec<(&str, usize, LineStyle, fn(&crate::model::ForceParts) -> f64)> =
-                if matches!(f, FigureSpec::Test { .. }) {
-                    vec![
-                        ("total F (eq 26)", 0, LineStyle::Solid, |p| p.total),
-                        ("inertia F_I (eq 16)", 1, LineStyle::Solid, |p| p.inertia),
-                        ("friction F_f (eq 24)", 2, LineStyle::Dashed, |p| p.friction),
-                    ]
-                } else {
-                    vec![
-                        ("inertia F_I", 0, LineStyle::Solid, |p| p.inertia),
-                        ("f_I1 = I_m a x''", 1, LineStyle::Dashed, |p| p.f_i1),
-                        ("f_I2 = I_m b x'²", 2, LineStyle::Dotted, |p| p.f_i2),
-                    ]
-                };
+            let parts: Vec<PartLine> = if matches!(f, FigureSpec::Test { .. }) {
+                vec![
+                    ("total F (eq 26)", 0, LineStyle::Solid, |p| p.total),
+                    ("inertia F_I (eq 16)", 1, LineStyle::Solid, |p| p.inertia),
+                    ("friction F_f (eq 24)", 2, LineStyle::Dashed, |p| p.friction),
+                ]
+            } else {
+                vec![
+                    ("inertia F_I", 0, LineStyle::Solid, |p| p.inertia),
+                    ("f_I1 = I_m a x''", 1, LineStyle::Dashed, |p| p.f_i1),
+                    ("f_I2 = I_m b x'²", 2, LineStyle::Dotted, |p| p.f_i2),
+                ]
+            };
             let all = parts
                 .iter()
                 .flat_map(|(_, _, _, g)| rec.force.iter().map(g))

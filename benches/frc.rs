@@ -13,6 +13,7 @@ fn fig15(c: &mut Criterion) {
         omega_min: 0.1,
         omega_max: 10.0,
         dead_point_margin: 0.01,
+        starts: Vec::new(),
     };
     let mut group = c.benchmark_group("fig15_crank_hb");
     group.sample_size(20);

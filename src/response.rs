@@ -70,6 +70,8 @@ pub struct ResponseEvent {
     pub stable_after: bool,
     /// False if the location did not reach its tolerance.
     pub located: bool,
+    /// Index of the branch point just before the event.
+    pub after: usize,
 }
 
 /// How a branch ended.
@@ -109,6 +111,42 @@ pub struct ResponseBranch {
 }
 
 impl ResponseBranch {
+    /// The same branch in the opposite order (events re-indexed, stability after re-read).
+    pub fn reversed(mut self) -> Self {
+        let n = self.points.len();
+        self.points.reverse();
+        self.events.reverse();
+        for e in &mut self.events {
+            e.after = (n.saturating_sub(2)).saturating_sub(e.after);
+            if e.kind != EventKind::DeadPoint {
+                if let Some(p) = self.points.get(e.after + 1) {
+                    e.stable_after = p.stable;
+                }
+            }
+        }
+        self
+    }
+
+    /// The (Omega, TR) of the first and last points.
+    pub fn ends(&self) -> Vec<(f64, f64)> {
+        [self.points.first(), self.points.last()]
+            .into_iter()
+            .flatten()
+            .map(|p| (p.omega, p.tr_peak))
+            .collect()
+    }
+
+    /// True if the two branches share an end point: continuation is deterministic, so they are
+    /// the same branch (traced from different starts).
+    pub fn shares_end_with(&self, other: &ResponseBranch) -> bool {
+        self.ends().iter().any(|a| {
+            other
+                .ends()
+                .iter()
+                .any(|b| (a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-6 * (1.0 + a.1.abs()))
+        })
+    }
+
     /// The highest tr_peak among stable responses: stable points, and the bifurcations that
     /// bound a stable part (where the stable response ends, its TR is a supremum).
     pub fn peak(&self) -> Option<Peak> {

@@ -14,6 +14,7 @@ fn fig15_request() -> FrcRequest {
         omega_min: 0.1,
         omega_max: 10.0,
         dead_point_margin: 0.01,
+        starts: Vec::new(),
     }
 }
 
@@ -171,6 +172,7 @@ fn duffing_single_harmonic_folds_match_closed_form() {
         omega_min: 0.5,
         omega_max: 2.5,
         dead_point_margin: 0.01,
+        starts: Vec::new(),
     };
     let r = frequency_response(&d, &req, &fixed(1)).unwrap();
     let folds: Vec<_> = r
@@ -263,6 +265,7 @@ fn options_are_validated() {
         omega_min: 2.0,
         omega_max: 1.0,
         dead_point_margin: 0.01,
+        starts: Vec::new(),
     };
     let e = frequency_response(&iso, &bad, &fixed(8)).unwrap_err();
     assert!(e.to_string().contains("omega_max"), "{e}");
@@ -274,4 +277,41 @@ fn options_are_validated() {
     let e = frequency_response(&iso, &fig15_request(), &opts).unwrap_err();
     assert!(e.to_string().contains("max_step"), "{e}");
     assert!(HarmonicBalance::new(&iso, 0).is_err());
+}
+
+#[test]
+fn a_start_on_a_known_branch_adds_no_branch() {
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let mut req = fig15_request();
+    let plain = frequency_response(&iso, &req, &fixed(16)).unwrap();
+    // A rough guess on the resonant (upper) branch and one on the low branch.
+    req.starts = vec![
+        crank_inerter::hb::StartPoint {
+            omega: 0.7,
+            amplitude: 0.9,
+        },
+        crank_inerter::hb::StartPoint {
+            omega: 0.65,
+            amplitude: 0.05,
+        },
+    ];
+    let started = frequency_response(&iso, &req, &fixed(16)).unwrap();
+    assert_eq!(plain.branches.len(), started.branches.len());
+}
+
+#[test]
+fn reversing_a_branch_twice_restores_it() {
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let r = frequency_response(&iso, &fig15_request(), &fixed(16)).unwrap();
+    for b in &r.branches {
+        let back = b.clone().reversed();
+        assert_eq!(back.points.first(), b.points.last());
+        for e in &back.events {
+            // Each event sits between its neighbours in the new order too.
+            let (p, q) = (&back.points[e.after], &back.points[e.after + 1]);
+            let (lo, hi) = (p.omega.min(q.omega) - 1e-9, p.omega.max(q.omega) + 1e-9);
+            assert!(e.omega >= lo && e.omega <= hi || e.kind == EventKind::Fold);
+        }
+        assert_eq!(&back.reversed(), b);
+    }
 }

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+use crank_inerter::hb::StartPoint;
 use crank_inerter::study::frc::{FrcSpec, HarmonicsChoice, InerterChoice, Method};
 use crank_inerter::study::{self, frc, loops, table2};
 
@@ -85,6 +86,9 @@ struct FrcArgs {
     /// Stop a branch this fraction of the crank radius before a dead point.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     dead_point_margin: f64,
+    /// An extra starting point OMEGA:AMPLITUDE (guess y = AMPLITUDE cos(Omega tau)); repeatable.
+    #[arg(long, value_name = "OMEGA:AMPLITUDE")]
+    start: Vec<String>,
     /// Write frc.csv (every point) and frc_summary.json here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -118,8 +122,21 @@ impl FrcArgs {
                 ),
             }
         };
+        let mut starts = Vec::new();
+        for s in &self.start {
+            let parsed = s.split_once(':').and_then(|(w, a)| {
+                Some((w.trim().parse::<f64>().ok()?, a.trim().parse::<f64>().ok()?))
+            });
+            match parsed {
+                Some((omega, amplitude)) => starts.push(StartPoint { omega, amplitude }),
+                None => anyhow::bail!(
+                    "`--start` = {s} is not of the form OMEGA:AMPLITUDE (two numbers)"
+                ),
+            }
+        }
         Ok(FrcSpec {
             label: "frc".into(),
+            starts,
             inerter: match self.inerter {
                 InerterArg::Crank => InerterChoice::Crank,
                 InerterArg::Classic => InerterChoice::Classic,

@@ -244,7 +244,9 @@ pub fn newton<P: Problem>(
     let mut e = vec![0.0; n + 1];
     e[n] = 1.0;
     let mut res = f64::INFINITY;
-    for it in 0..=opts.max_iterations {
+    // A starting guess may be rough: allow four times the corrector's iterations.
+    let max_iterations = 4 * opts.max_iterations;
+    for it in 0..=max_iterations {
         problem
             .jacobian(x, p, &mut w.r, &mut w.jx, &mut w.jp)
             .map_err(|err| ContinuationError::Problem {
@@ -271,14 +273,27 @@ pub fn newton<P: Problem>(
             }
             return Ok((it, res));
         }
-        for i in 0..n {
-            x[i] += w.rhs[i];
+        // Backtracking: halve the step while the trial fails or the residual grows, so that a
+        // rough first guess does not throw Newton out of the model's domain.
+        let mut lambda = 1.0;
+        let mut trial = x.to_vec();
+        for _ in 0..30 {
+            for i in 0..n {
+                trial[i] = x[i] + lambda * w.rhs[i];
+            }
+            let ok = problem.residual(&trial, p, &mut w.r).is_ok()
+                && norm(&w.r) < res.max(1e-300) * (1.0 - 1e-4 * lambda);
+            if ok {
+                break;
+            }
+            lambda *= 0.5;
         }
+        x.copy_from_slice(&trial);
     }
     Err(ContinuationError::CorrectorDiverged {
         p,
         residual: res,
-        iterations: opts.max_iterations,
+        iterations: max_iterations,
     })
 }
 

@@ -108,6 +108,19 @@ pub struct FrcRequest {
     /// A branch stops when the motion comes within this fraction of the crank radius r (the
     /// one-sided stroke) of a dead point: 0.01 stops at |Y| = 0.99 when X_B0 = L.
     pub dead_point_margin: f64,
+    /// Further starting points (Omega, first-harmonic amplitude a_1 of the guess), each traced
+    /// both ways; a branch already found is not repeated.
+    pub starts: Vec<StartPoint>,
+}
+
+/// A starting guess for continuation: y = amplitude cos(Omega tau) at Omega.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartPoint {
+    /// Frequency.
+    pub omega: f64,
+    /// Amplitude of the cos term of the first guess.
+    pub amplitude: f64,
 }
 
 impl FrcRequest {
@@ -425,6 +438,7 @@ fn trace_branch<O: ForcedOscillator>(
     opts: &HbOptions,
     harmonics: usize,
     omega0: f64,
+    amplitude: Option<f64>,
     direction: f64,
 ) -> Result<ResponseBranch, HbError> {
     let limits = req.limits(model);
@@ -433,7 +447,14 @@ fn trace_branch<O: ForcedOscillator>(
     let mut copts = opts.continuation.clone();
     copts.p_min = req.omega_min;
     copts.p_max = req.omega_max;
-    let x0 = linear_guess(model, omega0, harmonics);
+    let x0 = match amplitude {
+        Some(a) => {
+            let mut x = vec![0.0; 2 * harmonics + 1];
+            x[1] = a;
+            x
+        }
+        None => linear_guess(model, omega0, harmonics),
+    };
     let branch = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
     Ok(convert(&branch, harmonics, limits))
 }
@@ -474,6 +495,7 @@ fn convert(
                 next.stable
             },
             located: e.converged,
+            after: e.after,
         });
     }
     // Every change of stability must sit at a located bifurcation; report any that does not.
@@ -498,6 +520,7 @@ fn convert(
                     y_min: points[i].y_min,
                     stable_after: points[i].stable,
                     located: false,
+                    after: i - 1,
                 });
             }
         }
@@ -535,15 +558,33 @@ fn convert(
     }
 }
 
-/// True if two branches end and start at the same solution (one is the other traced back).
-fn same_end(a: &ResponseBranch, b: &ResponseBranch) -> bool {
-    match (a.points.last(), b.points.first()) {
-        (Some(p), Some(q)) => {
-            (p.omega - q.omega).abs() < 1e-9
-                && (p.tr_peak - q.tr_peak).abs() < 1e-6 * (1.0 + p.tr_peak)
-        }
-        _ => false,
-    }
+/// Joins the two halves traced from one start point: the backward half reversed, then the
+/// forward half. Reports the more serious of the two ends.
+fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
+    let rank = |e: EndReason| match e {
+        EndReason::Range => 0,
+        EndReason::DeadPoint => 1,
+        EndReason::Failure => 2,
+    };
+    let (end_reason, first) = if rank(back.end_reason) > rank(fwd.end_reason) {
+        (back.end_reason, &back.end_message)
+    } else {
+        (fwd.end_reason, &fwd.end_message)
+    };
+    let end_message = format!(
+        "{first} (one end: {}; other end: {})",
+        back.end_message, fwd.end_message
+    );
+    let mut b = back.clone().reversed();
+    let offset = b.points.len().saturating_sub(1);
+    b.points.extend(fwd.points.into_iter().skip(1));
+    b.events.extend(fwd.events.into_iter().map(|mut e| {
+        e.after += offset;
+        e
+    }));
+    b.end_reason = end_reason;
+    b.end_message = end_message;
+    b
 }
 
 /// Every branch over [omega_min, omega_max]: continuation from both ends, merged where they
@@ -555,9 +596,9 @@ pub fn frequency_response<O: ForcedOscillator>(
 ) -> Result<FrequencyResponse, HbError> {
     req.validate()?;
     opts.continuation.validate()?;
-    let run = |omega0: f64, dir: f64| -> Result<ResponseBranch, HbError> {
+    let run = |omega0: f64, amp: Option<f64>, dir: f64| -> Result<ResponseBranch, HbError> {
         match opts.harmonics {
-            Harmonics::Fixed(h) => trace_branch(model, req, opts, h, omega0, dir),
+            Harmonics::Fixed(h) => trace_branch(model, req, opts, h, omega0, amp, dir),
             Harmonics::Auto { tol, start, max } => {
                 if !(tol > 0.0 && tol < 1.0) {
                     return Err(HbError::InvalidOption {
@@ -568,7 +609,7 @@ pub fn frequency_response<O: ForcedOscillator>(
                 }
                 let mut h = start.max(2);
                 loop {
-                    let b = trace_branch(model, req, opts, h, omega0, dir)?;
+                    let b = trace_branch(model, req, opts, h, omega0, amp, dir)?;
                     let worst = b
                         .points
                         .iter()
@@ -582,19 +623,26 @@ pub fn frequency_response<O: ForcedOscillator>(
             }
         }
     };
-    let up = run(req.omega_min, 1.0)?;
-    let down = run(req.omega_max, -1.0)?;
-    let mut branches = vec![up.clone()];
-    let duplicate = same_end(&up, &down)
-        || same_end(&down, &up)
-        || (up.end_reason == EndReason::Range
-            && down.end_reason == EndReason::Range
-            && up
-                .points
-                .last()
-                .is_some_and(|p| (p.omega - req.omega_max).abs() < 1e-12));
-    if !duplicate {
+    let mut branches = vec![run(req.omega_min, None, 1.0)?];
+    let down = run(req.omega_max, None, -1.0)?;
+    if !branches[0].shares_end_with(&down) {
         branches.push(down);
+    }
+    for s in &req.starts {
+        if !(s.omega > req.omega_min && s.omega < req.omega_max && s.amplitude.is_finite()) {
+            return Err(HbError::InvalidOption {
+                field: "start",
+                value: s.omega,
+                allowed: "Omega inside (omega_min, omega_max) and a finite amplitude",
+            });
+        }
+        let b = join(
+            run(s.omega, Some(s.amplitude), -1.0)?,
+            run(s.omega, Some(s.amplitude), 1.0)?,
+        );
+        if !branches.iter().any(|x| x.shares_end_with(&b)) {
+            branches.push(b);
+        }
     }
     Ok(FrequencyResponse {
         method: "hb".into(),

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::output::{write_csv, write_json};
 use super::StudyError;
-use crate::hb::{self, FrcRequest, Harmonics, HbOptions};
+use crate::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
 use crate::model::{classic_transmissibility, NondimIsolator};
 use crate::plot::{render, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
@@ -90,6 +90,8 @@ pub struct FrcSpec {
     pub dead_point_margin: f64,
     /// Largest continuation step (arclength in coefficients and Omega); smaller draws smoother.
     pub max_step: f64,
+    /// Extra starting points, e.g. `[{ omega = 0.7, amplitude = 1.0 }]` for an upper branch.
+    pub starts: Vec<StartPoint>,
 }
 
 impl Default for FrcSpec {
@@ -109,6 +111,7 @@ impl Default for FrcSpec {
             harmonics_tol: 1e-7,
             dead_point_margin: 0.01,
             max_step: 0.2,
+            starts: Vec::new(),
         }
     }
 }
@@ -178,6 +181,7 @@ impl FrcSpec {
             omega_min: self.omega_min,
             omega_max: self.omega_max,
             dead_point_margin: self.dead_point_margin,
+            starts: self.starts.clone(),
         };
         let opts = self.hb_options()?;
         let solve = || match self.method {

@@ -10,6 +10,8 @@ pub mod continuation;
 pub mod hb;
 pub mod linalg;
 pub mod model;
+pub mod periodic;
 pub mod plot;
 pub mod response;
+pub mod shooting;
 pub mod study;

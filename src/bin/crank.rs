@@ -74,7 +74,7 @@ struct FrcArgs {
     /// Upper end of the Omega range (> omega-min).
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     omega_max: f64,
-    /// Solver: hb.
+    /// Solver: hb (harmonic balance) or shooting.
     #[arg(long, value_enum, default_value = "hb")]
     method: MethodArg,
     /// Harmonics: a number >= 1 or "auto".
@@ -107,6 +107,7 @@ enum InerterArg {
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum MethodArg {
     Hb,
+    Shooting,
 }
 
 impl FrcArgs {
@@ -151,6 +152,7 @@ impl FrcArgs {
             omega_max: self.omega_max,
             method: match self.method {
                 MethodArg::Hb => Method::Hb,
+                MethodArg::Shooting => Method::Shooting,
             },
             harmonics,
             harmonics_tol: self.harmonics_tol,

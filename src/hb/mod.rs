@@ -9,14 +9,11 @@ use faer::Mat;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::continuation::{
-    self, ContinuationError, ContinuationOptions, EndReason as CEnd, EventKind as CEvent,
-    MonitorSpec, Problem,
-};
+use crate::continuation::{self, ContinuationError, ContinuationOptions, MonitorSpec, Problem};
+pub use crate::periodic::{FrcRequest, StartPoint};
+use crate::periodic;
 use crate::model::ForcedOscillator;
-use crate::response::{
-    EndReason, EventKind, FrequencyResponse, ResponseBranch, ResponseEvent, ResponsePoint,
-};
+use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
 use aft::HarmonicBalance;
 
 /// Errors of the harmonic-balance layer.
@@ -49,6 +46,9 @@ pub enum HbError {
     /// Continuation could not start.
     #[error(transparent)]
     Continuation(#[from] ContinuationError),
+    /// The request is invalid.
+    #[error(transparent)]
+    Request(#[from] periodic::PeriodicError),
 }
 
 /// How many harmonics to use.
@@ -97,87 +97,6 @@ impl Default for HbOptions {
         }
     }
 }
-
-/// What frequency response to compute.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FrcRequest {
-    /// Lower end of the Omega range (> 0).
-    pub omega_min: f64,
-    /// Upper end of the Omega range (> omega_min).
-    pub omega_max: f64,
-    /// A branch stops when the motion comes within this fraction of the crank radius r (the
-    /// one-sided stroke) of a dead point: 0.01 stops at |Y| = 0.99 when X_B0 = L.
-    pub dead_point_margin: f64,
-    /// Further starting points (Omega, first-harmonic amplitude a_1 of the guess), each traced
-    /// both ways; a branch already found is not repeated.
-    pub starts: Vec<StartPoint>,
-}
-
-/// A starting guess for continuation: y = amplitude cos(Omega tau) at Omega.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StartPoint {
-    /// Frequency.
-    pub omega: f64,
-    /// Amplitude of the cos term of the first guess.
-    pub amplitude: f64,
-}
-
-impl FrcRequest {
-    /// Checks the request.
-    pub fn validate(&self) -> Result<(), HbError> {
-        let bad = |field, value, allowed| {
-            Err(HbError::InvalidOption {
-                field,
-                value,
-                allowed,
-            })
-        };
-        if !(self.omega_min.is_finite() && self.omega_min > 0.0) {
-            return bad("omega_min", self.omega_min, "> 0");
-        }
-        if !(self.omega_max.is_finite() && self.omega_max > self.omega_min) {
-            return bad("omega_max", self.omega_max, "> omega_min");
-        }
-        if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 1.0) {
-            return bad("dead_point_margin", self.dead_point_margin, "[0, 1)");
-        }
-        Ok(())
-    }
-
-    /// The usable stroke (lo, hi) of a model under this request's margin.
-    pub fn limits<O: ForcedOscillator>(&self, model: &O) -> Option<(f64, f64)> {
-        model.stroke().map(|(lo, hi)| {
-            let m = self.dead_point_margin * 0.5 * (hi - lo);
-            (lo + m, hi - m)
-        })
-    }
-}
-
-/// Index of the monitors of [`HbProblem`].
-const DEAD_UPPER: usize = 0;
-const DEAD_LOWER: usize = 1;
-const PERIOD_DOUBLING: usize = 2;
-const NEIMARK_SACKER: usize = 3;
-
-const MONITORS: [MonitorSpec; 4] = [
-    MonitorSpec {
-        name: "dead_point_upper",
-        terminal: true,
-    },
-    MonitorSpec {
-        name: "dead_point_lower",
-        terminal: true,
-    },
-    MonitorSpec {
-        name: "period_doubling",
-        terminal: false,
-    },
-    MonitorSpec {
-        name: "neimark_sacker",
-        terminal: false,
-    },
-];
 
 /// Harmonic balance as a continuation problem in Omega, with dead-point and bifurcation monitors;
 /// each converged point is described by a [`ResponsePoint`].
@@ -252,7 +171,7 @@ impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
     }
 
     fn monitors(&self) -> &[MonitorSpec] {
-        &MONITORS
+        &periodic::MONITORS
     }
 
     fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<ResponsePoint, HbError> {
@@ -260,18 +179,7 @@ impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
         if self.stability && pt.multipliers.is_empty() {
             return Err(HbError::NotFinite { omega: p });
         }
-        let (lo, hi) = self.limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
-        out[DEAD_UPPER] = if hi.is_finite() { hi - pt.y_max } else { 1.0 };
-        out[DEAD_LOWER] = if lo.is_finite() { pt.y_min - lo } else { 1.0 };
-        if self.stability {
-            out[PERIOD_DOUBLING] =
-                floquet::Floquet::multipliers_period_doubling_test(&pt.multipliers);
-            out[NEIMARK_SACKER] =
-                floquet::Floquet::multipliers_neimark_sacker_test(&pt.multipliers);
-        } else {
-            out[PERIOD_DOUBLING] = 1.0;
-            out[NEIMARK_SACKER] = -1.0;
-        }
+        periodic::fill_monitors(&pt, self.limits, self.stability, out);
         Ok(pt)
     }
 }
@@ -417,20 +325,6 @@ pub fn tail_share(x: &[f64]) -> f64 {
     }
 }
 
-/// A first guess at Omega: the response of the oscillator linearised about y = 0.
-fn linear_guess<O: ForcedOscillator>(model: &O, omega: f64, harmonics: usize) -> Vec<f64> {
-    let p = model.nonlinear(0.0, 0.0, 0.0);
-    let mass = 1.0 + p.da;
-    let stiff = 1.0 + p.dy;
-    let damp = 2.0 * model.xi() + p.dv;
-    let (re, im) = (stiff - mass * omega * omega, damp * omega);
-    let d = re * re + im * im;
-    let mut x = vec![0.0; 2 * harmonics + 1];
-    x[1] = model.forcing() * re / d;
-    x[2] = model.forcing() * im / d;
-    x
-}
-
 /// Traces one branch with H harmonics from the linear guess at `omega0`.
 fn trace_branch<O: ForcedOscillator>(
     model: &O,
@@ -453,138 +347,16 @@ fn trace_branch<O: ForcedOscillator>(
             x[1] = a;
             x
         }
-        None => linear_guess(model, omega0, harmonics),
+        None => {
+            let (a, b) = periodic::linear_guess(model, omega0);
+            let mut x = vec![0.0; 2 * harmonics + 1];
+            x[1] = a;
+            x[2] = b;
+            x
+        }
     };
     let branch = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
-    Ok(convert(&branch, harmonics, limits))
-}
-
-/// Turns a continuation branch into a response branch with outputs and classified events.
-fn convert(
-    branch: &continuation::Branch<ResponsePoint>,
-    harmonics: usize,
-    limits: Option<(f64, f64)>,
-) -> ResponseBranch {
-    let points: Vec<ResponsePoint> = branch.points.iter().map(|p| p.info.clone()).collect();
-    let mut events = Vec::new();
-    for e in &branch.events {
-        let kind = match e.kind {
-            CEvent::Fold => EventKind::Fold,
-            CEvent::BranchPoint => EventKind::BranchPoint,
-            CEvent::Monitor(DEAD_UPPER) | CEvent::Monitor(DEAD_LOWER) => EventKind::DeadPoint,
-            CEvent::Monitor(PERIOD_DOUBLING) => EventKind::PeriodDoubling,
-            CEvent::Monitor(NEIMARK_SACKER) => {
-                if !e.point.info.multipliers.iter().any(|m| m.1.abs() > 1e-12) {
-                    continue; // a neutral saddle (real multipliers with product 1), no bifurcation
-                }
-                EventKind::NeimarkSacker
-            }
-            CEvent::Monitor(_) => continue,
-        };
-        let out = &e.point.info;
-        let next = points.get(e.after + 1).unwrap_or(out);
-        events.push(ResponseEvent {
-            kind,
-            omega: e.point.p,
-            tr: out.tr_peak,
-            y_max: out.y_max,
-            y_min: out.y_min,
-            stable_after: if kind == EventKind::DeadPoint {
-                out.stable
-            } else {
-                next.stable
-            },
-            located: e.converged,
-            after: e.after,
-        });
-    }
-    // Every change of stability must sit at a located bifurcation; report any that does not.
-    for i in 1..points.len() {
-        if points[i].stable != points[i - 1].stable {
-            let explained = branch.events.iter().any(|e| {
-                e.after == i - 1
-                    && matches!(
-                        e.kind,
-                        CEvent::Fold
-                            | CEvent::Monitor(PERIOD_DOUBLING)
-                            | CEvent::Monitor(NEIMARK_SACKER)
-                    )
-            });
-            let terminal_end = i == points.len() - 1 && matches!(branch.end, CEnd::Terminal { .. });
-            if !explained && !terminal_end {
-                events.push(ResponseEvent {
-                    kind: EventKind::StabilityChange,
-                    omega: points[i].omega,
-                    tr: points[i].tr_peak,
-                    y_max: points[i].y_max,
-                    y_min: points[i].y_min,
-                    stable_after: points[i].stable,
-                    located: false,
-                    after: i - 1,
-                });
-            }
-        }
-    }
-    let (end_reason, end_message) = match &branch.end {
-        CEnd::ParameterBound => (
-            EndReason::Range,
-            "reached the end of the Omega range".to_owned(),
-        ),
-        CEnd::Terminal { .. } => {
-            let last = points.last();
-            let (lo, hi) = limits.unwrap_or((f64::NAN, f64::NAN));
-            (
-                EndReason::DeadPoint,
-                format!(
-                    "the motion reached the dead-point margin at Omega = {:.6} (y in [{:.6}, {:.6}], usable stroke [{lo:.4}, {hi:.4}])",
-                    last.map_or(f64::NAN, |p| p.omega),
-                    last.map_or(f64::NAN, |p| p.y_min),
-                    last.map_or(f64::NAN, |p| p.y_max),
-                ),
-            )
-        }
-        CEnd::MaxPoints => (
-            EndReason::Failure,
-            "the maximum number of points was reached".to_owned(),
-        ),
-        CEnd::Failure { message } => (EndReason::Failure, message.clone()),
-    };
-    ResponseBranch {
-        end_reason,
-        end_message,
-        harmonics,
-        points,
-        events,
-    }
-}
-
-/// Joins the two halves traced from one start point: the backward half reversed, then the
-/// forward half. Reports the more serious of the two ends.
-fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
-    let rank = |e: EndReason| match e {
-        EndReason::Range => 0,
-        EndReason::DeadPoint => 1,
-        EndReason::Failure => 2,
-    };
-    let (end_reason, first) = if rank(back.end_reason) > rank(fwd.end_reason) {
-        (back.end_reason, &back.end_message)
-    } else {
-        (fwd.end_reason, &fwd.end_message)
-    };
-    let end_message = format!(
-        "{first} (one end: {}; other end: {})",
-        back.end_message, fwd.end_message
-    );
-    let mut b = back.clone().reversed();
-    let offset = b.points.len().saturating_sub(1);
-    b.points.extend(fwd.points.into_iter().skip(1));
-    b.events.extend(fwd.events.into_iter().map(|mut e| {
-        e.after += offset;
-        e
-    }));
-    b.end_reason = end_reason;
-    b.end_message = end_message;
-    b
+    Ok(periodic::convert(&branch, harmonics, limits))
 }
 
 /// Every branch over [omega_min, omega_max]: continuation from both ends, merged where they
@@ -623,27 +395,7 @@ pub fn frequency_response<O: ForcedOscillator>(
             }
         }
     };
-    let mut branches = vec![run(req.omega_min, None, 1.0)?];
-    let down = run(req.omega_max, None, -1.0)?;
-    if !branches[0].shares_end_with(&down) {
-        branches.push(down);
-    }
-    for s in &req.starts {
-        if !(s.omega > req.omega_min && s.omega < req.omega_max && s.amplitude.is_finite()) {
-            return Err(HbError::InvalidOption {
-                field: "start",
-                value: s.omega,
-                allowed: "Omega inside (omega_min, omega_max) and a finite amplitude",
-            });
-        }
-        let b = join(
-            run(s.omega, Some(s.amplitude), -1.0)?,
-            run(s.omega, Some(s.amplitude), 1.0)?,
-        );
-        if !branches.iter().any(|x| x.shares_end_with(&b)) {
-            branches.push(b);
-        }
-    }
+    let branches = periodic::assemble(req, run)?;
     Ok(FrequencyResponse {
         method: "hb".into(),
         omega_min: req.omega_min,

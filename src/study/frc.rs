@@ -32,6 +32,8 @@ pub enum Method {
     /// Harmonic balance with AFT and pseudo-arclength continuation.
     #[default]
     Hb,
+    /// Single shooting with Dopri5 and Floquet multipliers, same continuation.
+    Shooting,
 }
 
 /// Harmonics as written in a study or on the command line: a number or "auto".
@@ -184,13 +186,20 @@ impl FrcSpec {
             starts: self.starts.clone(),
         };
         let opts = self.hb_options()?;
-        let solve = || match self.method {
-            Method::Hb => hb::frequency_response(&iso, &req, &opts),
-        };
-        solve().map_err(|e| StudyError::Solver {
+        let err = |message: String| StudyError::Solver {
             context: format!("frequency response `{}`", self.label),
-            message: e.to_string(),
-        })
+            message,
+        };
+        match self.method {
+            Method::Hb => hb::frequency_response(&iso, &req, &opts).map_err(|e| err(e.to_string())),
+            Method::Shooting => {
+                let sopts = crate::shooting::ShootingOptions {
+                    continuation: opts.continuation,
+                    ..Default::default()
+                };
+                crate::shooting::frequency_response(&iso, &req, &sopts).map_err(|e| err(e.to_string()))
+            }
+        }
     }
 }
 

@@ -112,7 +112,12 @@ pub const MONITORS: [MonitorSpec; 4] = [
 ];
 
 /// Fills the standard monitors from a point's outputs.
-pub fn fill_monitors(pt: &ResponsePoint, limits: Option<(f64, f64)>, stability: bool, out: &mut [f64]) {
+pub fn fill_monitors(
+    pt: &ResponsePoint,
+    limits: Option<(f64, f64)>,
+    stability: bool,
+    out: &mut [f64],
+) {
     let (lo, hi) = limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
     out[DEAD_UPPER] = if hi.is_finite() { hi - pt.y_max } else { 1.0 };
     out[DEAD_LOWER] = if lo.is_finite() { pt.y_min - lo } else { 1.0 };

@@ -33,6 +33,9 @@ pub struct ResponsePoint {
     pub harmonics: usize,
     /// HB only: share of the amplitude in the upper half of the harmonics (convergence check).
     pub tail_share: Option<f64>,
+    /// The solver's unknowns at this point (HB coefficients [c0, a1, b1, ...] or the shooting
+    /// initial state [y(0), dy/dtheta(0)]), to restart or re-solve from it.
+    pub state: Vec<f64>,
 }
 
 /// The kinds of events on a branch.

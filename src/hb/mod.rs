@@ -10,9 +10,9 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::continuation::{self, ContinuationError, ContinuationOptions, MonitorSpec, Problem};
-pub use crate::periodic::{FrcRequest, StartPoint};
-use crate::periodic;
 use crate::model::ForcedOscillator;
+use crate::periodic;
+pub use crate::periodic::{FrcRequest, StartPoint};
 use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
 use aft::HarmonicBalance;
 
@@ -309,6 +309,7 @@ pub fn outputs<O: ForcedOscillator>(
         multipliers: fl.map(|f| f.multipliers).unwrap_or_default(),
         harmonics: h,
         tail_share: Some(tail_share(x)),
+        state: x.to_vec(),
     }
 }
 

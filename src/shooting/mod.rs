@@ -90,7 +90,13 @@ impl Default for ShootingOptions {
 impl ShootingOptions {
     /// Checks the options.
     pub fn validate(&self) -> Result<(), ShootingError> {
-        let bad = |field, value, allowed| Err(ShootingError::InvalidOption { field, value, allowed });
+        let bad = |field, value, allowed| {
+            Err(ShootingError::InvalidOption {
+                field,
+                value,
+                allowed,
+            })
+        };
         if !(self.rtol > 0.0 && self.rtol < 1e-2) {
             return bad("rtol", self.rtol, "(0, 1e-2)");
         }
@@ -119,7 +125,11 @@ impl<O: ForcedOscillator> Flow<'_, O> {
         let a = self.model.acceleration(y, v, theta);
         let p = self.model.nonlinear(y, v, a);
         let mass = 1.0 + p.da;
-        (a, -(1.0 + p.dy) / mass, -(2.0 * self.model.xi() + p.dv) / mass)
+        (
+            a,
+            -(1.0 + p.dy) / mass,
+            -(2.0 * self.model.xi() + p.dv) / mass,
+        )
     }
 }
 
@@ -197,7 +207,11 @@ fn integrate<O: ForcedOscillator>(
         0.0,
         1_000_000,
         1000,
-        if dense.is_some() { OutputType::Dense } else { OutputType::Sparse },
+        if dense.is_some() {
+            OutputType::Dense
+        } else {
+            OutputType::Sparse
+        },
     );
     let res = solver.integrate();
     if let Some(theta) = flag.get() {
@@ -216,7 +230,8 @@ fn integrate<O: ForcedOscillator>(
             message: "no output".into(),
         })?,
     };
-    if (ts.last().copied().unwrap_or(0.0) - TAU).abs() > 1e-9 || end.iter().any(|v| !v.is_finite()) {
+    if (ts.last().copied().unwrap_or(0.0) - TAU).abs() > 1e-9 || end.iter().any(|v| !v.is_finite())
+    {
         return Err(ShootingError::Integration {
             omega,
             message: "the integration did not reach the end of the period".into(),
@@ -235,7 +250,11 @@ pub struct ShootingProblem<'m, O: ForcedOscillator> {
 impl<'m, O: ForcedOscillator> ShootingProblem<'m, O> {
     /// A problem; `limits` is the usable stroke for the dead-point monitors.
     pub fn new(model: &'m O, limits: Option<(f64, f64)>, opts: ShootingOptions) -> Self {
-        Self { model, limits, opts }
+        Self {
+            model,
+            limits,
+            opts,
+        }
     }
 
     /// Monodromy matrix at a periodic solution (initial state x).
@@ -243,6 +262,18 @@ impl<'m, O: ForcedOscillator> ShootingProblem<'m, O> {
         let (shot, _, _) = integrate(self.model, x, omega, &self.opts, None)?;
         let e = shot.end;
         Ok([[e[2], e[4]], [e[3], e[5]]])
+    }
+
+    /// y at the m phases theta_i = 2 pi i / m of the trajectory starting at x.
+    pub fn trajectory(&self, x: &[f64], omega: f64, m: usize) -> Result<Vec<f64>, ShootingError> {
+        let (_, ts, zs) = integrate(self.model, x, omega, &self.opts, Some(m))?;
+        if ts.len() < m {
+            return Err(ShootingError::Integration {
+                omega,
+                message: format!("dense output has {} of {m} samples", ts.len()),
+            });
+        }
+        Ok(zs.iter().take(m).map(|z| z[0]).collect())
     }
 
     /// Outputs of the periodic solution starting at x: TR, extremes, force peak, stability.
@@ -299,6 +330,7 @@ impl<'m, O: ForcedOscillator> ShootingProblem<'m, O> {
             multipliers: mu,
             harmonics: 0,
             tail_share: None,
+            state: x.to_vec(),
         })
     }
 }
@@ -361,7 +393,12 @@ impl<O: ForcedOscillator> Problem for ShootingProblem<'_, O> {
         &periodic::MONITORS
     }
 
-    fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<ResponsePoint, ShootingError> {
+    fn inspect(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        out: &mut [f64],
+    ) -> Result<ResponsePoint, ShootingError> {
         let pt = self.outputs(x, p)?;
         periodic::fill_monitors(&pt, self.limits, true, out);
         Ok(pt)

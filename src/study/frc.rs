@@ -197,7 +197,8 @@ impl FrcSpec {
                     continuation: opts.continuation,
                     ..Default::default()
                 };
-                crate::shooting::frequency_response(&iso, &req, &sopts).map_err(|e| err(e.to_string()))
+                crate::shooting::frequency_response(&iso, &req, &sopts)
+                    .map_err(|e| err(e.to_string()))
             }
         }
     }

@@ -15,3 +15,4 @@ pub mod plot;
 pub mod response;
 pub mod shooting;
 pub mod study;
+pub mod sweep;

@@ -250,3 +250,73 @@ fn study_rejects_bad_files_and_leaves_nothing() {
     );
     assert!(out.join("f.png").exists() && out.join("f.svg").exists());
 }
+
+#[test]
+fn shooting_and_sweep_reject_bad_input_like_frc() {
+    let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
+        (
+            vec!["frc", "--method", "shooting", "--xi", "-1"],
+            vec!["xi"],
+        ),
+        (
+            vec!["frc", "--method", "shooting", "--xb0-ratio", "12"],
+            vec!["xb0_ratio"],
+        ),
+        (
+            vec![
+                "frc",
+                "--method",
+                "shooting",
+                "--omega-min",
+                "3",
+                "--omega-max",
+                "1",
+            ],
+            vec!["omega_max"],
+        ),
+        (vec!["sweep", "--xi", "-1"], vec!["xi"]),
+        (vec!["sweep", "--l-ratio", "0.5"], vec!["l_ratio"]),
+        (vec!["sweep", "--omega-step", "0"], vec!["omega_step"]),
+        (
+            vec!["sweep", "--omega-min", "3", "--omega-max", "1"],
+            vec!["omega_max"],
+        ),
+        (
+            vec!["sweep", "--steps-per-period", "2"],
+            vec!["steps_per_period"],
+        ),
+        (
+            vec!["sweep", "--direction", "sideways"],
+            vec!["--direction"],
+        ),
+    ];
+    for (args, words) in cases {
+        assert_fails_naming(&crank(&args), &words);
+    }
+}
+
+#[test]
+fn sweep_json_has_points_and_jumps() {
+    let res = crank(&[
+        "sweep",
+        "--omega-min",
+        "0.75",
+        "--omega-max",
+        "0.765",
+        "--json",
+    ]);
+    assert!(
+        res.status.success(),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+    let p = &v["points"][0];
+    for key in ["omega", "tr", "y_max"] {
+        assert!(p.get(key).is_some(), "missing {key}");
+    }
+    let j = &v["jumps"][0];
+    for key in ["omega_from", "omega_to", "tr_from", "tr_to"] {
+        assert!(j.get(key).is_some(), "missing {key}");
+    }
+}

@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 use crank_inerter::hb::StartPoint;
 use crank_inerter::study::frc::{FrcSpec, HarmonicsChoice, InerterChoice, Method};
 use crank_inerter::study::{self, frc, loops, table2};
+use crank_inerter::sweep::{self, Direction, Integrator, Start, SweepOptions};
 
 /// Nonlinear dynamics of crank-inerter vibration isolators.
 #[derive(Debug, Parser)]
@@ -31,6 +32,8 @@ enum Command {
     },
     /// Frequency response of one isolator: every branch, its stability and its events.
     Frc(FrcArgs),
+    /// Frequency sweep by time integration, as the paper did: steady TR at each step, jumps.
+    Sweep(SweepArgs),
     /// Runs a study file (e.g. studies/fig15.toml) and draws its figure.
     Study {
         /// The study file.
@@ -47,9 +50,9 @@ enum Command {
     },
 }
 
-/// Parameters of a frequency response (non-dimensional, eq 32); defaults are Fig. 15's.
+/// The isolator and the range (non-dimensional, eq 32); defaults are Fig. 15's.
 #[derive(Debug, clap::Args)]
-struct FrcArgs {
+struct ModelArgs {
     /// Inerter: crank, classic or none.
     #[arg(long, value_enum, default_value = "crank")]
     inerter: InerterArg,
@@ -74,6 +77,38 @@ struct FrcArgs {
     /// Upper end of the Omega range (> omega-min).
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     omega_max: f64,
+    /// Stop this fraction of the crank radius before a dead point.
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
+    dead_point_margin: f64,
+}
+
+impl ModelArgs {
+    fn spec(&self) -> FrcSpec {
+        FrcSpec {
+            label: "frc".into(),
+            inerter: match self.inerter {
+                InerterArg::Crank => InerterChoice::Crank,
+                InerterArg::Classic => InerterChoice::Classic,
+                InerterArg::None => InerterChoice::None,
+            },
+            mu_in: self.mu_in,
+            xi: self.xi,
+            l_ratio: self.l_ratio,
+            xb0_ratio: self.xb0_ratio,
+            fe: self.fe,
+            omega_min: self.omega_min,
+            omega_max: self.omega_max,
+            dead_point_margin: self.dead_point_margin,
+            ..FrcSpec::default()
+        }
+    }
+}
+
+/// A frequency response by continuation.
+#[derive(Debug, clap::Args)]
+struct FrcArgs {
+    #[command(flatten)]
+    model: ModelArgs,
     /// Solver: hb (harmonic balance) or shooting.
     #[arg(long, value_enum, default_value = "hb")]
     method: MethodArg,
@@ -83,9 +118,6 @@ struct FrcArgs {
     /// Tolerance of --harmonics auto (share of the top half of the harmonics).
     #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
     harmonics_tol: f64,
-    /// Stop a branch this fraction of the crank radius before a dead point.
-    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
-    dead_point_margin: f64,
     /// An extra starting point OMEGA:AMPLITUDE (guess y = AMPLITUDE cos(Omega tau)); repeatable.
     #[arg(long, value_name = "OMEGA:AMPLITUDE")]
     start: Vec<String>,
@@ -95,6 +127,55 @@ struct FrcArgs {
     /// Print the JSON summary to stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// A frequency sweep by time integration.
+#[derive(Debug, clap::Args)]
+struct SweepArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Sweep direction: up or down.
+    #[arg(long, value_enum, default_value = "up")]
+    direction: DirectionArg,
+    /// Each frequency starts from the previous state (continue) or from rest.
+    #[arg(long, value_enum, default_value = "continue")]
+    start: StartArg,
+    /// Frequency step (the default places a jump to within 0.001).
+    #[arg(long, default_value_t = 0.001, allow_negative_numbers = true)]
+    omega_step: f64,
+    /// Integrator: rk4 (fixed step, the paper's) or adaptive (Dopri5).
+    #[arg(long, value_enum, default_value = "rk4")]
+    integrator: IntegratorArg,
+    /// RK4 steps per forcing period.
+    #[arg(long, default_value_t = 200)]
+    steps_per_period: usize,
+    /// Relative tolerance of the adaptive integrator.
+    #[arg(long, default_value_t = 1e-9, allow_negative_numbers = true)]
+    rtol: f64,
+    /// Write sweep.csv and sweep.json here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the JSON result to stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum DirectionArg {
+    Up,
+    Down,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum StartArg {
+    Continue,
+    Rest,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum IntegratorArg {
+    Rk4,
+    Adaptive,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -136,29 +217,41 @@ impl FrcArgs {
             }
         }
         Ok(FrcSpec {
-            label: "frc".into(),
-            starts,
-            inerter: match self.inerter {
-                InerterArg::Crank => InerterChoice::Crank,
-                InerterArg::Classic => InerterChoice::Classic,
-                InerterArg::None => InerterChoice::None,
-            },
-            mu_in: self.mu_in,
-            xi: self.xi,
-            l_ratio: self.l_ratio,
-            xb0_ratio: self.xb0_ratio,
-            fe: self.fe,
-            omega_min: self.omega_min,
-            omega_max: self.omega_max,
             method: match self.method {
                 MethodArg::Hb => Method::Hb,
                 MethodArg::Shooting => Method::Shooting,
             },
             harmonics,
             harmonics_tol: self.harmonics_tol,
-            dead_point_margin: self.dead_point_margin,
-            ..FrcSpec::default()
+            starts,
+            ..self.model.spec()
         })
+    }
+}
+
+impl SweepArgs {
+    fn options(&self) -> SweepOptions {
+        SweepOptions {
+            omega_min: self.model.omega_min,
+            omega_max: self.model.omega_max,
+            omega_step: self.omega_step,
+            direction: match self.direction {
+                DirectionArg::Up => Direction::Up,
+                DirectionArg::Down => Direction::Down,
+            },
+            start: match self.start {
+                StartArg::Continue => Start::Continue,
+                StartArg::Rest => Start::Rest,
+            },
+            integrator: match self.integrator {
+                IntegratorArg::Rk4 => Integrator::Rk4 {
+                    steps_per_period: self.steps_per_period,
+                },
+                IntegratorArg::Adaptive => Integrator::Adaptive { rtol: self.rtol },
+            },
+            dead_point_margin: self.model.dead_point_margin,
+            ..SweepOptions::default()
+        }
     }
 }
 
@@ -189,6 +282,25 @@ fn run(cli: Cli) -> Result<()> {
                             e.kind, e.omega, e.tr, e.y_min, e.y_max, e.stable_after
                         );
                     }
+                }
+            }
+        }
+        Command::Sweep(args) => {
+            let iso = args.model.spec().isolator()?;
+            let res = sweep::sweep(&iso, &args.options())?;
+            if let Some(dir) = &args.out {
+                study::output::write_csv(&dir.join("sweep.csv"), &res.points)?;
+                study::output::write_json(&dir.join("sweep.json"), &res)?;
+            }
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&res)?);
+            } else {
+                println!("{} frequencies, ends: {:?}", res.points.len(), res.end);
+                for j in &res.jumps {
+                    println!(
+                        "  jump from Omega = {:.4} (TR {:.4}) to Omega = {:.4} (TR {:.4})",
+                        j.omega_from, j.tr_from, j.omega_to, j.tr_to
+                    );
                 }
             }
         }

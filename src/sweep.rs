@@ -1,0 +1,464 @@
+//! Frequency sweeps by time integration, as the paper computed Fig. 15 and as a practitioner
+//! without continuation would: step Omega up or down, integrate to a steady state at each
+//! frequency, record TR, and report every jump.
+//!
+//! Steady state: the state is sampled once per forcing period (a Poincare section at phase 0);
+//! after `min_periods`, the response is steady when three successive samples differ by less than
+//! `steady_tol` (relative to the state's size). A frequency that does not settle within
+//! `max_periods` is kept and flagged `steady = false` (a subharmonic or a slow transient).
+//!
+//! Integration is in the phase theta = Omega tau (period 2 pi), so carrying the state over from
+//! one frequency to the next keeps the forcing phase continuous.
+
+use std::f64::consts::TAU;
+
+use ode_solvers::{Dopri5, OutputType, SVector, System};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::model::ForcedOscillator;
+
+/// Errors that stop a sweep before it starts.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SweepError {
+    /// An option is out of range.
+    #[error("sweep option `{field}` = {value} is outside the allowed range {allowed}")]
+    InvalidOption {
+        /// The option.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+}
+
+/// Which way the frequency is stepped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// From omega_min to omega_max.
+    Up,
+    /// From omega_max to omega_min.
+    Down,
+}
+
+/// Where each frequency starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Start {
+    /// From the state reached at the previous frequency (a real sweep).
+    Continue,
+    /// From rest (y = y' = 0), as a naive simulation at each frequency does.
+    Rest,
+}
+
+/// The time integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Integrator {
+    /// Classic fixed-step RK4 (the paper's), this many steps per forcing period.
+    Rk4 {
+        /// Steps per period.
+        steps_per_period: usize,
+    },
+    /// Adaptive Dopri5 with this relative tolerance (absolute tolerance rtol / 10).
+    Adaptive {
+        /// Relative tolerance.
+        rtol: f64,
+    },
+}
+
+/// Options of a sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepOptions {
+    /// Lower end of the range.
+    pub omega_min: f64,
+    /// Upper end of the range.
+    pub omega_max: f64,
+    /// Frequency step (default 0.001: a jump is placed to within 0.001).
+    pub omega_step: f64,
+    /// Sweep direction.
+    pub direction: Direction,
+    /// Start of each frequency.
+    pub start: Start,
+    /// Integrator (default RK4, 200 steps per period).
+    pub integrator: Integrator,
+    /// Periods always integrated at each frequency before testing for steadiness (default 10).
+    pub min_periods: usize,
+    /// Most periods at one frequency (default 3000).
+    pub max_periods: usize,
+    /// Steadiness tolerance on the once-per-period samples (default 1e-9).
+    pub steady_tol: f64,
+    /// A relative change of TR above this between neighbouring frequencies is a jump (default 0.2).
+    pub jump_threshold: f64,
+    /// The sweep stops when |y| comes within this fraction of r of a dead point (default 0.01).
+    pub dead_point_margin: f64,
+}
+
+impl Default for SweepOptions {
+    fn default() -> Self {
+        Self {
+            omega_min: 0.1,
+            omega_max: 10.0,
+            omega_step: 0.001,
+            direction: Direction::Up,
+            start: Start::Continue,
+            integrator: Integrator::Rk4 {
+                steps_per_period: 200,
+            },
+            min_periods: 10,
+            max_periods: 3000,
+            steady_tol: 1e-9,
+            jump_threshold: 0.2,
+            dead_point_margin: 0.01,
+        }
+    }
+}
+
+impl SweepOptions {
+    /// Checks every option.
+    pub fn validate(&self) -> Result<(), SweepError> {
+        let bad = |field, value, allowed| {
+            Err(SweepError::InvalidOption {
+                field,
+                value,
+                allowed,
+            })
+        };
+        if !(self.omega_min.is_finite() && self.omega_min > 0.0) {
+            return bad("omega_min", self.omega_min, "> 0");
+        }
+        if !(self.omega_max.is_finite() && self.omega_max > self.omega_min) {
+            return bad("omega_max", self.omega_max, "> omega_min");
+        }
+        let span = self.omega_max - self.omega_min;
+        if !(self.omega_step > 0.0 && self.omega_step <= span) {
+            return bad("omega_step", self.omega_step, "(0, omega_max - omega_min]");
+        }
+        if span / self.omega_step > 1e6 {
+            return bad("omega_step", self.omega_step, "at most 1e6 frequencies");
+        }
+        match self.integrator {
+            Integrator::Rk4 { steps_per_period }
+                if !(8..=1_000_000).contains(&steps_per_period) =>
+            {
+                return bad("steps_per_period", steps_per_period as f64, "[8, 1e6]")
+            }
+            Integrator::Adaptive { rtol } if !(rtol > 1e-14 && rtol < 1e-2) => {
+                return bad("rtol", rtol, "(1e-14, 1e-2)")
+            }
+            _ => {}
+        }
+        if self.max_periods < self.min_periods.max(3) {
+            return bad(
+                "max_periods",
+                self.max_periods as f64,
+                ">= min_periods and >= 3",
+            );
+        }
+        if !(self.steady_tol > 0.0) {
+            return bad("steady_tol", self.steady_tol, "> 0");
+        }
+        if !(self.jump_threshold > 0.0) {
+            return bad("jump_threshold", self.jump_threshold, "> 0");
+        }
+        if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 1.0) {
+            return bad("dead_point_margin", self.dead_point_margin, "[0, 1)");
+        }
+        Ok(())
+    }
+}
+
+/// The steady response at one frequency.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepPoint {
+    /// Frequency.
+    pub omega: f64,
+    /// max |F_T| / F_e over the last period.
+    pub tr: f64,
+    /// Largest y over the last period.
+    pub y_max: f64,
+    /// Smallest y over the last period.
+    pub y_min: f64,
+    /// Periods integrated at this frequency.
+    pub periods: usize,
+    /// False if the steadiness test was not met within max_periods.
+    pub steady: bool,
+}
+
+/// A jump between neighbouring frequencies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Jump {
+    /// Frequency before the jump.
+    pub omega_from: f64,
+    /// Frequency after it.
+    pub omega_to: f64,
+    /// TR before.
+    pub tr_from: f64,
+    /// TR after.
+    pub tr_to: f64,
+}
+
+/// How a sweep ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "reason")]
+pub enum SweepEnd {
+    /// It covered the whole range.
+    Range,
+    /// The motion reached the dead-point margin at this frequency; points before are kept.
+    DeadPoint {
+        /// Frequency at which it happened.
+        omega: f64,
+    },
+    /// The integrator failed.
+    Failure {
+        /// Where and why.
+        message: String,
+    },
+}
+
+/// A whole sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepResult {
+    /// The steady responses, in sweep order.
+    pub points: Vec<SweepPoint>,
+    /// Every jump.
+    pub jumps: Vec<Jump>,
+    /// How it ended.
+    pub end: SweepEnd,
+}
+
+/// Why one period could not be integrated.
+enum PeriodError {
+    DeadPoint,
+    Failure(String),
+}
+
+/// The phase-form right-hand side: z = (y, dy/dtheta).
+fn rhs<O: ForcedOscillator>(model: &O, omega: f64, theta: f64, z: [f64; 2]) -> [f64; 2] {
+    let a = model.acceleration(z[0], omega * z[1], theta);
+    [z[1], a / (omega * omega)]
+}
+
+struct PhaseFlow<'a, O: ForcedOscillator> {
+    model: &'a O,
+    omega: f64,
+}
+
+impl<O: ForcedOscillator> System<f64, SVector<f64, 2>> for PhaseFlow<'_, O> {
+    fn system(&self, theta: f64, z: &SVector<f64, 2>, dz: &mut SVector<f64, 2>) {
+        let d = rhs(self.model, self.omega, theta, [z[0], z[1]]);
+        dz[0] = d[0];
+        dz[1] = d[1];
+    }
+}
+
+/// Integrates one period from z; returns the end state and, if asked, samples (theta, z).
+fn period<O: ForcedOscillator>(
+    model: &O,
+    omega: f64,
+    z: [f64; 2],
+    integ: Integrator,
+    limits: (f64, f64),
+    samples: Option<usize>,
+) -> Result<([f64; 2], Vec<(f64, [f64; 2])>), PeriodError> {
+    let inside = |y: f64| y > limits.0 && y < limits.1;
+    match integ {
+        Integrator::Rk4 {
+            steps_per_period: n,
+        } => {
+            let h = TAU / n as f64;
+            let mut z = z;
+            let mut out = Vec::new();
+            for i in 0..n {
+                let t = i as f64 * h;
+                if samples.is_some() {
+                    out.push((t, z));
+                }
+                let k1 = rhs(model, omega, t, z);
+                let k2 = rhs(
+                    model,
+                    omega,
+                    t + 0.5 * h,
+                    [z[0] + 0.5 * h * k1[0], z[1] + 0.5 * h * k1[1]],
+                );
+                let k3 = rhs(
+                    model,
+                    omega,
+                    t + 0.5 * h,
+                    [z[0] + 0.5 * h * k2[0], z[1] + 0.5 * h * k2[1]],
+                );
+                let k4 = rhs(model, omega, t + h, [z[0] + h * k3[0], z[1] + h * k3[1]]);
+                for j in 0..2 {
+                    z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+                }
+                if !inside(z[0]) || !z[1].is_finite() {
+                    return Err(PeriodError::DeadPoint);
+                }
+            }
+            Ok((z, out))
+        }
+        Integrator::Adaptive { rtol } => {
+            let flow = PhaseFlow { model, omega };
+            let z0 = SVector::<f64, 2>::new(z[0], z[1]);
+            let mut s = Dopri5::new(flow, 0.0, TAU, TAU, z0, rtol, rtol * 0.1);
+            s.set_output(OutputType::Sparse);
+            s.integrate()
+                .map_err(|e| PeriodError::Failure(e.to_string()))?;
+            let (ts, zs) = (s.x_out(), s.y_out());
+            if zs.iter().any(|v| !inside(v[0]) || !v[1].is_finite()) {
+                return Err(PeriodError::DeadPoint);
+            }
+            let end = zs
+                .last()
+                .map(|v| [v[0], v[1]])
+                .ok_or(PeriodError::Failure("no output".into()))?;
+            let mut out = Vec::new();
+            if let Some(m) = samples {
+                // Uniform samples for the outputs: a second, dense pass (its interior points
+                // are reliable; the end state comes from the Sparse pass above).
+                let flow = PhaseFlow { model, omega };
+                let mut d = Dopri5::new(flow, 0.0, TAU, TAU / m as f64, z0, rtol, rtol * 0.1);
+                d.integrate()
+                    .map_err(|e| PeriodError::Failure(e.to_string()))?;
+                out = d
+                    .x_out()
+                    .iter()
+                    .zip(d.y_out())
+                    .take(m)
+                    .map(|(t, v)| (*t, [v[0], v[1]]))
+                    .collect();
+            }
+            let _ = ts;
+            Ok((end, out))
+        }
+    }
+}
+
+/// Runs a frequency sweep of `model`.
+pub fn sweep<O: ForcedOscillator>(
+    model: &O,
+    opts: &SweepOptions,
+) -> Result<SweepResult, SweepError> {
+    opts.validate()?;
+    let limits = match model.stroke() {
+        Some((lo, hi)) => {
+            let m = opts.dead_point_margin * 0.5 * (hi - lo);
+            (lo + m, hi - m)
+        }
+        None => (f64::NEG_INFINITY, f64::INFINITY),
+    };
+    let n = ((opts.omega_max - opts.omega_min) / opts.omega_step).round() as usize;
+    let omegas: Vec<f64> = (0..=n)
+        .map(|i| {
+            let k = match opts.direction {
+                Direction::Up => i,
+                Direction::Down => n - i,
+            };
+            (opts.omega_min + k as f64 * opts.omega_step).min(opts.omega_max)
+        })
+        .collect();
+    let fe = model.forcing();
+    let mut points: Vec<SweepPoint> = Vec::new();
+    let mut jumps = Vec::new();
+    let mut z = [0.0, 0.0];
+    let samples = match opts.integrator {
+        Integrator::Rk4 { steps_per_period } => steps_per_period,
+        Integrator::Adaptive { .. } => 1024,
+    };
+    for &omega in &omegas {
+        if opts.start == Start::Rest {
+            z = [0.0, 0.0];
+        }
+        let mut history: Vec<[f64; 2]> = vec![z];
+        let mut steady = false;
+        let mut periods = 0;
+        let mut failure = None;
+        while periods < opts.max_periods {
+            match period(model, omega, z, opts.integrator, limits, None) {
+                Ok((next, _)) => z = next,
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            }
+            periods += 1;
+            history.push(z);
+            if periods >= opts.min_periods && history.len() >= 4 {
+                let k = history.len();
+                let ok = (1..=3).all(|d| {
+                    let (a, b) = (history[k - d], history[k - d - 1]);
+                    let scale = 1.0f64.max(a[0].abs()).max(a[1].abs());
+                    (a[0] - b[0]).abs().max((a[1] - b[1]).abs()) < opts.steady_tol * scale
+                });
+                if ok {
+                    steady = true;
+                    break;
+                }
+            }
+        }
+        let end = match failure {
+            Some(PeriodError::DeadPoint) => Some(SweepEnd::DeadPoint { omega }),
+            Some(PeriodError::Failure(m)) => Some(SweepEnd::Failure {
+                message: format!("at Omega = {omega}: {m}"),
+            }),
+            None => None,
+        };
+        let last = match end {
+            Some(end) => return Ok(SweepResult { points, jumps, end }),
+            None => period(model, omega, z, opts.integrator, limits, Some(samples)),
+        };
+        let (_, trace) = match last {
+            Ok(v) => v,
+            Err(PeriodError::DeadPoint) => {
+                return Ok(SweepResult {
+                    points,
+                    jumps,
+                    end: SweepEnd::DeadPoint { omega },
+                })
+            }
+            Err(PeriodError::Failure(m)) => {
+                return Ok(SweepResult {
+                    points,
+                    jumps,
+                    end: SweepEnd::Failure {
+                        message: format!("at Omega = {omega}: {m}"),
+                    },
+                })
+            }
+        };
+        let mut tr = 0.0f64;
+        let (mut y_max, mut y_min) = (f64::NEG_INFINITY, f64::INFINITY);
+        for (theta, s) in &trace {
+            let a = model.acceleration(s[0], omega * s[1], *theta);
+            tr = tr.max((fe * theta.cos() - a).abs());
+            y_max = y_max.max(s[0]);
+            y_min = y_min.min(s[0]);
+        }
+        let p = SweepPoint {
+            omega,
+            tr: tr / fe,
+            y_max,
+            y_min,
+            periods,
+            steady,
+        };
+        if let Some(prev) = points.last() {
+            if (p.tr - prev.tr).abs() > opts.jump_threshold * prev.tr.min(p.tr) {
+                jumps.push(Jump {
+                    omega_from: prev.omega,
+                    omega_to: p.omega,
+                    tr_from: prev.tr,
+                    tr_to: p.tr,
+                });
+            }
+        }
+        points.push(p);
+    }
+    Ok(SweepResult {
+        points,
+        jumps,
+        end: SweepEnd::Range,
+    })
+}

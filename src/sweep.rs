@@ -157,10 +157,10 @@ impl SweepOptions {
                 ">= min_periods and >= 3",
             );
         }
-        if !(self.steady_tol > 0.0) {
+        if self.steady_tol.is_nan() || self.steady_tol <= 0.0 {
             return bad("steady_tol", self.steady_tol, "> 0");
         }
-        if !(self.jump_threshold > 0.0) {
+        if self.jump_threshold.is_nan() || self.jump_threshold <= 0.0 {
             return bad("jump_threshold", self.jump_threshold, "> 0");
         }
         if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 1.0) {
@@ -229,6 +229,9 @@ pub struct SweepResult {
     pub end: SweepEnd,
 }
 
+/// Samples (theta, state) over one period.
+type Samples = Vec<(f64, [f64; 2])>;
+
 /// Why one period could not be integrated.
 enum PeriodError {
     DeadPoint,
@@ -262,7 +265,7 @@ fn period<O: ForcedOscillator>(
     integ: Integrator,
     limits: (f64, f64),
     samples: Option<usize>,
-) -> Result<([f64; 2], Vec<(f64, [f64; 2])>), PeriodError> {
+) -> Result<([f64; 2], Samples), PeriodError> {
     let inside = |y: f64| y > limits.0 && y < limits.1;
     match integ {
         Integrator::Rk4 {

@@ -185,7 +185,7 @@ fn frc_json_summary_has_the_documented_keys() {
 #[test]
 fn study_rejects_bad_files_and_leaves_nothing() {
     let dir = scratch("study-bad");
-    let good = "name = \"f\"\nzoom = [0.5, 1.2]\n[[curves]]\nlabel = \"c\"\ninerter = \"classic\"\nharmonics = 3\n";
+    let good = "kind = \"frequency_responses\"\nname = \"f\"\nzoom = [0.5, 1.2]\n[[curves]]\nlabel = \"c\"\ninerter = \"classic\"\nharmonics = 3\n";
     let cases: Vec<(String, Vec<&str>)> = vec![
         (
             good.replace("harmonics = 3", "harmonics = 3\nharmonix = 4"),

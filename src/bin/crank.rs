@@ -305,8 +305,9 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Study { spec, out } => {
-            let s: frc::Fig15Spec = study::read_spec(&spec)?;
-            let (_, written) = frc::run_fig15(&s, &out)
+            let s = study::StudyFile::read(&spec)?;
+            let written = s
+                .run(&out)
                 .with_context(|| format!("running the study {}", spec.display()))?;
             for p in written {
                 println!("wrote {}", p.display());

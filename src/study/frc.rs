@@ -272,6 +272,8 @@ pub fn write_response(
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fig15Spec {
+    /// The study's kind (read first to choose this spec).
+    pub kind: String,
     /// Output file stem.
     pub name: String,
     /// Omega range of the zoomed panel.

@@ -2,6 +2,7 @@
 
 pub mod frc;
 pub mod loops;
+pub mod methods;
 pub mod output;
 pub mod table2;
 
@@ -66,6 +67,55 @@ pub enum StudyError {
     /// Drawing a figure failed.
     #[error(transparent)]
     Plot(#[from] PlotError),
+}
+
+/// A study file for `crank study`, chosen by its `kind` key.
+#[derive(Debug, Clone)]
+pub enum StudyFile {
+    /// Frequency responses of several isolators in one figure (Fig. 15).
+    FrequencyResponses(frc::Fig15Spec),
+    /// One response by HB, shooting and sweeps in one figure.
+    Methods(methods::MethodsSpec),
+    /// Work-precision comparison of the solvers.
+    WorkPrecision(methods::WorkPrecisionSpec),
+}
+
+/// Just the `kind` key of a study file.
+#[derive(serde::Deserialize)]
+struct KindOnly {
+    kind: Option<String>,
+}
+
+impl StudyFile {
+    /// Reads a study file: its `kind` picks the spec, which is then parsed with every key checked
+    /// (so an error names the key and its line).
+    pub fn read(path: &Path) -> Result<Self, StudyError> {
+        let text = std::fs::read_to_string(path).map_err(|source| StudyError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let kind: KindOnly = parse_spec(&text, path)?;
+        match kind.kind.as_deref() {
+            Some("frequency_responses") => Ok(StudyFile::FrequencyResponses(parse_spec(&text, path)?)),
+            Some("methods") => Ok(StudyFile::Methods(parse_spec(&text, path)?)),
+            Some("work_precision") => Ok(StudyFile::WorkPrecision(parse_spec(&text, path)?)),
+            other => Err(StudyError::Spec {
+                path: path.to_owned(),
+                message: format!(
+                    "`kind` = {other:?} is not one of \"frequency_responses\", \"methods\", \"work_precision\""
+                ),
+            }),
+        }
+    }
+
+    /// Runs the study, writing into `out`; returns the files written.
+    pub fn run(&self, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
+        match self {
+            StudyFile::FrequencyResponses(s) => frc::run_fig15(s, out).map(|(_, w)| w),
+            StudyFile::Methods(s) => methods::run_methods(s, out),
+            StudyFile::WorkPrecision(s) => methods::run_work_precision(s, out),
+        }
+    }
 }
 
 /// Reads and parses a TOML study file, rejecting unknown keys and wrong types.

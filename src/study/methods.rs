@@ -1,0 +1,439 @@
+//! Solver comparison studies: the Fig. 15 resonance by the three methods in one figure, and a
+//! work-precision study (error of the fold frequency and of the stable peak TR against time).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::frc::{FrcSpec, HarmonicsChoice, Method};
+use super::output::{write_csv, write_json};
+use super::StudyError;
+use crate::plot::{
+    render, Arrow, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
+};
+use crate::response::{EventKind, FrequencyResponse};
+use crate::sweep::{self, Direction, Integrator, Start, SweepOptions, SweepResult};
+
+/// The three-method figure of the Fig. 15 resonance.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MethodsSpec {
+    /// The study's kind (read first to choose this spec).
+    pub kind: String,
+    /// Output file stem.
+    pub name: String,
+    /// The isolator (its Omega range is the continuation range).
+    pub model: FrcSpec,
+    /// Omega range of the figure and of the sweeps.
+    pub window: [f64; 2],
+    /// Sweep step.
+    pub sweep_step: f64,
+}
+
+/// The work-precision study.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkPrecisionSpec {
+    /// The study's kind (read first to choose this spec).
+    pub kind: String,
+    /// Output file stem.
+    pub name: String,
+    /// The isolator and the continuation range.
+    pub model: FrcSpec,
+    /// Harmonics tried by HB.
+    pub hb_harmonics: Vec<usize>,
+    /// Relative tolerances tried by shooting.
+    pub shooting_rtols: Vec<f64>,
+    /// Sweep steps tried (RK4, 200 steps per period, over the model's whole Omega range).
+    pub sweep_steps: Vec<f64>,
+    /// Harmonics of the reference solution.
+    pub reference_harmonics: usize,
+}
+
+fn solver_error(context: &str, e: impl std::fmt::Display) -> StudyError {
+    StudyError::Solver {
+        context: context.to_owned(),
+        message: e.to_string(),
+    }
+}
+
+fn sweep_opts(spec: &FrcSpec, lo: f64, hi: f64, step: f64, direction: Direction) -> SweepOptions {
+    SweepOptions {
+        omega_min: lo,
+        omega_max: hi,
+        omega_step: step,
+        direction,
+        start: Start::Continue,
+        integrator: Integrator::Rk4 {
+            steps_per_period: 200,
+        },
+        dead_point_margin: spec.dead_point_margin,
+        ..SweepOptions::default()
+    }
+}
+
+/// Runs the three-method study and draws `<out>/<name>.png|svg`.
+pub fn run_methods(spec: &MethodsSpec, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
+    let [lo, hi] = spec.window;
+    if !(lo > 0.0 && hi > lo) {
+        return Err(StudyError::Spec {
+            path: PathBuf::from("methods study"),
+            message: format!(
+                "`window` = {:?} must be [lo, hi] with 0 < lo < hi",
+                spec.window
+            ),
+        });
+    }
+    let hb = spec.model.run()?;
+    let shooting = FrcSpec {
+        method: Method::Shooting,
+        ..spec.model.clone()
+    }
+    .run()?;
+    let iso = spec.model.isolator()?;
+    let up = sweep::sweep(
+        &iso,
+        &sweep_opts(&spec.model, lo, hi, spec.sweep_step, Direction::Up),
+    )
+    .map_err(|e| solver_error("sweep up", e))?;
+    let down = sweep::sweep(
+        &iso,
+        &sweep_opts(&spec.model, lo, hi, spec.sweep_step, Direction::Down),
+    )
+    .map_err(|e| solver_error("sweep down", e))?;
+    let mut written = Vec::new();
+    let data = out.join("data");
+    for (name, s) in [("up", &up), ("down", &down)] {
+        let p = data.join(format!("{}_sweep_{name}.json", spec.name));
+        write_json(&p, s)?;
+        written.push(p);
+    }
+    let fig = methods_figure(spec, &hb, &shooting, &up, &down);
+    written.extend(render(&fig, &out.join(&spec.name))?);
+    Ok(written)
+}
+
+fn methods_figure(
+    spec: &MethodsSpec,
+    hb: &FrequencyResponse,
+    shooting: &FrequencyResponse,
+    up: &SweepResult,
+    down: &SweepResult,
+) -> Figure {
+    let [lo, hi] = spec.window;
+    let in_window = |w: f64| w >= lo && w <= hi;
+    let trs = hb
+        .branches
+        .iter()
+        .flat_map(|b| b.points.iter())
+        .filter(|p| in_window(p.omega))
+        .map(|p| p.tr_peak)
+        .chain(up.points.iter().map(|p| p.tr))
+        .chain(down.points.iter().map(|p| p.tr));
+    let mut panel = Panel::new(
+        "Fig. 15 resonance by three methods   ● fold   ▲ period doubling   ■ dead-point margin",
+        Axis::linear("frequency ratio Omega", lo, hi),
+        Axis::fit("TR = max|F_T| / F_e", trs.chain([0.0])),
+    );
+    panel.legend = LegendPosition::UpperRight;
+    let mut first = [true, true];
+    for b in &hb.branches {
+        let mut run: Vec<(f64, f64)> = Vec::new();
+        let mut stable = None;
+        let flush =
+            |panel: &mut Panel, run: &mut Vec<(f64, f64)>, s: bool, first: &mut [bool; 2]| {
+                if run.len() > 1 {
+                    let i = usize::from(!s);
+                    let label = first[i].then(|| {
+                        if s {
+                            "HB, stable".to_owned()
+                        } else {
+                            "HB, unstable".to_owned()
+                        }
+                    });
+                    first[i] = false;
+                    let style = if s {
+                        LineStyle::Solid
+                    } else {
+                        LineStyle::Dashed
+                    };
+                    panel.add_line(label.as_deref(), 0, style, std::mem::take(run));
+                }
+            };
+        for p in &b.points {
+            if stable.is_some_and(|s| s != p.stable) {
+                let last = *run.last().unwrap_or(&(p.omega, p.tr_peak));
+                flush(&mut panel, &mut run, stable.unwrap_or(true), &mut first);
+                run.push(last);
+            }
+            stable = Some(p.stable);
+            run.push((p.omega, p.tr_peak));
+        }
+        flush(&mut panel, &mut run, stable.unwrap_or(true), &mut first);
+        for e in &b.events {
+            let kind = match e.kind {
+                EventKind::Fold => MarkerKind::Fold,
+                EventKind::PeriodDoubling => MarkerKind::PeriodDoubling,
+                EventKind::DeadPoint => MarkerKind::DeadPoint,
+                EventKind::NeimarkSacker => MarkerKind::NeimarkSacker,
+                _ => MarkerKind::BranchPoint,
+            };
+            panel.markers.push(Marker {
+                at: (e.omega, e.tr),
+                kind,
+                colour: 0,
+            });
+        }
+    }
+    for b in &shooting.branches {
+        for p in b.points.iter().filter(|p| in_window(p.omega)) {
+            panel.markers.push(Marker {
+                at: (p.omega, p.tr_peak),
+                kind: MarkerKind::BranchPoint,
+                colour: 5,
+            });
+        }
+    }
+    // A legend entry for the shooting markers: a line of zero length is not drawn.
+    panel.add_line(
+        Some("shooting (hollow circles)"),
+        5,
+        LineStyle::Dotted,
+        Vec::new(),
+    );
+    for (s, colour, label) in [(up, 1, "sweep up (RK4)"), (down, 2, "sweep down (RK4)")] {
+        panel.add_line(
+            Some(label),
+            colour,
+            LineStyle::Dotted,
+            s.points.iter().map(|p| (p.omega, p.tr)).collect(),
+        );
+        for j in &s.jumps {
+            panel.arrows.push(Arrow {
+                from: (j.omega_from, j.tr_from),
+                to: (j.omega_to, j.tr_to),
+                colour,
+            });
+        }
+    }
+    // Direction arrows above the sweeps.
+    let (ymin, ymax) = (panel.y.min, panel.y.max);
+    let y_at = |f: f64| ymin + f * (ymax - ymin);
+    let span = hi - lo;
+    panel.arrows.push(Arrow {
+        from: (lo + 0.05 * span, y_at(0.08)),
+        to: (lo + 0.25 * span, y_at(0.08)),
+        colour: 1,
+    });
+    panel.arrows.push(Arrow {
+        from: (lo + 0.25 * span, y_at(0.03)),
+        to: (lo + 0.05 * span, y_at(0.03)),
+        colour: 2,
+    });
+    Figure {
+        title: format!(
+            "Harmonic balance, shooting and RK4 sweeps (step {}): mu_in = {}, xi = {}, F_e = {}",
+            spec.sweep_step, spec.model.mu_in, spec.model.xi, spec.model.fe
+        ),
+        panels: vec![panel],
+        grid: (1, 1),
+        size: (1500, 900),
+    }
+}
+
+/// One row of the work-precision study.
+#[derive(Debug, Clone, Serialize)]
+pub struct WorkRow {
+    /// "hb", "shooting" or "sweep".
+    pub method: String,
+    /// H, rtol or sweep step.
+    pub setting: f64,
+    /// Wall time (s), one run.
+    pub seconds: f64,
+    /// |fold frequency - reference| (sweep: jump midpoint), or none if not found.
+    pub fold_error: Option<f64>,
+    /// |highest stable TR - reference| / reference, or none if not found.
+    pub peak_error: Option<f64>,
+}
+
+fn fold_of(r: &FrequencyResponse) -> Option<f64> {
+    r.branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .find(|e| e.kind == EventKind::Fold)
+        .map(|e| e.omega)
+}
+
+fn peak_of(r: &FrequencyResponse) -> Option<f64> {
+    r.branches
+        .iter()
+        .filter_map(|b| b.peak())
+        .map(|p| p.tr)
+        .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.max(t))))
+}
+
+/// Runs the work-precision study: CSV, JSON and `<out>/<name>.png|svg`.
+pub fn run_work_precision(
+    spec: &WorkPrecisionSpec,
+    out: &Path,
+) -> Result<Vec<PathBuf>, StudyError> {
+    let reference = FrcSpec {
+        harmonics: HarmonicsChoice::Fixed(spec.reference_harmonics),
+        ..spec.model.clone()
+    }
+    .run()?;
+    let (fold_ref, peak_ref) = match (fold_of(&reference), peak_of(&reference)) {
+        (Some(f), Some(p)) => (f, p),
+        _ => {
+            return Err(solver_error(
+                "work-precision reference",
+                "the reference response has no fold or no stable peak",
+            ))
+        }
+    };
+    let mut rows = Vec::new();
+    let mut timed = |method: &str,
+                     setting: f64,
+                     f: &mut dyn FnMut() -> Result<(Option<f64>, Option<f64>), StudyError>|
+     -> Result<(), StudyError> {
+        let t = Instant::now();
+        let (fold, peak) = f()?;
+        rows.push(WorkRow {
+            method: method.to_owned(),
+            setting,
+            seconds: t.elapsed().as_secs_f64(),
+            fold_error: fold.map(|f| (f - fold_ref).abs()),
+            peak_error: peak.map(|p| (p - peak_ref).abs() / peak_ref),
+        });
+        Ok(())
+    };
+    for &h in &spec.hb_harmonics {
+        let s = FrcSpec {
+            harmonics: HarmonicsChoice::Fixed(h),
+            ..spec.model.clone()
+        };
+        timed("hb", h as f64, &mut || {
+            s.run().map(|r| (fold_of(&r), peak_of(&r)))
+        })?;
+    }
+    for &rtol in &spec.shooting_rtols {
+        let s = FrcSpec {
+            method: Method::Shooting,
+            ..spec.model.clone()
+        };
+        timed("shooting", rtol, &mut || {
+            let iso = s.isolator()?;
+            let req = crate::hb::FrcRequest {
+                omega_min: s.omega_min,
+                omega_max: s.omega_max,
+                dead_point_margin: s.dead_point_margin,
+                starts: Vec::new(),
+            };
+            let opts = crate::shooting::ShootingOptions {
+                rtol,
+                atol: rtol * 0.1,
+                ..Default::default()
+            };
+            let r = crate::shooting::frequency_response(&iso, &req, &opts)
+                .map_err(|e| solver_error("shooting", e))?;
+            Ok((fold_of(&r), peak_of(&r)))
+        })?;
+    }
+    let iso = spec.model.isolator()?;
+    for &step in &spec.sweep_steps {
+        let (lo, hi) = (spec.model.omega_min, spec.model.omega_max);
+        timed("sweep", step, &mut || {
+            let up = sweep::sweep(&iso, &sweep_opts(&spec.model, lo, hi, step, Direction::Up))
+                .map_err(|e| solver_error("sweep", e))?;
+            let down = sweep::sweep(
+                &iso,
+                &sweep_opts(&spec.model, lo, hi, step, Direction::Down),
+            )
+            .map_err(|e| solver_error("sweep", e))?;
+            // The fold as the sweep sees it: the middle of the upward jump nearest the reference.
+            let fold = up
+                .jumps
+                .iter()
+                .map(|j| 0.5 * (j.omega_from + j.omega_to))
+                .min_by(|a, b| (a - fold_ref).abs().total_cmp(&(b - fold_ref).abs()));
+            let peak = up
+                .points
+                .iter()
+                .chain(&down.points)
+                .map(|p| p.tr)
+                .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.max(t))));
+            Ok((fold, peak))
+        })?;
+    }
+    let mut written = Vec::new();
+    let csv = out.join("data").join(format!("{}.csv", spec.name));
+    write_csv(&csv, &rows)?;
+    written.push(csv);
+    written.extend(render(
+        &work_precision_figure(spec, &rows),
+        &out.join(&spec.name),
+    )?);
+    Ok(written)
+}
+
+fn work_precision_figure(spec: &WorkPrecisionSpec, rows: &[WorkRow]) -> Figure {
+    let floor = 1e-14;
+    let times = rows.iter().map(|r| r.seconds);
+    let (tmin, tmax) = times.fold((f64::INFINITY, 0.0f64), |(a, b), t| (a.min(t), b.max(t)));
+    let x = Axis::log("wall time [s] (one run, one core)", tmin / 2.0, tmax * 2.0);
+    let mut panels = Vec::new();
+    for (title, pick) in [
+        ("(a) error of the fold frequency", 0usize),
+        ("(b) relative error of the stable peak TR", 1),
+    ] {
+        let mut p = Panel::new(
+            title,
+            x.clone(),
+            Axis::log(
+                if pick == 0 {
+                    "|Omega_fold - reference|"
+                } else {
+                    "|TR_peak - reference| / reference"
+                },
+                floor,
+                1.0,
+            ),
+        );
+        p.legend = LegendPosition::UpperRight;
+        for (c, method) in ["hb", "shooting", "sweep"].iter().enumerate() {
+            let pts: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.method == *method)
+                .filter_map(|r| {
+                    let e = if pick == 0 {
+                        r.fold_error
+                    } else {
+                        r.peak_error
+                    };
+                    e.map(|e| (r.seconds, e.max(floor)))
+                })
+                .collect();
+            for &q in &pts {
+                p.markers.push(Marker {
+                    at: q,
+                    kind: MarkerKind::Fold,
+                    colour: c + 1,
+                });
+            }
+            let label = match *method {
+                "hb" => format!("HB, H in {:?}", spec.hb_harmonics),
+                "shooting" => "shooting, rtol 1e-4 .. 1e-11".to_owned(),
+                _ => "RK4 sweeps up + down, steps as listed".to_owned(),
+            };
+            p.add_line(Some(&label), c + 1, LineStyle::Solid, pts);
+        }
+        panels.push(p);
+    }
+    Figure {
+        title: "Work-precision of the three methods on the Fig. 15 crank response (errors floored at 1e-14)".into(),
+        panels,
+        grid: (1, 2),
+        size: (2000, 800),
+    }
+}

@@ -2,11 +2,11 @@
 //! continuation (Dopri5, rtol 1e-11) and an upward RK4 sweep (200 steps per period) over
 //! [0.1, 10]; the sweep step is 0.01 to keep the bench short (its cost scales as 1 / step).
 
-use criterion::{criterion_group, criterion_main, Criterion};
 use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions};
 use crank_inerter::model::NondimIsolator;
 use crank_inerter::shooting::{self, ShootingOptions};
 use crank_inerter::sweep::{sweep, SweepOptions};
+use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
 fn methods(c: &mut Criterion) {
@@ -28,7 +28,9 @@ fn methods(c: &mut Criterion) {
     });
     let sopts = ShootingOptions::default();
     g.bench_function("shooting_continuation", |b| {
-        b.iter(|| shooting::frequency_response(black_box(&iso), &req, &sopts).map(|r| r.branches.len()))
+        b.iter(|| {
+            shooting::frequency_response(black_box(&iso), &req, &sopts).map(|r| r.branches.len())
+        })
     });
     let wopts = SweepOptions {
         omega_step: 0.01,

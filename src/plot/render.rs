@@ -201,7 +201,12 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
         if !log {
             tick(v)
         } else if (v - v.round()).abs() < 1e-6 {
-            tick(10f64.powf(v.round()))
+            let e = v.round() as i32;
+            if e.abs() >= 4 {
+                format!("1e{e}")
+            } else {
+                tick(10f64.powi(e))
+            }
         } else {
             String::new()
         }

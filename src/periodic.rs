@@ -51,6 +51,21 @@ pub struct StartPoint {
     pub amplitude: f64,
 }
 
+/// Checks a frequency range: 0 < omega_min < omega_max, both finite. On failure returns the
+/// offending field, its value and the allowed range.
+pub fn check_range(
+    omega_min: f64,
+    omega_max: f64,
+) -> Result<(), (&'static str, f64, &'static str)> {
+    if !(omega_min.is_finite() && omega_min > 0.0) {
+        return Err(("omega_min", omega_min, "> 0"));
+    }
+    if !(omega_max.is_finite() && omega_max > omega_min) {
+        return Err(("omega_max", omega_max, "> omega_min"));
+    }
+    Ok(())
+}
+
 impl FrcRequest {
     /// Checks the request.
     pub fn validate(&self) -> Result<(), PeriodicError> {
@@ -61,11 +76,8 @@ impl FrcRequest {
                 allowed,
             })
         };
-        if !(self.omega_min.is_finite() && self.omega_min > 0.0) {
-            return bad("omega_min", self.omega_min, "> 0");
-        }
-        if !(self.omega_max.is_finite() && self.omega_max > self.omega_min) {
-            return bad("omega_max", self.omega_max, "> omega_min");
+        if let Err((field, value, allowed)) = check_range(self.omega_min, self.omega_max) {
+            return bad(field, value, allowed);
         }
         if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 1.0) {
             return bad("dead_point_margin", self.dead_point_margin, "[0, 1)");

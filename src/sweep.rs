@@ -126,11 +126,10 @@ impl SweepOptions {
                 allowed,
             })
         };
-        if !(self.omega_min.is_finite() && self.omega_min > 0.0) {
-            return bad("omega_min", self.omega_min, "> 0");
-        }
-        if !(self.omega_max.is_finite() && self.omega_max > self.omega_min) {
-            return bad("omega_max", self.omega_max, "> omega_min");
+        if let Err((field, value, allowed)) =
+            crate::periodic::check_range(self.omega_min, self.omega_max)
+        {
+            return bad(field, value, allowed);
         }
         let span = self.omega_max - self.omega_min;
         if !(self.omega_step > 0.0 && self.omega_step <= span) {

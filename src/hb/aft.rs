@@ -121,19 +121,7 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
 
     /// Inverse real FFT of the coefficients scaled by (i k)^order into `out`.
     fn synth(&mut self, x: &[f64], order: u32, which: u8) {
-        self.spec.iter_mut().for_each(|c| *c = C::default());
-        if order == 0 {
-            self.spec[0] = C::new(x[0], 0.0);
-        }
-        for k in 1..=self.h {
-            let z = C::new(x[2 * k - 1], -x[2 * k - 1 + 1]) * 0.5;
-            let ik = C::new(0.0, k as f64);
-            self.spec[k] = match order {
-                0 => z,
-                1 => z * ik,
-                _ => z * ik * ik,
-            };
-        }
+        fill_spectrum(x, self.h, order, &mut self.spec);
         let out = match which {
             0 => &mut self.y,
             1 => &mut self.yt,
@@ -372,19 +360,7 @@ impl Dense {
     pub fn eval(&mut self, x: &[f64]) {
         let h = ((x.len() - 1) / 2).min(self.spec.len().saturating_sub(2));
         for order in 0..3 {
-            self.spec.iter_mut().for_each(|c| *c = C::default());
-            if order == 0 {
-                self.spec[0] = C::new(x[0], 0.0);
-            }
-            for k in 1..=h {
-                let z = C::new(x[2 * k - 1], -x[2 * k]) * 0.5;
-                let ik = C::new(0.0, k as f64);
-                self.spec[k] = match order {
-                    0 => z,
-                    1 => z * ik,
-                    _ => z * ik * ik,
-                };
-            }
+            fill_spectrum(x, h, order, &mut self.spec);
             let out = match order {
                 0 => &mut self.y,
                 1 => &mut self.yt,
@@ -394,5 +370,23 @@ impl Dense {
                 .inv
                 .process_with_scratch(&mut self.spec, out, &mut self.scratch);
         }
+    }
+}
+
+/// The half spectrum of the `order`-th theta-derivative of the series x (H harmonics), scaled
+/// for an unnormalised inverse real FFT: Z_0 = c0, Z_k = (i k)^order (a_k - i b_k) / 2.
+fn fill_spectrum(x: &[f64], h: usize, order: u32, spec: &mut [C]) {
+    spec.iter_mut().for_each(|c| *c = C::default());
+    if order == 0 {
+        spec[0] = C::new(x[0], 0.0);
+    }
+    for k in 1..=h {
+        let z = C::new(x[2 * k - 1], -x[2 * k]) * 0.5;
+        let ik = C::new(0.0, k as f64);
+        spec[k] = match order {
+            0 => z,
+            1 => z * ik,
+            _ => z * ik * ik,
+        };
     }
 }

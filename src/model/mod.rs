@@ -1,6 +1,7 @@
 //! Physics only: slider-crank geometry, inerters, the device with friction, the isolator and its
 //! non-dimensional form. No solver code lives here.
 
+pub mod backbone;
 pub mod device;
 pub mod error;
 pub mod geometry;

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::output::{write_csv, write_json};
 use super::StudyError;
 use crate::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
+use crate::model::backbone::backbone_frequency;
 use crate::model::{classic_transmissibility, NondimIsolator};
 use crate::plot::{render, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
@@ -447,13 +448,58 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
             pts,
         );
     }
+    // (c) The response amplitude max|y| against the backbone of the free undamped motion.
+    let mut amp = Panel::new(
+        "(c) amplitude max|Y| and backbone (xi = 0, F_e = 0)",
+        Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),
+        Axis::linear("max |Y| = max |y| / r", 0.0, 1.05),
+    );
+    amp.legend = LegendPosition::UpperRight;
+    for (ci, (c, r)) in spec.curves.iter().zip(responses).enumerate() {
+        if c.inerter != InerterChoice::Crank {
+            continue;
+        }
+        for b in &r.branches {
+            let pts: Vec<(f64, f64, bool)> = b
+                .points
+                .iter()
+                .map(|p| (p.omega, p.y_max.abs().max(p.y_min.abs()), p.stable))
+                .collect();
+            for (stable, run) in runs(&pts) {
+                let style = if stable {
+                    LineStyle::Solid
+                } else {
+                    LineStyle::Dashed
+                };
+                amp.add_line(None, ci, style, run);
+            }
+        }
+        if let Ok(iso) = c.isolator() {
+            let backbone: Vec<(f64, f64)> = (1..=400)
+                .map(|i| 0.995 * f64::from(i) / 400.0)
+                .filter_map(|a| backbone_frequency(&iso, a).map(|w| (w, a)))
+                .collect();
+            amp.add_line(
+                Some("backbone (energy quadrature)"),
+                7,
+                LineStyle::Dotted,
+                backbone,
+            );
+        }
+        amp.add_line(
+            Some("dead point |Y| = 1"),
+            2,
+            LineStyle::Dotted,
+            vec![(spec.zoom[0], 1.0), (spec.zoom[1], 1.0)],
+        );
+    }
     Figure {
         title:
             "Force transmissibility of isolators with mu_in = 0.5, xi = 0.02, F_e = 0.05 (Fig. 15)"
                 .into(),
-        panels: vec![full, zoom],
-        grid: (1, 2),
-        size: (2000, 820),
+        panels: vec![full, zoom, amp],
+        grid: (1, 3),
+        size: (2700, 820),
     }
 }
 

@@ -64,11 +64,12 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
 
     /// A workspace with an explicit number of samples per period (even, >= 2H + 2).
     pub fn with_samples(model: &'m O, harmonics: usize, samples: usize) -> Result<Self, HbError> {
-        if harmonics == 0 || harmonics > 10_000 {
+        // 1024 harmonics already mean a 2049-square dense Jacobian (34 MB).
+        if harmonics == 0 || harmonics > 1024 {
             return Err(HbError::InvalidOption {
                 field: "harmonics",
                 value: harmonics as f64,
-                allowed: "[1, 10000]",
+                allowed: "[1, 1024]",
             });
         }
         if !samples.is_multiple_of(2) || samples < 2 * harmonics + 2 {

@@ -87,7 +87,11 @@ mod tests {
         assert!(w5 < w && w9 < w5, "softening: {w} > {w5} > {w9}");
         assert!(backbone_frequency(&iso, 1.0).is_none());
         // Independent values: scipy's adaptive quad of the same integral (README, Fig. 15).
-        for (a, w) in [(0.5, 0.7971394667), (0.9, 0.6905209266), (0.99, 0.5302922165)] {
+        for (a, w) in [
+            (0.5, 0.7971394667),
+            (0.9, 0.6905209266),
+            (0.99, 0.5302922165),
+        ] {
             let ours = backbone_frequency(&iso, a).unwrap();
             assert!((ours - w).abs() < 1e-9, "a = {a}: {ours} vs {w}");
         }

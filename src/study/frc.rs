@@ -141,11 +141,11 @@ impl FrcSpec {
             HarmonicsChoice::Fixed(0) => {
                 return Err(invalid("harmonics", "0", "a whole number >= 1 or \"auto\""))
             }
-            HarmonicsChoice::Fixed(h) if h > 10_000 => {
+            HarmonicsChoice::Fixed(h) if h > 1024 => {
                 return Err(invalid(
                     "harmonics",
                     &h.to_string(),
-                    "[1, 10000] or \"auto\"",
+                    "[1, 1024] or \"auto\"",
                 ))
             }
             HarmonicsChoice::Fixed(h) => Harmonics::Fixed(h),

@@ -327,7 +327,7 @@ fn slug(s: &str) -> String {
 }
 
 /// Splits a branch into runs of equal stability: (stable, points).
-fn runs(points: &[(f64, f64, bool)]) -> Vec<(bool, Vec<(f64, f64)>)> {
+pub(crate) fn runs(points: &[(f64, f64, bool)]) -> Vec<(bool, Vec<(f64, f64)>)> {
     let mut out: Vec<(bool, Vec<(f64, f64)>)> = Vec::new();
     for &(x, y, s) in points {
         match out.last_mut() {

@@ -139,38 +139,22 @@ fn methods_figure(
     panel.legend = LegendPosition::UpperRight;
     let mut first = [true, true];
     for b in &hb.branches {
-        let mut run: Vec<(f64, f64)> = Vec::new();
-        let mut stable = None;
-        let flush =
-            |panel: &mut Panel, run: &mut Vec<(f64, f64)>, s: bool, first: &mut [bool; 2]| {
-                if run.len() > 1 {
-                    let i = usize::from(!s);
-                    let label = first[i].then(|| {
-                        if s {
-                            "HB, stable".to_owned()
-                        } else {
-                            "HB, unstable".to_owned()
-                        }
-                    });
-                    first[i] = false;
-                    let style = if s {
-                        LineStyle::Solid
-                    } else {
-                        LineStyle::Dashed
-                    };
-                    panel.add_line(label.as_deref(), 0, style, std::mem::take(run));
-                }
+        let pts: Vec<(f64, f64, bool)> = b
+            .points
+            .iter()
+            .map(|p| (p.omega, p.tr_peak, p.stable))
+            .collect();
+        for (stable, run) in super::frc::runs(&pts) {
+            let i = usize::from(!stable);
+            let label = first[i].then_some(if stable { "HB, stable" } else { "HB, unstable" });
+            first[i] = false;
+            let style = if stable {
+                LineStyle::Solid
+            } else {
+                LineStyle::Dashed
             };
-        for p in &b.points {
-            if stable.is_some_and(|s| s != p.stable) {
-                let last = *run.last().unwrap_or(&(p.omega, p.tr_peak));
-                flush(&mut panel, &mut run, stable.unwrap_or(true), &mut first);
-                run.push(last);
-            }
-            stable = Some(p.stable);
-            run.push((p.omega, p.tr_peak));
+            panel.add_line(label, 0, style, run);
         }
-        flush(&mut panel, &mut run, stable.unwrap_or(true), &mut first);
         for e in &b.events {
             let kind = match e.kind {
                 EventKind::Fold => MarkerKind::Fold,

@@ -503,26 +503,65 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
     }
 }
 
-/// Where a response's TR (tr_peak) crosses a reference curve, by linear interpolation between
-/// neighbouring points: (branch, Omega, TR, stable).
-pub fn crossings(resp: &FrequencyResponse, reference: impl Fn(f64) -> f64) -> Vec<Crossing> {
+/// Where an HB response's TR (tr_peak) crosses a reference curve: bracketed between
+/// neighbouring points, then located by a secant in Omega, re-solving the HB equations at each
+/// trial frequency from the interpolated coefficients (to 1e-12 in Omega). Falls back to linear
+/// interpolation (and says so) where the re-solution fails.
+pub fn crossings(
+    iso: &NondimIsolator,
+    resp: &FrequencyResponse,
+    reference: impl Fn(f64) -> f64,
+) -> Vec<Crossing> {
     let mut out = Vec::new();
+    let copts = crate::continuation::ContinuationOptions::default();
     for (bi, b) in resp.branches.iter().enumerate() {
         for w in b.points.windows(2) {
             let (d0, d1) = (
                 w[0].tr_peak - reference(w[0].omega),
                 w[1].tr_peak - reference(w[1].omega),
             );
-            if d0 * d1 < 0.0 {
-                let t = d0 / (d0 - d1);
-                let omega = w[0].omega + t * (w[1].omega - w[0].omega);
-                out.push(Crossing {
-                    branch: bi,
-                    omega,
-                    tr: reference(omega),
-                    stable: w[0].stable && w[1].stable,
-                });
+            if d0 * d1 >= 0.0 {
+                continue;
             }
+            let linear = w[0].omega + d0 / (d0 - d1) * (w[1].omega - w[0].omega);
+            let h = w[0].harmonics;
+            let same = h > 0 && w[1].harmonics == h && w[0].state.len() == 2 * h + 1;
+            let refined = same
+                .then(|| hb::HbProblem::new(iso, h, None, 0).ok())
+                .flatten()
+                .and_then(|mut problem| {
+                    let mut solve = |t: f64| -> Option<(f64, f64)> {
+                        let omega = w[0].omega + t * (w[1].omega - w[0].omega);
+                        let mut x: Vec<f64> = w[0]
+                            .state
+                            .iter()
+                            .zip(&w[1].state)
+                            .map(|(a, b)| a + t * (b - a))
+                            .collect();
+                        crate::continuation::newton(&mut problem, &mut x, omega, &copts).ok()?;
+                        Some((omega, problem.outputs(&x, omega).tr_peak - reference(omega)))
+                    };
+                    let (mut t0, mut f0, mut t1, mut f1) = (0.0, d0, 1.0, d1);
+                    let mut best = None;
+                    for _ in 0..40 {
+                        let t = t1 - f1 * (t1 - t0) / (f1 - f0);
+                        let (omega, f) = solve(t)?;
+                        best = Some(omega);
+                        if (t - t1).abs() * (w[1].omega - w[0].omega).abs() < 1e-12 || f == 0.0 {
+                            break;
+                        }
+                        (t0, f0, t1, f1) = (t1, f1, t, f);
+                    }
+                    best
+                });
+            let omega = refined.unwrap_or(linear);
+            out.push(Crossing {
+                branch: bi,
+                omega,
+                tr: reference(omega),
+                stable: w[0].stable && w[1].stable,
+                refined: refined.is_some(),
+            });
         }
     }
     out
@@ -533,12 +572,14 @@ pub fn crossings(resp: &FrequencyResponse, reference: impl Fn(f64) -> f64) -> Ve
 pub struct Crossing {
     /// Branch of the response.
     pub branch: usize,
-    /// Frequency (linear interpolation between points spaced at most 0.02 in arclength).
+    /// Frequency.
     pub omega: f64,
     /// TR there.
     pub tr: f64,
     /// Whether the response is stable there.
     pub stable: bool,
+    /// True if located by re-solving (to 1e-12), false if linearly interpolated.
+    pub refined: bool,
 }
 
 /// Per-curve digest of the Fig. 15 study.
@@ -579,7 +620,10 @@ fn fig15_summary(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Vec<Curve
                 crossings_with_uncontrolled: if c.inerter == InerterChoice::None {
                     Vec::new()
                 } else {
-                    crossings(r, |w| classic_transmissibility(0.0, xi, w))
+                    match c.isolator() {
+                        Ok(iso) => crossings(&iso, r, |w| classic_transmissibility(0.0, xi, w)),
+                        Err(_) => Vec::new(),
+                    }
                 },
                 summary: r.summary(),
             }

@@ -334,3 +334,25 @@ fn crossing_with_the_uncontrolled_curve_is_located_exactly() {
         );
     }
 }
+
+#[test]
+fn hb_backbone_agrees_with_energy_quadrature() {
+    use crank_inerter::hb::free::backbone;
+    use crank_inerter::model::backbone::backbone_frequency;
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let pts = backbone(&iso, 32, 0.01, 0.9).unwrap();
+    assert!(pts.len() > 20);
+    let mut checked = 0;
+    for p in pts.iter().filter(|p| p.amplitude < 0.95) {
+        let w = backbone_frequency(&iso, p.amplitude).unwrap();
+        // Two independent methods: they agree to rounding (we see 1e-15).
+        assert!(
+            (p.omega - w).abs() < 1e-10,
+            "a = {}: HB {} vs quadrature {w}",
+            p.amplitude,
+            p.omega
+        );
+        checked += 1;
+    }
+    assert!(checked > 20, "checked {checked}");
+}

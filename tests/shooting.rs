@@ -149,3 +149,21 @@ fn shooting_and_hb_agree_on_fig15() {
     }
     assert!(compared > 30, "compared {compared} points");
 }
+
+#[test]
+fn shooting_backbone_agrees_with_quadrature_and_hb() {
+    use crank_inerter::model::backbone::backbone_frequency;
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let pts = shooting::backbone(&iso, 0.01, 0.9).unwrap();
+    assert!(pts.len() > 20);
+    for &(a, w) in &pts {
+        let q = backbone_frequency(&iso, a).unwrap();
+        assert!(
+            (w - q).abs() < 1e-8,
+            "a = {a}: shooting {w} vs quadrature {q}"
+        );
+    }
+    // And the HB backbone at its own amplitudes, against the same quadrature (tests/hb.rs), so
+    // the three agree.
+    assert!((pts.last().unwrap().0 - 0.9).abs() < 1e-9);
+}

@@ -176,6 +176,18 @@ fn integrate<O: ForcedOscillator>(
     opts: &ShootingOptions,
     dense: Option<usize>,
 ) -> Result<(Shot, Vec<f64>, Vec<Full>), ShootingError> {
+    integrate_to(model, x, omega, opts, dense, TAU)
+}
+
+/// Integrates state, variational matrix and Omega-sensitivity from phase 0 to `end`.
+fn integrate_to<O: ForcedOscillator>(
+    model: &O,
+    x: &[f64],
+    omega: f64,
+    opts: &ShootingOptions,
+    dense: Option<usize>,
+    end_phase: f64,
+) -> Result<(Shot, Vec<f64>, Vec<Full>), ShootingError> {
     if !(omega.is_finite() && omega > 0.0) || x.iter().any(|v| !v.is_finite()) {
         return Err(ShootingError::Integration {
             omega,
@@ -190,11 +202,11 @@ fn integrate<O: ForcedOscillator>(
         out_of_stroke: &flag,
     };
     let z0 = Full::from_column_slice(&[x[0], x[1], 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
-    let dx = dense.map_or(TAU, |m| TAU / m as f64);
+    let dx = dense.map_or(end_phase, |m| end_phase / m as f64);
     let mut solver = Dopri5::from_param(
         flow,
         0.0,
-        TAU,
+        end_phase,
         dx,
         z0,
         opts.rtol,
@@ -230,7 +242,8 @@ fn integrate<O: ForcedOscillator>(
             message: "no output".into(),
         })?,
     };
-    if (ts.last().copied().unwrap_or(0.0) - TAU).abs() > 1e-9 || end.iter().any(|v| !v.is_finite())
+    if (ts.last().copied().unwrap_or(0.0) - end_phase).abs() > 1e-9
+        || end.iter().any(|v| !v.is_finite())
     {
         return Err(ShootingError::Integration {
             omega,
@@ -403,6 +416,107 @@ impl<O: ForcedOscillator> Problem for ShootingProblem<'_, O> {
         periodic::fill_monitors(&pt, self.limits, true, out);
         Ok(pt)
     }
+}
+
+/// The free undamped isolator: eq 32 with xi = 0 and F_e = 0 (for backbones).
+struct Free<'a>(&'a crate::model::NondimIsolator);
+
+impl ForcedOscillator for Free<'_> {
+    fn xi(&self) -> f64 {
+        0.0
+    }
+    fn forcing(&self) -> f64 {
+        0.0
+    }
+    fn nonlinear(&self, y: f64, v: f64, a: f64) -> crate::model::Partials {
+        self.0.nonlinear(y, v, a)
+    }
+    fn stroke(&self) -> Option<(f64, f64)> {
+        self.0.stroke()
+    }
+    fn acceleration(&self, y: f64, v: f64, _theta: f64) -> f64 {
+        let t = crate::model::Inerter::terms(&self.0.inerter, y);
+        (-t.velocity * v * v - y) / (1.0 + t.inertance)
+    }
+}
+
+/// The free-orbit problem for shooting: start at a turning point y(0) = a, y'(0) = 0 (which
+/// fixes the phase; the motion is reversible), unknown Omega, equation dy/dtheta(pi) = 0 (the
+/// next turning point half a period later). The parameter is a.
+struct FreeShooting<'a> {
+    model: Free<'a>,
+    opts: ShootingOptions,
+}
+
+impl Problem for FreeShooting<'_> {
+    type Error = ShootingError;
+    type Info = (f64, f64);
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), ShootingError> {
+        let (shot, _, _) = integrate_to(
+            &self.model,
+            &[p, 0.0],
+            x[0],
+            &self.opts,
+            None,
+            std::f64::consts::PI,
+        )?;
+        r[0] = shot.end[1];
+        Ok(())
+    }
+
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), ShootingError> {
+        let (shot, _, _) = integrate_to(
+            &self.model,
+            &[p, 0.0],
+            x[0],
+            &self.opts,
+            None,
+            std::f64::consts::PI,
+        )?;
+        let e = shot.end;
+        r[0] = e[1];
+        jx[(0, 0)] = e[7]; // d(dy/dtheta)/dOmega
+        jp[0] = e[3]; // d(dy/dtheta)/dy(0): Phi[1][0]
+        Ok(())
+    }
+
+    fn inspect(&mut self, x: &[f64], p: f64, _m: &mut [f64]) -> Result<(f64, f64), ShootingError> {
+        Ok((p, x[0]))
+    }
+}
+
+/// The backbone by shooting: (amplitude, Omega) from amplitude `a_min` to `a_max` (or until the
+/// motion reaches a dead point).
+pub fn backbone(
+    iso: &crate::model::NondimIsolator,
+    a_min: f64,
+    a_max: f64,
+) -> Result<Vec<(f64, f64)>, ShootingError> {
+    let m0 = crate::model::Inerter::terms(&iso.inerter, 0.0).inertance;
+    let mut problem = FreeShooting {
+        model: Free(iso),
+        opts: ShootingOptions::default(),
+    };
+    let opts = ContinuationOptions {
+        p_min: 0.0,
+        p_max: a_max,
+        max_step: 0.02,
+        ..ContinuationOptions::default()
+    };
+    let b = continuation::trace(&mut problem, &[1.0 / (1.0 + m0).sqrt()], a_min, 1.0, &opts)?;
+    Ok(b.points.into_iter().map(|p| p.info).collect())
 }
 
 /// Every branch over the range by shooting, in the same form as [`crate::hb::frequency_response`].

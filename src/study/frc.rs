@@ -485,6 +485,22 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
                 LineStyle::Dotted,
                 backbone,
             );
+            // The same backbone by HB continuation of free orbits, as markers on the line.
+            if let Ok(points) = crate::hb::free::backbone(&iso, 32, 0.01, 0.95) {
+                for p in points.iter().step_by(3) {
+                    amp.markers.push(Marker {
+                        at: (p.omega, p.amplitude),
+                        kind: MarkerKind::BranchPoint,
+                        colour: 7,
+                    });
+                }
+                amp.add_line(
+                    Some("backbone, HB free orbits (circles)"),
+                    7,
+                    LineStyle::Solid,
+                    Vec::new(),
+                );
+            }
         }
         amp.add_line(
             Some("dead point |Y| = 1"),

@@ -89,8 +89,11 @@ impl Problem for FreeProblem<'_> {
         let h = self.h();
         let omega = x[h];
         self.expand(x, p);
-        let full = self.full.clone();
-        self.hb.residual(&full, omega, &mut self.r)?;
+        // Borrow the expanded coefficients out of self while the HB workspace is used.
+        let full = std::mem::take(&mut self.full);
+        let res = self.hb.residual(&full, omega, &mut self.r);
+        self.full = full;
+        res?;
         self.r[1] += 1.0; // remove the unit forcing
         for k in 0..=h {
             r[k] = self.r[Self::row(k)];
@@ -109,9 +112,12 @@ impl Problem for FreeProblem<'_> {
         let h = self.h();
         let omega = x[h];
         self.expand(x, p);
-        let full = self.full.clone();
-        self.hb
-            .jacobian(&full, omega, &mut self.r, &mut self.jx, &mut self.jw)?;
+        let full = std::mem::take(&mut self.full);
+        let res = self
+            .hb
+            .jacobian(&full, omega, &mut self.r, &mut self.jx, &mut self.jw);
+        self.full = full;
+        res?;
         self.r[1] += 1.0;
         for k in 0..=h {
             let i = Self::row(k);

@@ -277,28 +277,35 @@ impl<'m, O: ForcedOscillator> ShootingProblem<'m, O> {
         Ok([[e[2], e[4]], [e[3], e[5]]])
     }
 
-    /// y at the m phases theta_i = 2 pi i / m of the trajectory starting at x.
-    pub fn trajectory(&self, x: &[f64], omega: f64, m: usize) -> Result<Vec<f64>, ShootingError> {
-        let (_, ts, zs) = integrate(self.model, x, omega, &self.opts, Some(m))?;
+    /// Phases and states at the m phases theta_i = 2 pi i / m of the trajectory starting at x.
+    fn samples(
+        &self,
+        x: &[f64],
+        omega: f64,
+        m: usize,
+    ) -> Result<(Vec<f64>, Vec<Full>), ShootingError> {
+        let (_, mut ts, mut zs) = integrate(self.model, x, omega, &self.opts, Some(m))?;
         if ts.len() < m {
             return Err(ShootingError::Integration {
                 omega,
                 message: format!("dense output has {} of {m} samples", ts.len()),
             });
         }
-        Ok(zs.iter().take(m).map(|z| z[0]).collect())
+        // The Dense output's last point (at 2 pi) is not used.
+        ts.truncate(m);
+        zs.truncate(m);
+        Ok((ts, zs))
+    }
+
+    /// y at the m phases theta_i = 2 pi i / m of the trajectory starting at x.
+    pub fn trajectory(&self, x: &[f64], omega: f64, m: usize) -> Result<Vec<f64>, ShootingError> {
+        Ok(self.samples(x, omega, m)?.1.iter().map(|z| z[0]).collect())
     }
 
     /// Outputs of the periodic solution starting at x: TR, extremes, force peak, stability.
     pub fn outputs(&self, x: &[f64], omega: f64) -> Result<ResponsePoint, ShootingError> {
         let m = self.opts.samples;
-        let (_, ts, zs) = integrate(self.model, x, omega, &self.opts, Some(m))?;
-        if ts.len() < m {
-            return Err(ShootingError::Integration {
-                omega,
-                message: format!("dense output has {} of {m} samples", ts.len()),
-            });
-        }
+        let (ts, zs) = self.samples(x, omega, m)?;
         let fe = self.model.forcing();
         let mut ft = Vec::with_capacity(m);
         let mut ys = Vec::with_capacity(m);
@@ -448,6 +455,21 @@ struct FreeShooting<'a> {
     opts: ShootingOptions,
 }
 
+impl FreeShooting<'_> {
+    /// State, variational matrix and sensitivity half a period after the turning point y = a.
+    fn half_period(&self, omega: f64, a: f64) -> Result<Full, ShootingError> {
+        let (shot, _, _) = integrate_to(
+            &self.model,
+            &[a, 0.0],
+            omega,
+            &self.opts,
+            None,
+            std::f64::consts::PI,
+        )?;
+        Ok(shot.end)
+    }
+}
+
 impl Problem for FreeShooting<'_> {
     type Error = ShootingError;
     type Info = (f64, f64);
@@ -457,15 +479,7 @@ impl Problem for FreeShooting<'_> {
     }
 
     fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), ShootingError> {
-        let (shot, _, _) = integrate_to(
-            &self.model,
-            &[p, 0.0],
-            x[0],
-            &self.opts,
-            None,
-            std::f64::consts::PI,
-        )?;
-        r[0] = shot.end[1];
+        r[0] = self.half_period(x[0], p)?[1];
         Ok(())
     }
 
@@ -477,15 +491,7 @@ impl Problem for FreeShooting<'_> {
         jx: &mut Mat<f64>,
         jp: &mut [f64],
     ) -> Result<(), ShootingError> {
-        let (shot, _, _) = integrate_to(
-            &self.model,
-            &[p, 0.0],
-            x[0],
-            &self.opts,
-            None,
-            std::f64::consts::PI,
-        )?;
-        let e = shot.end;
+        let e = self.half_period(x[0], p)?;
         r[0] = e[1];
         jx[(0, 0)] = e[7]; // d(dy/dtheta)/dOmega
         jp[0] = e[3]; // d(dy/dtheta)/dy(0): Phi[1][0]

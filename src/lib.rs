@@ -10,6 +10,7 @@ pub mod continuation;
 pub mod hb;
 pub mod linalg;
 pub mod model;
+pub mod optimise;
 pub mod periodic;
 pub mod plot;
 pub mod response;

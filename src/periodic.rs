@@ -41,7 +41,7 @@ pub struct FrcRequest {
     pub starts: Vec<StartPoint>,
 }
 
-/// A starting guess for continuation: y = amplitude cos(Omega tau) at Omega.
+/// A starting guess for continuation: y = amplitude cos(Omega tau) + sine sin(Omega tau).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StartPoint {
@@ -49,6 +49,9 @@ pub struct StartPoint {
     pub omega: f64,
     /// Amplitude of the cos term of the first guess.
     pub amplitude: f64,
+    /// Amplitude of the sin term of the first guess (default 0).
+    #[serde(default)]
+    pub sine: f64,
 }
 
 /// Checks a frequency range: 0 < omega_min < omega_max, both finite. On failure returns the
@@ -179,6 +182,7 @@ pub fn convert(
             },
             located: e.converged,
             after: e.after,
+            state: out.state.clone(),
         });
     }
     // Every change of stability must sit at a located bifurcation; report any that does not.
@@ -204,6 +208,7 @@ pub fn convert(
                     stable_after: points[i].stable,
                     located: false,
                     after: i - 1,
+                    state: points[i].state.clone(),
                 });
             }
         }
@@ -274,7 +279,7 @@ fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
 /// `run(omega0, amplitude, direction)`, keeping one copy of each branch.
 pub fn assemble<E: From<PeriodicError>>(
     req: &FrcRequest,
-    run: impl Fn(f64, Option<f64>, f64) -> Result<ResponseBranch, E>,
+    run: impl Fn(f64, Option<(f64, f64)>, f64) -> Result<ResponseBranch, E>,
 ) -> Result<Vec<ResponseBranch>, E> {
     let mut branches = vec![run(req.omega_min, None, 1.0)?];
     let down = run(req.omega_max, None, -1.0)?;
@@ -291,8 +296,8 @@ pub fn assemble<E: From<PeriodicError>>(
             .into());
         }
         let b = join(
-            run(s.omega, Some(s.amplitude), -1.0)?,
-            run(s.omega, Some(s.amplitude), 1.0)?,
+            run(s.omega, Some((s.amplitude, s.sine)), -1.0)?,
+            run(s.omega, Some((s.amplitude, s.sine)), 1.0)?,
         );
         if !branches.iter().any(|x| x.shares_end_with(&b)) {
             branches.push(b);

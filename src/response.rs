@@ -75,6 +75,9 @@ pub struct ResponseEvent {
     pub located: bool,
     /// Index of the branch point just before the event.
     pub after: usize,
+    /// The solver's unknowns at the event (as [`ResponsePoint::state`]); not serialised.
+    #[serde(skip)]
+    pub state: Vec<f64>,
 }
 
 /// How a branch ended.

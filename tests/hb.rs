@@ -289,10 +289,12 @@ fn a_start_on_a_known_branch_adds_no_branch() {
         crank_inerter::hb::StartPoint {
             omega: 0.7,
             amplitude: 0.9,
+            sine: 0.0,
         },
         crank_inerter::hb::StartPoint {
             omega: 0.65,
             amplitude: 0.05,
+            sine: 0.0,
         },
     ];
     let started = frequency_response(&iso, &req, &fixed(16)).unwrap();

@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 
 use crank_inerter::hb::StartPoint;
 use crank_inerter::study::frc::{FrcSpec, HarmonicsChoice, InerterChoice, Method};
-use crank_inerter::study::{self, frc, loops, table2};
+use crank_inerter::study::{self, design, design_space, frc, loops, table2};
 use crank_inerter::sweep::{self, Direction, Integrator, Start, SweepOptions};
 
 /// Nonlinear dynamics of crank-inerter vibration isolators.
@@ -40,6 +40,20 @@ enum Command {
         spec: PathBuf,
         /// Output directory.
         #[arg(long, default_value = "figures")]
+        out: PathBuf,
+        /// Design-space studies only: compute shard k of n (e.g. 3/8) into <out>/<name>_shards/.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Design-space studies only: merge the shards in <out>/<name>_shards/ and draw the map.
+        #[arg(long, conflicts_with = "shard")]
+        merge: bool,
+    },
+    /// Optimises a crank inerter for an isolator (studies/design.toml): summary.json, figures.
+    Optimise {
+        /// The design study file.
+        spec: PathBuf,
+        /// Output directory (summary.json and the figures go here).
+        #[arg(long, default_value = "figures/design")]
         out: PathBuf,
     },
     /// Table 2: inertance and negative stiffness at X = 11, 12, 13 mm beside the paper's values.
@@ -210,7 +224,11 @@ impl FrcArgs {
                 Some((w.trim().parse::<f64>().ok()?, a.trim().parse::<f64>().ok()?))
             });
             match parsed {
-                Some((omega, amplitude)) => starts.push(StartPoint { omega, amplitude }),
+                Some((omega, amplitude)) => starts.push(StartPoint {
+                    omega,
+                    amplitude,
+                    sine: 0.0,
+                }),
                 None => anyhow::bail!(
                     "`--start` = {s} is not of the form OMEGA:AMPLITUDE (two numbers)"
                 ),
@@ -304,11 +322,80 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
         }
-        Command::Study { spec, out } => {
+        Command::Study {
+            spec,
+            out,
+            shard,
+            merge,
+        } => {
             let s = study::StudyFile::read(&spec)?;
-            let written = s
-                .run(&out)
-                .with_context(|| format!("running the study {}", spec.display()))?;
+            let written = match (&s, shard, merge) {
+                (study::StudyFile::DesignSpace(d, path), shard, merge)
+                    if shard.is_some() || merge =>
+                {
+                    let mode = match shard {
+                        Some(text) => {
+                            let (k, n) = design_space::parse_shard(&text)
+                                .map_err(anyhow::Error::msg)?;
+                            design_space::SpaceMode::Shard(k, n)
+                        }
+                        None => design_space::SpaceMode::Merge,
+                    };
+                    let bar = progress(if merge { 0 } else { s.work() });
+                    let r = design_space::run_design_space(d, path, &out, mode, &|| bar.inc(1));
+                    bar.finish_and_clear();
+                    r
+                }
+                (_, Some(_), _) | (_, _, true) => {
+                    anyhow::bail!("--shard and --merge apply to design-space studies only")
+                }
+                _ => {
+                    let bar = progress(s.work());
+                    let r = s.run(&out, &|| bar.inc(1));
+                    bar.finish_and_clear();
+                    r
+                }
+            }
+            .with_context(|| format!("running the study {}", spec.display()))?;
+            for p in written {
+                println!("wrote {}", p.display());
+            }
+        }
+        Command::Optimise { spec, out } => {
+            let s: design::DesignSpec = study::read_spec(&spec)?;
+            let bar = progress((s.optimiser.starts * s.optimiser.sqp.max_iterations) as u64);
+            let result = design::run_design(&s, &out, &|| bar.inc(1));
+            bar.finish_and_clear();
+            let (summary, written) =
+                result.with_context(|| format!("optimising {}", spec.display()))?;
+            let d = &summary.design;
+            println!(
+                "optimum: r = {:.2} mm, l = {:.2} mm, R = {:.2} mm, m0 = {:.3} kg, x_B0 = {:.2} mm",
+                1e3 * d.r,
+                1e3 * d.l,
+                1e3 * d.flywheel_radius,
+                d.m0,
+                1e3 * d.x_b0
+            );
+            println!(
+                "peak TR {:.4} (baseline {:.4}, classic inerter {:.4}); active: {}; {} iterations, {} evaluations, {:.1} s",
+                summary.peak_tr,
+                summary.baseline_peak_tr,
+                summary.classic_peak_tr,
+                summary.active.join(", "),
+                summary.iterations,
+                summary.evaluations,
+                summary.seconds
+            );
+            println!(
+                "shooting re-evaluation: peak TR {:.6}, limits {}",
+                summary.shooting_check.peak_tr,
+                if summary.shooting_check.satisfies_limits {
+                    "met"
+                } else {
+                    "NOT met"
+                }
+            );
             for p in written {
                 println!("wrote {}", p.display());
             }
@@ -331,6 +418,21 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A progress bar on stderr for `len` units of work; indicatif draws nothing when stderr is not
+/// a terminal (CI logs, pipes).
+fn progress(len: u64) -> indicatif::ProgressBar {
+    if len == 0 {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} {msg}")
+    {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
 }
 
 fn main() -> ExitCode {

@@ -186,7 +186,7 @@ impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
 }
 
 /// Value and the first four theta-derivatives of the Fourier series x at phase theta.
-fn series(x: &[f64], theta: f64) -> [f64; 5] {
+pub(crate) fn series(x: &[f64], theta: f64) -> [f64; 5] {
     let mut d = [x[0], 0.0, 0.0, 0.0, 0.0];
     // cos(k theta), sin(k theta) by the angle-addition recurrence (one sin_cos in all).
     let (s1, c1) = theta.sin_cos();
@@ -207,7 +207,12 @@ fn series(x: &[f64], theta: f64) -> [f64; 5] {
 
 /// Refines a maximum of f(theta) (with f', f'') by Newton from a grid maximum at `theta`
 /// (grid spacing `dt`); keeps the grid value if Newton leaves the neighbouring cells.
-fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> (f64, f64, f64)) -> f64 {
+pub(crate) fn refine_max(
+    theta: f64,
+    dt: f64,
+    grid_value: f64,
+    f: impl Fn(f64) -> (f64, f64, f64),
+) -> f64 {
     let mut t = theta;
     for _ in 0..10 {
         let (_, d1, d2) = f(t);
@@ -227,7 +232,7 @@ fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> (f64, f64
     f(t).0.max(grid_value)
 }
 
-fn argmax(v: impl Iterator<Item = f64>) -> (usize, f64) {
+pub(crate) fn argmax(v: impl Iterator<Item = f64>) -> (usize, f64) {
     v.enumerate()
         .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, x)| {
             if x > bv {
@@ -334,7 +339,7 @@ fn trace_branch<O: ForcedOscillator>(
     opts: &HbOptions,
     harmonics: usize,
     omega0: f64,
-    amplitude: Option<f64>,
+    amplitude: Option<(f64, f64)>,
     direction: f64,
 ) -> Result<ResponseBranch, HbError> {
     let limits = req.limits(model);
@@ -344,9 +349,10 @@ fn trace_branch<O: ForcedOscillator>(
     copts.p_min = req.omega_min;
     copts.p_max = req.omega_max;
     let x0 = match amplitude {
-        Some(a) => {
+        Some((a, b)) => {
             let mut x = vec![0.0; 2 * harmonics + 1];
             x[1] = a;
+            x[2] = b;
             x
         }
         None => {
@@ -370,7 +376,7 @@ pub fn frequency_response<O: ForcedOscillator>(
 ) -> Result<FrequencyResponse, HbError> {
     req.validate()?;
     opts.continuation.validate()?;
-    let run = |omega0: f64, amp: Option<f64>, dir: f64| -> Result<ResponseBranch, HbError> {
+    let run = |omega0: f64, amp: Option<(f64, f64)>, dir: f64| -> Result<ResponseBranch, HbError> {
         match opts.harmonics {
             Harmonics::Fixed(h) => trace_branch(model, req, opts, h, omega0, amp, dir),
             Harmonics::Auto { tol, start, max } => {

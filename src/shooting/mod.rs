@@ -534,22 +534,23 @@ pub fn frequency_response<O: ForcedOscillator>(
     req.validate()?;
     opts.validate()?;
     let limits = req.limits(model);
-    let run = |omega0: f64, amp: Option<f64>, dir: f64| -> Result<ResponseBranch, ShootingError> {
-        let mut problem = ShootingProblem::new(model, limits, opts.clone());
-        let mut copts = opts.continuation.clone();
-        copts.p_min = req.omega_min;
-        copts.p_max = req.omega_max;
-        // x = (y(0), dy/dtheta(0)) of the first guess y = a cos(theta) + b sin(theta).
-        let x0 = match amp {
-            Some(a) => vec![a, 0.0],
-            None => {
-                let (a, b) = periodic::linear_guess(model, omega0);
-                vec![a, b]
-            }
+    let run =
+        |omega0: f64, amp: Option<(f64, f64)>, dir: f64| -> Result<ResponseBranch, ShootingError> {
+            let mut problem = ShootingProblem::new(model, limits, opts.clone());
+            let mut copts = opts.continuation.clone();
+            copts.p_min = req.omega_min;
+            copts.p_max = req.omega_max;
+            // x = (y(0), dy/dtheta(0)) of the first guess y = a cos(theta) + b sin(theta).
+            let x0 = match amp {
+                Some((a, b)) => vec![a, b],
+                None => {
+                    let (a, b) = periodic::linear_guess(model, omega0);
+                    vec![a, b]
+                }
+            };
+            let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
+            Ok(periodic::convert(&branch, 0, limits))
         };
-        let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
-        Ok(periodic::convert(&branch, 0, limits))
-    };
     Ok(FrequencyResponse {
         method: "shooting".into(),
         omega_min: req.omega_min,

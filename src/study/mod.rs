@@ -1,5 +1,7 @@
 //! Studies: TOML specifications in `studies/` turned into results, data files and figures.
 
+pub mod design;
+pub mod design_space;
 pub mod frc;
 pub mod loops;
 pub mod methods;
@@ -78,6 +80,10 @@ pub enum StudyFile {
     Methods(methods::MethodsSpec),
     /// Work-precision comparison of the solvers.
     WorkPrecision(methods::WorkPrecisionSpec),
+    /// Design optimisation (written into `<out>/<name>/`).
+    Design(design::DesignSpec),
+    /// Design-space map (with the path of its file, against which `problem` is resolved).
+    DesignSpace(design_space::DesignSpaceSpec, PathBuf),
 }
 
 /// Just the `kind` key of a study file.
@@ -99,21 +105,44 @@ impl StudyFile {
             Some("frequency_responses") => Ok(StudyFile::FrequencyResponses(parse_spec(&text, path)?)),
             Some("methods") => Ok(StudyFile::Methods(parse_spec(&text, path)?)),
             Some("work_precision") => Ok(StudyFile::WorkPrecision(parse_spec(&text, path)?)),
+            Some("design") => Ok(StudyFile::Design(parse_spec(&text, path)?)),
+            Some("design_space") => Ok(StudyFile::DesignSpace(
+                parse_spec(&text, path)?,
+                path.to_owned(),
+            )),
             other => Err(StudyError::Spec {
                 path: path.to_owned(),
                 message: format!(
-                    "`kind` = {other:?} is not one of \"frequency_responses\", \"methods\", \"work_precision\""
+                    "`kind` = {other:?} is not one of \"frequency_responses\", \"methods\", \"work_precision\", \"design\", \"design_space\""
                 ),
             }),
         }
     }
 
-    /// Runs the study, writing into `out`; returns the files written.
-    pub fn run(&self, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
+    /// Runs the study, writing into `out`; returns the files written. `tick` is called as work
+    /// is done (design studies: after each SQP iteration or grid cell), for a progress bar.
+    pub fn run(&self, out: &Path, tick: &(dyn Fn() + Sync)) -> Result<Vec<PathBuf>, StudyError> {
         match self {
             StudyFile::FrequencyResponses(s) => frc::run_fig15(s, out).map(|(_, w)| w),
             StudyFile::Methods(s) => methods::run_methods(s, out),
             StudyFile::WorkPrecision(s) => methods::run_work_precision(s, out),
+            StudyFile::Design(s) => design::run_design(s, &out.join(&s.name), tick).map(|(_, w)| w),
+            StudyFile::DesignSpace(s, path) => design_space::run_design_space(
+                s,
+                path,
+                out,
+                design_space::SpaceMode::All,
+                tick,
+            ),
+        }
+    }
+
+    /// Units of work `run` reports through `tick` (0 when it reports none).
+    pub fn work(&self) -> u64 {
+        match self {
+            StudyFile::Design(s) => (s.optimiser.starts * s.optimiser.sqp.max_iterations) as u64,
+            StudyFile::DesignSpace(s, _) => (s.x.cells * s.y.cells) as u64,
+            _ => 0,
         }
     }
 }

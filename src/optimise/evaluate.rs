@@ -1,0 +1,1134 @@
+//! One evaluation of a design: the harmonic-balance frequency response over the band, the
+//! critical points of the objective and of each limit, and their gradients.
+//!
+//! **What counts.** Every functional (TR, |y|, distance to a dead point, inerter force) is taken
+//! over all *stable* periodic responses in the band: stable points, and the bifurcations
+//! (fold, period doubling, Neimark-Sacker) where a stable part ends, since the response exists
+//! right up to them. Where branches coexist the worst one counts.
+//!
+//! **Missed branches and isolas.** Continuation runs from both ends of the band; then, as a
+//! guard, the forced response is solved (Newton, no continuation) at the backbone frequency of
+//! several large amplitudes (30, 60 and 90 % of the stroke, from the energy quadrature). A
+//! solution found there that lies on no traced branch is an isola or a missed branch: it is
+//! traced both ways and added. Each evaluation reports how many branches the guard added.
+//! A band in which some frequency has no stable periodic response at all is reported as
+//! uncovered (the design is then infeasible: a sweep there does not settle).
+//!
+//! **Critical points** are refined, not read off the continuation points: interior maxima by
+//! golden section along the branch (a local chart: the HB residual bordered by
+//! t . (z - z*) = s), end points at the located bifurcations.
+//!
+//! **Gradients** (implicit function theorem). In the chart, R(z, p) = 0 gives
+//! dz/dp = -K^{-1} [R_p; 0] and dz/ds = K^{-1} [0; 1] with K = [R_z; t^T] (R_p by central
+//! differences of the residual at fixed z). An interior maximum moves with the branch at fixed s
+//! (envelope theorem). An end point is where a test function tau(z, p) vanishes (tangent's
+//! Omega component for a fold, multiplier + 1 for period doubling, |multiplier| - 1 for
+//! Neimark-Sacker, Omega - edge at the band edge), so ds*/dp = -tau_p / tau_s with both
+//! derivatives taken along the solution manifold. The functional's derivative follows along
+//! dz*/dp = dz/dp + dz/ds ds*/dp. The test `gradient_agrees_with_finite_differences` checks the
+//! result against central differences of the whole evaluation.
+
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+use super::design::{Design, DesignProblem};
+use super::OptimiseError;
+use crate::continuation::{self, ContinuationOptions};
+use crate::hb::{self, aft, Harmonics, HbOptions, HbProblem};
+use crate::linalg::DenseLu;
+use crate::model::backbone::backbone_frequency;
+use crate::model::{ForcedOscillator, NondimIsolator};
+use crate::periodic::{FrcRequest, StartPoint};
+use crate::response::{EndReason, EventKind, FrequencyResponse, ResponseBranch};
+
+/// Options of a design evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalOptions {
+    /// Harmonics of the HB (default: auto, tolerance 1e-7 on the top half, H from 8 to 64).
+    pub harmonics: Harmonics,
+    /// Continuation options (default: the library's, with max_step 0.1).
+    pub continuation: ContinuationOptions,
+    /// Guard amplitudes as shares of the one-sided stroke (default 0.3, 0.6, 0.9).
+    pub guard_amplitudes: Vec<f64>,
+    /// The HB branches continue to this share of the design's dead-point margin, so the
+    /// dead-point limit is a smooth function near its bound (default 0.5).
+    pub request_margin_share: f64,
+    /// Critical points within this share of the worst value (of the limit for limits) are
+    /// linearised by the optimiser, so a switch between coexisting peaks is seen (default 0.2).
+    pub candidate_share: f64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            harmonics: Harmonics::Auto {
+                tol: 1e-7,
+                start: 8,
+                max: 64,
+            },
+            continuation: ContinuationOptions {
+                max_step: 0.1,
+                ..ContinuationOptions::default()
+            },
+            guard_amplitudes: vec![0.3, 0.6, 0.9],
+            request_margin_share: 0.5,
+            candidate_share: 0.2,
+        }
+    }
+}
+
+impl EvalOptions {
+    /// Checks the options once.
+    pub fn validate(&self) -> Result<(), OptimiseError> {
+        let bad = |field: &str, value: f64, allowed: &str| {
+            Err(OptimiseError::InvalidInput {
+                field: format!("evaluation.{field}"),
+                value,
+                allowed: allowed.into(),
+            })
+        };
+        if !(self.request_margin_share > 0.0 && self.request_margin_share < 1.0) {
+            return bad("request_margin_share", self.request_margin_share, "(0, 1)");
+        }
+        if !(self.candidate_share >= 0.0 && self.candidate_share <= 1.0) {
+            return bad("candidate_share", self.candidate_share, "[0, 1]");
+        }
+        if let Some(a) = self
+            .guard_amplitudes
+            .iter()
+            .find(|a| !(**a > 0.0 && **a < 1.0))
+        {
+            return bad("guard_amplitudes", *a, "each in (0, 1)");
+        }
+        self.continuation
+            .validate()
+            .map_err(|e| OptimiseError::InvalidInput {
+                field: "evaluation.continuation".into(),
+                value: f64::NAN,
+                allowed: e.to_string(),
+            })
+    }
+}
+
+/// A quantity taken over all stable responses in the band (its maximum counts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Functional {
+    /// Peak force transmissibility (eqs 33-34).
+    Tr,
+    /// Largest |y| (m).
+    Stroke,
+    /// Minus the smallest distance to a dead point (m), so that its maximum counts.
+    DeadPoint,
+    /// Peak inerter force |F_I| (N).
+    Force,
+    /// The frequency Omega of an end of a stable part (for the coverage of the band).
+    Frequency,
+}
+
+/// Where on a branch a critical point sits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CriticalKind {
+    /// A smooth maximum along a stable part.
+    Interior,
+    /// An end of the band.
+    BandEdge,
+    /// A fold bounding a stable part.
+    Fold,
+    /// A period doubling bounding a stable part.
+    PeriodDoubling,
+    /// A Neimark-Sacker point bounding a stable part.
+    NeimarkSacker,
+    /// The branch stopped at the dead-point margin while stable.
+    DeadPointEnd,
+    /// A stable end with no located cause (a solver failure): value only, envelope gradient.
+    Unlocated,
+}
+
+/// A critical point of one functional: its value, where it is, and its gradient.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Critical {
+    /// Which functional.
+    pub functional: Functional,
+    /// What kind of point.
+    pub kind: CriticalKind,
+    /// Frequency Omega (non-dimensional).
+    pub omega: f64,
+    /// Value (SI: TR dimensionless, lengths in m, forces in N).
+    pub value: f64,
+    /// Index of the branch in the response.
+    pub branch: usize,
+    /// Gradient with respect to the scaled variables z (None until computed or if it failed).
+    pub gradient: Option<[f64; 5]>,
+    /// (HB coefficients, Omega) of the point.
+    #[serde(skip)]
+    pub z: Vec<f64>,
+    /// Chart direction (unit vector in (coefficients, Omega)).
+    #[serde(skip)]
+    pub t: Vec<f64>,
+}
+
+/// A limit's value at a design.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConstraintValue {
+    /// The value (SI).
+    pub value: f64,
+    /// The limit (SI).
+    pub limit: f64,
+    /// Normalised violation: <= 0 when the limit holds.
+    pub violation: f64,
+}
+
+/// The measures of one periodic response (SI units).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Measures {
+    /// Peak transmissibility.
+    pub tr: f64,
+    /// Largest |y| (m).
+    pub stroke: f64,
+    /// Smallest distance to either dead point (m).
+    pub dead: f64,
+    /// Peak inerter force (N).
+    pub force: f64,
+}
+
+impl Measures {
+    /// The value of a functional.
+    pub fn get(&self, f: Functional) -> f64 {
+        match f {
+            Functional::Tr => self.tr,
+            Functional::Stroke => self.stroke,
+            Functional::DeadPoint => -self.dead,
+            Functional::Force => self.force,
+            Functional::Frequency => f64::NAN,
+        }
+    }
+}
+
+/// A stretch of the band between two stable parts: `value` > 0 is a gap with no stable periodic
+/// response, < 0 an overlap (coexistence). Ends are the stable parts' end points (None: the band
+/// edge itself).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Gap {
+    /// Omega(right) - Omega(left), non-dimensional.
+    pub value: f64,
+    /// Where the stable responses so far reach up to.
+    pub left: Option<Critical>,
+    /// Where the next stable part starts.
+    pub right: Option<Critical>,
+}
+
+impl Gap {
+    /// Gradient of the gap with respect to the scaled variables (None if an end's failed).
+    pub fn gradient(&self) -> Option<[f64; 5]> {
+        let g = |c: &Option<Critical>| match c {
+            Some(c) => c.gradient,
+            None => Some([0.0; 5]),
+        };
+        let (l, r) = (g(&self.left)?, g(&self.right)?);
+        Some(std::array::from_fn(|i| r[i] - l[i]))
+    }
+}
+
+/// Everything known about one design.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// The design (SI).
+    pub design: Design,
+    /// Its scaled variables.
+    pub z: [f64; 5],
+    /// Highest TR over all stable responses in the band.
+    pub peak_tr: f64,
+    /// Frequency of that peak (Hz).
+    pub peak_hz: f64,
+    /// Largest |y| over stable responses (m) against `stroke_max`.
+    pub stroke: ConstraintValue,
+    /// Smallest dead-point distance over stable responses (m) against `dead_point_margin`.
+    pub dead_point: ConstraintValue,
+    /// Largest peak inerter force over stable responses (N) against `force_max`.
+    pub force: ConstraintValue,
+    /// Frequency intervals of the band (Hz) with no stable periodic response.
+    pub uncovered_hz: Vec<(f64, f64)>,
+    /// Gaps and overlaps between consecutive stable parts (those within the candidate share).
+    pub coverage: Vec<Gap>,
+    /// The largest violation of any limit (normalised; <= 0 when feasible).
+    pub max_violation: f64,
+    /// The limit with that violation.
+    pub worst_limit: String,
+    /// Critical points of every functional.
+    pub candidates: Vec<Critical>,
+    /// Branches the guard added (isolas or missed branches).
+    pub guard_branches: usize,
+    /// The frequency response (non-dimensional).
+    pub response: FrequencyResponse,
+}
+
+/// Finite-difference step in the scaled variables and along the solution manifold.
+const FD_STEP: f64 = 1e-6;
+
+/// The measures of the HB solution x at omega for the model of design `d`.
+pub fn measures(
+    problem: &DesignProblem,
+    d: &Design,
+    model: &NondimIsolator,
+    x: &[f64],
+    omega: f64,
+    dense: &mut aft::Dense,
+) -> Measures {
+    let pt = hb::outputs(model, x, omega, dense, false);
+    // F_I = F cos(theta) - Omega^2 y'' - 2 xi Omega y' - y (eq 32 read for the inerter force):
+    // band-limited, so its peak is refined by Newton on the series like TR's.
+    let fe = model.f_e;
+    let (w, xi) = (omega, model.xi);
+    let fi = |t: f64, s: &[f64; 5]| {
+        let (sn, cs) = t.sin_cos();
+        (
+            fe * cs - w * w * s[2] - 2.0 * xi * w * s[1] - s[0],
+            -fe * sn - w * w * s[3] - 2.0 * xi * w * s[2] - s[1],
+            -fe * cs - w * w * s[4] - 2.0 * xi * w * s[3] - s[2],
+        )
+    };
+    let m = dense.len();
+    let dt = 2.0 * std::f64::consts::PI / m as f64;
+    let val = |i: usize| {
+        let t = i as f64 * dt;
+        fe * t.cos() - w * w * dense.ytt[i] - 2.0 * xi * w * dense.yt[i] - dense.y[i]
+    };
+    let (imax, vmax) = hb::argmax((0..m).map(|i| val(i).abs()));
+    let sg = val(imax).signum();
+    let force_nd = hb::refine_max(imax as f64 * dt, dt, vmax, |t| {
+        let (a, b, c) = fi(t, &hb::series(x, t));
+        (sg * a, sg * b, sg * c)
+    });
+    let r = d.r;
+    let dead = pt
+        .upper_dead_point_distance
+        .unwrap_or(f64::INFINITY)
+        .min(pt.lower_dead_point_distance.unwrap_or(f64::INFINITY));
+    Measures {
+        tr: pt.tr_peak,
+        stroke: r * pt.y_max.abs().max(pt.y_min.abs()),
+        dead: r * dead,
+        force: problem.isolator.k * r * force_nd,
+    }
+}
+
+/// HB workspace at one design for local (chart) solves.
+struct Local<'m> {
+    hb: aft::HarmonicBalance<'m, NondimIsolator>,
+    n: usize,
+    r: Vec<f64>,
+    jx: Mat<f64>,
+    jp: Vec<f64>,
+    lu: DenseLu,
+}
+
+impl<'m> Local<'m> {
+    fn new(model: &'m NondimIsolator, harmonics: usize) -> Option<Self> {
+        let hb = aft::HarmonicBalance::new(model, harmonics).ok()?;
+        let n = hb.dim();
+        Some(Self {
+            hb,
+            n,
+            r: vec![0.0; n],
+            jx: Mat::zeros(n, n),
+            jp: vec![0.0; n],
+            lu: DenseLu::new(n + 1),
+        })
+    }
+
+    /// Residual R(z) at z = (x, Omega).
+    fn residual(&mut self, z: &[f64]) -> Option<Vec<f64>> {
+        let n = self.n;
+        self.hb.residual(&z[..n], z[n], &mut self.r).ok()?;
+        Some(self.r.clone())
+    }
+
+    /// Factors K = [R_x R_Omega; t^T] at z (the residual is left in self.r).
+    fn factor(&mut self, z: &[f64], t: &[f64]) -> bool {
+        let n = self.n;
+        if self
+            .hb
+            .jacobian(&z[..n], z[n], &mut self.r, &mut self.jx, &mut self.jp)
+            .is_err()
+        {
+            return false;
+        }
+        let k = self.lu.matrix_mut();
+        for i in 0..n {
+            for j in 0..n {
+                k[(i, j)] = self.jx[(i, j)];
+            }
+            k[(i, n)] = self.jp[i];
+        }
+        for j in 0..=n {
+            k[(n, j)] = t[j];
+        }
+        self.lu.factor()
+    }
+
+    /// Solves R(z) = 0, t . (z - center) = s by Newton from z (in place).
+    fn chart_solve(&mut self, center: &[f64], t: &[f64], s: f64, z: &mut [f64]) -> bool {
+        let n = self.n;
+        for _ in 0..30 {
+            if !self.factor(z, t) {
+                return false;
+            }
+            let mut rhs: Vec<f64> = self.r.iter().map(|v| -v).collect();
+            let dot: f64 = (0..=n).map(|j| t[j] * (z[j] - center[j])).sum();
+            rhs.push(s - dot);
+            let res = rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+            self.lu.solve_in_place(&mut rhs);
+            let step = rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+            for j in 0..=n {
+                z[j] += rhs[j];
+            }
+            if !step.is_finite() {
+                return false;
+            }
+            if step < 1e-13 * (1.0 + z.iter().map(|v| v.abs()).fold(0.0, f64::max)) && res < 1e-11 {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// The Omega component of the unit tangent at z (zero at a fold), with border row t.
+    fn tangent_omega(&mut self, z: &[f64], t: &[f64]) -> f64 {
+        if !self.factor(z, t) {
+            return f64::NAN;
+        }
+        let mut v = vec![0.0; self.n + 1];
+        v[self.n] = 1.0;
+        self.lu.solve_in_place(&mut v);
+        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        v[self.n] / norm
+    }
+}
+
+/// The dense grid used for measures and monodromies at H harmonics (as [`HbProblem`]'s).
+fn dense_for(harmonics: usize) -> aft::Dense {
+    aft::Dense::new(2 * (2 * aft::samples_for(harmonics)).max(1024))
+}
+
+/// The test function that vanishes at an end point of the given kind.
+#[allow(clippy::too_many_arguments)]
+fn tau(
+    kind: CriticalKind,
+    problem: &DesignProblem,
+    d: &Design,
+    model: &NondimIsolator,
+    local: &mut Local,
+    z: &[f64],
+    t: &[f64],
+    dense: &mut aft::Dense,
+    edge: f64,
+    margin_si: f64,
+) -> f64 {
+    let n = z.len() - 1;
+    match kind {
+        CriticalKind::BandEdge => z[n] - edge,
+        CriticalKind::Fold => local.tangent_omega(z, t),
+        CriticalKind::PeriodDoubling | CriticalKind::NeimarkSacker => {
+            let pt = hb::outputs(model, &z[..n], z[n], dense, true);
+            let mu = &pt.multipliers;
+            if kind == CriticalKind::NeimarkSacker {
+                mu.first().map_or(f64::NAN, |m| m.0.hypot(m.1) - 1.0)
+            } else {
+                mu.iter()
+                    .filter(|m| m.1.abs() < 1e-12)
+                    .map(|m| m.0 + 1.0)
+                    .min_by(|a, b| a.abs().total_cmp(&b.abs()))
+                    .unwrap_or(f64::NAN)
+            }
+        }
+        CriticalKind::DeadPointEnd => {
+            measures(problem, d, model, &z[..n], z[n], dense).dead - margin_si
+        }
+        CriticalKind::Interior | CriticalKind::Unlocated => 0.0,
+    }
+}
+
+/// A node of a stable part: a point or an end of it.
+struct Node {
+    z: Vec<f64>,
+    m: Measures,
+    kind: Option<CriticalKind>,
+}
+
+/// Evaluates a design at scaled variables z: the response, its critical points (values only;
+/// see [`gradients`]) and the limits.
+pub fn evaluate(
+    problem: &DesignProblem,
+    z: &[f64; 5],
+    opts: &EvalOptions,
+) -> Result<Evaluation, OptimiseError> {
+    let design = problem.design(z);
+    let model = problem
+        .nondim(&design)
+        .map_err(|source| OptimiseError::Design {
+            design,
+            message: source.to_string(),
+        })?;
+    let (w_lo, w_hi) = problem.isolator.band_omega();
+    let margin_si = opts.request_margin_share * problem.limits.dead_point_margin;
+    let mut req = FrcRequest {
+        omega_min: w_lo,
+        omega_max: w_hi,
+        dead_point_margin: margin_si / design.r,
+        starts: Vec::new(),
+    };
+    let hb_opts = HbOptions {
+        harmonics: opts.harmonics,
+        stability_steps: 0,
+        stability: true,
+        continuation: opts.continuation.clone(),
+    };
+    let solver_error = |e: hb::HbError| OptimiseError::Design {
+        design,
+        message: e.to_string(),
+    };
+    let mut response = hb::frequency_response(&model, &req, &hb_opts).map_err(solver_error)?;
+    let seeds = guard(&model, &req, &response, opts);
+    let guard_branches = if seeds.is_empty() {
+        0
+    } else {
+        let before = response.branches.len();
+        req.starts = seeds;
+        response = hb::frequency_response(&model, &req, &hb_opts).map_err(solver_error)?;
+        response.branches.len().saturating_sub(before)
+    };
+
+    let mut candidates = Vec::new();
+    let mut stable_ranges = Vec::new();
+    let mut part_ends: Vec<(Critical, Critical)> = Vec::new();
+    for (bi, branch) in response.branches.iter().enumerate() {
+        for nodes in stable_parts(problem, &design, &model, branch, (w_lo, w_hi), margin_si) {
+            if let Some((a, b)) = part_end_points(&nodes, bi) {
+                stable_ranges.push((a.omega, b.omega));
+                part_ends.push((a, b));
+            }
+            for f in [
+                Functional::Tr,
+                Functional::Stroke,
+                Functional::DeadPoint,
+                Functional::Force,
+            ] {
+                candidates.extend(part_candidates(problem, &design, &model, &nodes, f, bi));
+            }
+        }
+    }
+    let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
+    let uncovered_hz: Vec<(f64, f64)> = uncovered(&stable_ranges, w_lo, w_hi)
+        .into_iter()
+        .map(|(a, b)| (a * hz, b * hz))
+        .collect();
+    let worst = |f: Functional| {
+        candidates
+            .iter()
+            .filter(|c| c.functional == f)
+            .max_by(|a, b| a.value.total_cmp(&b.value))
+    };
+    let Some(peak) = worst(Functional::Tr) else {
+        return Err(OptimiseError::Design {
+            design,
+            message: "no stable periodic response anywhere in the band".into(),
+        });
+    };
+    let (peak_tr, peak_hz) = (peak.value, peak.omega * hz);
+    let lim = &problem.limits;
+    let value = |f| worst(f).map_or(0.0, |c| c.value);
+    let stroke = ConstraintValue {
+        value: value(Functional::Stroke),
+        limit: lim.stroke_max,
+        violation: value(Functional::Stroke) / lim.stroke_max - 1.0,
+    };
+    let dead_value = -value(Functional::DeadPoint);
+    let dead_point = ConstraintValue {
+        value: dead_value,
+        limit: lim.dead_point_margin,
+        violation: 1.0 - dead_value / lim.dead_point_margin,
+    };
+    let force = ConstraintValue {
+        value: value(Functional::Force),
+        limit: lim.force_max,
+        violation: value(Functional::Force) / lim.force_max - 1.0,
+    };
+    let coverage_gaps = gaps(part_ends, w_lo, w_hi, opts.candidate_share);
+    let coverage = coverage_gaps
+        .iter()
+        .map(|g| g.value)
+        .fold(f64::NEG_INFINITY, f64::max)
+        / (w_hi - w_lo);
+    let (lin, lin_name) = problem.linear_violation(z);
+    let mut all = vec![
+        (stroke.violation, "stroke"),
+        (dead_point.violation, "dead_point"),
+        (force.violation, "force"),
+        (lin, lin_name),
+    ];
+    if coverage > 0.0 {
+        all.push((coverage, "coverage"));
+    }
+    let (max_violation, worst_limit) =
+        all.into_iter().fold(
+            (f64::NEG_INFINITY, ""),
+            |a, v| if v.0 > a.0 { v } else { a },
+        );
+    let share = opts.candidate_share;
+    let keep = |c: &Critical| {
+        let best = worst(c.functional).map_or(c.value, |b| b.value);
+        let scale = match c.functional {
+            Functional::Tr => best.abs(),
+            Functional::Stroke => lim.stroke_max,
+            Functional::DeadPoint => lim.dead_point_margin,
+            Functional::Force => lim.force_max,
+            Functional::Frequency => 1.0,
+        };
+        c.value >= best - share * scale
+    };
+    let candidates: Vec<Critical> = candidates.iter().filter(|c| keep(c)).cloned().collect();
+    Ok(Evaluation {
+        design,
+        z: *z,
+        peak_tr,
+        peak_hz,
+        stroke,
+        dead_point,
+        force,
+        uncovered_hz,
+        coverage: coverage_gaps,
+        max_violation,
+        worst_limit: worst_limit.to_owned(),
+        candidates,
+        guard_branches,
+        response,
+    })
+}
+
+/// The two end points (lower Omega first) of a stable part, as frequency critical points.
+fn part_end_points(nodes: &[Node], branch: usize) -> Option<(Critical, Critical)> {
+    if nodes.len() < 2 {
+        return None;
+    }
+    let end = |m: usize, other: usize| {
+        let t = unit(
+            nodes[m]
+                .z
+                .iter()
+                .zip(&nodes[other].z)
+                .map(|(p, q)| p - q)
+                .collect(),
+        );
+        let omega = *nodes[m].z.last().unwrap_or(&f64::NAN);
+        Critical {
+            functional: Functional::Frequency,
+            kind: nodes[m].kind.unwrap_or(CriticalKind::Unlocated),
+            omega,
+            value: omega,
+            branch,
+            gradient: None,
+            z: nodes[m].z.clone(),
+            t,
+        }
+    };
+    let last = nodes.len() - 1;
+    let (a, b) = (end(0, 1), end(last, last - 1));
+    Some(if a.omega <= b.omega { (a, b) } else { (b, a) })
+}
+
+/// Gaps (and overlaps) between consecutive stable parts over [lo, hi], sweeping up in Omega;
+/// those more than `share` of the band into overlap are dropped.
+fn gaps(mut parts: Vec<(Critical, Critical)>, lo: f64, hi: f64, share: f64) -> Vec<Gap> {
+    parts.sort_by(|a, b| a.0.omega.total_cmp(&b.0.omega));
+    let width = hi - lo;
+    let mut out = Vec::new();
+    let mut reach: Option<Critical> = None;
+    let reach_omega = |r: &Option<Critical>| r.as_ref().map_or(lo, |c| c.omega);
+    let is_edge =
+        |c: &Option<Critical>| c.as_ref().is_none_or(|c| c.kind == CriticalKind::BandEdge);
+    for (a, b) in parts {
+        let value = a.omega - reach_omega(&reach);
+        let right = Some(a);
+        if value > -share * width && !(is_edge(&reach) && is_edge(&right) && value.abs() < 1e-9) {
+            out.push(Gap {
+                value,
+                left: reach.clone(),
+                right,
+            });
+        }
+        if b.omega > reach_omega(&reach) {
+            reach = Some(b);
+        }
+    }
+    let value = hi - reach_omega(&reach);
+    if !(is_edge(&reach) && value.abs() < 1e-9) {
+        out.push(Gap {
+            value,
+            left: reach,
+            right: None,
+        });
+    }
+    out
+}
+
+/// Parts of the band [lo, hi] covered by none of the ranges.
+fn uncovered(ranges: &[(f64, f64)], lo: f64, hi: f64) -> Vec<(f64, f64)> {
+    let mut r = ranges.to_vec();
+    r.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut gaps = Vec::new();
+    let mut reach = lo;
+    for (a, b) in r {
+        if a > reach + 1e-9 {
+            gaps.push((reach, a.min(hi)));
+        }
+        reach = reach.max(b);
+    }
+    if reach < hi - 1e-9 {
+        gaps.push((reach, hi));
+    }
+    gaps.into_iter().filter(|(a, b)| b > a).collect()
+}
+
+/// Solutions at the backbone frequencies of large amplitudes that lie on no traced branch.
+fn guard(
+    model: &NondimIsolator,
+    req: &FrcRequest,
+    response: &FrequencyResponse,
+    opts: &EvalOptions,
+) -> Vec<StartPoint> {
+    let Some((lo, hi)) = model.stroke() else {
+        return Vec::new();
+    };
+    let half = hi.min(-lo);
+    let harmonics = 16;
+    let Ok(problem) = HbProblem::new(model, harmonics, req.limits(model), 0) else {
+        return Vec::new();
+    };
+    let mut problem = problem.with_stability(false);
+    let mut seeds = Vec::new();
+    for share in &opts.guard_amplitudes {
+        let amp = share * half;
+        let Some(omega) = backbone_frequency(model, amp) else {
+            continue;
+        };
+        if !(omega > req.omega_min && omega < req.omega_max) {
+            continue;
+        }
+        let mut x = vec![0.0; 2 * harmonics + 1];
+        x[2] = amp;
+        if continuation::newton(&mut problem, &mut x, omega, &opts.continuation).is_err() {
+            continue;
+        }
+        let pt = problem.outputs(&x, omega);
+        let known = response.branches.iter().any(|b| {
+            b.points.windows(2).any(|w| {
+                let (a, c) = (&w[0], &w[1]);
+                if (a.omega - omega) * (c.omega - omega) > 0.0 {
+                    return false;
+                }
+                let f = if c.omega == a.omega {
+                    0.0
+                } else {
+                    (omega - a.omega) / (c.omega - a.omega)
+                };
+                let y = a.y_max + f * (c.y_max - a.y_max);
+                (y - pt.y_max).abs() < 1e-3 + 0.02 * pt.y_max.abs()
+            })
+        });
+        let inside = req
+            .limits(model)
+            .is_none_or(|(l, h)| pt.y_max < h && pt.y_min > l);
+        if !known && inside {
+            seeds.push(StartPoint {
+                omega,
+                amplitude: x[1],
+                sine: x[2],
+            });
+        }
+    }
+    seeds
+}
+
+/// The stable parts of a branch as node lists, each starting and ending at a classified end.
+fn stable_parts(
+    problem: &DesignProblem,
+    d: &Design,
+    model: &NondimIsolator,
+    branch: &ResponseBranch,
+    band: (f64, f64),
+    margin_si: f64,
+) -> Vec<Vec<Node>> {
+    let pts = &branch.points;
+    let n = pts.len();
+    let mut dense = dense_for(branch.harmonics.max(1));
+    let mut node = |state: &[f64], omega: f64, kind| {
+        let mut z = state.to_vec();
+        z.push(omega);
+        let m = measures(problem, d, model, state, omega, &mut dense);
+        Node { z, m, kind }
+    };
+    let end_kind = |i: usize, m: &Measures| {
+        let w = pts[i].omega;
+        if (w - band.0).abs() < 1e-9 * (1.0 + w) || (w - band.1).abs() < 1e-9 * (1.0 + w) {
+            CriticalKind::BandEdge
+        } else if branch.end_reason != EndReason::Failure
+            && (m.dead - margin_si).abs() < 1e-6 * problem.limits.dead_point_margin
+        {
+            CriticalKind::DeadPointEnd
+        } else {
+            CriticalKind::Unlocated
+        }
+    };
+    let bound = |after: usize| {
+        branch.events.iter().find(|e| {
+            e.after == after
+                && !e.state.is_empty()
+                && matches!(
+                    e.kind,
+                    EventKind::Fold | EventKind::PeriodDoubling | EventKind::NeimarkSacker
+                )
+        })
+    };
+    let kind_of = |k: EventKind| match k {
+        EventKind::Fold => CriticalKind::Fold,
+        EventKind::PeriodDoubling => CriticalKind::PeriodDoubling,
+        _ => CriticalKind::NeimarkSacker,
+    };
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < n {
+        if !pts[i].stable {
+            i += 1;
+            continue;
+        }
+        let mut j = i;
+        while j + 1 < n && pts[j + 1].stable {
+            j += 1;
+        }
+        let mut nodes = Vec::new();
+        let start_event = if i > 0 { bound(i - 1) } else { None };
+        if let Some(e) = start_event {
+            nodes.push(node(&e.state, e.omega, Some(kind_of(e.kind))));
+        }
+        for k in i..=j {
+            nodes.push(node(&pts[k].state, pts[k].omega, None));
+        }
+        let end_event = if j + 1 < n { bound(j) } else { None };
+        if let Some(e) = end_event {
+            nodes.push(node(&e.state, e.omega, Some(kind_of(e.kind))));
+        }
+        if start_event.is_none() {
+            let k = end_kind(i, &nodes[0].m);
+            nodes[0].kind = Some(if i == 0 { k } else { CriticalKind::Unlocated });
+        }
+        if end_event.is_none() {
+            let last = nodes.len() - 1;
+            let k = end_kind(j, &nodes[last].m);
+            nodes[last].kind = Some(if j + 1 == n {
+                k
+            } else {
+                CriticalKind::Unlocated
+            });
+        }
+        parts.push(nodes);
+        i = j + 1;
+    }
+    parts
+}
+
+fn unit(v: Vec<f64>) -> Vec<f64> {
+    let n = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    v.into_iter().map(|a| a / n).collect()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Critical points of functional f on one stable part: its local maxima, refined.
+fn part_candidates(
+    problem: &DesignProblem,
+    d: &Design,
+    model: &NondimIsolator,
+    nodes: &[Node],
+    f: Functional,
+    branch: usize,
+) -> Vec<Critical> {
+    let v: Vec<f64> = nodes.iter().map(|n| n.m.get(f)).collect();
+    let len = nodes.len();
+    let mut out = Vec::new();
+    for m in 0..len {
+        let left = m == 0 || v[m] >= v[m - 1];
+        let right = m + 1 == len || v[m] >= v[m + 1];
+        if !(left && right) {
+            continue;
+        }
+        let node = &nodes[m];
+        let omega = *node.z.last().unwrap_or(&f64::NAN);
+        let neighbour = if m + 1 < len {
+            m + 1
+        } else {
+            m.saturating_sub(1)
+        };
+        let chord = |a: usize, b: usize| -> Vec<f64> {
+            unit(
+                nodes[b]
+                    .z
+                    .iter()
+                    .zip(&nodes[a].z)
+                    .map(|(p, q)| p - q)
+                    .collect(),
+            )
+        };
+        if let Some(kind) = node.kind {
+            if len == 1 {
+                continue;
+            }
+            let (a, b) = if neighbour > m {
+                (m, neighbour)
+            } else {
+                (neighbour, m)
+            };
+            out.push(Critical {
+                functional: f,
+                kind,
+                omega,
+                value: v[m],
+                branch,
+                gradient: None,
+                z: node.z.clone(),
+                t: chord(a, b),
+            });
+            continue;
+        }
+        // An interior maximum: golden section along the chart through the neighbours.
+        let t = chord(m - 1, m + 1);
+        let c = node.z.clone();
+        let sa = dot(&t, &nodes[m - 1].z) - dot(&t, &c);
+        let sb = dot(&t, &nodes[m + 1].z) - dot(&t, &c);
+        let h = (node.z.len() - 2) / 2;
+        let refined = Local::new(model, h).and_then(|mut local| {
+            let mut dense = dense_for(h);
+            let mut z = c.clone();
+            let mut g = |s: f64, z: &mut Vec<f64>| -> Option<f64> {
+                let ok = local.chart_solve(&c, &t, s, z);
+                ok.then(|| {
+                    measures(
+                        problem,
+                        d,
+                        model,
+                        &z[..z.len() - 1],
+                        z[z.len() - 1],
+                        &mut dense,
+                    )
+                    .get(f)
+                })
+            };
+            golden_max(sa, sb, &mut z, &c, &t, &mut g)
+        });
+        let (value, z) = match refined {
+            Some((val, z)) if val >= v[m] => (val, z),
+            _ => (v[m], c),
+        };
+        out.push(Critical {
+            functional: f,
+            kind: CriticalKind::Interior,
+            omega: z[z.len() - 1],
+            value,
+            branch,
+            gradient: None,
+            z,
+            t,
+        });
+    }
+    out
+}
+
+/// Golden-section maximum of g(s) on [a, b] (g solves the chart from the point z it is given).
+fn golden_max(
+    a: f64,
+    b: f64,
+    z: &mut Vec<f64>,
+    center: &[f64],
+    t: &[f64],
+    g: &mut impl FnMut(f64, &mut Vec<f64>) -> Option<f64>,
+) -> Option<(f64, Vec<f64>)> {
+    let ratio = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (a, b);
+    let start = |s: f64| -> Vec<f64> { center.iter().zip(t).map(|(c, t)| c + s * t).collect() };
+    let mut eval = |s: f64, z: &mut Vec<f64>| {
+        *z = start(s);
+        g(s, z).map(|v| (v, z.clone()))
+    };
+    let mut x1 = b - ratio * (b - a);
+    let mut x2 = a + ratio * (b - a);
+    let mut f1 = eval(x1, z)?;
+    let mut f2 = eval(x2, z)?;
+    for _ in 0..80 {
+        if (b - a).abs() < 1e-11 {
+            break;
+        }
+        if f1.0 > f2.0 {
+            (b, x2, f2) = (x2, x1, f1);
+            x1 = b - ratio * (b - a);
+            f1 = eval(x1, z)?;
+        } else {
+            (a, x1, f1) = (x1, x2, f2);
+            x2 = a + ratio * (b - a);
+            f2 = eval(x2, z)?;
+        }
+    }
+    Some(if f1.0 > f2.0 { f1 } else { f2 })
+}
+
+/// Fills the gradients (with respect to the scaled variables) of the candidates.
+pub fn gradients(problem: &DesignProblem, eval: &mut Evaluation, opts: &EvalOptions) {
+    let margin_si = opts.request_margin_share * problem.limits.dead_point_margin;
+    let (w_lo, w_hi) = problem.isolator.band_omega();
+    let z0 = eval.z;
+    let design0 = eval.design;
+    let Ok(model0) = problem.nondim(&design0) else {
+        return;
+    };
+    // Designs and models at z0 +- h e_i.
+    let shifted: Vec<Option<[(Design, NondimIsolator); 2]>> = (0..5)
+        .map(|i| {
+            let at = |sign: f64| {
+                let mut z = z0;
+                z[i] += sign * FD_STEP;
+                let d = problem.design(&z);
+                problem.nondim(&d).ok().map(|m| (d, m))
+            };
+            Some([at(1.0)?, at(-1.0)?])
+        })
+        .collect();
+    let ends = eval
+        .coverage
+        .iter_mut()
+        .flat_map(|g| [g.left.as_mut(), g.right.as_mut()])
+        .flatten();
+    for c in eval.candidates.iter_mut().chain(ends) {
+        c.gradient = candidate_gradient(
+            problem,
+            &design0,
+            &model0,
+            &shifted,
+            c,
+            (w_lo, w_hi),
+            margin_si,
+        );
+    }
+}
+
+#[allow(clippy::type_complexity)]
+fn candidate_gradient(
+    problem: &DesignProblem,
+    design0: &Design,
+    model0: &NondimIsolator,
+    shifted: &[Option<[(Design, NondimIsolator); 2]>],
+    c: &Critical,
+    band: (f64, f64),
+    margin_si: f64,
+) -> Option<[f64; 5]> {
+    let n = c.z.len() - 1;
+    let h = (n - 1) / 2;
+    let mut local0 = Local::new(model0, h)?;
+    let mut dense = dense_for(h);
+    let edge = if (c.omega - band.0).abs() < (c.omega - band.1).abs() {
+        band.0
+    } else {
+        band.1
+    };
+    if !local0.factor(&c.z, &c.t) {
+        return None;
+    }
+    // Factor once; the solves below reuse it.
+    let mut zs = vec![0.0; n + 1];
+    zs[n] = 1.0;
+    local0.lu.solve_in_place(&mut zs);
+    let shift = |z: &[f64], v: &[f64], a: f64| -> Vec<f64> {
+        z.iter().zip(v).map(|(p, q)| p + a * q).collect()
+    };
+    let needs_tau = !matches!(c.kind, CriticalKind::Interior | CriticalKind::Unlocated);
+    let tau_s = if needs_tau {
+        let mut local = Local::new(model0, h)?;
+        let mut at = |a: f64| {
+            tau(
+                c.kind,
+                problem,
+                design0,
+                model0,
+                &mut local,
+                &shift(&c.z, &zs, a),
+                &c.t,
+                &mut dense,
+                edge,
+                margin_si,
+            )
+        };
+        (at(FD_STEP) - at(-FD_STEP)) / (2.0 * FD_STEP)
+    } else {
+        0.0
+    };
+    let mut grad = [0.0; 5];
+    for i in 0..5 {
+        let [(dp, mp), (dm, mm)] = shifted[i].as_ref()?;
+        let mut lp = Local::new(mp, h)?;
+        let mut lm = Local::new(mm, h)?;
+        let rp = lp.residual(&c.z)?;
+        let rm = lm.residual(&c.z)?;
+        let mut zp: Vec<f64> = rp
+            .iter()
+            .zip(&rm)
+            .map(|(a, b)| -(a - b) / (2.0 * FD_STEP))
+            .collect();
+        zp.push(0.0);
+        local0.factor(&c.z, &c.t).then_some(())?;
+        local0.lu.solve_in_place(&mut zp);
+        let mut dz = zp.clone();
+        if needs_tau {
+            let tp = tau(
+                c.kind,
+                problem,
+                dp,
+                mp,
+                &mut lp,
+                &shift(&c.z, &zp, FD_STEP),
+                &c.t,
+                &mut dense,
+                edge,
+                margin_si,
+            );
+            let tm = tau(
+                c.kind,
+                problem,
+                dm,
+                mm,
+                &mut lm,
+                &shift(&c.z, &zp, -FD_STEP),
+                &c.t,
+                &mut dense,
+                edge,
+                margin_si,
+            );
+            let ds = -((tp - tm) / (2.0 * FD_STEP)) / tau_s;
+            if !ds.is_finite() {
+                return None;
+            }
+            dz = shift(&zp, &zs, ds);
+        }
+        if c.functional == Functional::Frequency {
+            grad[i] = dz[n];
+            continue;
+        }
+        let zplus = shift(&c.z, &dz, FD_STEP);
+        let zminus = shift(&c.z, &dz, -FD_STEP);
+        let gp = measures(problem, dp, mp, &zplus[..n], zplus[n], &mut dense).get(c.functional);
+        let gm = measures(problem, dm, mm, &zminus[..n], zminus[n], &mut dense).get(c.functional);
+        grad[i] = (gp - gm) / (2.0 * FD_STEP);
+    }
+    grad.iter().all(|g| g.is_finite()).then_some(grad)
+}

@@ -1,0 +1,318 @@
+//! Design optimisation of a crank inerter: minimise the peak force transmissibility over a
+//! frequency band, under stroke, dead-point, force and size limits.
+//!
+//! [`design`] states the problem (no solver code), [`evaluate`] turns a design into its
+//! frequency response, critical points and gradients (harmonic balance), [`sqp`] is the local
+//! optimiser, and [`optimise`] runs it from a space-filling set of starts in parallel.
+
+pub mod design;
+pub mod evaluate;
+pub mod sqp;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+pub use design::{Bounds, Design, DesignIsolator, DesignProblem, IsolatorSpec, Limits};
+pub use evaluate::{evaluate, gradients, EvalOptions, Evaluation};
+pub use sqp::{sqp, SqpOptions, SqpRun};
+
+/// Errors of the optimisation layer.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum OptimiseError {
+    /// An input is out of range.
+    #[error("`{field}` = {value} is outside the allowed range: {allowed}")]
+    InvalidInput {
+        /// The field.
+        field: String,
+        /// Its value.
+        value: f64,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// A design could not be evaluated (impossible geometry or a solver that could not start).
+    #[error("design r = {:.6} m, l = {:.6} m, R = {:.6} m, m0 = {:.6} kg, x_B0 = {:.6} m: {message}", design.r, design.l, design.flywheel_radius, design.m0, design.x_b0)]
+    Design {
+        /// The design.
+        design: Design,
+        /// What went wrong.
+        message: String,
+    },
+    /// The linear limits (budgets, rod-to-crank ratio, x_B0 range) cannot all hold within the
+    /// bounds.
+    #[error("no design within the bounds meets the limit `{limit}` together with the others (short by {shortfall:.3e} in scaled units): relax it or widen the bounds")]
+    LinearInfeasible {
+        /// The tightest limit.
+        limit: String,
+        /// How far from feasible the best design is.
+        shortfall: f64,
+    },
+    /// No start reached a design meeting every limit.
+    #[error("no feasible design found from {starts} starts: the tightest limit is `{limit}` (best normalised violation {violation:.3e})")]
+    NoFeasibleDesign {
+        /// The tightest limit at the least-violating design found.
+        limit: String,
+        /// Its normalised violation.
+        violation: f64,
+        /// Starts run.
+        starts: usize,
+    },
+}
+
+/// Options of the multi-start optimisation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimiseOptions {
+    /// Number of starts (space-filling Halton points within the linear limits; default 8).
+    pub starts: usize,
+    /// Options of each design evaluation.
+    pub evaluation: EvalOptions,
+    /// Options of each SQP run.
+    pub sqp: SqpOptions,
+}
+
+impl Default for OptimiseOptions {
+    fn default() -> Self {
+        Self {
+            starts: 8,
+            evaluation: EvalOptions::default(),
+            sqp: SqpOptions::default(),
+        }
+    }
+}
+
+/// One start's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartOutcome {
+    /// Scaled start point.
+    pub start: [f64; 5],
+    /// The run, or why it could not start.
+    pub run: Result<SqpRun, String>,
+}
+
+/// The result of the multi-start optimisation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Optimum {
+    /// Index of the best start.
+    pub best_start: usize,
+    /// The best run.
+    pub best: SqpRun,
+    /// Every start, in order.
+    pub outcomes: Vec<StartOutcome>,
+}
+
+impl Optimum {
+    /// Iterations summed over all starts.
+    pub fn iterations(&self) -> usize {
+        self.runs().map(|r| r.iterations).sum()
+    }
+
+    /// Design evaluations summed over all starts.
+    pub fn evaluations(&self) -> usize {
+        self.runs().map(|r| r.evaluations).sum()
+    }
+
+    fn runs(&self) -> impl Iterator<Item = &SqpRun> {
+        self.outcomes.iter().filter_map(|o| o.run.as_ref().ok())
+    }
+}
+
+/// The k-th point (k >= 1) of the Halton sequence in bases 2, 3, 5, 7, 11.
+fn halton(k: usize) -> [f64; 5] {
+    const BASES: [usize; 5] = [2, 3, 5, 7, 11];
+    BASES.map(|b| {
+        let (mut f, mut r, mut i) = (1.0, 0.0, k);
+        while i > 0 {
+            f /= b as f64;
+            r += f * (i % b) as f64;
+            i /= b;
+        }
+        r
+    })
+}
+
+/// The most interior point of the linear limits within [0, 1]^5 (largest equal slack), by LP.
+pub fn interior_point(problem: &DesignProblem) -> Result<[f64; 5], OptimiseError> {
+    let lin = problem.scaled_linear_constraints();
+    // Variables (z_0..z_4, s): maximise s with a . z + s <= b, s <= z_i <= 1 - s.
+    let mut rows = Vec::new();
+    let mut rhs = Vec::new();
+    for (a, b, _) in &lin {
+        let mut row = a.to_vec();
+        row.push(1.0);
+        rows.push(row);
+        rhs.push(*b);
+    }
+    for i in 0..5 {
+        let mut up = vec![0.0; 6];
+        up[i] = 1.0;
+        up[5] = 1.0;
+        rows.push(up);
+        rhs.push(1.0);
+        let mut down = vec![0.0; 6];
+        down[i] = -1.0;
+        down[5] = 1.0;
+        rows.push(down);
+        rhs.push(0.0);
+    }
+    // Keep s bounded above so the LP is bounded.
+    let mut cap = vec![0.0; 6];
+    cap[5] = 1.0;
+    rows.push(cap);
+    rhs.push(1.0);
+    let p = CscMatrix::from(&vec![vec![0.0; 6]; 6]);
+    let a = CscMatrix::from(&rows);
+    let q = [0.0, 0.0, 0.0, 0.0, 0.0, -1.0];
+    let cones = [NonnegativeConeT(rows.len())];
+    let fail = |why: &str| OptimiseError::LinearInfeasible {
+        limit: why.to_owned(),
+        shortfall: f64::NAN,
+    };
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .map_err(|_| fail("(LP settings)"))?;
+    let mut solver =
+        DefaultSolver::new(&p, &q, &a, &rhs, &cones, settings).map_err(|_| fail("(LP setup)"))?;
+    solver.solve();
+    if !matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ) {
+        return Err(fail("(LP failed)"));
+    }
+    let x = &solver.solution.x;
+    let z: [f64; 5] = std::array::from_fn(|i| x[i]);
+    let s = x[5];
+    if s <= 1e-9 {
+        // The tightest rows carry the largest multipliers.
+        let zd = &solver.solution.z;
+        let (k, _) =
+            zd[..lin.len()]
+                .iter()
+                .enumerate()
+                .fold(
+                    (0, f64::NEG_INFINITY),
+                    |a, (i, v)| if *v > a.1 { (i, *v) } else { a },
+                );
+        return Err(OptimiseError::LinearInfeasible {
+            limit: lin[k].2.to_owned(),
+            shortfall: -s,
+        });
+    }
+    Ok(z)
+}
+
+/// Start points spread over the designs that meet the linear limits: the Halton sequence
+/// mapped variable by variable into the part of the box the limits allow (r; then l >= ratio r;
+/// then R and m0 within their budgets; then x_B0 inside (l - r, l + r) by the dead-point
+/// margin). Deterministic; the first start is the most interior design (by LP).
+pub fn start_points(problem: &DesignProblem, n: usize) -> Result<Vec<[f64; 5]>, OptimiseError> {
+    let centre = interior_point(problem)?;
+    let b = problem.bounds.to_array();
+    let lim = &problem.limits;
+    let lerp = |lo: f64, hi: f64, t: f64| lo + t * (hi - lo);
+    let mut out = vec![centre];
+    let mut k = 1;
+    while out.len() < n && k < 100 * n + 100 {
+        let h = halton(k);
+        k += 1;
+        let r = lerp(b[0][0], b[0][1], h[0]);
+        let l_lo = b[1][0].max(lim.rod_crank_ratio_min * r);
+        if l_lo > b[1][1] {
+            continue;
+        }
+        let l = lerp(l_lo, b[1][1], h[1]);
+        let big_r = lerp(b[2][0], b[2][1].min(lim.flywheel_radius_max), h[2]);
+        let m0 = lerp(b[3][0], b[3][1].min(lim.flywheel_mass_max), h[3]);
+        let x_lo = b[4][0].max(l - r + lim.dead_point_margin);
+        let x_hi = b[4][1].min(l + r - lim.dead_point_margin);
+        if !(x_lo < x_hi && big_r >= b[2][0] && m0 >= b[3][0]) {
+            continue;
+        }
+        // Keep x_B0 off the ends of its interval: 10 % .. 90 %.
+        let x_b0 = lerp(x_lo, x_hi, 0.1 + 0.8 * h[4]);
+        let z = problem.scaled(&Design {
+            r,
+            l,
+            flywheel_radius: big_r,
+            m0,
+            x_b0,
+        });
+        if problem.linear_violation(&z).0 <= 0.0 {
+            out.push(z);
+        }
+    }
+    Ok(out)
+}
+
+/// Multi-start SQP: every start runs in parallel (rayon), each sequentially, so the result is
+/// the same for any number of threads. The best feasible run wins (ties: the first start).
+pub fn optimise(
+    problem: &DesignProblem,
+    opts: &OptimiseOptions,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Optimum, OptimiseError> {
+    opts.evaluation.validate()?;
+    opts.sqp.validate()?;
+    if opts.starts == 0 {
+        return Err(OptimiseError::InvalidInput {
+            field: "optimiser.starts".into(),
+            value: 0.0,
+            allowed: ">= 1".into(),
+        });
+    }
+    let starts = start_points(problem, opts.starts)?;
+    let outcomes: Vec<StartOutcome> = starts
+        .par_iter()
+        .map(|z0| StartOutcome {
+            start: *z0,
+            run: sqp(problem, z0, &opts.evaluation, &opts.sqp, tick).map_err(|e| e.to_string()),
+        })
+        .collect();
+    let tol = opts.sqp.feasibility_tolerance;
+    let feasible = |r: &SqpRun| r.best.max_violation <= tol;
+    let best = outcomes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, o)| o.run.as_ref().ok().map(|r| (i, r)))
+        .filter(|(_, r)| feasible(r))
+        .min_by(|a, b| {
+            a.1.best
+                .peak_tr
+                .total_cmp(&b.1.best.peak_tr)
+                .then(a.0.cmp(&b.0))
+        });
+    match best {
+        Some((i, r)) => Ok(Optimum {
+            best_start: i,
+            best: r.clone(),
+            outcomes: outcomes.clone(),
+        }),
+        None => {
+            let least = outcomes
+                .iter()
+                .filter_map(|o| o.run.as_ref().ok())
+                .min_by(|a, b| a.best.max_violation.total_cmp(&b.best.max_violation));
+            match least {
+                Some(r) => Err(OptimiseError::NoFeasibleDesign {
+                    limit: r.best.worst_limit.clone(),
+                    violation: r.best.max_violation,
+                    starts: outcomes.len(),
+                }),
+                None => Err(OptimiseError::NoFeasibleDesign {
+                    limit: outcomes
+                        .first()
+                        .and_then(|o| o.run.as_ref().err().cloned())
+                        .unwrap_or_default(),
+                    violation: f64::INFINITY,
+                    starts: outcomes.len(),
+                }),
+            }
+        }
+    }
+}

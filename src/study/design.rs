@@ -1,0 +1,715 @@
+//! The design study (`crank optimise studies/design.toml`): the optimum crank inerter for an SI
+//! isolator, compared with the paper's prototype and with a classic inerter, re-checked by
+//! shooting; figures of the frequency responses and of the convergence.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::output::{write_csv, write_json};
+use super::StudyError;
+use crate::continuation;
+use crate::model::classic_transmissibility;
+use crate::optimise::evaluate::{CriticalKind, Functional};
+use crate::optimise::{
+    self, evaluate, Bounds, Design, DesignProblem, Evaluation, IsolatorSpec, Limits,
+    OptimiseOptions,
+};
+use crate::periodic::FrcRequest;
+use crate::plot::{render, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+use crate::response::{EventKind, FrequencyResponse};
+use crate::shooting::{self, ShootingOptions, ShootingProblem};
+
+/// A design study file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignSpec {
+    /// Must be "design" when given.
+    #[serde(default)]
+    pub kind: Option<String>,
+    /// Stem of the output files (default "design").
+    #[serde(default = "default_name")]
+    pub name: String,
+    /// The isolator.
+    pub isolator: IsolatorSpec,
+    /// Bounds of the variables.
+    pub bounds: Bounds,
+    /// The limits.
+    pub limits: Limits,
+    /// The design to compare with (the paper's prototype in studies/design.toml).
+    pub baseline: Design,
+    /// Optimiser options.
+    #[serde(default)]
+    pub optimiser: OptimiseOptions,
+}
+
+fn default_name() -> String {
+    "design".into()
+}
+
+impl DesignSpec {
+    /// The checked design problem.
+    pub fn problem(&self) -> Result<DesignProblem, StudyError> {
+        let err = |e: optimise::OptimiseError| StudyError::Solver {
+            context: "design problem".into(),
+            message: e.to_string(),
+        };
+        if let Some(k) = &self.kind {
+            if k != "design" {
+                return Err(StudyError::Solver {
+                    context: "design problem".into(),
+                    message: format!("`kind` = {k:?}: a design study has kind \"design\""),
+                });
+            }
+        }
+        let iso = self.isolator.resolve().map_err(err)?;
+        DesignProblem::new(iso, self.bounds, self.limits).map_err(err)
+    }
+}
+
+/// A limit's value and bound (SI) in the summary.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LimitReport {
+    /// Value at the design.
+    pub value: f64,
+    /// The limit.
+    pub limit: f64,
+}
+
+/// The limits at a design, as reported.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Constraints {
+    /// Largest |y| over stable responses (m) against stroke_max.
+    pub stroke: LimitReport,
+    /// Peak inerter force over stable responses (N) against force_max.
+    pub force: LimitReport,
+    /// Smallest distance to a dead point (m) against dead_point_margin (a lower limit).
+    pub dead_point: LimitReport,
+    /// Flywheel mass (kg) against its budget.
+    pub flywheel_mass: LimitReport,
+    /// Flywheel radius (m) against its budget.
+    pub flywheel_radius: LimitReport,
+    /// Rod-to-crank ratio l / r against its minimum (a lower limit).
+    pub rod_crank_ratio: LimitReport,
+    /// Total length of the band (Hz) with no stable periodic response (limit 0).
+    pub uncovered_hz: LimitReport,
+}
+
+/// The isolator as reported (SI).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct IsolatorReport {
+    /// Mass (kg).
+    pub m: f64,
+    /// Stiffness (N/m).
+    pub k: f64,
+    /// Damping (N s/m).
+    pub c: f64,
+    /// Force amplitude (N).
+    pub f_e: f64,
+    /// The band (Hz).
+    pub band_hz: [f64; 2],
+    /// Natural frequency sqrt(k/m) / 2 pi (Hz).
+    pub f0_hz: f64,
+    /// Damping ratio.
+    pub xi: f64,
+}
+
+/// A design as reported: its variables, derived non-dimensional numbers and limits.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DesignReport {
+    /// The variables (m, kg).
+    pub design: Design,
+    /// Highest TR over stable responses in the band.
+    pub peak_tr: f64,
+    /// Its frequency (Hz).
+    pub peak_hz: f64,
+    /// Where it sits (interior maximum, fold, period doubling, band edge, dead point).
+    pub peak_kind: String,
+    /// Whether every limit holds.
+    pub feasible: bool,
+    /// The most violated limit (or the nearest to its bound).
+    pub worst_limit: String,
+    /// Its normalised violation (<= 0 feasible).
+    pub max_violation: f64,
+    /// The limits.
+    pub constraints: Constraints,
+    /// mu_in = I_m / (m r^2).
+    pub mu_in: f64,
+    /// Nominal inertance I_m / r^2 (kg).
+    pub nominal_inertance: f64,
+    /// L = l / r.
+    pub l_ratio: f64,
+    /// X_B0 = x_B0 / r.
+    pub xb0_ratio: f64,
+    /// F_e = f_e / (k r).
+    pub f_e_nondim: f64,
+    /// Branches the isola guard added.
+    pub guard_branches: usize,
+}
+
+/// The shooting re-evaluation of the optimum.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ShootingCheck {
+    /// Peak TR by shooting.
+    pub peak_tr: f64,
+    /// Largest |y| (m).
+    pub stroke: f64,
+    /// Smallest dead-point distance (m).
+    pub dead_point: f64,
+    /// Peak inerter force (N).
+    pub force: f64,
+    /// Uncovered band (Hz).
+    pub uncovered_hz: f64,
+    /// Whether every limit holds by shooting.
+    pub satisfies_limits: bool,
+    /// Largest relative difference from the HB values.
+    pub max_relative_difference: f64,
+}
+
+/// One start of the multi-start in the summary.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StartReport {
+    /// Initial design.
+    pub start: Design,
+    /// Final design (None if the start failed).
+    pub end: Option<Design>,
+    /// Final peak TR.
+    pub peak_tr: Option<f64>,
+    /// Final largest normalised violation.
+    pub max_violation: Option<f64>,
+    /// Iterations.
+    pub iterations: usize,
+    /// Evaluations.
+    pub evaluations: usize,
+    /// Why it stopped (or the error).
+    pub message: String,
+}
+
+/// The summary written to `summary.json` (SI units throughout).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Summary {
+    /// A note on units.
+    pub units: String,
+    /// The optimum.
+    pub design: Design,
+    /// Its peak TR.
+    pub peak_tr: f64,
+    /// The baseline's peak TR.
+    pub baseline_peak_tr: f64,
+    /// The classic inerter's peak TR (same nominal inertance as the baseline).
+    pub classic_peak_tr: f64,
+    /// The classic inerter's inertance (kg).
+    pub classic_inertance: f64,
+    /// The limits at the optimum.
+    pub constraints: Constraints,
+    /// Limits active at the optimum.
+    pub active: Vec<String>,
+    /// SQP iterations (all starts).
+    pub iterations: usize,
+    /// Design evaluations (all starts; each a full HB frequency response).
+    pub evaluations: usize,
+    /// The isolator.
+    pub isolator: IsolatorReport,
+    /// The optimum in detail.
+    pub optimum: DesignReport,
+    /// The baseline in detail.
+    pub baseline: DesignReport,
+    /// The shooting re-evaluation of the optimum.
+    pub shooting_check: ShootingCheck,
+    /// Every start.
+    pub starts: Vec<StartReport>,
+    /// Index of the start that won.
+    pub best_start: usize,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+fn solver(context: &str, e: impl std::fmt::Display) -> StudyError {
+    StudyError::Solver {
+        context: context.into(),
+        message: e.to_string(),
+    }
+}
+
+/// The report of an evaluated design.
+pub fn report(problem: &DesignProblem, e: &Evaluation) -> DesignReport {
+    let d = e.design;
+    let iso = &problem.isolator;
+    let lim = &problem.limits;
+    let peak = e
+        .candidates
+        .iter()
+        .filter(|c| c.functional == Functional::Tr)
+        .max_by(|a, b| a.value.total_cmp(&b.value));
+    let uncovered: f64 = e.uncovered_hz.iter().map(|(a, b)| b - a).sum();
+    DesignReport {
+        design: d,
+        peak_tr: e.peak_tr,
+        peak_hz: e.peak_hz,
+        peak_kind: peak.map_or("none".into(), |c| {
+            serde_json::to_value(c.kind)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_default()
+        }),
+        feasible: e.max_violation <= 1e-6,
+        worst_limit: e.worst_limit.clone(),
+        max_violation: e.max_violation,
+        constraints: Constraints {
+            stroke: LimitReport {
+                value: e.stroke.value,
+                limit: lim.stroke_max,
+            },
+            force: LimitReport {
+                value: e.force.value,
+                limit: lim.force_max,
+            },
+            dead_point: LimitReport {
+                value: e.dead_point.value,
+                limit: lim.dead_point_margin,
+            },
+            flywheel_mass: LimitReport {
+                value: d.m0,
+                limit: lim.flywheel_mass_max,
+            },
+            flywheel_radius: LimitReport {
+                value: d.flywheel_radius,
+                limit: lim.flywheel_radius_max,
+            },
+            rod_crank_ratio: LimitReport {
+                value: d.l / d.r,
+                limit: lim.rod_crank_ratio_min,
+            },
+            uncovered_hz: LimitReport {
+                value: uncovered,
+                limit: 0.0,
+            },
+        },
+        mu_in: problem.inertia(&d) / (iso.m * d.r * d.r),
+        nominal_inertance: problem.nominal_inertance(&d),
+        l_ratio: d.l / d.r,
+        xb0_ratio: d.x_b0 / d.r,
+        f_e_nondim: iso.f_e / (iso.k * d.r),
+        guard_branches: e.guard_branches,
+    }
+}
+
+/// Peak TR of a classic inerter of inertance-to-mass ratio mu over the band (exact: golden
+/// section from the best of 2000 log-spaced samples).
+pub fn classic_peak(mu: f64, xi: f64, lo: f64, hi: f64) -> (f64, f64) {
+    let tr = |w: f64| classic_transmissibility(mu, xi, w);
+    let n = 2000;
+    let at = |i: usize| lo * (hi / lo).powf(i as f64 / n as f64);
+    let best = (0..=n)
+        .max_by(|a, b| tr(at(*a)).total_cmp(&tr(at(*b))))
+        .unwrap_or(0);
+    let (mut a, mut b) = (at(best.saturating_sub(1)), at((best + 1).min(n)));
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..100 {
+        let (x1, x2) = (b - g * (b - a), a + g * (b - a));
+        if tr(x1) > tr(x2) {
+            b = x2;
+        } else {
+            a = x1;
+        }
+    }
+    let w = 0.5 * (a + b);
+    (tr(w).max(tr(lo)).max(tr(hi)), w)
+}
+
+/// Re-evaluates a design by shooting: its own frequency response over the band, its own
+/// bifurcations, and shooting solutions at the HB critical frequencies.
+pub fn shooting_check(problem: &DesignProblem, e: &Evaluation) -> Result<ShootingCheck, StudyError> {
+    let d = e.design;
+    let model = problem
+        .nondim(&d)
+        .map_err(|er| solver("shooting check", er))?;
+    let (lo, hi) = problem.isolator.band_omega();
+    let margin_si = optimise::EvalOptions::default().request_margin_share
+        * problem.limits.dead_point_margin;
+    let req = FrcRequest {
+        omega_min: lo,
+        omega_max: hi,
+        dead_point_margin: margin_si / d.r,
+        starts: Vec::new(),
+    };
+    let opts = ShootingOptions::default();
+    let resp = shooting::frequency_response(&model, &req, &opts)
+        .map_err(|er| solver("shooting check", er))?;
+    let problem_s = ShootingProblem::new(&model, req.limits(&model), opts.clone());
+    let (k, r) = (problem.isolator.k, d.r);
+    let mut worst = (0.0f64, 0.0f64, f64::INFINITY, 0.0f64);
+    let mut take = |p: &crate::response::ResponsePoint| {
+        worst.0 = worst.0.max(p.tr_peak);
+        worst.1 = worst.1.max(r * p.y_max.abs().max(p.y_min.abs()));
+        let dead = p
+            .upper_dead_point_distance
+            .unwrap_or(f64::INFINITY)
+            .min(p.lower_dead_point_distance.unwrap_or(f64::INFINITY));
+        worst.2 = worst.2.min(r * dead);
+        worst.3 = worst.3.max(k * r * p.inerter_force_peak);
+    };
+    let mut ranges = Vec::new();
+    for b in &resp.branches {
+        for p in b.points.iter().filter(|p| p.stable) {
+            take(p);
+        }
+        for ev in &b.events {
+            let bounds_stable = matches!(
+                ev.kind,
+                EventKind::Fold | EventKind::PeriodDoubling | EventKind::NeimarkSacker
+            );
+            if bounds_stable && !ev.state.is_empty() {
+                if let Ok(p) = problem_s.outputs(&ev.state, ev.omega) {
+                    take(&p);
+                }
+            }
+        }
+        // Stable Omega ranges, bounded by the events where stability changes.
+        let pts = &b.points;
+        let mut i = 0;
+        while i < pts.len() {
+            if !pts[i].stable {
+                i += 1;
+                continue;
+            }
+            let mut j = i;
+            while j + 1 < pts.len() && pts[j + 1].stable {
+                j += 1;
+            }
+            let ev_at = |after: usize| b.events.iter().find(|e| e.after == after).map(|e| e.omega);
+            let a = if i > 0 { ev_at(i - 1).unwrap_or(pts[i].omega) } else { pts[i].omega };
+            let c = if j + 1 < pts.len() { ev_at(j).unwrap_or(pts[j].omega) } else { pts[j].omega };
+            ranges.push((a.min(c), a.max(c)));
+            i = j + 1;
+        }
+    }
+    // Shooting solutions at the HB's interior critical frequencies (between continuation
+    // points the shooting branch is only sampled).
+    let mut copts = continuation::ContinuationOptions::default();
+    copts.max_iterations = 20;
+    for c in e
+        .candidates
+        .iter()
+        .filter(|c| c.kind == CriticalKind::Interior)
+    {
+        let n = c.z.len() - 1;
+        let x = &c.z[..n];
+        let h = (n - 1) / 2;
+        let y0 = x[0] + (1..=h).map(|q| x[2 * q - 1]).sum::<f64>();
+        let v0 = (1..=h).map(|q| q as f64 * x[2 * q]).sum::<f64>();
+        let mut s = vec![y0, v0];
+        let mut ps = ShootingProblem::new(&model, req.limits(&model), opts.clone());
+        if continuation::newton(&mut ps, &mut s, c.omega, &copts).is_ok() {
+            if let Ok(p) = ps.outputs(&s, c.omega) {
+                if p.stable {
+                    take(&p);
+                }
+            }
+        }
+    }
+    let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
+    let mut sorted = ranges.clone();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut reach = lo;
+    let mut gap = 0.0;
+    for (a, b) in sorted {
+        if a > reach + 1e-9 {
+            gap += a - reach;
+        }
+        reach = reach.max(b);
+    }
+    if reach < hi - 1e-9 {
+        gap += hi - reach;
+    }
+    let lim = &problem.limits;
+    let (tr, stroke, dead, force) = worst;
+    let rel = |a: f64, b: f64| ((a - b) / b.abs().max(1e-300)).abs();
+    Ok(ShootingCheck {
+        peak_tr: tr,
+        stroke,
+        dead_point: dead,
+        force,
+        uncovered_hz: gap * hz,
+        satisfies_limits: stroke <= lim.stroke_max
+            && dead >= lim.dead_point_margin
+            && force <= lim.force_max
+            && gap * hz < 1e-9,
+        max_relative_difference: [
+            rel(tr, e.peak_tr),
+            rel(stroke, e.stroke.value),
+            rel(dead, e.dead_point.value),
+            rel(force, e.force.value),
+        ]
+        .into_iter()
+        .fold(0.0, f64::max),
+    })
+}
+
+/// (frequency in Hz, TR, stable) along each branch of a response.
+fn tr_lines(resp: &FrequencyResponse, hz: f64) -> Vec<Vec<(f64, f64, bool)>> {
+    resp.branches
+        .iter()
+        .map(|b| {
+            b.points
+                .iter()
+                .map(|p| (p.omega * hz, p.tr_peak, p.stable))
+                .collect()
+        })
+        .collect()
+}
+
+/// Adds a response's branches to a panel: stable solid, unstable dashed, events marked.
+fn add_response(panel: &mut Panel, resp: &FrequencyResponse, hz: f64, colour: usize, label: &str) {
+    let mut labelled = false;
+    for line in tr_lines(resp, hz) {
+        for (stable, run) in super::frc::runs(&line) {
+            let style = if stable {
+                LineStyle::Solid
+            } else {
+                LineStyle::Dashed
+            };
+            let l = (stable && !labelled).then(|| {
+                labelled = true;
+                label.to_owned()
+            });
+            panel.add_line(l.as_deref(), colour, style, run);
+        }
+    }
+    for b in &resp.branches {
+        for e in &b.events {
+            let kind = match e.kind {
+                EventKind::Fold => MarkerKind::Fold,
+                EventKind::PeriodDoubling => MarkerKind::PeriodDoubling,
+                EventKind::NeimarkSacker => MarkerKind::NeimarkSacker,
+                EventKind::DeadPoint => MarkerKind::DeadPoint,
+                _ => continue,
+            };
+            panel.markers.push(Marker {
+                at: (e.omega * hz, e.tr),
+                kind,
+                colour,
+            });
+        }
+    }
+}
+
+fn frc_figure(
+    problem: &DesignProblem,
+    optimum: &Evaluation,
+    baseline: &Evaluation,
+    classic_mu: f64,
+) -> Figure {
+    let iso = &problem.isolator;
+    let hz = iso.omega0() / (2.0 * std::f64::consts::PI);
+    let [f_lo, f_hi] = iso.band_hz;
+    let tr_max = [optimum.peak_tr, baseline.peak_tr, 1.0 / (2.0 * iso.xi())]
+        .into_iter()
+        .fold(0.0, f64::max);
+    let mut panel = Panel::new(
+        "peak force transmissibility over the band   ● fold   ▲ period doubling   ■ dead point",
+        Axis::log("excitation frequency f (Hz)", f_lo, f_hi),
+        Axis::log("TR = max|f_T| / f_e", 0.1, 2.0 * tr_max),
+    );
+    panel.legend = LegendPosition::LowerLeft;
+    add_response(&mut panel, &baseline.response, hz, 1, "paper's prototype (baseline)");
+    add_response(&mut panel, &optimum.response, hz, 0, "optimum crank inerter");
+    let n = 600;
+    let classic: Vec<(f64, f64)> = (0..=n)
+        .map(|i| {
+            let f = f_lo * (f_hi / f_lo).powf(i as f64 / n as f64);
+            (f, classic_transmissibility(classic_mu, iso.xi(), f / hz))
+        })
+        .collect();
+    let uncontrolled: Vec<(f64, f64)> = classic
+        .iter()
+        .map(|&(f, _)| (f, classic_transmissibility(0.0, iso.xi(), f / hz)))
+        .collect();
+    panel.add_line(
+        Some(&format!("classic inerter, b = {:.1} kg", classic_mu * iso.m)),
+        2,
+        LineStyle::Solid,
+        classic,
+    );
+    panel.add_line(Some("no inerter"), 7, LineStyle::Dotted, uncontrolled);
+    Figure {
+        title: "Design: optimum crank inerter against the prototype and a classic inerter".into(),
+        panels: vec![panel],
+        grid: (1, 1),
+        size: (1100, 750),
+    }
+}
+
+fn convergence_figure(opt: &optimise::Optimum) -> Figure {
+    let mut tr = Panel::new(
+        "(a) peak TR at the current design",
+        Axis::linear("SQP iteration", 0.0, 1.0),
+        Axis::log("peak TR", 0.1, 100.0),
+    );
+    let mut viol = Panel::new(
+        "(b) largest normalised limit violation (0 = feasible)",
+        Axis::linear("SQP iteration", 0.0, 1.0),
+        Axis::log("max(violation, 1e-8)", 1e-8, 10.0),
+    );
+    let (mut it_max, mut t_lo, mut t_hi, mut v_hi) = (1.0f64, f64::INFINITY, 0.0f64, 1e-6f64);
+    for (i, o) in opt.outcomes.iter().enumerate() {
+        let Ok(run) = &o.run else { continue };
+        let pts: Vec<(f64, f64)> = run
+            .history
+            .iter()
+            .map(|h| (h.iteration as f64, h.peak_tr))
+            .collect();
+        let vs: Vec<(f64, f64)> = run
+            .history
+            .iter()
+            .map(|h| (h.iteration as f64, h.max_violation.max(1e-8)))
+            .collect();
+        for &(x, y) in &pts {
+            it_max = it_max.max(x);
+            t_lo = t_lo.min(y);
+            t_hi = t_hi.max(y);
+        }
+        for &(_, v) in &vs {
+            v_hi = v_hi.max(v);
+        }
+        let best = i == opt.best_start;
+        let label = format!("start {}{}", i + 1, if best { " (optimum)" } else { "" });
+        let style = if best {
+            LineStyle::Solid
+        } else {
+            LineStyle::Dashed
+        };
+        tr.add_line(Some(&label), i, style, pts);
+        viol.add_line(None, i, style, vs);
+    }
+    for p in [&mut tr, &mut viol] {
+        p.x = Axis::linear("SQP iteration", 0.0, it_max);
+    }
+    tr.y = Axis::log(
+        "peak TR",
+        10f64.powf(t_lo.max(1e-3).log10().floor()),
+        10f64.powf(t_hi.max(1e-3).log10().ceil()),
+    );
+    viol.y = Axis::log("max(violation, 1e-8)", 1e-8, 10f64.powf(v_hi.log10().ceil()));
+    tr.legend = LegendPosition::UpperRight;
+    Figure {
+        title: "Design: SQP convergence from every start".into(),
+        panels: vec![tr, viol],
+        grid: (1, 2),
+        size: (1400, 600),
+    }
+}
+
+/// One row of the optimum's history CSV.
+#[derive(Debug, Clone, Serialize)]
+struct HistoryRow {
+    start: usize,
+    iteration: usize,
+    peak_tr: f64,
+    max_violation: f64,
+    merit: f64,
+    radius: f64,
+    accepted: bool,
+    evaluations: usize,
+}
+
+/// Runs the design study: optimum, baselines, shooting check, summary and figures in `out`.
+/// `tick` is called after every SQP iteration (a progress bar).
+pub fn run_design(
+    spec: &DesignSpec,
+    out: &Path,
+    tick: &(dyn Fn() + Sync),
+) -> Result<(Summary, Vec<PathBuf>), StudyError> {
+    let t0 = Instant::now();
+    let problem = spec.problem()?;
+    let opt = optimise::optimise(&problem, &spec.optimiser, tick)
+        .map_err(|e| solver("optimisation", e))?;
+    let optimum = &opt.best.best;
+    let z_base = problem.scaled(&spec.baseline);
+    let baseline = evaluate(&problem, &z_base, &spec.optimiser.evaluation)
+        .map_err(|e| solver("baseline", e))?;
+    let iso = &problem.isolator;
+    let classic_mu = problem.nominal_inertance(&spec.baseline) / iso.m;
+    let (lo, hi) = iso.band_omega();
+    let (classic_peak_tr, _) = classic_peak(classic_mu, iso.xi(), lo, hi);
+    let check = shooting_check(&problem, optimum)?;
+    let opt_report = report(&problem, optimum);
+    let summary = Summary {
+        units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
+            .into(),
+        design: optimum.design,
+        peak_tr: optimum.peak_tr,
+        baseline_peak_tr: baseline.peak_tr,
+        classic_peak_tr,
+        classic_inertance: classic_mu * iso.m,
+        constraints: opt_report.constraints.clone(),
+        active: opt.best.active.clone(),
+        iterations: opt.iterations(),
+        evaluations: opt.evaluations(),
+        isolator: IsolatorReport {
+            m: iso.m,
+            k: iso.k,
+            c: iso.c,
+            f_e: iso.f_e,
+            band_hz: iso.band_hz,
+            f0_hz: iso.omega0() / (2.0 * std::f64::consts::PI),
+            xi: iso.xi(),
+        },
+        optimum: opt_report,
+        baseline: report(&problem, &baseline),
+        shooting_check: check,
+        starts: opt
+            .outcomes
+            .iter()
+            .map(|o| StartReport {
+                start: problem.design(&o.start),
+                end: o.run.as_ref().ok().map(|r| r.best.design),
+                peak_tr: o.run.as_ref().ok().map(|r| r.best.peak_tr),
+                max_violation: o.run.as_ref().ok().map(|r| r.best.max_violation),
+                iterations: o.run.as_ref().map_or(0, |r| r.iterations),
+                evaluations: o.run.as_ref().map_or(0, |r| r.evaluations),
+                message: match &o.run {
+                    Ok(r) => r.message.clone(),
+                    Err(e) => e.clone(),
+                },
+            })
+            .collect(),
+        best_start: opt.best_start,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    let mut written = Vec::new();
+    let path = out.join("summary.json");
+    write_json(&path, &summary)?;
+    written.push(path);
+    let rows: Vec<HistoryRow> = opt
+        .outcomes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, o)| o.run.as_ref().ok().map(|r| (i, r)))
+        .flat_map(|(i, r)| {
+            r.history.iter().map(move |h| HistoryRow {
+                start: i + 1,
+                iteration: h.iteration,
+                peak_tr: h.peak_tr,
+                max_violation: h.max_violation,
+                merit: h.merit,
+                radius: h.radius,
+                accepted: h.accepted,
+                evaluations: h.evaluations,
+            })
+        })
+        .collect();
+    let path = out.join(format!("{}_history.csv", spec.name));
+    write_csv(&path, &rows)?;
+    written.push(path);
+    written.extend(render(
+        &frc_figure(&problem, optimum, &baseline, classic_mu),
+        &out.join(format!("{}_frc", spec.name)),
+    )?);
+    written.extend(render(
+        &convergence_figure(&opt),
+        &out.join(format!("{}_convergence", spec.name)),
+    )?);
+    Ok((summary, written))
+}

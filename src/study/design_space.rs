@@ -1,0 +1,569 @@
+//! The design-space study: peak TR over a grid of two design variables (the others fixed),
+//! each limit's feasibility boundary drawn on it and the optimum marked. Every cell is an
+//! independent evaluation, so a grid can be split into shards (`--shard k/n`), run anywhere and
+//! merged (`--merge`).
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::design::DesignSpec;
+use super::output::{write_csv, write_json};
+use super::{read_spec, StudyError};
+use crate::optimise::{self, Design, DesignProblem};
+use crate::plot::{render, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+
+/// One axis of the grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridAxis {
+    /// The design variable: r, l, R, m0 or x_b0.
+    pub variable: String,
+    /// Range of cell centres [first, last] (SI).
+    pub range: [f64; 2],
+    /// Number of cells (>= 2).
+    pub cells: usize,
+}
+
+/// A design-space study file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignSpaceSpec {
+    /// Must be "design_space".
+    pub kind: String,
+    /// Stem of the output files.
+    #[serde(default = "default_name")]
+    pub name: String,
+    /// The design study whose problem is mapped (path relative to this file).
+    pub problem: PathBuf,
+    /// The fixed values of the other variables, given outright ...
+    #[serde(default)]
+    pub fixed: Option<Design>,
+    /// ... or read from a design study's summary.json (the optimum; relative to the working
+    /// directory). The optimum is then marked on the map.
+    #[serde(default)]
+    pub fixed_from: Option<PathBuf>,
+    /// Horizontal axis.
+    pub x: GridAxis,
+    /// Vertical axis.
+    pub y: GridAxis,
+}
+
+fn default_name() -> String {
+    "design_space".into()
+}
+
+/// One evaluated cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Row-major index j * nx + i.
+    pub index: usize,
+    /// Column.
+    pub i: usize,
+    /// Row.
+    pub j: usize,
+    /// x value (SI).
+    pub x: f64,
+    /// y value (SI).
+    pub y: f64,
+    /// Peak TR (NaN if the design could not be evaluated).
+    pub peak_tr: f64,
+    /// Normalised violations (<= 0 holds) of each limit, in [`LIMITS`] order (NaN if unknown).
+    pub violations: Vec<f64>,
+    /// Every limit holds.
+    pub feasible: bool,
+    /// Why the cell could not be evaluated.
+    pub error: Option<String>,
+}
+
+/// The limits drawn, in the order of [`Cell::violations`].
+pub const LIMITS: [&str; 7] = [
+    "stroke",
+    "dead_point",
+    "force",
+    "coverage",
+    "rod_crank_ratio",
+    "x_b0_below_upper_dead_point",
+    "x_b0_above_lower_dead_point",
+];
+
+/// A shard file: the spec it belongs to and its cells.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Shard {
+    /// The spec (with the fixed design resolved), to check that shards belong together.
+    pub spec: DesignSpaceSpec,
+    /// The fixed design.
+    pub fixed: Design,
+    /// This shard's number k (1-based) ...
+    pub k: usize,
+    /// ... of n.
+    pub n: usize,
+    /// Its cells.
+    pub cells: Vec<Cell>,
+}
+
+/// The study's summary.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SpaceSummary {
+    /// The fixed design.
+    pub fixed: Design,
+    /// Cells evaluated.
+    pub cells: usize,
+    /// Feasible cells.
+    pub feasible_cells: usize,
+    /// Lowest peak TR of a feasible cell.
+    pub best_feasible_tr: Option<f64>,
+    /// Where (x, y).
+    pub best_feasible_at: Option<(f64, f64)>,
+    /// The optimum's peak TR (when read from a summary).
+    pub optimum_peak_tr: Option<f64>,
+    /// best_feasible_tr / optimum_peak_tr - 1 (negative: a cell beats the optimum).
+    pub best_cell_vs_optimum: Option<f64>,
+}
+
+fn var_index(name: &str) -> Option<usize> {
+    optimise::design::NAMES.iter().position(|n| *n == name)
+}
+
+fn spec_error(path: &Path, message: String) -> StudyError {
+    StudyError::Spec {
+        path: path.to_owned(),
+        message,
+    }
+}
+
+impl DesignSpaceSpec {
+    /// Reads the problem and the fixed design; checks the axes.
+    pub fn resolve(
+        &self,
+        path: &Path,
+    ) -> Result<(DesignSpec, DesignProblem, Design, Option<f64>), StudyError> {
+        if self.kind != "design_space" {
+            return Err(spec_error(path, format!("`kind` = {:?} must be \"design_space\"", self.kind)));
+        }
+        for (axis, a) in [("x", &self.x), ("y", &self.y)] {
+            if var_index(&a.variable).is_none() {
+                return Err(spec_error(
+                    path,
+                    format!("`{axis}.variable` = {:?} is not one of r, l, R, m0, x_b0", a.variable),
+                ));
+            }
+            if !(a.range[0].is_finite() && a.range[1].is_finite() && a.range[1] > a.range[0]) {
+                return Err(spec_error(
+                    path,
+                    format!("`{axis}.range` = {:?} must be [lo, hi] with lo < hi", a.range),
+                ));
+            }
+            if !(2..=400).contains(&a.cells) {
+                return Err(spec_error(path, format!("`{axis}.cells` = {} must be in [2, 400]", a.cells)));
+            }
+        }
+        if self.x.variable == self.y.variable {
+            return Err(spec_error(path, "`x.variable` and `y.variable` must differ".into()));
+        }
+        let base = path.parent().unwrap_or(Path::new("."));
+        let design: DesignSpec = read_spec(&base.join(&self.problem))?;
+        let problem = design.problem()?;
+        let (fixed, optimum_tr) = match (&self.fixed, &self.fixed_from) {
+            (Some(d), None) => (*d, None),
+            (None, Some(p)) => {
+                let text = std::fs::read_to_string(p).map_err(|source| StudyError::Read {
+                    path: p.clone(),
+                    source,
+                })?;
+                let s: super::design::Summary = serde_json::from_str(&text)
+                    .map_err(|e| spec_error(p, format!("not a design summary: {e}")))?;
+                (s.design, Some(s.peak_tr))
+            }
+            _ => {
+                return Err(spec_error(
+                    path,
+                    "give exactly one of `fixed` (a design) and `fixed_from` (a summary.json)".into(),
+                ))
+            }
+        };
+        Ok((design, problem, fixed, optimum_tr))
+    }
+}
+
+fn centre(a: &GridAxis, i: usize) -> f64 {
+    a.range[0] + (a.range[1] - a.range[0]) * i as f64 / (a.cells - 1) as f64
+}
+
+/// Evaluates one cell.
+fn cell(
+    spec: &DesignSpaceSpec,
+    design: &DesignSpec,
+    problem: &DesignProblem,
+    fixed: &Design,
+    index: usize,
+) -> Cell {
+    let nx = spec.x.cells;
+    let (i, j) = (index % nx, index / nx);
+    let (x, y) = (centre(&spec.x, i), centre(&spec.y, j));
+    let mut p = fixed.to_array();
+    p[var_index(&spec.x.variable).unwrap_or(0)] = x;
+    p[var_index(&spec.y.variable).unwrap_or(1)] = y;
+    let d = Design::from_array(p);
+    let z = problem.scaled(&d);
+    let lin: Vec<f64> = problem
+        .scaled_linear_constraints()
+        .into_iter()
+        .filter(|c| LIMITS.contains(&c.2))
+        .map(|(a, b, _)| (0..5).map(|k| a[k] * z[k]).sum::<f64>() - b)
+        .collect();
+    let blank = |error: String| Cell {
+        index,
+        i,
+        j,
+        x,
+        y,
+        peak_tr: f64::NAN,
+        violations: [vec![f64::NAN; 4], lin.clone()].concat(),
+        feasible: false,
+        error: Some(error),
+    };
+    match optimise::evaluate(problem, &z, &design.optimiser.evaluation) {
+        Ok(e) => {
+            let (lo, hi) = problem.isolator.band_omega();
+            let coverage = e.coverage.iter().map(|g| g.value).fold(f64::NEG_INFINITY, f64::max)
+                / (hi - lo);
+            let mut v = vec![
+                e.stroke.violation,
+                e.dead_point.violation,
+                e.force.violation,
+                if coverage.is_finite() { coverage } else { -1.0 },
+            ];
+            v.extend(lin.iter().copied());
+            let tol = design.optimiser.sqp.feasibility_tolerance;
+            Cell {
+                index,
+                i,
+                j,
+                x,
+                y,
+                peak_tr: e.peak_tr,
+                feasible: v.iter().all(|v| *v <= tol)
+                    && problem.linear_violation(&z).0 <= tol,
+                violations: v,
+                error: None,
+            }
+        }
+        Err(e) => blank(e.to_string()),
+    }
+}
+
+/// Parses "k/n" (1 <= k <= n).
+pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("`--shard {s}`: expected k/n, e.g. 2/8"))?;
+    let (k, n): (usize, usize) = (
+        k.trim().parse().map_err(|_| format!("`--shard {s}`: k is not a whole number"))?,
+        n.trim().parse().map_err(|_| format!("`--shard {s}`: n is not a whole number"))?,
+    );
+    if !(n >= 1 && k >= 1 && k <= n) {
+        return Err(format!("`--shard {s}`: need 1 <= k <= n"));
+    }
+    Ok((k, n))
+}
+
+/// What `run_design_space` should do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpaceMode {
+    /// Every cell, then the figure.
+    All,
+    /// Only shard k of n, written as a shard file.
+    Shard(usize, usize),
+    /// Merge the shard files in the output directory, then the figure.
+    Merge,
+}
+
+fn shard_dir(out: &Path, name: &str) -> PathBuf {
+    out.join(format!("{name}_shards"))
+}
+
+/// Runs the study (or one shard of it, or the merge of the shards).
+pub fn run_design_space(
+    spec: &DesignSpaceSpec,
+    path: &Path,
+    out: &Path,
+    mode: SpaceMode,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Vec<PathBuf>, StudyError> {
+    let (design, problem, fixed, optimum_tr) = spec.resolve(path)?;
+    let total = spec.x.cells * spec.y.cells;
+    let compute = |indices: Vec<usize>| -> Vec<Cell> {
+        indices
+            .into_par_iter()
+            .map(|k| {
+                let c = cell(spec, &design, &problem, &fixed, k);
+                tick();
+                c
+            })
+            .collect()
+    };
+    let cells = match mode {
+        SpaceMode::All => compute((0..total).collect()),
+        SpaceMode::Shard(k, n) => {
+            let cells = compute((0..total).filter(|i| i % n == k - 1).collect());
+            let shard = Shard {
+                spec: spec.clone(),
+                fixed,
+                k,
+                n,
+                cells,
+            };
+            let p = shard_dir(out, &spec.name).join(format!("shard-{k}-of-{n}.json"));
+            write_json(&p, &shard)?;
+            return Ok(vec![p]);
+        }
+        SpaceMode::Merge => merge(spec, &fixed, &shard_dir(out, &spec.name), total)?,
+    };
+    finish(spec, &fixed, optimum_tr, cells, out)
+}
+
+fn merge(
+    spec: &DesignSpaceSpec,
+    fixed: &Design,
+    dir: &Path,
+    total: usize,
+) -> Result<Vec<Cell>, StudyError> {
+    let read_dir = std::fs::read_dir(dir).map_err(|source| StudyError::Read {
+        path: dir.to_owned(),
+        source,
+    })?;
+    let mut shards = Vec::new();
+    for entry in read_dir.flatten() {
+        let p = entry.path();
+        if p.extension().and_then(|e| e.to_str()) != Some("json") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&p).map_err(|source| StudyError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        let s: Shard =
+            serde_json::from_str(&text).map_err(|e| spec_error(&p, format!("not a shard file: {e}")))?;
+        if s.spec != *spec || s.fixed != *fixed {
+            return Err(spec_error(&p, "this shard belongs to a different study or fixed design".into()));
+        }
+        shards.push(s);
+    }
+    let n = shards.first().map_or(0, |s| s.n);
+    let mut have: Vec<usize> = shards.iter().filter(|s| s.n == n).map(|s| s.k).collect();
+    have.sort_unstable();
+    have.dedup();
+    let missing: Vec<usize> = (1..=n).filter(|k| !have.contains(k)).collect();
+    if n == 0 || !missing.is_empty() || shards.iter().any(|s| s.n != n) {
+        return Err(spec_error(
+            dir,
+            format!("shards incomplete: n = {n}, missing {missing:?} (all shards must use the same n)"),
+        ));
+    }
+    let mut cells: Vec<Cell> = shards.into_iter().flat_map(|s| s.cells).collect();
+    cells.sort_by_key(|c| c.index);
+    cells.dedup_by_key(|c| c.index);
+    if cells.len() != total {
+        return Err(spec_error(dir, format!("shards hold {} of {total} cells", cells.len())));
+    }
+    Ok(cells)
+}
+
+/// Marching squares: segments where the field v (cell centres, v[j][i]) crosses zero.
+pub fn zero_contour(xs: &[f64], ys: &[f64], v: &[Vec<f64>]) -> Vec<[(f64, f64); 2]> {
+    let mut segs = Vec::new();
+    let cross = |a: (f64, f64, f64), b: (f64, f64, f64)| -> Option<(f64, f64)> {
+        if !(a.2.is_finite() && b.2.is_finite()) || (a.2 > 0.0) == (b.2 > 0.0) {
+            return None;
+        }
+        let t = a.2 / (a.2 - b.2);
+        Some((a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1)))
+    };
+    for j in 0..ys.len().saturating_sub(1) {
+        for i in 0..xs.len().saturating_sub(1) {
+            let c = |ii: usize, jj: usize| (xs[ii], ys[jj], v[jj][ii]);
+            let corners = [c(i, j), c(i + 1, j), c(i + 1, j + 1), c(i, j + 1)];
+            let pts: Vec<(f64, f64)> = (0..4)
+                .filter_map(|k| cross(corners[k], corners[(k + 1) % 4]))
+                .collect();
+            if pts.len() >= 2 {
+                segs.push([pts[0], pts[1]]);
+            }
+            if pts.len() == 4 {
+                segs.push([pts[2], pts[3]]);
+            }
+        }
+    }
+    segs
+}
+
+fn unit(var: &str) -> (f64, &'static str) {
+    if var == "m0" {
+        (1.0, "kg")
+    } else {
+        (1000.0, "mm")
+    }
+}
+
+fn finish(
+    spec: &DesignSpaceSpec,
+    fixed: &Design,
+    optimum_tr: Option<f64>,
+    cells: Vec<Cell>,
+    out: &Path,
+) -> Result<Vec<PathBuf>, StudyError> {
+    let (nx, ny) = (spec.x.cells, spec.y.cells);
+    let (sx, ux) = unit(&spec.x.variable);
+    let (sy, uy) = unit(&spec.y.variable);
+    let xs: Vec<f64> = (0..nx).map(|i| centre(&spec.x, i) * sx).collect();
+    let ys: Vec<f64> = (0..ny).map(|j| centre(&spec.y, j) * sy).collect();
+    let edges = |c: &[f64]| -> Vec<f64> {
+        let h = 0.5 * (c[1] - c[0]);
+        let mut e: Vec<f64> = c.iter().map(|v| v - h).collect();
+        e.push(c[c.len() - 1] + h);
+        e
+    };
+    let mut tr = vec![vec![f64::NAN; nx]; ny];
+    for c in &cells {
+        tr[c.j][c.i] = c.peak_tr;
+    }
+    let best = cells
+        .iter()
+        .filter(|c| c.feasible && c.peak_tr.is_finite())
+        .min_by(|a, b| a.peak_tr.total_cmp(&b.peak_tr));
+    let summary = SpaceSummary {
+        fixed: *fixed,
+        cells: cells.len(),
+        feasible_cells: cells.iter().filter(|c| c.feasible).count(),
+        best_feasible_tr: best.map(|c| c.peak_tr),
+        best_feasible_at: best.map(|c| (c.x, c.y)),
+        optimum_peak_tr: optimum_tr,
+        best_cell_vs_optimum: best.zip(optimum_tr).map(|(c, o)| c.peak_tr / o - 1.0),
+    };
+    let mut panel = Panel::new(
+        format!(
+            "peak TR over {} and {}, others fixed; lines: limit boundaries",
+            spec.x.variable, spec.y.variable
+        ),
+        Axis::linear(format!("{} ({ux})", spec.x.variable), xs[0] - 0.5 * (xs[1] - xs[0]), xs[nx - 1] + 0.5 * (xs[1] - xs[0])),
+        Axis::linear(format!("{} ({uy})", spec.y.variable), ys[0] - 0.5 * (ys[1] - ys[0]), ys[ny - 1] + 0.5 * (ys[1] - ys[0])),
+    );
+    panel.heat_map = Some(HeatMap {
+        x_edges: edges(&xs),
+        y_edges: edges(&ys),
+        values: tr,
+        label: "peak TR".into(),
+    });
+    for (k, name) in LIMITS.iter().enumerate() {
+        let mut field = vec![vec![f64::NAN; nx]; ny];
+        for c in &cells {
+            field[c.j][c.i] = c.violations.get(k).copied().unwrap_or(f64::NAN);
+        }
+        let segs = zero_contour(&xs, &ys, &field);
+        for (m, s) in segs.into_iter().enumerate() {
+            let label = (m == 0).then(|| format!("{name} limit"));
+            panel.add_line(label.as_deref(), k + 1, LineStyle::Solid, s.to_vec());
+        }
+    }
+    let fixed_xy = {
+        let p = fixed.to_array();
+        (
+            p[var_index(&spec.x.variable).unwrap_or(0)] * sx,
+            p[var_index(&spec.y.variable).unwrap_or(1)] * sy,
+        )
+    };
+    panel.markers.push(Marker {
+        at: fixed_xy,
+        kind: MarkerKind::Fold,
+        colour: 0,
+    });
+    if let Some((x, y)) = summary.best_feasible_at {
+        panel.markers.push(Marker {
+            at: (x * sx, y * sy),
+            kind: MarkerKind::BranchPoint,
+            colour: 7,
+        });
+    }
+    panel.legend = LegendPosition::UpperRight;
+    // (b): the same map with the infeasible cells left blank.
+    let mut feasible_only = Panel::new(
+        "(b) feasible designs only",
+        panel.x.clone(),
+        panel.y.clone(),
+    );
+    let mut masked = vec![vec![f64::NAN; nx]; ny];
+    for c in cells.iter().filter(|c| c.feasible) {
+        masked[c.j][c.i] = c.peak_tr;
+    }
+    feasible_only.heat_map = panel.heat_map.clone().map(|h| HeatMap {
+        values: masked,
+        label: "peak TR (feasible)".into(),
+        ..h
+    });
+    feasible_only.markers = panel.markers.clone();
+    panel.title = format!("(a) {}", panel.title);
+    let figure = Figure {
+        title: format!(
+            "Design space ({} feasible of {} cells; ● {} ○ best feasible cell)",
+            summary.feasible_cells,
+            summary.cells,
+            if optimum_tr.is_some() { "optimum" } else { "fixed design" }
+        ),
+        panels: vec![panel, feasible_only],
+        grid: (1, 2),
+        size: (2000, 850),
+    };
+    let mut written = Vec::new();
+    let p = out.join(format!("{}_cells.csv", spec.name));
+    let rows: Vec<CellRow> = cells.iter().map(CellRow::from).collect();
+    write_csv(&p, &rows)?;
+    written.push(p);
+    let p = out.join(format!("{}_summary.json", spec.name));
+    write_json(&p, &summary)?;
+    written.push(p);
+    written.extend(render(&figure, &out.join(&spec.name))?);
+    Ok(written)
+}
+
+/// A cell as a CSV row.
+#[derive(Debug, Clone, Serialize)]
+struct CellRow {
+    i: usize,
+    j: usize,
+    x: f64,
+    y: f64,
+    peak_tr: f64,
+    feasible: bool,
+    stroke: f64,
+    dead_point: f64,
+    force: f64,
+    coverage: f64,
+    rod_crank_ratio: f64,
+    x_b0_upper: f64,
+    x_b0_lower: f64,
+    error: String,
+}
+
+impl From<&Cell> for CellRow {
+    fn from(c: &Cell) -> Self {
+        let v = |k: usize| c.violations.get(k).copied().unwrap_or(f64::NAN);
+        Self {
+            i: c.i,
+            j: c.j,
+            x: c.x,
+            y: c.y,
+            peak_tr: c.peak_tr,
+            feasible: c.feasible,
+            stroke: v(0),
+            dead_point: v(1),
+            force: v(2),
+            coverage: v(3),
+            rod_crank_ratio: v(4),
+            x_b0_upper: v(5),
+            x_b0_lower: v(6),
+            error: c.error.clone().unwrap_or_default(),
+        }
+    }
+}

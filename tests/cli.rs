@@ -320,3 +320,160 @@ fn sweep_json_has_points_and_jumps() {
         assert!(j.get(key).is_some(), "missing {key}");
     }
 }
+
+/// studies/design.toml with a short optimiser run: from near the optimum and one space-filling
+/// start, two iterations each.
+fn short_design_spec(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string("studies/design.toml").unwrap();
+    let text = text.replace(
+        "[optimiser]\nstarts = 8",
+        "[optimiser]\nstarts = 1\nsqp = { max_iterations = 2 }\n\
+         initial = [{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }]",
+    );
+    assert!(
+        text.contains("max_iterations = 2"),
+        "the study file's [optimiser] table moved"
+    );
+    let path = dir.join("design.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn optimise_writes_the_documented_summary() {
+    let dir = scratch("optimise");
+    let spec = short_design_spec(&dir);
+    let out = dir.join("out");
+    let run = crank(&[
+        "optimise",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for k in ["r", "l", "R", "m0", "x_b0"] {
+        assert!(s["design"][k].is_f64(), "design.{k}");
+    }
+    for k in ["peak_tr", "baseline_peak_tr", "classic_peak_tr"] {
+        assert!(s[k].is_f64(), "{k}");
+    }
+    for c in ["stroke", "force"] {
+        assert!(s["constraints"][c]["value"].is_f64() && s["constraints"][c]["limit"].is_f64());
+    }
+    assert!(s["active"].is_array() && s["iterations"].is_u64() && s["evaluations"].is_u64());
+    for k in ["m", "k", "c", "f_e"] {
+        assert!(s["isolator"][k].is_f64(), "isolator.{k}");
+    }
+    assert_eq!(s["isolator"]["band_hz"], serde_json::json!([0.2, 20.0]));
+    // The classic inerter of the prototype's inertance (mu_in = 0.5): 1 / (2 xi sqrt(1.5)).
+    assert!((s["classic_peak_tr"].as_f64().unwrap() - 20.4477).abs() < 1e-3);
+    for f in [
+        "design_frc.png",
+        "design_frc.svg",
+        "design_convergence.png",
+        "design_history.csv",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+}
+
+#[test]
+fn optimise_rejects_bad_specs_naming_the_field() {
+    let dir = scratch("optimise-bad");
+    let good = std::fs::read_to_string("studies/design.toml").unwrap();
+    let cases = [
+        (
+            good.replace("stroke_max =", "stroke_mx ="),
+            vec!["stroke_mx"],
+        ),
+        (
+            good.replace("r = [0.008, 0.030]", "r = [0.030, 0.008]"),
+            vec!["bounds.r", "inverted"],
+        ),
+        (
+            good.replace("m = 134.22355555555555", "m = -1.0"),
+            vec!["isolator.m", "> 0"],
+        ),
+        (
+            good.replace("rod_crank_ratio_min = 3.0", "rod_crank_ratio_min = 40.0"),
+            vec!["rod_crank_ratio"],
+        ),
+    ];
+    for (i, (text, words)) in cases.iter().enumerate() {
+        let path = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = dir.join(format!("out{i}"));
+        let run = crank(&[
+            "optimise",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_fails_naming(&run, words);
+        assert!(!out.join("summary.json").exists(), "no summary on failure");
+    }
+}
+
+#[test]
+fn design_space_shards_merge_to_the_whole_grid() {
+    let dir = scratch("space");
+    short_design_spec(&dir);
+    let spec = dir.join("space.toml");
+    std::fs::write(
+        &spec,
+        "kind = \"design_space\"\nproblem = \"design.toml\"\n\
+         fixed = { r = 0.0245, l = 0.0876, R = 0.104, m0 = 1.357, x_b0 = 0.0788 }\n\
+         x = { variable = \"r\", range = [0.0235, 0.0255], cells = 2 }\n\
+         y = { variable = \"m0\", range = [1.3, 1.4], cells = 2 }\n",
+    )
+    .unwrap();
+    let s = spec.to_str().unwrap();
+    let whole = dir.join("whole");
+    let sharded = dir.join("sharded");
+    let ok = |o: Output| assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(crank(&["study", s, "--out", whole.to_str().unwrap()]));
+    ok(crank(&[
+        "study",
+        s,
+        "--out",
+        sharded.to_str().unwrap(),
+        "--shard",
+        "1/2",
+    ]));
+    // One shard is not the whole grid.
+    let early = crank(&["study", s, "--out", sharded.to_str().unwrap(), "--merge"]);
+    assert_fails_naming(&early, &["missing [2]"]);
+    ok(crank(&[
+        "study",
+        s,
+        "--out",
+        sharded.to_str().unwrap(),
+        "--shard",
+        "2/2",
+    ]));
+    ok(crank(&[
+        "study",
+        s,
+        "--out",
+        sharded.to_str().unwrap(),
+        "--merge",
+    ]));
+    let read = |d: &Path| std::fs::read_to_string(d.join("design_space_cells.csv")).unwrap();
+    assert_eq!(read(&whole), read(&sharded));
+    assert!(sharded.join("design_space.png").exists());
+    let bad = crank(&[
+        "study",
+        s,
+        "--out",
+        sharded.to_str().unwrap(),
+        "--shard",
+        "3/2",
+    ]);
+    assert_fails_naming(&bad, &["--shard 3/2", "1 <= k <= n"]);
+}

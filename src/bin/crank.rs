@@ -335,8 +335,8 @@ fn run(cli: Cli) -> Result<()> {
                 {
                     let mode = match shard {
                         Some(text) => {
-                            let (k, n) = design_space::parse_shard(&text)
-                                .map_err(anyhow::Error::msg)?;
+                            let (k, n) =
+                                design_space::parse_shard(&text).map_err(anyhow::Error::msg)?;
                             design_space::SpaceMode::Shard(k, n)
                         }
                         None => design_space::SpaceMode::Merge,

@@ -431,17 +431,21 @@ fn tau(
     match kind {
         CriticalKind::BandEdge => z[n] - edge,
         CriticalKind::Fold => local.tangent_omega(z, t),
+        // Smooth functions of the monodromy M (eigenvalues are not, where two real multipliers
+        // meet): det(M + I) = (1 + mu_1)(1 + mu_2) for period doubling, det M - 1 for
+        // Neimark-Sacker (a complex pair has |mu|^2 = det M).
         CriticalKind::PeriodDoubling | CriticalKind::NeimarkSacker => {
             let pt = hb::outputs(model, &z[..n], z[n], dense, true);
             let mu = &pt.multipliers;
+            if mu.len() != 2 {
+                return f64::NAN;
+            }
+            let (a, b) = (mu[0], mu[1]);
+            let prod = |p: (f64, f64), q: (f64, f64)| p.0 * q.0 - p.1 * q.1;
             if kind == CriticalKind::NeimarkSacker {
-                mu.first().map_or(f64::NAN, |m| m.0.hypot(m.1) - 1.0)
+                prod(a, b) - 1.0
             } else {
-                mu.iter()
-                    .filter(|m| m.1.abs() < 1e-12)
-                    .map(|m| m.0 + 1.0)
-                    .min_by(|a, b| a.abs().total_cmp(&b.abs()))
-                    .unwrap_or(f64::NAN)
+                prod((a.0 + 1.0, a.1), (b.0 + 1.0, b.1))
             }
         }
         CriticalKind::DeadPointEnd => {

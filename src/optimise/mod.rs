@@ -69,6 +69,8 @@ pub enum OptimiseError {
 pub struct OptimiseOptions {
     /// Number of starts (space-filling Halton points within the linear limits; default 8).
     pub starts: usize,
+    /// Designs to start from before the space-filling ones (default none).
+    pub initial: Vec<Design>,
     /// Options of each design evaluation.
     pub evaluation: EvalOptions,
     /// Options of each SQP run.
@@ -79,6 +81,7 @@ impl Default for OptimiseOptions {
     fn default() -> Self {
         Self {
             starts: 8,
+            initial: Vec::new(),
             evaluation: EvalOptions::default(),
             sqp: SqpOptions::default(),
         }
@@ -266,7 +269,20 @@ pub fn optimise(
             allowed: ">= 1".into(),
         });
     }
-    let starts = start_points(problem, opts.starts)?;
+    let mut starts = Vec::new();
+    for (i, d) in opts.initial.iter().enumerate() {
+        let z = problem.scaled(d);
+        let (v, name) = problem.linear_violation(&z);
+        if v > 0.0 || z.iter().any(|c| !(0.0..=1.0).contains(c)) {
+            return Err(OptimiseError::InvalidInput {
+                field: format!("optimiser.initial[{i}]"),
+                value: v,
+                allowed: format!("a design within the bounds that meets the linear limits (violates `{name}` or a bound)"),
+            });
+        }
+        starts.push(z);
+    }
+    starts.extend(start_points(problem, opts.starts)?);
     let outcomes: Vec<StartOutcome> = starts
         .par_iter()
         .map(|z0| StartOutcome {

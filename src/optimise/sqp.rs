@@ -34,7 +34,8 @@ pub struct SqpOptions {
     pub initial_radius: f64,
     /// Stop when the radius falls below this (default 1e-6).
     pub min_radius: f64,
-    /// Stop when the predicted decrease of the penalty falls below this (default 1e-7).
+    /// Stop when the predicted decrease of the penalty falls below this times the peak TR
+    /// (default 1e-7).
     pub tolerance: f64,
     /// Penalty on violated limits, per unit of normalised violation (default 100).
     pub penalty: f64,
@@ -136,6 +137,9 @@ pub struct SqpRun {
     pub active: Vec<String>,
 }
 
+/// The largest penalty the Sl1QP update may reach.
+const MAX_PENALTY: f64 = 1e7;
+
 /// The groups of nonlinear limits, each with its elastic slack in the QP.
 const GROUPS: [&str; 4] = ["stroke", "dead_point", "force", "coverage"];
 
@@ -218,6 +222,10 @@ struct QpStep {
     model: f64,
     /// Multipliers of the rows, in the order of [`rows`].
     multipliers: Vec<f64>,
+    /// Sum of the elastic slacks (0 when the linearised limits hold).
+    slack: f64,
+    /// Largest multiplier sum of a limit group.
+    group_multiplier: f64,
 }
 
 /// Builds and solves the QP at evaluation e.
@@ -300,10 +308,22 @@ fn solve_qp(
         .sum::<f64>();
     let model = w[5] + rho * w[6..6 + ng].iter().sum::<f64>() + 0.5 * quad;
     let multipliers = solver.solution.z[..lin_rows.len()].to_vec();
+    let group_multiplier = (0..ng)
+        .map(|k| {
+            lin_rows
+                .iter()
+                .zip(&multipliers)
+                .filter(|(r, _)| r.group == Some(k))
+                .map(|(_, m)| m)
+                .sum::<f64>()
+        })
+        .fold(0.0, f64::max);
     Some(QpStep {
         d,
         model,
         multipliers,
+        slack: w[6..6 + ng].iter().sum(),
+        group_multiplier,
     })
 }
 
@@ -444,7 +464,7 @@ pub fn sqp(
         }
     }
     gradients(problem, &mut current, eval_opts);
-    let rho = opts.penalty * current.peak_tr.abs().max(1.0) / 10.0;
+    let mut rho = opts.penalty * current.peak_tr.abs().max(1.0) / 10.0;
     let backoff = opts.backoff;
     let mut b = [[0.0; 5]; 5];
     for (i, row) in b.iter_mut().enumerate() {
@@ -467,7 +487,7 @@ pub fn sqp(
     let mut iterations = 0;
     for it in 1..=opts.max_iterations {
         iterations = it;
-        let Some(step) = solve_qp(problem, &current, &b, radius, rho, backoff) else {
+        let Some(mut step) = solve_qp(problem, &current, &b, radius, rho, backoff) else {
             radius *= 0.25;
             if radius < opts.min_radius {
                 message = "the QP subproblem could not be solved".into();
@@ -475,8 +495,26 @@ pub fn sqp(
             }
             continue;
         };
+        // The exact penalty needs rho above the multipliers; and if the linearised limits can
+        // be met in the trust region, a larger rho must meet them (Fletcher's Sl1QP update).
+        for _ in 0..6 {
+            let need_multiplier = step.group_multiplier > 0.5 * rho;
+            if !(need_multiplier || step.slack > 1e-9) || rho >= MAX_PENALTY {
+                break;
+            }
+            let bigger = (10.0 * rho).min(MAX_PENALTY);
+            let Some(trial) = solve_qp(problem, &current, &b, radius, bigger, backoff) else {
+                break;
+            };
+            if !need_multiplier && trial.slack > 0.5 * step.slack {
+                break;
+            }
+            rho = bigger;
+            step = trial;
+            phi = merit(problem, &current, rho, backoff);
+        }
         let predicted = phi - step.model;
-        if predicted < opts.tolerance * phi.abs().max(1.0) {
+        if predicted < opts.tolerance * current.peak_tr.abs().max(1.0) {
             converged = true;
             message = format!("predicted decrease {predicted:.2e} below tolerance");
             tick();

@@ -320,14 +320,17 @@ pub fn classic_peak(mu: f64, xi: f64, lo: f64, hi: f64) -> (f64, f64) {
 
 /// Re-evaluates a design by shooting: its own frequency response over the band, its own
 /// bifurcations, and shooting solutions at the HB critical frequencies.
-pub fn shooting_check(problem: &DesignProblem, e: &Evaluation) -> Result<ShootingCheck, StudyError> {
+pub fn shooting_check(
+    problem: &DesignProblem,
+    e: &Evaluation,
+) -> Result<ShootingCheck, StudyError> {
     let d = e.design;
     let model = problem
         .nondim(&d)
         .map_err(|er| solver("shooting check", er))?;
     let (lo, hi) = problem.isolator.band_omega();
-    let margin_si = optimise::EvalOptions::default().request_margin_share
-        * problem.limits.dead_point_margin;
+    let margin_si =
+        optimise::EvalOptions::default().request_margin_share * problem.limits.dead_point_margin;
     let req = FrcRequest {
         omega_min: lo,
         omega_max: hi,
@@ -379,8 +382,16 @@ pub fn shooting_check(problem: &DesignProblem, e: &Evaluation) -> Result<Shootin
                 j += 1;
             }
             let ev_at = |after: usize| b.events.iter().find(|e| e.after == after).map(|e| e.omega);
-            let a = if i > 0 { ev_at(i - 1).unwrap_or(pts[i].omega) } else { pts[i].omega };
-            let c = if j + 1 < pts.len() { ev_at(j).unwrap_or(pts[j].omega) } else { pts[j].omega };
+            let a = if i > 0 {
+                ev_at(i - 1).unwrap_or(pts[i].omega)
+            } else {
+                pts[i].omega
+            };
+            let c = if j + 1 < pts.len() {
+                ev_at(j).unwrap_or(pts[j].omega)
+            } else {
+                pts[j].omega
+            };
             ranges.push((a.min(c), a.max(c)));
             i = j + 1;
         }
@@ -513,8 +524,20 @@ fn frc_figure(
         Axis::log("TR = max|f_T| / f_e", 0.1, 2.0 * tr_max),
     );
     panel.legend = LegendPosition::LowerLeft;
-    add_response(&mut panel, &baseline.response, hz, 1, "paper's prototype (baseline)");
-    add_response(&mut panel, &optimum.response, hz, 0, "optimum crank inerter");
+    add_response(
+        &mut panel,
+        &baseline.response,
+        hz,
+        1,
+        "paper's prototype (baseline)",
+    );
+    add_response(
+        &mut panel,
+        &optimum.response,
+        hz,
+        0,
+        "optimum crank inerter",
+    );
     let n = 600;
     let classic: Vec<(f64, f64)> = (0..=n)
         .map(|i| {
@@ -527,7 +550,10 @@ fn frc_figure(
         .map(|&(f, _)| (f, classic_transmissibility(0.0, iso.xi(), f / hz)))
         .collect();
     panel.add_line(
-        Some(&format!("classic inerter, b = {:.1} kg", classic_mu * iso.m)),
+        Some(&format!(
+            "classic inerter, b = {:.1} kg",
+            classic_mu * iso.m
+        )),
         2,
         LineStyle::Solid,
         classic,
@@ -591,7 +617,11 @@ fn convergence_figure(opt: &optimise::Optimum) -> Figure {
         10f64.powf(t_lo.max(1e-3).log10().floor()),
         10f64.powf(t_hi.max(1e-3).log10().ceil()),
     );
-    viol.y = Axis::log("max(violation, 1e-8)", 1e-8, 10f64.powf(v_hi.log10().ceil()));
+    viol.y = Axis::log(
+        "max(violation, 1e-8)",
+        1e-8,
+        10f64.powf(v_hi.log10().ceil()),
+    );
     tr.legend = LegendPosition::UpperRight;
     Figure {
         title: "Design: SQP convergence from every start".into(),

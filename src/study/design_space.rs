@@ -12,7 +12,9 @@ use super::design::DesignSpec;
 use super::output::{write_csv, write_json};
 use super::{read_spec, StudyError};
 use crate::optimise::{self, Design, DesignProblem};
-use crate::plot::{render, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+use crate::plot::{
+    render, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
+};
 
 /// One axis of the grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -22,6 +24,9 @@ pub struct GridAxis {
     pub variable: String,
     /// Range of cell centres [first, last] (SI).
     pub range: [f64; 2],
+    /// If true, `range` is an offset from the fixed design's value (default false).
+    #[serde(default)]
+    pub relative: bool,
     /// Number of cells (>= 2).
     pub cells: usize,
 }
@@ -140,27 +145,42 @@ impl DesignSpaceSpec {
         path: &Path,
     ) -> Result<(DesignSpec, DesignProblem, Design, Option<f64>), StudyError> {
         if self.kind != "design_space" {
-            return Err(spec_error(path, format!("`kind` = {:?} must be \"design_space\"", self.kind)));
+            return Err(spec_error(
+                path,
+                format!("`kind` = {:?} must be \"design_space\"", self.kind),
+            ));
         }
         for (axis, a) in [("x", &self.x), ("y", &self.y)] {
             if var_index(&a.variable).is_none() {
                 return Err(spec_error(
                     path,
-                    format!("`{axis}.variable` = {:?} is not one of r, l, R, m0, x_b0", a.variable),
+                    format!(
+                        "`{axis}.variable` = {:?} is not one of r, l, R, m0, x_b0",
+                        a.variable
+                    ),
                 ));
             }
             if !(a.range[0].is_finite() && a.range[1].is_finite() && a.range[1] > a.range[0]) {
                 return Err(spec_error(
                     path,
-                    format!("`{axis}.range` = {:?} must be [lo, hi] with lo < hi", a.range),
+                    format!(
+                        "`{axis}.range` = {:?} must be [lo, hi] with lo < hi",
+                        a.range
+                    ),
                 ));
             }
             if !(2..=400).contains(&a.cells) {
-                return Err(spec_error(path, format!("`{axis}.cells` = {} must be in [2, 400]", a.cells)));
+                return Err(spec_error(
+                    path,
+                    format!("`{axis}.cells` = {} must be in [2, 400]", a.cells),
+                ));
             }
         }
         if self.x.variable == self.y.variable {
-            return Err(spec_error(path, "`x.variable` and `y.variable` must differ".into()));
+            return Err(spec_error(
+                path,
+                "`x.variable` and `y.variable` must differ".into(),
+            ));
         }
         let base = path.parent().unwrap_or(Path::new("."));
         let design: DesignSpec = read_spec(&base.join(&self.problem))?;
@@ -179,7 +199,8 @@ impl DesignSpaceSpec {
             _ => {
                 return Err(spec_error(
                     path,
-                    "give exactly one of `fixed` (a design) and `fixed_from` (a summary.json)".into(),
+                    "give exactly one of `fixed` (a design) and `fixed_from` (a summary.json)"
+                        .into(),
                 ))
             }
         };
@@ -187,8 +208,14 @@ impl DesignSpaceSpec {
     }
 }
 
-fn centre(a: &GridAxis, i: usize) -> f64 {
-    a.range[0] + (a.range[1] - a.range[0]) * i as f64 / (a.cells - 1) as f64
+/// The centre of cell i along an axis (SI), for the fixed design `fixed`.
+fn centre(a: &GridAxis, i: usize, fixed: &Design) -> f64 {
+    let base = if a.relative {
+        fixed.to_array()[var_index(&a.variable).unwrap_or(0)]
+    } else {
+        0.0
+    };
+    base + a.range[0] + (a.range[1] - a.range[0]) * i as f64 / (a.cells - 1) as f64
 }
 
 /// Evaluates one cell.
@@ -201,7 +228,7 @@ fn cell(
 ) -> Cell {
     let nx = spec.x.cells;
     let (i, j) = (index % nx, index / nx);
-    let (x, y) = (centre(&spec.x, i), centre(&spec.y, j));
+    let (x, y) = (centre(&spec.x, i, fixed), centre(&spec.y, j, fixed));
     let mut p = fixed.to_array();
     p[var_index(&spec.x.variable).unwrap_or(0)] = x;
     p[var_index(&spec.y.variable).unwrap_or(1)] = y;
@@ -227,7 +254,11 @@ fn cell(
     match optimise::evaluate(problem, &z, &design.optimiser.evaluation) {
         Ok(e) => {
             let (lo, hi) = problem.isolator.band_omega();
-            let coverage = e.coverage.iter().map(|g| g.value).fold(f64::NEG_INFINITY, f64::max)
+            let coverage = e
+                .coverage
+                .iter()
+                .map(|g| g.value)
+                .fold(f64::NEG_INFINITY, f64::max)
                 / (hi - lo);
             let mut v = vec![
                 e.stroke.violation,
@@ -244,8 +275,7 @@ fn cell(
                 x,
                 y,
                 peak_tr: e.peak_tr,
-                feasible: v.iter().all(|v| *v <= tol)
-                    && problem.linear_violation(&z).0 <= tol,
+                feasible: v.iter().all(|v| *v <= tol) && problem.linear_violation(&z).0 <= tol,
                 violations: v,
                 error: None,
             }
@@ -260,8 +290,12 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
         .split_once('/')
         .ok_or_else(|| format!("`--shard {s}`: expected k/n, e.g. 2/8"))?;
     let (k, n): (usize, usize) = (
-        k.trim().parse().map_err(|_| format!("`--shard {s}`: k is not a whole number"))?,
-        n.trim().parse().map_err(|_| format!("`--shard {s}`: n is not a whole number"))?,
+        k.trim()
+            .parse()
+            .map_err(|_| format!("`--shard {s}`: k is not a whole number"))?,
+        n.trim()
+            .parse()
+            .map_err(|_| format!("`--shard {s}`: n is not a whole number"))?,
     );
     if !(n >= 1 && k >= 1 && k <= n) {
         return Err(format!("`--shard {s}`: need 1 <= k <= n"));
@@ -344,10 +378,13 @@ fn merge(
             path: p.clone(),
             source,
         })?;
-        let s: Shard =
-            serde_json::from_str(&text).map_err(|e| spec_error(&p, format!("not a shard file: {e}")))?;
+        let s: Shard = serde_json::from_str(&text)
+            .map_err(|e| spec_error(&p, format!("not a shard file: {e}")))?;
         if s.spec != *spec || s.fixed != *fixed {
-            return Err(spec_error(&p, "this shard belongs to a different study or fixed design".into()));
+            return Err(spec_error(
+                &p,
+                "this shard belongs to a different study or fixed design".into(),
+            ));
         }
         shards.push(s);
     }
@@ -359,14 +396,19 @@ fn merge(
     if n == 0 || !missing.is_empty() || shards.iter().any(|s| s.n != n) {
         return Err(spec_error(
             dir,
-            format!("shards incomplete: n = {n}, missing {missing:?} (all shards must use the same n)"),
+            format!(
+                "shards incomplete: n = {n}, missing {missing:?} (all shards must use the same n)"
+            ),
         ));
     }
     let mut cells: Vec<Cell> = shards.into_iter().flat_map(|s| s.cells).collect();
     cells.sort_by_key(|c| c.index);
     cells.dedup_by_key(|c| c.index);
     if cells.len() != total {
-        return Err(spec_error(dir, format!("shards hold {} of {total} cells", cells.len())));
+        return Err(spec_error(
+            dir,
+            format!("shards hold {} of {total} cells", cells.len()),
+        ));
     }
     Ok(cells)
 }
@@ -417,8 +459,8 @@ fn finish(
     let (nx, ny) = (spec.x.cells, spec.y.cells);
     let (sx, ux) = unit(&spec.x.variable);
     let (sy, uy) = unit(&spec.y.variable);
-    let xs: Vec<f64> = (0..nx).map(|i| centre(&spec.x, i) * sx).collect();
-    let ys: Vec<f64> = (0..ny).map(|j| centre(&spec.y, j) * sy).collect();
+    let xs: Vec<f64> = (0..nx).map(|i| centre(&spec.x, i, fixed) * sx).collect();
+    let ys: Vec<f64> = (0..ny).map(|j| centre(&spec.y, j, fixed) * sy).collect();
     let edges = |c: &[f64]| -> Vec<f64> {
         let h = 0.5 * (c[1] - c[0]);
         let mut e: Vec<f64> = c.iter().map(|v| v - h).collect();
@@ -447,8 +489,16 @@ fn finish(
             "peak TR over {} and {}, others fixed; lines: limit boundaries",
             spec.x.variable, spec.y.variable
         ),
-        Axis::linear(format!("{} ({ux})", spec.x.variable), xs[0] - 0.5 * (xs[1] - xs[0]), xs[nx - 1] + 0.5 * (xs[1] - xs[0])),
-        Axis::linear(format!("{} ({uy})", spec.y.variable), ys[0] - 0.5 * (ys[1] - ys[0]), ys[ny - 1] + 0.5 * (ys[1] - ys[0])),
+        Axis::linear(
+            format!("{} ({ux})", spec.x.variable),
+            xs[0] - 0.5 * (xs[1] - xs[0]),
+            xs[nx - 1] + 0.5 * (xs[1] - xs[0]),
+        ),
+        Axis::linear(
+            format!("{} ({uy})", spec.y.variable),
+            ys[0] - 0.5 * (ys[1] - ys[0]),
+            ys[ny - 1] + 0.5 * (ys[1] - ys[0]),
+        ),
     );
     panel.heat_map = Some(HeatMap {
         x_edges: edges(&xs),
@@ -509,7 +559,11 @@ fn finish(
             "Design space ({} feasible of {} cells; ● {} ○ best feasible cell)",
             summary.feasible_cells,
             summary.cells,
-            if optimum_tr.is_some() { "optimum" } else { "fixed design" }
+            if optimum_tr.is_some() {
+                "optimum"
+            } else {
+                "fixed design"
+            }
         ),
         panels: vec![panel, feasible_only],
         grid: (1, 2),

@@ -127,13 +127,9 @@ impl StudyFile {
             StudyFile::Methods(s) => methods::run_methods(s, out),
             StudyFile::WorkPrecision(s) => methods::run_work_precision(s, out),
             StudyFile::Design(s) => design::run_design(s, &out.join(&s.name), tick).map(|(_, w)| w),
-            StudyFile::DesignSpace(s, path) => design_space::run_design_space(
-                s,
-                path,
-                out,
-                design_space::SpaceMode::All,
-                tick,
-            ),
+            StudyFile::DesignSpace(s, path) => {
+                design_space::run_design_space(s, path, out, design_space::SpaceMode::All, tick)
+            }
         }
     }
 

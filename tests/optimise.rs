@@ -1,0 +1,274 @@
+//! The design optimiser: IFT gradients against finite differences of the whole evaluation,
+//! determinism across thread counts, the shooting re-evaluation of a converged design, and clear
+//! errors for bad problems.
+
+use std::path::Path;
+
+use crank_inerter::optimise::evaluate::{CriticalKind, Functional};
+use crank_inerter::optimise::{
+    self, evaluate, gradients, Design, DesignProblem, EvalOptions, OptimiseError, OptimiseOptions,
+    SqpOptions,
+};
+use crank_inerter::study::design::{shooting_check, DesignSpec};
+use crank_inerter::study::read_spec;
+
+fn spec() -> DesignSpec {
+    read_spec(Path::new("studies/design.toml")).expect("studies/design.toml parses")
+}
+
+fn problem() -> DesignProblem {
+    spec().problem().expect("the study's problem is valid")
+}
+
+/// Central differences of the whole evaluation (frequency response, refinement and all).
+fn fd(
+    p: &DesignProblem,
+    z: &[f64; 5],
+    i: usize,
+    h: f64,
+    f: impl Fn(&optimise::Evaluation) -> f64,
+) -> f64 {
+    let opts = EvalOptions::default();
+    let (mut zp, mut zm) = (*z, *z);
+    zp[i] += h;
+    zm[i] -= h;
+    let ep = evaluate(p, &zp, &opts).expect("evaluates");
+    let em = evaluate(p, &zm, &opts).expect("evaluates");
+    (f(&ep) - f(&em)) / (2.0 * h)
+}
+
+fn check_gradients(d: Design, kinds: &[CriticalKind]) {
+    let p = problem();
+    let z = p.scaled(&d);
+    let opts = EvalOptions::default();
+    let mut e = evaluate(&p, &z, &opts).expect("evaluates");
+    gradients(&p, &mut e, &opts);
+    let worst = |e: &optimise::Evaluation, f: Functional| {
+        e.candidates
+            .iter()
+            .filter(|c| c.functional == f)
+            .max_by(|a, b| a.value.total_cmp(&b.value))
+            .cloned()
+    };
+    let tr = worst(&e, Functional::Tr).expect("a TR peak");
+    assert!(kinds.contains(&tr.kind), "peak kind {:?}", tr.kind);
+    for f in [Functional::Tr, Functional::Stroke, Functional::Force] {
+        let c = worst(&e, f).expect("a critical point");
+        let g = c.gradient.expect("gradient computed");
+        for i in 0..5 {
+            let num = fd(&p, &z, i, 1e-5, |e| {
+                worst(e, f).map_or(f64::NAN, |c| c.value)
+            });
+            let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            assert!(
+                (g[i] - num).abs() <= 5e-4 * scale,
+                "{f:?} ({:?}) d/dz{i}: IFT {} vs FD {num}",
+                c.kind,
+                g[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn gradient_agrees_with_finite_differences_at_a_period_doubling_peak() {
+    // The paper's prototype: the worst stable response ends at a period doubling.
+    check_gradients(
+        Design {
+            r: 0.015,
+            l: 0.1,
+            flywheel_radius: 0.13,
+            m0: 1.787,
+            x_b0: 0.1,
+        },
+        &[CriticalKind::PeriodDoubling],
+    );
+}
+
+#[test]
+fn gradient_agrees_with_finite_differences_at_a_fold_and_an_interior_peak() {
+    // An offset crank whose worst stable response is a fold; and a mildly nonlinear design
+    // whose peak is a smooth maximum.
+    check_gradients(
+        Design {
+            r: 0.009,
+            l: 0.19,
+            flywheel_radius: 0.135,
+            m0: 2.4,
+            x_b0: 0.1875,
+        },
+        &[CriticalKind::Fold],
+    );
+    check_gradients(
+        Design {
+            r: 0.028,
+            l: 0.14,
+            flywheel_radius: 0.094,
+            m0: 1.5,
+            x_b0: 0.141,
+        },
+        &[CriticalKind::Interior],
+    );
+}
+
+#[test]
+fn coverage_gap_gradient_agrees_with_finite_differences() {
+    let p = problem();
+    let d = Design {
+        r: 0.009,
+        l: 0.19,
+        flywheel_radius: 0.135,
+        m0: 2.4,
+        x_b0: 0.1875,
+    };
+    let z = p.scaled(&d);
+    let opts = EvalOptions::default();
+    let mut e = evaluate(&p, &z, &opts).expect("evaluates");
+    gradients(&p, &mut e, &opts);
+    // The gap (or overlap) between the stable parts nearest to closing.
+    let gap = |e: &optimise::Evaluation| {
+        e.coverage
+            .iter()
+            .filter(|g| g.left.is_some() && g.right.is_some())
+            .max_by(|a, b| a.value.total_cmp(&b.value))
+            .cloned()
+    };
+    let g0 = gap(&e).expect("two stable parts meet");
+    let grad = g0.gradient().expect("gradient computed");
+    for i in 0..5 {
+        let num = fd(&p, &z, i, 1e-5, |e| gap(e).map_or(f64::NAN, |g| g.value));
+        let scale = grad.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        assert!(
+            (grad[i] - num).abs() <= 5e-4 * scale,
+            "d gap/dz{i}: {} vs {num}",
+            grad[i]
+        );
+    }
+}
+
+fn short_opts(starts: usize, iterations: usize) -> OptimiseOptions {
+    OptimiseOptions {
+        starts,
+        sqp: SqpOptions {
+            max_iterations: iterations,
+            ..SqpOptions::default()
+        },
+        ..OptimiseOptions::default()
+    }
+}
+
+#[test]
+fn multistart_is_the_same_for_any_number_of_threads() {
+    let p = problem();
+    let opts = short_opts(3, 3);
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+            .install(|| optimise::optimise(&p, &opts, &|| {}))
+    };
+    let (a, b) = (run(1), run(2));
+    let key = |r: &Result<optimise::Optimum, OptimiseError>| match r {
+        Ok(o) => format!(
+            "{:?} {:?} {}",
+            o.best.best.design,
+            o.best.best.peak_tr,
+            o.evaluations()
+        ),
+        Err(e) => e.to_string(),
+    };
+    assert_eq!(key(&a), key(&b));
+    assert_eq!(key(&a), key(&run(2)), "a second run agrees too");
+}
+
+#[test]
+fn converged_design_meets_every_limit_by_shooting() {
+    let p = problem();
+    // Start near the offset-crank region (start 4 of studies/design.toml's multi-start).
+    let z0 = p.scaled(&Design {
+        r: 0.0245,
+        l: 0.0876,
+        flywheel_radius: 0.104,
+        m0: 1.357,
+        x_b0: 0.0788,
+    });
+    let run = optimise::sqp(
+        &p,
+        &z0,
+        &EvalOptions::default(),
+        &SqpOptions::default(),
+        &|| {},
+    )
+    .expect("runs");
+    assert!(run.converged, "{}", run.message);
+    assert!(
+        run.best.max_violation <= 1e-6,
+        "feasible: {}",
+        run.best.max_violation
+    );
+    let check = shooting_check(&p, &run.best).expect("shooting runs");
+    assert!(check.satisfies_limits, "{check:?}");
+    assert!(check.max_relative_difference < 1e-6, "{check:?}");
+    // It beats the classic inerter of the prototype's nominal inertance by a wide margin.
+    assert!(
+        run.best.peak_tr < 0.5 * 20.4477,
+        "peak TR {}",
+        run.best.peak_tr
+    );
+}
+
+#[test]
+fn bad_problems_name_the_field_or_the_tightest_limit() {
+    let s = spec();
+    let mut inverted = s.clone();
+    inverted.bounds.r = [0.03, 0.008];
+    let e = inverted.problem().unwrap_err().to_string();
+    assert!(e.contains("bounds.r") && e.contains("inverted"), "{e}");
+
+    let mut nan = s.clone();
+    nan.isolator.m = f64::NAN;
+    assert!(nan
+        .problem()
+        .unwrap_err()
+        .to_string()
+        .contains("isolator.m"));
+
+    let mut both = s.clone();
+    both.isolator.c = Some(67.0);
+    assert!(both
+        .problem()
+        .unwrap_err()
+        .to_string()
+        .contains("exactly one"));
+
+    let mut ratio = s.clone();
+    ratio.limits.rod_crank_ratio_min = 1.0;
+    assert!(ratio
+        .problem()
+        .unwrap_err()
+        .to_string()
+        .contains("rod_crank_ratio_min"));
+
+    // No design in the box can have l >= 30 r: the linear limits are infeasible.
+    let mut tight = s.clone();
+    tight.limits.rod_crank_ratio_min = 30.0;
+    let p = tight.problem().expect("each field is valid");
+    let e = optimise::optimise(&p, &short_opts(1, 1), &|| {}).unwrap_err();
+    assert!(
+        matches!(&e, OptimiseError::LinearInfeasible { limit, .. } if limit == "rod_crank_ratio"),
+        "{e}"
+    );
+
+    // A stroke limit no design can meet: the message names it.
+    let mut stroke = s.clone();
+    stroke.limits.stroke_max = 1e-4;
+    let p = stroke.problem().expect("each field is valid");
+    let e = optimise::optimise(&p, &short_opts(2, 2), &|| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no feasible design") && e.contains("stroke"),
+        "{e}"
+    );
+}

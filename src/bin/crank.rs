@@ -396,6 +396,19 @@ fn run(cli: Cli) -> Result<()> {
                     "NOT met"
                 }
             );
+            let sw = &summary.sweep_check;
+            for (name, r) in [("up", &sw.up), ("down", &sw.down)] {
+                println!(
+                    "sweep {name} over [{:.3}, {:.3}] Hz: max TR {:.4}, jumps {:?} Hz{}",
+                    sw.range_hz[0],
+                    sw.range_hz[1],
+                    r.max_tr,
+                    r.jumps_hz,
+                    r.dead_point_at_hz.map_or(String::new(), |f| format!(
+                        "; reached the dead-point margin at {f:.4} Hz"
+                    ))
+                );
+            }
             for p in written {
                 println!("wrote {}", p.display());
             }

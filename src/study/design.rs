@@ -167,6 +167,29 @@ pub struct ShootingCheck {
     pub max_relative_difference: f64,
 }
 
+/// One time-domain sweep of the optimum (RK4, each frequency from the previous state).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SweepReport {
+    /// Jumps (from, to) in Hz.
+    pub jumps_hz: Vec<(f64, f64)>,
+    /// Highest steady TR seen.
+    pub max_tr: f64,
+    /// Where the motion reached the dead-point margin (Hz), if it did: the sweep stops there.
+    pub dead_point_at_hz: Option<f64>,
+}
+
+/// Sweeps up and down through the optimum's peak region: what a test rig would see, including
+/// the transients after a jump, which the periodic-response evaluation does not.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SweepCheck {
+    /// The swept range (Hz): the band within [f_peak / 2, 2 f_peak].
+    pub range_hz: [f64; 2],
+    /// Sweeping up.
+    pub up: SweepReport,
+    /// Sweeping down.
+    pub down: SweepReport,
+}
+
 /// One start of the multi-start in the summary.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StartReport {
@@ -217,6 +240,8 @@ pub struct Summary {
     pub baseline: DesignReport,
     /// The shooting re-evaluation of the optimum.
     pub shooting_check: ShootingCheck,
+    /// Time-domain sweeps of the optimum through its peak region.
+    pub sweep_check: SweepCheck,
     /// Every start.
     pub starts: Vec<StartReport>,
     /// Index of the start that won.
@@ -458,6 +483,53 @@ pub fn shooting_check(
     })
 }
 
+/// Sweeps the design up and down through [f_peak / 2, 2 f_peak] within the band.
+pub fn sweep_check(problem: &DesignProblem, e: &Evaluation) -> Result<SweepCheck, StudyError> {
+    use crate::sweep::{self, Direction, Integrator, Start, SweepEnd, SweepOptions};
+    let model = problem
+        .nondim(&e.design)
+        .map_err(|er| solver("sweep check", er))?;
+    let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
+    let (lo, hi) = problem.isolator.band_omega();
+    let peak = e.peak_hz / hz;
+    let (a, b) = ((0.5 * peak).max(lo), (2.0 * peak).min(hi));
+    let margin = optimise::EvalOptions::default().request_margin_share
+        * problem.limits.dead_point_margin
+        / e.design.r;
+    let run = |direction| -> Result<SweepReport, StudyError> {
+        let opts = SweepOptions {
+            omega_min: a,
+            omega_max: b,
+            omega_step: (b - a) / 300.0,
+            direction,
+            start: Start::Continue,
+            integrator: Integrator::Rk4 {
+                steps_per_period: 200,
+            },
+            dead_point_margin: margin,
+            ..SweepOptions::default()
+        };
+        let r = sweep::sweep(&model, &opts).map_err(|er| solver("sweep check", er))?;
+        Ok(SweepReport {
+            jumps_hz: r
+                .jumps
+                .iter()
+                .map(|j| (j.omega_from * hz, j.omega_to * hz))
+                .collect(),
+            max_tr: r.points.iter().map(|p| p.tr).fold(0.0, f64::max),
+            dead_point_at_hz: match r.end {
+                SweepEnd::DeadPoint { omega } => Some(omega * hz),
+                _ => None,
+            },
+        })
+    };
+    Ok(SweepCheck {
+        range_hz: [a * hz, b * hz],
+        up: run(Direction::Up)?,
+        down: run(Direction::Down)?,
+    })
+}
+
 /// (frequency in Hz, TR, stable) along each branch of a response.
 fn tr_lines(resp: &FrequencyResponse, hz: f64) -> Vec<Vec<(f64, f64, bool)>> {
     resp.branches
@@ -664,6 +736,7 @@ pub fn run_design(
     let (lo, hi) = iso.band_omega();
     let (classic_peak_tr, _) = classic_peak(classic_mu, iso.xi(), lo, hi);
     let check = shooting_check(&problem, optimum)?;
+    let sweeps = sweep_check(&problem, optimum)?;
     let opt_report = report(&problem, optimum);
     let summary = Summary {
         units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
@@ -689,6 +762,7 @@ pub fn run_design(
         optimum: opt_report,
         baseline: report(&problem, &baseline),
         shooting_check: check,
+        sweep_check: sweeps,
         starts: opt
             .outcomes
             .iter()

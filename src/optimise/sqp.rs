@@ -367,7 +367,7 @@ fn dot5(a: &[f64; 5], b: &[f64; 5]) -> f64 {
 fn bfgs(b: &mut [[f64; 5]; 5], s: &[f64; 5], y: &[f64; 5]) {
     let bs = mat_vec(b, s);
     let sbs = dot5(s, &bs);
-    if !(sbs > 1e-16) {
+    if sbs.is_nan() || sbs <= 1e-16 {
         return;
     }
     let sy = dot5(s, y);
@@ -378,7 +378,7 @@ fn bfgs(b: &mut [[f64; 5]; 5], s: &[f64; 5], y: &[f64; 5]) {
     };
     let r: [f64; 5] = std::array::from_fn(|i| theta * y[i] + (1.0 - theta) * bs[i]);
     let sr = dot5(s, &r);
-    if !(sr > 1e-16) {
+    if sr.is_nan() || sr <= 1e-16 {
         return;
     }
     for i in 0..5 {

@@ -423,8 +423,10 @@ pub fn shooting_check(
     }
     // Shooting solutions at the HB's interior critical frequencies (between continuation
     // points the shooting branch is only sampled).
-    let mut copts = continuation::ContinuationOptions::default();
-    copts.max_iterations = 20;
+    let copts = continuation::ContinuationOptions {
+        max_iterations: 20,
+        ..Default::default()
+    };
     for c in e
         .candidates
         .iter()

@@ -81,7 +81,7 @@ pub enum StudyFile {
     /// Work-precision comparison of the solvers.
     WorkPrecision(methods::WorkPrecisionSpec),
     /// Design optimisation (written into `<out>/<name>/`).
-    Design(design::DesignSpec),
+    Design(Box<design::DesignSpec>),
     /// Design-space map (with the path of its file, against which `problem` is resolved).
     DesignSpace(design_space::DesignSpaceSpec, PathBuf),
 }
@@ -105,7 +105,7 @@ impl StudyFile {
             Some("frequency_responses") => Ok(StudyFile::FrequencyResponses(parse_spec(&text, path)?)),
             Some("methods") => Ok(StudyFile::Methods(parse_spec(&text, path)?)),
             Some("work_precision") => Ok(StudyFile::WorkPrecision(parse_spec(&text, path)?)),
-            Some("design") => Ok(StudyFile::Design(parse_spec(&text, path)?)),
+            Some("design") => Ok(StudyFile::Design(Box::new(parse_spec(&text, path)?))),
             Some("design_space") => Ok(StudyFile::DesignSpace(
                 parse_spec(&text, path)?,
                 path.to_owned(),

@@ -8,6 +8,7 @@
 
 pub mod continuation;
 pub mod hb;
+pub mod identify;
 pub mod linalg;
 pub mod model;
 pub mod optimise;

@@ -325,14 +325,14 @@ fn sweep_json_has_points_and_jumps() {
 /// start, two iterations each.
 fn short_design_spec(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string("studies/design.toml").unwrap();
-    let text = text.replace(
-        "[optimiser]\nstarts = 8",
-        "[optimiser]\nstarts = 1\nsqp = { max_iterations = 2 }\n\
-         initial = [{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }]",
-    );
-    assert!(
-        text.contains("max_iterations = 2"),
-        "the study file's [optimiser] table moved"
+    // Everything from the [optimiser] table on is replaced (it is the file's last table).
+    let head = text
+        .split("[optimiser]")
+        .next()
+        .expect("studies/design.toml has an [optimiser] table");
+    let text = format!(
+        "{head}[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
+         initial = [{{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }}]\n"
     );
     let path = dir.join("design.toml");
     std::fs::write(&path, text).unwrap();

@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use crank_inerter::hb::StartPoint;
+use crank_inerter::identify;
 use crank_inerter::study::frc::{FrcSpec, HarmonicsChoice, InerterChoice, Method};
 use crank_inerter::study::{self, design, design_space, frc, loops, table2};
 use crank_inerter::sweep::{self, Direction, Integrator, Start, SweepOptions};
@@ -47,6 +48,34 @@ enum Command {
         /// Design-space studies only: merge the shards in <out>/<name>_shards/ and draw the map.
         #[arg(long, conflicts_with = "shard")]
         merge: bool,
+    },
+    /// Identifies x_B0, the crankshaft inertia I_m0 and the friction f_c from a device test
+    /// (CSV with columns t [s], x [m], f [N] and optionally a [m/s^2]).
+    Identify {
+        /// The data file.
+        data: PathBuf,
+        /// Crank radius r (m).
+        #[arg(long, allow_negative_numbers = true)]
+        r: f64,
+        /// Rod length l (m).
+        #[arg(long, allow_negative_numbers = true)]
+        l: f64,
+        /// Flywheel mass m0 (kg).
+        #[arg(long, allow_negative_numbers = true)]
+        flywheel_mass: f64,
+        /// Flywheel radius R (m).
+        #[arg(long, allow_negative_numbers = true)]
+        flywheel_radius: f64,
+        /// Starting guess for x_B0 (m; default l).
+        #[arg(long, allow_negative_numbers = true)]
+        x_b0_guess: Option<f64>,
+        /// Half-width in samples of the differentiation window without an `a` column
+        /// (default: 1 % of the samples).
+        #[arg(long, default_value_t = 0)]
+        half_window: usize,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Optimises a crank inerter for an isolator (studies/design.toml): summary.json, figures.
     Optimise {
@@ -359,6 +388,50 @@ fn run(cli: Cli) -> Result<()> {
             .with_context(|| format!("running the study {}", spec.display()))?;
             for p in written {
                 println!("wrote {}", p.display());
+            }
+        }
+        Command::Identify {
+            data,
+            r,
+            l,
+            flywheel_mass,
+            flywheel_radius,
+            x_b0_guess,
+            half_window,
+            json,
+        } => {
+            let text = std::fs::read_to_string(&data)
+                .with_context(|| format!("reading {}", data.display()))?;
+            let d = identify::TestData::from_csv(&text, &data.display().to_string())?;
+            let opts = identify::IdentifyOptions {
+                r,
+                l,
+                flywheel_mass,
+                flywheel_radius,
+                x_b0_guess,
+                half_window,
+            };
+            let fit = identify::identify(&d, &opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&fit)?);
+            } else {
+                println!(
+                    "x_B0 = {:.4} +- {:.4} mm\nI_m0 = {:.5e} +- {:.2e} kg m^2\nf_c  = {:.4} +- {:.4} N\nrms residual {:.4} N over {} samples ({} iterations{})",
+                    1e3 * fit.x_b0,
+                    1e3 * fit.x_b0_se,
+                    fit.crankshaft_inertia,
+                    fit.crankshaft_inertia_se,
+                    fit.friction,
+                    fit.friction_se,
+                    fit.rms,
+                    fit.samples,
+                    fit.iterations,
+                    if fit.differentiated {
+                        "; velocity and acceleration from the displacement"
+                    } else {
+                        ""
+                    }
+                );
             }
         }
         Command::Optimise { spec, out } => {

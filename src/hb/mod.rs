@@ -4,6 +4,7 @@
 
 pub mod aft;
 pub mod floquet;
+pub mod fold;
 pub mod free;
 
 use faer::Mat;

@@ -1,5 +1,6 @@
 //! Studies: TOML specifications in `studies/` turned into results, data files and figures.
 
+pub mod bifurcation;
 pub mod design;
 pub mod design_space;
 pub mod frc;
@@ -84,6 +85,8 @@ pub enum StudyFile {
     Design(Box<design::DesignSpec>),
     /// Design-space map (with the path of its file, against which `problem` is resolved).
     DesignSpace(design_space::DesignSpaceSpec, PathBuf),
+    /// Two-parameter bifurcation map (with the path of its file, for messages).
+    Bifurcation(bifurcation::BifurcationSpec, PathBuf),
 }
 
 /// Just the `kind` key of a study file.
@@ -106,6 +109,10 @@ impl StudyFile {
             Some("methods") => Ok(StudyFile::Methods(parse_spec(&text, path)?)),
             Some("work_precision") => Ok(StudyFile::WorkPrecision(parse_spec(&text, path)?)),
             Some("design") => Ok(StudyFile::Design(Box::new(parse_spec(&text, path)?))),
+            Some("bifurcation_map") => Ok(StudyFile::Bifurcation(
+                parse_spec(&text, path)?,
+                path.to_owned(),
+            )),
             Some("design_space") => Ok(StudyFile::DesignSpace(
                 parse_spec(&text, path)?,
                 path.to_owned(),
@@ -113,7 +120,7 @@ impl StudyFile {
             other => Err(StudyError::Spec {
                 path: path.to_owned(),
                 message: format!(
-                    "`kind` = {other:?} is not one of \"frequency_responses\", \"methods\", \"work_precision\", \"design\", \"design_space\""
+                    "`kind` = {other:?} is not one of \"frequency_responses\", \"methods\", \"work_precision\", \"design\", \"design_space\", \"bifurcation_map\""
                 ),
             }),
         }
@@ -130,6 +137,7 @@ impl StudyFile {
             StudyFile::DesignSpace(s, path) => {
                 design_space::run_design_space(s, path, out, design_space::SpaceMode::All, tick)
             }
+            StudyFile::Bifurcation(s, path) => bifurcation::run(s, path, out),
         }
     }
 

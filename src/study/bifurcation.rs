@@ -1,0 +1,329 @@
+//! The bifurcation map (`studies/bifurcation_map.toml`): the fold curve of the crank isolator in
+//! (Omega, F_e) by two-parameter continuation, its cusp (where the jump begins), and the regions
+//! of one stable response, coexisting stable responses, and no stable periodic response short
+//! of the stroke limit, counted from one-parameter responses on a grid of F_e.
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::output::write_json;
+use super::StudyError;
+use crate::continuation::{ContinuationOptions, EndReason, EventKind as CEvent};
+use crate::hb::fold::{fold_curve, FoldPoint};
+use crate::hb::{frequency_response, FrcRequest, Harmonics, HbError, HbOptions};
+use crate::model::NondimIsolator;
+use crate::plot::{
+    render, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
+};
+use crate::response::EventKind;
+
+/// A bifurcation-map study file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BifurcationSpec {
+    /// Must be "bifurcation_map".
+    pub kind: String,
+    /// Stem of the output files.
+    pub name: String,
+    /// mu_in.
+    pub mu_in: f64,
+    /// xi.
+    pub xi: f64,
+    /// L = l / r.
+    pub l_ratio: f64,
+    /// X_B0 = x_B0 / r.
+    pub xb0_ratio: f64,
+    /// The fold curve starts from the fold of the response at this F_e.
+    pub fe_start: f64,
+    /// F_e range of the map [lo, hi].
+    pub fe_range: [f64; 2],
+    /// Rows of the region map.
+    pub fe_cells: usize,
+    /// Omega range of the map [lo, hi].
+    pub omega_range: [f64; 2],
+    /// Columns of the region map.
+    pub omega_cells: usize,
+    /// Dead-point margin (fraction of r), as in the frequency responses.
+    pub dead_point_margin: f64,
+    /// Harmonics (fixed).
+    pub harmonics: usize,
+}
+
+/// The map's data.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BifurcationMap {
+    /// The fold curve (F_e, Omega, y range).
+    pub fold_curve: Vec<FoldPoint>,
+    /// The cusp (F_e, Omega): the smallest forcing with a jump.
+    pub cusp: Option<(f64, f64)>,
+    /// Other turning points of the fold curve in F_e (F_e, Omega).
+    pub turning_points: Vec<(f64, f64)>,
+    /// Why the fold curve ended.
+    pub end: String,
+    /// Rows of F_e (cell centres).
+    pub fe: Vec<f64>,
+    /// Columns of Omega (cell centres).
+    pub omega: Vec<f64>,
+    /// Number of stable periodic responses, counts[row][column].
+    pub counts: Vec<Vec<u32>>,
+}
+
+fn model(s: &BifurcationSpec, fe: f64) -> Result<NondimIsolator, HbError> {
+    NondimIsolator::crank(s.mu_in, s.xi, s.l_ratio, s.xb0_ratio, fe).map_err(|e| {
+        HbError::InvalidOption {
+            field: "model",
+            value: fe,
+            allowed: if e.to_string().contains("f_e") {
+                "f_e > 0"
+            } else {
+                "a valid crank isolator (see the message of `crank frc` with these values)"
+            },
+        }
+    })
+}
+
+fn solver(context: &str, e: impl std::fmt::Display) -> StudyError {
+    StudyError::Solver {
+        context: context.into(),
+        message: e.to_string(),
+    }
+}
+
+/// Checks the spec (each field with its allowed range).
+fn check(s: &BifurcationSpec, path: &Path) -> Result<(), StudyError> {
+    let bad = |m: String| {
+        Err(StudyError::Spec {
+            path: path.to_owned(),
+            message: m,
+        })
+    };
+    if s.kind != "bifurcation_map" {
+        return bad(format!("`kind` = {:?} must be \"bifurcation_map\"", s.kind));
+    }
+    let [a, b] = s.fe_range;
+    if !(a > 0.0 && b > a && b.is_finite()) {
+        return bad(format!(
+            "`fe_range` = {:?} must be [lo, hi] with 0 < lo < hi",
+            s.fe_range
+        ));
+    }
+    if !(s.fe_start >= a && s.fe_start <= b) {
+        return bad(format!("`fe_start` = {} must lie in fe_range", s.fe_start));
+    }
+    let [a, b] = s.omega_range;
+    if !(a > 0.0 && b > a && b.is_finite()) {
+        return bad(format!(
+            "`omega_range` = {:?} must be [lo, hi] with 0 < lo < hi",
+            s.omega_range
+        ));
+    }
+    if !(2..=400).contains(&s.fe_cells) || !(2..=2000).contains(&s.omega_cells) {
+        return bad("`fe_cells` must be in [2, 400] and `omega_cells` in [2, 2000]".into());
+    }
+    if !(1..=256).contains(&s.harmonics) {
+        return bad(format!("`harmonics` = {} must be in [1, 256]", s.harmonics));
+    }
+    model(s, s.fe_start).map_err(|e| solver("model", e))?;
+    Ok(())
+}
+
+/// Computes the map.
+pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, StudyError> {
+    check(s, path)?;
+    let opts = HbOptions {
+        harmonics: Harmonics::Fixed(s.harmonics),
+        ..HbOptions::default()
+    };
+    let req = |_: f64| FrcRequest {
+        omega_min: 0.1,
+        omega_max: 10.0,
+        dead_point_margin: s.dead_point_margin,
+        starts: Vec::new(),
+    };
+    // The fold of the response at fe_start.
+    let m0 = model(s, s.fe_start).map_err(|e| solver("model", e))?;
+    let r0 = frequency_response(&m0, &req(s.fe_start), &opts)
+        .map_err(|e| solver("frequency response", e))?;
+    let fold = r0
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .find(|e| e.kind == EventKind::Fold && !e.state.is_empty())
+        .ok_or_else(|| {
+            solver(
+                "fold curve",
+                format!(
+                    "the response at F_e = {} has no fold to start from",
+                    s.fe_start
+                ),
+            )
+        })?;
+    let limits = req(s.fe_start).limits(&m0);
+    let copts = ContinuationOptions {
+        max_step: 0.05,
+        ..ContinuationOptions::default()
+    };
+    let trace = |dir: f64| {
+        fold_curve(
+            |q| model(s, q),
+            s.harmonics,
+            &fold.state,
+            fold.omega,
+            s.fe_start,
+            dir,
+            (s.fe_range[0], s.fe_range[1]),
+            limits,
+            &copts,
+        )
+        .map_err(|e| solver("fold curve", e))
+    };
+    let (down, up) = (trace(-1.0)?, trace(1.0)?);
+    let mut curve: Vec<FoldPoint> = up.points.iter().rev().map(|p| p.info.clone()).collect();
+    curve.extend(down.points.iter().skip(1).map(|p| p.info.clone()));
+    let turns: Vec<(f64, f64)> = down
+        .events
+        .iter()
+        .chain(&up.events)
+        .filter(|e| e.kind == CEvent::Fold)
+        .map(|e| (e.point.p, e.point.info.omega))
+        .collect();
+    let cusp = turns.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
+    let describe = |e: &EndReason| match e {
+        EndReason::ParameterBound => "F_e bound".to_owned(),
+        EndReason::Terminal { .. } => "dead-point margin".to_owned(),
+        EndReason::MaxPoints => "point limit".to_owned(),
+        EndReason::Failure { message } => message.clone(),
+    };
+    // Region counts on the grid.
+    let cell = |r: [f64; 2], n: usize, i: usize| r[0] + (r[1] - r[0]) * (i as f64 + 0.5) / n as f64;
+    let fe: Vec<f64> = (0..s.fe_cells)
+        .map(|j| cell(s.fe_range, s.fe_cells, j))
+        .collect();
+    let omega: Vec<f64> = (0..s.omega_cells)
+        .map(|i| cell(s.omega_range, s.omega_cells, i))
+        .collect();
+    let counts: Vec<Vec<u32>> = fe
+        .par_iter()
+        .map(|&f| {
+            let Ok(m) = model(s, f) else {
+                return vec![0; omega.len()];
+            };
+            let Ok(r) = frequency_response(&m, &req(f), &opts) else {
+                return vec![0; omega.len()];
+            };
+            let mut ranges = Vec::new();
+            for b in &r.branches {
+                let pts = &b.points;
+                let mut i = 0;
+                while i < pts.len() {
+                    if !pts[i].stable {
+                        i += 1;
+                        continue;
+                    }
+                    let mut j = i;
+                    while j + 1 < pts.len() && pts[j + 1].stable {
+                        j += 1;
+                    }
+                    let ev =
+                        |after: usize| b.events.iter().find(|e| e.after == after).map(|e| e.omega);
+                    let a = if i > 0 {
+                        ev(i - 1).unwrap_or(pts[i].omega)
+                    } else {
+                        pts[i].omega
+                    };
+                    let c = if j + 1 < pts.len() {
+                        ev(j).unwrap_or(pts[j].omega)
+                    } else {
+                        pts[j].omega
+                    };
+                    ranges.push((a.min(c), a.max(c)));
+                    i = j + 1;
+                }
+            }
+            omega
+                .iter()
+                .map(|w| ranges.iter().filter(|(a, b)| w >= a && w <= b).count() as u32)
+                .collect()
+        })
+        .collect();
+    Ok(BifurcationMap {
+        fold_curve: curve,
+        cusp,
+        turning_points: turns,
+        end: format!("down: {}; up: {}", describe(&down.end), describe(&up.end)),
+        fe,
+        omega,
+        counts,
+    })
+}
+
+fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
+    let edges = |c: &[f64]| -> Vec<f64> {
+        let h = 0.5 * (c[1] - c[0]);
+        let mut e: Vec<f64> = c.iter().map(|v| v - h).collect();
+        e.push(c[c.len() - 1] + h);
+        e
+    };
+    let mut p = Panel::new(
+        "stable periodic responses per cell: 1 = one, 2 = two coexist (jumps), 0 = none short of the stroke",
+        Axis::linear("frequency ratio Omega", s.omega_range[0], s.omega_range[1]),
+        Axis::linear("forcing F_e = f_e / (k r)", s.fe_range[0], s.fe_range[1]),
+    );
+    p.heat_map = Some(HeatMap {
+        x_edges: edges(&m.omega),
+        y_edges: edges(&m.fe),
+        values: m
+            .counts
+            .iter()
+            .map(|r| r.iter().map(|&c| c as f64).collect())
+            .collect(),
+        label: "stable responses".into(),
+    });
+    p.add_line(
+        Some("fold curve (two-parameter continuation)"),
+        0,
+        LineStyle::Solid,
+        m.fold_curve.iter().map(|f| (f.omega, f.q)).collect(),
+    );
+    if let Some((fe, w)) = m.cusp {
+        p.markers.push(Marker {
+            at: (w, fe),
+            kind: MarkerKind::Fold,
+            colour: 0,
+        });
+    }
+    for &(fe, w) in m.turning_points.iter().filter(|t| Some(**t) != m.cusp) {
+        p.markers.push(Marker {
+            at: (w, fe),
+            kind: MarkerKind::BranchPoint,
+            colour: 0,
+        });
+    }
+    p.legend = LegendPosition::UpperLeft;
+    Figure {
+        title: format!(
+            "Folds in (Omega, F_e), mu_in = {}, L = {}; ● cusp{}",
+            s.mu_in,
+            s.l_ratio,
+            m.cusp.map_or(String::new(), |(fe, w)| format!(
+                " at F_e = {fe:.6}, Omega = {w:.6}"
+            ))
+        ),
+        panels: vec![p],
+        grid: (1, 1),
+        size: (1200, 850),
+    }
+}
+
+/// Runs the study: `<out>/<name>.png|svg` and `<out>/data/<name>.json`.
+pub fn run(s: &BifurcationSpec, path: &Path, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
+    let map = compute(s, path)?;
+    let mut written = Vec::new();
+    let p = out.join("data").join(format!("{}.json", s.name));
+    write_json(&p, &map)?;
+    written.push(p);
+    written.extend(render(&figure(s, &map), &out.join(&s.name))?);
+    Ok(written)
+}

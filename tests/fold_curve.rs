@@ -1,0 +1,123 @@
+//! Two-parameter continuation of folds in (Omega, F_e) for the Fig. 15 crank isolator: every
+//! point is a one-parameter fold, and the cusp where the jump begins is located.
+
+use crank_inerter::continuation::{ContinuationOptions, EndReason, EventKind as CEvent};
+use crank_inerter::hb::fold::fold_curve;
+use crank_inerter::hb::{frequency_response, FrcRequest, Harmonics, HbError, HbOptions};
+use crank_inerter::model::NondimIsolator;
+use crank_inerter::response::EventKind;
+
+const H: usize = 32;
+
+fn model(fe: f64) -> Result<NondimIsolator, HbError> {
+    NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, fe).map_err(|_| HbError::InvalidOption {
+        field: "f_e",
+        value: fe,
+        allowed: "> 0",
+    })
+}
+
+fn request() -> FrcRequest {
+    FrcRequest {
+        omega_min: 0.1,
+        omega_max: 10.0,
+        dead_point_margin: 0.01,
+        starts: vec![],
+    }
+}
+
+fn opts() -> HbOptions {
+    HbOptions {
+        harmonics: Harmonics::Fixed(H),
+        ..HbOptions::default()
+    }
+}
+
+/// The folds of the one-parameter response at F_e.
+fn folds(fe: f64) -> Vec<f64> {
+    let r = frequency_response(&model(fe).unwrap(), &request(), &opts()).unwrap();
+    r.branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .filter(|e| e.kind == EventKind::Fold)
+        .map(|e| e.omega)
+        .collect()
+}
+
+#[test]
+fn fold_curve_points_are_one_parameter_folds_and_the_cusp_is_located() {
+    let r = frequency_response(&model(0.05).unwrap(), &request(), &opts()).unwrap();
+    let e = r
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .find(|e| e.kind == EventKind::Fold)
+        .expect("Fig. 15 has a fold");
+    let copts = ContinuationOptions {
+        max_step: 0.05,
+        ..ContinuationOptions::default()
+    };
+    let limits = request().limits(&model(0.05).unwrap());
+    let curve = fold_curve(
+        model,
+        H,
+        &e.state,
+        e.omega,
+        0.05,
+        -1.0,
+        (0.002, 0.2),
+        limits,
+        &copts,
+    )
+    .expect("traces");
+    // Down in F_e to the cusp, back up along the second fold, out through the dead point.
+    assert!(
+        matches!(curve.end, EndReason::Terminal { .. }),
+        "{:?}",
+        curve.end
+    );
+    let turns: Vec<_> = curve
+        .events
+        .iter()
+        .filter(|e| e.kind == CEvent::Fold)
+        .collect();
+    let cusp = turns
+        .iter()
+        .min_by(|a, b| a.point.p.total_cmp(&b.point.p))
+        .expect("the cusp");
+    let (fe_c, w_c) = (cusp.point.p, cusp.point.info.omega);
+    assert!(
+        (fe_c - 0.0154502).abs() < 1e-6 && (w_c - 0.7966010).abs() < 1e-6,
+        "cusp {fe_c} {w_c}"
+    );
+    // Below the cusp there is no fold; just above it, two.
+    assert!(folds(0.98 * fe_c).is_empty(), "{:?}", folds(0.98 * fe_c));
+    assert_eq!(folds(1.05 * fe_c).len(), 2);
+    // Every sampled point of the curve on both folds, up to the second turning point in F_e
+    // (beyond it the curve is a fold of a part the one-parameter branches cannot reach before
+    // the dead-point margin), is a one-parameter fold to 1e-8.
+    let second = turns
+        .iter()
+        .find(|e| e.point.p > fe_c)
+        .map_or(curve.points.len(), |e| e.after);
+    let mut checked = 0;
+    for p in curve.points[..second].iter().step_by(4) {
+        let f = folds(p.info.q);
+        let d = f
+            .iter()
+            .map(|w| (w - p.info.omega).abs())
+            .fold(f64::INFINITY, f64::min);
+        // Near its dead-point end the second fold lies beyond the one-parameter margin.
+        if p.info.y_max < 0.98 && p.info.y_min > -0.98 {
+            assert!(
+                d < 1e-8,
+                "F_e {}: curve {} vs {:?}",
+                p.info.q,
+                p.info.omega,
+                f
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 8, "checked {checked} points");
+}

@@ -121,3 +121,50 @@ fn fold_curve_points_are_one_parameter_folds_and_the_cusp_is_located() {
     }
     assert!(checked >= 8, "checked {checked} points");
 }
+
+#[test]
+fn period_doubling_curve_points_are_one_parameter_period_doublings() {
+    use crank_inerter::hb::augmented::{condition_curve, Condition};
+    let r = frequency_response(&model(0.05).unwrap(), &request(), &opts()).unwrap();
+    let e = r
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .find(|e| e.kind == EventKind::PeriodDoubling)
+        .expect("Fig. 15 has a period doubling");
+    let copts = ContinuationOptions {
+        max_step: 0.05,
+        ..ContinuationOptions::default()
+    };
+    let limits = request().limits(&model(0.05).unwrap());
+    let curve = condition_curve(
+        model,
+        H,
+        Condition::PeriodDoubling,
+        &e.state,
+        e.omega,
+        0.05,
+        -1.0,
+        (0.03, 0.08),
+        limits,
+        &copts,
+    )
+    .expect("traces");
+    assert!(curve.points.len() > 5);
+    for p in curve.points.iter().step_by(5).take(4) {
+        let r = frequency_response(&model(p.info.q).unwrap(), &request(), &opts()).unwrap();
+        let d = r
+            .branches
+            .iter()
+            .flat_map(|b| b.events.iter())
+            .filter(|e| e.kind == EventKind::PeriodDoubling)
+            .map(|e| (e.omega - p.info.omega).abs())
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            d < 1e-8,
+            "F_e {}: curve {} off by {d:e}",
+            p.info.q,
+            p.info.omega
+        );
+    }
+}

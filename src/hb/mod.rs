@@ -3,6 +3,7 @@
 //! monodromy of the linearised equation ([`floquet`]).
 
 pub mod aft;
+pub mod augmented;
 pub mod floquet;
 pub mod fold;
 pub mod free;

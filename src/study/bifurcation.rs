@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::output::write_json;
 use super::StudyError;
 use crate::continuation::{ContinuationOptions, EndReason, EventKind as CEvent};
+use crate::hb::augmented::{condition_curve, Condition, CurvePoint};
 use crate::hb::fold::{fold_curve, FoldPoint};
 use crate::hb::{frequency_response, FrcRequest, Harmonics, HbError, HbOptions};
 use crate::model::NondimIsolator;
@@ -18,6 +19,26 @@ use crate::plot::{
     render, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
 };
 use crate::response::EventKind;
+
+/// The second parameter of a map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Parameter {
+    /// The forcing F_e = f_e / (k r).
+    #[serde(rename = "f_e")]
+    Fe,
+    /// The inertance ratio mu_in.
+    #[serde(rename = "mu_in")]
+    MuIn,
+}
+
+impl Parameter {
+    fn label(self) -> &'static str {
+        match self {
+            Parameter::Fe => "forcing F_e = f_e / (k r)",
+            Parameter::MuIn => "inertance ratio mu_in = I_m / (m r^2)",
+        }
+    }
+}
 
 /// A bifurcation-map study file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,20 +48,26 @@ pub struct BifurcationSpec {
     pub kind: String,
     /// Stem of the output files.
     pub name: String,
-    /// mu_in.
+    /// The second parameter, "f_e" or "mu_in" (the other one is fixed below).
+    pub parameter: Parameter,
+    /// mu_in (fixed unless it is the parameter).
     pub mu_in: f64,
+    /// F_e (fixed unless it is the parameter).
+    pub f_e: f64,
     /// xi.
     pub xi: f64,
     /// L = l / r.
     pub l_ratio: f64,
     /// X_B0 = x_B0 / r.
     pub xb0_ratio: f64,
-    /// The fold curve starts from the fold of the response at this F_e.
-    pub fe_start: f64,
-    /// F_e range of the map [lo, hi].
-    pub fe_range: [f64; 2],
+    /// The curves start from the response at this value of the parameter.
+    pub start: f64,
+    /// Range of the parameter [lo, hi].
+    pub range: [f64; 2],
     /// Rows of the region map.
-    pub fe_cells: usize,
+    pub cells: usize,
+    /// The stroke level |Y| whose curve is traced (the response "at the stroke limit").
+    pub stroke_level: f64,
     /// Omega range of the map [lo, hi].
     pub omega_range: [f64; 2],
     /// Columns of the region map.
@@ -54,15 +81,22 @@ pub struct BifurcationSpec {
 /// The map's data.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BifurcationMap {
-    /// The fold curve (F_e, Omega, y range).
+    /// The fold curve (parameter, Omega, y range).
     pub fold_curve: Vec<FoldPoint>,
-    /// The cusp (F_e, Omega): the smallest forcing with a jump.
+    /// The cusp (parameter, Omega): the smallest parameter with a jump.
     pub cusp: Option<(f64, f64)>,
-    /// Other turning points of the fold curve in F_e (F_e, Omega).
+    /// Other turning points of the fold curve in the parameter (value, Omega).
     pub turning_points: Vec<(f64, f64)>,
     /// Why the fold curve ended.
     pub end: String,
-    /// Rows of F_e (cell centres).
+    /// The period-doubling curve.
+    pub period_doubling_curve: Vec<CurvePoint>,
+    /// The curve on which the response reaches the stroke level.
+    pub stroke_curve: Vec<CurvePoint>,
+    /// The smallest parameter at which a stable response reaches the stroke level (value,
+    /// Omega).
+    pub stroke_reached: Option<(f64, f64)>,
+    /// Rows of the parameter (cell centres).
     pub fe: Vec<f64>,
     /// Columns of Omega (cell centres).
     pub omega: Vec<f64>,
@@ -70,11 +104,15 @@ pub struct BifurcationMap {
     pub counts: Vec<Vec<u32>>,
 }
 
-fn model(s: &BifurcationSpec, fe: f64) -> Result<NondimIsolator, HbError> {
-    NondimIsolator::crank(s.mu_in, s.xi, s.l_ratio, s.xb0_ratio, fe).map_err(|e| {
+fn model(s: &BifurcationSpec, q: f64) -> Result<NondimIsolator, HbError> {
+    let (mu, fe) = match s.parameter {
+        Parameter::Fe => (s.mu_in, q),
+        Parameter::MuIn => (q, s.f_e),
+    };
+    NondimIsolator::crank(mu, s.xi, s.l_ratio, s.xb0_ratio, fe).map_err(|e| {
         HbError::InvalidOption {
             field: "model",
-            value: fe,
+            value: q,
             allowed: if e.to_string().contains("f_e") {
                 "f_e > 0"
             } else {
@@ -102,15 +140,15 @@ fn check(s: &BifurcationSpec, path: &Path) -> Result<(), StudyError> {
     if s.kind != "bifurcation_map" {
         return bad(format!("`kind` = {:?} must be \"bifurcation_map\"", s.kind));
     }
-    let [a, b] = s.fe_range;
+    let [a, b] = s.range;
     if !(a > 0.0 && b > a && b.is_finite()) {
         return bad(format!(
             "`fe_range` = {:?} must be [lo, hi] with 0 < lo < hi",
-            s.fe_range
+            s.range
         ));
     }
-    if !(s.fe_start >= a && s.fe_start <= b) {
-        return bad(format!("`fe_start` = {} must lie in fe_range", s.fe_start));
+    if !(s.start >= a && s.start <= b) {
+        return bad(format!("`fe_start` = {} must lie in fe_range", s.start));
     }
     let [a, b] = s.omega_range;
     if !(a > 0.0 && b > a && b.is_finite()) {
@@ -119,13 +157,13 @@ fn check(s: &BifurcationSpec, path: &Path) -> Result<(), StudyError> {
             s.omega_range
         ));
     }
-    if !(2..=400).contains(&s.fe_cells) || !(2..=2000).contains(&s.omega_cells) {
-        return bad("`fe_cells` must be in [2, 400] and `omega_cells` in [2, 2000]".into());
+    if !(2..=400).contains(&s.cells) || !(2..=2000).contains(&s.omega_cells) {
+        return bad("`cells` must be in [2, 400] and `omega_cells` in [2, 2000]".into());
     }
     if !(1..=256).contains(&s.harmonics) {
         return bad(format!("`harmonics` = {} must be in [1, 256]", s.harmonics));
     }
-    model(s, s.fe_start).map_err(|e| solver("model", e))?;
+    model(s, s.start).map_err(|e| solver("model", e))?;
     Ok(())
 }
 
@@ -143,8 +181,8 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
         starts: Vec::new(),
     };
     // The fold of the response at fe_start.
-    let m0 = model(s, s.fe_start).map_err(|e| solver("model", e))?;
-    let r0 = frequency_response(&m0, &req(s.fe_start), &opts)
+    let m0 = model(s, s.start).map_err(|e| solver("model", e))?;
+    let r0 = frequency_response(&m0, &req(s.start), &opts)
         .map_err(|e| solver("frequency response", e))?;
     let fold = r0
         .branches
@@ -156,11 +194,11 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
                 "fold curve",
                 format!(
                     "the response at F_e = {} has no fold to start from",
-                    s.fe_start
+                    s.start
                 ),
             )
         })?;
-    let limits = req(s.fe_start).limits(&m0);
+    let limits = req(s.start).limits(&m0);
     let copts = ContinuationOptions {
         max_step: 0.05,
         ..ContinuationOptions::default()
@@ -171,9 +209,9 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
             s.harmonics,
             &fold.state,
             fold.omega,
-            s.fe_start,
+            s.start,
             dir,
-            (s.fe_range[0], s.fe_range[1]),
+            (s.range[0], s.range[1]),
             limits,
             &copts,
         )
@@ -191,16 +229,60 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
         .collect();
     let cusp = turns.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
     let describe = |e: &EndReason| match e {
-        EndReason::ParameterBound => "F_e bound".to_owned(),
+        EndReason::ParameterBound => "parameter bound".to_owned(),
         EndReason::Terminal { .. } => "dead-point margin".to_owned(),
         EndReason::MaxPoints => "point limit".to_owned(),
         EndReason::Failure { message } => message.clone(),
     };
+    // Period doubling and stroke curves, from the response at `start`, both ways.
+    let both = |condition: Condition, x: &[f64], omega: f64| -> Vec<CurvePoint> {
+        let run = |dir: f64| {
+            condition_curve(
+                |q| model(s, q),
+                s.harmonics,
+                condition,
+                x,
+                omega,
+                s.start,
+                dir,
+                (s.range[0], s.range[1]),
+                limits,
+                &copts,
+            )
+            .map(|b| b.points.into_iter().map(|p| p.info).collect::<Vec<_>>())
+            .unwrap_or_default()
+        };
+        let mut c: Vec<CurvePoint> = run(1.0).into_iter().rev().collect();
+        c.extend(run(-1.0).into_iter().skip(1));
+        c
+    };
+    let pd = r0
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .find(|e| e.kind == EventKind::PeriodDoubling && !e.state.is_empty());
+    let period_doubling_curve = pd.map_or_else(Vec::new, |e| {
+        both(Condition::PeriodDoubling, &e.state, e.omega)
+    });
+    // The first point of a stable part whose y_max crosses the stroke level.
+    let level = s.stroke_level;
+    let crossing = r0.branches.iter().find_map(|b| {
+        b.points
+            .windows(2)
+            .find(|w| (w[0].y_max - level) * (w[1].y_max - level) <= 0.0 && w[0].stable)
+            .map(|w| (w[0].state.clone(), w[0].omega))
+    });
+    let stroke_curve = crossing.map_or_else(Vec::new, |(x, w)| {
+        both(Condition::Stroke { level, upper: true }, &x, w)
+    });
+    let stroke_reached = stroke_curve
+        .iter()
+        .filter(|p| p.stable)
+        .min_by(|a, b| a.q.total_cmp(&b.q))
+        .map(|p| (p.q, p.omega));
     // Region counts on the grid.
     let cell = |r: [f64; 2], n: usize, i: usize| r[0] + (r[1] - r[0]) * (i as f64 + 0.5) / n as f64;
-    let fe: Vec<f64> = (0..s.fe_cells)
-        .map(|j| cell(s.fe_range, s.fe_cells, j))
-        .collect();
+    let fe: Vec<f64> = (0..s.cells).map(|j| cell(s.range, s.cells, j)).collect();
     let omega: Vec<f64> = (0..s.omega_cells)
         .map(|i| cell(s.omega_range, s.omega_cells, i))
         .collect();
@@ -250,6 +332,9 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
         .collect();
     Ok(BifurcationMap {
         fold_curve: curve,
+        period_doubling_curve,
+        stroke_curve,
+        stroke_reached,
         cusp,
         turning_points: turns,
         end: format!("down: {}; up: {}", describe(&down.end), describe(&up.end)),
@@ -269,7 +354,7 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
     let mut p = Panel::new(
         "stable periodic responses per cell: 1 = one, 2 = two coexist (jumps), 0 = none short of the stroke",
         Axis::linear("frequency ratio Omega", s.omega_range[0], s.omega_range[1]),
-        Axis::linear("forcing F_e = f_e / (k r)", s.fe_range[0], s.fe_range[1]),
+        Axis::linear(s.parameter.label(), s.range[0], s.range[1]),
     );
     p.heat_map = Some(HeatMap {
         x_edges: edges(&m.omega),
@@ -287,6 +372,28 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
         LineStyle::Solid,
         m.fold_curve.iter().map(|f| (f.omega, f.q)).collect(),
     );
+    p.add_line(
+        Some("period doubling"),
+        1,
+        LineStyle::Dashed,
+        m.period_doubling_curve
+            .iter()
+            .map(|c| (c.omega, c.q))
+            .collect(),
+    );
+    p.add_line(
+        Some(&format!("response reaches |Y| = {}", s.stroke_level)),
+        2,
+        LineStyle::Dotted,
+        m.stroke_curve.iter().map(|c| (c.omega, c.q)).collect(),
+    );
+    if let Some((q, w)) = m.stroke_reached {
+        p.markers.push(Marker {
+            at: (w, q),
+            kind: MarkerKind::DeadPoint,
+            colour: 2,
+        });
+    }
     if let Some((fe, w)) = m.cusp {
         p.markers.push(Marker {
             at: (w, fe),
@@ -304,9 +411,11 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
     p.legend = LegendPosition::UpperLeft;
     Figure {
         title: format!(
-            "Folds in (Omega, F_e), mu_in = {}, L = {}; ● cusp{}",
-            s.mu_in,
-            s.l_ratio,
+            "Folds in (Omega, {}){}",
+            match s.parameter {
+                Parameter::Fe => "F_e",
+                Parameter::MuIn => "mu_in",
+            },
             m.cusp.map_or(String::new(), |(fe, w)| format!(
                 " at F_e = {fe:.6}, Omega = {w:.6}"
             ))

@@ -315,5 +315,6 @@ pub fn linear_guess<O: ForcedOscillator>(model: &O, omega: f64) -> (f64, f64) {
     let damp = 2.0 * model.xi() + p.dv;
     let (re, im) = (stiff - mass * omega * omega, damp * omega);
     let d = re * re + im * im;
-    (model.forcing() * re / d, model.forcing() * im / d)
+    let f = model.forcing_at(omega);
+    (f * re / d, f * im / d)
 }

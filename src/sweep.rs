@@ -239,7 +239,7 @@ enum PeriodError {
 
 /// The phase-form right-hand side: z = (y, dy/dtheta).
 fn rhs<O: ForcedOscillator>(model: &O, omega: f64, theta: f64, z: [f64; 2]) -> [f64; 2] {
-    let a = model.acceleration(z[0], omega * z[1], theta);
+    let a = model.acceleration(z[0], omega * z[1], theta, omega);
     [z[1], a / (omega * omega)]
 }
 
@@ -361,7 +361,6 @@ pub fn sweep<O: ForcedOscillator>(
             (opts.omega_min + k as f64 * opts.omega_step).min(opts.omega_max)
         })
         .collect();
-    let fe = model.forcing();
     let mut points: Vec<SweepPoint> = Vec::new();
     let mut jumps = Vec::new();
     let mut z = [0.0, 0.0];
@@ -431,16 +430,19 @@ pub fn sweep<O: ForcedOscillator>(
             }
         };
         let mut tr = 0.0f64;
+        let mut norm = 1.0;
         let (mut y_max, mut y_min) = (f64::NEG_INFINITY, f64::INFINITY);
         for (theta, s) in &trace {
-            let a = model.acceleration(s[0], omega * s[1], *theta);
-            tr = tr.max((fe * theta.cos() - a).abs());
+            let a = model.acceleration(s[0], omega * s[1], *theta, omega);
+            let (q, n) = model.transmissibility_sample(s[0], a, *theta, omega);
+            tr = tr.max(q.abs());
+            norm = n;
             y_max = y_max.max(s[0]);
             y_min = y_min.min(s[0]);
         }
         let p = SweepPoint {
             omega,
-            tr: tr / fe,
+            tr: tr / norm,
             y_max,
             y_min,
             periods,

@@ -111,9 +111,14 @@ struct ModelArgs {
     /// X_B0 = x_B0 / r, in (L - 1, L + 1).
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     xb0_ratio: f64,
-    /// Force amplitude F_e = f_e / (k r) (> 0).
+    /// Force amplitude F_e = f_e / (k r) (> 0); with --excitation base, the base amplitude
+    /// U = u_g / r.
     #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
     fe: f64,
+    /// What drives the isolator: a force on the mass, or harmonic base motion (TR is then the
+    /// absolute displacement transmissibility).
+    #[arg(long, value_enum, default_value = "force")]
+    excitation: ExcitationArg,
     /// Lower end of the Omega range (> 0).
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     omega_min: f64,
@@ -139,12 +144,22 @@ impl ModelArgs {
             l_ratio: self.l_ratio,
             xb0_ratio: self.xb0_ratio,
             fe: self.fe,
+            excitation: match self.excitation {
+                ExcitationArg::Force => frc::Excitation::Force,
+                ExcitationArg::Base => frc::Excitation::Base,
+            },
             omega_min: self.omega_min,
             omega_max: self.omega_max,
             dead_point_margin: self.dead_point_margin,
             ..FrcSpec::default()
         }
     }
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum ExcitationArg {
+    Force,
+    Base,
 }
 
 /// A frequency response by continuation.
@@ -333,8 +348,15 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Sweep(args) => {
-            let iso = args.model.spec().isolator()?;
-            let res = sweep::sweep(&iso, &args.options())?;
+            let spec = args.model.spec();
+            let iso = spec.isolator()?;
+            let res = match spec.excitation {
+                frc::Excitation::Force => sweep::sweep(&iso, &args.options())?,
+                frc::Excitation::Base => sweep::sweep(
+                    &crank_inerter::model::BaseExcited::new(&iso, spec.fe)?,
+                    &args.options(),
+                )?,
+            };
             if let Some(dir) = &args.out {
                 study::output::write_csv(&dir.join("sweep.csv"), &res.points)?;
                 study::output::write_json(&dir.join("sweep.json"), &res)?;

@@ -180,7 +180,7 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
             r[2 * k - 1] = d * a + 2.0 * xi * kw * b + 2.0 * self.sg[k].re;
             r[2 * k] = d * b - 2.0 * xi * kw * a - 2.0 * self.sg[k].im;
         }
-        r[1] -= self.model.forcing();
+        r[1] -= self.model.forcing_at(omega);
     }
 
     /// The HB residual at coefficients x and frequency omega.
@@ -275,6 +275,7 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
             jw[2 * k - 1] = -2.0 * kf * kf * omega * a + 2.0 * xi * kf * b + 2.0 * self.sgo[k].re;
             jw[2 * k] = -2.0 * kf * kf * omega * b - 2.0 * xi * kf * a - 2.0 * self.sgo[k].im;
         }
+        jw[1] -= self.model.forcing_slope(omega);
         debug_assert_eq!(jx.nrows(), dim);
         Ok(())
     }

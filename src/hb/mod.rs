@@ -255,26 +255,46 @@ pub fn outputs<O: ForcedOscillator>(
     stability: bool,
 ) -> ResponsePoint {
     let h = (x.len() - 1) / 2;
-    let fe = model.forcing();
+    let fe = model.forcing_at(omega);
     let w2 = omega * omega;
-    // First harmonic of F_T = F cos(theta) - y'' (eq 33 with eq 32), exact in the HB sense.
-    let tr_h1 = (fe + w2 * x[1]).hypot(w2 * x[2]) / fe;
     dense.eval(x);
     let m = dense.len();
     let dt = 2.0 * std::f64::consts::PI / m as f64;
     let phase = |i: usize| i as f64 * dt;
-    // Peak of |F_T| with F_T = F cos(theta) - Omega^2 y_thetatheta.
-    let ft = |t: f64, d: &[f64; 5], sg: f64| {
-        let (s, c) = t.sin_cos();
-        (
-            sg * (fe * c - w2 * d[2]),
-            sg * (-fe * s - w2 * d[3]),
-            sg * (-fe * c - w2 * d[4]),
-        )
+    let (tr_h1, tr_peak) = match model.base_amplitude() {
+        // Base excitation: the absolute displacement y + U cos(theta) over U.
+        Some(u) => {
+            let q = |t: f64, d: &[f64; 5], sg: f64| {
+                let (s, c) = t.sin_cos();
+                (
+                    sg * (d[0] + u * c),
+                    sg * (d[1] - u * s),
+                    sg * (d[2] - u * c),
+                )
+            };
+            let (imax, vmax) = argmax((0..m).map(|i| (dense.y[i] + u * phase(i).cos()).abs()));
+            let sg = (dense.y[imax] + u * phase(imax).cos()).signum();
+            let peak = refine_max(phase(imax), dt, vmax, |t| q(t, &series(x, t), sg));
+            ((x[1] + u).hypot(x[2]) / u, peak / u)
+        }
+        None => {
+            // First harmonic of F_T = F cos(theta) - y'' (eq 33 with eq 32), exact in the HB
+            // sense; its peak with F_T = F cos(theta) - Omega^2 y_thetatheta.
+            let ft = |t: f64, d: &[f64; 5], sg: f64| {
+                let (s, c) = t.sin_cos();
+                (
+                    sg * (fe * c - w2 * d[2]),
+                    sg * (-fe * s - w2 * d[3]),
+                    sg * (-fe * c - w2 * d[4]),
+                )
+            };
+            let (imax, vmax) =
+                argmax((0..m).map(|i| (fe * phase(i).cos() - w2 * dense.ytt[i]).abs()));
+            let sg = (fe * phase(imax).cos() - w2 * dense.ytt[imax]).signum();
+            let peak = refine_max(phase(imax), dt, vmax, |t| ft(t, &series(x, t), sg));
+            ((fe + w2 * x[1]).hypot(w2 * x[2]) / fe, peak / fe)
+        }
     };
-    let (imax, vmax) = argmax((0..m).map(|i| (fe * phase(i).cos() - w2 * dense.ytt[i]).abs()));
-    let sg = (fe * phase(imax).cos() - w2 * dense.ytt[imax]).signum();
-    let ft_peak = refine_max(phase(imax), dt, vmax, |t| ft(t, &series(x, t), sg));
     let (iy, vy) = argmax(dense.y.iter().copied());
     let y_max = refine_max(phase(iy), dt, vy, |t| {
         let d = series(x, t);
@@ -306,7 +326,7 @@ pub fn outputs<O: ForcedOscillator>(
     let stroke = model.stroke();
     ResponsePoint {
         omega,
-        tr_peak: ft_peak / fe,
+        tr_peak,
         tr_h1,
         y_max,
         y_min,

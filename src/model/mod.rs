@@ -14,4 +14,6 @@ pub use error::ModelError;
 pub use geometry::{Coefficients, CrankGeometry};
 pub use inerter::{AnyInerter, ClassicInerter, CrankInerter, Inerter, InertiaTerms, NoInerter};
 pub use isolator::{Isolator, NondimIsolator, Scales, SiInerter};
-pub use oscillator::{classic_transmissibility, Duffing, ForcedOscillator, Linear, Partials};
+pub use oscillator::{
+    classic_transmissibility, BaseExcited, Duffing, ForcedOscillator, Linear, Partials,
+};

@@ -37,8 +37,36 @@ pub trait ForcedOscillator: Send + Sync {
     fn transmitted_force(&self, y: f64, v: f64, a: f64) -> f64 {
         2.0 * self.xi() * v + y + self.nonlinear(y, v, a).g
     }
-    /// The acceleration solving the equation of motion at (y, v) and phase theta.
-    fn acceleration(&self, y: f64, v: f64, theta: f64) -> f64;
+    /// The acceleration solving the equation of motion at (y, v), phase theta and frequency
+    /// omega.
+    fn acceleration(&self, y: f64, v: f64, theta: f64, omega: f64) -> f64;
+    /// Forcing amplitude at frequency omega (default: [`ForcedOscillator::forcing`]; a base
+    /// excitation of amplitude U forces the relative motion with U omega^2).
+    fn forcing_at(&self, _omega: f64) -> f64 {
+        self.forcing()
+    }
+    /// d forcing_at / d omega (default 0).
+    fn forcing_slope(&self, _omega: f64) -> f64 {
+        0.0
+    }
+    /// The base-motion amplitude U for a base-excited model (None: force excitation). Its
+    /// transmissibility is then max |y + U cos(theta)| / U, the absolute displacement of the mass
+    /// over the base's.
+    fn base_amplitude(&self) -> Option<f64> {
+        None
+    }
+    /// The quantity whose peak over a period, over its normalisation, is the transmissibility:
+    /// F_T = F cos(theta) - y'' (eq 33 with eq 32) over F for force excitation, y + U cos(theta)
+    /// over U for base excitation. Returns (value, normalisation).
+    fn transmissibility_sample(&self, y: f64, a: f64, theta: f64, omega: f64) -> (f64, f64) {
+        match self.base_amplitude() {
+            Some(u) => (y + u * theta.cos(), u),
+            None => {
+                let f = self.forcing_at(omega);
+                (f * theta.cos() - a, f)
+            }
+        }
+    }
 }
 
 impl ForcedOscillator for NondimIsolator {
@@ -64,10 +92,79 @@ impl ForcedOscillator for NondimIsolator {
         self.inerter.stroke()
     }
 
-    fn acceleration(&self, y: f64, v: f64, theta: f64) -> f64 {
+    fn acceleration(&self, y: f64, v: f64, theta: f64, _omega: f64) -> f64 {
         // (1 + m(y)) y'' = F cos(theta) - c(y) y'^2 - 2 xi y' - y   (eq 32)
         let t = self.inerter.terms(y);
         (self.f_e * theta.cos() - t.velocity * v * v - 2.0 * self.xi * v - y) / (1.0 + t.inertance)
+    }
+}
+
+/// The isolator under harmonic ground motion x_g = U cos(Omega tau) (U in units of r), in the
+/// relative displacement y = x - x_g, which drives the spring, the damper and the inerter:
+///   (1 + mu_in A(y)) y'' + mu_in B(y) y'^2 + 2 xi y' + y = U Omega^2 cos(Omega tau)
+/// (eq 32 with the base's inertia force on the mass as the forcing). Its transmissibility is the
+/// absolute one, max |y + x_g| / U.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaseExcited {
+    /// Damping ratio xi.
+    pub xi: f64,
+    /// Base-motion amplitude U (units of r; > 0).
+    pub amplitude: f64,
+    /// The inerter (non-dimensional).
+    pub inerter: crate::model::AnyInerter,
+}
+
+impl BaseExcited {
+    /// The isolator `iso` (its F_e is not used) under base motion of amplitude U > 0.
+    pub fn new(iso: &NondimIsolator, amplitude: f64) -> Result<Self, crate::model::ModelError> {
+        crate::model::error::positive("base_amplitude", amplitude)?;
+        Ok(Self {
+            xi: iso.xi,
+            amplitude,
+            inerter: iso.inerter,
+        })
+    }
+}
+
+impl ForcedOscillator for BaseExcited {
+    fn xi(&self) -> f64 {
+        self.xi
+    }
+
+    fn forcing(&self) -> f64 {
+        self.amplitude
+    }
+
+    fn forcing_at(&self, omega: f64) -> f64 {
+        self.amplitude * omega * omega
+    }
+
+    fn forcing_slope(&self, omega: f64) -> f64 {
+        2.0 * self.amplitude * omega
+    }
+
+    fn base_amplitude(&self) -> Option<f64> {
+        Some(self.amplitude)
+    }
+
+    fn nonlinear(&self, y: f64, v: f64, a: f64) -> Partials {
+        let t = self.inerter.terms(y);
+        Partials {
+            g: t.inertance * a + t.velocity * v * v,
+            dy: t.d_inertance * a + t.d_velocity * v * v,
+            dv: 2.0 * t.velocity * v,
+            da: t.inertance,
+        }
+    }
+
+    fn stroke(&self) -> Option<(f64, f64)> {
+        self.inerter.stroke()
+    }
+
+    fn acceleration(&self, y: f64, v: f64, theta: f64, omega: f64) -> f64 {
+        let t = self.inerter.terms(y);
+        (self.forcing_at(omega) * theta.cos() - t.velocity * v * v - 2.0 * self.xi * v - y)
+            / (1.0 + t.inertance)
     }
 }
 
@@ -104,7 +201,7 @@ impl ForcedOscillator for Duffing {
         None
     }
 
-    fn acceleration(&self, y: f64, v: f64, theta: f64) -> f64 {
+    fn acceleration(&self, y: f64, v: f64, theta: f64, _omega: f64) -> f64 {
         self.forcing * theta.cos() - 2.0 * self.xi * v - y - self.alpha * y * y * y
     }
 }
@@ -167,7 +264,7 @@ impl ForcedOscillator for Linear {
         None
     }
 
-    fn acceleration(&self, y: f64, v: f64, theta: f64) -> f64 {
+    fn acceleration(&self, y: f64, v: f64, theta: f64, _omega: f64) -> f64 {
         self.forcing * theta.cos() - 2.0 * self.xi * v - y
     }
 }

@@ -121,14 +121,17 @@ struct Flow<'a, O: ForcedOscillator> {
 
 impl<O: ForcedOscillator> Flow<'_, O> {
     /// Acceleration in tau and its partials da/dy, da/dv.
-    fn accel(&self, y: f64, v: f64, theta: f64) -> (f64, f64, f64) {
-        let a = self.model.acceleration(y, v, theta);
+    /// Acceleration in tau, its partials da/dy, da/dv, and its explicit omega-derivative
+    /// through the forcing amplitude.
+    fn accel(&self, y: f64, v: f64, theta: f64) -> (f64, f64, f64, f64) {
+        let a = self.model.acceleration(y, v, theta, self.omega);
         let p = self.model.nonlinear(y, v, a);
         let mass = 1.0 + p.da;
         (
             a,
             -(1.0 + p.dy) / mass,
             -(2.0 * self.model.xi() + p.dv) / mass,
+            self.model.forcing_slope(self.omega) * theta.cos() / mass,
         )
     }
 }
@@ -138,7 +141,7 @@ type Full = SVector<f64, 8>;
 impl<O: ForcedOscillator> System<f64, Full> for Flow<'_, O> {
     fn system(&self, theta: f64, z: &Full, dz: &mut Full) {
         let (w2, w) = (self.omega * self.omega, self.omega);
-        let (a, ay, av) = self.accel(z[0], w * z[1], theta);
+        let (a, ay, av, aw) = self.accel(z[0], w * z[1], theta);
         dz[0] = z[1];
         dz[1] = a / w2;
         // J = [[0, 1], [a_y / W^2, a_v / W]]
@@ -148,9 +151,9 @@ impl<O: ForcedOscillator> System<f64, Full> for Flow<'_, O> {
         dz[3] = j10 * z[2] + j11 * z[3];
         dz[4] = z[5];
         dz[5] = j10 * z[4] + j11 * z[5];
-        // s' = J s + df/dW, df/dW = (0, a_v w / W^2 - 2 a / W^3)
+        // s' = J s + df/dW, df/dW = (0, (a_v w + a_W) / W^2 - 2 a / W^3), a_W the forcing's
         dz[6] = z[7];
-        dz[7] = j10 * z[6] + j11 * z[7] + av * z[1] / w2 - 2.0 * a / (w2 * w);
+        dz[7] = j10 * z[6] + j11 * z[7] + (av * z[1] + aw) / w2 - 2.0 * a / (w2 * w);
     }
 
     fn solout(&mut self, theta: f64, z: &Full, _dz: &Full) -> bool {
@@ -306,27 +309,29 @@ impl<'m, O: ForcedOscillator> ShootingProblem<'m, O> {
     pub fn outputs(&self, x: &[f64], omega: f64) -> Result<ResponsePoint, ShootingError> {
         let m = self.opts.samples;
         let (ts, zs) = self.samples(x, omega, m)?;
-        let fe = self.model.forcing();
         let mut ft = Vec::with_capacity(m);
+        let mut norm = 1.0;
         let mut ys = Vec::with_capacity(m);
         let mut force_peak = 0.0f64;
         for i in 0..m {
             let (theta, z) = (ts[i], &zs[i]);
             let (y, v) = (z[0], omega * z[1]);
-            let a = self.model.acceleration(y, v, theta);
+            let a = self.model.acceleration(y, v, theta, omega);
             force_peak = force_peak.max(self.model.nonlinear(y, v, a).g.abs());
-            // F_T = F cos(theta) - y'' (eq 33 with eq 32)
-            ft.push(fe * theta.cos() - a);
+            // F_T = F cos(theta) - y'' (eq 33 with eq 32), or the absolute displacement.
+            let (q, n) = self.model.transmissibility_sample(y, a, theta, omega);
+            norm = n;
+            ft.push(q);
             ys.push(y);
         }
         let (re, im) = ft.iter().enumerate().fold((0.0, 0.0), |(re, im), (i, f)| {
             let t = TAU * i as f64 / m as f64;
             (re + f * t.cos(), im + f * t.sin())
         });
-        let tr_h1 = 2.0 * re.hypot(im) / m as f64 / fe;
+        let tr_h1 = 2.0 * re.hypot(im) / m as f64 / norm;
         let abs: Vec<f64> = ft.iter().map(|f| f.abs()).collect();
         let neg: Vec<f64> = ys.iter().map(|y| -y).collect();
-        let tr_peak = periodic_max(&abs) / fe;
+        let tr_peak = periodic_max(&abs) / norm;
         let y_max = periodic_max(&ys);
         let y_min = -periodic_max(&neg);
         let mono = self.monodromy(x, omega)?;
@@ -441,7 +446,7 @@ impl ForcedOscillator for Free<'_> {
     fn stroke(&self) -> Option<(f64, f64)> {
         self.0.stroke()
     }
-    fn acceleration(&self, y: f64, v: f64, _theta: f64) -> f64 {
+    fn acceleration(&self, y: f64, v: f64, _theta: f64, _omega: f64) -> f64 {
         let t = crate::model::Inerter::terms(&self.0.inerter, y);
         (-t.velocity * v * v - y) / (1.0 + t.inertance)
     }

@@ -61,6 +61,17 @@ impl Default for HarmonicsChoice {
     }
 }
 
+/// What drives the isolator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Excitation {
+    /// A harmonic force on the mass (eq 32).
+    #[default]
+    Force,
+    /// Harmonic motion of the base ([`crate::model::BaseExcited`]).
+    Base,
+}
+
 /// One frequency-response computation, non-dimensional (eq 32), with defaults from Fig. 15.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -77,8 +88,11 @@ pub struct FrcSpec {
     pub l_ratio: f64,
     /// X_B0 = x_B0 / r.
     pub xb0_ratio: f64,
-    /// F_e = f_e / (k r).
+    /// F_e = f_e / (k r); for base excitation the base amplitude U = u_g / r.
     pub fe: f64,
+    /// Force on the mass (eq 32) or harmonic base motion (TR is then the absolute displacement
+    /// transmissibility).
+    pub excitation: Excitation,
     /// Lower end of the Omega range.
     pub omega_min: f64,
     /// Upper end of the Omega range.
@@ -107,6 +121,7 @@ impl Default for FrcSpec {
             l_ratio: 10.0,
             xb0_ratio: 10.0,
             fe: 0.05,
+            excitation: Excitation::Force,
             omega_min: 0.1,
             omega_max: 10.0,
             method: Method::Hb,
@@ -191,15 +206,35 @@ impl FrcSpec {
             context: format!("frequency response `{}`", self.label),
             message,
         };
+        match self.excitation {
+            Excitation::Force => self.solve(&iso, &req, opts).map_err(err),
+            Excitation::Base => {
+                let base = crate::model::BaseExcited::new(&iso, self.fe).map_err(|source| {
+                    StudyError::Model {
+                        context: format!("frequency response `{}`", self.label),
+                        source,
+                    }
+                })?;
+                self.solve(&base, &req, opts).map_err(err)
+            }
+        }
+    }
+
+    /// Runs the chosen method on any model.
+    fn solve<O: crate::model::ForcedOscillator>(
+        &self,
+        model: &O,
+        req: &FrcRequest,
+        opts: HbOptions,
+    ) -> Result<FrequencyResponse, String> {
         match self.method {
-            Method::Hb => hb::frequency_response(&iso, &req, &opts).map_err(|e| err(e.to_string())),
+            Method::Hb => hb::frequency_response(model, req, &opts).map_err(|e| e.to_string()),
             Method::Shooting => {
                 let sopts = crate::shooting::ShootingOptions {
                     continuation: opts.continuation,
                     ..Default::default()
                 };
-                crate::shooting::frequency_response(&iso, &req, &sopts)
-                    .map_err(|e| err(e.to_string()))
+                crate::shooting::frequency_response(model, req, &sopts).map_err(|e| e.to_string())
             }
         }
     }

@@ -192,6 +192,43 @@ impl ResponseBranch {
         })
     }
 
+    /// The Omega intervals (lo, hi) of the stable parts, each bounded by the located event
+    /// where its stability changes (or by its end point).
+    pub fn stable_ranges(&self) -> Vec<(f64, f64)> {
+        let pts = &self.points;
+        let ev_at = |after: usize| {
+            self.events
+                .iter()
+                .find(|e| e.after == after && e.kind != EventKind::DeadPoint)
+                .map(|e| e.omega)
+        };
+        let mut ranges = Vec::new();
+        let mut i = 0;
+        while i < pts.len() {
+            if !pts[i].stable {
+                i += 1;
+                continue;
+            }
+            let mut j = i;
+            while j + 1 < pts.len() && pts[j + 1].stable {
+                j += 1;
+            }
+            let a = if i > 0 {
+                ev_at(i - 1).unwrap_or(pts[i].omega)
+            } else {
+                pts[i].omega
+            };
+            let c = if j + 1 < pts.len() {
+                ev_at(j).unwrap_or(pts[j].omega)
+            } else {
+                pts[j].omega
+            };
+            ranges.push((a.min(c), a.max(c)));
+            i = j + 1;
+        }
+        ranges
+    }
+
     /// The highest tr_peak among all points.
     pub fn peak_all(&self) -> Option<Peak> {
         peak(self.points.iter())

@@ -69,6 +69,17 @@ pub trait ForcedOscillator: Send + Sync {
     }
 }
 
+/// The inerter's force g = m(y) a + c(y) v^2 and its partials (eq 32's inertia terms).
+fn inerter_partials(inerter: &crate::model::AnyInerter, y: f64, v: f64, a: f64) -> Partials {
+    let t = inerter.terms(y);
+    Partials {
+        g: t.inertance * a + t.velocity * v * v,
+        dy: t.d_inertance * a + t.d_velocity * v * v,
+        dv: 2.0 * t.velocity * v,
+        da: t.inertance,
+    }
+}
+
 impl ForcedOscillator for NondimIsolator {
     fn xi(&self) -> f64 {
         self.xi
@@ -79,13 +90,7 @@ impl ForcedOscillator for NondimIsolator {
     }
 
     fn nonlinear(&self, y: f64, v: f64, a: f64) -> Partials {
-        let t = self.inerter.terms(y);
-        Partials {
-            g: t.inertance * a + t.velocity * v * v,
-            dy: t.d_inertance * a + t.d_velocity * v * v,
-            dv: 2.0 * t.velocity * v,
-            da: t.inertance,
-        }
+        inerter_partials(&self.inerter, y, v, a)
     }
 
     fn stroke(&self) -> Option<(f64, f64)> {
@@ -148,13 +153,7 @@ impl ForcedOscillator for BaseExcited {
     }
 
     fn nonlinear(&self, y: f64, v: f64, a: f64) -> Partials {
-        let t = self.inerter.terms(y);
-        Partials {
-            g: t.inertance * a + t.velocity * v * v,
-            dy: t.d_inertance * a + t.d_velocity * v * v,
-            dv: 2.0 * t.velocity * v,
-            da: t.inertance,
-        }
+        inerter_partials(&self.inerter, y, v, a)
     }
 
     fn stroke(&self) -> Option<(f64, f64)> {

@@ -295,35 +295,8 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
             let Ok(r) = frequency_response(&m, &req(f), &opts) else {
                 return vec![0; omega.len()];
             };
-            let mut ranges = Vec::new();
-            for b in &r.branches {
-                let pts = &b.points;
-                let mut i = 0;
-                while i < pts.len() {
-                    if !pts[i].stable {
-                        i += 1;
-                        continue;
-                    }
-                    let mut j = i;
-                    while j + 1 < pts.len() && pts[j + 1].stable {
-                        j += 1;
-                    }
-                    let ev =
-                        |after: usize| b.events.iter().find(|e| e.after == after).map(|e| e.omega);
-                    let a = if i > 0 {
-                        ev(i - 1).unwrap_or(pts[i].omega)
-                    } else {
-                        pts[i].omega
-                    };
-                    let c = if j + 1 < pts.len() {
-                        ev(j).unwrap_or(pts[j].omega)
-                    } else {
-                        pts[j].omega
-                    };
-                    ranges.push((a.min(c), a.max(c)));
-                    i = j + 1;
-                }
-            }
+            let ranges: Vec<(f64, f64)> =
+                r.branches.iter().flat_map(|b| b.stable_ranges()).collect();
             omega
                 .iter()
                 .map(|w| ranges.iter().filter(|(a, b)| w >= a && w <= b).count() as u32)

@@ -394,32 +394,7 @@ pub fn shooting_check(
                 }
             }
         }
-        // Stable Omega ranges, bounded by the events where stability changes.
-        let pts = &b.points;
-        let mut i = 0;
-        while i < pts.len() {
-            if !pts[i].stable {
-                i += 1;
-                continue;
-            }
-            let mut j = i;
-            while j + 1 < pts.len() && pts[j + 1].stable {
-                j += 1;
-            }
-            let ev_at = |after: usize| b.events.iter().find(|e| e.after == after).map(|e| e.omega);
-            let a = if i > 0 {
-                ev_at(i - 1).unwrap_or(pts[i].omega)
-            } else {
-                pts[i].omega
-            };
-            let c = if j + 1 < pts.len() {
-                ev_at(j).unwrap_or(pts[j].omega)
-            } else {
-                pts[j].omega
-            };
-            ranges.push((a.min(c), a.max(c)));
-            i = j + 1;
-        }
+        ranges.extend(b.stable_ranges());
     }
     // Shooting solutions at the HB's interior critical frequencies (between continuation
     // points the shooting branch is only sampled).

@@ -2,6 +2,7 @@
 //! non-dimensional form. No solver code lives here.
 
 pub mod backbone;
+pub mod crank_angle;
 pub mod device;
 pub mod error;
 pub mod geometry;
@@ -9,6 +10,7 @@ pub mod inerter;
 pub mod isolator;
 pub mod oscillator;
 
+pub use crank_angle::CrankAngleIsolator;
 pub use device::{CrankDevice, ForceParts, FrictionLaw, HarmonicMotion, TestRecord};
 pub use error::ModelError;
 pub use geometry::{Coefficients, CrankGeometry};

@@ -248,7 +248,7 @@ pub fn convert(
 
 /// Joins the two halves traced from one start point: the backward half reversed, then the
 /// forward half. Reports the more serious of the two ends.
-fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
+pub(crate) fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
     let rank = |e: EndReason| match e {
         EndReason::Range => 0,
         EndReason::DeadPoint => 1,

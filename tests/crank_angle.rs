@@ -94,3 +94,101 @@ fn crank_angle_needs_a_crank_with_inertia() {
         .to_string();
     assert!(e.contains("mu_in"), "{e}");
 }
+
+use crank_inerter::continuation::{newton, ContinuationOptions};
+use crank_inerter::hb::{frequency_response, FrcRequest, Harmonics, HbOptions};
+use crank_inerter::periodic::StartPoint;
+use crank_inerter::response::EventKind;
+use crank_inerter::shooting::crank_angle::{self, PhiShooting};
+use crank_inerter::shooting::ShootingOptions;
+
+fn fig15() -> (NondimIsolator, CrankAngleIsolator) {
+    let nd = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let ca = CrankAngleIsolator::new(&nd).unwrap();
+    (nd, ca)
+}
+
+#[test]
+fn phi_and_y_formulations_agree_away_from_the_dead_points() {
+    // Fig. 15's low branch by HB in Y, each point re-solved by shooting in phi.
+    let (nd, ca) = fig15();
+    let req = FrcRequest {
+        omega_min: 0.1,
+        omega_max: 0.7,
+        dead_point_margin: 0.01,
+        starts: vec![],
+    };
+    let hb = frequency_response(
+        &nd,
+        &req,
+        &HbOptions {
+            harmonics: Harmonics::Fixed(32),
+            ..HbOptions::default()
+        },
+    )
+    .unwrap();
+    let b = &hb.branches[0];
+    let g = CrankGeometry::nondimensional(10.0, 10.0).unwrap();
+    let mut checked = 0;
+    for p in b.points.iter().filter(|p| p.y_max < 0.8) {
+        let x = &p.state;
+        let h = (x.len() - 1) / 2;
+        let y0 = x[0] + (1..=h).map(|k| x[2 * k - 1]).sum::<f64>();
+        let v0 = (1..=h).map(|k| k as f64 * x[2 * k]).sum::<f64>();
+        let phi0 = g.phi(y0);
+        let mut s = vec![phi0, v0 / ca.position(phi0).y_phi];
+        let mut sh = PhiShooting::new(&ca, 0, ShootingOptions::default());
+        newton(&mut sh, &mut s, p.omega, &ContinuationOptions::default()).unwrap();
+        let q = sh.outputs(&s, p.omega).unwrap();
+        assert!(
+            (q.tr_peak - p.tr_peak).abs() < 1e-8 * p.tr_peak,
+            "Omega {}: phi {} vs Y {}",
+            p.omega,
+            q.tr_peak,
+            p.tr_peak
+        );
+        assert_eq!(q.stable, p.stable);
+        checked += 1;
+    }
+    assert!(checked >= 8, "{checked}");
+}
+
+#[test]
+fn a_turning_crank_is_a_stable_periodic_response_of_fig15() {
+    // phi(theta + 2 pi) = phi(theta) + 2 pi: the flywheel turns once per forcing period.
+    let (_, ca) = fig15();
+    let req = FrcRequest {
+        omega_min: 0.3,
+        omega_max: 2.0,
+        dead_point_margin: 0.01,
+        starts: vec![StartPoint {
+            omega: 0.7,
+            amplitude: 2.6214,
+            sine: 0.974,
+        }],
+    };
+    let opts = ShootingOptions {
+        samples: 1024,
+        ..ShootingOptions::default()
+    };
+    let r = crank_angle::frequency_response(&ca, &req, &opts, 1).unwrap();
+    let b = &r.branches[0];
+    let fold = b
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::Fold)
+        .expect("the turning branch folds");
+    assert!((fold.omega - 1.2762).abs() < 1e-3, "fold at {}", fold.omega);
+    assert!(fold.tr > 40.0, "TR at the fold {}", fold.tr);
+    // Stable turning responses over a band containing 0.7 to 1.2, with TR above 10.
+    let stable: Vec<_> = b.points.iter().filter(|p| p.stable).collect();
+    assert!(stable.iter().any(|p| p.omega < 0.7) && stable.iter().any(|p| p.omega > 1.2));
+    assert!(stable.iter().all(|p| p.tr_peak > 10.0));
+    // A turning crank without a start is refused with a message.
+    let mut none = req.clone();
+    none.starts.clear();
+    let e = crank_angle::frequency_response(&ca, &none, &opts, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("starts"), "{e}");
+}

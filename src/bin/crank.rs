@@ -157,6 +157,12 @@ impl ModelArgs {
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum CoordinateArg {
+    Y,
+    Phi,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum ExcitationArg {
     Force,
     Base,
@@ -177,8 +183,16 @@ struct FrcArgs {
     #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
     harmonics_tol: f64,
     /// An extra starting point OMEGA:AMPLITUDE (guess y = AMPLITUDE cos(Omega tau)); repeatable.
+    /// With --coordinate phi: OMEGA:PHI0[:DPHI0] (phi(0) and dphi/dtheta(0)).
     #[arg(long, value_name = "OMEGA:AMPLITUDE")]
     start: Vec<String>,
+    /// Coordinate: y (the slider, eq 32) or phi (the crank angle, which goes over the dead
+    /// points; needs --method shooting).
+    #[arg(long, value_enum, default_value = "y")]
+    coordinate: CoordinateArg,
+    /// With --coordinate phi: whole crank turns per forcing period (0 swings back, 1 turns).
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    turns: i32,
     /// Write frc.csv (every point) and frc_summary.json here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -264,17 +278,21 @@ impl FrcArgs {
         };
         let mut starts = Vec::new();
         for s in &self.start {
-            let parsed = s.split_once(':').and_then(|(w, a)| {
-                Some((w.trim().parse::<f64>().ok()?, a.trim().parse::<f64>().ok()?))
-            });
-            match parsed {
-                Some((omega, amplitude)) => starts.push(StartPoint {
-                    omega,
-                    amplitude,
+            let parts: Vec<Option<f64>> =
+                s.split(':').map(|p| p.trim().parse::<f64>().ok()).collect();
+            match parts.as_slice() {
+                [Some(omega), Some(amplitude)] => starts.push(StartPoint {
+                    omega: *omega,
+                    amplitude: *amplitude,
                     sine: 0.0,
                 }),
-                None => anyhow::bail!(
-                    "`--start` = {s} is not of the form OMEGA:AMPLITUDE (two numbers)"
+                [Some(omega), Some(amplitude), Some(sine)] => starts.push(StartPoint {
+                    omega: *omega,
+                    amplitude: *amplitude,
+                    sine: *sine,
+                }),
+                _ => anyhow::bail!(
+                    "`--start` = {s} is not of the form OMEGA:AMPLITUDE or OMEGA:AMPLITUDE:SINE (numbers)"
                 ),
             }
         }
@@ -286,6 +304,11 @@ impl FrcArgs {
             harmonics,
             harmonics_tol: self.harmonics_tol,
             starts,
+            coordinate: match self.coordinate {
+                CoordinateArg::Y => frc::Coordinate::Y,
+                CoordinateArg::Phi => frc::Coordinate::Phi,
+            },
+            turns: self.turns,
             ..self.model.spec()
         })
     }

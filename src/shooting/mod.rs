@@ -12,6 +12,8 @@
 //! Dense output's final point; a test with a forced linear oscillator, whose steady state is
 //! known exactly, would catch either problem.
 
+pub mod crank_angle;
+
 use std::cell::Cell;
 use std::f64::consts::TAU;
 
@@ -361,7 +363,7 @@ impl<'m, O: ForcedOscillator> ShootingProblem<'m, O> {
 }
 
 /// The maximum of a periodic sampled signal, refined by a parabola through the top three samples.
-fn periodic_max(v: &[f64]) -> f64 {
+pub(crate) fn periodic_max(v: &[f64]) -> f64 {
     let m = v.len();
     let (i, &top) = v
         .iter()

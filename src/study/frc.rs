@@ -61,6 +61,17 @@ impl Default for HarmonicsChoice {
     }
 }
 
+/// The coordinate of the equation of motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coordinate {
+    /// The slider displacement Y (eq 32), singular at the dead points.
+    #[default]
+    Y,
+    /// The crank angle phi ([`crate::model::CrankAngleIsolator`]), regular there.
+    Phi,
+}
+
 /// What drives the isolator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -93,6 +104,12 @@ pub struct FrcSpec {
     /// Force on the mass (eq 32) or harmonic base motion (TR is then the absolute displacement
     /// transmissibility).
     pub excitation: Excitation,
+    /// Coordinate: the slider displacement Y (eq 32) or the crank angle phi (shooting only; goes
+    /// over the dead points).
+    pub coordinate: Coordinate,
+    /// Crank-angle responses only: whole crank turns per forcing period (0 swings back; 1 turns
+    /// once, traced from `starts` with amplitude = phi(0) and sine = dphi/dtheta(0)).
+    pub turns: i32,
     /// Lower end of the Omega range.
     pub omega_min: f64,
     /// Upper end of the Omega range.
@@ -122,6 +139,8 @@ impl Default for FrcSpec {
             xb0_ratio: 10.0,
             fe: 0.05,
             excitation: Excitation::Force,
+            coordinate: Coordinate::Y,
+            turns: 0,
             omega_min: 0.1,
             omega_max: 10.0,
             method: Method::Hb,
@@ -206,6 +225,28 @@ impl FrcSpec {
             context: format!("frequency response `{}`", self.label),
             message,
         };
+        if self.coordinate == Coordinate::Phi {
+            if self.excitation != Excitation::Force || self.method != Method::Shooting {
+                return Err(invalid(
+                    "coordinate",
+                    "\"phi\"",
+                    "with method = \"shooting\" and force excitation",
+                ));
+            }
+            let ca = crate::model::CrankAngleIsolator::new(&iso).map_err(|source| {
+                StudyError::Model {
+                    context: format!("frequency response `{}`", self.label),
+                    source,
+                }
+            })?;
+            let sopts = crate::shooting::ShootingOptions {
+                continuation: opts.continuation,
+                samples: 1024,
+                ..Default::default()
+            };
+            return crate::shooting::crank_angle::frequency_response(&ca, &req, &sopts, self.turns)
+                .map_err(|e| err(e.to_string()));
+        }
         match self.excitation {
             Excitation::Force => self.solve(&iso, &req, opts).map_err(err),
             Excitation::Base => {
@@ -490,6 +531,7 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
         Axis::linear("max |Y| = max |y| / r", 0.0, 1.05),
     );
     amp.legend = LegendPosition::UpperRight;
+    let mut backbone_drawn = false;
     for (ci, (c, r)) in spec.curves.iter().zip(responses).enumerate() {
         if c.inerter != InerterChoice::Crank {
             continue;
@@ -509,6 +551,10 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
                 amp.add_line(None, ci, style, run);
             }
         }
+        if backbone_drawn {
+            continue;
+        }
+        backbone_drawn = true;
         if let Ok(iso) = c.isolator() {
             let backbone: Vec<(f64, f64)> = (1..=400)
                 .map(|i| 0.995 * f64::from(i) / 400.0)

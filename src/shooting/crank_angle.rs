@@ -1,0 +1,316 @@
+//! Shooting in the crank angle phi ([`CrankAngleIsolator`]): periodic responses that stay on one
+//! side of the dead points, pass over them, or turn the crank a whole turn per period
+//! (phi(theta + 2 pi) = phi(theta) + 2 pi `turns`), with the same continuation, events and
+//! outputs as the Y formulation. Nothing stops at a dead point here: phi is regular there.
+//!
+//! The flow and its variational equations have the structure of the Y shooting (phase theta,
+//! period 2 pi); the partials of phi'' in phi and phi' are central differences of the exact
+//! acceleration (they only steer Newton: the solutions are exact to the integrator's tolerance).
+
+use std::f64::consts::TAU;
+
+use faer::Mat;
+use ode_solvers::{Dopri5, OutputType, SVector, System};
+
+use super::{periodic_max, ShootingError, ShootingOptions};
+use crate::continuation::{self, MonitorSpec, Problem};
+use crate::linalg::multipliers;
+use crate::model::CrankAngleIsolator;
+use crate::periodic::{self, FrcRequest};
+use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
+
+type Full = SVector<f64, 8>;
+
+struct PhiFlow<'m> {
+    model: &'m CrankAngleIsolator,
+    omega: f64,
+}
+
+impl PhiFlow<'_> {
+    /// phi'' and its partials in phi and phi'.
+    fn accel(&self, phi: f64, w: f64, theta: f64) -> (f64, f64, f64) {
+        let a = self.model.acceleration(phi, w, theta);
+        let (hp, hw) = (1e-7 * (1.0 + phi.abs()), 1e-7 * (1.0 + w.abs()));
+        let ap = (self.model.acceleration(phi + hp, w, theta)
+            - self.model.acceleration(phi - hp, w, theta))
+            / (2.0 * hp);
+        let aw = (self.model.acceleration(phi, w + hw, theta)
+            - self.model.acceleration(phi, w - hw, theta))
+            / (2.0 * hw);
+        (a, ap, aw)
+    }
+}
+
+impl System<f64, Full> for PhiFlow<'_> {
+    fn system(&self, theta: f64, z: &Full, dz: &mut Full) {
+        let (w2, w) = (self.omega * self.omega, self.omega);
+        let (a, ap, av) = self.accel(z[0], w * z[1], theta);
+        dz[0] = z[1];
+        dz[1] = a / w2;
+        let (j10, j11) = (ap / w2, av / w);
+        dz[2] = z[3];
+        dz[3] = j10 * z[2] + j11 * z[3];
+        dz[4] = z[5];
+        dz[5] = j10 * z[4] + j11 * z[5];
+        dz[6] = z[7];
+        dz[7] = j10 * z[6] + j11 * z[7] + av * z[1] / w2 - 2.0 * a / (w2 * w);
+    }
+}
+
+/// Integrates state, variational matrix and Omega-sensitivity over one period.
+fn integrate(
+    model: &CrankAngleIsolator,
+    x: &[f64],
+    omega: f64,
+    opts: &ShootingOptions,
+    dense: Option<usize>,
+) -> Result<(Full, Vec<f64>, Vec<Full>), ShootingError> {
+    if !(omega.is_finite() && omega > 0.0) || x.iter().any(|v| !v.is_finite()) {
+        return Err(ShootingError::Integration {
+            omega,
+            message: "non-finite state or frequency".into(),
+        });
+    }
+    let z0 = Full::from_column_slice(&[x[0], x[1], 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
+    let dx = dense.map_or(TAU, |m| TAU / m as f64);
+    let mut solver = Dopri5::from_param(
+        PhiFlow { model, omega },
+        0.0,
+        TAU,
+        dx,
+        z0,
+        opts.rtol,
+        opts.atol,
+        0.9,
+        0.04,
+        0.2,
+        10.0,
+        TAU / 8.0,
+        0.0,
+        1_000_000,
+        1000,
+        if dense.is_some() {
+            OutputType::Dense
+        } else {
+            OutputType::Sparse
+        },
+    );
+    solver.integrate().map_err(|e| ShootingError::Integration {
+        omega,
+        message: e.to_string(),
+    })?;
+    let (ts, zs) = (solver.x_out().clone(), solver.y_out().clone());
+    let end = *zs.last().ok_or_else(|| ShootingError::Integration {
+        omega,
+        message: "no output".into(),
+    })?;
+    if dense.is_none()
+        && ((ts.last().copied().unwrap_or(0.0) - TAU).abs() > 1e-9
+            || end.iter().any(|v| !v.is_finite()))
+    {
+        return Err(ShootingError::Integration {
+            omega,
+            message: "the integration did not reach the end of the period".into(),
+        });
+    }
+    Ok((end, ts, zs))
+}
+
+/// Shooting in the crank angle for periodic responses with `turns` whole crank turns per period.
+pub struct PhiShooting<'m> {
+    model: &'m CrankAngleIsolator,
+    turns: f64,
+    opts: ShootingOptions,
+}
+
+impl<'m> PhiShooting<'m> {
+    /// The problem; `turns` = 0 for responses that swing back, 1 for a crank that turns once per
+    /// forcing period (or -1 the other way).
+    pub fn new(model: &'m CrankAngleIsolator, turns: i32, opts: ShootingOptions) -> Self {
+        Self {
+            model,
+            turns: turns as f64,
+            opts,
+        }
+    }
+
+    /// Outputs of the periodic response starting at x = (phi(0), dphi/dtheta(0)): TR, the
+    /// slider's extremes, the inerter force peak, Floquet multipliers.
+    pub fn outputs(&self, x: &[f64], omega: f64) -> Result<ResponsePoint, ShootingError> {
+        let (end, _, _) = integrate(self.model, x, omega, &self.opts, None)?;
+        let m = self.opts.samples;
+        let (_, ts, zs) = integrate(self.model, x, omega, &self.opts, Some(m))?;
+        let md = &self.model;
+        let fe = md.f_e;
+        let (mut ft, mut ys, mut fi) = (Vec::new(), Vec::new(), Vec::new());
+        for (theta, z) in ts.iter().zip(&zs).take(m) {
+            let w = omega * z[1];
+            let a = md.acceleration(z[0], w, *theta);
+            let (y, yv, ya) = md.slider(z[0], w, a);
+            // F_T = F cos(theta) - Y'' (eq 33 with eq 32); F_I = F_T - 2 xi Y' - Y.
+            let t = fe * theta.cos() - ya;
+            ft.push(t);
+            fi.push((t - 2.0 * md.xi * yv - y).abs());
+            ys.push(y);
+        }
+        let (re, im) = ft.iter().zip(&ts).fold((0.0, 0.0), |(re, im), (f, t)| {
+            (re + f * t.cos(), im + f * t.sin())
+        });
+        let n = ft.len() as f64;
+        let abs: Vec<f64> = ft.iter().map(|f| f.abs()).collect();
+        let neg: Vec<f64> = ys.iter().map(|y| -y).collect();
+        let (y_max, y_min) = (periodic_max(&ys), -periodic_max(&neg));
+        let mono = Mat::from_fn(2, 2, |i, j| end[2 + 2 * j + i]);
+        let mu = multipliers(&mono).unwrap_or_default();
+        let mult: Vec<(f64, f64)> = mu.iter().map(|z| (z.re, z.im)).collect();
+        let (lo, hi) = (md.position(0.0).y, md.position(std::f64::consts::PI).y);
+        Ok(ResponsePoint {
+            omega,
+            tr_peak: periodic_max(&abs) / fe,
+            tr_h1: 2.0 * re.hypot(im) / n / fe,
+            y_max,
+            y_min,
+            upper_dead_point_distance: Some(hi - y_max),
+            lower_dead_point_distance: Some(y_min - lo),
+            inerter_force_peak: fi.iter().copied().fold(0.0, f64::max),
+            stable: !mult.is_empty() && mult.iter().all(|&(r, i)| r.hypot(i) < 1.0),
+            multipliers: mult,
+            harmonics: 0,
+            tail_share: None,
+            state: x.to_vec(),
+        })
+    }
+}
+
+impl Problem for PhiShooting<'_> {
+    type Error = ShootingError;
+    type Info = ResponsePoint;
+
+    fn dim(&self) -> usize {
+        2
+    }
+
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), ShootingError> {
+        let (e, _, _) = integrate(self.model, x, p, &self.opts, None)?;
+        r[0] = e[0] - x[0] - TAU * self.turns;
+        r[1] = e[1] - x[1];
+        Ok(())
+    }
+
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), ShootingError> {
+        let (e, _, _) = integrate(self.model, x, p, &self.opts, None)?;
+        r[0] = e[0] - x[0] - TAU * self.turns;
+        r[1] = e[1] - x[1];
+        jx[(0, 0)] = e[2] - 1.0;
+        jx[(1, 0)] = e[3];
+        jx[(0, 1)] = e[4];
+        jx[(1, 1)] = e[5] - 1.0;
+        jp[0] = e[6];
+        jp[1] = e[7];
+        Ok(())
+    }
+
+    fn monitors(&self) -> &[MonitorSpec] {
+        &periodic::MONITORS
+    }
+
+    fn inspect(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        out: &mut [f64],
+    ) -> Result<ResponsePoint, ShootingError> {
+        let pt = self.outputs(x, p)?;
+        // No dead-point limits: the crank angle goes over them.
+        periodic::fill_monitors(&pt, None, true, out);
+        Ok(pt)
+    }
+}
+
+/// Every branch over the request's range in the crank angle with `turns` turns per period.
+/// The request's dead-point margin is not used. Starts without a guess: a crank swinging
+/// about its rest angle with the linear response's amplitude (turns = 0), or turning at the
+/// forcing frequency from phi = 0 (turns != 0).
+pub fn frequency_response(
+    model: &CrankAngleIsolator,
+    req: &FrcRequest,
+    opts: &ShootingOptions,
+    turns: i32,
+) -> Result<FrequencyResponse, ShootingError> {
+    req.validate()?;
+    opts.validate()?;
+    let rest = rest_angle(model);
+    let run =
+        |omega0: f64, amp: Option<(f64, f64)>, dir: f64| -> Result<ResponseBranch, ShootingError> {
+            let mut problem = PhiShooting::new(model, turns, opts.clone());
+            let mut copts = opts.continuation.clone();
+            copts.p_min = req.omega_min;
+            copts.p_max = req.omega_max;
+            let x0 = match (amp, turns) {
+                (Some((a, b)), _) => vec![a, b],
+                (None, 0) => {
+                    // Small swing about the rest angle: the linearised response in Y mapped to phi.
+                    let slope = model.position(rest).y_phi;
+                    let m_eff = 1.0 + model.mu_in / (slope * slope);
+                    let w2 = omega0 * omega0;
+                    let (re, im) = (1.0 - m_eff * w2, 2.0 * model.xi * omega0);
+                    let d = re * re + im * im;
+                    let (a, b) = (model.f_e * re / d, model.f_e * im / d);
+                    vec![rest + a / slope, b / slope]
+                }
+                (None, _) => vec![0.0, turns as f64],
+            };
+            let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
+            Ok(periodic::convert(&branch, 0, None))
+        };
+    let branches = if turns == 0 {
+        periodic::assemble(req, run)?
+    } else {
+        // A turning crank has no small-amplitude guess at the ends of the range: trace from the
+        // given starts (omega, amplitude = phi(0), sine = dphi/dtheta(0)) only.
+        if req.starts.is_empty() {
+            return Err(ShootingError::InvalidOption {
+                field: "starts",
+                value: 0.0,
+                allowed: "at least one start (omega, amplitude = phi(0), sine = dphi/dtheta(0)) for a turning crank",
+            });
+        }
+        let mut out: Vec<ResponseBranch> = Vec::new();
+        for s in &req.starts {
+            let g = Some((s.amplitude, s.sine));
+            let b = periodic::join(run(s.omega, g, -1.0)?, run(s.omega, g, 1.0)?);
+            if !out.iter().any(|x| x.shares_end_with(&b)) {
+                out.push(b);
+            }
+        }
+        out
+    };
+    Ok(FrequencyResponse {
+        method: format!("shooting_phi_turns_{turns}"),
+        omega_min: req.omega_min,
+        omega_max: req.omega_max,
+        dead_point_margin: 0.0,
+        branches,
+    })
+}
+
+/// The crank angle at rest, Y(phi) = 0, by bisection on (0, pi) (Y increases with phi there).
+pub fn rest_angle(model: &CrankAngleIsolator) -> f64 {
+    let (mut a, mut b) = (0.0, std::f64::consts::PI);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if model.position(m).y < 0.0 {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    0.5 * (a + b)
+}

@@ -10,16 +10,14 @@
 use std::f64::consts::TAU;
 
 use faer::Mat;
-use ode_solvers::{Dopri5, OutputType, SVector, System};
+use ode_solvers::{Dopri5, OutputType, System};
 
-use super::{periodic_max, ShootingError, ShootingOptions};
+use super::{periodic_max, periodicity, Full, ShootingError, ShootingOptions};
 use crate::continuation::{self, MonitorSpec, Problem};
 use crate::linalg::multipliers;
 use crate::model::CrankAngleIsolator;
 use crate::periodic::{self, FrcRequest};
 use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
-
-type Full = SVector<f64, 8>;
 
 struct PhiFlow<'m> {
     model: &'m CrankAngleIsolator,
@@ -192,8 +190,7 @@ impl Problem for PhiShooting<'_> {
 
     fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), ShootingError> {
         let (e, _, _) = integrate(self.model, x, p, &self.opts, None)?;
-        r[0] = e[0] - x[0] - TAU * self.turns;
-        r[1] = e[1] - x[1];
+        periodicity(&e, x, TAU * self.turns, r, None);
         Ok(())
     }
 
@@ -206,14 +203,7 @@ impl Problem for PhiShooting<'_> {
         jp: &mut [f64],
     ) -> Result<(), ShootingError> {
         let (e, _, _) = integrate(self.model, x, p, &self.opts, None)?;
-        r[0] = e[0] - x[0] - TAU * self.turns;
-        r[1] = e[1] - x[1];
-        jx[(0, 0)] = e[2] - 1.0;
-        jx[(1, 0)] = e[3];
-        jx[(0, 1)] = e[4];
-        jx[(1, 1)] = e[5] - 1.0;
-        jp[0] = e[6];
-        jp[1] = e[7];
+        periodicity(&e, x, TAU * self.turns, r, Some((jx, jp)));
         Ok(())
     }
 

@@ -138,7 +138,7 @@ impl<O: ForcedOscillator> Flow<'_, O> {
     }
 }
 
-type Full = SVector<f64, 8>;
+pub(crate) type Full = SVector<f64, 8>;
 
 impl<O: ForcedOscillator> System<f64, Full> for Flow<'_, O> {
     fn system(&self, theta: f64, z: &Full, dz: &mut Full) {
@@ -166,6 +166,28 @@ impl<O: ForcedOscillator> System<f64, Full> for Flow<'_, O> {
             }
             _ => false,
         }
+    }
+}
+
+/// The periodicity residual r = z(2 pi) - x - (shift, 0) of a shot whose end state `e` carries
+/// the variational matrix and the Omega-sensitivity after the state, and (if asked) its
+/// Jacobian in x and Omega.
+pub(crate) fn periodicity(
+    e: &Full,
+    x: &[f64],
+    shift: f64,
+    r: &mut [f64],
+    jacobian: Option<(&mut Mat<f64>, &mut [f64])>,
+) {
+    r[0] = e[0] - x[0] - shift;
+    r[1] = e[1] - x[1];
+    if let Some((jx, jp)) = jacobian {
+        jx[(0, 0)] = e[2] - 1.0;
+        jx[(1, 0)] = e[3];
+        jx[(0, 1)] = e[4];
+        jx[(1, 1)] = e[5] - 1.0;
+        jp[0] = e[6];
+        jp[1] = e[7];
     }
 }
 
@@ -390,8 +412,7 @@ impl<O: ForcedOscillator> Problem for ShootingProblem<'_, O> {
 
     fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), ShootingError> {
         let (shot, _, _) = integrate(self.model, x, p, &self.opts, None)?;
-        r[0] = shot.end[0] - x[0];
-        r[1] = shot.end[1] - x[1];
+        periodicity(&shot.end, x, 0.0, r, None);
         Ok(())
     }
 
@@ -404,15 +425,7 @@ impl<O: ForcedOscillator> Problem for ShootingProblem<'_, O> {
         jp: &mut [f64],
     ) -> Result<(), ShootingError> {
         let (shot, _, _) = integrate(self.model, x, p, &self.opts, None)?;
-        let e = shot.end;
-        r[0] = e[0] - x[0];
-        r[1] = e[1] - x[1];
-        jx[(0, 0)] = e[2] - 1.0;
-        jx[(1, 0)] = e[3];
-        jx[(0, 1)] = e[4];
-        jx[(1, 1)] = e[5] - 1.0;
-        jp[0] = e[6];
-        jp[1] = e[7];
+        periodicity(&shot.end, x, 0.0, r, Some((jx, jp)));
         Ok(())
     }
 

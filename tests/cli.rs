@@ -477,3 +477,61 @@ fn design_space_shards_merge_to_the_whole_grid() {
     ]);
     assert_fails_naming(&bad, &["--shard 3/2", "1 <= k <= n"]);
 }
+
+#[test]
+fn new_commands_reject_bad_input_naming_the_field() {
+    // The crank angle needs shooting; a turning crank needs a start.
+    let out = crank(&["frc", "--coordinate", "phi"]);
+    assert_fails_naming(&out, &["coordinate", "shooting"]);
+    let out = crank(&[
+        "frc",
+        "--coordinate",
+        "phi",
+        "--method",
+        "shooting",
+        "--turns",
+        "1",
+    ]);
+    assert_fails_naming(&out, &["starts"]);
+    let out = crank(&[
+        "frc",
+        "--coordinate",
+        "phi",
+        "--method",
+        "shooting",
+        "--inerter",
+        "classic",
+    ]);
+    assert_fails_naming(&out, &["inerter", "crank"]);
+    // Base excitation needs a positive amplitude.
+    let out = crank(&["frc", "--excitation", "base", "--fe", "-0.1"]);
+    assert_fails_naming(&out, &["f_e"]);
+    // A bifurcation map with an impossible range names it.
+    let dir = scratch("bifurcation-bad");
+    let text = std::fs::read_to_string("studies/bifurcation_map.toml")
+        .unwrap()
+        .replace("range = [0.005, 0.08]", "range = [0.08, 0.005]");
+    let spec = dir.join("map.toml");
+    std::fs::write(&spec, text).unwrap();
+    let out = crank(&[
+        "study",
+        spec.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_fails_naming(&out, &["`range`"]);
+    // Identification of a file that is not there names it.
+    let out = crank(&[
+        "identify",
+        "/nonexistent/test.csv",
+        "--r",
+        "0.015",
+        "--l",
+        "0.1",
+        "--flywheel-mass",
+        "1.787",
+        "--flywheel-radius",
+        "0.13",
+    ]);
+    assert_fails_naming(&out, &["/nonexistent/test.csv"]);
+}

@@ -143,12 +143,12 @@ fn check(s: &BifurcationSpec, path: &Path) -> Result<(), StudyError> {
     let [a, b] = s.range;
     if !(a > 0.0 && b > a && b.is_finite()) {
         return bad(format!(
-            "`fe_range` = {:?} must be [lo, hi] with 0 < lo < hi",
+            "`range` = {:?} must be [lo, hi] with 0 < lo < hi",
             s.range
         ));
     }
     if !(s.start >= a && s.start <= b) {
-        return bad(format!("`fe_start` = {} must lie in fe_range", s.start));
+        return bad(format!("`start` = {} must lie in `range`", s.start));
     }
     let [a, b] = s.omega_range;
     if !(a > 0.0 && b > a && b.is_finite()) {
@@ -180,7 +180,7 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
         dead_point_margin: s.dead_point_margin,
         starts: Vec::new(),
     };
-    // The fold of the response at fe_start.
+    // The fold of the response at `start`.
     let m0 = model(s, s.start).map_err(|e| solver("model", e))?;
     let r0 = frequency_response(&m0, &req(s.start), &opts)
         .map_err(|e| solver("frequency response", e))?;
@@ -193,7 +193,7 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
             solver(
                 "fold curve",
                 format!(
-                    "the response at F_e = {} has no fold to start from",
+                    "the response at the start value {} has no fold to start from",
                     s.start
                 ),
             )
@@ -389,9 +389,10 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
                 Parameter::Fe => "F_e",
                 Parameter::MuIn => "mu_in",
             },
-            m.cusp.map_or(String::new(), |(fe, w)| format!(
-                " at F_e = {fe:.6}, Omega = {w:.6}"
-            ))
+            m.cusp
+                .map_or("; no cusp in the range".to_owned(), |(q, w)| format!(
+                    "; ● cusp at {q:.6}, Omega = {w:.6}"
+                ))
         ),
         panels: vec![p],
         grid: (1, 1),

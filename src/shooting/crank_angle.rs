@@ -10,9 +10,9 @@
 use std::f64::consts::TAU;
 
 use faer::Mat;
-use ode_solvers::{Dopri5, OutputType, System};
+use ode_solvers::System;
 
-use super::{periodic_max, periodicity, Full, ShootingError, ShootingOptions};
+use super::{periodic_max, periodicity, run_flow, Full, ShootingError, ShootingOptions};
 use crate::continuation::{self, MonitorSpec, Problem};
 use crate::linalg::multipliers;
 use crate::model::CrankAngleIsolator;
@@ -55,7 +55,8 @@ impl System<f64, Full> for PhiFlow<'_> {
     }
 }
 
-/// Integrates state, variational matrix and Omega-sensitivity over one period.
+/// Integrates state, variational matrix and Omega-sensitivity over one period; the end state
+/// is that of a sparse run (zeros with dense output).
 fn integrate(
     model: &CrankAngleIsolator,
     x: &[f64],
@@ -63,55 +64,10 @@ fn integrate(
     opts: &ShootingOptions,
     dense: Option<usize>,
 ) -> Result<(Full, Vec<f64>, Vec<Full>), ShootingError> {
-    if !(omega.is_finite() && omega > 0.0) || x.iter().any(|v| !v.is_finite()) {
-        return Err(ShootingError::Integration {
-            omega,
-            message: "non-finite state or frequency".into(),
-        });
-    }
-    let z0 = Full::from_column_slice(&[x[0], x[1], 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
-    let dx = dense.map_or(TAU, |m| TAU / m as f64);
-    let mut solver = Dopri5::from_param(
-        PhiFlow { model, omega },
-        0.0,
-        TAU,
-        dx,
-        z0,
-        opts.rtol,
-        opts.atol,
-        0.9,
-        0.04,
-        0.2,
-        10.0,
-        TAU / 8.0,
-        0.0,
-        1_000_000,
-        1000,
-        if dense.is_some() {
-            OutputType::Dense
-        } else {
-            OutputType::Sparse
-        },
-    );
-    solver.integrate().map_err(|e| ShootingError::Integration {
-        omega,
-        message: e.to_string(),
+    let (end, ts, zs) = run_flow(PhiFlow { model, omega }, x, omega, opts, dense, TAU, || {
+        Ok(())
     })?;
-    let (ts, zs) = (solver.x_out().clone(), solver.y_out().clone());
-    let end = *zs.last().ok_or_else(|| ShootingError::Integration {
-        omega,
-        message: "no output".into(),
-    })?;
-    if dense.is_none()
-        && ((ts.last().copied().unwrap_or(0.0) - TAU).abs() > 1e-9
-            || end.iter().any(|v| !v.is_finite()))
-    {
-        return Err(ShootingError::Integration {
-            omega,
-            message: "the integration did not reach the end of the period".into(),
-        });
-    }
-    Ok((end, ts, zs))
+    Ok((end.unwrap_or_else(Full::zeros), ts, zs))
 }
 
 /// Shooting in the crank angle for periodic responses with `turns` whole crank turns per period.

@@ -215,12 +215,6 @@ fn integrate_to<O: ForcedOscillator>(
     dense: Option<usize>,
     end_phase: f64,
 ) -> Result<(Shot, Vec<f64>, Vec<Full>), ShootingError> {
-    if !(omega.is_finite() && omega > 0.0) || x.iter().any(|v| !v.is_finite()) {
-        return Err(ShootingError::Integration {
-            omega,
-            message: "non-finite state or frequency".into(),
-        });
-    }
     let flag = Cell::new(None);
     let flow = Flow {
         model,
@@ -228,6 +222,43 @@ fn integrate_to<O: ForcedOscillator>(
         stroke: model.stroke(),
         out_of_stroke: &flag,
     };
+    let (end, ts, zs) = run_flow(flow, x, omega, opts, dense, end_phase, || {
+        match flag.get() {
+            Some(theta) => Err(ShootingError::BeyondDeadPoint { omega, theta }),
+            None => Ok(()),
+        }
+    })?;
+    Ok((
+        Shot {
+            end: end.unwrap_or_else(Full::zeros),
+        },
+        ts,
+        zs,
+    ))
+}
+
+/// A flow's end state (None with dense output), output phases and states.
+pub(crate) type FlowRun = (Option<Full>, Vec<f64>, Vec<Full>);
+
+/// Integrates a phase-form flow with its variational and Omega-sensitivity state, from
+/// (x, identity, 0) over [0, end_phase], by Dopri5; `check` runs right after the integration
+/// (the Y flow's dead-point flag). Returns the end state (None with dense output, whose last
+/// point may be off) and the outputs.
+pub(crate) fn run_flow<S: System<f64, Full>>(
+    flow: S,
+    x: &[f64],
+    omega: f64,
+    opts: &ShootingOptions,
+    dense: Option<usize>,
+    end_phase: f64,
+    check: impl FnOnce() -> Result<(), ShootingError>,
+) -> Result<FlowRun, ShootingError> {
+    if !(omega.is_finite() && omega > 0.0) || x.iter().any(|v| !v.is_finite()) {
+        return Err(ShootingError::Integration {
+            omega,
+            message: "non-finite state or frequency".into(),
+        });
+    }
     let z0 = Full::from_column_slice(&[x[0], x[1], 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
     let dx = dense.map_or(end_phase, |m| end_phase / m as f64);
     let mut solver = Dopri5::from_param(
@@ -253,22 +284,19 @@ fn integrate_to<O: ForcedOscillator>(
         },
     );
     let res = solver.integrate();
-    if let Some(theta) = flag.get() {
-        return Err(ShootingError::BeyondDeadPoint { omega, theta });
-    }
+    check()?;
     res.map_err(|e| ShootingError::Integration {
         omega,
         message: e.to_string(),
     })?;
     let (ts, zs) = (solver.x_out().clone(), solver.y_out().clone());
-    let end = match dense {
-        // The Dense output's last point may be off: integrate the end state separately.
-        Some(_) => return Ok((Shot { end: Full::zeros() }, ts, zs)),
-        None => *zs.last().ok_or_else(|| ShootingError::Integration {
-            omega,
-            message: "no output".into(),
-        })?,
-    };
+    if dense.is_some() {
+        return Ok((None, ts, zs));
+    }
+    let end = *zs.last().ok_or_else(|| ShootingError::Integration {
+        omega,
+        message: "no output".into(),
+    })?;
     if (ts.last().copied().unwrap_or(0.0) - end_phase).abs() > 1e-9
         || end.iter().any(|v| !v.is_finite())
     {
@@ -277,7 +305,7 @@ fn integrate_to<O: ForcedOscillator>(
             message: "the integration did not reach the end of the period".into(),
         });
     }
-    Ok((Shot { end }, ts, zs))
+    Ok((Some(end), ts, zs))
 }
 
 /// Single shooting as a continuation problem in Omega; each point is a [`ResponsePoint`].

@@ -306,6 +306,36 @@ pub fn assemble<E: From<PeriodicError>>(
     Ok(branches)
 }
 
+/// The branches of a crank-angle problem with `turns` whole turns per period: as [`assemble`]
+/// for a swinging crank; from the given starts only for a turning crank, which has no
+/// small-amplitude guess at the ends of the range.
+pub fn assemble_turning<E: From<PeriodicError>>(
+    req: &FrcRequest,
+    turns: i32,
+    run: impl Fn(f64, Option<(f64, f64)>, f64) -> Result<ResponseBranch, E>,
+) -> Result<Vec<ResponseBranch>, E> {
+    if turns == 0 {
+        return assemble(req, run);
+    }
+    if req.starts.is_empty() {
+        return Err(PeriodicError::InvalidOption {
+            field: "starts",
+            value: 0.0,
+            allowed: "at least one start (omega, amplitude = phi(0), sine = dphi/dtheta(0)) for a turning crank",
+        }
+        .into());
+    }
+    let mut out: Vec<ResponseBranch> = Vec::new();
+    for s in &req.starts {
+        let g = Some((s.amplitude, s.sine));
+        let b = join(run(s.omega, g, -1.0)?, run(s.omega, g, 1.0)?);
+        if !out.iter().any(|x| x.shares_end_with(&b)) {
+            out.push(b);
+        }
+    }
+    Ok(out)
+}
+
 /// A first guess at Omega: the response of the oscillator linearised about y = 0,
 /// as (a_1, b_1) of y = a_1 cos(theta) + b_1 sin(theta).
 pub fn linear_guess<O: ForcedOscillator>(model: &O, omega: f64) -> (f64, f64) {

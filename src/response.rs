@@ -33,9 +33,26 @@ pub struct ResponsePoint {
     pub harmonics: usize,
     /// HB only: share of the amplitude in the upper half of the harmonics (convergence check).
     pub tail_share: Option<f64>,
+    /// Crank-angle solvers only: how the crank moves (None for the slider coordinate Y, where
+    /// the crank always swings on one side of the dead points).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<CrankMotion>,
     /// The solver's unknowns at this point (HB coefficients [c0, a1, b1, ...] or the shooting
     /// initial state [y(0), dy/dtheta(0)]), to restart or re-solve from it.
     pub state: Vec<f64>,
+}
+
+/// How the crank moves over a period of a periodic response.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CrankMotion {
+    /// It swings back and forth on one side of the dead points (what Y describes).
+    Swinging,
+    /// It swings back over a dead point: the slider reaches the end of its stroke and reverses
+    /// while the crank goes on, then comes back.
+    OverDeadPoint,
+    /// It turns whole turns per period: the slider reverses twice per turn.
+    Turning,
 }
 
 /// The kinds of events on a branch.

@@ -187,7 +187,7 @@ struct FrcArgs {
     #[arg(long, value_name = "OMEGA:AMPLITUDE")]
     start: Vec<String>,
     /// Coordinate: y (the slider, eq 32) or phi (the crank angle, which goes over the dead
-    /// points; needs --method shooting).
+    /// points; force excitation, with --method hb or shooting).
     #[arg(long, value_enum, default_value = "y")]
     coordinate: CoordinateArg,
     /// With --coordinate phi: whole crank turns per forcing period (0 swings back, 1 turns).

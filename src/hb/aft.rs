@@ -35,11 +35,7 @@ pub struct HarmonicBalance<'m, O: ForcedOscillator> {
     pub model: &'m O,
     h: usize,
     n: usize,
-    fwd: Arc<dyn RealToComplex<f64>>,
-    inv: Arc<dyn ComplexToReal<f64>>,
-    spec: Vec<C>,
-    scratch_f: Vec<C>,
-    scratch_i: Vec<C>,
+    fft: Transform,
     /// Time samples of g, dg/dy, dg/dv, dg/da, dg/dOmega (FFT inputs, overwritten by it).
     time: [Vec<f64>; 5],
     /// Samples of y, dy/dtheta, d2y/dtheta2.
@@ -79,19 +75,12 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
                 allowed: "even and >= 2H + 2",
             });
         }
-        let mut planner = RealFftPlanner::<f64>::new();
-        let fwd = planner.plan_fft_forward(samples);
-        let inv = planner.plan_fft_inverse(samples);
         let m = samples / 2 + 1;
         Ok(Self {
             model,
             h: harmonics,
             n: samples,
-            scratch_f: fwd.make_scratch_vec(),
-            scratch_i: inv.make_scratch_vec(),
-            fwd,
-            inv,
-            spec: vec![C::default(); m],
+            fft: Transform::new(samples),
             time: std::array::from_fn(|_| vec![0.0; samples]),
             y: vec![0.0; samples],
             yt: vec![0.0; samples],
@@ -122,16 +111,12 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
 
     /// Inverse real FFT of the coefficients scaled by (i k)^order into `out`.
     fn synth(&mut self, x: &[f64], order: u32, which: u8) {
-        fill_spectrum(x, self.h, order, &mut self.spec);
         let out = match which {
             0 => &mut self.y,
             1 => &mut self.yt,
             _ => &mut self.ytt,
         };
-        // The spectrum is Hermitian by construction (real DC, zero Nyquist), so this cannot fail.
-        let _ = self
-            .inv
-            .process_with_scratch(&mut self.spec, out, &mut self.scratch_i);
+        self.fft.synth(x, self.h, order, out);
     }
 
     /// Forward real FFT of time buffer `which`, normalised by 1/N, into its spectrum.
@@ -144,11 +129,7 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
             3 => &mut self.sga,
             _ => &mut self.sgo,
         };
-        let _ = self
-            .fwd
-            .process_with_scratch(input, out, &mut self.scratch_f);
-        let s = 1.0 / self.n as f64;
-        out.iter_mut().for_each(|c| *c *= s);
+        self.fft.analyse(input, out);
     }
 
     /// Samples y, y', y'' at the current coefficients and checks them against the stroke.
@@ -226,37 +207,8 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
         let xi = self.model.xi();
         let h = self.h;
         let dim = self.dim();
-        // Two-sided spectra of dg/dy, dg/da, dg/dv on harmonics -2H..2H (offset 2H).
-        let off = 2 * h as i64;
-        for m in -off..=off {
-            let i = (m + off) as usize;
-            self.ext[0][i] = self.coef(&self.sgy, m);
-            self.ext[1][i] = self.coef(&self.sga, m);
-            self.ext[2][i] = self.coef(&self.sgv, m);
-        }
-        let [ey, ea, ev] = &self.ext;
-        let o = 2 * h;
-        // Column of c0: dg/dy itself.
-        for j in 0..=h {
-            put(jx, j, 0, ey[o + j]);
-        }
-        let inv_2i = C::new(0.0, -0.5);
-        for k in 1..=h {
-            let kw = k as f64 * omega;
-            let k2w2 = kw * kw;
-            for j in 0..=h {
-                let (m, p) = (o + j - k, o + j + k);
-                let wm = ey[m] - ea[m] * k2w2;
-                let wp = ey[p] - ea[p] * k2w2;
-                let (gvm, gvp) = (ev[m], ev[p]);
-                // a_k: W cos(k theta) - k Omega G_v sin(k theta)
-                let pa = (wm + wp) * 0.5 - (gvm - gvp) * inv_2i * kw;
-                // b_k: W sin(k theta) + k Omega G_v cos(k theta)
-                let pb = (wm - wp) * inv_2i + (gvm + gvp) * (0.5 * kw);
-                put(jx, j, 2 * k - 1, pa);
-                put(jx, j, 2 * k, pb);
-            }
-        }
+        let [sgy, sga, sgv] = [&self.sgy, &self.sga, &self.sgv];
+        convolution_jacobian([sgy, sga, sgv], n, h, omega, &mut self.ext, jx);
         // Linear part.
         jx[(0, 0)] += 1.0;
         for k in 1..=h {
@@ -279,24 +231,111 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
         debug_assert_eq!(jx.nrows(), dim);
         Ok(())
     }
+}
 
-    /// The normalised complex coefficient of harmonic m (any integer) of a sampled signal.
-    #[inline]
-    fn coef(&self, s: &[C], m: i64) -> C {
-        let n = self.n as i64;
-        // |m| <= 2H <= N/2 with the default oversampling: no wrap-around.
-        if m.abs() <= n / 2 {
-            return if m >= 0 {
-                s[m as usize]
-            } else {
-                s[(-m) as usize].conj()
-            };
+/// Real FFT plans and buffers for N samples per period: synthesis of a Fourier series and its
+/// theta-derivatives, analysis of a sampled signal.
+pub(crate) struct Transform {
+    n: usize,
+    fwd: Arc<dyn RealToComplex<f64>>,
+    inv: Arc<dyn ComplexToReal<f64>>,
+    spec: Vec<C>,
+    scratch_f: Vec<C>,
+    scratch_i: Vec<C>,
+}
+
+impl Transform {
+    /// Plans for n (even) samples.
+    pub(crate) fn new(n: usize) -> Self {
+        let mut planner = RealFftPlanner::<f64>::new();
+        let fwd = planner.plan_fft_forward(n);
+        let inv = planner.plan_fft_inverse(n);
+        Self {
+            n,
+            scratch_f: fwd.make_scratch_vec(),
+            scratch_i: inv.make_scratch_vec(),
+            fwd,
+            inv,
+            spec: vec![C::default(); n / 2 + 1],
         }
-        let m = m.rem_euclid(n);
-        if m <= n / 2 {
-            s[m as usize]
-        } else {
-            s[(n - m) as usize].conj()
+    }
+
+    /// The `order`-th theta-derivative of the series x (h harmonics) at the n phases, into out.
+    pub(crate) fn synth(&mut self, x: &[f64], h: usize, order: u32, out: &mut [f64]) {
+        fill_spectrum(x, h, order, &mut self.spec);
+        // The spectrum is Hermitian by construction (real DC, zero Nyquist), so this cannot fail.
+        let _ = self
+            .inv
+            .process_with_scratch(&mut self.spec, out, &mut self.scratch_i);
+    }
+
+    /// The half spectrum of the samples in `input` (overwritten), normalised by 1/n, into out.
+    pub(crate) fn analyse(&mut self, input: &mut [f64], out: &mut [C]) {
+        let _ = self
+            .fwd
+            .process_with_scratch(input, out, &mut self.scratch_f);
+        let s = 1.0 / self.n as f64;
+        out.iter_mut().for_each(|c| *c *= s);
+    }
+}
+
+/// The normalised complex coefficient of harmonic m (any integer) of a signal sampled at n
+/// points, from its half spectrum s.
+#[inline]
+fn coef(s: &[C], n: usize, m: i64) -> C {
+    let n = n as i64;
+    // |m| <= 2H <= N/2 with the default oversampling: no wrap-around.
+    let m = if m.abs() <= n / 2 { m } else { m.rem_euclid(n) };
+    let m = if m > n / 2 { m - n } else { m };
+    if m >= 0 {
+        s[m as usize]
+    } else {
+        s[(-m) as usize].conj()
+    }
+}
+
+/// Writes into jx the exact Jacobian, with respect to the coefficients x, of the harmonic
+/// projection of a sampled signal s(q, q', q'') (q' = Omega dq/dtheta, q'' = Omega^2
+/// d2q/dtheta2), given the normalised half spectra of ds/dq, ds/dq'' and ds/dq' (in that
+/// order): each basis function convolved with them (circular indices). `ext` is scratch of
+/// 4H + 1 entries each.
+pub(crate) fn convolution_jacobian(
+    spectra: [&[C]; 3],
+    n: usize,
+    h: usize,
+    omega: f64,
+    ext: &mut [Vec<C>; 3],
+    jx: &mut Mat<f64>,
+) {
+    // Two-sided spectra on harmonics -2H..2H (offset 2H).
+    let off = 2 * h as i64;
+    for m in -off..=off {
+        let i = (m + off) as usize;
+        for (e, s) in ext.iter_mut().zip(spectra) {
+            e[i] = coef(s, n, m);
+        }
+    }
+    let [ey, ea, ev] = &*ext;
+    let o = 2 * h;
+    // Column of c0: ds/dq itself.
+    for j in 0..=h {
+        put(jx, j, 0, ey[o + j]);
+    }
+    let inv_2i = C::new(0.0, -0.5);
+    for k in 1..=h {
+        let kw = k as f64 * omega;
+        let k2w2 = kw * kw;
+        for j in 0..=h {
+            let (m, p) = (o + j - k, o + j + k);
+            let wm = ey[m] - ea[m] * k2w2;
+            let wp = ey[p] - ea[p] * k2w2;
+            let (gvm, gvp) = (ev[m], ev[p]);
+            // a_k: W cos(k theta) - k Omega G_v sin(k theta)
+            let pa = (wm + wp) * 0.5 - (gvm - gvp) * inv_2i * kw;
+            // b_k: W sin(k theta) + k Omega G_v cos(k theta)
+            let pb = (wm - wp) * inv_2i + (gvm + gvp) * (0.5 * kw);
+            put(jx, j, 2 * k - 1, pa);
+            put(jx, j, 2 * k, pb);
         }
     }
 }
@@ -322,9 +361,7 @@ fn check_finite(r: &[f64], omega: f64) -> Result<(), HbError> {
 /// Exact evaluation of a band-limited Fourier series on a grid of m phases by an inverse real FFT
 /// with a cached plan: y, dy/dtheta and d2y/dtheta2 at theta_i = 2 pi i / m.
 pub struct Dense {
-    inv: Arc<dyn ComplexToReal<f64>>,
-    scratch: Vec<C>,
-    spec: Vec<C>,
+    fft: Transform,
     /// y at the grid phases.
     pub y: Vec<f64>,
     /// dy/dtheta at the grid phases.
@@ -337,11 +374,8 @@ impl Dense {
     /// A grid of m phases (rounded up to an even number).
     pub fn new(m: usize) -> Self {
         let m = m.max(4).next_multiple_of(2);
-        let inv = RealFftPlanner::<f64>::new().plan_fft_inverse(m);
         Self {
-            scratch: inv.make_scratch_vec(),
-            spec: vec![C::default(); m / 2 + 1],
-            inv,
+            fft: Transform::new(m),
             y: vec![0.0; m],
             yt: vec![0.0; m],
             ytt: vec![0.0; m],
@@ -360,18 +394,10 @@ impl Dense {
 
     /// Evaluates the series with coefficients x (H must be below m / 2).
     pub fn eval(&mut self, x: &[f64]) {
-        let h = ((x.len() - 1) / 2).min(self.spec.len().saturating_sub(2));
-        for order in 0..3 {
-            fill_spectrum(x, h, order, &mut self.spec);
-            let out = match order {
-                0 => &mut self.y,
-                1 => &mut self.yt,
-                _ => &mut self.ytt,
-            };
-            let _ = self
-                .inv
-                .process_with_scratch(&mut self.spec, out, &mut self.scratch);
-        }
+        let h = ((x.len() - 1) / 2).min(self.len() / 2 - 1);
+        self.fft.synth(x, h, 0, &mut self.y);
+        self.fft.synth(x, h, 1, &mut self.yt);
+        self.fft.synth(x, h, 2, &mut self.ytt);
     }
 }
 

@@ -7,6 +7,7 @@ pub mod augmented;
 pub mod floquet;
 pub mod fold;
 pub mod free;
+pub mod phi;
 
 use faer::Mat;
 use serde::{Deserialize, Serialize};
@@ -337,6 +338,7 @@ pub fn outputs<O: ForcedOscillator>(
         multipliers: fl.map(|f| f.multipliers).unwrap_or_default(),
         harmonics: h,
         tail_share: Some(tail_share(x)),
+        motion: None,
         state: x.to_vec(),
     }
 }
@@ -389,6 +391,40 @@ fn trace_branch<O: ForcedOscillator>(
     Ok(periodic::convert(&branch, harmonics, limits))
 }
 
+/// One branch traced by `trace(H)` with the harmonics chosen by `harmonics`: the given H, or H
+/// doubled (from `start` up to `max`) until the top half of the harmonics carries less than
+/// `tol` of the amplitude at every point.
+pub(crate) fn with_harmonics(
+    harmonics: Harmonics,
+    trace: impl Fn(usize) -> Result<ResponseBranch, HbError>,
+) -> Result<ResponseBranch, HbError> {
+    match harmonics {
+        Harmonics::Fixed(h) => trace(h),
+        Harmonics::Auto { tol, start, max } => {
+            if !(tol > 0.0 && tol < 1.0) {
+                return Err(HbError::InvalidOption {
+                    field: "harmonics.tol",
+                    value: tol,
+                    allowed: "(0, 1)",
+                });
+            }
+            let mut h = start.max(2);
+            loop {
+                let b = trace(h)?;
+                let worst = b
+                    .points
+                    .iter()
+                    .filter_map(|p| p.tail_share)
+                    .fold(0.0, f64::max);
+                if worst < tol || 2 * h > max {
+                    return Ok(b);
+                }
+                h *= 2;
+            }
+        }
+    }
+}
+
 /// Every branch over [omega_min, omega_max]: continuation from both ends, merged where they
 /// are one branch, with H chosen per branch when `opts.harmonics` is automatic.
 pub fn frequency_response<O: ForcedOscillator>(
@@ -398,32 +434,10 @@ pub fn frequency_response<O: ForcedOscillator>(
 ) -> Result<FrequencyResponse, HbError> {
     req.validate()?;
     opts.continuation.validate()?;
-    let run = |omega0: f64, amp: Option<(f64, f64)>, dir: f64| -> Result<ResponseBranch, HbError> {
-        match opts.harmonics {
-            Harmonics::Fixed(h) => trace_branch(model, req, opts, h, omega0, amp, dir),
-            Harmonics::Auto { tol, start, max } => {
-                if !(tol > 0.0 && tol < 1.0) {
-                    return Err(HbError::InvalidOption {
-                        field: "harmonics.tol",
-                        value: tol,
-                        allowed: "(0, 1)",
-                    });
-                }
-                let mut h = start.max(2);
-                loop {
-                    let b = trace_branch(model, req, opts, h, omega0, amp, dir)?;
-                    let worst = b
-                        .points
-                        .iter()
-                        .filter_map(|p| p.tail_share)
-                        .fold(0.0, f64::max);
-                    if worst < tol || 2 * h > max {
-                        return Ok(b);
-                    }
-                    h *= 2;
-                }
-            }
-        }
+    let run = |omega0: f64, amp: Option<(f64, f64)>, dir: f64| {
+        with_harmonics(opts.harmonics, |h| {
+            trace_branch(model, req, opts, h, omega0, amp, dir)
+        })
     };
     let branches = periodic::assemble(req, run)?;
     Ok(FrequencyResponse {

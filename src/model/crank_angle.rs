@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use super::error::{positive, ModelError};
 use super::inerter::AnyInerter;
 use super::isolator::NondimIsolator;
+use crate::response::CrankMotion;
 
 /// The crank isolator in the crank angle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -43,6 +44,21 @@ pub struct Position {
     pub y_phi: f64,
     /// d2Y/dphi2.
     pub y_phiphi: f64,
+    /// d3Y/dphi3.
+    pub y_phiphiphi: f64,
+}
+
+/// The crank-angle residual and its partial derivatives at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhiPartials {
+    /// The residual R(phi, phi', phi'', theta).
+    pub r: f64,
+    /// dR/dphi.
+    pub d_phi: f64,
+    /// dR/dphi'.
+    pub d_v: f64,
+    /// dR/dphi'' (the mass Y_phi^2 + mu_in).
+    pub d_a: f64,
 }
 
 impl CrankAngleIsolator {
@@ -67,14 +83,82 @@ impl CrankAngleIsolator {
         })
     }
 
-    /// Y and its phi-derivatives (the geometry above).
+    /// Y and its phi-derivatives (the geometry above). With S^2 = L^2 - sin^2(phi):
+    /// S S_1 = -sin(2 phi) / 2, S_2 = -(cos(2 phi) + S_1^2) / S, S_3 = (2 sin(2 phi) - 3 S_1 S_2) / S
+    /// (S_k the k-th derivative), and Y = X_B0 - cos(phi) - S.
     pub fn position(&self, phi: f64) -> Position {
         let (s, c) = phi.sin_cos();
+        let (s2, c2) = (2.0 * s * c, c * c - s * s);
         let sq = (self.l_ratio * self.l_ratio - s * s).sqrt();
-        let y = self.xb0_ratio - c - sq;
-        let y_phi = s * (1.0 + c / sq);
-        let y_phiphi = c + (c * c - s * s) / sq + s * s * c * c / (sq * sq * sq);
-        Position { y, y_phi, y_phiphi }
+        let d1 = -0.5 * s2 / sq;
+        let d2 = -(c2 + d1 * d1) / sq;
+        let d3 = (2.0 * s2 - 3.0 * d1 * d2) / sq;
+        Position {
+            y: self.xb0_ratio - c - sq,
+            y_phi: s - d1,
+            y_phiphi: c - d2,
+            y_phiphiphi: -s - d3,
+        }
+    }
+
+    /// The residual of the equation of motion and its partials in phi, phi' and phi'' (for the
+    /// harmonic balance and the Floquet analysis in phi).
+    pub fn partials(&self, phi: f64, phi_t: f64, phi_tt: f64, theta: f64) -> PhiPartials {
+        let p = self.position(phi);
+        let (y1, y2, y3) = (p.y_phi, p.y_phiphi, p.y_phiphiphi);
+        let (v, a, f) = (phi_t, phi_tt, self.f_e * theta.cos());
+        let xi2 = 2.0 * self.xi;
+        PhiPartials {
+            r: (y1 * y1 + self.mu_in) * a + y1 * y2 * v * v + xi2 * y1 * y1 * v + p.y * y1 - f * y1,
+            d_phi: 2.0 * y1 * y2 * a
+                + (y2 * y2 + y1 * y3) * v * v
+                + 2.0 * xi2 * y1 * y2 * v
+                + y1 * y1
+                + p.y * y2
+                - f * y2,
+            d_v: 2.0 * y1 * y2 * v + xi2 * y1 * y1,
+            d_a: y1 * y1 + self.mu_in,
+        }
+    }
+
+    /// The crank angle at rest, Y(phi) = 0, by bisection on (0, pi) (Y increases with phi there).
+    pub fn rest_angle(&self) -> f64 {
+        let (mut a, mut b) = (0.0, std::f64::consts::PI);
+        for _ in 0..200 {
+            let m = 0.5 * (a + b);
+            if self.position(m).y < 0.0 {
+                a = m;
+            } else {
+                b = m;
+            }
+        }
+        0.5 * (a + b)
+    }
+
+    /// The small swing about the rest angle at frequency omega, from the response linearised
+    /// there (effective mass 1 + mu_in / Y_phi^2): phi = rest + a cos(theta) + b sin(theta),
+    /// returned as (rest, a, b). The first guess of the crank-angle solvers.
+    pub fn linear_swing(&self, omega: f64) -> (f64, f64, f64) {
+        let rest = self.rest_angle();
+        let slope = self.position(rest).y_phi;
+        let m_eff = 1.0 + self.mu_in / (slope * slope);
+        let (re, im) = (1.0 - m_eff * omega * omega, 2.0 * self.xi * omega);
+        let d = re * re + im * im;
+        (rest, self.f_e * re / d / slope, self.f_e * im / d / slope)
+    }
+
+    /// How the crank moves over one period, from its angle at phases covering the period and
+    /// the whole turns it makes per period.
+    pub fn motion(phi: &[f64], turns: i32) -> CrankMotion {
+        if turns != 0 {
+            return CrankMotion::Turning;
+        }
+        // Dead points at phi = k pi: a swing that crosses one reverses the slider there.
+        let side = |p: f64| (p / std::f64::consts::PI).floor();
+        match phi.first() {
+            Some(&p0) if phi.iter().any(|&p| side(p) != side(p0)) => CrankMotion::OverDeadPoint,
+            _ => CrankMotion::Swinging,
+        }
     }
 
     /// phi'' from the equation of motion at (phi, phi') and phase theta.

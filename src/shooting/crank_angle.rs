@@ -97,6 +97,7 @@ impl<'m> PhiShooting<'m> {
         let md = &self.model;
         let fe = md.f_e;
         let (mut ft, mut ys, mut fi) = (Vec::new(), Vec::new(), Vec::new());
+        let phis: Vec<f64> = zs.iter().take(m).map(|z| z[0]).collect();
         for (theta, z) in ts.iter().zip(&zs).take(m) {
             let w = omega * z[1];
             let a = md.acceleration(z[0], w, *theta);
@@ -131,6 +132,7 @@ impl<'m> PhiShooting<'m> {
             multipliers: mult,
             harmonics: 0,
             tail_share: None,
+            motion: Some(CrankAngleIsolator::motion(&phis, self.turns as i32)),
             state: x.to_vec(),
         })
     }
@@ -192,7 +194,6 @@ pub fn frequency_response(
 ) -> Result<FrequencyResponse, ShootingError> {
     req.validate()?;
     opts.validate()?;
-    let rest = rest_angle(model);
     let run =
         |omega0: f64, amp: Option<(f64, f64)>, dir: f64| -> Result<ResponseBranch, ShootingError> {
             let mut problem = PhiShooting::new(model, turns, opts.clone());
@@ -202,42 +203,15 @@ pub fn frequency_response(
             let x0 = match (amp, turns) {
                 (Some((a, b)), _) => vec![a, b],
                 (None, 0) => {
-                    // Small swing about the rest angle: the linearised response in Y mapped to phi.
-                    let slope = model.position(rest).y_phi;
-                    let m_eff = 1.0 + model.mu_in / (slope * slope);
-                    let w2 = omega0 * omega0;
-                    let (re, im) = (1.0 - m_eff * w2, 2.0 * model.xi * omega0);
-                    let d = re * re + im * im;
-                    let (a, b) = (model.f_e * re / d, model.f_e * im / d);
-                    vec![rest + a / slope, b / slope]
+                    let (rest, a, b) = model.linear_swing(omega0);
+                    vec![rest + a, b]
                 }
                 (None, _) => vec![0.0, turns as f64],
             };
             let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
             Ok(periodic::convert(&branch, 0, None))
         };
-    let branches = if turns == 0 {
-        periodic::assemble(req, run)?
-    } else {
-        // A turning crank has no small-amplitude guess at the ends of the range: trace from the
-        // given starts (omega, amplitude = phi(0), sine = dphi/dtheta(0)) only.
-        if req.starts.is_empty() {
-            return Err(ShootingError::InvalidOption {
-                field: "starts",
-                value: 0.0,
-                allowed: "at least one start (omega, amplitude = phi(0), sine = dphi/dtheta(0)) for a turning crank",
-            });
-        }
-        let mut out: Vec<ResponseBranch> = Vec::new();
-        for s in &req.starts {
-            let g = Some((s.amplitude, s.sine));
-            let b = periodic::join(run(s.omega, g, -1.0)?, run(s.omega, g, 1.0)?);
-            if !out.iter().any(|x| x.shares_end_with(&b)) {
-                out.push(b);
-            }
-        }
-        out
-    };
+    let branches = periodic::assemble_turning(req, turns, run)?;
     Ok(FrequencyResponse {
         method: format!("shooting_phi_turns_{turns}"),
         omega_min: req.omega_min,
@@ -245,18 +219,4 @@ pub fn frequency_response(
         dead_point_margin: 0.0,
         branches,
     })
-}
-
-/// The crank angle at rest, Y(phi) = 0, by bisection on (0, pi) (Y increases with phi there).
-pub fn rest_angle(model: &CrankAngleIsolator) -> f64 {
-    let (mut a, mut b) = (0.0, std::f64::consts::PI);
-    for _ in 0..200 {
-        let m = 0.5 * (a + b);
-        if model.position(m).y < 0.0 {
-            a = m;
-        } else {
-            b = m;
-        }
-    }
-    0.5 * (a + b)
 }

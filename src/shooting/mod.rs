@@ -407,6 +407,7 @@ impl<'m, O: ForcedOscillator> ShootingProblem<'m, O> {
             multipliers: mu,
             harmonics: 0,
             tail_share: None,
+            motion: None,
             state: x.to_vec(),
         })
     }

@@ -104,8 +104,8 @@ pub struct FrcSpec {
     /// Force on the mass (eq 32) or harmonic base motion (TR is then the absolute displacement
     /// transmissibility).
     pub excitation: Excitation,
-    /// Coordinate: the slider displacement Y (eq 32) or the crank angle phi (shooting only; goes
-    /// over the dead points).
+    /// Coordinate: the slider displacement Y (eq 32) or the crank angle phi (goes over the dead
+    /// points; force excitation).
     pub coordinate: Coordinate,
     /// Crank-angle responses only: whole crank turns per forcing period (0 swings back; 1 turns
     /// once, traced from `starts` with amplitude = phi(0) and sine = dphi/dtheta(0)).
@@ -226,12 +226,8 @@ impl FrcSpec {
             message,
         };
         if self.coordinate == Coordinate::Phi {
-            if self.excitation != Excitation::Force || self.method != Method::Shooting {
-                return Err(invalid(
-                    "coordinate",
-                    "\"phi\"",
-                    "with method = \"shooting\" and force excitation",
-                ));
+            if self.excitation != Excitation::Force {
+                return Err(invalid("coordinate", "\"phi\"", "with force excitation"));
             }
             let ca = crate::model::CrankAngleIsolator::new(&iso).map_err(|source| {
                 StudyError::Model {
@@ -239,13 +235,19 @@ impl FrcSpec {
                     source,
                 }
             })?;
-            let sopts = crate::shooting::ShootingOptions {
-                continuation: opts.continuation,
-                samples: 1024,
-                ..Default::default()
+            return match self.method {
+                Method::Hb => hb::phi::frequency_response(&ca, &req, &opts, self.turns)
+                    .map_err(|e| err(e.to_string())),
+                Method::Shooting => {
+                    let sopts = crate::shooting::ShootingOptions {
+                        continuation: opts.continuation,
+                        samples: 1024,
+                        ..Default::default()
+                    };
+                    crate::shooting::crank_angle::frequency_response(&ca, &req, &sopts, self.turns)
+                        .map_err(|e| err(e.to_string()))
+                }
             };
-            return crate::shooting::crank_angle::frequency_response(&ca, &req, &sopts, self.turns)
-                .map_err(|e| err(e.to_string()));
         }
         match self.excitation {
             Excitation::Force => self.solve(&iso, &req, opts).map_err(err),
@@ -309,6 +311,8 @@ pub struct CsvRow {
     pub inerter_force_peak: f64,
     /// Harmonics.
     pub harmonics: usize,
+    /// Crank-angle solvers: swinging, over_dead_point or turning (empty for Y).
+    pub motion: String,
 }
 
 /// The CSV rows of a response.
@@ -327,6 +331,15 @@ pub fn csv_rows(resp: &FrequencyResponse) -> Vec<CsvRow> {
                 stable: p.stable,
                 inerter_force_peak: p.inerter_force_peak,
                 harmonics: p.harmonics,
+                motion: p
+                    .motion
+                    .map(|m| {
+                        serde_json::to_value(m)
+                            .ok()
+                            .and_then(|v| v.as_str().map(str::to_owned))
+                            .unwrap_or_default()
+                    })
+                    .unwrap_or_default(),
             })
         })
         .collect()

@@ -1,0 +1,401 @@
+//! Harmonic balance in the crank angle ([`CrankAngleIsolator`]), regular at the dead points.
+//!
+//! The unknowns are the Fourier coefficients x = [c0, a1, b1, ..., aH, bH] of the periodic part
+//! q of phi(theta) = K theta + q(theta), K the whole crank turns per forcing period (0 for a
+//! swinging crank, 1 for a crank turning once per period). The forcing multiplies Y_phi(phi),
+//! so nothing is linear here: the whole residual R(phi, phi', phi'', theta) of the crank-angle
+//! equation is sampled at N phases and projected on the harmonics by a real FFT, and the
+//! Jacobian is the exact derivative of that discrete residual (the same convolution as the
+//! Y-formulation's, [`super::aft`]). Stability comes from the monodromy of the linearised
+//! equation R_a d'' + R_v d' + R_phi d = 0 ([`super::floquet`]).
+
+use faer::Mat;
+use realfft::num_complex::Complex;
+
+use super::aft::{convolution_jacobian, samples_for, Dense, Transform};
+use super::{floquet, with_harmonics, HbError, HbOptions};
+use crate::continuation::{self, MonitorSpec, Problem};
+use crate::model::CrankAngleIsolator;
+use crate::periodic::{self, FrcRequest};
+use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
+
+type C = Complex<f64>;
+
+/// Harmonic-balance workspace for the crank angle with H harmonics.
+pub struct PhiBalance<'m> {
+    model: &'m CrankAngleIsolator,
+    turns: f64,
+    h: usize,
+    n: usize,
+    fft: Transform,
+    /// Samples of q, dq/dtheta, d2q/dtheta2.
+    q: [Vec<f64>; 3],
+    /// Time samples of R, dR/dphi, dR/dphi'', dR/dphi', dR/dOmega (overwritten by the FFT).
+    time: [Vec<f64>; 5],
+    /// Their normalised half spectra.
+    spec: [Vec<C>; 5],
+    ext: [Vec<C>; 3],
+}
+
+impl<'m> PhiBalance<'m> {
+    /// A workspace for `harmonics` harmonics (H in [1, 1024]) and `turns` turns per period.
+    pub fn new(
+        model: &'m CrankAngleIsolator,
+        turns: i32,
+        harmonics: usize,
+    ) -> Result<Self, HbError> {
+        if harmonics == 0 || harmonics > 1024 {
+            return Err(HbError::InvalidOption {
+                field: "harmonics",
+                value: harmonics as f64,
+                allowed: "[1, 1024]",
+            });
+        }
+        let n = samples_for(harmonics);
+        Ok(Self {
+            model,
+            turns: turns as f64,
+            h: harmonics,
+            n,
+            fft: Transform::new(n),
+            q: std::array::from_fn(|_| vec![0.0; n]),
+            time: std::array::from_fn(|_| vec![0.0; n]),
+            spec: std::array::from_fn(|_| vec![C::default(); n / 2 + 1]),
+            ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
+        })
+    }
+
+    /// Number of unknowns 2H + 1.
+    pub fn dim(&self) -> usize {
+        2 * self.h + 1
+    }
+
+    /// Samples the residual (and with `partials` its derivatives) at coefficients x.
+    fn sample(&mut self, x: &[f64], omega: f64, partials: bool) -> Result<(), HbError> {
+        if x.iter().any(|v| !v.is_finite()) || !omega.is_finite() {
+            return Err(HbError::NotFinite { omega });
+        }
+        for (order, out) in self.q.iter_mut().enumerate() {
+            self.fft.synth(x, self.h, order as u32, out);
+        }
+        let dt = std::f64::consts::TAU / self.n as f64;
+        let k = self.turns;
+        for i in 0..self.n {
+            let theta = i as f64 * dt;
+            let (q, qt, qtt) = (self.q[0][i], self.q[1][i], self.q[2][i]);
+            let p =
+                self.model
+                    .partials(k * theta + q, omega * (k + qt), omega * omega * qtt, theta);
+            self.time[0][i] = p.r;
+            if partials {
+                self.time[1][i] = p.d_phi;
+                self.time[2][i] = p.d_a;
+                self.time[3][i] = p.d_v;
+                // phi' = Omega (K + q_theta), phi'' = Omega^2 q_thetatheta.
+                self.time[4][i] = p.d_v * (k + qt) + 2.0 * omega * p.d_a * qtt;
+            }
+        }
+        let passes = if partials { 5 } else { 1 };
+        for j in 0..passes {
+            self.fft.analyse(&mut self.time[j], &mut self.spec[j]);
+        }
+        Ok(())
+    }
+
+    /// The residual: the harmonics 0..H of R.
+    pub fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError> {
+        self.sample(x, omega, false)?;
+        project(&self.spec[0], self.h, r);
+        check(r, omega)
+    }
+
+    /// Residual, Jacobian dr/dx and dr/dOmega, exact for the discrete AFT.
+    pub fn jacobian(
+        &mut self,
+        x: &[f64],
+        omega: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jw: &mut [f64],
+    ) -> Result<(), HbError> {
+        self.sample(x, omega, true)?;
+        project(&self.spec[0], self.h, r);
+        check(r, omega)?;
+        let [_, sp, sa, sv, _] = &self.spec;
+        convolution_jacobian([sp, sa, sv], self.n, self.h, omega, &mut self.ext, jx);
+        project(&self.spec[4], self.h, jw);
+        Ok(())
+    }
+}
+
+/// Harmonics 0..H of a normalised half spectrum as [c0, a1, b1, ...].
+fn project(s: &[C], h: usize, r: &mut [f64]) {
+    r[0] = s[0].re;
+    for k in 1..=h {
+        r[2 * k - 1] = 2.0 * s[k].re;
+        r[2 * k] = -2.0 * s[k].im;
+    }
+}
+
+fn check(r: &[f64], omega: f64) -> Result<(), HbError> {
+    if r.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(HbError::NotFinite { omega })
+    }
+}
+
+/// The largest value of f near theta (a grid maximum, spacing dt), by golden-section search on
+/// [theta - dt, theta + dt]; keeps the grid value if the search finds nothing larger.
+fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> f64) -> f64 {
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (theta - dt, theta + dt);
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (f(c), f(d));
+    while b - a > 1e-10 {
+        if fc > fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - g * (b - a);
+            fc = f(c);
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + g * (b - a);
+            fd = f(d);
+        }
+    }
+    fc.max(fd).max(grid_value)
+}
+
+/// The slider's (Y, Y', Y'') at phase theta of the response x with `turns` turns per period.
+fn slider_at(
+    model: &CrankAngleIsolator,
+    turns: f64,
+    x: &[f64],
+    omega: f64,
+    theta: f64,
+) -> [f64; 3] {
+    let d = super::series(x, theta);
+    let (y, v, a) = model.slider(
+        turns * theta + d[0],
+        omega * (turns + d[1]),
+        omega * omega * d[2],
+    );
+    [y, v, a]
+}
+
+/// TR, the slider's extremes, the inerter force peak, stability and the crank's motion of the
+/// crank-angle HB solution x (periodic part of phi) at omega, on the grid of `dense`.
+pub fn outputs(
+    model: &CrankAngleIsolator,
+    turns: i32,
+    x: &[f64],
+    omega: f64,
+    dense: &mut Dense,
+    stability: bool,
+) -> ResponsePoint {
+    let k = turns as f64;
+    let fe = model.f_e;
+    dense.eval(x);
+    let m = dense.len();
+    let dt = std::f64::consts::TAU / m as f64;
+    let (mut phis, mut ft, mut ys) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+    let (mut kk, mut cc) = (Vec::with_capacity(m), Vec::with_capacity(m));
+    let (mut re, mut im, mut force_peak) = (0.0, 0.0, 0.0f64);
+    for i in 0..m {
+        let theta = i as f64 * dt;
+        let phi = k * theta + dense.y[i];
+        let (v, a) = (omega * (k + dense.yt[i]), omega * omega * dense.ytt[i]);
+        let (y, yv, ya) = model.slider(phi, v, a);
+        // F_T = F cos(theta) - Y'' (eq 33 with eq 32); F_I = F_T - 2 xi Y' - Y.
+        let t = fe * theta.cos() - ya;
+        re += t * theta.cos();
+        im += t * theta.sin();
+        force_peak = force_peak.max((t - 2.0 * model.xi * yv - y).abs());
+        (phis[i], ft[i], ys[i]) = (phi, t, y);
+        if stability {
+            let p = model.partials(phi, v, a, theta);
+            kk.push(p.d_phi / p.d_a);
+            cc.push(p.d_v / p.d_a);
+        }
+    }
+    let at = |t: f64| slider_at(model, k, x, omega, t);
+    let (i, v) = super::argmax(ft.iter().map(|f| f.abs()));
+    let sg = ft[i].signum();
+    let tr_peak = refine_max(i as f64 * dt, dt, v, |t| sg * (fe * t.cos() - at(t)[2])) / fe;
+    let (i, v) = super::argmax(ys.iter().copied());
+    let y_max = refine_max(i as f64 * dt, dt, v, |t| at(t)[0]);
+    let (i, v) = super::argmax(ys.iter().map(|y| -y));
+    let y_min = -refine_max(i as f64 * dt, dt, v, |t| -at(t)[0]);
+    let fl = if stability {
+        floquet::floquet_from_coefficients(&kk, &cc, omega)
+    } else {
+        None
+    };
+    let (lo, hi) = (
+        model.position(0.0).y,
+        model.position(std::f64::consts::PI).y,
+    );
+    ResponsePoint {
+        omega,
+        tr_peak,
+        tr_h1: 2.0 * f64::hypot(re, im) / m as f64 / fe,
+        y_max,
+        y_min,
+        upper_dead_point_distance: Some(hi - y_max),
+        lower_dead_point_distance: Some(y_min - lo),
+        inerter_force_peak: force_peak,
+        stable: fl.as_ref().is_some_and(|f| f.stable()),
+        multipliers: fl.map(|f| f.multipliers).unwrap_or_default(),
+        harmonics: (x.len() - 1) / 2,
+        tail_share: Some(super::tail_share(x)),
+        motion: Some(CrankAngleIsolator::motion(&phis, turns)),
+        state: x.to_vec(),
+    }
+}
+
+/// Crank-angle harmonic balance as a continuation problem in Omega (no dead-point limits: phi
+/// goes over them).
+pub struct PhiHbProblem<'m> {
+    hb: PhiBalance<'m>,
+    dense: Dense,
+    turns: i32,
+    stability: bool,
+}
+
+impl<'m> PhiHbProblem<'m> {
+    /// A problem with H harmonics and `turns` turns per period; `steps` RK4 steps per period for
+    /// the monodromy (0: max(2N, 1024)).
+    pub fn new(
+        model: &'m CrankAngleIsolator,
+        turns: i32,
+        harmonics: usize,
+        steps: usize,
+    ) -> Result<Self, HbError> {
+        let hb = PhiBalance::new(model, turns, harmonics)?;
+        let steps = if steps == 0 {
+            (2 * hb.n).max(1024)
+        } else {
+            steps
+        };
+        Ok(Self {
+            hb,
+            dense: Dense::new(2 * steps),
+            turns,
+            stability: true,
+        })
+    }
+
+    /// Switches the Floquet analysis at each point on or off.
+    pub fn with_stability(mut self, on: bool) -> Self {
+        self.stability = on;
+        self
+    }
+
+    /// All outputs at a solution.
+    pub fn outputs(&mut self, x: &[f64], omega: f64) -> ResponsePoint {
+        outputs(
+            self.hb.model,
+            self.turns,
+            x,
+            omega,
+            &mut self.dense,
+            self.stability,
+        )
+    }
+}
+
+impl Problem for PhiHbProblem<'_> {
+    type Error = HbError;
+    type Info = ResponsePoint;
+
+    fn dim(&self) -> usize {
+        self.hb.dim()
+    }
+
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), HbError> {
+        self.hb.residual(x, p, r)
+    }
+
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), HbError> {
+        self.hb.jacobian(x, p, r, jx, jp)
+    }
+
+    fn monitors(&self) -> &[MonitorSpec] {
+        &periodic::MONITORS
+    }
+
+    fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<ResponsePoint, HbError> {
+        let pt = self.outputs(x, p);
+        if self.stability && pt.multipliers.is_empty() {
+            return Err(HbError::NotFinite { omega: p });
+        }
+        periodic::fill_monitors(&pt, None, self.stability, out);
+        Ok(pt)
+    }
+}
+
+/// The first guess with H harmonics: the linear swing about the rest angle, or from a start
+/// (phi(0), dphi/dtheta(0)) the one-harmonic motion q = c0 + a1 cos + b1 sin through it, about
+/// the rest angle for a swinging crank and about phi(0) for a turning one.
+fn first_guess(
+    model: &CrankAngleIsolator,
+    turns: i32,
+    harmonics: usize,
+    omega0: f64,
+    start: Option<(f64, f64)>,
+) -> Vec<f64> {
+    let mut x = vec![0.0; 2 * harmonics + 1];
+    let (c0, a1, b1) = match (start, turns) {
+        (None, 0) => model.linear_swing(omega0),
+        (None, _) => (0.0, 0.0, 0.0),
+        (Some((phi0, dphi0)), 0) => {
+            let rest = model.rest_angle();
+            (rest, phi0 - rest, dphi0)
+        }
+        (Some((phi0, dphi0)), k) => (phi0, 0.0, dphi0 - k as f64),
+    };
+    (x[0], x[1], x[2]) = (c0, a1, b1);
+    x
+}
+
+/// Every branch over the request's range in the crank angle with `turns` turns per period, by
+/// harmonic balance. Starts are (omega, amplitude = phi(0), sine = dphi/dtheta(0)), as for
+/// shooting in phi; a turning crank is traced from its starts only. The request's dead-point
+/// margin is not used.
+pub fn frequency_response(
+    model: &CrankAngleIsolator,
+    req: &FrcRequest,
+    opts: &HbOptions,
+    turns: i32,
+) -> Result<FrequencyResponse, HbError> {
+    req.validate()?;
+    opts.continuation.validate()?;
+    let trace = |h: usize, omega0: f64, start: Option<(f64, f64)>, dir: f64| {
+        let mut problem = PhiHbProblem::new(model, turns, h, opts.stability_steps)?
+            .with_stability(opts.stability);
+        let mut copts = opts.continuation.clone();
+        copts.p_min = req.omega_min;
+        copts.p_max = req.omega_max;
+        let x0 = first_guess(model, turns, h, omega0, start);
+        let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
+        Ok::<ResponseBranch, HbError>(periodic::convert(&branch, h, None))
+    };
+    let run = |omega0: f64, start: Option<(f64, f64)>, dir: f64| {
+        with_harmonics(opts.harmonics, |h| trace(h, omega0, start, dir))
+    };
+    let branches = periodic::assemble_turning(req, turns, run)?;
+    Ok(FrequencyResponse {
+        method: format!("hb_phi_turns_{turns}"),
+        omega_min: req.omega_min,
+        omega_max: req.omega_max,
+        dead_point_margin: 0.0,
+        branches,
+    })
+}

@@ -1,0 +1,293 @@
+//! Harmonic balance in the crank angle: exact partials and Jacobian, agreement with shooting in
+//! phi and with harmonic balance in Y, the turning crank, and the swinging branches that go on
+//! towards the separatrix (the dead point as a saddle) where the Y formulation has to stop.
+
+use std::f64::consts::{PI, TAU};
+
+use crank_inerter::continuation::{newton, ContinuationOptions, Problem};
+use crank_inerter::hb::phi::{self, PhiBalance, PhiHbProblem};
+use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions};
+use crank_inerter::model::{CrankAngleIsolator, CrankGeometry, NondimIsolator};
+use crank_inerter::periodic::StartPoint;
+use crank_inerter::response::{CrankMotion, EventKind, FrequencyResponse};
+use crank_inerter::shooting::crank_angle::PhiShooting;
+use crank_inerter::shooting::ShootingOptions;
+use faer::Mat;
+
+fn fig15() -> (NondimIsolator, CrankAngleIsolator) {
+    let nd = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let ca = CrankAngleIsolator::new(&nd).unwrap();
+    (nd, ca)
+}
+
+fn request(lo: f64, hi: f64, starts: Vec<StartPoint>) -> FrcRequest {
+    FrcRequest {
+        omega_min: lo,
+        omega_max: hi,
+        dead_point_margin: 0.01,
+        starts,
+    }
+}
+
+fn hb_phi(ca: &CrankAngleIsolator, req: &FrcRequest, turns: i32) -> FrequencyResponse {
+    phi::frequency_response(ca, req, &HbOptions::default(), turns).unwrap()
+}
+
+/// (phi(0), dphi/dtheta(0)) of crank-angle HB coefficients with `turns` turns per period.
+fn initial_state(x: &[f64], turns: f64) -> Vec<f64> {
+    let h = (x.len() - 1) / 2;
+    let q0 = x[0] + (1..=h).map(|k| x[2 * k - 1]).sum::<f64>();
+    let qt0 = (1..=h).map(|k| k as f64 * x[2 * k]).sum::<f64>();
+    vec![q0, turns + qt0]
+}
+
+#[test]
+fn phi_partials_are_derivatives_of_the_residual() {
+    let (_, ca) = fig15();
+    let mut worst = 0.0f64;
+    for i in 0..24 {
+        let phi = -3.0 + 0.27 * i as f64;
+        let (v, a, th) = (
+            0.8 - 0.07 * i as f64,
+            0.3 * (i as f64).sin(),
+            0.4 * i as f64,
+        );
+        let p = ca.partials(phi, v, a, th);
+        assert!((p.r - ca.residual(phi, v, a, th)).abs() < 1e-13);
+        let h = 1e-6;
+        let fd = |f: &dyn Fn(f64) -> f64, x: f64| (f(x + h) - f(x - h)) / (2.0 * h);
+        let d_phi = fd(&|x| ca.residual(x, v, a, th), phi);
+        let d_v = fd(&|x| ca.residual(phi, x, a, th), v);
+        let d_a = fd(&|x| ca.residual(phi, v, x, th), a);
+        let y3 = fd(&|x| ca.position(x).y_phiphi, phi);
+        for (exact, approx) in [
+            (p.d_phi, d_phi),
+            (p.d_v, d_v),
+            (p.d_a, d_a),
+            (ca.position(phi).y_phiphiphi, y3),
+        ] {
+            worst = worst.max((exact - approx).abs() / (1.0 + exact.abs()));
+        }
+    }
+    assert!(worst < 1e-8, "worst relative difference {worst:e}");
+}
+
+#[test]
+fn phi_hb_jacobian_is_the_derivative_of_its_residual() {
+    let (_, ca) = fig15();
+    for turns in [0, 1] {
+        let mut hb = PhiBalance::new(&ca, turns, 6).unwrap();
+        let n = hb.dim();
+        let x: Vec<f64> = (0..n)
+            .map(|i| if i == 0 { 1.4 } else { 0.3 / (i * i) as f64 })
+            .collect();
+        let omega = 0.73;
+        let (mut r, mut jw) = (vec![0.0; n], vec![0.0; n]);
+        let mut jx = Mat::<f64>::zeros(n, n);
+        hb.jacobian(&x, omega, &mut r, &mut jx, &mut jw).unwrap();
+        let h = 1e-7;
+        let (mut rp, mut rm) = (vec![0.0; n], vec![0.0; n]);
+        let mut worst = 0.0f64;
+        for j in 0..=n {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            let (mut wp, mut wm) = (omega, omega);
+            if j < n {
+                xp[j] += h;
+                xm[j] -= h;
+            } else {
+                wp += h;
+                wm -= h;
+            }
+            hb.residual(&xp, wp, &mut rp).unwrap();
+            hb.residual(&xm, wm, &mut rm).unwrap();
+            for i in 0..n {
+                let fd = (rp[i] - rm[i]) / (2.0 * h);
+                let exact = if j < n { jx[(i, j)] } else { jw[i] };
+                worst = worst.max((fd - exact).abs());
+            }
+        }
+        assert!(worst < 1e-7, "turns {turns}: worst difference {worst:e}");
+    }
+}
+
+#[test]
+fn phi_hb_and_phi_shooting_agree_on_the_swinging_branches() {
+    let (_, ca) = fig15();
+    let r = hb_phi(&ca, &request(0.3, 1.25, vec![]), 0);
+    assert_eq!(r.branches.len(), 2);
+    // The events of Fig. 15 (HB and shooting in Y agree on them to 1e-9, tests/shooting.rs).
+    let event = |kind| {
+        r.branches
+            .iter()
+            .flat_map(|b| &b.events)
+            .find(|e| e.kind == kind)
+            .map(|e| e.omega)
+            .unwrap()
+    };
+    assert!((event(EventKind::Fold) - 0.7585186564).abs() < 1e-8);
+    assert!((event(EventKind::PeriodDoubling) - 0.5697239294).abs() < 1e-8);
+    // Every tenth point with Omega >= 0.55 re-solved by shooting in phi from its initial state.
+    let mut checked = 0;
+    for b in &r.branches {
+        for p in b.points.iter().step_by(10).filter(|p| p.omega >= 0.55) {
+            let mut s = initial_state(&p.state, 0.0);
+            let mut sh = PhiShooting::new(&ca, 0, ShootingOptions::default());
+            newton(&mut sh, &mut s, p.omega, &ContinuationOptions::default()).unwrap();
+            let q = sh.outputs(&s, p.omega).unwrap();
+            assert!(
+                (q.tr_peak - p.tr_peak).abs() < 1e-7 * p.tr_peak,
+                "Omega {}: shooting {} vs HB {}",
+                p.omega,
+                q.tr_peak,
+                p.tr_peak
+            );
+            assert_eq!(q.stable, p.stable, "Omega {}", p.omega);
+            assert_eq!(p.motion, Some(CrankMotion::Swinging));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 6, "{checked}");
+}
+
+#[test]
+fn phi_hb_agrees_with_y_hb_away_from_the_dead_points() {
+    let (nd, ca) = fig15();
+    let y = hb::frequency_response(
+        &nd,
+        &request(0.1, 0.7, vec![]),
+        &HbOptions {
+            harmonics: Harmonics::Fixed(32),
+            ..HbOptions::default()
+        },
+    )
+    .unwrap();
+    let g = CrankGeometry::nondimensional(10.0, 10.0).unwrap();
+    let h = 32;
+    let mut problem = PhiHbProblem::new(&ca, 0, h, 0).unwrap();
+    let mut checked = 0;
+    for p in y.branches[0].points.iter().filter(|p| p.y_max < 0.8) {
+        // The crank angle phi(Y(theta)) on a grid, projected on H harmonics: the first guess.
+        let m = 256;
+        let mut x = vec![0.0; 2 * h + 1];
+        let (ys, _, _) = hb::series_grid(&p.state, m);
+        for (i, yi) in ys.iter().enumerate() {
+            let t = TAU * i as f64 / m as f64;
+            let ph = g.phi(*yi);
+            x[0] += ph / m as f64;
+            for k in 1..=h {
+                let (s, c) = (k as f64 * t).sin_cos();
+                x[2 * k - 1] += 2.0 * ph * c / m as f64;
+                x[2 * k] += 2.0 * ph * s / m as f64;
+            }
+        }
+        newton(
+            &mut problem,
+            &mut x,
+            p.omega,
+            &ContinuationOptions::default(),
+        )
+        .unwrap();
+        let q = problem.outputs(&x, p.omega);
+        assert!(
+            (q.tr_peak - p.tr_peak).abs() < 1e-8 * p.tr_peak,
+            "Omega {}: phi {} vs Y {}",
+            p.omega,
+            q.tr_peak,
+            p.tr_peak
+        );
+        assert!((q.y_max - p.y_max).abs() < 1e-9);
+        assert_eq!(q.stable, p.stable);
+        checked += 1;
+        if checked == 8 {
+            break;
+        }
+    }
+    assert_eq!(checked, 8);
+}
+
+#[test]
+fn phi_hb_and_phi_shooting_find_the_same_turning_crank() {
+    let (_, ca) = fig15();
+    let start = StartPoint {
+        omega: 0.7,
+        amplitude: 2.6214,
+        sine: 0.974,
+    };
+    let r = hb_phi(&ca, &request(0.3, 2.0, vec![start]), 1);
+    let b = &r.branches[0];
+    assert!(b
+        .points
+        .iter()
+        .all(|p| p.motion == Some(CrankMotion::Turning)));
+    let fold = b.events.iter().find(|e| e.kind == EventKind::Fold).unwrap();
+    let pd = b
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::PeriodDoubling)
+        .unwrap();
+    // Each event integrated over one period from its HB initial state: periodic to 1e-8 (the
+    // shooting residual; Newton at fixed Omega is singular at a fold) and the same TR.
+    for e in [fold, pd] {
+        let s = initial_state(&e.state, 1.0);
+        let mut sh = PhiShooting::new(&ca, 1, ShootingOptions::default());
+        let mut res = [0.0; 2];
+        sh.residual(&s, e.omega, &mut res).unwrap();
+        assert!(
+            res[0].hypot(res[1]) < 1e-8,
+            "{:?}: periodicity {res:?}",
+            e.kind
+        );
+        let q = sh.outputs(&s, e.omega).unwrap();
+        assert!(
+            (q.tr_peak - e.tr).abs() < 1e-7 * e.tr,
+            "{:?} at {}: shooting {} vs HB {}",
+            e.kind,
+            e.omega,
+            q.tr_peak,
+            e.tr
+        );
+    }
+    // Where shooting in phi puts them (tests/crank_angle.rs): fold 1.2762, TR above 40.
+    assert!((fold.omega - 1.2762).abs() < 1e-3 && fold.tr > 40.0);
+    assert!((pd.omega - 0.5806).abs() < 1e-3, "PD at {}", pd.omega);
+}
+
+#[test]
+fn swinging_branches_approach_the_separatrix_where_y_stops() {
+    // Below the period doubling the resonant branch goes on, unstable, towards the saddle at the
+    // upper dead point phi = pi: the crank lingers ever longer there without going over it.
+    let (_, ca) = fig15();
+    let r = hb_phi(&ca, &request(0.3, 1.25, vec![]), 0);
+    let b = r
+        .branches
+        .iter()
+        .find(|b| b.events.iter().any(|e| e.kind == EventKind::PeriodDoubling))
+        .unwrap();
+    let low = b
+        .points
+        .iter()
+        .min_by(|p, q| p.omega.total_cmp(&q.omega))
+        .unwrap();
+    assert!(low.omega < 0.301, "{}", low.omega);
+    assert!(low.y_max > 0.99999 && low.y_max < 1.0, "{}", low.y_max);
+    assert_eq!(low.motion, Some(CrankMotion::Swinging));
+    assert!(!low.stable);
+    // The instability is the saddle's: the largest multiplier is huge, which is why shooting
+    // (whose Newton error grows with it) stops near Omega = 0.52 and HB does not.
+    let mu = low.multipliers[0].0.hypot(low.multipliers[0].1);
+    assert!(mu > 1e6, "largest multiplier {mu:e}");
+    // The point is converged in H: twice the harmonics give the same TR.
+    let h = low.harmonics;
+    let mut x = vec![0.0; 4 * h + 1];
+    x[..low.state.len()].copy_from_slice(&low.state);
+    let mut p2 = PhiHbProblem::new(&ca, 0, 2 * h, 0).unwrap();
+    newton(&mut p2, &mut x, low.omega, &ContinuationOptions::default()).unwrap();
+    let q = p2.outputs(&x, low.omega);
+    assert!((q.tr_peak - low.tr_peak).abs() < 1e-8 * low.tr_peak);
+    // phi stays below pi: the crank never reaches the dead point.
+    let max_phi = hb::series_grid(&x, 4096)
+        .0
+        .into_iter()
+        .fold(f64::MIN, f64::max);
+    assert!(max_phi < PI, "{max_phi}");
+}

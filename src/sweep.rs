@@ -16,7 +16,74 @@ use ode_solvers::{Dopri5, OutputType, SVector, System};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::model::ForcedOscillator;
+use crate::model::{CrankAngleIsolator, ForcedOscillator};
+use crate::response::CrankMotion;
+
+/// What a sweep needs from a model: its equation of motion in its own coordinate q (the slider
+/// displacement y, or the crank angle phi), and what is observed of the motion.
+pub trait SweepModel: Sync {
+    /// q'' at (q, q'), phase theta and frequency omega.
+    fn accel(&self, q: f64, v: f64, theta: f64, omega: f64) -> f64;
+    /// The slider displacement, and the transmissibility sample with its normalisation (see
+    /// [`ForcedOscillator::transmissibility_sample`]), at (q, q', q'').
+    fn observe(&self, q: f64, v: f64, a: f64, theta: f64, omega: f64) -> (f64, f64, f64);
+    /// The interval q must stay in, given the dead-point margin as a fraction of the half-stroke.
+    fn limits(&self, margin: f64) -> (f64, f64);
+    /// The state (q, dq/dtheta) at rest.
+    fn rest(&self) -> [f64; 2];
+    /// True if q is an angle: states a whole turn apart are the same, and the crank's motion is
+    /// classified.
+    fn angular(&self) -> bool {
+        false
+    }
+}
+
+impl<O: ForcedOscillator> SweepModel for O {
+    fn accel(&self, q: f64, v: f64, theta: f64, omega: f64) -> f64 {
+        self.acceleration(q, v, theta, omega)
+    }
+    fn observe(&self, q: f64, _v: f64, a: f64, theta: f64, omega: f64) -> (f64, f64, f64) {
+        let (t, n) = self.transmissibility_sample(q, a, theta, omega);
+        (q, t, n)
+    }
+    fn limits(&self, margin: f64) -> (f64, f64) {
+        match self.stroke() {
+            Some((lo, hi)) => {
+                let m = margin * 0.5 * (hi - lo);
+                (lo + m, hi - m)
+            }
+            None => (f64::NEG_INFINITY, f64::INFINITY),
+        }
+    }
+    fn rest(&self) -> [f64; 2] {
+        [0.0, 0.0]
+    }
+}
+
+/// The crank angle goes over the dead points: no limits.
+impl SweepModel for CrankAngleIsolator {
+    fn accel(&self, q: f64, v: f64, theta: f64, _omega: f64) -> f64 {
+        self.acceleration(q, v, theta)
+    }
+    fn observe(&self, q: f64, v: f64, a: f64, theta: f64, _omega: f64) -> (f64, f64, f64) {
+        let (y, _, ya) = self.slider(q, v, a);
+        (y, self.f_e * theta.cos() - ya, self.f_e)
+    }
+    fn limits(&self, _margin: f64) -> (f64, f64) {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    }
+    fn rest(&self) -> [f64; 2] {
+        [self.rest_angle(), 0.0]
+    }
+    fn angular(&self) -> bool {
+        true
+    }
+}
+
+/// The angle a - b wrapped into [-pi, pi).
+fn wrapped(d: f64) -> f64 {
+    (d + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI
+}
 
 /// Errors that stop a sweep before it starts.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -184,6 +251,13 @@ pub struct SweepPoint {
     pub periods: usize,
     /// False if the steadiness test was not met within max_periods.
     pub steady: bool,
+    /// Crank-angle sweeps: how the crank moves over the last period (empty for y).
+    pub motion: Option<CrankMotion>,
+    /// Crank-angle sweeps: whole crank turns over the last period (0 for y).
+    pub turns: i32,
+    /// Crank-angle sweeps: times the crank went over a dead point while settling at this
+    /// frequency, the last (recorded) period excluded (0 for y, which cannot).
+    pub dead_point_crossings: usize,
 }
 
 /// A jump between neighbouring frequencies.
@@ -237,18 +311,18 @@ enum PeriodError {
     Failure(String),
 }
 
-/// The phase-form right-hand side: z = (y, dy/dtheta).
-fn rhs<O: ForcedOscillator>(model: &O, omega: f64, theta: f64, z: [f64; 2]) -> [f64; 2] {
-    let a = model.acceleration(z[0], omega * z[1], theta, omega);
+/// The phase-form right-hand side: z = (q, dq/dtheta).
+fn rhs<O: SweepModel>(model: &O, omega: f64, theta: f64, z: [f64; 2]) -> [f64; 2] {
+    let a = model.accel(z[0], omega * z[1], theta, omega);
     [z[1], a / (omega * omega)]
 }
 
-struct PhaseFlow<'a, O: ForcedOscillator> {
+struct PhaseFlow<'a, O: SweepModel> {
     model: &'a O,
     omega: f64,
 }
 
-impl<O: ForcedOscillator> System<f64, SVector<f64, 2>> for PhaseFlow<'_, O> {
+impl<O: SweepModel> System<f64, SVector<f64, 2>> for PhaseFlow<'_, O> {
     fn system(&self, theta: f64, z: &SVector<f64, 2>, dz: &mut SVector<f64, 2>) {
         let d = rhs(self.model, self.omega, theta, [z[0], z[1]]);
         dz[0] = d[0];
@@ -257,15 +331,18 @@ impl<O: ForcedOscillator> System<f64, SVector<f64, 2>> for PhaseFlow<'_, O> {
 }
 
 /// Integrates one period from z; returns the end state and, if asked, samples (theta, z).
-fn period<O: ForcedOscillator>(
+fn period<O: SweepModel>(
     model: &O,
     omega: f64,
     z: [f64; 2],
     integ: Integrator,
     limits: (f64, f64),
     samples: Option<usize>,
-) -> Result<([f64; 2], Samples), PeriodError> {
+) -> Result<([f64; 2], Samples, usize), PeriodError> {
     let inside = |y: f64| y > limits.0 && y < limits.1;
+    // For an angle: the dead points are at whole multiples of pi.
+    let side = |q: f64| (q / std::f64::consts::PI).floor();
+    let mut crossings = 0;
     match integ {
         Integrator::Rk4 {
             steps_per_period: n,
@@ -273,6 +350,7 @@ fn period<O: ForcedOscillator>(
             let h = TAU / n as f64;
             let mut z = z;
             let mut out = Vec::new();
+            let mut last_side = side(z[0]);
             for i in 0..n {
                 let t = i as f64 * h;
                 if samples.is_some() {
@@ -298,8 +376,11 @@ fn period<O: ForcedOscillator>(
                 if !inside(z[0]) || !z[1].is_finite() {
                     return Err(PeriodError::DeadPoint);
                 }
+                let now = side(z[0]);
+                crossings += usize::from(now != last_side);
+                last_side = now;
             }
-            Ok((z, out))
+            Ok((z, out, crossings))
         }
         Integrator::Adaptive { rtol } => {
             let flow = PhaseFlow { model, omega };
@@ -312,6 +393,10 @@ fn period<O: ForcedOscillator>(
             if zs.iter().any(|v| !inside(v[0]) || !v[1].is_finite()) {
                 return Err(PeriodError::DeadPoint);
             }
+            crossings = zs
+                .windows(2)
+                .filter(|w| side(w[0][0]) != side(w[1][0]))
+                .count();
             let end = zs
                 .last()
                 .map(|v| [v[0], v[1]])
@@ -333,24 +418,17 @@ fn period<O: ForcedOscillator>(
                     .collect();
             }
             let _ = ts;
-            Ok((end, out))
+            Ok((end, out, crossings))
         }
     }
 }
 
-/// Runs a frequency sweep of `model`.
-pub fn sweep<O: ForcedOscillator>(
-    model: &O,
-    opts: &SweepOptions,
-) -> Result<SweepResult, SweepError> {
+/// Runs a frequency sweep of `model` (in y: a [`ForcedOscillator`]; or in the crank angle: a
+/// [`CrankAngleIsolator`], which goes over the dead points and may turn whole turns).
+pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResult, SweepError> {
     opts.validate()?;
-    let limits = match model.stroke() {
-        Some((lo, hi)) => {
-            let m = opts.dead_point_margin * 0.5 * (hi - lo);
-            (lo + m, hi - m)
-        }
-        None => (f64::NEG_INFINITY, f64::INFINITY),
-    };
+    let limits = model.limits(opts.dead_point_margin);
+    let angular = model.angular();
     let n = ((opts.omega_max - opts.omega_min) / opts.omega_step).round() as usize;
     let omegas: Vec<f64> = (0..=n)
         .map(|i| {
@@ -363,22 +441,28 @@ pub fn sweep<O: ForcedOscillator>(
         .collect();
     let mut points: Vec<SweepPoint> = Vec::new();
     let mut jumps = Vec::new();
-    let mut z = [0.0, 0.0];
+    let mut z = model.rest();
     let samples = match opts.integrator {
         Integrator::Rk4 { steps_per_period } => steps_per_period,
         Integrator::Adaptive { .. } => 1024,
     };
     for &omega in &omegas {
         if opts.start == Start::Rest {
-            z = [0.0, 0.0];
+            z = model.rest();
         }
         let mut history: Vec<[f64; 2]> = vec![z];
         let mut steady = false;
         let mut periods = 0;
         let mut failure = None;
+        let mut crossings = 0;
         while periods < opts.max_periods {
             match period(model, omega, z, opts.integrator, limits, None) {
-                Ok((next, _)) => z = next,
+                // An angle is kept in [-pi, pi): a whole turn is the same state.
+                Ok((next, _, c)) if angular => {
+                    z = [wrapped(next[0]), next[1]];
+                    crossings += c;
+                }
+                Ok((next, _, _)) => z = next,
                 Err(e) => {
                     failure = Some(e);
                     break;
@@ -391,7 +475,12 @@ pub fn sweep<O: ForcedOscillator>(
                 let ok = (1..=3).all(|d| {
                     let (a, b) = (history[k - d], history[k - d - 1]);
                     let scale = 1.0f64.max(a[0].abs()).max(a[1].abs());
-                    (a[0] - b[0]).abs().max((a[1] - b[1]).abs()) < opts.steady_tol * scale
+                    let dq = if angular {
+                        wrapped(a[0] - b[0])
+                    } else {
+                        a[0] - b[0]
+                    };
+                    dq.abs().max((a[1] - b[1]).abs()) < opts.steady_tol * scale
                 });
                 if ok {
                     steady = true;
@@ -410,7 +499,7 @@ pub fn sweep<O: ForcedOscillator>(
             Some(end) => return Ok(SweepResult { points, jumps, end }),
             None => period(model, omega, z, opts.integrator, limits, Some(samples)),
         };
-        let (_, trace) = match last {
+        let (end_state, trace, _) = match last {
             Ok(v) => v,
             Err(PeriodError::DeadPoint) => {
                 return Ok(SweepResult {
@@ -433,13 +522,20 @@ pub fn sweep<O: ForcedOscillator>(
         let mut norm = 1.0;
         let (mut y_max, mut y_min) = (f64::NEG_INFINITY, f64::INFINITY);
         for (theta, s) in &trace {
-            let a = model.acceleration(s[0], omega * s[1], *theta, omega);
-            let (q, n) = model.transmissibility_sample(s[0], a, *theta, omega);
+            let a = model.accel(s[0], omega * s[1], *theta, omega);
+            let (y, q, n) = model.observe(s[0], omega * s[1], a, *theta, omega);
             tr = tr.max(q.abs());
             norm = n;
-            y_max = y_max.max(s[0]);
-            y_min = y_min.min(s[0]);
+            y_max = y_max.max(y);
+            y_min = y_min.min(y);
         }
+        let (motion, turns) = if angular {
+            let turns = ((end_state[0] - z[0]) / TAU).round() as i32;
+            let phis: Vec<f64> = trace.iter().map(|(_, s)| s[0]).collect();
+            (Some(CrankAngleIsolator::motion(&phis, turns)), turns)
+        } else {
+            (None, 0)
+        };
         let p = SweepPoint {
             omega,
             tr: tr / norm,
@@ -447,6 +543,9 @@ pub fn sweep<O: ForcedOscillator>(
             y_min,
             periods,
             steady,
+            motion,
+            turns,
+            dead_point_crossings: crossings,
         };
         if let Some(prev) = points.last() {
             if (p.tr - prev.tr).abs() > opts.jump_threshold * prev.tr.min(p.tr) {

@@ -480,9 +480,15 @@ fn design_space_shards_merge_to_the_whole_grid() {
 
 #[test]
 fn new_commands_reject_bad_input_naming_the_field() {
-    // The crank angle needs shooting; a turning crank needs a start.
-    let out = crank(&["frc", "--coordinate", "phi"]);
-    assert_fails_naming(&out, &["coordinate", "shooting"]);
+    // The crank angle takes force excitation and a crank; a turning crank needs a start.
+    let out = crank(&["frc", "--coordinate", "phi", "--excitation", "base"]);
+    assert_fails_naming(&out, &["coordinate", "force"]);
+    let out = crank(&["sweep", "--coordinate", "phi", "--excitation", "base"]);
+    assert_fails_naming(&out, &["coordinate", "force"]);
+    let out = crank(&["sweep", "--coordinate", "phi", "--inerter", "classic"]);
+    assert_fails_naming(&out, &["inerter", "crank"]);
+    let out = crank(&["frc", "--coordinate", "phi", "--turns", "1"]);
+    assert_fails_naming(&out, &["starts"]);
     let out = crank(&[
         "frc",
         "--coordinate",
@@ -534,4 +540,60 @@ fn new_commands_reject_bad_input_naming_the_field() {
         "0.13",
     ]);
     assert_fails_naming(&out, &["/nonexistent/test.csv"]);
+}
+
+#[test]
+fn crank_angle_commands_trace_and_sweep_past_the_dead_points() {
+    // HB in phi: both swinging branches of Fig. 15 reach the end of the range, classified.
+    let out = crank(&[
+        "frc",
+        "--coordinate",
+        "phi",
+        "--omega-min",
+        "0.3",
+        "--omega-max",
+        "1.25",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let branches = v["branches"].as_array().unwrap();
+    assert_eq!(branches.len(), 2);
+    assert!(branches.iter().all(|b| b["end_reason"] == "range"));
+    // A downward sweep in phi writes the crank's motion, turns and dead-point crossings.
+    let dir = scratch("phi-sweep");
+    let out = crank(&[
+        "sweep",
+        "--coordinate",
+        "phi",
+        "--direction",
+        "down",
+        "--omega-min",
+        "0.56",
+        "--omega-max",
+        "0.58",
+        "--omega-step",
+        "0.002",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.ends_with("motion,turns,dead_point_crossings"),
+        "{header}"
+    );
+    assert!(
+        csv.lines().skip(1).all(|l| l.contains(",swinging,0,")),
+        "{csv}"
+    );
 }

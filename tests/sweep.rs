@@ -1,7 +1,8 @@
 //! Time-integration sweeps against continuation: jumps within one sweep step of the located
 //! events, the steady response against the exact linear one, and the paper's 0.752.
 
-use crank_inerter::model::{classic_transmissibility, Linear, NondimIsolator};
+use crank_inerter::model::{classic_transmissibility, CrankAngleIsolator, Linear, NondimIsolator};
+use crank_inerter::response::CrankMotion;
 use crank_inerter::sweep::{sweep, Direction, Integrator, Start, SweepEnd, SweepOptions};
 
 /// The fold and the period doubling of Fig. 15, located by HB and shooting (tests/shooting.rs).
@@ -136,4 +137,72 @@ fn sweep_options_are_validated() {
     for o in bad {
         assert!(sweep(&fig15(), &o).is_err());
     }
+}
+
+fn fig15_phi() -> CrankAngleIsolator {
+    CrankAngleIsolator::new(&fig15()).unwrap()
+}
+
+#[test]
+fn phi_and_y_sweeps_agree_away_from_the_dead_points() {
+    let opts = SweepOptions {
+        omega_min: 0.3,
+        omega_max: 0.75,
+        omega_step: 0.025,
+        integrator: Integrator::Adaptive { rtol: 1e-11 },
+        ..SweepOptions::default()
+    };
+    let (y, phi) = (
+        sweep(&fig15(), &opts).unwrap(),
+        sweep(&fig15_phi(), &opts).unwrap(),
+    );
+    assert_eq!(y.points.len(), phi.points.len());
+    for (p, q) in y.points.iter().zip(&phi.points) {
+        assert!(
+            (p.tr - q.tr).abs() < 1e-6 * p.tr,
+            "Omega {}: y {} vs phi {}",
+            p.omega,
+            p.tr,
+            q.tr
+        );
+        assert!((p.y_max - q.y_max).abs() < 1e-6);
+        assert_eq!((q.motion, q.turns), (Some(CrankMotion::Swinging), 0));
+    }
+}
+
+#[test]
+fn phi_sweep_goes_over_the_dead_point_where_the_y_sweep_stops() {
+    // The downward sweep of the test above, in the crank angle: below the period doubling the
+    // transient takes the crank over a dead point (the Y sweep stops there) and the motion
+    // settles on the low swinging branch.
+    let opts = SweepOptions {
+        omega_min: 0.55,
+        omega_max: 0.85,
+        direction: Direction::Down,
+        ..SweepOptions::default()
+    };
+    let r = sweep(&fig15_phi(), &opts).unwrap();
+    assert_eq!(r.end, SweepEnd::Range);
+    assert_eq!(r.jumps.len(), 1, "{:?}", r.jumps);
+    let j = &r.jumps[0];
+    assert!(
+        j.omega_from > PERIOD_DOUBLING && j.omega_to < PERIOD_DOUBLING,
+        "{j:?}"
+    );
+    assert!(j.tr_to < 2.0 && j.tr_from > 10.0, "{j:?}");
+    let at = |w: f64| {
+        r.points
+            .iter()
+            .find(|p| (p.omega - w).abs() < 1e-9)
+            .unwrap()
+    };
+    let landing = at(j.omega_to);
+    assert!(landing.dead_point_crossings > 0, "{landing:?}");
+    assert_eq!(landing.motion, Some(CrankMotion::Swinging));
+    // Above the jump the crank never reached a dead point.
+    assert!(r
+        .points
+        .iter()
+        .filter(|p| p.omega > j.omega_from - 1e-9)
+        .all(|p| p.dead_point_crossings == 0 && p.y_max < 0.99));
 }

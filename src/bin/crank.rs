@@ -224,6 +224,10 @@ struct SweepArgs {
     /// Relative tolerance of the adaptive integrator.
     #[arg(long, default_value_t = 1e-9, allow_negative_numbers = true)]
     rtol: f64,
+    /// Coordinate: y (the slider, eq 32; stops at the dead-point margin) or phi (the crank
+    /// angle: goes over the dead points and records whole turns; force excitation).
+    #[arg(long, value_enum, default_value = "y")]
+    coordinate: CoordinateArg,
     /// Write sweep.csv and sweep.json here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -373,12 +377,19 @@ fn run(cli: Cli) -> Result<()> {
         Command::Sweep(args) => {
             let spec = args.model.spec();
             let iso = spec.isolator()?;
-            let res = match spec.excitation {
-                frc::Excitation::Force => sweep::sweep(&iso, &args.options())?,
-                frc::Excitation::Base => sweep::sweep(
+            let res = match (spec.excitation, args.coordinate) {
+                (frc::Excitation::Force, CoordinateArg::Y) => sweep::sweep(&iso, &args.options())?,
+                (frc::Excitation::Force, CoordinateArg::Phi) => sweep::sweep(
+                    &crank_inerter::model::CrankAngleIsolator::new(&iso)?,
+                    &args.options(),
+                )?,
+                (frc::Excitation::Base, CoordinateArg::Y) => sweep::sweep(
                     &crank_inerter::model::BaseExcited::new(&iso, spec.fe)?,
                     &args.options(),
                 )?,
+                (frc::Excitation::Base, CoordinateArg::Phi) => anyhow::bail!(
+                    "`--coordinate` = phi is outside the allowed range: the crank angle takes force excitation only"
+                ),
             };
             if let Some(dir) = &args.out {
                 study::output::write_csv(&dir.join("sweep.csv"), &res.points)?;

@@ -12,6 +12,7 @@ use crate::model::backbone::backbone_frequency;
 use crate::model::{classic_transmissibility, NondimIsolator};
 use crate::plot::{render, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
+use crate::sweep::{self, Direction, SweepOptions, SweepResult};
 
 /// Which inerter the isolator has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -370,6 +371,82 @@ pub struct Fig15Spec {
     pub zoom: [f64; 2],
     /// The curves.
     pub curves: Vec<FrcSpec>,
+    /// Time-domain sweeps of the curves' isolators, drawn over them (default none).
+    #[serde(default)]
+    pub sweeps: Vec<SweepCurve>,
+}
+
+/// A frequency sweep by time integration (RK4, 200 steps per period) of one curve's isolator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SweepCurve {
+    /// Legend label.
+    pub label: String,
+    /// The label of the curve whose isolator is swept.
+    pub curve: String,
+    /// The coordinate: y stops at the dead-point margin, phi goes over the dead points.
+    pub coordinate: Coordinate,
+    /// Up or down.
+    pub direction: Direction,
+    /// Lower end of the range.
+    pub omega_min: f64,
+    /// Upper end of the range.
+    pub omega_max: f64,
+    /// Frequency step.
+    pub omega_step: f64,
+}
+
+impl Default for SweepCurve {
+    fn default() -> Self {
+        Self {
+            label: String::new(),
+            curve: String::new(),
+            coordinate: Coordinate::Y,
+            direction: Direction::Down,
+            omega_min: 0.45,
+            omega_max: 1.25,
+            omega_step: 0.002,
+        }
+    }
+}
+
+impl SweepCurve {
+    /// Runs the sweep of the named curve's isolator.
+    pub fn run(&self, curves: &[FrcSpec]) -> Result<SweepResult, StudyError> {
+        let Some(c) = curves.iter().find(|c| c.label == self.curve) else {
+            let labels: Vec<&str> = curves.iter().map(|c| c.label.as_str()).collect();
+            return Err(invalid(
+                "sweeps.curve",
+                &format!("{:?}", self.curve),
+                &format!("the label of a curve: {labels:?}"),
+            ));
+        };
+        let iso = c.isolator()?;
+        let opts = SweepOptions {
+            omega_min: self.omega_min,
+            omega_max: self.omega_max,
+            omega_step: self.omega_step,
+            direction: self.direction,
+            dead_point_margin: c.dead_point_margin,
+            ..SweepOptions::default()
+        };
+        let err = |e: crate::sweep::SweepError| StudyError::Solver {
+            context: format!("sweep `{}`", self.label),
+            message: e.to_string(),
+        };
+        match self.coordinate {
+            Coordinate::Y => sweep::sweep(&iso, &opts).map_err(err),
+            Coordinate::Phi => {
+                let ca = crate::model::CrankAngleIsolator::new(&iso).map_err(|source| {
+                    StudyError::Model {
+                        context: format!("sweep `{}`", self.label),
+                        source,
+                    }
+                })?;
+                sweep::sweep(&ca, &opts).map_err(err)
+            }
+        }
+    }
 }
 
 /// Runs the Fig. 15 study: responses, CSV and JSON data, and the figure.
@@ -389,16 +466,31 @@ pub fn run_fig15(
         .iter()
         .map(FrcSpec::run)
         .collect::<Result<_, _>>()?;
+    let sweeps: Vec<SweepResult> = spec
+        .sweeps
+        .iter()
+        .map(|s| s.run(&spec.curves))
+        .collect::<Result<_, _>>()?;
     let mut written = Vec::new();
     for (c, r) in spec.curves.iter().zip(&responses) {
         let stem = format!("{}_{}", spec.name, slug(&c.label));
         written.extend(write_response(r, &out.join("data"), &stem)?);
     }
+    for (s, r) in spec.sweeps.iter().zip(&sweeps) {
+        let stem = format!("{}_sweep_{}", spec.name, slug(&s.label));
+        let (csv, json) = (
+            out.join("data").join(format!("{stem}.csv")),
+            out.join("data").join(format!("{stem}.json")),
+        );
+        write_csv(&csv, &r.points)?;
+        write_json(&json, r)?;
+        written.extend([csv, json]);
+    }
     let summary = fig15_summary(spec, &responses);
     let path = out.join("data").join(format!("{}_summary.json", spec.name));
     write_json(&path, &summary)?;
     written.push(path);
-    let figure = fig15_figure(spec, &responses);
+    let figure = fig15_figure(spec, &responses, &sweeps);
     written.extend(render(&figure, &out.join(&spec.name))?);
     Ok((responses, written))
 }
@@ -442,7 +534,11 @@ fn marker_kind(k: EventKind) -> MarkerKind {
     }
 }
 
-fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
+fn fig15_figure(
+    spec: &Fig15Spec,
+    responses: &[FrequencyResponse],
+    sweeps: &[SweepResult],
+) -> Figure {
     let (lo, hi) = (
         spec.curves
             .iter()
@@ -515,6 +611,21 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
                 full.markers.push(m.clone());
                 zoom.markers.push(m);
             }
+        }
+    }
+    // Sweeps: their steady responses joined in sweep order (a jump is a vertical segment), and a
+    // square where a sweep ran into the dead-point margin.
+    for (si, (s, r)) in spec.sweeps.iter().zip(sweeps).enumerate() {
+        let colour = spec.curves.len() + si;
+        let pts: Vec<(f64, f64)> = r.points.iter().map(|p| (p.omega, p.tr)).collect();
+        zoom.add_line(Some(&s.label), colour, LineStyle::Dotted, pts);
+        if let (crate::sweep::SweepEnd::DeadPoint { omega }, Some(last)) = (&r.end, r.points.last())
+        {
+            zoom.markers.push(Marker {
+                at: (*omega, last.tr),
+                kind: MarkerKind::DeadPoint,
+                colour,
+            });
         }
     }
     // The analytic classic-inerter curve, as an independent reference.
@@ -595,6 +706,14 @@ fn fig15_figure(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Figure {
                     Vec::new(),
                 );
             }
+        }
+        for (si, r) in sweeps.iter().enumerate() {
+            let pts: Vec<(f64, f64)> = r
+                .points
+                .iter()
+                .map(|p| (p.omega, p.y_max.abs().max(p.y_min.abs())))
+                .collect();
+            amp.add_line(None, spec.curves.len() + si, LineStyle::Dotted, pts);
         }
         amp.add_line(
             Some("dead point |Y| = 1"),

@@ -1,9 +1,11 @@
 //! The same Fig. 15 crank response by the three methods: HB continuation (H = 32), shooting
 //! continuation (Dopri5, rtol 1e-11) and an upward RK4 sweep (200 steps per period) over
 //! [0.1, 10]; the sweep step is 0.01 to keep the bench short (its cost scales as 1 / step).
+//! Then HB and shooting in the crank angle on the same branches.
 
-use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions};
-use crank_inerter::model::NondimIsolator;
+use crank_inerter::continuation::ContinuationOptions;
+use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
+use crank_inerter::model::{CrankAngleIsolator, NondimIsolator};
 use crank_inerter::shooting::{self, ShootingOptions};
 use crank_inerter::sweep::{sweep, SweepOptions};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -42,5 +44,58 @@ fn methods(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, methods);
+/// HB and shooting in the crank angle on the same branches: Fig. 15's two swinging branches
+/// over [0.55, 1.25] (both methods reach the ends there) and the turning branch through its fold
+/// over [0.65, 1.3]; H = 32, shooting with 1024 output samples, max step 0.05 for both.
+fn crank_angle(c: &mut Criterion) {
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).expect("Fig. 15 parameters");
+    let ca = CrankAngleIsolator::new(&iso).expect("a crank with a flywheel");
+    let mut continuation = ContinuationOptions::default();
+    continuation.max_step = 0.05;
+    let hopts = HbOptions {
+        harmonics: Harmonics::Fixed(32),
+        continuation: continuation.clone(),
+        ..HbOptions::default()
+    };
+    let sopts = ShootingOptions {
+        samples: 1024,
+        continuation,
+        ..ShootingOptions::default()
+    };
+    let swing = FrcRequest {
+        omega_min: 0.55,
+        omega_max: 1.25,
+        dead_point_margin: 0.01,
+        starts: Vec::new(),
+    };
+    let turn = FrcRequest {
+        omega_min: 0.65,
+        omega_max: 1.3,
+        dead_point_margin: 0.01,
+        starts: vec![StartPoint {
+            omega: 0.7,
+            amplitude: 2.6214,
+            sine: 0.974,
+        }],
+    };
+    let mut g = c.benchmark_group("crank_angle");
+    g.sample_size(10);
+    for (name, req, turns) in [("swinging", &swing, 0), ("turning", &turn, 1)] {
+        g.bench_function(format!("hb_phi_{name}"), |b| {
+            b.iter(|| {
+                hb::phi::frequency_response(black_box(&ca), req, &hopts, turns)
+                    .map(|r| r.branches.len())
+            })
+        });
+        g.bench_function(format!("shooting_phi_{name}"), |b| {
+            b.iter(|| {
+                shooting::crank_angle::frequency_response(black_box(&ca), req, &sopts, turns)
+                    .map(|r| r.branches.len())
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, methods, crank_angle);
 criterion_main!(benches);

@@ -275,6 +275,22 @@ pub(crate) fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch 
     b
 }
 
+/// A start must lie inside the range, with a finite guess.
+fn check_start(req: &FrcRequest, s: &StartPoint) -> Result<(), PeriodicError> {
+    if s.omega > req.omega_min
+        && s.omega < req.omega_max
+        && s.amplitude.is_finite()
+        && s.sine.is_finite()
+    {
+        return Ok(());
+    }
+    Err(PeriodicError::InvalidOption {
+        field: "start",
+        value: s.omega,
+        allowed: "Omega inside (omega_min, omega_max) and a finite amplitude and sine",
+    })
+}
+
 /// Every branch over the request's range: traced from both ends and from each start point by
 /// `run(omega0, amplitude, direction)`, keeping one copy of each branch.
 pub fn assemble<E: From<PeriodicError>>(
@@ -287,14 +303,7 @@ pub fn assemble<E: From<PeriodicError>>(
         branches.push(down);
     }
     for s in &req.starts {
-        if !(s.omega > req.omega_min && s.omega < req.omega_max && s.amplitude.is_finite()) {
-            return Err(PeriodicError::InvalidOption {
-                field: "start",
-                value: s.omega,
-                allowed: "Omega inside (omega_min, omega_max) and a finite amplitude",
-            }
-            .into());
-        }
+        check_start(req, s)?;
         let b = join(
             run(s.omega, Some((s.amplitude, s.sine)), -1.0)?,
             run(s.omega, Some((s.amplitude, s.sine)), 1.0)?,
@@ -306,27 +315,28 @@ pub fn assemble<E: From<PeriodicError>>(
     Ok(branches)
 }
 
-/// The branches of a crank-angle problem with `turns` whole turns per period: as [`assemble`]
-/// for a swinging crank; from the given starts only for a turning crank, which has no
-/// small-amplitude guess at the ends of the range.
+/// The branches of a crank-angle problem: as [`assemble`] for a swinging crank; with
+/// `from_starts_only` (a turning crank or a subharmonic response, which have no small-amplitude
+/// guess at the ends of the range) from the given starts only.
 pub fn assemble_turning<E: From<PeriodicError>>(
     req: &FrcRequest,
-    turns: i32,
+    from_starts_only: bool,
     run: impl Fn(f64, Option<(f64, f64)>, f64) -> Result<ResponseBranch, E>,
 ) -> Result<Vec<ResponseBranch>, E> {
-    if turns == 0 {
+    if !from_starts_only {
         return assemble(req, run);
     }
     if req.starts.is_empty() {
         return Err(PeriodicError::InvalidOption {
             field: "starts",
             value: 0.0,
-            allowed: "at least one start (omega, amplitude = phi(0), sine = dphi/dtheta(0)) for a turning crank",
+            allowed: "at least one start (omega, amplitude = phi(0), sine = dphi/dtheta(0)) for a turning crank or a subharmonic response",
         }
         .into());
     }
     let mut out: Vec<ResponseBranch> = Vec::new();
     for s in &req.starts {
+        check_start(req, s)?;
         let g = Some((s.amplitude, s.sine));
         let b = join(run(s.omega, g, -1.0)?, run(s.omega, g, 1.0)?);
         if !out.iter().any(|x| x.shares_end_with(&b)) {

@@ -3,9 +3,11 @@
 //! frequency, record TR, and report every jump.
 //!
 //! Steady state: the state is sampled once per forcing period (a Poincare section at phase 0);
-//! after `min_periods`, the response is steady when three successive samples differ by less than
-//! `steady_tol` (relative to the state's size). A frequency that does not settle within
-//! `max_periods` is kept and flagged `steady = false` (a subharmonic or a slow transient).
+//! after `min_periods`, the response is steady when the samples repeat with some cycle of k
+//! periods (k = 1, or up to 4 for a subharmonic response): each of the last 3k equal to the one k
+//! before to `steady_tol` (relative to the state's size). A frequency that does not settle within
+//! `max_periods` is kept and flagged `steady = false` (a longer cycle, chaos or a slow
+//! transient).
 //!
 //! Integration is in the phase theta = Omega tau (period 2 pi), so carrying the state over from
 //! one frequency to the next keeps the forcing phase continuous.
@@ -116,7 +118,8 @@ pub enum Direction {
 pub enum Start {
     /// From the state reached at the previous frequency (a real sweep).
     Continue,
-    /// From rest (y = y' = 0), as a naive simulation at each frequency does.
+    /// From the initial state (rest unless `initial_state` is given), as a naive simulation at
+    /// each frequency does.
     Rest,
 }
 
@@ -161,6 +164,10 @@ pub struct SweepOptions {
     pub jump_threshold: f64,
     /// The sweep stops when |y| comes within this fraction of r of a dead point (default 0.01).
     pub dead_point_margin: f64,
+    /// The state (q, dq/dtheta) the first frequency starts from (default: rest). With
+    /// `start = rest` every frequency starts from it.
+    #[serde(default)]
+    pub initial_state: Option<[f64; 2]>,
 }
 
 impl Default for SweepOptions {
@@ -179,6 +186,7 @@ impl Default for SweepOptions {
             steady_tol: 1e-9,
             jump_threshold: 0.2,
             dead_point_margin: 0.01,
+            initial_state: None,
         }
     }
 }
@@ -232,6 +240,11 @@ impl SweepOptions {
         if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 1.0) {
             return bad("dead_point_margin", self.dead_point_margin, "[0, 1)");
         }
+        if let Some(z) = self.initial_state {
+            if let Some(v) = z.iter().find(|v| !v.is_finite()) {
+                return bad("initial_state", *v, "finite numbers");
+            }
+        }
         Ok(())
     }
 }
@@ -251,13 +264,29 @@ pub struct SweepPoint {
     pub periods: usize,
     /// False if the steadiness test was not met within max_periods.
     pub steady: bool,
+    /// Forcing periods after which the steady response repeats: 1, or 2 to 4 for a subharmonic
+    /// response (after a period doubling); 0 if not steady. TR, extremes, motion and turns are
+    /// over that whole cycle.
+    pub period: usize,
     /// Crank-angle sweeps: how the crank moves over the last period (empty for y).
     pub motion: Option<CrankMotion>,
-    /// Crank-angle sweeps: whole crank turns over the last period (0 for y).
+    /// Crank-angle sweeps: whole crank turns over the recorded cycle (0 for y).
     pub turns: i32,
+    /// q (y or phi) at phase 0 at the start of the recorded cycle: with `dq0`, a start for
+    /// continuation (shooting takes it as it is, see [`SweepPoint::state`]).
+    pub q0: f64,
+    /// dq/dtheta there.
+    pub dq0: f64,
     /// Crank-angle sweeps: times the crank went over a dead point while settling at this
     /// frequency, the last (recorded) period excluded (0 for y, which cannot).
     pub dead_point_crossings: usize,
+}
+
+impl SweepPoint {
+    /// The state (q, dq/dtheta) at phase 0 at the start of the recorded cycle.
+    pub fn state(&self) -> [f64; 2] {
+        [self.q0, self.dq0]
+    }
 }
 
 /// A jump between neighbouring frequencies.
@@ -423,6 +452,35 @@ fn period<O: SweepModel>(
     }
 }
 
+/// The longest subharmonic cycle the steadiness test looks for.
+pub const MAX_CYCLE: usize = 4;
+
+/// The shortest cycle k <= [`MAX_CYCLE`] with which the once-per-period samples repeat: the last
+/// 3k samples each equal to the one k before (to `tol` relative to the state's size), and, for
+/// k > 1, the k samples of the cycle distinct (by more than sqrt(tol)). The second condition
+/// keeps a decaying transient whose Poincare multipliers are near a k-th root of unity (it
+/// nearly repeats every k periods) from passing for a subharmonic response. 0 if none.
+fn repeats(history: &[[f64; 2]], angular: bool, tol: f64) -> usize {
+    let n = history.len();
+    let dist = |a: [f64; 2], b: [f64; 2]| {
+        let scale = 1.0f64.max(a[0].abs()).max(a[1].abs());
+        let dq = if angular {
+            wrapped(a[0] - b[0])
+        } else {
+            a[0] - b[0]
+        };
+        dq.abs().max((a[1] - b[1]).abs()) / scale
+    };
+    (1..=MAX_CYCLE)
+        .find(|&k| {
+            n > 4 * k
+                && (1..=3 * k).all(|d| dist(history[n - d], history[n - d - k]) < tol)
+                && (1..=k)
+                    .all(|i| (i + 1..=k).all(|j| dist(history[n - i], history[n - j]) > tol.sqrt()))
+        })
+        .unwrap_or(0)
+}
+
 /// Runs a frequency sweep of `model` (in y: a [`ForcedOscillator`]; or in the crank angle: a
 /// [`CrankAngleIsolator`], which goes over the dead points and may turn whole turns).
 pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResult, SweepError> {
@@ -441,17 +499,25 @@ pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResul
         .collect();
     let mut points: Vec<SweepPoint> = Vec::new();
     let mut jumps = Vec::new();
-    let mut z = model.rest();
+    let start = opts.initial_state.unwrap_or_else(|| model.rest());
+    if !(start[0] > limits.0 && start[0] < limits.1) {
+        return Err(SweepError::InvalidOption {
+            field: "initial_state",
+            value: start[0],
+            allowed: "inside the stroke, clear of the dead-point margin",
+        });
+    }
+    let mut z = start;
     let samples = match opts.integrator {
         Integrator::Rk4 { steps_per_period } => steps_per_period,
         Integrator::Adaptive { .. } => 1024,
     };
     for &omega in &omegas {
         if opts.start == Start::Rest {
-            z = model.rest();
+            z = start;
         }
         let mut history: Vec<[f64; 2]> = vec![z];
-        let mut steady = false;
+        let mut cycle = 0;
         let mut periods = 0;
         let mut failure = None;
         let mut crossings = 0;
@@ -470,20 +536,9 @@ pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResul
             }
             periods += 1;
             history.push(z);
-            if periods >= opts.min_periods && history.len() >= 4 {
-                let k = history.len();
-                let ok = (1..=3).all(|d| {
-                    let (a, b) = (history[k - d], history[k - d - 1]);
-                    let scale = 1.0f64.max(a[0].abs()).max(a[1].abs());
-                    let dq = if angular {
-                        wrapped(a[0] - b[0])
-                    } else {
-                        a[0] - b[0]
-                    };
-                    dq.abs().max((a[1] - b[1]).abs()) < opts.steady_tol * scale
-                });
-                if ok {
-                    steady = true;
+            if periods >= opts.min_periods {
+                cycle = repeats(&history, angular, opts.steady_tol);
+                if cycle > 0 {
                     break;
                 }
             }
@@ -495,29 +550,39 @@ pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResul
             }),
             None => None,
         };
-        let last = match end {
-            Some(end) => return Ok(SweepResult { points, jumps, end }),
-            None => period(model, omega, z, opts.integrator, limits, Some(samples)),
-        };
-        let (end_state, trace, _) = match last {
-            Ok(v) => v,
-            Err(PeriodError::DeadPoint) => {
-                return Ok(SweepResult {
-                    points,
-                    jumps,
-                    end: SweepEnd::DeadPoint { omega },
-                })
+        if let Some(end) = end {
+            return Ok(SweepResult { points, jumps, end });
+        }
+        // The recorded cycle: one period, or the whole cycle of a subharmonic response.
+        let record = cycle.max(1);
+        let mut trace = Vec::with_capacity(record * samples);
+        let mut turns = 0;
+        let mut zc = z;
+        for _ in 0..record {
+            match period(model, omega, zc, opts.integrator, limits, Some(samples)) {
+                Ok((next, t, _)) => {
+                    turns += ((next[0] - zc[0]) / TAU).round() as i32;
+                    trace.extend(t);
+                    zc = next;
+                }
+                Err(PeriodError::DeadPoint) => {
+                    return Ok(SweepResult {
+                        points,
+                        jumps,
+                        end: SweepEnd::DeadPoint { omega },
+                    })
+                }
+                Err(PeriodError::Failure(m)) => {
+                    return Ok(SweepResult {
+                        points,
+                        jumps,
+                        end: SweepEnd::Failure {
+                            message: format!("at Omega = {omega}: {m}"),
+                        },
+                    })
+                }
             }
-            Err(PeriodError::Failure(m)) => {
-                return Ok(SweepResult {
-                    points,
-                    jumps,
-                    end: SweepEnd::Failure {
-                        message: format!("at Omega = {omega}: {m}"),
-                    },
-                })
-            }
-        };
+        }
         let mut tr = 0.0f64;
         let mut norm = 1.0;
         let (mut y_max, mut y_min) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -530,7 +595,6 @@ pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResul
             y_min = y_min.min(y);
         }
         let (motion, turns) = if angular {
-            let turns = ((end_state[0] - z[0]) / TAU).round() as i32;
             let phis: Vec<f64> = trace.iter().map(|(_, s)| s[0]).collect();
             (Some(CrankAngleIsolator::motion(&phis, turns)), turns)
         } else {
@@ -542,10 +606,13 @@ pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResul
             y_max,
             y_min,
             periods,
-            steady,
+            steady: cycle > 0,
+            period: cycle,
             motion,
             turns,
             dead_point_crossings: crossings,
+            q0: z[0],
+            dq0: z[1],
         };
         if let Some(prev) = points.last() {
             if (p.tr - prev.tr).abs() > opts.jump_threshold * prev.tr.min(p.tr) {

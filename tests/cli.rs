@@ -489,6 +489,29 @@ fn new_commands_reject_bad_input_naming_the_field() {
     assert_fails_naming(&out, &["inerter", "crank"]);
     let out = crank(&["frc", "--coordinate", "phi", "--turns", "1"]);
     assert_fails_naming(&out, &["starts"]);
+    // A subharmonic response needs shooting in phi, and a start.
+    let out = crank(&["frc", "--cycle", "2"]);
+    assert_fails_naming(&out, &["cycle", "shooting"]);
+    let out = crank(&[
+        "frc",
+        "--coordinate",
+        "phi",
+        "--method",
+        "shooting",
+        "--cycle",
+        "2",
+    ]);
+    assert_fails_naming(&out, &["starts"]);
+    let out = crank(&[
+        "frc",
+        "--coordinate",
+        "phi",
+        "--method",
+        "shooting",
+        "--cycle",
+        "0",
+    ]);
+    assert_fails_naming(&out, &["cycle"]);
     let out = crank(&[
         "frc",
         "--coordinate",
@@ -589,11 +612,11 @@ fn crank_angle_commands_trace_and_sweep_past_the_dead_points() {
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     let header = csv.lines().next().unwrap();
     assert!(
-        header.ends_with("motion,turns,dead_point_crossings"),
+        header.ends_with("period,motion,turns,q0,dq0,dead_point_crossings"),
         "{header}"
     );
     assert!(
-        csv.lines().skip(1).all(|l| l.contains(",swinging,0,")),
+        csv.lines().skip(1).all(|l| l.contains(",1,swinging,0,")),
         "{csv}"
     );
 }

@@ -167,6 +167,7 @@ fn phi_and_y_sweeps_agree_away_from_the_dead_points() {
         );
         assert!((p.y_max - q.y_max).abs() < 1e-6);
         assert_eq!((q.motion, q.turns), (Some(CrankMotion::Swinging), 0));
+        assert_eq!((p.period, q.period), (1, 1));
     }
 }
 

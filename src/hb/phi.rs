@@ -390,7 +390,7 @@ pub fn frequency_response(
     let run = |omega0: f64, start: Option<(f64, f64)>, dir: f64| {
         with_harmonics(opts.harmonics, |h| trace(h, omega0, start, dir))
     };
-    let branches = periodic::assemble_turning(req, turns, run)?;
+    let branches = periodic::assemble_turning(req, turns != 0, run)?;
     Ok(FrequencyResponse {
         method: format!("hb_phi_turns_{turns}"),
         omega_min: req.omega_min,

@@ -63,17 +63,22 @@ fn integrate(
     omega: f64,
     opts: &ShootingOptions,
     dense: Option<usize>,
+    cycle: usize,
 ) -> Result<(Full, Vec<f64>, Vec<Full>), ShootingError> {
-    let (end, ts, zs) = run_flow(PhiFlow { model, omega }, x, omega, opts, dense, TAU, || {
+    let end = TAU * cycle as f64;
+    let (end, ts, zs) = run_flow(PhiFlow { model, omega }, x, omega, opts, dense, end, || {
         Ok(())
     })?;
     Ok((end.unwrap_or_else(Full::zeros), ts, zs))
 }
 
-/// Shooting in the crank angle for periodic responses with `turns` whole crank turns per period.
+/// Shooting in the crank angle for periodic responses with `turns` whole crank turns per
+/// response period, which is `cycle` forcing periods (1, or 2 and more for a subharmonic
+/// response).
 pub struct PhiShooting<'m> {
     model: &'m CrankAngleIsolator,
     turns: f64,
+    cycle: usize,
     opts: ShootingOptions,
 }
 
@@ -84,16 +89,24 @@ impl<'m> PhiShooting<'m> {
         Self {
             model,
             turns: turns as f64,
+            cycle: 1,
             opts,
         }
+    }
+
+    /// Responses that repeat after `cycle` forcing periods (at least 1).
+    pub fn with_cycle(mut self, cycle: usize) -> Self {
+        self.cycle = cycle.max(1);
+        self
     }
 
     /// Outputs of the periodic response starting at x = (phi(0), dphi/dtheta(0)): TR, the
     /// slider's extremes, the inerter force peak, Floquet multipliers.
     pub fn outputs(&self, x: &[f64], omega: f64) -> Result<ResponsePoint, ShootingError> {
-        let (end, _, _) = integrate(self.model, x, omega, &self.opts, None)?;
-        let m = self.opts.samples;
-        let (_, ts, zs) = integrate(self.model, x, omega, &self.opts, Some(m))?;
+        let k = self.cycle;
+        let (end, _, _) = integrate(self.model, x, omega, &self.opts, None, k)?;
+        let m = self.opts.samples * k;
+        let (_, ts, zs) = integrate(self.model, x, omega, &self.opts, Some(m), k)?;
         let md = &self.model;
         let fe = md.f_e;
         let (mut ft, mut ys, mut fi) = (Vec::new(), Vec::new(), Vec::new());
@@ -147,7 +160,7 @@ impl Problem for PhiShooting<'_> {
     }
 
     fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), ShootingError> {
-        let (e, _, _) = integrate(self.model, x, p, &self.opts, None)?;
+        let (e, _, _) = integrate(self.model, x, p, &self.opts, None, self.cycle)?;
         periodicity(&e, x, TAU * self.turns, r, None);
         Ok(())
     }
@@ -160,7 +173,7 @@ impl Problem for PhiShooting<'_> {
         jx: &mut Mat<f64>,
         jp: &mut [f64],
     ) -> Result<(), ShootingError> {
-        let (e, _, _) = integrate(self.model, x, p, &self.opts, None)?;
+        let (e, _, _) = integrate(self.model, x, p, &self.opts, None, self.cycle)?;
         periodicity(&e, x, TAU * self.turns, r, Some((jx, jp)));
         Ok(())
     }
@@ -192,11 +205,32 @@ pub fn frequency_response(
     opts: &ShootingOptions,
     turns: i32,
 ) -> Result<FrequencyResponse, ShootingError> {
+    subharmonic_response(model, req, opts, turns, 1)
+}
+
+/// As [`frequency_response`] for responses that repeat after `cycle` forcing periods, with
+/// `turns` whole turns per response period; a subharmonic (cycle > 1) or turning response is
+/// traced from the request's starts only (its amplitude = phi(0), sine = dphi/dtheta(0), e.g. a
+/// sweep's [`crate::sweep::SweepPoint::state`]).
+pub fn subharmonic_response(
+    model: &CrankAngleIsolator,
+    req: &FrcRequest,
+    opts: &ShootingOptions,
+    turns: i32,
+    cycle: usize,
+) -> Result<FrequencyResponse, ShootingError> {
+    if !(1..=16).contains(&cycle) {
+        return Err(ShootingError::InvalidOption {
+            field: "cycle",
+            value: cycle as f64,
+            allowed: "[1, 16] forcing periods",
+        });
+    }
     req.validate()?;
     opts.validate()?;
     let run =
         |omega0: f64, amp: Option<(f64, f64)>, dir: f64| -> Result<ResponseBranch, ShootingError> {
-            let mut problem = PhiShooting::new(model, turns, opts.clone());
+            let mut problem = PhiShooting::new(model, turns, opts.clone()).with_cycle(cycle);
             let mut copts = opts.continuation.clone();
             copts.p_min = req.omega_min;
             copts.p_max = req.omega_max;
@@ -211,9 +245,13 @@ pub fn frequency_response(
             let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
             Ok(periodic::convert(&branch, 0, None))
         };
-    let branches = periodic::assemble_turning(req, turns, run)?;
+    let branches = periodic::assemble_turning(req, turns != 0 || cycle > 1, run)?;
     Ok(FrequencyResponse {
-        method: format!("shooting_phi_turns_{turns}"),
+        method: if cycle == 1 {
+            format!("shooting_phi_turns_{turns}")
+        } else {
+            format!("shooting_phi_turns_{turns}_cycle_{cycle}")
+        },
         omega_min: req.omega_min,
         omega_max: req.omega_max,
         dead_point_margin: 0.0,

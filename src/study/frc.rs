@@ -111,6 +111,9 @@ pub struct FrcSpec {
     /// Crank-angle responses only: whole crank turns per forcing period (0 swings back; 1 turns
     /// once, traced from `starts` with amplitude = phi(0) and sine = dphi/dtheta(0)).
     pub turns: i32,
+    /// Crank-angle shooting only: forcing periods per response period (1; 2 or more for a
+    /// subharmonic response, traced from `starts` such as a sweep's q0, dq0).
+    pub cycle: usize,
     /// Lower end of the Omega range.
     pub omega_min: f64,
     /// Upper end of the Omega range.
@@ -142,6 +145,7 @@ impl Default for FrcSpec {
             excitation: Excitation::Force,
             coordinate: Coordinate::Y,
             turns: 0,
+            cycle: 1,
             omega_min: 0.1,
             omega_max: 10.0,
             method: Method::Hb,
@@ -226,6 +230,14 @@ impl FrcSpec {
             context: format!("frequency response `{}`", self.label),
             message,
         };
+        if self.cycle != 1 && (self.coordinate, self.method) != (Coordinate::Phi, Method::Shooting)
+        {
+            return Err(invalid(
+                "cycle",
+                &self.cycle.to_string(),
+                "1, or more with coordinate = \"phi\" and method = \"shooting\"",
+            ));
+        }
         if self.coordinate == Coordinate::Phi {
             if self.excitation != Excitation::Force {
                 return Err(invalid("coordinate", "\"phi\"", "with force excitation"));
@@ -245,8 +257,10 @@ impl FrcSpec {
                         samples: 1024,
                         ..Default::default()
                     };
-                    crate::shooting::crank_angle::frequency_response(&ca, &req, &sopts, self.turns)
-                        .map_err(|e| err(e.to_string()))
+                    crate::shooting::crank_angle::subharmonic_response(
+                        &ca, &req, &sopts, self.turns, self.cycle,
+                    )
+                    .map_err(|e| err(e.to_string()))
                 }
             };
         }

@@ -50,8 +50,10 @@ fn methods(c: &mut Criterion) {
 fn crank_angle(c: &mut Criterion) {
     let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).expect("Fig. 15 parameters");
     let ca = CrankAngleIsolator::new(&iso).expect("a crank with a flywheel");
-    let mut continuation = ContinuationOptions::default();
-    continuation.max_step = 0.05;
+    let continuation = ContinuationOptions {
+        max_step: 0.05,
+        ..ContinuationOptions::default()
+    };
     let hopts = HbOptions {
         harmonics: Harmonics::Fixed(32),
         continuation: continuation.clone(),

@@ -452,6 +452,113 @@ fn period<O: SweepModel>(
     }
 }
 
+/// The steady response at one frequency from the state z (the state at phase 0 is updated to
+/// the start of the recorded cycle), or how the integration ended.
+fn settle_at<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    state: &mut [f64; 2],
+    opts: &SweepOptions,
+    limits: (f64, f64),
+) -> Result<SweepPoint, SweepEnd> {
+    let angular = model.angular();
+    let samples = match opts.integrator {
+        Integrator::Rk4 { steps_per_period } => steps_per_period,
+        Integrator::Adaptive { .. } => 1024,
+    };
+    let mut z = *state;
+    let mut history: Vec<[f64; 2]> = vec![z];
+    let mut cycle = 0;
+    let mut periods = 0;
+    let mut failure = None;
+    let mut crossings = 0;
+    while periods < opts.max_periods {
+        match period(model, omega, z, opts.integrator, limits, None) {
+            // An angle is kept in [-pi, pi): a whole turn is the same state.
+            Ok((next, _, c)) if angular => {
+                z = [wrapped(next[0]), next[1]];
+                crossings += c;
+            }
+            Ok((next, _, _)) => z = next,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        }
+        periods += 1;
+        history.push(z);
+        if periods >= opts.min_periods {
+            cycle = repeats(&history, angular, opts.steady_tol);
+            if cycle > 0 {
+                break;
+            }
+        }
+    }
+    let end = match failure {
+        Some(PeriodError::DeadPoint) => Some(SweepEnd::DeadPoint { omega }),
+        Some(PeriodError::Failure(m)) => Some(SweepEnd::Failure {
+            message: format!("at Omega = {omega}: {m}"),
+        }),
+        None => None,
+    };
+    if let Some(end) = end {
+        return Err(end);
+    }
+    // The recorded cycle: one period, or the whole cycle of a subharmonic response.
+    let record = cycle.max(1);
+    let mut trace = Vec::with_capacity(record * samples);
+    let mut turns = 0;
+    let mut zc = z;
+    for _ in 0..record {
+        match period(model, omega, zc, opts.integrator, limits, Some(samples)) {
+            Ok((next, t, _)) => {
+                turns += ((next[0] - zc[0]) / TAU).round() as i32;
+                trace.extend(t);
+                zc = next;
+            }
+            Err(PeriodError::DeadPoint) => return Err(SweepEnd::DeadPoint { omega }),
+            Err(PeriodError::Failure(m)) => {
+                return Err(SweepEnd::Failure {
+                    message: format!("at Omega = {omega}: {m}"),
+                })
+            }
+        }
+    }
+    let mut tr = 0.0f64;
+    let mut norm = 1.0;
+    let (mut y_max, mut y_min) = (f64::NEG_INFINITY, f64::INFINITY);
+    for (theta, s) in &trace {
+        let a = model.accel(s[0], omega * s[1], *theta, omega);
+        let (y, q, n) = model.observe(s[0], omega * s[1], a, *theta, omega);
+        tr = tr.max(q.abs());
+        norm = n;
+        y_max = y_max.max(y);
+        y_min = y_min.min(y);
+    }
+    let (motion, turns) = if angular {
+        let phis: Vec<f64> = trace.iter().map(|(_, s)| s[0]).collect();
+        (Some(CrankAngleIsolator::motion(&phis, turns)), turns)
+    } else {
+        (None, 0)
+    };
+    let p = SweepPoint {
+        omega,
+        tr: tr / norm,
+        y_max,
+        y_min,
+        periods,
+        steady: cycle > 0,
+        period: cycle,
+        motion,
+        turns,
+        dead_point_crossings: crossings,
+        q0: z[0],
+        dq0: z[1],
+    };
+    *state = z;
+    Ok(p)
+}
+
 /// The longest subharmonic cycle the steadiness test looks for.
 pub const MAX_CYCLE: usize = 4;
 
@@ -481,12 +588,39 @@ fn repeats(history: &[[f64; 2]], angular: bool, tol: f64) -> usize {
         .unwrap_or(0)
 }
 
+/// The steady response of `model` at one frequency omega from the state z (q, dq/dtheta) at
+/// phase 0, with the integrator and steadiness test of `opts` (its range is not used).
+pub fn settle<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    z: [f64; 2],
+    opts: &SweepOptions,
+) -> Result<Result<SweepPoint, SweepEnd>, SweepError> {
+    let o = SweepOptions {
+        omega_min: omega,
+        omega_max: 2.0 * omega,
+        omega_step: omega,
+        initial_state: Some(z),
+        ..opts.clone()
+    };
+    o.validate()?;
+    let limits = model.limits(o.dead_point_margin);
+    if !(z[0] > limits.0 && z[0] < limits.1) {
+        return Err(SweepError::InvalidOption {
+            field: "initial_state",
+            value: z[0],
+            allowed: "inside the stroke, clear of the dead-point margin",
+        });
+    }
+    let mut state = z;
+    Ok(settle_at(model, omega, &mut state, &o, limits))
+}
+
 /// Runs a frequency sweep of `model` (in y: a [`ForcedOscillator`]; or in the crank angle: a
 /// [`CrankAngleIsolator`], which goes over the dead points and may turn whole turns).
 pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResult, SweepError> {
     opts.validate()?;
     let limits = model.limits(opts.dead_point_margin);
-    let angular = model.angular();
     let n = ((opts.omega_max - opts.omega_min) / opts.omega_step).round() as usize;
     let omegas: Vec<f64> = (0..=n)
         .map(|i| {
@@ -508,111 +642,13 @@ pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResul
         });
     }
     let mut z = start;
-    let samples = match opts.integrator {
-        Integrator::Rk4 { steps_per_period } => steps_per_period,
-        Integrator::Adaptive { .. } => 1024,
-    };
     for &omega in &omegas {
         if opts.start == Start::Rest {
             z = start;
         }
-        let mut history: Vec<[f64; 2]> = vec![z];
-        let mut cycle = 0;
-        let mut periods = 0;
-        let mut failure = None;
-        let mut crossings = 0;
-        while periods < opts.max_periods {
-            match period(model, omega, z, opts.integrator, limits, None) {
-                // An angle is kept in [-pi, pi): a whole turn is the same state.
-                Ok((next, _, c)) if angular => {
-                    z = [wrapped(next[0]), next[1]];
-                    crossings += c;
-                }
-                Ok((next, _, _)) => z = next,
-                Err(e) => {
-                    failure = Some(e);
-                    break;
-                }
-            }
-            periods += 1;
-            history.push(z);
-            if periods >= opts.min_periods {
-                cycle = repeats(&history, angular, opts.steady_tol);
-                if cycle > 0 {
-                    break;
-                }
-            }
-        }
-        let end = match failure {
-            Some(PeriodError::DeadPoint) => Some(SweepEnd::DeadPoint { omega }),
-            Some(PeriodError::Failure(m)) => Some(SweepEnd::Failure {
-                message: format!("at Omega = {omega}: {m}"),
-            }),
-            None => None,
-        };
-        if let Some(end) = end {
-            return Ok(SweepResult { points, jumps, end });
-        }
-        // The recorded cycle: one period, or the whole cycle of a subharmonic response.
-        let record = cycle.max(1);
-        let mut trace = Vec::with_capacity(record * samples);
-        let mut turns = 0;
-        let mut zc = z;
-        for _ in 0..record {
-            match period(model, omega, zc, opts.integrator, limits, Some(samples)) {
-                Ok((next, t, _)) => {
-                    turns += ((next[0] - zc[0]) / TAU).round() as i32;
-                    trace.extend(t);
-                    zc = next;
-                }
-                Err(PeriodError::DeadPoint) => {
-                    return Ok(SweepResult {
-                        points,
-                        jumps,
-                        end: SweepEnd::DeadPoint { omega },
-                    })
-                }
-                Err(PeriodError::Failure(m)) => {
-                    return Ok(SweepResult {
-                        points,
-                        jumps,
-                        end: SweepEnd::Failure {
-                            message: format!("at Omega = {omega}: {m}"),
-                        },
-                    })
-                }
-            }
-        }
-        let mut tr = 0.0f64;
-        let mut norm = 1.0;
-        let (mut y_max, mut y_min) = (f64::NEG_INFINITY, f64::INFINITY);
-        for (theta, s) in &trace {
-            let a = model.accel(s[0], omega * s[1], *theta, omega);
-            let (y, q, n) = model.observe(s[0], omega * s[1], a, *theta, omega);
-            tr = tr.max(q.abs());
-            norm = n;
-            y_max = y_max.max(y);
-            y_min = y_min.min(y);
-        }
-        let (motion, turns) = if angular {
-            let phis: Vec<f64> = trace.iter().map(|(_, s)| s[0]).collect();
-            (Some(CrankAngleIsolator::motion(&phis, turns)), turns)
-        } else {
-            (None, 0)
-        };
-        let p = SweepPoint {
-            omega,
-            tr: tr / norm,
-            y_max,
-            y_min,
-            periods,
-            steady: cycle > 0,
-            period: cycle,
-            motion,
-            turns,
-            dead_point_crossings: crossings,
-            q0: z[0],
-            dq0: z[1],
+        let p = match settle_at(model, omega, &mut z, opts, limits) {
+            Ok(p) => p,
+            Err(end) => return Ok(SweepResult { points, jumps, end }),
         };
         if let Some(prev) = points.last() {
             if (p.tr - prev.tr).abs() > opts.jump_threshold * prev.tr.min(p.tr) {

@@ -371,6 +371,14 @@ fn optimise_writes_the_documented_summary() {
         assert!(s["isolator"][k].is_f64(), "isolator.{k}");
     }
     assert_eq!(s["isolator"]["band_hz"], serde_json::json!([0.2, 20.0]));
+    // The crank-angle check: four sweeps and a census of 25 frequencies, each with a motion.
+    let c = &s["crank_angle_check"];
+    assert_eq!(c["sweeps"].as_array().unwrap().len(), 4);
+    let census = c["census"].as_array().unwrap();
+    assert_eq!(census.len(), 25);
+    assert!(census
+        .iter()
+        .all(|p| !p["attractors"].as_array().unwrap().is_empty()));
     // The classic inerter of the prototype's inertance (mu_in = 0.5): 1 / (2 xi sqrt(1.5)).
     assert!((s["classic_peak_tr"].as_f64().unwrap() - 20.4477).abs() < 1e-3);
     for f in [

@@ -12,7 +12,8 @@ use crank_inerter::periodic::StartPoint;
 use crank_inerter::response::{CrankMotion, EventKind};
 use crank_inerter::shooting::crank_angle::{subharmonic_response, PhiShooting};
 use crank_inerter::shooting::ShootingOptions;
-use crank_inerter::sweep::{sweep, Integrator, SweepOptions, SweepPoint};
+use crank_inerter::study::crank_check;
+use crank_inerter::sweep::{self, Direction, Integrator, SweepOptions, SweepPoint};
 
 /// The optimum of `studies/design.toml` (figures/design/summary.json), non-dimensional.
 fn optimum() -> CrankAngleIsolator {
@@ -30,14 +31,10 @@ fn optimum() -> CrankAngleIsolator {
 /// The steady response at omega from the state z (Dopri5, rtol 1e-12).
 fn settle(ca: &CrankAngleIsolator, omega: f64, z: [f64; 2]) -> SweepPoint {
     let opts = SweepOptions {
-        omega_min: omega,
-        omega_max: omega + 1e-4,
-        omega_step: 0.999e-4,
         integrator: Integrator::Adaptive { rtol: 1e-12 },
-        initial_state: Some(z),
         ..SweepOptions::default()
     };
-    sweep(ca, &opts).unwrap().points.remove(0)
+    sweep::settle(ca, omega, z, &opts).unwrap().unwrap()
 }
 
 #[test]
@@ -140,4 +137,40 @@ fn the_period_two_family_is_stable_from_a_branch_point_to_a_fold() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("starts"), "{e}");
+}
+
+#[test]
+fn the_crank_angle_check_finds_what_the_y_evaluation_cannot() {
+    // Around the optimum's resonance (its peak TR 1.928 is a fold at Omega = 0.40547).
+    let ca = optimum();
+    let c = crank_check::check(&ca, 0.38, 0.55, 0.005, 1.0).unwrap();
+    // Sweeping up, after the jump at the fold the crank goes over the dead point (both
+    // integrators), with more than twice the optimiser's peak TR.
+    for s in c.sweeps.iter().filter(|s| s.direction == Direction::Up) {
+        let over = s
+            .motions
+            .iter()
+            .find(|m| m.motion == Some(CrankMotion::OverDeadPoint) && m.period == 2)
+            .unwrap_or_else(|| panic!("{}: {:?}", s.integrator, s.motions));
+        // Within one sweep step (0.005) of the fold.
+        assert!((over.from_hz - 0.40547).abs() <= 0.005, "{over:?}");
+        assert!(over.max_tr > 3.5, "{over:?}");
+    }
+    // The census finds the period-two motion over the dead point beside the small swing.
+    let both = c.census.iter().filter(|p| {
+        p.attractors
+            .iter()
+            .any(|a| a.motion == Some(CrankMotion::OverDeadPoint) && a.period == 2)
+            && p.attractors
+                .iter()
+                .any(|a| a.motion == Some(CrankMotion::Swinging) && a.period == 1)
+    });
+    assert!(both.count() >= 3);
+    let worst = c.worst.as_ref().unwrap();
+    assert!(
+        worst.1.tr > 2.0 * c.max_tr_swinging,
+        "{worst:?} vs {}",
+        c.max_tr_swinging
+    );
+    assert!(c.max_tr_swinging < 1.95, "{}", c.max_tr_swinging);
 }

@@ -242,6 +242,9 @@ pub struct Summary {
     pub shooting_check: ShootingCheck,
     /// Time-domain sweeps of the optimum through its peak region.
     pub sweep_check: SweepCheck,
+    /// The optimum in the crank angle over the same range: sweeps that go over the dead points
+    /// and the census of the steady motions (what the Y evaluation cannot see).
+    pub crank_angle_check: super::crank_check::CrankAngleCheck,
     /// Every start.
     pub starts: Vec<StartReport>,
     /// Index of the start that won.
@@ -507,6 +510,22 @@ pub fn sweep_check(problem: &DesignProblem, e: &Evaluation) -> Result<SweepCheck
     })
 }
 
+/// The crank-angle check of the design over the sweep check's range (same step).
+pub fn crank_angle_check(
+    problem: &DesignProblem,
+    e: &Evaluation,
+    sweeps: &SweepCheck,
+) -> Result<super::crank_check::CrankAngleCheck, StudyError> {
+    let model = problem
+        .nondim(&e.design)
+        .and_then(|m| crate::model::CrankAngleIsolator::new(&m))
+        .map_err(|er| solver("crank-angle check", er))?;
+    let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
+    let [a, b] = sweeps.range_hz;
+    let (lo, hi) = (a / hz, b / hz);
+    super::crank_check::check(&model, lo, hi, (hi - lo) / 300.0, hz)
+}
+
 /// (frequency in Hz, TR, stable) along each branch of a response.
 fn tr_lines(resp: &FrequencyResponse, hz: f64) -> Vec<Vec<(f64, f64, bool)>> {
     resp.branches
@@ -560,6 +579,7 @@ fn frc_figure(
     optimum: &Evaluation,
     baseline: &Evaluation,
     classic_mu: f64,
+    crank: &super::crank_check::CrankAngleCheck,
 ) -> Figure {
     let iso = &problem.isolator;
     let hz = iso.omega0() / (2.0 * std::f64::consts::PI);
@@ -572,7 +592,7 @@ fn frc_figure(
         Axis::log("excitation frequency f (Hz)", f_lo, f_hi),
         Axis::log("TR = max|f_T| / f_e", 0.1, 2.0 * tr_max),
     );
-    panel.legend = LegendPosition::LowerLeft;
+    panel.legend = LegendPosition::UpperRight;
     add_response(
         &mut panel,
         &baseline.response,
@@ -608,6 +628,49 @@ fn frc_figure(
         classic,
     );
     panel.add_line(Some("no inerter"), 7, LineStyle::Dotted, uncontrolled);
+    // The optimum's steady motions in the crank angle (census from several initial states).
+    use crate::response::CrankMotion;
+    let kinds = [
+        (
+            CrankMotion::Swinging,
+            MarkerKind::Point,
+            0,
+            "swinging (dots)",
+        ),
+        (
+            CrankMotion::OverDeadPoint,
+            MarkerKind::NeimarkSacker,
+            4,
+            "over a dead point (crosses)",
+        ),
+        (
+            CrankMotion::Turning,
+            MarkerKind::BranchPoint,
+            5,
+            "turning (circles)",
+        ),
+    ];
+    for (motion, kind, colour, label) in kinds {
+        let mut any = false;
+        for c in &crank.census {
+            for a in c.attractors.iter().filter(|a| a.motion == Some(motion)) {
+                any = true;
+                panel.markers.push(Marker {
+                    at: (c.hz, a.tr),
+                    kind,
+                    colour,
+                });
+            }
+        }
+        if any {
+            panel.add_line(
+                Some(&format!("optimum, steady motions in phi: {label}")),
+                colour,
+                LineStyle::Solid,
+                Vec::new(),
+            );
+        }
+    }
     Figure {
         title: "Design: optimum crank inerter against the prototype and a classic inerter".into(),
         panels: vec![panel],
@@ -714,6 +777,7 @@ pub fn run_design(
     let (classic_peak_tr, _) = classic_peak(classic_mu, iso.xi(), lo, hi);
     let check = shooting_check(&problem, optimum)?;
     let sweeps = sweep_check(&problem, optimum)?;
+    let crank_check = crank_angle_check(&problem, optimum, &sweeps)?;
     let opt_report = report(&problem, optimum);
     let summary = Summary {
         units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
@@ -740,6 +804,7 @@ pub fn run_design(
         baseline: report(&problem, &baseline),
         shooting_check: check,
         sweep_check: sweeps,
+        crank_angle_check: crank_check,
         starts: opt
             .outcomes
             .iter()
@@ -785,7 +850,13 @@ pub fn run_design(
     write_csv(&path, &rows)?;
     written.push(path);
     written.extend(render(
-        &frc_figure(&problem, optimum, &baseline, classic_mu),
+        &frc_figure(
+            &problem,
+            optimum,
+            &baseline,
+            classic_mu,
+            &summary.crank_angle_check,
+        ),
         &out.join(format!("{}_frc", spec.name)),
     )?);
     written.extend(render(

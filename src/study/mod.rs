@@ -1,6 +1,7 @@
 //! Studies: TOML specifications in `studies/` turned into results, data files and figures.
 
 pub mod bifurcation;
+pub mod crank_check;
 pub mod design;
 pub mod design_space;
 pub mod frc;

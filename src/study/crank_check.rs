@@ -1,0 +1,240 @@
+//! What a crank isolator does beyond its slider model: time-domain sweeps in the crank angle (no
+//! dead-point stop) with two integrators, and a census of the steady motions reached from a set
+//! of initial states (swinging, over a dead point, turning; period one or subharmonic) on a grid
+//! of frequencies. The periodic-response evaluation of a design, in Y, sees only the swinging
+//! responses; this is the check that looks for the others.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::StudyError;
+use crate::model::CrankAngleIsolator;
+use crate::response::CrankMotion;
+use crate::sweep::{self, Direction, Integrator, SweepOptions, SweepPoint, SweepResult};
+
+/// Frequencies of the census grid.
+const CENSUS_FREQUENCIES: usize = 25;
+
+/// A run of neighbouring sweep frequencies with the same kind of motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MotionRange {
+    /// How the crank moves.
+    pub motion: Option<CrankMotion>,
+    /// Forcing periods per cycle (0: not steady within the sweep's periods).
+    pub period: usize,
+    /// Whole turns per cycle.
+    pub turns: i32,
+    /// First frequency of the run (Hz).
+    pub from_hz: f64,
+    /// Last frequency of the run (Hz).
+    pub to_hz: f64,
+    /// Highest TR in the run.
+    pub max_tr: f64,
+}
+
+/// One sweep in the crank angle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PhiSweepReport {
+    /// "rk4, 200 steps per period" or "dopri5, rtol 1e-12".
+    pub integrator: String,
+    /// Up or down.
+    pub direction: Direction,
+    /// Highest steady TR.
+    pub max_tr: f64,
+    /// Jumps (from, to) in Hz.
+    pub jumps_hz: Vec<(f64, f64)>,
+    /// The runs of equal motion, in sweep order.
+    pub motions: Vec<MotionRange>,
+}
+
+/// A steady motion reached at one frequency.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Attractor {
+    /// How the crank moves.
+    pub motion: Option<CrankMotion>,
+    /// Forcing periods per cycle (0: not steady within 3000 periods).
+    pub period: usize,
+    /// Whole turns per cycle.
+    pub turns: i32,
+    /// TR over the cycle.
+    pub tr: f64,
+    /// Largest slider displacement (non-dimensional, units of r).
+    pub y_max: f64,
+    /// Smallest slider displacement.
+    pub y_min: f64,
+}
+
+/// The distinct steady motions found at one frequency.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CensusPoint {
+    /// Frequency (Hz).
+    pub hz: f64,
+    /// The motions, by increasing TR.
+    pub attractors: Vec<Attractor>,
+}
+
+/// The crank-angle check of one design.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CrankAngleCheck {
+    /// The range checked (Hz).
+    pub range_hz: [f64; 2],
+    /// Sweeps up and down with RK4 (200 steps per period) and Dopri5 (rtol 1e-12).
+    pub sweeps: Vec<PhiSweepReport>,
+    /// The steady motions reached from the initial states of [`initial_states`] on a grid.
+    pub census: Vec<CensusPoint>,
+    /// The motion with the highest TR found by the census or a sweep: (Hz, attractor).
+    pub worst: Option<(f64, Attractor)>,
+    /// Highest TR among the swinging period-one motions found (what the Y evaluation sees).
+    pub max_tr_swinging: f64,
+}
+
+/// The census's initial states (phi, dphi/dtheta): at rest, at either dead point with a small
+/// push either way, and spinning either way.
+pub fn initial_states(model: &CrankAngleIsolator) -> Vec<[f64; 2]> {
+    let (rest, pi) = (model.rest_angle(), std::f64::consts::PI);
+    vec![
+        [rest, 0.0],
+        [pi, 0.3],
+        [pi, -0.3],
+        [0.0, 0.3],
+        [0.0, -0.3],
+        [rest, 2.0],
+        [rest, -2.0],
+        [-rest, 0.0],
+    ]
+}
+
+fn attractor(p: &SweepPoint) -> Attractor {
+    Attractor {
+        motion: p.motion,
+        period: p.period,
+        turns: p.turns,
+        tr: p.tr,
+        y_max: p.y_max,
+        y_min: p.y_min,
+    }
+}
+
+fn motion_ranges(r: &SweepResult, hz: f64) -> Vec<MotionRange> {
+    let mut out: Vec<MotionRange> = Vec::new();
+    for p in &r.points {
+        match out.last_mut() {
+            Some(m) if (m.motion, m.period, m.turns) == (p.motion, p.period, p.turns) => {
+                m.to_hz = p.omega * hz;
+                m.max_tr = m.max_tr.max(p.tr);
+            }
+            _ => out.push(MotionRange {
+                motion: p.motion,
+                period: p.period,
+                turns: p.turns,
+                from_hz: p.omega * hz,
+                to_hz: p.omega * hz,
+                max_tr: p.tr,
+            }),
+        }
+    }
+    out
+}
+
+/// Checks the crank-angle model over [lo, hi] (non-dimensional frequencies; `hz` converts to
+/// Hz): sweeps with `step` and the census. Runs the census frequencies in parallel.
+pub fn check(
+    model: &CrankAngleIsolator,
+    lo: f64,
+    hi: f64,
+    step: f64,
+    hz: f64,
+) -> Result<CrankAngleCheck, StudyError> {
+    let solver = |e: sweep::SweepError| StudyError::Solver {
+        context: "crank-angle check".into(),
+        message: e.to_string(),
+    };
+    let integrators = [
+        (
+            "rk4, 200 steps per period",
+            Integrator::Rk4 {
+                steps_per_period: 200,
+            },
+        ),
+        ("dopri5, rtol 1e-12", Integrator::Adaptive { rtol: 1e-12 }),
+    ];
+    let cases: Vec<(usize, Direction)> = (0..2)
+        .flat_map(|i| [(i, Direction::Up), (i, Direction::Down)])
+        .collect();
+    let sweeps: Vec<(PhiSweepReport, SweepResult)> = cases
+        .par_iter()
+        .map(|&(i, direction)| {
+            let opts = SweepOptions {
+                omega_min: lo,
+                omega_max: hi,
+                omega_step: step,
+                direction,
+                integrator: integrators[i].1,
+                ..SweepOptions::default()
+            };
+            let r = sweep::sweep(model, &opts).map_err(solver)?;
+            let report = PhiSweepReport {
+                integrator: integrators[i].0.into(),
+                direction,
+                max_tr: r.points.iter().map(|p| p.tr).fold(0.0, f64::max),
+                jumps_hz: r
+                    .jumps
+                    .iter()
+                    .map(|j| (j.omega_from * hz, j.omega_to * hz))
+                    .collect(),
+                motions: motion_ranges(&r, hz),
+            };
+            Ok((report, r))
+        })
+        .collect::<Result<_, StudyError>>()?;
+    let states = initial_states(model);
+    let census: Vec<CensusPoint> = (0..CENSUS_FREQUENCIES)
+        .into_par_iter()
+        .map(|i| {
+            let omega = lo + (hi - lo) * i as f64 / (CENSUS_FREQUENCIES - 1) as f64;
+            let mut found: Vec<Attractor> = Vec::new();
+            for z in &states {
+                let settled = sweep::settle(model, omega, *z, &SweepOptions::default());
+                if let Ok(p) = settled.map_err(solver)? {
+                    let a = attractor(&p);
+                    let same = |b: &Attractor| {
+                        (b.motion, b.period, b.turns) == (a.motion, a.period, a.turns)
+                            && (b.tr - a.tr).abs() < 1e-3 * a.tr
+                    };
+                    if !found.iter().any(same) {
+                        found.push(a);
+                    }
+                }
+            }
+            found.sort_by(|a, b| a.tr.total_cmp(&b.tr));
+            Ok(CensusPoint {
+                hz: omega * hz,
+                attractors: found,
+            })
+        })
+        .collect::<Result<_, StudyError>>()?;
+    let from_census = census
+        .iter()
+        .flat_map(|c| c.attractors.iter().map(move |a| (c.hz, a.clone())));
+    let from_sweeps = sweeps
+        .iter()
+        .flat_map(|(_, r)| r.points.iter().map(move |p| (p.omega * hz, attractor(p))));
+    let all: Vec<(f64, Attractor)> = from_census.chain(from_sweeps).collect();
+    let worst = all
+        .iter()
+        .filter(|(_, a)| a.period > 0)
+        .max_by(|a, b| a.1.tr.total_cmp(&b.1.tr))
+        .cloned();
+    let max_tr_swinging = all
+        .iter()
+        .filter(|(_, a)| a.period == 1 && a.motion == Some(CrankMotion::Swinging))
+        .map(|(_, a)| a.tr)
+        .fold(0.0, f64::max);
+    Ok(CrankAngleCheck {
+        range_hz: [lo * hz, hi * hz],
+        sweeps: sweeps.into_iter().map(|(r, _)| r).collect(),
+        census,
+        worst,
+        max_tr_swinging,
+    })
+}

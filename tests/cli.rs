@@ -371,11 +371,11 @@ fn optimise_writes_the_documented_summary() {
         assert!(s["isolator"][k].is_f64(), "isolator.{k}");
     }
     assert_eq!(s["isolator"]["band_hz"], serde_json::json!([0.2, 20.0]));
-    // The crank-angle check: four sweeps and a census of 25 frequencies, each with a motion.
+    // The crank-angle check: four sweeps and a census of 33 frequencies, each with a motion.
     let c = &s["crank_angle_check"];
     assert_eq!(c["sweeps"].as_array().unwrap().len(), 4);
     let census = c["census"].as_array().unwrap();
-    assert_eq!(census.len(), 25);
+    assert_eq!(census.len(), 33);
     assert!(census
         .iter()
         .all(|p| !p["attractors"].as_array().unwrap().is_empty()));

@@ -12,8 +12,8 @@ use crate::model::CrankAngleIsolator;
 use crate::response::CrankMotion;
 use crate::sweep::{self, Direction, Integrator, SweepOptions, SweepPoint, SweepResult};
 
-/// Frequencies of the census grid.
-const CENSUS_FREQUENCIES: usize = 25;
+/// Frequencies of the census grid (log-spaced).
+const CENSUS_FREQUENCIES: usize = 33;
 
 /// A run of neighbouring sweep frequencies with the same kind of motion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,6 +62,26 @@ pub struct Attractor {
     pub y_max: f64,
     /// Smallest slider displacement.
     pub y_min: f64,
+    /// The state (phi, dphi/dtheta) at phase 0 on it, a start for continuation.
+    pub state: [f64; 2],
+}
+
+/// A family of turning responses traced by harmonic balance in phi from a turning motion the
+/// census or a sweep found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TurningFamily {
+    /// Whole turns per period (the sign is the direction).
+    pub turns: i32,
+    /// Where it was found (Hz).
+    pub found_at_hz: f64,
+    /// The frequency ranges (Hz) over which it is stable.
+    pub stable_hz: Vec<(f64, f64)>,
+    /// Its highest stable TR, and where (Hz).
+    pub max_stable_tr: Option<(f64, f64)>,
+    /// How the traced branch ended.
+    pub end_message: String,
+    /// The branch as (Hz, TR, stable) points.
+    pub curve: Vec<(f64, f64, bool)>,
 }
 
 /// The distinct steady motions found at one frequency.
@@ -76,16 +96,20 @@ pub struct CensusPoint {
 /// The crank-angle check of one design.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CrankAngleCheck {
-    /// The range checked (Hz).
+    /// The range swept (Hz).
     pub range_hz: [f64; 2],
+    /// The range of the census (Hz).
+    pub census_hz: [f64; 2],
     /// Sweeps up and down with RK4 (200 steps per period) and Dopri5 (rtol 1e-12).
     pub sweeps: Vec<PhiSweepReport>,
-    /// The steady motions reached from the initial states of [`initial_states`] on a grid.
+    /// The steady motions reached from the initial states of [`initial_states`] on a log grid.
     pub census: Vec<CensusPoint>,
     /// The motion with the highest TR found by the census or a sweep: (Hz, attractor).
     pub worst: Option<(f64, Attractor)>,
     /// Highest TR among the swinging period-one motions found (what the Y evaluation sees).
     pub max_tr_swinging: f64,
+    /// The turning families through the turning motions found, traced over the census range.
+    pub turning: Vec<TurningFamily>,
 }
 
 /// The census's initial states (phi, dphi/dtheta): at rest, at either dead point with a small
@@ -112,6 +136,7 @@ fn attractor(p: &SweepPoint) -> Attractor {
         tr: p.tr,
         y_max: p.y_max,
         y_min: p.y_min,
+        state: p.state(),
     }
 }
 
@@ -136,15 +161,26 @@ fn motion_ranges(r: &SweepResult, hz: f64) -> Vec<MotionRange> {
     out
 }
 
-/// Checks the crank-angle model over [lo, hi] (non-dimensional frequencies; `hz` converts to
-/// Hz): sweeps with `step` and the census. Runs the census frequencies in parallel.
+/// Checks the crank-angle model: sweeps over [lo, hi] with `step` and the census on a log grid
+/// over `census` (non-dimensional frequencies; `hz` converts to Hz). Runs the sweeps and the
+/// census frequencies in parallel.
 pub fn check(
     model: &CrankAngleIsolator,
-    lo: f64,
-    hi: f64,
+    (lo, hi): (f64, f64),
     step: f64,
+    census: (f64, f64),
     hz: f64,
 ) -> Result<CrankAngleCheck, StudyError> {
+    if !(census.0 > 0.0 && census.1 > census.0 && census.1.is_finite()) {
+        return Err(StudyError::Solver {
+            context: "crank-angle check".into(),
+            message: format!(
+                "census range [{}, {}] must have 0 < lo < hi",
+                census.0, census.1
+            ),
+        });
+    }
+    let (c_lo, c_hi) = census;
     let solver = |e: sweep::SweepError| StudyError::Solver {
         context: "crank-angle check".into(),
         message: e.to_string(),
@@ -188,13 +224,19 @@ pub fn check(
         })
         .collect::<Result<_, StudyError>>()?;
     let states = initial_states(model);
-    let census: Vec<CensusPoint> = (0..CENSUS_FREQUENCIES)
+    let census_points: Vec<CensusPoint> = (0..CENSUS_FREQUENCIES)
         .into_par_iter()
         .map(|i| {
-            let omega = lo + (hi - lo) * i as f64 / (CENSUS_FREQUENCIES - 1) as f64;
+            let t = i as f64 / (CENSUS_FREQUENCIES - 1) as f64;
+            let omega = c_lo * (c_hi / c_lo).powf(t);
             let mut found: Vec<Attractor> = Vec::new();
+            // High frequencies settle slowly (little damping per forcing period).
+            let opts = SweepOptions {
+                max_periods: 10_000,
+                ..SweepOptions::default()
+            };
             for z in &states {
-                let settled = sweep::settle(model, omega, *z, &SweepOptions::default());
+                let settled = sweep::settle(model, omega, *z, &opts);
                 if let Ok(p) = settled.map_err(solver)? {
                     let a = attractor(&p);
                     let same = |b: &Attractor| {
@@ -213,7 +255,7 @@ pub fn check(
             })
         })
         .collect::<Result<_, StudyError>>()?;
-    let from_census = census
+    let from_census = census_points
         .iter()
         .flat_map(|c| c.attractors.iter().map(move |a| (c.hz, a.clone())));
     let from_sweeps = sweeps
@@ -230,11 +272,91 @@ pub fn check(
         .filter(|(_, a)| a.period == 1 && a.motion == Some(CrankMotion::Swinging))
         .map(|(_, a)| a.tr)
         .fold(0.0, f64::max);
+    let turning = turning_families(model, &all, census, hz);
     Ok(CrankAngleCheck {
+        turning,
         range_hz: [lo * hz, hi * hz],
+        census_hz: [c_lo * hz, c_hi * hz],
         sweeps: sweeps.into_iter().map(|(r, _)| r).collect(),
-        census,
+        census: census_points,
         worst,
         max_tr_swinging,
     })
+}
+
+/// Traces by HB in phi (automatic H) the family through each turning motion found (period one),
+/// once per family, over `range` (non-dimensional).
+fn turning_families(
+    model: &CrankAngleIsolator,
+    found: &[(f64, Attractor)],
+    range: (f64, f64),
+    hz: f64,
+) -> Vec<TurningFamily> {
+    let mut out: Vec<(TurningFamily, crate::response::ResponseBranch)> = Vec::new();
+    for (f, a) in found
+        .iter()
+        .filter(|(_, a)| a.period == 1 && a.motion == Some(CrankMotion::Turning))
+    {
+        let omega = f / hz;
+        if !(omega > range.0 && omega < range.1) {
+            continue;
+        }
+        // A family already traced through this motion is not traced again.
+        let on_traced = out.iter().any(|(t, b)| {
+            t.turns == a.turns
+                && b.points.windows(2).any(|w| {
+                    let (p, q) = (&w[0], &w[1]);
+                    (p.omega - omega) * (q.omega - omega) <= 0.0
+                        && (p.tr_peak - a.tr).abs().min((q.tr_peak - a.tr).abs()) < 0.05 * a.tr
+                })
+        });
+        if on_traced {
+            continue;
+        }
+        let req = crate::periodic::FrcRequest {
+            omega_min: range.0,
+            omega_max: range.1,
+            dead_point_margin: 0.0,
+            starts: vec![crate::periodic::StartPoint {
+                omega,
+                amplitude: a.state[0],
+                sine: a.state[1],
+            }],
+        };
+        let Ok(r) = crate::hb::phi::frequency_response(
+            model,
+            &req,
+            &crate::hb::HbOptions::default(),
+            a.turns,
+        ) else {
+            continue;
+        };
+        let Some(b) = r.branches.into_iter().next() else {
+            continue;
+        };
+        let max_stable_tr = b
+            .points
+            .iter()
+            .filter(|p| p.stable)
+            .max_by(|p, q| p.tr_peak.total_cmp(&q.tr_peak))
+            .map(|p| (p.tr_peak, p.omega * hz));
+        let family = TurningFamily {
+            turns: a.turns,
+            found_at_hz: *f,
+            stable_hz: b
+                .stable_ranges()
+                .into_iter()
+                .map(|(x, y)| (x * hz, y * hz))
+                .collect(),
+            max_stable_tr,
+            end_message: b.end_message.clone(),
+            curve: b
+                .points
+                .iter()
+                .map(|p| (p.omega * hz, p.tr_peak, p.stable))
+                .collect(),
+        };
+        out.push((family, b));
+    }
+    out.into_iter().map(|(t, _)| t).collect()
 }

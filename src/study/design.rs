@@ -510,7 +510,8 @@ pub fn sweep_check(problem: &DesignProblem, e: &Evaluation) -> Result<SweepCheck
     })
 }
 
-/// The crank-angle check of the design over the sweep check's range (same step).
+/// The crank-angle check of the design: sweeps over the sweep check's range (same step), the
+/// census over the whole band.
 pub fn crank_angle_check(
     problem: &DesignProblem,
     e: &Evaluation,
@@ -523,7 +524,8 @@ pub fn crank_angle_check(
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
     let [a, b] = sweeps.range_hz;
     let (lo, hi) = (a / hz, b / hz);
-    super::crank_check::check(&model, lo, hi, (hi - lo) / 300.0, hz)
+    let band = problem.isolator.band_omega();
+    super::crank_check::check(&model, (lo, hi), (hi - lo) / 300.0, band, hz)
 }
 
 /// (frequency in Hz, TR, stable) along each branch of a response.
@@ -650,6 +652,17 @@ fn frc_figure(
             "turning (circles)",
         ),
     ];
+    for (i, t) in crank.turning.iter().enumerate() {
+        for (stable, run) in super::frc::runs(&t.curve) {
+            let label = (i == 0 && stable).then_some("optimum, turning crank (HB in phi)");
+            let style = if stable {
+                LineStyle::Solid
+            } else {
+                LineStyle::Dashed
+            };
+            panel.add_line(label, 5, style, run);
+        }
+    }
     for (motion, kind, colour, label) in kinds {
         let mut any = false;
         for c in &crank.census {

@@ -9,7 +9,7 @@ use super::output::{write_csv, write_json};
 use super::StudyError;
 use crate::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
 use crate::model::backbone::backbone_frequency;
-use crate::model::{classic_transmissibility, NondimIsolator};
+use crate::model::{classic_transmissibility, ForcedOscillator, NondimIsolator};
 use crate::plot::{render, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
 use crate::sweep::{self, Direction, SweepOptions, SweepResult};
@@ -388,6 +388,13 @@ pub struct Fig15Spec {
     /// Time-domain sweeps of the curves' isolators, drawn over them (default none).
     #[serde(default)]
     pub sweeps: Vec<SweepCurve>,
+    /// Figure title (default: Fig. 15's).
+    #[serde(default = "fig15_title")]
+    pub title: String,
+}
+
+fn fig15_title() -> String {
+    "Force transmissibility of isolators with mu_in = 0.5, xi = 0.02, F_e = 0.05 (Fig. 15)".into()
 }
 
 /// A frequency sweep by time integration (RK4, 200 steps per period) of one curve's isolator.
@@ -573,7 +580,7 @@ fn fig15_figure(
     let tmin = 10f64.powf(tmin.max(1e-6).log10().floor());
     let tmax = (1.3 * tmax).max(tmin * 10.0);
     let mut full = Panel::new(
-        "(a) force transmissibility, Omega in [0.1, 10]",
+        format!("(a) force transmissibility, Omega in [{lo}, {hi}]"),
         Axis::log("frequency ratio Omega = omega / omega_0", lo, hi),
         Axis::log("force transmissibility TR = max|F_T| / F_e", tmin, tmax),
     );
@@ -666,7 +673,7 @@ fn fig15_figure(
     let mut amp = Panel::new(
         "(c) amplitude max|Y| and backbone (xi = 0, F_e = 0)",
         Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),
-        Axis::linear("max |Y| = max |y| / r", 0.0, 1.05),
+        Axis::linear("max |Y| = max |y| / r", 0.0, 1.05 * stroke_extent(spec)),
     );
     amp.legend = LegendPosition::UpperRight;
     let mut backbone_drawn = false;
@@ -729,21 +736,37 @@ fn fig15_figure(
                 .collect();
             amp.add_line(None, spec.curves.len() + si, LineStyle::Dotted, pts);
         }
-        amp.add_line(
-            Some("dead point |Y| = 1"),
-            2,
-            LineStyle::Dotted,
-            vec![(spec.zoom[0], 1.0), (spec.zoom[1], 1.0)],
-        );
+        if let Some((lo, hi)) = c.isolator().ok().and_then(|i| i.stroke()) {
+            for (name, d) in [("upper", hi), ("lower", lo)] {
+                amp.add_line(
+                    Some(&format!("{name} dead point |Y| = {:.3}", d.abs())),
+                    2,
+                    if name == "upper" {
+                        LineStyle::Dotted
+                    } else {
+                        LineStyle::Dashed
+                    },
+                    vec![(spec.zoom[0], d.abs()), (spec.zoom[1], d.abs())],
+                );
+            }
+        }
     }
     Figure {
-        title:
-            "Force transmissibility of isolators with mu_in = 0.5, xi = 0.02, F_e = 0.05 (Fig. 15)"
-                .into(),
+        title: spec.title.clone(),
         panels: vec![full, zoom, amp],
         grid: (1, 3),
         size: (2700, 820),
     }
+}
+
+/// The largest |Y| of a dead point of the study's crank curves (1 for X_B0 = L).
+fn stroke_extent(spec: &Fig15Spec) -> f64 {
+    spec.curves
+        .iter()
+        .filter(|c| c.inerter == InerterChoice::Crank)
+        .filter_map(|c| c.isolator().ok().and_then(|i| i.stroke()))
+        .map(|(lo, hi)| lo.abs().max(hi.abs()))
+        .fold(1.0, f64::max)
 }
 
 /// Where an HB response's TR (tr_peak) crosses a reference curve: bracketed between

@@ -628,3 +628,25 @@ fn crank_angle_commands_trace_and_sweep_past_the_dead_points() {
         "{csv}"
     );
 }
+
+#[test]
+fn every_study_file_parses() {
+    let mut n = 0;
+    for entry in std::fs::read_dir("studies").unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            // loops.toml is `crank loops`' own file; every other one is a `crank study` file.
+            let read = if path.file_stem().is_some_and(|s| s == "loops") {
+                crank_inerter::study::read_spec::<crank_inerter::study::loops::LoopsSpec>(&path)
+                    .map(|_| ())
+            } else {
+                crank_inerter::study::StudyFile::read(&path).map(|_| ())
+            };
+            if let Err(e) = read {
+                panic!("{}: {e}", path.display());
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 9, "{n} study files");
+}

@@ -630,7 +630,9 @@ fn fig15_figure(
                     colour: ci,
                 };
                 full.markers.push(m.clone());
-                zoom.markers.push(m);
+                if e.omega >= spec.zoom[0] && e.omega <= spec.zoom[1] {
+                    zoom.markers.push(m);
+                }
             }
         }
     }

@@ -350,7 +350,8 @@ fn put(jx: &mut Mat<f64>, j: usize, col: usize, z: C) {
     }
 }
 
-fn check_finite(r: &[f64], omega: f64) -> Result<(), HbError> {
+/// An error naming the frequency if any residual is not finite.
+pub(crate) fn check_finite(r: &[f64], omega: f64) -> Result<(), HbError> {
     if r.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {

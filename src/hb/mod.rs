@@ -102,36 +102,93 @@ impl Default for HbOptions {
     }
 }
 
-/// Harmonic balance as a continuation problem in Omega, with dead-point and bifurcation monitors;
-/// each converged point is described by a [`ResponsePoint`].
-pub struct HbProblem<'m, O: ForcedOscillator> {
-    hb: HarmonicBalance<'m, O>,
+/// What the harmonic-balance continuation problem needs of a discretised periodic problem: its
+/// residual on the Fourier coefficients, the exact Jacobian, and the outputs at a solution.
+pub trait Balance {
+    /// Number of unknowns 2H + 1.
+    fn dim(&self) -> usize;
+    /// AFT samples per period N.
+    fn samples(&self) -> usize;
+    /// The residual at coefficients x and frequency omega.
+    fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError>;
+    /// Residual, Jacobian dr/dx and dr/dOmega.
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        omega: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jw: &mut [f64],
+    ) -> Result<(), HbError>;
+    /// TR, extremes, forces and (with `stability`) Floquet multipliers at a solution, on the
+    /// grid of `dense`.
+    fn outputs(
+        &self,
+        x: &[f64],
+        omega: f64,
+        dense: &mut aft::Dense,
+        stability: bool,
+    ) -> ResponsePoint;
+}
+
+impl<O: ForcedOscillator> Balance for HarmonicBalance<'_, O> {
+    fn dim(&self) -> usize {
+        HarmonicBalance::dim(self)
+    }
+    fn samples(&self) -> usize {
+        HarmonicBalance::samples(self)
+    }
+    fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError> {
+        HarmonicBalance::residual(self, x, omega, r)
+    }
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        omega: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jw: &mut [f64],
+    ) -> Result<(), HbError> {
+        HarmonicBalance::jacobian(self, x, omega, r, jx, jw)
+    }
+    fn outputs(
+        &self,
+        x: &[f64],
+        omega: f64,
+        dense: &mut aft::Dense,
+        stability: bool,
+    ) -> ResponsePoint {
+        outputs(self.model, x, omega, dense, stability)
+    }
+}
+
+/// A harmonic balance as a continuation problem in Omega, with dead-point and bifurcation
+/// monitors; each converged point is described by a [`ResponsePoint`].
+pub struct BalanceProblem<B: Balance> {
+    hb: B,
     limits: Option<(f64, f64)>,
     dense: aft::Dense,
     stability: bool,
 }
 
-impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
-    /// A problem with H harmonics; `limits` is the usable stroke for the dead-point monitors;
-    /// `steps` RK4 steps per period for the monodromy (0: the default, max(2N, 512)).
-    pub fn new(
-        model: &'m O,
-        harmonics: usize,
-        limits: Option<(f64, f64)>,
-        steps: usize,
-    ) -> Result<Self, HbError> {
-        let hb = HarmonicBalance::new(model, harmonics)?;
+/// Harmonic balance of a [`ForcedOscillator`] as a continuation problem.
+pub type HbProblem<'m, O> = BalanceProblem<HarmonicBalance<'m, O>>;
+
+impl<B: Balance> BalanceProblem<B> {
+    /// The problem of a balance; `limits` is the usable stroke for the dead-point monitors;
+    /// `steps` RK4 steps per period for the monodromy (0: the default, max(2N, 1024)).
+    pub fn from_balance(hb: B, limits: Option<(f64, f64)>, steps: usize) -> Self {
         let steps = if steps == 0 {
             (2 * hb.samples()).max(1024)
         } else {
             steps
         };
-        Ok(Self {
+        Self {
             dense: aft::Dense::new(2 * steps),
             hb,
             limits,
             stability: true,
-        })
+        }
     }
 
     /// Switches the Floquet analysis at each point on or off.
@@ -141,17 +198,34 @@ impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
     }
 
     /// The HB workspace.
-    pub fn hb(&mut self) -> &mut HarmonicBalance<'m, O> {
+    pub fn hb(&mut self) -> &mut B {
         &mut self.hb
     }
 
     /// All outputs at a solution.
     pub fn outputs(&mut self, x: &[f64], omega: f64) -> ResponsePoint {
-        outputs(self.hb.model, x, omega, &mut self.dense, self.stability)
+        self.hb.outputs(x, omega, &mut self.dense, self.stability)
     }
 }
 
-impl<O: ForcedOscillator> Problem for HbProblem<'_, O> {
+impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
+    /// A problem with H harmonics; `limits` is the usable stroke for the dead-point monitors;
+    /// `steps` RK4 steps per period for the monodromy (0: the default, max(2N, 1024)).
+    pub fn new(
+        model: &'m O,
+        harmonics: usize,
+        limits: Option<(f64, f64)>,
+        steps: usize,
+    ) -> Result<Self, HbError> {
+        Ok(Self::from_balance(
+            HarmonicBalance::new(model, harmonics)?,
+            limits,
+            steps,
+        ))
+    }
+}
+
+impl<B: Balance> Problem for BalanceProblem<B> {
     type Error = HbError;
     type Info = ResponsePoint;
 

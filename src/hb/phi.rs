@@ -12,9 +12,9 @@
 use faer::Mat;
 use realfft::num_complex::Complex;
 
-use super::aft::{convolution_jacobian, samples_for, Dense, Transform};
-use super::{floquet, with_harmonics, HbError, HbOptions};
-use crate::continuation::{self, MonitorSpec, Problem};
+use super::aft::{check_finite, convolution_jacobian, samples_for, Dense, Transform};
+use super::{floquet, with_harmonics, BalanceProblem, HbError, HbOptions};
+use crate::continuation;
 use crate::model::CrankAngleIsolator;
 use crate::periodic::{self, FrcRequest};
 use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
@@ -106,7 +106,7 @@ impl<'m> PhiBalance<'m> {
     pub fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError> {
         self.sample(x, omega, false)?;
         project(&self.spec[0], self.h, r);
-        check(r, omega)
+        check_finite(r, omega)
     }
 
     /// Residual, Jacobian dr/dx and dr/dOmega, exact for the discrete AFT.
@@ -120,7 +120,7 @@ impl<'m> PhiBalance<'m> {
     ) -> Result<(), HbError> {
         self.sample(x, omega, true)?;
         project(&self.spec[0], self.h, r);
-        check(r, omega)?;
+        check_finite(r, omega)?;
         let [_, sp, sa, sv, _] = &self.spec;
         convolution_jacobian([sp, sa, sv], self.n, self.h, omega, &mut self.ext, jx);
         project(&self.spec[4], self.h, jw);
@@ -134,14 +134,6 @@ fn project(s: &[C], h: usize, r: &mut [f64]) {
     for k in 1..=h {
         r[2 * k - 1] = 2.0 * s[k].re;
         r[2 * k] = -2.0 * s[k].im;
-    }
-}
-
-fn check(r: &[f64], omega: f64) -> Result<(), HbError> {
-    if r.iter().all(|v| v.is_finite()) {
-        Ok(())
-    } else {
-        Err(HbError::NotFinite { omega })
     }
 }
 
@@ -253,14 +245,34 @@ pub fn outputs(
     }
 }
 
+impl super::Balance for PhiBalance<'_> {
+    fn dim(&self) -> usize {
+        PhiBalance::dim(self)
+    }
+    fn samples(&self) -> usize {
+        self.n
+    }
+    fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError> {
+        PhiBalance::residual(self, x, omega, r)
+    }
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        omega: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jw: &mut [f64],
+    ) -> Result<(), HbError> {
+        PhiBalance::jacobian(self, x, omega, r, jx, jw)
+    }
+    fn outputs(&self, x: &[f64], omega: f64, dense: &mut Dense, stability: bool) -> ResponsePoint {
+        outputs(self.model, self.turns as i32, x, omega, dense, stability)
+    }
+}
+
 /// Crank-angle harmonic balance as a continuation problem in Omega (no dead-point limits: phi
 /// goes over them).
-pub struct PhiHbProblem<'m> {
-    hb: PhiBalance<'m>,
-    dense: Dense,
-    turns: i32,
-    stability: bool,
-}
+pub type PhiHbProblem<'m> = BalanceProblem<PhiBalance<'m>>;
 
 impl<'m> PhiHbProblem<'m> {
     /// A problem with H harmonics and `turns` turns per period; `steps` RK4 steps per period for
@@ -271,73 +283,11 @@ impl<'m> PhiHbProblem<'m> {
         harmonics: usize,
         steps: usize,
     ) -> Result<Self, HbError> {
-        let hb = PhiBalance::new(model, turns, harmonics)?;
-        let steps = if steps == 0 {
-            (2 * hb.n).max(1024)
-        } else {
-            steps
-        };
-        Ok(Self {
-            hb,
-            dense: Dense::new(2 * steps),
-            turns,
-            stability: true,
-        })
-    }
-
-    /// Switches the Floquet analysis at each point on or off.
-    pub fn with_stability(mut self, on: bool) -> Self {
-        self.stability = on;
-        self
-    }
-
-    /// All outputs at a solution.
-    pub fn outputs(&mut self, x: &[f64], omega: f64) -> ResponsePoint {
-        outputs(
-            self.hb.model,
-            self.turns,
-            x,
-            omega,
-            &mut self.dense,
-            self.stability,
-        )
-    }
-}
-
-impl Problem for PhiHbProblem<'_> {
-    type Error = HbError;
-    type Info = ResponsePoint;
-
-    fn dim(&self) -> usize {
-        self.hb.dim()
-    }
-
-    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), HbError> {
-        self.hb.residual(x, p, r)
-    }
-
-    fn jacobian(
-        &mut self,
-        x: &[f64],
-        p: f64,
-        r: &mut [f64],
-        jx: &mut Mat<f64>,
-        jp: &mut [f64],
-    ) -> Result<(), HbError> {
-        self.hb.jacobian(x, p, r, jx, jp)
-    }
-
-    fn monitors(&self) -> &[MonitorSpec] {
-        &periodic::MONITORS
-    }
-
-    fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<ResponsePoint, HbError> {
-        let pt = self.outputs(x, p);
-        if self.stability && pt.multipliers.is_empty() {
-            return Err(HbError::NotFinite { omega: p });
-        }
-        periodic::fill_monitors(&pt, None, self.stability, out);
-        Ok(pt)
+        Ok(Self::from_balance(
+            PhiBalance::new(model, turns, harmonics)?,
+            None,
+            steps,
+        ))
     }
 }
 

@@ -497,9 +497,9 @@ fn new_commands_reject_bad_input_naming_the_field() {
     assert_fails_naming(&out, &["inerter", "crank"]);
     let out = crank(&["frc", "--coordinate", "phi", "--turns", "1"]);
     assert_fails_naming(&out, &["starts"]);
-    // A subharmonic response needs shooting in phi, and a start.
+    // A subharmonic response needs the crank angle, and a start.
     let out = crank(&["frc", "--cycle", "2"]);
-    assert_fails_naming(&out, &["cycle", "shooting"]);
+    assert_fails_naming(&out, &["cycle", "phi"]);
     let out = crank(&[
         "frc",
         "--coordinate",

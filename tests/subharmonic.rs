@@ -1,15 +1,16 @@
 //! Subharmonic responses in the crank angle, on the design optimum of `studies/design.toml`
 //! (whose slider sits off-centre, X_B0 < L, so the upper dead point is a saddle between two
 //! mirror rest positions of the crank): a sweep recognises a period-two motion over the dead
-//! point, shooting over two periods confirms it and traces its family.
+//! point, shooting over two periods confirms it, and harmonic balance over two periods traces
+//! the same family.
 
 use std::f64::consts::PI;
 
 use crank_inerter::continuation::{newton, ContinuationOptions, Problem};
-use crank_inerter::hb::FrcRequest;
+use crank_inerter::hb::{phi, FrcRequest, HbOptions};
 use crank_inerter::model::{CrankAngleIsolator, NondimIsolator};
 use crank_inerter::periodic::StartPoint;
-use crank_inerter::response::{CrankMotion, EventKind};
+use crank_inerter::response::{CrankMotion, EventKind, ResponseBranch};
 use crank_inerter::shooting::crank_angle::{subharmonic_response, PhiShooting};
 use crank_inerter::shooting::ShootingOptions;
 use crank_inerter::study::crank_check;
@@ -85,8 +86,21 @@ fn shooting_over_two_periods_confirms_the_sweeps_orbit() {
     assert!(r[0].hypot(r[1]) > 0.1, "{r:?}");
 }
 
+/// The neighbouring points between which a traced branch becomes stable below 0.45 (as an
+/// Omega interval), and its fold (Omega, TR).
+fn stable_range(b: &ResponseBranch) -> ((f64, f64), f64, f64) {
+    let change = b
+        .points
+        .windows(2)
+        .find(|w| w[0].stable != w[1].stable && w[0].omega < 0.45)
+        .map(|w| (w[0].omega.min(w[1].omega), w[0].omega.max(w[1].omega)))
+        .unwrap();
+    let fold = b.events.iter().find(|e| e.kind == EventKind::Fold).unwrap();
+    (change, fold.omega, fold.tr)
+}
+
 #[test]
-fn the_period_two_family_is_stable_from_a_branch_point_to_a_fold() {
+fn hb_and_shooting_trace_the_same_period_two_family() {
     let ca = optimum();
     let p = settle(&ca, 0.5, [PI, 0.3]);
     let req = FrcRequest {
@@ -99,41 +113,74 @@ fn the_period_two_family_is_stable_from_a_branch_point_to_a_fold() {
             sine: p.dq0,
         }],
     };
-    let mut opts = ShootingOptions {
+    let mut hopts = HbOptions::default();
+    hopts.continuation.max_step = 0.01;
+    let hb = phi::subharmonic_response(&ca, &req, &hopts, 0, 2).unwrap();
+    let mut sopts = ShootingOptions {
         samples: 1024,
         ..ShootingOptions::default()
     };
-    opts.continuation.max_step = 0.05;
-    let r = subharmonic_response(&ca, &req, &opts, 0, 2).unwrap();
-    let b = &r.branches[0];
-    let at = |kind| b.events.iter().find(|e| e.kind == kind).unwrap();
-    let (bp, fold) = (at(EventKind::BranchPoint), at(EventKind::Fold));
+    sopts.continuation.max_step = 0.05;
+    let sh = subharmonic_response(&ca, &req, &sopts, 0, 2).unwrap();
+    let (hb, sh) = (&hb.branches[0], &sh.branches[0]);
+    // The fold that ends the stable part, located by both to 1e-8 in Omega; TR to 1e-7 (shooting
+    // takes it from 1024 samples per forcing period, as everywhere in these tests).
+    let ((hb_lo, hb_fold, hb_tr), (sh_lo, sh_fold, sh_tr)) = (stable_range(hb), stable_range(sh));
+    assert!((hb_fold - 0.5237044).abs() < 1e-6, "{hb_fold}");
+    assert!((hb_fold - sh_fold).abs() < 1e-8, "{hb_fold} vs {sh_fold}");
+    assert!((hb_tr - sh_tr).abs() < 1e-7 * hb_tr, "{hb_tr} vs {sh_tr}");
+    // Below, a real multiplier passes +1 (a symmetry-breaking branch point, not located): HB's
+    // finer steps bracket it within shooting's, near 0.387.
+    assert!(hb_lo.1 - hb_lo.0 < 0.005, "{hb_lo:?}");
     assert!(
-        (bp.omega - 0.38525).abs() < 1e-4,
-        "branch point at {}",
-        bp.omega
+        hb_lo.0 >= sh_lo.0 - 1e-9 && hb_lo.1 <= sh_lo.1 + 1e-9,
+        "{hb_lo:?} in {sh_lo:?}"
     );
-    assert!(
-        (fold.omega - 0.52370).abs() < 1e-4,
-        "fold at {}",
-        fold.omega
-    );
-    let stable: Vec<_> = b.points.iter().filter(|p| p.stable).collect();
-    assert!(stable
-        .iter()
-        .all(|p| p.omega > bp.omega - 1e-6 && p.omega < fold.omega + 1e-6));
-    assert!(stable
-        .iter()
-        .all(|p| p.motion == Some(CrankMotion::OverDeadPoint)));
+    assert!(hb_lo.0 > 0.38 && hb_lo.1 < 0.395, "{hb_lo:?}");
+    // Every fifth HB point re-solved by shooting over two periods: TR to 1e-7, same stability
+    // away from where it changes, and where single shooting can reach its tolerance (largest
+    // multiplier below 10: the integration error is amplified by it).
+    let mut checked = 0;
+    for q in hb.points.iter().step_by(5) {
+        let mu = q.multipliers[0].0.hypot(q.multipliers[0].1);
+        if (q.omega - 0.387).abs() < 0.005 || (q.omega - hb_fold).abs() < 0.003 || mu > 10.0 {
+            continue;
+        }
+        let x = &q.state;
+        let h = (x.len() - 1) / 2;
+        // phi(0) and dphi/dtheta(0) = (1/2) dphi/dpsi(0) of the two-period series.
+        let q0 = x[0] + (1..=h).map(|k| x[2 * k - 1]).sum::<f64>();
+        let qt0 = 0.5 * (1..=h).map(|k| k as f64 * x[2 * k]).sum::<f64>();
+        let mut s = vec![q0, qt0];
+        let mut two = PhiShooting::new(&ca, 0, ShootingOptions::default()).with_cycle(2);
+        newton(&mut two, &mut s, q.omega, &ContinuationOptions::default()).unwrap();
+        let o = two.outputs(&s, q.omega).unwrap();
+        assert!(
+            (o.tr_peak - q.tr_peak).abs() < 1e-7 * q.tr_peak,
+            "Omega {}: shooting {} vs HB {}",
+            q.omega,
+            o.tr_peak,
+            q.tr_peak
+        );
+        assert_eq!(o.stable, q.stable, "Omega {}", q.omega);
+        assert_eq!(q.motion, Some(CrankMotion::OverDeadPoint));
+        checked += 1;
+    }
+    assert!(checked >= 10, "{checked}");
     // Its highest stable TR, twice the optimiser's peak (1.928, a swinging response).
-    let peak = stable.iter().map(|p| p.tr_peak).fold(0.0, f64::max);
+    let peak = hb
+        .points
+        .iter()
+        .filter(|p| p.stable)
+        .map(|p| p.tr_peak)
+        .fold(0.0, f64::max);
     assert!(peak > 4.0, "{peak}");
     // Without a start a subharmonic family is refused with a message.
     let none = FrcRequest {
         starts: vec![],
         ..req
     };
-    let e = subharmonic_response(&ca, &none, &opts, 0, 2)
+    let e = subharmonic_response(&ca, &none, &sopts, 0, 2)
         .unwrap_err()
         .to_string();
     assert!(e.contains("starts"), "{e}");

@@ -193,8 +193,8 @@ struct FrcArgs {
     /// With --coordinate phi: whole crank turns per forcing period (0 swings back, 1 turns).
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     turns: i32,
-    /// With --coordinate phi --method shooting: forcing periods per response period (2 for a
-    /// period-doubled response; needs --start, e.g. a sweep's q0:dq0).
+    /// With --coordinate phi: forcing periods per response period (2 for a period-doubled
+    /// response; needs --start, e.g. a sweep's q0:dq0).
     #[arg(long, default_value_t = 1)]
     cycle: usize,
     /// Write frc.csv (every point) and frc_summary.json here.

@@ -2,7 +2,9 @@
 //!
 //! The unknowns are the Fourier coefficients x = [c0, a1, b1, ..., aH, bH] of the periodic part
 //! q of phi(theta) = K theta + q(theta), K the whole crank turns per forcing period (0 for a
-//! swinging crank, 1 for a crank turning once per period). The forcing multiplies Y_phi(phi),
+//! swinging crank, 1 for a crank turning once per period). A subharmonic response that repeats
+//! after P forcing periods (`with_cycle(P)`) is expanded in the phase psi = theta / P of its own
+//! period: phi = K psi + q(psi) with K turns per response period, and the forcing is cos(P psi). The forcing multiplies Y_phi(phi),
 //! so nothing is linear here: the whole residual R(phi, phi', phi'', theta) of the crank-angle
 //! equation is sampled at N phases and projected on the harmonics by a real FFT, and the
 //! Jacobian is the exact derivative of that discrete residual (the same convolution as the
@@ -25,6 +27,7 @@ type C = Complex<f64>;
 pub struct PhiBalance<'m> {
     model: &'m CrankAngleIsolator,
     turns: f64,
+    cycle: usize,
     h: usize,
     n: usize,
     fft: Transform,
@@ -55,6 +58,7 @@ impl<'m> PhiBalance<'m> {
         Ok(Self {
             model,
             turns: turns as f64,
+            cycle: 1,
             h: harmonics,
             n,
             fft: Transform::new(n),
@@ -63,6 +67,13 @@ impl<'m> PhiBalance<'m> {
             spec: std::array::from_fn(|_| vec![C::default(); n / 2 + 1]),
             ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
         })
+    }
+
+    /// Responses that repeat after `cycle` forcing periods (at least 1); `turns` then counts
+    /// the turns per response period.
+    pub fn with_cycle(mut self, cycle: usize) -> Self {
+        self.cycle = cycle.max(1);
+        self
     }
 
     /// Number of unknowns 2H + 1.
@@ -80,19 +91,20 @@ impl<'m> PhiBalance<'m> {
         }
         let dt = std::f64::consts::TAU / self.n as f64;
         let k = self.turns;
+        let (cycle, w) = (self.cycle as f64, omega / self.cycle as f64);
         for i in 0..self.n {
-            let theta = i as f64 * dt;
+            let psi = i as f64 * dt;
             let (q, qt, qtt) = (self.q[0][i], self.q[1][i], self.q[2][i]);
-            let p =
-                self.model
-                    .partials(k * theta + q, omega * (k + qt), omega * omega * qtt, theta);
+            let p = self
+                .model
+                .partials(k * psi + q, w * (k + qt), w * w * qtt, cycle * psi);
             self.time[0][i] = p.r;
             if partials {
                 self.time[1][i] = p.d_phi;
                 self.time[2][i] = p.d_a;
                 self.time[3][i] = p.d_v;
-                // phi' = Omega (K + q_theta), phi'' = Omega^2 q_thetatheta.
-                self.time[4][i] = p.d_v * (k + qt) + 2.0 * omega * p.d_a * qtt;
+                // phi' = w (K + q_psi), phi'' = w^2 q_psipsi with w = Omega / P.
+                self.time[4][i] = (p.d_v * (k + qt) + 2.0 * w * p.d_a * qtt) / cycle;
             }
         }
         let passes = if partials { 5 } else { 1 };
@@ -122,7 +134,8 @@ impl<'m> PhiBalance<'m> {
         project(&self.spec[0], self.h, r);
         check_finite(r, omega)?;
         let [_, sp, sa, sv, _] = &self.spec;
-        convolution_jacobian([sp, sa, sv], self.n, self.h, omega, &mut self.ext, jx);
+        let w = omega / self.cycle as f64;
+        convolution_jacobian([sp, sa, sv], self.n, self.h, w, &mut self.ext, jx);
         project(&self.spec[4], self.h, jw);
         Ok(())
     }
@@ -176,16 +189,19 @@ fn slider_at(
 }
 
 /// TR, the slider's extremes, the inerter force peak, stability and the crank's motion of the
-/// crank-angle HB solution x (periodic part of phi) at omega, on the grid of `dense`.
+/// crank-angle HB solution x (periodic part of phi over `cycle` forcing periods, `turns` turns in
+/// them) at omega, on the grid of `dense`.
 pub fn outputs(
     model: &CrankAngleIsolator,
     turns: i32,
+    cycle: usize,
     x: &[f64],
     omega: f64,
     dense: &mut Dense,
     stability: bool,
 ) -> ResponsePoint {
     let k = turns as f64;
+    let (p, w) = (cycle.max(1) as f64, omega / cycle.max(1) as f64);
     let fe = model.f_e;
     dense.eval(x);
     let m = dense.len();
@@ -194,9 +210,10 @@ pub fn outputs(
     let (mut kk, mut cc) = (Vec::with_capacity(m), Vec::with_capacity(m));
     let (mut re, mut im, mut force_peak) = (0.0, 0.0, 0.0f64);
     for i in 0..m {
-        let theta = i as f64 * dt;
-        let phi = k * theta + dense.y[i];
-        let (v, a) = (omega * (k + dense.yt[i]), omega * omega * dense.ytt[i]);
+        let psi = i as f64 * dt;
+        let theta = p * psi;
+        let phi = k * psi + dense.y[i];
+        let (v, a) = (w * (k + dense.yt[i]), w * w * dense.ytt[i]);
         let (y, yv, ya) = model.slider(phi, v, a);
         // F_T = F cos(theta) - Y'' (eq 33 with eq 32); F_I = F_T - 2 xi Y' - Y.
         let t = fe * theta.cos() - ya;
@@ -205,21 +222,24 @@ pub fn outputs(
         force_peak = force_peak.max((t - 2.0 * model.xi * yv - y).abs());
         (phis[i], ft[i], ys[i]) = (phi, t, y);
         if stability {
-            let p = model.partials(phi, v, a, theta);
-            kk.push(p.d_phi / p.d_a);
-            cc.push(p.d_v / p.d_a);
+            let d = model.partials(phi, v, a, theta);
+            kk.push(d.d_phi / d.d_a);
+            cc.push(d.d_v / d.d_a);
         }
     }
-    let at = |t: f64| slider_at(model, k, x, omega, t);
+    let at = |t: f64| slider_at(model, k, x, w, t);
     let (i, v) = super::argmax(ft.iter().map(|f| f.abs()));
     let sg = ft[i].signum();
-    let tr_peak = refine_max(i as f64 * dt, dt, v, |t| sg * (fe * t.cos() - at(t)[2])) / fe;
+    let tr_peak = refine_max(i as f64 * dt, dt, v, |t| {
+        sg * (fe * (p * t).cos() - at(t)[2])
+    }) / fe;
     let (i, v) = super::argmax(ys.iter().copied());
     let y_max = refine_max(i as f64 * dt, dt, v, |t| at(t)[0]);
     let (i, v) = super::argmax(ys.iter().map(|y| -y));
     let y_min = -refine_max(i as f64 * dt, dt, v, |t| -at(t)[0]);
+    // The monodromy over the whole response period 2 pi / w.
     let fl = if stability {
-        floquet::floquet_from_coefficients(&kk, &cc, omega)
+        floquet::floquet_from_coefficients(&kk, &cc, w)
     } else {
         None
     };
@@ -266,7 +286,15 @@ impl super::Balance for PhiBalance<'_> {
         PhiBalance::jacobian(self, x, omega, r, jx, jw)
     }
     fn outputs(&self, x: &[f64], omega: f64, dense: &mut Dense, stability: bool) -> ResponsePoint {
-        outputs(self.model, self.turns as i32, x, omega, dense, stability)
+        outputs(
+            self.model,
+            self.turns as i32,
+            self.cycle,
+            x,
+            omega,
+            dense,
+            stability,
+        )
     }
 }
 
@@ -315,6 +343,56 @@ fn first_guess(
     x
 }
 
+/// The first guess of a subharmonic response from a state on it: the motion integrated from
+/// (phi(0), dphi/dtheta(0)) over `cycle` forcing periods (RK4, 1024 steps a period), less its
+/// K psi, projected on H harmonics of psi = theta / cycle.
+fn guess_from_state(
+    model: &CrankAngleIsolator,
+    turns: i32,
+    cycle: usize,
+    harmonics: usize,
+    omega: f64,
+    (phi0, dphi0): (f64, f64),
+) -> Vec<f64> {
+    let steps = 1024 * cycle;
+    let h = std::f64::consts::TAU * cycle as f64 / steps as f64;
+    let f = |t: f64, z: [f64; 2]| {
+        [
+            z[1],
+            model.acceleration(z[0], omega * z[1], t) / (omega * omega),
+        ]
+    };
+    let mut z = [phi0, dphi0];
+    let mut x = vec![0.0; 2 * harmonics + 1];
+    let k = turns as f64;
+    for i in 0..steps {
+        let t = i as f64 * h;
+        // psi = theta / cycle over one response period.
+        let psi = t / cycle as f64;
+        let q = z[0] - k * psi;
+        x[0] += q / steps as f64;
+        for j in 1..=harmonics {
+            let (sn, cs) = (j as f64 * psi).sin_cos();
+            x[2 * j - 1] += 2.0 * q * cs / steps as f64;
+            x[2 * j] += 2.0 * q * sn / steps as f64;
+        }
+        let k1 = f(t, z);
+        let k2 = f(
+            t + 0.5 * h,
+            [z[0] + 0.5 * h * k1[0], z[1] + 0.5 * h * k1[1]],
+        );
+        let k3 = f(
+            t + 0.5 * h,
+            [z[0] + 0.5 * h * k2[0], z[1] + 0.5 * h * k2[1]],
+        );
+        let k4 = f(t + h, [z[0] + h * k3[0], z[1] + h * k3[1]]);
+        for d in 0..2 {
+            z[d] += h / 6.0 * (k1[d] + 2.0 * k2[d] + 2.0 * k3[d] + k4[d]);
+        }
+    }
+    x
+}
+
 /// Every branch over the request's range in the crank angle with `turns` turns per period, by
 /// harmonic balance. Starts are (omega, amplitude = phi(0), sine = dphi/dtheta(0)), as for
 /// shooting in phi; a turning crank is traced from its starts only. The request's dead-point
@@ -325,24 +403,52 @@ pub fn frequency_response(
     opts: &HbOptions,
     turns: i32,
 ) -> Result<FrequencyResponse, HbError> {
+    subharmonic_response(model, req, opts, turns, 1)
+}
+
+/// As [`frequency_response`] for responses that repeat after `cycle` forcing periods, with
+/// `turns` whole turns per response period, traced from the request's starts (states on the
+/// response, e.g. a sweep's q0, dq0, from which the first guess is integrated) when cycle > 1.
+pub fn subharmonic_response(
+    model: &CrankAngleIsolator,
+    req: &FrcRequest,
+    opts: &HbOptions,
+    turns: i32,
+    cycle: usize,
+) -> Result<FrequencyResponse, HbError> {
+    if !(1..=16).contains(&cycle) {
+        return Err(HbError::InvalidOption {
+            field: "cycle",
+            value: cycle as f64,
+            allowed: "[1, 16] forcing periods",
+        });
+    }
     req.validate()?;
     opts.continuation.validate()?;
     let trace = |h: usize, omega0: f64, start: Option<(f64, f64)>, dir: f64| {
-        let mut problem = PhiHbProblem::new(model, turns, h, opts.stability_steps)?
+        let balance = PhiBalance::new(model, turns, h)?.with_cycle(cycle);
+        let mut problem = BalanceProblem::from_balance(balance, None, opts.stability_steps)
             .with_stability(opts.stability);
         let mut copts = opts.continuation.clone();
         copts.p_min = req.omega_min;
         copts.p_max = req.omega_max;
-        let x0 = first_guess(model, turns, h, omega0, start);
+        let x0 = match start {
+            Some(state) if cycle > 1 => guess_from_state(model, turns, cycle, h, omega0, state),
+            _ => first_guess(model, turns, h, omega0, start),
+        };
         let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
         Ok::<ResponseBranch, HbError>(periodic::convert(&branch, h, None))
     };
     let run = |omega0: f64, start: Option<(f64, f64)>, dir: f64| {
         with_harmonics(opts.harmonics, |h| trace(h, omega0, start, dir))
     };
-    let branches = periodic::assemble_turning(req, turns != 0, run)?;
+    let branches = periodic::assemble_turning(req, turns != 0 || cycle > 1, run)?;
     Ok(FrequencyResponse {
-        method: format!("hb_phi_turns_{turns}"),
+        method: if cycle == 1 {
+            format!("hb_phi_turns_{turns}")
+        } else {
+            format!("hb_phi_turns_{turns}_cycle_{cycle}")
+        },
         omega_min: req.omega_min,
         omega_max: req.omega_max,
         dead_point_margin: 0.0,

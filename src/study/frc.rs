@@ -111,7 +111,7 @@ pub struct FrcSpec {
     /// Crank-angle responses only: whole crank turns per forcing period (0 swings back; 1 turns
     /// once, traced from `starts` with amplitude = phi(0) and sine = dphi/dtheta(0)).
     pub turns: i32,
-    /// Crank-angle shooting only: forcing periods per response period (1; 2 or more for a
+    /// Crank-angle responses only: forcing periods per response period (1; 2 or more for a
     /// subharmonic response, traced from `starts` such as a sweep's q0, dq0).
     pub cycle: usize,
     /// Lower end of the Omega range.
@@ -230,12 +230,11 @@ impl FrcSpec {
             context: format!("frequency response `{}`", self.label),
             message,
         };
-        if self.cycle != 1 && (self.coordinate, self.method) != (Coordinate::Phi, Method::Shooting)
-        {
+        if self.cycle != 1 && self.coordinate != Coordinate::Phi {
             return Err(invalid(
                 "cycle",
                 &self.cycle.to_string(),
-                "1, or more with coordinate = \"phi\" and method = \"shooting\"",
+                "1, or more with coordinate = \"phi\"",
             ));
         }
         if self.coordinate == Coordinate::Phi {
@@ -249,8 +248,10 @@ impl FrcSpec {
                 }
             })?;
             return match self.method {
-                Method::Hb => hb::phi::frequency_response(&ca, &req, &opts, self.turns)
-                    .map_err(|e| err(e.to_string())),
+                Method::Hb => {
+                    hb::phi::subharmonic_response(&ca, &req, &opts, self.turns, self.cycle)
+                        .map_err(|e| err(e.to_string()))
+                }
                 Method::Shooting => {
                     let sopts = crate::shooting::ShootingOptions {
                         continuation: opts.continuation,

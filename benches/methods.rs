@@ -45,8 +45,9 @@ fn methods(c: &mut Criterion) {
 }
 
 /// HB and shooting in the crank angle on the same branches: Fig. 15's two swinging branches
-/// over [0.55, 1.25] (both methods reach the ends there) and the turning branch through its fold
-/// over [0.65, 1.3]; H = 32, shooting with 1024 output samples, max step 0.05 for both.
+/// over [0.55, 1.25] (both methods reach the ends there), the turning branch through its fold
+/// over [0.65, 1.3], and the design optimum's period-2 family; H = 32, shooting with 1024
+/// output samples, max step 0.05 for both.
 fn crank_angle(c: &mut Criterion) {
     let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).expect("Fig. 15 parameters");
     let ca = CrankAngleIsolator::new(&iso).expect("a crank with a flywheel");
@@ -96,6 +97,39 @@ fn crank_angle(c: &mut Criterion) {
             })
         });
     }
+    // The design optimum's period-2 motion over the dead point, both ways over two periods, over
+    // [0.3, 0.6] from a state on it (tests/subharmonic.rs).
+    let opt = NondimIsolator::crank(
+        2.8520514908350894,
+        0.02,
+        17.772923664413998,
+        17.457082622800066,
+        0.09374999947120435,
+    )
+    .expect("the design optimum");
+    let opt = CrankAngleIsolator::new(&opt).expect("a crank with a flywheel");
+    let two = FrcRequest {
+        omega_min: 0.3,
+        omega_max: 0.6,
+        dead_point_margin: 0.01,
+        starts: vec![StartPoint {
+            omega: 0.5,
+            amplitude: 2.9856936211087612,
+            sine: 0.8442100431414927,
+        }],
+    };
+    g.bench_function("hb_phi_period_two", |b| {
+        b.iter(|| {
+            hb::phi::subharmonic_response(black_box(&opt), &two, &hopts, 0, 2)
+                .map(|r| r.branches.len())
+        })
+    });
+    g.bench_function("shooting_phi_period_two", |b| {
+        b.iter(|| {
+            shooting::crank_angle::subharmonic_response(black_box(&opt), &two, &sopts, 0, 2)
+                .map(|r| r.branches.len())
+        })
+    });
     g.finish();
 }
 

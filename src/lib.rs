@@ -11,6 +11,7 @@ pub mod hb;
 pub mod identify;
 pub mod linalg;
 pub mod model;
+pub mod numeric;
 pub mod optimise;
 pub mod periodic;
 pub mod plot;

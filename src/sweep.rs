@@ -6,7 +6,7 @@
 //! after `min_periods`, the response is steady when the samples repeat with some cycle of k
 //! periods (k = 1, or up to 4 for a subharmonic response): each of the last 3k equal to the one k
 //! before to `steady_tol` (relative to the state's size). A frequency that does not settle within
-//! `max_periods` is kept and flagged `steady = false` (a longer cycle, chaos or a slow
+//! `max_periods` is kept and flagged `period = 0` (a longer cycle, chaos or a slow
 //! transient).
 //!
 //! Integration is in the phase theta = Omega tau (period 2 pi), so carrying the state over from
@@ -262,8 +262,6 @@ pub struct SweepPoint {
     pub y_min: f64,
     /// Periods integrated at this frequency.
     pub periods: usize,
-    /// False if the steadiness test was not met within max_periods.
-    pub steady: bool,
     /// Forcing periods after which the steady response repeats: 1, or 2 to 4 for a subharmonic
     /// response (after a period doubling); 0 if not steady. TR, extremes, motion and turns are
     /// over that whole cycle.
@@ -283,6 +281,11 @@ pub struct SweepPoint {
 }
 
 impl SweepPoint {
+    /// True if the steadiness test was met within max_periods (some cycle was found).
+    pub fn steady(&self) -> bool {
+        self.period > 0
+    }
+
     /// The state (q, dq/dtheta) at phase 0 at the start of the recorded cycle.
     pub fn state(&self) -> [f64; 2] {
         [self.q0, self.dq0]
@@ -547,7 +550,6 @@ fn settle_at<O: SweepModel>(
         y_max,
         y_min,
         periods,
-        steady: cycle > 0,
         period: cycle,
         motion,
         turns,
@@ -588,6 +590,25 @@ fn repeats(history: &[[f64; 2]], angular: bool, tol: f64) -> usize {
         .unwrap_or(0)
 }
 
+/// The state the first frequency starts from: the options' initial state or rest, which must lie
+/// inside the limits.
+fn start_state<O: SweepModel>(
+    model: &O,
+    opts: &SweepOptions,
+    limits: (f64, f64),
+) -> Result<[f64; 2], SweepError> {
+    let z = opts.initial_state.unwrap_or_else(|| model.rest());
+    if z[0] > limits.0 && z[0] < limits.1 {
+        Ok(z)
+    } else {
+        Err(SweepError::InvalidOption {
+            field: "initial_state",
+            value: z[0],
+            allowed: "inside the stroke, clear of the dead-point margin",
+        })
+    }
+}
+
 /// The steady response of `model` at one frequency omega from the state z (q, dq/dtheta) at
 /// phase 0, with the integrator and steadiness test of `opts` (its range is not used).
 pub fn settle<O: SweepModel>(
@@ -596,6 +617,7 @@ pub fn settle<O: SweepModel>(
     z: [f64; 2],
     opts: &SweepOptions,
 ) -> Result<Result<SweepPoint, SweepEnd>, SweepError> {
+    // A range around omega only so that `validate` checks every other option.
     let o = SweepOptions {
         omega_min: omega,
         omega_max: 2.0 * omega,
@@ -605,14 +627,7 @@ pub fn settle<O: SweepModel>(
     };
     o.validate()?;
     let limits = model.limits(o.dead_point_margin);
-    if !(z[0] > limits.0 && z[0] < limits.1) {
-        return Err(SweepError::InvalidOption {
-            field: "initial_state",
-            value: z[0],
-            allowed: "inside the stroke, clear of the dead-point margin",
-        });
-    }
-    let mut state = z;
+    let mut state = start_state(model, &o, limits)?;
     Ok(settle_at(model, omega, &mut state, &o, limits))
 }
 
@@ -633,14 +648,7 @@ pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResul
         .collect();
     let mut points: Vec<SweepPoint> = Vec::new();
     let mut jumps = Vec::new();
-    let start = opts.initial_state.unwrap_or_else(|| model.rest());
-    if !(start[0] > limits.0 && start[0] < limits.1) {
-        return Err(SweepError::InvalidOption {
-            field: "initial_state",
-            value: start[0],
-            allowed: "inside the stroke, clear of the dead-point margin",
-        });
-    }
+    let start = start_state(model, opts, limits)?;
     let mut z = start;
     for &omega in &omegas {
         if opts.start == Start::Rest {

@@ -33,14 +33,6 @@ fn hb_phi(ca: &CrankAngleIsolator, req: &FrcRequest, turns: i32) -> FrequencyRes
     phi::frequency_response(ca, req, &HbOptions::default(), turns).unwrap()
 }
 
-/// (phi(0), dphi/dtheta(0)) of crank-angle HB coefficients with `turns` turns per period.
-fn initial_state(x: &[f64], turns: f64) -> Vec<f64> {
-    let h = (x.len() - 1) / 2;
-    let q0 = x[0] + (1..=h).map(|k| x[2 * k - 1]).sum::<f64>();
-    let qt0 = (1..=h).map(|k| k as f64 * x[2 * k]).sum::<f64>();
-    vec![q0, turns + qt0]
-}
-
 #[test]
 fn phi_partials_are_derivatives_of_the_residual() {
     let (_, ca) = fig15();
@@ -130,7 +122,7 @@ fn phi_hb_and_phi_shooting_agree_on_the_swinging_branches() {
     let mut checked = 0;
     for b in &r.branches {
         for p in b.points.iter().step_by(10).filter(|p| p.omega >= 0.55) {
-            let mut s = initial_state(&p.state, 0.0);
+            let mut s = phi::phase_zero_state(&p.state, 0, 1).to_vec();
             let mut sh = PhiShooting::new(&ca, 0, ShootingOptions::default());
             newton(&mut sh, &mut s, p.omega, &ContinuationOptions::default()).unwrap();
             let q = sh.outputs(&s, p.omega).unwrap();
@@ -228,7 +220,7 @@ fn phi_hb_and_phi_shooting_find_the_same_turning_crank() {
     // Each event integrated over one period from its HB initial state: periodic to 1e-8 (the
     // shooting residual; Newton at fixed Omega is singular at a fold) and the same TR.
     for e in [fold, pd] {
-        let s = initial_state(&e.state, 1.0);
+        let s = phi::phase_zero_state(&e.state, 1, 1);
         let mut sh = PhiShooting::new(&ca, 1, ShootingOptions::default());
         let mut res = [0.0; 2];
         sh.residual(&s, e.omega, &mut res).unwrap();

@@ -44,7 +44,7 @@ fn sweep_recognises_a_period_two_motion_over_the_dead_point() {
     // From the dead point, the crank settles on a motion that swings over it and back, repeating
     // every two forcing periods; from the other side it settles on the small swing.
     let over = settle(&ca, 0.5, [PI, 0.3]);
-    assert!(over.steady);
+    assert!(over.steady());
     assert_eq!(over.period, 2, "{over:?}");
     assert_eq!(
         (over.motion, over.turns),
@@ -146,12 +146,7 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
         if (q.omega - 0.387).abs() < 0.005 || (q.omega - hb_fold).abs() < 0.003 || mu > 10.0 {
             continue;
         }
-        let x = &q.state;
-        let h = (x.len() - 1) / 2;
-        // phi(0) and dphi/dtheta(0) = (1/2) dphi/dpsi(0) of the two-period series.
-        let q0 = x[0] + (1..=h).map(|k| x[2 * k - 1]).sum::<f64>();
-        let qt0 = 0.5 * (1..=h).map(|k| k as f64 * x[2 * k]).sum::<f64>();
-        let mut s = vec![q0, qt0];
+        let mut s = phi::phase_zero_state(&q.state, 0, 2).to_vec();
         let mut two = PhiShooting::new(&ca, 0, ShootingOptions::default()).with_cycle(2);
         newton(&mut two, &mut s, q.omega, &ContinuationOptions::default()).unwrap();
         let o = two.outputs(&s, q.omega).unwrap();

@@ -100,7 +100,7 @@ fn steady_response_of_a_linear_oscillator_is_exact() {
         let r = sweep(&lin, &opts).unwrap();
         for p in &r.points {
             let exact = classic_transmissibility(0.0, 0.02, p.omega);
-            assert!(p.steady);
+            assert!(p.steady());
             // TR is the largest sample of |F_T|: within 1e-6 of the exact amplitude with these
             // sample counts; the amplitude of y itself is checked to 1e-9.
             assert!(

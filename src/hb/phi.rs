@@ -153,22 +153,8 @@ fn project(s: &[C], h: usize, r: &mut [f64]) {
 /// The largest value of f near theta (a grid maximum, spacing dt), by golden-section search on
 /// [theta - dt, theta + dt]; keeps the grid value if the search finds nothing larger.
 fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> f64) -> f64 {
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut a, mut b) = (theta - dt, theta + dt);
-    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
-    let (mut fc, mut fd) = (f(c), f(d));
-    while b - a > 1e-10 {
-        if fc > fd {
-            (b, d, fd) = (d, c, fc);
-            c = b - g * (b - a);
-            fc = f(c);
-        } else {
-            (a, c, fc) = (c, d, fd);
-            d = a + g * (b - a);
-            fd = f(d);
-        }
-    }
-    fc.max(fd).max(grid_value)
+    crate::numeric::golden_max(theta - dt, theta + dt, 1e-10, |t| Some((f(t), ())))
+        .map_or(grid_value, |(_, v, _)| v.max(grid_value))
 }
 
 /// The slider's (Y, Y', Y'') at phase theta of the response x with `turns` turns per period.
@@ -317,6 +303,14 @@ impl<'m> PhiHbProblem<'m> {
             steps,
         ))
     }
+}
+
+/// The state (phi(0), dphi/dtheta(0)) at phase 0 of a crank-angle HB solution x with `turns`
+/// turns per response period of `cycle` forcing periods: the start shooting in phi takes
+/// ([`crate::shooting::crank_angle::PhiShooting`]).
+pub fn phase_zero_state(x: &[f64], turns: i32, cycle: usize) -> [f64; 2] {
+    let d = super::series(x, 0.0);
+    [d[0], (turns as f64 + d[1]) / cycle.max(1) as f64]
 }
 
 /// The first guess with H harmonics: the linear swing about the rest angle, or from a start

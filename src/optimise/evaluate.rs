@@ -931,7 +931,12 @@ fn part_candidates(
                     .get(f)
                 })
             };
-            golden_max(sa, sb, &mut z, &c, &t, &mut g)
+            // Each trial point starts from the chord's point c + s t.
+            crate::numeric::golden_max(sa, sb, 1e-11, |s| {
+                z = c.iter().zip(&t).map(|(c, t)| c + s * t).collect();
+                g(s, &mut z).map(|v| (v, z.clone()))
+            })
+            .map(|(_, v, z)| (v, z))
         });
         let (value, z) = match refined {
             Some((val, z)) if val >= v[m] => (val, z),
@@ -949,43 +954,6 @@ fn part_candidates(
         });
     }
     out
-}
-
-/// Golden-section maximum of g(s) on [a, b] (g solves the chart from the point z it is given).
-fn golden_max(
-    a: f64,
-    b: f64,
-    z: &mut Vec<f64>,
-    center: &[f64],
-    t: &[f64],
-    g: &mut impl FnMut(f64, &mut Vec<f64>) -> Option<f64>,
-) -> Option<(f64, Vec<f64>)> {
-    let ratio = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut a, mut b) = (a, b);
-    let start = |s: f64| -> Vec<f64> { center.iter().zip(t).map(|(c, t)| c + s * t).collect() };
-    let mut eval = |s: f64, z: &mut Vec<f64>| {
-        *z = start(s);
-        g(s, z).map(|v| (v, z.clone()))
-    };
-    let mut x1 = b - ratio * (b - a);
-    let mut x2 = a + ratio * (b - a);
-    let mut f1 = eval(x1, z)?;
-    let mut f2 = eval(x2, z)?;
-    for _ in 0..80 {
-        if (b - a).abs() < 1e-11 {
-            break;
-        }
-        if f1.0 > f2.0 {
-            (b, x2, f2) = (x2, x1, f1);
-            x1 = b - ratio * (b - a);
-            f1 = eval(x1, z)?;
-        } else {
-            (a, x1, f1) = (x1, x2, f2);
-            x2 = a + ratio * (b - a);
-            f2 = eval(x2, z)?;
-        }
-    }
-    Some(if f1.0 > f2.0 { f1 } else { f2 })
 }
 
 /// Fills the gradients (with respect to the scaled variables) of the candidates.

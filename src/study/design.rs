@@ -332,18 +332,13 @@ pub fn classic_peak(mu: f64, xi: f64, lo: f64, hi: f64) -> (f64, f64) {
     let best = (0..=n)
         .max_by(|a, b| tr(at(*a)).total_cmp(&tr(at(*b))))
         .unwrap_or(0);
-    let (mut a, mut b) = (at(best.saturating_sub(1)), at((best + 1).min(n)));
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    for _ in 0..100 {
-        let (x1, x2) = (b - g * (b - a), a + g * (b - a));
-        if tr(x1) > tr(x2) {
-            b = x2;
-        } else {
-            a = x1;
-        }
-    }
-    let w = 0.5 * (a + b);
-    (tr(w).max(tr(lo)).max(tr(hi)), w)
+    let (a, b) = (at(best.saturating_sub(1)), at((best + 1).min(n)));
+    let (w, v, _) = crate::numeric::golden_max(a, b, 1e-14 * b, |w| Some((tr(w), ()))).unwrap_or((
+        at(best),
+        tr(at(best)),
+        (),
+    ));
+    (v.max(tr(lo)).max(tr(hi)), w)
 }
 
 /// Re-evaluates a design by shooting: its own frequency response over the band, its own

@@ -328,7 +328,7 @@ pub struct CsvRow {
     /// Harmonics.
     pub harmonics: usize,
     /// Crank-angle solvers: swinging, over_dead_point or turning (empty for Y).
-    pub motion: String,
+    pub motion: Option<crate::response::CrankMotion>,
 }
 
 /// The CSV rows of a response.
@@ -347,15 +347,7 @@ pub fn csv_rows(resp: &FrequencyResponse) -> Vec<CsvRow> {
                 stable: p.stable,
                 inerter_force_peak: p.inerter_force_peak,
                 harmonics: p.harmonics,
-                motion: p
-                    .motion
-                    .map(|m| {
-                        serde_json::to_value(m)
-                            .ok()
-                            .and_then(|v| v.as_str().map(str::to_owned))
-                            .unwrap_or_default()
-                    })
-                    .unwrap_or_default(),
+                motion: p.motion,
             })
         })
         .collect()

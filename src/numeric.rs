@@ -1,0 +1,60 @@
+//! Small numerical kernels shared by several rooms (no model, no solver).
+
+/// Golden-section search for a maximum of f on [a, b], at most 80 steps, until the bracket is
+/// narrower than `tol`. f returns the value at a point and a payload (e.g. the solution found
+/// there), or None to give the search up. Returns (point, value, payload) of the better of the
+/// last two points.
+pub fn golden_max<T>(
+    a: f64,
+    b: f64,
+    tol: f64,
+    mut f: impl FnMut(f64) -> Option<(f64, T)>,
+) -> Option<(f64, f64, T)> {
+    let ratio = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (a, b);
+    let mut x1 = b - ratio * (b - a);
+    let mut x2 = a + ratio * (b - a);
+    let mut f1 = f(x1)?;
+    let mut f2 = f(x2)?;
+    for _ in 0..80 {
+        if (b - a).abs() < tol {
+            break;
+        }
+        if f1.0 > f2.0 {
+            (b, x2, f2) = (x2, x1, f1);
+            x1 = b - ratio * (b - a);
+            f1 = f(x1)?;
+        } else {
+            (a, x1, f1) = (x1, x2, f2);
+            x2 = a + ratio * (b - a);
+            f2 = f(x2)?;
+        }
+    }
+    Some(if f1.0 > f2.0 {
+        (x1, f1.0, f1.1)
+    } else {
+        (x2, f2.0, f2.1)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::golden_max;
+
+    #[test]
+    fn golden_max_finds_the_maximum_of_a_parabola() {
+        let (x, v, n) =
+            golden_max(-1.0, 2.0, 1e-12, |x| Some((3.0 - (x - 0.3).powi(2), x))).unwrap();
+        assert!((x - 0.3).abs() < 1e-6 && (v - 3.0).abs() < 1e-12 && n == x);
+    }
+
+    #[test]
+    fn golden_max_gives_up_when_asked() {
+        let mut calls = 0;
+        let r = golden_max(0.0, 1.0, 1e-12, |_| {
+            calls += 1;
+            (calls < 5).then_some((1.0, ()))
+        });
+        assert!(r.is_none());
+    }
+}

@@ -1,5 +1,24 @@
 //! Small numerical kernels shared by several rooms (no model, no solver).
 
+use std::fmt;
+
+/// A number as a person reads it in a message: the shortest exact form for ordinary sizes,
+/// scientific notation for the very large and very small (1e300 is not printed as 301 digits).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Num(pub f64);
+
+impl fmt::Display for Num {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = self.0;
+        let a = v.abs();
+        if v == 0.0 || !v.is_finite() || (1e-4..1e9).contains(&a) {
+            write!(f, "{v}")
+        } else {
+            write!(f, "{v:e}")
+        }
+    }
+}
+
 /// Golden-section search for a maximum of f on [a, b], at most 80 steps, until the bracket is
 /// narrower than `tol`. f returns the value at a point and a payload (e.g. the solution found
 /// there), or None to give the search up. Returns (point, value, payload) of the better of the
@@ -39,7 +58,17 @@ pub fn golden_max<T>(
 
 #[cfg(test)]
 mod tests {
-    use super::golden_max;
+    use super::{golden_max, Num};
+
+    #[test]
+    fn num_prints_extreme_values_in_scientific_notation() {
+        assert_eq!(Num(1e300).to_string(), "1e300");
+        assert_eq!(Num(-2.5e-7).to_string(), "-2.5e-7");
+        assert_eq!(Num(0.05).to_string(), "0.05");
+        assert_eq!(Num(12345.0).to_string(), "12345");
+        assert_eq!(Num(f64::NAN).to_string(), "NaN");
+        assert_eq!(Num(0.0).to_string(), "0");
+    }
 
     #[test]
     fn golden_max_finds_the_maximum_of_a_parabola() {

@@ -146,8 +146,8 @@ pub fn fill_monitors(
 }
 
 /// Turns a continuation branch into a response branch with outputs and classified events.
-pub fn convert(
-    branch: &continuation::Branch<ResponsePoint>,
+pub fn convert<E: std::error::Error>(
+    branch: &continuation::Branch<ResponsePoint, E>,
     harmonics: usize,
     limits: Option<(f64, f64)>,
 ) -> ResponseBranch {
@@ -165,7 +165,7 @@ pub fn convert(
                 }
                 EventKind::NeimarkSacker
             }
-            CEvent::Monitor(_) => continue,
+            CEvent::Monitor(_) | CEvent::ParameterBound => continue,
         };
         let out = &e.point.info;
         let next = points.get(e.after + 1).unwrap_or(out);
@@ -235,7 +235,14 @@ pub fn convert(
             EndReason::Failure,
             "the maximum number of points was reached".to_owned(),
         ),
-        CEnd::Failure { message } => (EndReason::Failure, message.clone()),
+        CEnd::Failure { p, step, cause } => (
+            EndReason::Failure,
+            format!(
+                "the solver stopped at Omega = {}: {cause}, with the step down to {step:.1e}; {}",
+                crate::numeric::Num(*p),
+                advice(cause)
+            ),
+        ),
     };
     ResponseBranch {
         end_reason,
@@ -243,6 +250,18 @@ pub fn convert(
         harmonics,
         points,
         events,
+    }
+}
+
+/// What a user can change when a branch fails for `cause`.
+fn advice<E: std::error::Error>(cause: &continuation::StepFailure<E>) -> &'static str {
+    use continuation::StepFailure as F;
+    match cause {
+        F::Diverged { .. } | F::TurnedTooSharply | F::Singular | F::NoTangent => {
+            "try a smaller `max_step` (or `min_step`), or more harmonics for HB"
+        }
+        F::NotFinite => "try a smaller `max_step`; the response may have left the model's range",
+        F::Problem(_) => "the model's range ends here; a start beyond it may trace the rest",
     }
 }
 

@@ -29,7 +29,7 @@ pub struct MonitorSpec {
 /// What continuation needs from a problem: a residual in n unknowns and one parameter.
 pub trait Problem {
     /// The problem's own failure (e.g. the state left the model's domain).
-    type Error: std::error::Error;
+    type Error: std::error::Error + Clone;
     /// Number of unknowns n (without the parameter).
     fn dim(&self) -> usize;
     /// r(x, p), n values.
@@ -87,6 +87,8 @@ pub enum EventKind {
     BranchPoint,
     /// A zero of the problem's monitor with this index.
     Monitor(usize),
+    /// The parameter reached `p_min` or `p_max` (the branch ends on it).
+    ParameterBound,
 }
 
 /// A located event.
@@ -102,10 +104,40 @@ pub struct Event<I> {
     pub converged: bool,
 }
 
+/// Why a corrector run, a tangent or a problem evaluation failed: the numerical cause, or the
+/// problem's own error `E` (e.g. the state left the model's domain).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum StepFailure<E: std::error::Error> {
+    /// Newton on the bordered system did not reach its tolerance.
+    #[error(
+        "the corrector did not converge (residual {residual:.3e} after {iterations} iterations)"
+    )]
+    Diverged {
+        /// The last residual 2-norm.
+        residual: f64,
+        /// Iterations taken.
+        iterations: usize,
+    },
+    /// The residual is not a finite number.
+    #[error("the residual is not finite")]
+    NotFinite,
+    /// The (bordered) Jacobian is singular.
+    #[error("the Jacobian is singular")]
+    Singular,
+    /// No unit tangent could be formed.
+    #[error("no tangent could be formed")]
+    NoTangent,
+    /// Every step down to `min_step` turned the tangent by more than `max_angle`.
+    #[error("the branch turns more sharply than `max_angle` allows")]
+    TurnedTooSharply,
+    /// The problem's own failure.
+    #[error(transparent)]
+    Problem(E),
+}
+
 /// Why a branch ended.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "reason")]
-pub enum EndReason {
+#[derive(Debug, Clone, PartialEq)]
+pub enum EndReason<E: std::error::Error> {
     /// The parameter reached a bound (the last point sits on it).
     ParameterBound,
     /// The maximum number of points was reached.
@@ -115,29 +147,33 @@ pub enum EndReason {
         /// Index of the monitor.
         monitor: usize,
     },
-    /// The continuation failed; the points before the failure are kept.
+    /// The step fell below `min_step` without a converged point; the points before are kept.
     Failure {
-        /// What happened, with where.
-        message: String,
+        /// The parameter of the last converged point.
+        p: f64,
+        /// The step that last failed.
+        step: f64,
+        /// Why the last attempt failed.
+        cause: StepFailure<E>,
     },
 }
 
 /// A traced branch: its points in order, the events on it and how it ended.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Branch<I> {
+pub struct Branch<I, E: std::error::Error> {
     /// Points in arclength order.
     pub points: Vec<Point<I>>,
     /// Events in arclength order.
     pub events: Vec<Event<I>>,
     /// How the branch ended.
-    pub end: EndReason,
+    pub end: EndReason<E>,
 }
 
 /// Errors that stop continuation before it has a branch.
 #[derive(Debug, Clone, PartialEq, Error)]
-pub enum ContinuationError {
+pub enum ContinuationError<E: std::error::Error> {
     /// An option is out of its allowed range.
-    #[error("continuation option `{field}` = {value} is outside the allowed range {allowed}")]
+    #[error("continuation option `{field}` = {} is outside the allowed range {allowed}", crate::numeric::Num(*.value))]
     InvalidOption {
         /// The option.
         field: &'static str,
@@ -146,32 +182,55 @@ pub enum ContinuationError {
         /// The allowed range.
         allowed: &'static str,
     },
-    /// Newton did not converge at the starting point.
-    #[error(
-        "the corrector diverged at p = {p}: residual {residual:.3e} after {iterations} iterations"
-    )]
-    CorrectorDiverged {
+    /// No solution could be found at the starting point.
+    #[error("no solution at the start p = {}: {cause}", crate::numeric::Num(*.p))]
+    Start {
         /// The parameter.
         p: f64,
-        /// The last residual norm.
-        residual: f64,
-        /// Iterations taken.
-        iterations: usize,
+        /// Why.
+        cause: StepFailure<E>,
     },
-    /// The Jacobian is singular at the starting point.
-    #[error("singular Jacobian at p = {p}")]
-    Singular {
-        /// The parameter.
-        p: f64,
-    },
-    /// The problem failed at the starting point.
-    #[error("the problem failed at p = {p}: {message}")]
-    Problem {
-        /// The parameter.
-        p: f64,
-        /// The problem's message.
-        message: String,
-    },
+}
+
+impl<E: std::error::Error> ContinuationError<E> {
+    /// The same error for another problem error type (options only carry no problem error).
+    pub fn map_problem<F: std::error::Error>(self, f: impl FnOnce(E) -> F) -> ContinuationError<F> {
+        match self {
+            ContinuationError::InvalidOption {
+                field,
+                value,
+                allowed,
+            } => ContinuationError::InvalidOption {
+                field,
+                value,
+                allowed,
+            },
+            ContinuationError::Start { p, cause } => ContinuationError::Start {
+                p,
+                cause: cause.map_problem(f),
+            },
+        }
+    }
+}
+
+impl<E: std::error::Error> StepFailure<E> {
+    /// The same failure for another problem error type.
+    pub fn map_problem<F: std::error::Error>(self, f: impl FnOnce(E) -> F) -> StepFailure<F> {
+        match self {
+            StepFailure::Diverged {
+                residual,
+                iterations,
+            } => StepFailure::Diverged {
+                residual,
+                iterations,
+            },
+            StepFailure::NotFinite => StepFailure::NotFinite,
+            StepFailure::Singular => StepFailure::Singular,
+            StepFailure::NoTangent => StepFailure::NoTangent,
+            StepFailure::TurnedTooSharply => StepFailure::TurnedTooSharply,
+            StepFailure::Problem(e) => StepFailure::Problem(f(e)),
+        }
+    }
 }
 
 /// Preallocated work arrays of the corrector.
@@ -238,7 +297,8 @@ pub fn newton<P: Problem>(
     x: &mut [f64],
     p: f64,
     opts: &ContinuationOptions,
-) -> Result<(usize, f64), ContinuationError> {
+) -> Result<(usize, f64), ContinuationError<P::Error>> {
+    let start = |cause| ContinuationError::Start { p, cause };
     let n = problem.dim();
     let mut w = Work::new(n);
     let mut e = vec![0.0; n + 1];
@@ -249,17 +309,14 @@ pub fn newton<P: Problem>(
     for it in 0..=max_iterations {
         problem
             .jacobian(x, p, &mut w.r, &mut w.jx, &mut w.jp)
-            .map_err(|err| ContinuationError::Problem {
-                p,
-                message: err.to_string(),
-            })?;
+            .map_err(|err| start(StepFailure::Problem(err)))?;
         res = norm(&w.r);
         if !res.is_finite() {
-            break;
+            return Err(start(StepFailure::NotFinite));
         }
         // The bordered system with the row e_p keeps p fixed.
         if !w.factor_bordered(&e) {
-            return Err(ContinuationError::Singular { p });
+            return Err(start(StepFailure::Singular));
         }
         for i in 0..n {
             w.rhs[i] = -w.r[i];
@@ -273,34 +330,52 @@ pub fn newton<P: Problem>(
             }
             return Ok((it, res));
         }
-        // Backtracking: halve the step while the trial fails or the residual grows, so that a
-        // rough first guess does not throw Newton out of the model's domain.
-        let mut lambda = 1.0;
-        let mut trial = x.to_vec();
-        for _ in 0..30 {
-            for i in 0..n {
-                trial[i] = x[i] + lambda * w.rhs[i];
-            }
-            let ok = problem.residual(&trial, p, &mut w.r).is_ok()
-                && norm(&w.r) < res.max(1e-300) * (1.0 - 1e-4 * lambda);
-            if ok {
-                break;
-            }
-            lambda *= 0.5;
-        }
-        x.copy_from_slice(&trial);
+        backtrack(problem, x, p, &w.rhs[..n], res, &mut w.r);
     }
-    Err(ContinuationError::CorrectorDiverged {
-        p,
+    Err(start(StepFailure::Diverged {
         residual: res,
         iterations: max_iterations,
-    })
+    }))
+}
+
+/// Backtracking: halves the Newton step `dx` while the trial fails or the residual grows, so
+/// that a rough first guess does not throw Newton out of the model's domain; applies the step.
+fn backtrack<P: Problem>(
+    problem: &mut P,
+    x: &mut [f64],
+    p: f64,
+    dx: &[f64],
+    res: f64,
+    r: &mut [f64],
+) {
+    let mut lambda = 1.0;
+    let mut trial = x.to_vec();
+    for _ in 0..30 {
+        for i in 0..x.len() {
+            trial[i] = x[i] + lambda * dx[i];
+        }
+        let ok = problem.residual(&trial, p, r).is_ok()
+            && norm(r) < res.max(1e-300) * (1.0 - 1e-4 * lambda);
+        if ok {
+            break;
+        }
+        lambda *= 0.5;
+    }
+    x.copy_from_slice(&trial);
 }
 
 /// Outcome of one corrector run.
 struct Corrected {
     iterations: usize,
     residual: f64,
+}
+
+/// The result of one continuation step: the corrected point, its tangent and the sign of the
+/// bordered determinant there.
+struct Step<I> {
+    point: Point<I>,
+    tangent: Vec<f64>,
+    det_sign: f64,
 }
 
 /// The tracer: problem, options and work arrays.
@@ -310,10 +385,25 @@ struct Tracer<'a, P: Problem> {
     w: Work,
 }
 
+type StepResult<T, P> = Result<T, StepFailure<<P as Problem>::Error>>;
+
 impl<P: Problem> Tracer<'_, P> {
+    /// Evaluates r (and, with `jacobian`, jx and jp) at w.u.
+    fn evaluate(&mut self, jacobian: bool) -> StepResult<(), P> {
+        let n = self.w.n;
+        let (x, p) = self.w.u.split_at(n);
+        let outcome = if jacobian {
+            self.problem
+                .jacobian(x, p[0], &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
+        } else {
+            self.problem.residual(x, p[0], &mut self.w.r)
+        };
+        outcome.map_err(StepFailure::Problem)
+    }
+
     /// Newton on the bordered system from u_pred along `t`; u (in w.u) ends on the hyperplane
     /// t . (u - u_pred) = 0.
-    fn correct(&mut self, u_pred: &[f64], t: &[f64]) -> Result<Corrected, String> {
+    fn correct(&mut self, u_pred: &[f64], t: &[f64]) -> StepResult<Corrected, P> {
         // Newton-chord: the bordered Jacobian is factored at the predictor and reused while the
         // residual falls at least fourfold per iteration; otherwise it is refreshed.
         let n = self.w.n;
@@ -322,83 +412,64 @@ impl<P: Problem> Tracer<'_, P> {
         let mut res = f64::INFINITY;
         let mut refresh = true;
         for it in 0..=self.opts.max_iterations {
-            let (x, p) = self.w.u.split_at(n);
-            let p = p[0];
             let previous = res;
-            if refresh {
-                self.problem
-                    .jacobian(x, p, &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
-                    .map_err(|e| e.to_string())?;
-            } else {
-                self.problem
-                    .residual(x, p, &mut self.w.r)
-                    .map_err(|e| e.to_string())?;
-            }
+            self.evaluate(refresh)?;
             res = norm(&self.w.r);
             if !res.is_finite() {
-                return Err(format!("non-finite residual at p = {p}"));
+                return Err(StepFailure::NotFinite);
             }
             if !refresh && res > 0.25 * previous {
                 // Slow chord convergence: refresh the Jacobian here and redo this iteration.
-                self.problem
-                    .jacobian(x, p, &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
-                    .map_err(|e| e.to_string())?;
+                self.evaluate(true)?;
                 refresh = true;
             }
             if refresh && !self.w.factor_bordered(t) {
-                return Err(format!("singular bordered Jacobian at p = {p}"));
+                return Err(StepFailure::Singular);
             }
             let jacobian_here = refresh;
             refresh = false;
             for i in 0..n {
                 self.w.rhs[i] = -self.w.r[i];
             }
-            let mut c = 0.0;
-            for i in 0..=n {
-                c += t[i] * (self.w.u[i] - u_pred[i]);
-            }
-            self.w.rhs[n] = -c;
+            self.w.rhs[n] = -(0..=n)
+                .map(|i| t[i] * (self.w.u[i] - u_pred[i]))
+                .sum::<f64>();
             self.w.lu.solve_in_place(&mut self.w.rhs);
             let step = norm(&self.w.rhs);
+            // Apply the correction (the last, tiny one too: a chord iterate is only linearly
+            // convergent, so its error is about this step).
+            for i in 0..=n {
+                self.w.u[i] += self.w.rhs[i];
+            }
             if res < self.opts.residual_tol && step < self.opts.step_tol {
-                // Apply the last (tiny) correction too: a chord iterate is only linearly
-                // convergent, so its error is about this step. The Jacobian, evaluated within
-                // step_tol of the result, still serves the tangent.
-                for i in 0..=n {
-                    self.w.u[i] += self.w.rhs[i];
-                }
+                // The Jacobian, evaluated within step_tol of the result, still serves the
+                // tangent.
                 self.w.fresh = jacobian_here;
                 return Ok(Corrected {
                     iterations: it,
                     residual: res,
                 });
             }
-            for i in 0..=n {
-                self.w.u[i] += self.w.rhs[i];
-            }
         }
-        Err(format!(
-            "corrector diverged at p = {}: residual {res:.3e} after {} iterations",
-            self.w.u[n], self.opts.max_iterations
-        ))
+        Err(StepFailure::Diverged {
+            residual: res,
+            iterations: self.opts.max_iterations,
+        })
     }
 
     /// The unit tangent at w.u, oriented along `previous`; also returns the sign of the
     /// bordered determinant. A converged corrector leaves the Jacobians current at w.u (it stops
     /// before applying its last, negligible step), so they are not evaluated again.
-    fn tangent(&mut self, previous: &[f64]) -> Result<(Vec<f64>, f64), String> {
+    fn tangent(&mut self, previous: &[f64]) -> StepResult<(Vec<f64>, f64), P> {
         let n = self.w.n;
         if !self.w.fresh {
-            let (x, p) = self.w.u.split_at(n);
-            self.problem
-                .jacobian(x, p[0], &mut self.w.r, &mut self.w.jx, &mut self.w.jp)
-                .map_err(|e| e.to_string())?;
+            self.evaluate(true)?;
         }
         // After a converged correction along `previous`, the factored bordered matrix is
         // already [[jx, jp], [previous]] at u: reuse it.
         let reuse = self.w.fresh && self.w.factored_row.as_deref() == Some(previous);
         if !reuse && !self.w.factor_bordered(previous) {
-            return Err(format!("singular bordered Jacobian at p = {}", self.w.u[n]));
+            return Err(StepFailure::Singular);
         }
         let sign = self.w.lu.determinant_sign();
         let mut t = vec![0.0; n + 1];
@@ -406,20 +477,21 @@ impl<P: Problem> Tracer<'_, P> {
         self.w.lu.solve_in_place(&mut t);
         let s = norm(&t);
         if !s.is_finite() || s == 0.0 {
-            return Err(format!("no tangent at p = {}", self.w.u[n]));
+            return Err(StepFailure::NoTangent);
         }
         t.iter_mut().for_each(|v| *v /= s);
         Ok((t, sign))
     }
 
-    fn point(&mut self, c: &Corrected, tangent_p: f64) -> Result<Point<P::Info>, String> {
+    /// The converged point at w.u, described by the problem.
+    fn point(&mut self, c: &Corrected, tangent_p: f64) -> StepResult<Point<P::Info>, P> {
         let n = self.w.n;
         let mut monitors = vec![0.0; self.problem.monitors().len()];
         let (x, p) = self.w.u.split_at(n);
         let info = self
             .problem
             .inspect(x, p[0], &mut monitors)
-            .map_err(|e| e.to_string())?;
+            .map_err(StepFailure::Problem)?;
         Ok(Point {
             x: x.to_vec(),
             p: p[0],
@@ -431,6 +503,26 @@ impl<P: Problem> Tracer<'_, P> {
         })
     }
 
+    /// One predictor-corrector step of arclength h from `last` along `t`: the corrected point
+    /// (in w.u), its tangent and the sign of the bordered determinant there.
+    fn advance(
+        &mut self,
+        last: &Point<P::Info>,
+        t: &[f64],
+        h: f64,
+    ) -> StepResult<(Corrected, Vec<f64>, f64), P> {
+        let n = self.w.n;
+        let pred: Vec<f64> = (0..=n)
+            .map(|i| if i < n { last.x[i] } else { last.p } + h * t[i])
+            .collect();
+        let c = self.correct(&pred, t)?;
+        let (tangent, det_sign) = self.tangent(t)?;
+        if dot(&tangent, t).clamp(-1.0, 1.0).acos() > self.opts.max_angle {
+            return Err(StepFailure::TurnedTooSharply);
+        }
+        Ok((c, tangent, det_sign))
+    }
+
     /// Locates a zero of `f` between the branch point `a` (tangent `ta`) and a point at
     /// arclength `s_b` along `ta`, where f changes sign, by the Illinois variant of regula falsi
     /// on the arclength. Returns the located point and whether the tolerance was met.
@@ -439,18 +531,16 @@ impl<P: Problem> Tracer<'_, P> {
         a: &Point<P::Info>,
         ta: &[f64],
         s_b: f64,
-        f_a: f64,
-        f_b: f64,
+        (f_a, f_b): (f64, f64),
         f: &dyn Fn(&Point<P::Info>) -> f64,
-    ) -> Result<(Point<P::Info>, bool), String> {
+    ) -> StepResult<(Point<P::Info>, bool), P> {
         let n = self.w.n;
         let mut ua = a.x.clone();
         ua.push(a.p);
         let (mut s0, mut f0, mut s1, mut f1) = (0.0, f_a, s_b, f_b);
         let mut side = 0i32;
         let mut best: Option<Point<P::Info>> = None;
-        let mut last_p = f64::NAN;
-        let mut last_s = f64::NAN;
+        let (mut last_p, mut last_s) = (f64::NAN, f64::NAN);
         let scale = f_a.abs().max(f_b.abs());
         for _ in 0..60 {
             let s = if (f1 - f0).abs() > 0.0 {
@@ -468,22 +558,19 @@ impl<P: Problem> Tracer<'_, P> {
             let settled =
                 (s - last_s).abs() < 1e-10 && (pt.p - last_p).abs() < 0.1 * self.opts.event_tol;
             let done = settled || (s1 - s0).abs() < 1e-14 || fs.abs() <= 1e-14 * scale;
-            last_p = pt.p;
-            last_s = s;
-            best = Some(pt);
+            (last_p, last_s) = (pt.p, s);
             if done {
-                return Ok((best.unwrap_or_else(|| a.clone()), true));
+                return Ok((pt, true));
             }
+            best = Some(pt);
             if (fs > 0.0) == (f1 > 0.0) {
-                s1 = s;
-                f1 = fs;
+                (s1, f1) = (s, fs);
                 if side == 1 {
                     f0 *= 0.5;
                 }
                 side = 1;
             } else {
-                s0 = s;
-                f0 = fs;
+                (s0, f0) = (s, fs);
                 if side == -1 {
                     f1 *= 0.5;
                 }
@@ -492,6 +579,88 @@ impl<P: Problem> Tracer<'_, P> {
         }
         Ok((best.unwrap_or_else(|| a.clone()), false))
     }
+
+    /// Every event between `last` (tangent `t`) and the step's new point at arclength `s_b`,
+    /// located and in arclength order.
+    fn events(
+        &mut self,
+        last: &Point<P::Info>,
+        t: &[f64],
+        det_sign: f64,
+        step: &Step<P::Info>,
+        s_b: f64,
+        after: usize,
+    ) -> Vec<Event<P::Info>> {
+        let pt = &step.point;
+        let mut found: Vec<Event<P::Info>> = Vec::new();
+        let mut push = |kind, r: StepResult<(Point<P::Info>, bool), P>| {
+            if let Ok((point, converged)) = r {
+                found.push(Event {
+                    kind,
+                    after,
+                    point,
+                    converged,
+                });
+            }
+        };
+        if last.tangent_p * pt.tangent_p < 0.0 {
+            let r = self.locate(last, t, s_b, (last.tangent_p, pt.tangent_p), &|q| {
+                q.tangent_p
+            });
+            push(EventKind::Fold, r);
+        }
+        if step.det_sign * det_sign < 0.0 {
+            push(EventKind::BranchPoint, Ok((pt.clone(), false)));
+        }
+        for k in 0..last.monitors.len() {
+            let (fa, fb) = (last.monitors[k], pt.monitors[k]);
+            if fa * fb < 0.0 {
+                let r = self.locate(last, t, s_b, (fa, fb), &|q| q.monitors[k]);
+                push(EventKind::Monitor(k), r);
+            }
+        }
+        for bound in [self.opts.p_min, self.opts.p_max] {
+            if (last.p - bound) * (pt.p - bound) < 0.0 || pt.p == bound {
+                let r = self.locate(last, t, s_b, (last.p - bound, pt.p - bound), &|q| {
+                    q.p - bound
+                });
+                // The bound is met exactly enough by construction of the location.
+                push(EventKind::ParameterBound, r.map(|(q, _)| (q, true)));
+            }
+        }
+        found.sort_by(|a, b| {
+            let d = |e: &Event<P::Info>| dot_point(&e.point, last, t);
+            d(a).total_cmp(&d(b))
+        });
+        found
+    }
+}
+
+/// Adds the step's events to the branch; if one of them ends it (a terminal monitor, a
+/// parameter bound), the branch ends on that event's point and the end reason is returned.
+fn record_events<I: Clone, E: std::error::Error>(
+    branch: &mut Branch<I, E>,
+    found: Vec<Event<I>>,
+    terminal: &[bool],
+) -> Option<EndReason<E>> {
+    for ev in found {
+        let end = match ev.kind {
+            EventKind::ParameterBound => Some(EndReason::ParameterBound),
+            EventKind::Monitor(k) if terminal[k] => Some(EndReason::Terminal { monitor: k }),
+            _ => None,
+        };
+        match end {
+            Some(end) => {
+                if ev.kind != EventKind::ParameterBound {
+                    branch.events.push(ev.clone());
+                }
+                branch.points.push(ev.point);
+                return Some(end);
+            }
+            None => branch.events.push(ev),
+        }
+    }
+    None
 }
 
 /// Traces a branch from the approximate solution `x0` at parameter `p0`, starting in the
@@ -502,7 +671,7 @@ pub fn trace<P: Problem>(
     p0: f64,
     direction: f64,
     opts: &ContinuationOptions,
-) -> Result<Branch<P::Info>, ContinuationError> {
+) -> Result<Branch<P::Info, P::Error>, ContinuationError<P::Error>> {
     opts.validate()?;
     let n = problem.dim();
     let mut x = x0.to_vec();
@@ -516,155 +685,67 @@ pub fn trace<P: Problem>(
     tr.w.u[n] = p0;
     let mut e = vec![0.0; n + 1];
     e[n] = direction.signum();
-    let (mut t, mut det_sign) = tr
-        .tangent(&e)
-        .map_err(|message| ContinuationError::Problem { p: p0, message })?;
-    let start = Corrected {
+    let start = |cause| ContinuationError::Start { p: p0, cause };
+    let (mut t, mut det_sign) = tr.tangent(&e).map_err(start)?;
+    let first = Corrected {
         iterations,
         residual,
     };
-    let first = tr
-        .point(&start, t[n])
-        .map_err(|message| ContinuationError::Problem { p: p0, message })?;
+    let first = tr.point(&first, t[n]).map_err(start)?;
     let mut branch = Branch {
         points: vec![first],
         events: Vec::new(),
         end: EndReason::MaxPoints,
     };
-    let mut h = opts.initial_step;
     let terminal: Vec<bool> = tr.problem.monitors().iter().map(|m| m.terminal).collect();
-
+    let mut h = opts.initial_step;
     while branch.points.len() < opts.max_points {
-        let last = branch
-            .points
-            .last()
-            .cloned()
-            .unwrap_or_else(|| unreachable!());
-        let mut u0 = last.x.clone();
-        u0.push(last.p);
-        let pred: Vec<f64> = (0..=n).map(|i| u0[i] + h * t[i]).collect();
-        let step = tr.correct(&pred, &t).and_then(|c| {
-            let (tn, sign) = tr.tangent(&t)?;
-            Ok((c, tn, sign))
-        });
-        let (c, tn, sign) = match step {
-            Ok(v) if dot(&v.1, &t).clamp(-1.0, 1.0).acos() <= opts.max_angle => v,
-            outcome => {
+        let Some(last) = branch.points.last().cloned() else {
+            break;
+        };
+        let (c, tangent, sign) = match tr.advance(&last, &t, h) {
+            Ok(v) => v,
+            Err(cause) => {
                 h *= 0.5;
                 if h < opts.min_step {
-                    let why = match outcome {
-                        Err(m) => m,
-                        Ok(_) => "the tangent turned too sharply".into(),
-                    };
                     branch.end = EndReason::Failure {
-                        message: format!("step too small ({h:.2e}) at p = {}: {why}", last.p),
+                        p: last.p,
+                        step: h,
+                        cause,
                     };
                     return Ok(branch);
                 }
                 continue;
             }
         };
-        let pt = match tr.point(&c, tn[n]) {
-            Ok(pt) => pt,
-            Err(m) => {
-                branch.end = EndReason::Failure { message: m };
+        // The problem's failure to describe a converged point ends the branch there.
+        let step = match tr.point(&c, tangent[n]) {
+            Ok(point) => Step {
+                point,
+                tangent,
+                det_sign: sign,
+            },
+            Err(cause) => {
+                branch.end = EndReason::Failure {
+                    p: last.p,
+                    step: h,
+                    cause,
+                };
                 return Ok(branch);
             }
         };
-        let s_b = h;
-        let idx = branch.points.len() - 1;
-
-        // Events between `last` and `pt`, located along the old tangent.
-        let mut stop: Option<EndReason> = None;
-        let mut found: Vec<Event<P::Info>> = Vec::new();
-        if last.tangent_p * pt.tangent_p < 0.0 {
-            let r = tr.locate(&last, &t, s_b, last.tangent_p, pt.tangent_p, &|q| {
-                q.tangent_p
-            });
-            if let Ok((q, ok)) = r {
-                found.push(Event {
-                    kind: EventKind::Fold,
-                    after: idx,
-                    point: q,
-                    converged: ok,
-                });
-            }
+        let found = tr.events(&last, &t, det_sign, &step, h, branch.points.len() - 1);
+        if let Some(end) = record_events(&mut branch, found, &terminal) {
+            branch.end = end;
+            return Ok(branch);
         }
-        if sign * det_sign < 0.0 {
-            found.push(Event {
-                kind: EventKind::BranchPoint,
-                after: idx,
-                point: pt.clone(),
-                converged: false,
-            });
-        }
-        for k in 0..last.monitors.len() {
-            let (fa, fb) = (last.monitors[k], pt.monitors[k]);
-            if fa * fb < 0.0 {
-                let r = tr.locate(&last, &t, s_b, fa, fb, &|q| q.monitors[k]);
-                if let Ok((q, ok)) = r {
-                    if terminal[k] {
-                        stop = Some(EndReason::Terminal { monitor: k });
-                    }
-                    found.push(Event {
-                        kind: EventKind::Monitor(k),
-                        after: idx,
-                        point: q,
-                        converged: ok,
-                    });
-                }
-            }
-        }
-        // Parameter bounds.
-        for bound in [opts.p_min, opts.p_max] {
-            if (last.p - bound) * (pt.p - bound) < 0.0 || pt.p == bound {
-                let r = tr.locate(&last, &t, s_b, last.p - bound, pt.p - bound, &|q| {
-                    q.p - bound
-                });
-                if let Ok((q, _)) = r {
-                    found.push(Event {
-                        kind: EventKind::Monitor(usize::MAX),
-                        after: idx,
-                        point: q,
-                        converged: true,
-                    });
-                    stop = Some(EndReason::ParameterBound);
-                }
-            }
-        }
-        found.sort_by(|a, b| {
-            let d = |e: &Event<P::Info>| dot_point(&e.point, &last, &t);
-            d(a).total_cmp(&d(b))
-        });
-        if stop.is_some() {
-            // The first stopping event in arclength order ends the branch on its point.
-            for ev in found.drain(..) {
-                let end = match ev.kind {
-                    EventKind::Monitor(usize::MAX) => Some(EndReason::ParameterBound),
-                    EventKind::Monitor(k) if terminal[k] => {
-                        Some(EndReason::Terminal { monitor: k })
-                    }
-                    _ => None,
-                };
-                if let Some(end) = end {
-                    if !matches!(ev.kind, EventKind::Monitor(usize::MAX)) {
-                        branch.events.push(ev.clone());
-                    }
-                    branch.points.push(ev.point);
-                    branch.end = end;
-                    return Ok(branch);
-                }
-                branch.events.push(ev);
-            }
-        }
-        branch.events.extend(found);
-        branch.points.push(pt);
-        t = tn;
-        det_sign = sign;
+        let iterations = step.point.iterations;
+        branch.points.push(step.point);
+        (t, det_sign) = (step.tangent, step.det_sign);
         // Step control from the corrector's effort.
-        if c.iterations <= opts.target_iterations.saturating_sub(1) {
+        if iterations < opts.target_iterations {
             h = (h * 1.5).min(opts.max_step);
-        } else if c.iterations > opts.target_iterations {
+        } else if iterations > opts.target_iterations {
             h = (h * 0.6).max(opts.min_step);
         }
     }
@@ -681,3 +762,6 @@ fn dot_point<I>(p: &Point<I>, last: &Point<I>, t: &[f64]) -> f64 {
     }
     s + (p.p - last.p) * t[n]
 }
+
+#[cfg(test)]
+mod tests;

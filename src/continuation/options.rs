@@ -57,7 +57,7 @@ impl Default for ContinuationOptions {
 
 impl ContinuationOptions {
     /// Checks every option against its allowed range.
-    pub fn validate(&self) -> Result<(), ContinuationError> {
+    pub fn validate<E: std::error::Error>(&self) -> Result<(), ContinuationError<E>> {
         let bad = |field, value, allowed| {
             Err(ContinuationError::InvalidOption {
                 field,

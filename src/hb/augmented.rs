@@ -193,7 +193,7 @@ pub fn condition_curve<F: Fn(f64) -> Result<NondimIsolator, HbError>>(
     (q_min, q_max): (f64, f64),
     limits: Option<(f64, f64)>,
     opts: &ContinuationOptions,
-) -> Result<Branch<CurvePoint>, HbError> {
+) -> Result<Branch<CurvePoint, HbError>, HbError> {
     let mut problem = AugmentedProblem::new(make, harmonics, condition, limits);
     let mut u = x.to_vec();
     u.push(omega);

@@ -234,7 +234,7 @@ pub fn fold_curve<F: Fn(f64) -> Result<NondimIsolator, HbError>>(
     (q_min, q_max): (f64, f64),
     limits: Option<(f64, f64)>,
     opts: &ContinuationOptions,
-) -> Result<Branch<FoldPoint>, HbError> {
+) -> Result<Branch<FoldPoint, HbError>, HbError> {
     let m0 = make(q0)?;
     let phi = null_vector(&m0, harmonics, x, omega)?;
     let mut u = x.to_vec();

@@ -49,10 +49,16 @@ pub enum HbError {
     },
     /// Continuation could not start.
     #[error(transparent)]
-    Continuation(#[from] ContinuationError),
+    Continuation(Box<ContinuationError<HbError>>),
     /// The request is invalid.
     #[error(transparent)]
     Request(#[from] periodic::PeriodicError),
+}
+
+impl From<ContinuationError<HbError>> for HbError {
+    fn from(e: ContinuationError<HbError>) -> Self {
+        HbError::Continuation(Box::new(e))
+    }
 }
 
 /// How many harmonics to use.

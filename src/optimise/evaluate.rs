@@ -102,7 +102,7 @@ impl EvalOptions {
             return bad("guard_amplitudes", *a, "each in (0, 1)");
         }
         self.continuation
-            .validate()
+            .validate::<crate::hb::HbError>()
             .map_err(|e| OptimiseError::InvalidInput {
                 field: "evaluation.continuation".into(),
                 value: f64::NAN,

@@ -59,10 +59,16 @@ pub enum ShootingError {
     },
     /// Continuation could not start.
     #[error(transparent)]
-    Continuation(#[from] ContinuationError),
+    Continuation(Box<ContinuationError<ShootingError>>),
     /// The request is invalid.
     #[error(transparent)]
     Request(#[from] PeriodicError),
+}
+
+impl From<ContinuationError<ShootingError>> for ShootingError {
+    fn from(e: ContinuationError<ShootingError>) -> Self {
+        ShootingError::Continuation(Box::new(e))
+    }
 }
 
 /// Options of shooting.

@@ -228,11 +228,11 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
         .map(|e| (e.point.p, e.point.info.omega))
         .collect();
     let cusp = turns.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
-    let describe = |e: &EndReason| match e {
+    let describe = |e: &EndReason<HbError>| match e {
         EndReason::ParameterBound => "parameter bound".to_owned(),
         EndReason::Terminal { .. } => "dead-point margin".to_owned(),
         EndReason::MaxPoints => "point limit".to_owned(),
-        EndReason::Failure { message } => message.clone(),
+        EndReason::Failure { p, cause, .. } => format!("failed at {p}: {cause}"),
     };
     // Period doubling and stroke curves, from the response at `start`, both ways.
     let both = |condition: Condition, x: &[f64], omega: f64| -> Vec<CurvePoint> {

@@ -1,0 +1,230 @@
+//! The tracer on small problems whose branches and events are known in closed form.
+
+use super::*;
+
+/// A scalar problem r(x, p) with its derivatives, and an optional domain limit.
+struct Scalar {
+    r: fn(f64, f64) -> (f64, f64, f64),
+    monitor: Option<fn(f64, f64) -> f64>,
+    domain: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("x = {x} left the domain")]
+struct OutOfDomain {
+    x: f64,
+}
+
+const MONITOR: [MonitorSpec; 1] = [MonitorSpec {
+    name: "m",
+    terminal: false,
+}];
+
+impl Problem for Scalar {
+    type Error = OutOfDomain;
+    type Info = (f64, f64);
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), OutOfDomain> {
+        if self.domain.is_some_and(|d| x[0] > d) {
+            return Err(OutOfDomain { x: x[0] });
+        }
+        r[0] = (self.r)(x[0], p).0;
+        Ok(())
+    }
+
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), OutOfDomain> {
+        self.residual(x, p, r)?;
+        let (_, dx, dp) = (self.r)(x[0], p);
+        jx[(0, 0)] = dx;
+        jp[0] = dp;
+        Ok(())
+    }
+
+    fn monitors(&self) -> &[MonitorSpec] {
+        if self.monitor.is_some() {
+            &MONITOR
+        } else {
+            &[]
+        }
+    }
+
+    fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<(f64, f64), OutOfDomain> {
+        if let Some(m) = self.monitor {
+            out[0] = m(x[0], p);
+        }
+        Ok((x[0], p))
+    }
+}
+
+fn circle(x: f64, p: f64) -> (f64, f64, f64) {
+    (x * x + p * p - 1.0, 2.0 * x, 2.0 * p)
+}
+
+/// x^3 - x - p: an S-shaped branch with folds at x = -+1/sqrt(3), p = +-2/(3 sqrt(3)).
+fn cubic(x: f64, p: f64) -> (f64, f64, f64) {
+    (x * x * x - x - p, 3.0 * x * x - 1.0, -1.0)
+}
+
+/// x^3 - p x: the trivial branch x = 0 meets the branch x^2 = p at a pitchfork (p = 0).
+fn pitchfork(x: f64, p: f64) -> (f64, f64, f64) {
+    (x * x * x - p * x, 3.0 * x * x - p, -x)
+}
+
+fn opts(p_min: f64, p_max: f64) -> ContinuationOptions {
+    ContinuationOptions {
+        p_min,
+        p_max,
+        max_step: 0.05,
+        ..ContinuationOptions::default()
+    }
+}
+
+fn folds<I>(b: &Branch<I, OutOfDomain>) -> Vec<&Event<I>> {
+    b.events
+        .iter()
+        .filter(|e| e.kind == EventKind::Fold)
+        .collect()
+}
+
+#[test]
+fn every_point_of_the_circle_solves_it_and_the_fold_sits_at_p_equal_one() {
+    let mut problem = Scalar {
+        r: circle,
+        monitor: None,
+        domain: None,
+    };
+    let o = ContinuationOptions {
+        max_points: 400,
+        ..opts(-2.0, 2.0)
+    };
+    // From (x, p) = (1, 0) towards increasing p: over the fold at (0, 1) and round.
+    let b = trace(&mut problem, &[0.9], 0.0, 1.0, &o).unwrap();
+    for pt in &b.points {
+        assert!((pt.x[0].powi(2) + pt.p.powi(2) - 1.0).abs() < 1e-12);
+    }
+    let f = folds(&b);
+    assert!(f.len() >= 2, "both folds of the circle: {:?}", f.len());
+    assert!((f[0].point.p - 1.0).abs() < 1e-10 && f[0].point.x[0].abs() < 1e-5);
+    assert!((f[1].point.p + 1.0).abs() < 1e-10);
+    assert!(f.iter().all(|e| e.converged));
+}
+
+#[test]
+fn the_cubic_folds_are_located_at_their_closed_form() {
+    let mut problem = Scalar {
+        r: cubic,
+        monitor: None,
+        domain: None,
+    };
+    // From x = -2 (p = -6) up to p = 6: both folds of the S.
+    let b = trace(&mut problem, &[-2.0], -6.0, 1.0, &opts(-6.5, 6.0)).unwrap();
+    assert_eq!(b.end, EndReason::ParameterBound);
+    assert!((b.points.last().unwrap().p - 6.0).abs() < 1e-12);
+    let f = folds(&b);
+    assert_eq!(f.len(), 2);
+    let pf = 2.0 / (3.0 * 3f64.sqrt());
+    assert!((f[0].point.p - pf).abs() < 1e-10, "{}", f[0].point.p);
+    assert!((f[0].point.x[0] + 1.0 / 3f64.sqrt()).abs() < 1e-5);
+    assert!((f[1].point.p + pf).abs() < 1e-10, "{}", f[1].point.p);
+    // No bound event is reported among the events: the bound is the end.
+    assert!(b.events.iter().all(|e| e.kind == EventKind::Fold));
+}
+
+#[test]
+fn a_monitor_zero_is_located_on_the_branch() {
+    let mut problem = Scalar {
+        r: cubic,
+        monitor: Some(|x, _| x - 0.25),
+        domain: None,
+    };
+    let b = trace(&mut problem, &[-2.0], -6.0, 1.0, &opts(-6.5, 6.0)).unwrap();
+    let m: Vec<_> = b
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::Monitor(0))
+        .collect();
+    assert_eq!(m.len(), 1);
+    let x = m[0].point.x[0];
+    assert!((x - 0.25).abs() < 1e-10);
+    assert!((m[0].point.p - (x * x * x - x)).abs() < 1e-12);
+}
+
+#[test]
+fn the_trivial_branch_of_a_pitchfork_reports_a_branch_point_at_zero() {
+    let mut problem = Scalar {
+        r: pitchfork,
+        monitor: None,
+        domain: None,
+    };
+    let b = trace(&mut problem, &[0.0], -1.0, 1.0, &opts(-1.5, 1.0)).unwrap();
+    let bp: Vec<_> = b
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::BranchPoint)
+        .collect();
+    assert_eq!(bp.len(), 1);
+    let i = bp[0].after;
+    assert!(b.points[i].p < 0.0 && b.points[i + 1].p > 0.0);
+    assert!(b.points.iter().all(|pt| pt.x[0].abs() < 1e-12));
+}
+
+#[test]
+fn a_problem_error_ends_the_branch_with_that_error_typed() {
+    let mut problem = Scalar {
+        r: cubic,
+        monitor: None,
+        domain: Some(1.5),
+    };
+    let b = trace(&mut problem, &[-2.0], -6.0, 1.0, &opts(-6.5, 6.0)).unwrap();
+    match &b.end {
+        EndReason::Failure {
+            cause: StepFailure::Problem(OutOfDomain { x }),
+            p,
+            ..
+        } => {
+            assert!(*x > 1.5);
+            assert!(*p > 0.0 && *p < 1.5f64.powi(3) - 1.5 + 1e-9, "{p}");
+        }
+        other => panic!("expected the problem's error, got {other:?}"),
+    }
+    // Every point kept before the failure is a solution inside the domain.
+    assert!(b.points.iter().all(|pt| pt.x[0] <= 1.5));
+}
+
+#[test]
+fn a_start_without_a_solution_is_a_typed_start_error() {
+    let mut problem = Scalar {
+        r: circle,
+        monitor: None,
+        domain: None,
+    };
+    // x^2 + 4 - 1 = 0 has no real solution at p = 2.
+    let err = trace(&mut problem, &[0.5], 2.0, 1.0, &opts(-3.0, 3.0)).unwrap_err();
+    assert!(
+        matches!(err, ContinuationError::Start { p, .. } if p == 2.0),
+        "{err:?}"
+    );
+    let bad = ContinuationOptions {
+        max_angle: 2.0,
+        ..opts(-3.0, 3.0)
+    };
+    let err = trace(&mut problem, &[1.0], 0.0, 1.0, &bad).unwrap_err();
+    assert!(matches!(
+        err,
+        ContinuationError::InvalidOption {
+            field: "max_angle",
+            ..
+        }
+    ));
+}

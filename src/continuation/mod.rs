@@ -663,6 +663,12 @@ fn record_events<I: Clone, E: std::error::Error>(
     None
 }
 
+/// The branch a problem's trace gives, or why it could not start.
+pub type Traced<P> = Result<
+    Branch<<P as Problem>::Info, <P as Problem>::Error>,
+    ContinuationError<<P as Problem>::Error>,
+>;
+
 /// Traces a branch from the approximate solution `x0` at parameter `p0`, starting in the
 /// direction of increasing p if `direction > 0`, decreasing otherwise.
 pub fn trace<P: Problem>(
@@ -671,7 +677,7 @@ pub fn trace<P: Problem>(
     p0: f64,
     direction: f64,
     opts: &ContinuationOptions,
-) -> Result<Branch<P::Info, P::Error>, ContinuationError<P::Error>> {
+) -> Traced<P> {
     opts.validate()?;
     let n = problem.dim();
     let mut x = x0.to_vec();

@@ -32,7 +32,8 @@ def to_row(label, summary, wall):
     peak = max((b["peak"]["tr"] for b in branches if b.get("peak")), default=None)
     ends = [f"{b['end_reason']} at {e['omega']:.7f}" for b in branches for e in b["events"]
             if e["kind"] == "dead_point"]
-    notes = (f"whole process timed; branches={len(branches)}; harmonics={[b.get('harmonics') for b in branches]}; "
+    harm = [b.get("harmonics") for b in branches if b.get("harmonics")]
+    notes = (f"whole process timed; branches={len(branches)}; " + (f"harmonics={harm}; " if harm else "") +
              f"dead points located: {'; '.join(ends)}")
     fold = min(folds, key=lambda w: abs(w - m.REF_FOLD)) if folds else None
     pd = min(pds, key=lambda w: abs(w - m.REF_PD)) if pds else None

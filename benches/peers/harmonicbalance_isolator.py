@@ -4,7 +4,7 @@ The isolator in the package's own form: a residual on its `Fourier` objects,
     r(Y) = (1 + mu A(Y)) Y'' + mu B(Y) Y'^2 + 2 xi Y' + Y - F_e cos(Omega tau),
 with A and B applied in the time domain by `Fourier.nonlinearity` (AFT, 4x oversampling as the
 package does), solved by its `fouriersolve` / `fouriersolve_arclength` (scipy.optimize.root,
-MINPACK hybr) along the path with its secant "hypersphere" predictor and a FIXED arclength step
+MINPACK hybr, with the package's own central-difference Jacobian, use_jac=True as its default) along the path with its secant "hypersphere" predictor and a FIXED arclength step
 (over all Fourier coefficients and Omega).
 
 The package's own PredictorCorrectorSolver loops until Omega leaves [start, end], with no other
@@ -44,17 +44,17 @@ def measures(X):
     return tr, ymax
 
 
-def branch(nh, ds, omega0, direction, max_steps=20000):
+def branch(nh, ds, omega0, direction, max_steps=4000):
     amp = m.linear_amplitude(omega0)
     X0 = Fourier(omega=omega0, n=nh)
     X0[1] = amp.real
     X0[nh + 1] = -amp.imag
     sink = io.StringIO()  # the package prints a timing line for every solve
     with contextlib.redirect_stdout(sink):
-        X, sol = fouriersolve(residual, X0, use_jac=False)
+        X, sol = fouriersolve(residual, X0, use_jac=True)
         sols = [X.copy()]
         Xp = Fourier.from_coeffs(X.coeffs(), omega0 + 0.5 * ds * direction)
-        X, sol = fouriersolve_arclength(residual, Xp, X.copy(), ds, use_jac=False)
+        X, sol = fouriersolve_arclength(residual, Xp, X.copy(), ds, use_jac=True)
         sols.append(X.copy())
         end = "max_steps"
         flagged = 0
@@ -62,7 +62,7 @@ def branch(nh, ds, omega0, direction, max_steps=20000):
             X1, X2 = sols[-1], sols[-2]
             dX = X1.params() - X2.params()
             Xp = Fourier.from_params(X1.params() + ds * dX / np.linalg.norm(dX))
-            X, sol = fouriersolve_arclength(residual, Xp, X1.copy(), ds, use_jac=False)
+            X, sol = fouriersolve_arclength(residual, Xp, X1.copy(), ds, use_jac=True)
             # The package's own loop ignores root()'s success flag; here a step counts if root()
             # converged, or if MINPACK gave up ("not making good progress") with the residual
             # already below RES_TOL. Anything else ends the branch.

@@ -137,7 +137,8 @@ def run_branch(nh, nti, ds, sign_ds):
                 lg.addHandler(logging.StreamHandler(log))
         maestro.operate()
     ana = maestro.nls["frf"]
-    return [s for s in ana.SolList if s.flag_accepted], log.getvalue()
+    acc = [s for s in ana.SolList if s.flag_accepted]
+    return acc, len(ana.SolList) - len(acc)
 
 
 def main():
@@ -152,10 +153,11 @@ def main():
             t0 = time.perf_counter()
             err = ""
             try:
-                low, _ = run_branch(nh, nti, ds, +1)
-                high, _ = run_branch(nh, nti, ds, -1)
+                low, rej_low = run_branch(nh, nti, ds, +1)
+                high, rej_high = run_branch(nh, nti, ds, -1)
             except Exception as e:  # record the failure in the table
                 low, high, err = [], [], f"{type(e).__name__}: {e}"
+                rej_low = rej_high = 0
             wall = time.perf_counter() - t0
             points = len(low) + len(high)
             folds = [s.x[-1] for s in low + high if getattr(s, "flag_bifurcation", False)]
@@ -178,7 +180,7 @@ def main():
                 if (w1 - m.REF_PD) * (w2 - m.REF_PD) <= 0 and w1 != w2:
                     tr_ref = t1 + (t2 - t1) * (m.REF_PD - w1) / (w2 - w1)
                     break
-            notes = (f"nti={nti}; fold flagged at a computed point (det J_x sign change), not located; "
+            notes = (f"nti={nti}; rejected steps={rej_low + rej_high}; fold flagged at a computed point (det J_x sign change), not located; "
                      f"flags={['%.6f' % f for f in folds]}; no stability, no PD test; "
                      f"dead-point stop = user StopCriterion plugin at first point past 0.99 (not located), "
                      f"branch ends={ends}; "

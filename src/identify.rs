@@ -54,6 +54,39 @@ pub enum IdentifyError {
     /// An option or a model parameter is invalid.
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// Two columns share a name.
+    #[error("{source_name}: two columns are named `{column}`")]
+    DuplicateColumn {
+        /// The data's name.
+        source_name: String,
+        /// The repeated name.
+        column: String,
+    },
+    /// The differentiation window cannot work for this record.
+    #[error("`half_window` = {half_window} is outside the allowed range [{min}, {max}]: {why}")]
+    Window {
+        /// The half-window (samples).
+        half_window: usize,
+        /// Smallest allowed.
+        min: usize,
+        /// Largest allowed.
+        max: usize,
+        /// Why.
+        why: &'static str,
+    },
+    /// The window cannot be chosen from the signal.
+    #[error("the displacement does not complete one cycle in the record, so the differentiation window cannot be chosen from it: give `half_window` (samples)")]
+    NoCycle,
+    /// The fit converged to a parameter no device can have.
+    #[error("the fit gives {parameter} = {} (standard error {}), which no device can have: check the flywheel mass and radius, the force's sign and units, the differentiation window, or give an acceleration column", crate::numeric::Num(*.value), crate::numeric::Num(*.se))]
+    Unphysical {
+        /// The parameter ("I_m0" or "f_c").
+        parameter: &'static str,
+        /// Its fitted value (SI).
+        value: f64,
+        /// Its standard error.
+        se: f64,
+    },
     /// The fit did not converge.
     #[error("the fit did not converge after {iterations} iterations (x_B0 = {x_b0}, residual rms {rms} N)")]
     NotConverged {
@@ -101,6 +134,17 @@ impl TestData {
             .iter()
             .map(str::to_owned)
             .collect();
+        if let Some((i, h)) = header
+            .iter()
+            .enumerate()
+            .find(|(i, h)| header[..*i].contains(h))
+        {
+            let _ = i;
+            return Err(IdentifyError::DuplicateColumn {
+                source_name: name.into(),
+                column: h.clone(),
+            });
+        }
         let col = |c: &str| -> Result<usize, IdentifyError> {
             header
                 .iter()
@@ -186,9 +230,10 @@ pub struct IdentifyOptions {
     pub flywheel_radius: f64,
     /// Starting guess for x_B0 (m); default l.
     pub x_b0_guess: Option<f64>,
-    /// Half-width (samples) of the Savitzky-Golay window when there is no acceleration column
-    /// (default 0: 1 % of the samples, at least 3).
-    pub half_window: usize,
+    /// Half-width (samples) of the Savitzky-Golay window that differentiates the displacement
+    /// (default: a sixteenth of the points per cycle, found from the signal; at least 3, the
+    /// quintic's need, and at most 512 and a quarter of the record).
+    pub half_window: Option<usize>,
 }
 
 /// The identified parameters with their standard errors.
@@ -214,19 +259,67 @@ pub struct Identified {
     pub iterations: usize,
     /// True if acceleration (and velocity) came from differentiating the displacement.
     pub differentiated: bool,
+    /// Half-width of the differentiation window used (samples).
+    pub half_window: usize,
+    /// Samples per cycle of the displacement, as found in the record (None if it holds less
+    /// than one cycle).
+    pub points_per_cycle: Option<f64>,
 }
 
 /// Degree of the local polynomial used to differentiate the displacement.
 const DEGREE: usize = 5;
 
 /// Velocity and acceleration of samples x(t) by a local quintic least-squares fit over
-/// 2 w + 1 samples (shrinking at the ends); the second derivative's bias is O(h^4).
+/// 2 w + 1 samples (shrinking at the ends); the second derivative's bias is O(h^4). On a uniform
+/// time grid the interior fits are one fixed convolution (cost N (2w + 1)); elsewhere each
+/// sample has its own fit.
 pub fn derivatives(t: &[f64], x: &[f64], w: usize) -> (Vec<f64>, Vec<f64>) {
-    const K: usize = DEGREE + 1;
     let n = t.len();
     let mut v = vec![0.0; n];
     let mut a = vec![0.0; n];
-    for i in 0..n {
+    let uniform = n > 2 * w + 1 && {
+        let h = (t[n - 1] - t[0]) / (n - 1) as f64;
+        t.windows(2).all(|p| ((p[1] - p[0]) - h).abs() <= 1e-9 * h)
+    };
+    let interior = if uniform { w..n - w } else { 0..0 };
+    if uniform {
+        let h = (t[n - 1] - t[0]) / (n - 1) as f64;
+        let (cv, ca) = convolution_weights(w, h);
+        for i in interior.clone() {
+            let win = &x[i - w..=i + w];
+            v[i] = cv.iter().zip(win).map(|(c, x)| c * x).sum();
+            a[i] = ca.iter().zip(win).map(|(c, x)| c * x).sum();
+        }
+    }
+    for i in (0..n).filter(|i| !interior.contains(i)) {
+        (v[i], a[i]) = local_fit(t, x, w, i);
+    }
+    (v, a)
+}
+
+/// The weights that give x'(t_i) and x''(t_i) from the 2w + 1 samples around t_i on a uniform
+/// grid of step h: the local quintic fit's derivatives at its centre, as linear functionals of
+/// the samples (unit impulses through the same normal equations).
+fn convolution_weights(w: usize, h: f64) -> (Vec<f64>, Vec<f64>) {
+    let m = 2 * w + 1;
+    let ts: Vec<f64> = (0..m).map(|k| (k as f64 - w as f64) * h).collect();
+    let mut cv = vec![0.0; m];
+    let mut ca = vec![0.0; m];
+    let mut e = vec![0.0; m];
+    for k in 0..m {
+        e[k] = 1.0;
+        (cv[k], ca[k]) = local_fit(&ts, &e, w, w);
+        e[k] = 0.0;
+    }
+    (cv, ca)
+}
+
+/// x'(t_i) and x''(t_i) by the local quintic fit over samples i - w ..= i + w (shrinking at the
+/// ends of the record).
+fn local_fit(t: &[f64], x: &[f64], w: usize, i: usize) -> (f64, f64) {
+    const K: usize = DEGREE + 1;
+    let n = t.len();
+    {
         let lo = i.saturating_sub(w);
         let hi = (i + w).min(n - 1);
         // Normal equations of x ~ sum c_j s^j, s = (t - t_i) / scale.
@@ -247,10 +340,77 @@ pub fn derivatives(t: &[f64], x: &[f64], w: usize) -> (Vec<f64>, Vec<f64>) {
             }
         }
         let c = solve_small(m, rhs);
-        v[i] = c[1] / scale;
-        a[i] = 2.0 * c[2] / (scale * scale);
+        (c[1] / scale, 2.0 * c[2] / (scale * scale))
     }
-    (v, a)
+}
+
+/// Samples per cycle of x: the mean spacing of its upward crossings of the mid-level, with a
+/// hysteresis of a tenth of the range so that noise does not count as crossings. None if the
+/// record holds less than one whole cycle.
+pub fn points_per_cycle(x: &[f64]) -> Option<f64> {
+    let (lo, hi) = x
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    let (mid, band) = (0.5 * (lo + hi), 0.05 * (hi - lo));
+    if band.is_nan() || band <= 0.0 {
+        return None;
+    }
+    let mut below = x.first().is_some_and(|v| *v < mid);
+    let mut ups = Vec::new();
+    for (i, &v) in x.iter().enumerate() {
+        if below && v > mid + band {
+            ups.push(i);
+            below = false;
+        } else if !below && v < mid - band {
+            below = true;
+        }
+    }
+    match ups.as_slice() {
+        [first, .., last] => Some((last - first) as f64 / (ups.len() - 1) as f64),
+        _ => None,
+    }
+}
+
+/// Largest half-window accepted (the cost is N (2w + 1) on a uniform grid).
+pub const MAX_HALF_WINDOW: usize = 512;
+
+/// The differentiation window: given, or a sixteenth of a cycle; checked against what a quintic
+/// fit over the record can do.
+fn choose_window(
+    data: &TestData,
+    given: Option<usize>,
+) -> Result<(usize, Option<f64>), IdentifyError> {
+    let n = data.t.len();
+    let ppc = points_per_cycle(&data.x);
+    let max = (n / 4).clamp(3, MAX_HALF_WINDOW);
+    let w = match (given, ppc) {
+        (Some(w), _) => w,
+        (None, Some(p)) => ((p / 16.0).round() as usize).clamp(3, max),
+        (None, None) if data.a.is_some() => 3.min(max),
+        (None, None) => return Err(IdentifyError::NoCycle),
+    };
+    let bad = |why| {
+        Err(IdentifyError::Window {
+            half_window: w,
+            min: 3,
+            max,
+            why,
+        })
+    };
+    if w < 3 {
+        return bad("a quintic fit needs at least 6 samples, 2 w + 1 >= 7");
+    }
+    if w > max {
+        return bad("at most a quarter of the record and 512 samples");
+    }
+    if let Some(p) = ppc {
+        if 2.0 * w as f64 > 0.5 * p {
+            return bad("a window wider than half a cycle smooths the motion away");
+        }
+    }
+    Ok((w, ppc))
 }
 
 /// Gaussian elimination with partial pivoting of a small system (a singular pivot gives 0).
@@ -308,6 +468,168 @@ fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     }))
 }
 
+/// The force model of a test record for parameters p = (x_B0, I_m0, f_c): its residuals and
+/// Jacobian, with the kinematics (v, a) fixed.
+struct Fit<'a> {
+    data: &'a TestData,
+    opts: &'a IdentifyOptions,
+    v: Vec<f64>,
+    acc: Vec<f64>,
+}
+
+const LAW: FrictionLaw = FrictionLaw::Coulomb;
+
+fn ssr(r: &[f64]) -> f64 {
+    r.iter().map(|e| e * e).sum()
+}
+
+impl Fit<'_> {
+    fn n(&self) -> usize {
+        self.data.t.len()
+    }
+
+    fn flywheel(&self) -> f64 {
+        0.5 * self.opts.flywheel_mass * self.opts.flywheel_radius.powi(2)
+    }
+
+    /// Residuals F_model - F; None if the data leave the stroke of this x_B0.
+    fn residuals(&self, p: &[f64; 3]) -> Option<Vec<f64>> {
+        let (o, d) = (self.opts, self.data);
+        let g = CrankGeometry::new(o.r, o.l, p[0]).ok()?;
+        let dev = CrankDevice {
+            geometry: g,
+            flywheel_mass: o.flywheel_mass,
+            flywheel_radius: o.flywheel_radius,
+            crankshaft_inertia: p[1],
+            friction: p[2],
+        };
+        (0..self.n())
+            .map(|i| {
+                g.contains(d.x[i])
+                    .then(|| dev.force(d.x[i], self.v[i], self.acc[i], LAW).total - d.f[i])
+            })
+            .collect()
+    }
+
+    /// a(x) x'' + b(x) x'^2 at every sample, the column of the inertia.
+    fn inertia_term(&self, x_b0: f64) -> Option<Vec<f64>> {
+        let g = CrankGeometry::new(self.opts.r, self.opts.l, x_b0).ok()?;
+        (0..self.n())
+            .map(|i| {
+                let x = self.data.x[i];
+                g.contains(x).then(|| {
+                    let c = g.coefficients(x);
+                    c.a * self.acc[i] + c.b * self.v[i] * self.v[i]
+                })
+            })
+            .collect()
+    }
+
+    /// Rows of the Jacobian (x_B0 by central differences; I_m0 and f_c enter linearly).
+    fn jacobian(&self, p: &[f64; 3]) -> Option<Vec<[f64; 3]>> {
+        let h = 1e-7 * self.opts.r;
+        let rp = self.residuals(&[p[0] + h, p[1], p[2]])?;
+        let rm = self.residuals(&[p[0] - h, p[1], p[2]])?;
+        let it = self.inertia_term(p[0])?;
+        Some(
+            (0..self.n())
+                .map(|i| [(rp[i] - rm[i]) / (2.0 * h), it[i], LAW.sign(self.v[i])])
+                .collect(),
+        )
+    }
+
+    /// The start: the x_B0 guess, then I_m0 and f_c by linear least squares at that x_B0.
+    fn start(&self) -> Result<[f64; 3], IdentifyError> {
+        let x0 = self.opts.x_b0_guess.unwrap_or(self.opts.l);
+        let mut p = [x0, 0.0, 0.0];
+        let Some(j0) = self.jacobian(&p) else {
+            return Err(ModelError::OutOfRange {
+                field: "x_b0_guess",
+                value: x0,
+                allowed: "a value that keeps every measured x inside the stroke".into(),
+            }
+            .into());
+        };
+        let mut m = [[0.0; 2]; 2];
+        let mut b = [0.0; 2];
+        for (row, f) in j0.iter().zip(&self.data.f) {
+            let rhs = f - self.flywheel() * row[1];
+            for a in 0..2 {
+                b[a] += row[a + 1] * rhs;
+                for c in 0..2 {
+                    m[a][c] += row[a + 1] * row[c + 1];
+                }
+            }
+        }
+        let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+        if det.abs() > 0.0 {
+            p[1] = (b[0] * m[1][1] - b[1] * m[0][1]) / det;
+            p[2] = (m[0][0] * b[1] - m[1][0] * b[0]) / det;
+        }
+        Ok(p)
+    }
+
+    /// Levenberg-Marquardt from p: (parameters, residuals, iterations, converged).
+    fn levenberg_marquardt(&self, mut p: [f64; 3]) -> ([f64; 3], Vec<f64>, usize, bool) {
+        let mut r = self.residuals(&p).unwrap_or_default();
+        let mut lambda = 1e-3;
+        let mut iterations = 0;
+        let mut converged = false;
+        for it in 1..=200 {
+            iterations = it;
+            let Some(j) = self.jacobian(&p) else { break };
+            let (jtj, jtr) = normal_equations(&j, &r);
+            let s0 = ssr(&r);
+            let mut improved = false;
+            for _ in 0..30 {
+                let mut m = jtj;
+                for (a, row) in m.iter_mut().enumerate() {
+                    row[a] *= 1.0 + lambda;
+                }
+                let Some(d) = solve3(m, jtr.map(|v| -v)) else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let q = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
+                match self.residuals(&q) {
+                    Some(rq) if ssr(&rq) <= s0 => {
+                        let small = (d[0] / self.opts.r).abs() < 1e-12
+                            && d[1].abs() < 1e-12 * (self.flywheel() + p[1].abs())
+                            && d[2].abs() < 1e-10 * (1.0 + p[2].abs());
+                        p = q;
+                        r = rq;
+                        lambda = (lambda / 3.0).max(1e-12);
+                        improved = true;
+                        converged = small || (s0 - ssr(&r)) <= 1e-15 * s0;
+                        break;
+                    }
+                    _ => lambda *= 10.0,
+                }
+            }
+            if converged || !improved {
+                converged = converged || lambda > 1e8;
+                break;
+            }
+        }
+        (p, r, iterations, converged)
+    }
+}
+
+/// J^T J and J^T r.
+fn normal_equations(j: &[[f64; 3]], r: &[f64]) -> ([[f64; 3]; 3], [f64; 3]) {
+    let mut jtj = [[0.0; 3]; 3];
+    let mut jtr = [0.0; 3];
+    for (row, e) in j.iter().zip(r) {
+        for a in 0..3 {
+            jtr[a] += row[a] * e;
+            for c in 0..3 {
+                jtj[a][c] += row[a] * row[c];
+            }
+        }
+    }
+    (jtj, jtr)
+}
+
 /// Fits x_B0, I_m0 and f_c to the data.
 pub fn identify(data: &TestData, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
     let n = data.t.len();
@@ -321,167 +643,39 @@ pub fn identify(data: &TestData, opts: &IdentifyOptions) -> Result<Identified, I
     // Checks r, l and the masses once (x_B0 = l is always inside the stroke).
     let base = CrankGeometry::new(opts.r, opts.l, opts.l)?;
     CrankDevice::new(base, opts.flywheel_mass, opts.flywheel_radius, 0.0, 0.0)?;
-    let w = if opts.half_window == 0 {
-        (n / 100).max(3)
-    } else {
-        opts.half_window
+    let (w, ppc) = choose_window(data, opts.half_window)?;
+    let (v, a) = derivatives(&data.t, &data.x, w);
+    let differentiated = data.a.is_none();
+    let fit = Fit {
+        data,
+        opts,
+        v,
+        acc: data.a.clone().unwrap_or(a),
     };
-    let (v, acc, differentiated) = match &data.a {
-        Some(a) => (derivatives(&data.t, &data.x, w).0, a.clone(), false),
-        None => {
-            let (v, a) = derivatives(&data.t, &data.x, w);
-            (v, a, true)
-        }
-    };
-    let flywheel = 0.5 * opts.flywheel_mass * opts.flywheel_radius.powi(2);
-    let law = FrictionLaw::Coulomb;
-    // Residuals F_model - F for p = (x_B0, I_m0, f_c); None if the data leave the stroke.
-    let residuals = |p: &[f64; 3]| -> Option<Vec<f64>> {
-        let g = CrankGeometry::new(opts.r, opts.l, p[0]).ok()?;
-        let dev = CrankDevice {
-            geometry: g,
-            flywheel_mass: opts.flywheel_mass,
-            flywheel_radius: opts.flywheel_radius,
-            crankshaft_inertia: p[1],
-            friction: p[2],
-        };
-        (0..n)
-            .map(|i| {
-                g.contains(data.x[i])
-                    .then(|| dev.force(data.x[i], v[i], acc[i], law).total - data.f[i])
-            })
-            .collect()
-    };
-    let inertia_term = |x_b0: f64| -> Option<Vec<f64>> {
-        let g = CrankGeometry::new(opts.r, opts.l, x_b0).ok()?;
-        (0..n)
-            .map(|i| {
-                g.contains(data.x[i]).then(|| {
-                    let c = g.coefficients(data.x[i]);
-                    c.a * acc[i] + c.b * v[i] * v[i]
-                })
-            })
-            .collect()
-    };
-    let jacobian = |p: &[f64; 3]| -> Option<Vec<[f64; 3]>> {
-        let h = 1e-7 * opts.r;
-        let (rp, rm) = (
-            residuals(&[p[0] + h, p[1], p[2]])?,
-            residuals(&[p[0] - h, p[1], p[2]])?,
-        );
-        let it = inertia_term(p[0])?;
-        Some(
-            (0..n)
-                .map(|i| [(rp[i] - rm[i]) / (2.0 * h), it[i], law.sign(v[i])])
-                .collect(),
-        )
-    };
-    let ssr = |r: &[f64]| r.iter().map(|e| e * e).sum::<f64>();
-    // Start: x_B0 guess, then I_m0 and f_c by linear least squares at that x_B0.
-    let x0 = opts.x_b0_guess.unwrap_or(opts.l);
-    let mut p = [x0, 0.0, 0.0];
-    if let Some(j0) = jacobian(&p) {
-        let mut m = [[0.0; 2]; 2];
-        let mut b = [0.0; 2];
-        for i in 0..n {
-            let rhs = data.f[i] - flywheel * j0[i][1];
-            for a in 0..2 {
-                b[a] += j0[i][a + 1] * rhs;
-                for c in 0..2 {
-                    m[a][c] += j0[i][a + 1] * j0[i][c + 1];
-                }
-            }
-        }
-        let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-        if det.abs() > 0.0 {
-            p[1] = (b[0] * m[1][1] - b[1] * m[0][1]) / det;
-            p[2] = (m[0][0] * b[1] - m[1][0] * b[0]) / det;
-        }
-    } else {
-        return Err(ModelError::OutOfRange {
-            field: "x_b0_guess",
-            value: x0,
-            allowed: "a value that keeps every measured x inside the stroke".into(),
-        }
-        .into());
-    }
-    let mut r = residuals(&p).unwrap_or_default();
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    let mut converged = false;
-    for it in 1..=200 {
-        iterations = it;
-        let Some(j) = jacobian(&p) else { break };
-        let mut jtj = [[0.0; 3]; 3];
-        let mut jtr = [0.0; 3];
-        for i in 0..n {
-            for a in 0..3 {
-                jtr[a] += j[i][a] * r[i];
-                for c in 0..3 {
-                    jtj[a][c] += j[i][a] * j[i][c];
-                }
-            }
-        }
-        let s0 = ssr(&r);
-        let mut improved = false;
-        for _ in 0..30 {
-            let mut m = jtj;
-            for (a, row) in m.iter_mut().enumerate() {
-                row[a] *= 1.0 + lambda;
-            }
-            let Some(d) = solve3(m, jtr.map(|v| -v)) else {
-                lambda *= 10.0;
-                continue;
-            };
-            let q = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
-            match residuals(&q) {
-                Some(rq) if ssr(&rq) <= s0 => {
-                    let small = (d[0] / opts.r).abs() < 1e-12
-                        && d[1].abs() < 1e-12 * (flywheel + p[1].abs())
-                        && d[2].abs() < 1e-10 * (1.0 + p[2].abs());
-                    p = q;
-                    r = rq;
-                    lambda = (lambda / 3.0).max(1e-12);
-                    improved = true;
-                    converged = small || (s0 - ssr(&r)) <= 1e-15 * s0;
-                    break;
-                }
-                _ => lambda *= 10.0,
-            }
-        }
-        if converged || !improved {
-            converged = converged || lambda > 1e8;
-            break;
-        }
-    }
+    let (p, r, iterations, converged) = fit.levenberg_marquardt(fit.start()?);
     let rms = (ssr(&r) / n as f64).sqrt();
-    if !converged {
-        return Err(IdentifyError::NotConverged {
-            iterations,
-            x_b0: p[0],
-            rms,
-        });
-    }
-    let j = jacobian(&p).ok_or(IdentifyError::NotConverged {
+    let not_converged = IdentifyError::NotConverged {
         iterations,
         x_b0: p[0],
         rms,
-    })?;
-    let mut jtj = [[0.0; 3]; 3];
-    for row in &j {
-        for a in 0..3 {
-            for c in 0..3 {
-                jtj[a][c] += row[a] * row[c];
-            }
+    };
+    if !converged {
+        return Err(not_converged);
+    }
+    // Standard errors from s^2 (J^T J)^-1 at the optimum.
+    let j = fit.jacobian(&p).ok_or(not_converged.clone())?;
+    let cov = invert3(normal_equations(&j, &r).0).ok_or(not_converged)?;
+    let s2 = ssr(&r) / (n - 3) as f64;
+    let se = |k: usize| (s2 * cov[k][k]).max(0.0).sqrt();
+    for (k, parameter, bad) in [(1, "I_m0", p[1] <= 0.0), (2, "f_c", p[2] < 0.0)] {
+        if bad {
+            return Err(IdentifyError::Unphysical {
+                parameter,
+                value: p[k],
+                se: se(k),
+            });
         }
     }
-    let s2 = ssr(&r) / (n - 3) as f64;
-    let cov = invert3(jtj).ok_or(IdentifyError::NotConverged {
-        iterations,
-        x_b0: p[0],
-        rms,
-    })?;
-    let se = |k: usize| (s2 * cov[k][k]).max(0.0).sqrt();
     Ok(Identified {
         x_b0: p[0],
         x_b0_se: se(0),
@@ -493,5 +687,7 @@ pub fn identify(data: &TestData, opts: &IdentifyOptions) -> Result<Identified, I
         samples: n,
         iterations,
         differentiated,
+        half_window: w,
+        points_per_cycle: ppc,
     })
 }

@@ -73,6 +73,19 @@ pub enum EventKind {
     StabilityChange,
 }
 
+impl std::fmt::Display for EventKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            EventKind::Fold => "fold",
+            EventKind::PeriodDoubling => "period doubling",
+            EventKind::NeimarkSacker => "Neimark-Sacker",
+            EventKind::BranchPoint => "branch point",
+            EventKind::DeadPoint => "dead-point margin",
+            EventKind::StabilityChange => "stability change",
+        })
+    }
+}
+
 /// An event on a branch.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ResponseEvent {
@@ -107,6 +120,16 @@ pub enum EndReason {
     DeadPoint,
     /// The solver failed (see the message); points before it are kept.
     Failure,
+}
+
+impl std::fmt::Display for EndReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            EndReason::Range => "the end of the range",
+            EndReason::DeadPoint => "the dead-point margin",
+            EndReason::Failure => "a solver failure",
+        })
+    }
 }
 
 /// A (frequency, TR) pair.
@@ -302,8 +325,8 @@ pub struct BranchSummary {
     pub points: usize,
     /// Harmonics used.
     pub harmonics: usize,
-    /// Largest |y|.
-    pub y_max: f64,
+    /// Largest |y| over the branch (the points' `y_max` and `y_min` are signed).
+    pub abs_y_max: f64,
     /// Highest TR among stable points.
     pub peak: Option<Peak>,
     /// Highest TR among all points.
@@ -324,7 +347,7 @@ impl FrequencyResponse {
                     end_message: b.end_message.clone(),
                     points: b.points.len(),
                     harmonics: b.harmonics,
-                    y_max: b.y_max(),
+                    abs_y_max: b.y_max(),
                     peak: b.peak(),
                     peak_all: b.peak_all(),
                     events: b.events.clone(),

@@ -38,6 +38,11 @@ pub trait SweepModel: Sync {
     fn angular(&self) -> bool {
         false
     }
+    /// The fastest rate (rad per unit of tau) of the linearised motion near rest, which bounds
+    /// the fixed RK4 step for stability (default 1, the natural frequency of eq 32's spring).
+    fn natural_rate(&self) -> f64 {
+        1.0
+    }
 }
 
 impl<O: ForcedOscillator> SweepModel for O {
@@ -60,6 +65,11 @@ impl<O: ForcedOscillator> SweepModel for O {
     fn rest(&self) -> [f64; 2] {
         [0.0, 0.0]
     }
+    fn natural_rate(&self) -> f64 {
+        // sqrt(stiffness / mass) of the linearisation at rest, and at least the spring's 1.
+        let p = self.nonlinear(0.0, 0.0, 0.0);
+        ((1.0 + p.dy) / (1.0 + p.da)).abs().sqrt().max(1.0)
+    }
 }
 
 /// The crank angle goes over the dead points: no limits.
@@ -80,7 +90,21 @@ impl SweepModel for CrankAngleIsolator {
     fn angular(&self) -> bool {
         true
     }
+    fn natural_rate(&self) -> f64 {
+        // The crank angle's mass Y_phi^2 + mu_in is smallest at the dead points.
+        (1.0 / self.mu_in).sqrt().max(1.0)
+    }
 }
+
+/// The RK4 steps per forcing period that keep the step h within 0.5 / rate at frequency omega
+/// (RK4 is unstable for h rate above about 2.8; 0.5 keeps it accurate as well).
+pub fn rk4_steps_needed<O: SweepModel>(model: &O, omega: f64) -> usize {
+    (TAU * model.natural_rate() / (0.5 * omega)).ceil() as usize
+}
+
+/// RK4 steps per period chosen when none are given: the paper's 200, or more where the step
+/// would not be stable.
+pub const DEFAULT_RK4_STEPS: usize = 200;
 
 /// The angle a - b wrapped into [-pi, pi).
 fn wrapped(d: f64) -> f64 {
@@ -91,7 +115,7 @@ fn wrapped(d: f64) -> f64 {
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SweepError {
     /// An option is out of range.
-    #[error("sweep option `{field}` = {value} is outside the allowed range {allowed}")]
+    #[error("sweep option `{field}` = {} is outside the allowed range {allowed}", crate::numeric::Num(*.value))]
     InvalidOption {
         /// The option.
         field: &'static str,
@@ -99,6 +123,24 @@ pub enum SweepError {
         value: f64,
         /// The allowed range.
         allowed: &'static str,
+    },
+    /// The rest position (where a sweep starts) lies within the dead-point margin.
+    #[error("the rest position y = 0 lies within the dead-point margin (usable stroke [{}, {}]): move x_b0 away from the dead points or lower dead_point_margin", crate::numeric::Num(*.lo), crate::numeric::Num(*.hi))]
+    RestInsideMargin {
+        /// Lower end of the usable stroke.
+        lo: f64,
+        /// Upper end.
+        hi: f64,
+    },
+    /// The fixed RK4 step given is not stable at the lowest frequency of the sweep.
+    #[error("sweep option `steps_per_period` = {steps} is outside the allowed range: RK4 needs at least {needed} steps per period at Omega = {} to be stable (omit it to choose automatically)", crate::numeric::Num(*.omega))]
+    TooFewSteps {
+        /// Steps given.
+        steps: usize,
+        /// Steps needed.
+        needed: usize,
+        /// The lowest frequency of the sweep.
+        omega: f64,
     },
 }
 
@@ -127,10 +169,11 @@ pub enum Start {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Integrator {
-    /// Classic fixed-step RK4 (the paper's), this many steps per forcing period.
+    /// Classic fixed-step RK4 (the paper's).
     Rk4 {
-        /// Steps per period.
-        steps_per_period: usize,
+        /// Steps per forcing period; None chooses the paper's 200, or more at each frequency
+        /// where 200 would not be stable ([`rk4_steps_needed`]).
+        steps_per_period: Option<usize>,
     },
     /// Adaptive Dopri5 with this relative tolerance (absolute tolerance rtol / 10).
     Adaptive {
@@ -179,7 +222,7 @@ impl Default for SweepOptions {
             direction: Direction::Up,
             start: Start::Continue,
             integrator: Integrator::Rk4 {
-                steps_per_period: 200,
+                steps_per_period: None,
             },
             min_periods: 10,
             max_periods: 3000,
@@ -214,15 +257,18 @@ impl SweepOptions {
             return bad("omega_step", self.omega_step, "at most 1e6 frequencies");
         }
         match self.integrator {
-            Integrator::Rk4 { steps_per_period }
-                if !(8..=1_000_000).contains(&steps_per_period) =>
-            {
-                return bad("steps_per_period", steps_per_period as f64, "[8, 1e6]")
+            Integrator::Rk4 {
+                steps_per_period: Some(n),
+            } if !(8..=1_000_000).contains(&n) => {
+                return bad("steps_per_period", n as f64, "[8, 1e6]")
             }
             Integrator::Adaptive { rtol } if !(rtol > 1e-14 && rtol < 1e-2) => {
                 return bad("rtol", rtol, "(1e-14, 1e-2)")
             }
             _ => {}
+        }
+        if self.max_periods > 1_000_000 {
+            return bad("max_periods", self.max_periods as f64, "at most 1e6");
         }
         if self.max_periods < self.min_periods.max(3) {
             return bad(
@@ -316,6 +362,14 @@ pub enum SweepEnd {
         /// Frequency at which it happened.
         omega: f64,
     },
+    /// The integration blew up (the state became non-finite or jumped far beyond the stroke in
+    /// one step): a numerical failure, not a dead point; points before are kept.
+    Diverged {
+        /// Frequency at which it happened.
+        omega: f64,
+        /// RK4 steps per period used there (0 for the adaptive integrator).
+        steps_per_period: usize,
+    },
     /// The integrator failed.
     Failure {
         /// Where and why.
@@ -340,7 +394,34 @@ type Samples = Vec<(f64, [f64; 2])>;
 /// Why one period could not be integrated.
 enum PeriodError {
     DeadPoint,
+    Diverged,
     Failure(String),
+}
+
+impl std::fmt::Display for SweepEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use crate::numeric::Num;
+        match self {
+            SweepEnd::Range => write!(f, "covered the whole range"),
+            SweepEnd::DeadPoint { omega } => {
+                write!(f, "the motion reached the dead-point margin at Omega = {}", Num(*omega))
+            }
+            SweepEnd::Diverged {
+                omega,
+                steps_per_period,
+            } => write!(
+                f,
+                "the integration blew up at Omega = {} ({}): a numerical failure; try more steps per period or the adaptive integrator",
+                Num(*omega),
+                if *steps_per_period > 0 {
+                    format!("RK4 with {steps_per_period} steps per period")
+                } else {
+                    "adaptive integrator".to_owned()
+                }
+            ),
+            SweepEnd::Failure { message } => write!(f, "the integrator failed: {message}"),
+        }
+    }
 }
 
 /// The phase-form right-hand side: z = (q, dq/dtheta).
@@ -375,10 +456,16 @@ fn period<O: SweepModel>(
     // For an angle: the dead points are at whole multiples of pi.
     let side = |q: f64| (q / std::f64::consts::PI).floor();
     let mut crossings = 0;
+    // A step that lands this far outside the limits (or off the numbers) blew up.
+    let span = if limits.1.is_finite() {
+        10.0 * (limits.1 - limits.0).abs()
+    } else {
+        f64::INFINITY
+    };
+    let blown = |q: f64, v: f64| !(q.is_finite() && v.is_finite()) || q.abs() > span;
     match integ {
-        Integrator::Rk4 {
-            steps_per_period: n,
-        } => {
+        Integrator::Rk4 { steps_per_period } => {
+            let n = steps_per_period.unwrap_or_else(|| rk4_steps(model, omega, None));
             let h = TAU / n as f64;
             let mut z = z;
             let mut out = Vec::new();
@@ -405,7 +492,10 @@ fn period<O: SweepModel>(
                 for j in 0..2 {
                     z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
                 }
-                if !inside(z[0]) || !z[1].is_finite() {
+                if blown(z[0], z[1]) {
+                    return Err(PeriodError::Diverged);
+                }
+                if !inside(z[0]) {
                     return Err(PeriodError::DeadPoint);
                 }
                 let now = side(z[0]);
@@ -422,7 +512,10 @@ fn period<O: SweepModel>(
             s.integrate()
                 .map_err(|e| PeriodError::Failure(e.to_string()))?;
             let (ts, zs) = (s.x_out(), s.y_out());
-            if zs.iter().any(|v| !inside(v[0]) || !v[1].is_finite()) {
+            if zs.iter().any(|v| blown(v[0], v[1])) {
+                return Err(PeriodError::Diverged);
+            }
+            if zs.iter().any(|v| !inside(v[0])) {
                 return Err(PeriodError::DeadPoint);
             }
             crossings = zs
@@ -465,9 +558,17 @@ fn settle_at<O: SweepModel>(
     limits: (f64, f64),
 ) -> Result<SweepPoint, SweepEnd> {
     let angular = model.angular();
-    let samples = match opts.integrator {
-        Integrator::Rk4 { steps_per_period } => steps_per_period,
-        Integrator::Adaptive { .. } => 1024,
+    let (samples, integrator) = match opts.integrator {
+        Integrator::Rk4 { steps_per_period } => {
+            let n = rk4_steps(model, omega, steps_per_period);
+            (
+                n,
+                Integrator::Rk4 {
+                    steps_per_period: Some(n),
+                },
+            )
+        }
+        Integrator::Adaptive { .. } => (1024, opts.integrator),
     };
     let mut z = *state;
     let mut history: Vec<[f64; 2]> = vec![z];
@@ -476,7 +577,7 @@ fn settle_at<O: SweepModel>(
     let mut failure = None;
     let mut crossings = 0;
     while periods < opts.max_periods {
-        match period(model, omega, z, opts.integrator, limits, None) {
+        match period(model, omega, z, integrator, limits, None) {
             // An angle is kept in [-pi, pi): a whole turn is the same state.
             Ok((next, _, c)) if angular => {
                 z = [wrapped(next[0]), next[1]];
@@ -497,8 +598,16 @@ fn settle_at<O: SweepModel>(
             }
         }
     }
+    let diverged = SweepEnd::Diverged {
+        omega,
+        steps_per_period: match integrator {
+            Integrator::Rk4 { .. } => samples,
+            Integrator::Adaptive { .. } => 0,
+        },
+    };
     let end = match failure {
         Some(PeriodError::DeadPoint) => Some(SweepEnd::DeadPoint { omega }),
+        Some(PeriodError::Diverged) => Some(diverged.clone()),
         Some(PeriodError::Failure(m)) => Some(SweepEnd::Failure {
             message: format!("at Omega = {omega}: {m}"),
         }),
@@ -513,13 +622,14 @@ fn settle_at<O: SweepModel>(
     let mut turns = 0;
     let mut zc = z;
     for _ in 0..record {
-        match period(model, omega, zc, opts.integrator, limits, Some(samples)) {
+        match period(model, omega, zc, integrator, limits, Some(samples)) {
             Ok((next, t, _)) => {
                 turns += ((next[0] - zc[0]) / TAU).round() as i32;
                 trace.extend(t);
                 zc = next;
             }
             Err(PeriodError::DeadPoint) => return Err(SweepEnd::DeadPoint { omega }),
+            Err(PeriodError::Diverged) => return Err(diverged),
             Err(PeriodError::Failure(m)) => {
                 return Err(SweepEnd::Failure {
                     message: format!("at Omega = {omega}: {m}"),
@@ -561,6 +671,30 @@ fn settle_at<O: SweepModel>(
     Ok(p)
 }
 
+/// The RK4 steps per period at omega: the given count, or the default raised where it would not
+/// be stable.
+fn rk4_steps<O: SweepModel>(model: &O, omega: f64, given: Option<usize>) -> usize {
+    given.unwrap_or_else(|| DEFAULT_RK4_STEPS.max(rk4_steps_needed(model, omega)))
+}
+
+/// A given RK4 step count must be stable at the lowest frequency.
+fn check_steps<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<(), SweepError> {
+    if let Integrator::Rk4 {
+        steps_per_period: Some(n),
+    } = opts.integrator
+    {
+        let needed = rk4_steps_needed(model, opts.omega_min);
+        if n < needed {
+            return Err(SweepError::TooFewSteps {
+                steps: n,
+                needed,
+                omega: opts.omega_min,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The longest subharmonic cycle the steadiness test looks for.
 pub const MAX_CYCLE: usize = 4;
 
@@ -600,6 +734,11 @@ fn start_state<O: SweepModel>(
     let z = opts.initial_state.unwrap_or_else(|| model.rest());
     if z[0] > limits.0 && z[0] < limits.1 {
         Ok(z)
+    } else if opts.initial_state.is_none() {
+        Err(SweepError::RestInsideMargin {
+            lo: limits.0,
+            hi: limits.1,
+        })
     } else {
         Err(SweepError::InvalidOption {
             field: "initial_state",
@@ -607,6 +746,14 @@ fn start_state<O: SweepModel>(
             allowed: "inside the stroke, clear of the dead-point margin",
         })
     }
+}
+
+/// Checks the options against a model before any integration: the options themselves, a
+/// stable RK4 step, and a starting state inside the limits.
+pub fn check<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<(), SweepError> {
+    opts.validate()?;
+    check_steps(model, opts)?;
+    start_state(model, opts, model.limits(opts.dead_point_margin)).map(|_| ())
 }
 
 /// The steady response of `model` at one frequency omega from the state z (q, dq/dtheta) at
@@ -626,6 +773,7 @@ pub fn settle<O: SweepModel>(
         ..opts.clone()
     };
     o.validate()?;
+    check_steps(model, &o)?;
     let limits = model.limits(o.dead_point_margin);
     let mut state = start_state(model, &o, limits)?;
     Ok(settle_at(model, omega, &mut state, &o, limits))
@@ -635,6 +783,7 @@ pub fn settle<O: SweepModel>(
 /// [`CrankAngleIsolator`], which goes over the dead points and may turn whole turns).
 pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResult, SweepError> {
     opts.validate()?;
+    check_steps(model, opts)?;
     let limits = model.limits(opts.dead_point_margin);
     let n = ((opts.omega_max - opts.omega_min) / opts.omega_step).round() as usize;
     let omegas: Vec<f64> = (0..=n)

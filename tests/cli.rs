@@ -136,9 +136,9 @@ fn frc_rejects_bad_flags_naming_the_field() {
         (vec!["--xb0-ratio", "11.5"], vec!["xb0_ratio", "(9, 11)"]),
         (
             vec!["--omega-min", "2", "--omega-max", "1"],
-            vec!["omega_max", "> omega_min"],
+            vec!["omega_max", "above `omega_min`"],
         ),
-        (vec!["--harmonics", "0"], vec!["--harmonics"]),
+        (vec!["--harmonics", "0"], vec!["harmonics", "[1, 1024]"]),
         (vec!["--harmonics", "many"], vec!["--harmonics"]),
         (vec!["--fe", "nan"], vec!["f_e"]),
         (vec!["--mu-in", "-1"], vec!["mu_in"]),
@@ -171,7 +171,7 @@ fn frc_json_summary_has_the_documented_keys() {
         "end_reason",
         "points",
         "harmonics",
-        "y_max",
+        "abs_y_max",
         "peak",
         "peak_all",
         "events",
@@ -499,7 +499,7 @@ fn new_commands_reject_bad_input_naming_the_field() {
     assert_fails_naming(&out, &["starts"]);
     // A subharmonic response needs the crank angle, and a start.
     let out = crank(&["frc", "--cycle", "2"]);
-    assert_fails_naming(&out, &["cycle", "phi"]);
+    assert_fails_naming(&out, &["--cycle", "--coordinate y"]);
     let out = crank(&[
         "frc",
         "--coordinate",

@@ -168,3 +168,84 @@ fn period_doubling_curve_points_are_one_parameter_period_doublings() {
         );
     }
 }
+
+/// The largest max|y| over the stable responses at F_e (HB with H harmonics, small steps): the
+/// best stable point's value refined by a parabola through it and its neighbours in arclength.
+fn largest_stable_amplitude(fe: f64) -> f64 {
+    let o = HbOptions {
+        continuation: ContinuationOptions {
+            max_step: 0.004,
+            initial_step: 0.004,
+            ..ContinuationOptions::default()
+        },
+        ..opts()
+    };
+    let r = frequency_response(&model(fe).unwrap(), &request(), &o).unwrap();
+    let mut best = f64::NEG_INFINITY;
+    for b in &r.branches {
+        let p = &b.points;
+        let amp: Vec<f64> = p.iter().map(|q| q.y_max.abs().max(q.y_min.abs())).collect();
+        // Arclength along the branch in (coefficients, Omega).
+        let mut s = vec![0.0];
+        for w in p.windows(2) {
+            let d: f64 = w[0]
+                .state
+                .iter()
+                .zip(&w[1].state)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                + (w[1].omega - w[0].omega).powi(2);
+            s.push(s.last().unwrap() + d.sqrt());
+        }
+        for i in 1..p.len().saturating_sub(1) {
+            if !p[i].stable || amp[i] < amp[i - 1] || amp[i] < amp[i + 1] {
+                continue;
+            }
+            // The vertex of the parabola through the three points.
+            let (x0, x1, x2) = (s[i - 1], s[i], s[i + 1]);
+            let (y0, y1, y2) = (amp[i - 1], amp[i], amp[i + 1]);
+            let d01 = (y1 - y0) / (x1 - x0);
+            let d12 = (y2 - y1) / (x2 - x1);
+            let a = (d12 - d01) / (x2 - x0);
+            let xv = 0.5 * (x0 + x1) - d01 / (2.0 * a);
+            let vertex = y1 + d01 * (xv - x1) + a * (xv - x0) * (xv - x1);
+            best = best.max(vertex);
+        }
+        best = best.max(
+            p.iter()
+                .zip(&amp)
+                .filter(|(q, _)| q.stable)
+                .map(|(_, a)| *a)
+                .fold(f64::NEG_INFINITY, f64::max),
+        );
+    }
+    best
+}
+
+#[test]
+fn the_stroke_threshold_is_the_lowest_forcing_at_which_a_stable_response_reaches_the_level() {
+    use crank_inerter::study::bifurcation::{stroke_threshold, BifurcationSpec, ThresholdCase};
+    let text = std::fs::read_to_string("studies/bifurcation_map.toml").unwrap();
+    let spec: BifurcationSpec = toml::from_str(&text).unwrap();
+    assert_eq!((spec.stroke_level, spec.harmonics), (0.9, H));
+    let t = stroke_threshold(&spec)
+        .unwrap()
+        .expect("a threshold in the range");
+    // An independent shooting code (tests/reference/threshold90.py): F_e* = 0.026591999882,
+    // Omega* = 0.6903855027, on the lower side, an interior maximum of max|y| along the stable
+    // resonant branch just above its lower fold.
+    assert!((t.q - 0.026591999882).abs() < 1e-9, "{t:?}");
+    assert!((t.omega - 0.6903855027).abs() < 1e-7, "{t:?}");
+    assert_eq!(t.case, ThresholdCase::InteriorTurningPoint);
+    assert_eq!(t.side, "lower");
+    assert!(t.located);
+    // Brute force: the largest stable max|Y| lies below the level just below F_e*, above it
+    // just above (by about 6.3e-5 at +-1e-6).
+    let below = largest_stable_amplitude(t.q - 1e-6);
+    let above = largest_stable_amplitude(t.q + 1e-6);
+    assert!(below < 0.9 && above > 0.9, "{below} {above}");
+    assert!(
+        (0.9 - below) > 3e-5 && (above - 0.9) > 3e-5,
+        "{below} {above}"
+    );
+}

@@ -50,7 +50,7 @@ fn synthetic(with_acceleration: bool) -> (TestData, IdentifyOptions) {
         flywheel_mass: 1.787,
         flywheel_radius: 0.13,
         x_b0_guess: None,
-        half_window: 0,
+        half_window: None,
     };
     (data, opts)
 }

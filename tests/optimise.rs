@@ -168,18 +168,23 @@ fn multistart_is_the_same_for_any_number_of_threads() {
             .expect("pool")
             .install(|| optimise::optimise(&p, &opts, &|| {}))
     };
-    let (a, b) = (run(1), run(2));
-    let key = |r: &Result<optimise::Optimum, OptimiseError>| match r {
-        Ok(o) => format!(
-            "{:?} {:?} {}",
-            o.best.best.design,
-            o.best.best.peak_tr,
-            o.evaluations()
-        ),
-        Err(e) => e.to_string(),
+    // Each run must succeed (two failures would compare equal and prove nothing); every start's
+    // outcome is compared, feasible or not.
+    let key = |r: Result<optimise::Optimum, OptimiseError>| {
+        let o = r.expect("the optimisation runs");
+        let runs: Vec<String> = o
+            .outcomes
+            .iter()
+            .map(|s| {
+                let r = s.run.as_ref().expect("each start runs");
+                format!("{:?} {:?} {}", r.best.design, r.best.peak_tr, r.evaluations)
+            })
+            .collect();
+        format!("{} {} {runs:?}", o.feasible, o.best_start)
     };
-    assert_eq!(key(&a), key(&b));
-    assert_eq!(key(&a), key(&run(2)), "a second run agrees too");
+    let (a, b) = (key(run(1)), key(run(2)));
+    assert_eq!(a, b);
+    assert_eq!(a, key(run(2)), "a second run agrees too");
 }
 
 #[test]
@@ -223,31 +228,23 @@ fn bad_problems_name_the_field_or_the_tightest_limit() {
     let s = spec();
     let mut inverted = s.clone();
     inverted.bounds.r = [0.03, 0.008];
-    let e = inverted.problem().unwrap_err().to_string();
+    let e = inverted.problem().unwrap_err().chain();
     assert!(e.contains("bounds.r") && e.contains("inverted"), "{e}");
 
     let mut nan = s.clone();
     nan.isolator.m = f64::NAN;
-    assert!(nan
-        .problem()
-        .unwrap_err()
-        .to_string()
-        .contains("isolator.m"));
+    assert!(nan.problem().unwrap_err().chain().contains("isolator.m"));
 
     let mut both = s.clone();
     both.isolator.c = Some(67.0);
-    assert!(both
-        .problem()
-        .unwrap_err()
-        .to_string()
-        .contains("exactly one"));
+    assert!(both.problem().unwrap_err().chain().contains("exactly one"));
 
     let mut ratio = s.clone();
     ratio.limits.rod_crank_ratio_min = 1.0;
     assert!(ratio
         .problem()
         .unwrap_err()
-        .to_string()
+        .chain()
         .contains("rod_crank_ratio_min"));
 
     // No design in the box can have l >= 30 r: the linear limits are infeasible.
@@ -264,11 +261,11 @@ fn bad_problems_name_the_field_or_the_tightest_limit() {
     let mut stroke = s.clone();
     stroke.limits.stroke_max = 1e-4;
     let p = stroke.problem().expect("each field is valid");
-    let e = optimise::optimise(&p, &short_opts(2, 2), &|| {})
-        .unwrap_err()
-        .to_string();
+    let o = optimise::optimise(&p, &short_opts(2, 2), &|| {}).expect("runs");
+    assert!(!o.feasible);
     assert!(
-        e.contains("no feasible design") && e.contains("stroke"),
-        "{e}"
+        o.best.best.worst_limit.contains("stroke"),
+        "{}",
+        o.best.best.worst_limit
     );
 }

@@ -85,7 +85,7 @@ fn steady_response_of_a_linear_oscillator_is_exact() {
     };
     for integrator in [
         Integrator::Rk4 {
-            steps_per_period: 2000,
+            steps_per_period: Some(2000),
         },
         Integrator::Adaptive { rtol: 1e-12 },
     ] {
@@ -129,7 +129,7 @@ fn sweep_options_are_validated() {
         },
         SweepOptions {
             integrator: Integrator::Rk4 {
-                steps_per_period: 2,
+                steps_per_period: Some(2),
             },
             ..SweepOptions::default()
         },

@@ -1,6 +1,10 @@
 //! The `crank` command: reproduce the paper's figures and tables, trace frequency responses.
+//!
+//! Every subcommand turns its flags into a study spec, which validates them before any work,
+//! runs it and prints or writes the result; the logic lives in the library's `study` room.
 
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
@@ -9,8 +13,10 @@ use clap::{Parser, Subcommand};
 use crank_inerter::hb::StartPoint;
 use crank_inerter::identify;
 use crank_inerter::study::frc::{FrcSpec, HarmonicsChoice, InerterChoice, Method};
-use crank_inerter::study::{self, design, design_space, frc, loops, table2};
-use crank_inerter::sweep::{self, Direction, Integrator, Start, SweepOptions};
+use crank_inerter::study::output::OutputSet;
+use crank_inerter::study::sweep::{IntegratorChoice, SweepSpec};
+use crank_inerter::study::{self, design_space, frc, loops, table2, StudyFile};
+use crank_inerter::sweep::{Direction, Start};
 
 /// Nonlinear dynamics of crank-inerter vibration isolators.
 #[derive(Debug, Parser)]
@@ -27,7 +33,7 @@ enum Command {
         /// Study file.
         #[arg(long, default_value = "studies/loops.toml")]
         spec: PathBuf,
-        /// Output directory.
+        /// Output directory (created if missing).
         #[arg(long, default_value = "figures")]
         out: PathBuf,
     },
@@ -51,32 +57,7 @@ enum Command {
     },
     /// Identifies x_B0, the crankshaft inertia I_m0 and the friction f_c from a device test
     /// (CSV with columns t [s], x [m], f [N] and optionally a [m/s^2]).
-    Identify {
-        /// The data file.
-        data: PathBuf,
-        /// Crank radius r (m).
-        #[arg(long, allow_negative_numbers = true)]
-        r: f64,
-        /// Rod length l (m).
-        #[arg(long, allow_negative_numbers = true)]
-        l: f64,
-        /// Flywheel mass m0 (kg).
-        #[arg(long, allow_negative_numbers = true)]
-        flywheel_mass: f64,
-        /// Flywheel radius R (m).
-        #[arg(long, allow_negative_numbers = true)]
-        flywheel_radius: f64,
-        /// Starting guess for x_B0 (m; default l).
-        #[arg(long, allow_negative_numbers = true)]
-        x_b0_guess: Option<f64>,
-        /// Half-width in samples of the differentiation window without an `a` column
-        /// (default: 1 % of the samples).
-        #[arg(long, default_value_t = 0)]
-        half_window: usize,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Identify(IdentifyArgs),
     /// Optimises a crank inerter for an isolator (studies/design.toml): summary.json, figures.
     Optimise {
         /// The design study file.
@@ -99,7 +80,7 @@ struct ModelArgs {
     /// Inerter: crank, classic or none.
     #[arg(long, value_enum, default_value = "crank")]
     inerter: InerterArg,
-    /// Nominal inertance-to-mass ratio mu_in (>= 0).
+    /// Nominal inertance-to-mass ratio mu_in, in [0, 1e6].
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     mu_in: f64,
     /// Damping ratio xi (>= 0).
@@ -119,13 +100,13 @@ struct ModelArgs {
     /// absolute displacement transmissibility).
     #[arg(long, value_enum, default_value = "force")]
     excitation: ExcitationArg,
-    /// Lower end of the Omega range (> 0).
+    /// Lower end of the Omega range, in [1e-3, 1e3).
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     omega_min: f64,
-    /// Upper end of the Omega range (> omega-min).
+    /// Upper end of the Omega range, in (omega-min, 1e3].
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     omega_max: f64,
-    /// Stop this fraction of the crank radius before a dead point.
+    /// Stop this fraction of the crank radius before a dead point, in [0, 0.5).
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     dead_point_margin: f64,
 }
@@ -133,7 +114,7 @@ struct ModelArgs {
 impl ModelArgs {
     fn spec(&self) -> FrcSpec {
         FrcSpec {
-            label: "frc".into(),
+            label: String::new(),
             inerter: match self.inerter {
                 InerterArg::Crank => InerterChoice::Crank,
                 InerterArg::Classic => InerterChoice::Classic,
@@ -156,10 +137,19 @@ impl ModelArgs {
     }
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum CoordinateArg {
     Y,
     Phi,
+}
+
+impl From<CoordinateArg> for frc::Coordinate {
+    fn from(c: CoordinateArg) -> Self {
+        match c {
+            CoordinateArg::Y => frc::Coordinate::Y,
+            CoordinateArg::Phi => frc::Coordinate::Phi,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -176,12 +166,13 @@ struct FrcArgs {
     /// Solver: hb (harmonic balance) or shooting.
     #[arg(long, value_enum, default_value = "hb")]
     method: MethodArg,
-    /// Harmonics: a number >= 1 or "auto".
-    #[arg(long, default_value = "auto")]
-    harmonics: String,
-    /// Tolerance of --harmonics auto (share of the top half of the harmonics).
-    #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
-    harmonics_tol: f64,
+    /// HB only: harmonics, a number in [1, 1024] or "auto" (the default).
+    #[arg(long)]
+    harmonics: Option<String>,
+    /// HB with automatic harmonics only: tolerance (share of the top half of the harmonics;
+    /// default 1e-7).
+    #[arg(long, allow_negative_numbers = true)]
+    harmonics_tol: Option<f64>,
     /// An extra starting point OMEGA:AMPLITUDE (guess y = AMPLITUDE cos(Omega tau)); repeatable.
     /// With --coordinate phi: OMEGA:PHI0[:DPHI0] (phi(0) and dphi/dtheta(0)).
     #[arg(long, value_name = "OMEGA:AMPLITUDE")]
@@ -190,13 +181,13 @@ struct FrcArgs {
     /// points; force excitation, with --method hb or shooting).
     #[arg(long, value_enum, default_value = "y")]
     coordinate: CoordinateArg,
-    /// With --coordinate phi: whole crank turns per forcing period (0 swings back, 1 turns).
-    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
-    turns: i32,
-    /// With --coordinate phi: forcing periods per response period (2 for a period-doubled
+    /// With --coordinate phi only: whole crank turns per forcing period (0 swings back, 1 turns).
+    #[arg(long, allow_negative_numbers = true)]
+    turns: Option<i32>,
+    /// With --coordinate phi only: forcing periods per response period (2 for a period-doubled
     /// response; needs --start, e.g. a sweep's q0:dq0).
-    #[arg(long, default_value_t = 1)]
-    cycle: usize,
+    #[arg(long)]
+    cycle: Option<usize>,
     /// Write frc.csv (every point) and frc_summary.json here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -222,12 +213,12 @@ struct SweepArgs {
     /// Integrator: rk4 (fixed step, the paper's) or adaptive (Dopri5).
     #[arg(long, value_enum, default_value = "rk4")]
     integrator: IntegratorArg,
-    /// RK4 steps per forcing period.
-    #[arg(long, default_value_t = 200)]
-    steps_per_period: usize,
-    /// Relative tolerance of the adaptive integrator.
-    #[arg(long, default_value_t = 1e-9, allow_negative_numbers = true)]
-    rtol: f64,
+    /// RK4 only: steps per forcing period (default 200, more where 200 is not stable).
+    #[arg(long)]
+    steps_per_period: Option<usize>,
+    /// Adaptive only: relative tolerance (default 1e-9).
+    #[arg(long, allow_negative_numbers = true)]
+    rtol: Option<f64>,
     /// Coordinate: y (the slider, eq 32; stops at the dead-point margin) or phi (the crank
     /// angle: goes over the dead points and records whole turns; force excitation).
     #[arg(long, value_enum, default_value = "y")]
@@ -236,6 +227,35 @@ struct SweepArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print the JSON result to stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Identification from a device test.
+#[derive(Debug, clap::Args)]
+struct IdentifyArgs {
+    /// The data file.
+    data: PathBuf,
+    /// Crank radius r (m).
+    #[arg(long, allow_negative_numbers = true)]
+    r: f64,
+    /// Rod length l (m).
+    #[arg(long, allow_negative_numbers = true)]
+    l: f64,
+    /// Flywheel mass m0 (kg).
+    #[arg(long, allow_negative_numbers = true)]
+    flywheel_mass: f64,
+    /// Flywheel radius R (m).
+    #[arg(long, allow_negative_numbers = true)]
+    flywheel_radius: f64,
+    /// Starting guess for x_B0 (m; default l).
+    #[arg(long, allow_negative_numbers = true)]
+    x_b0_guess: Option<f64>,
+    /// Half-width in samples of the window that differentiates the displacement (default: a
+    /// sixteenth of the samples per cycle, found from the record).
+    #[arg(long)]
+    half_window: Option<usize>,
+    /// Print JSON.
     #[arg(long)]
     json: bool,
 }
@@ -265,70 +285,86 @@ enum InerterArg {
     None,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum MethodArg {
     Hb,
     Shooting,
 }
 
+/// A flag that does not apply to the other flags given.
+fn not_applicable(flag: &str, why: &str) -> anyhow::Error {
+    anyhow::anyhow!("`{flag}` does not apply {why}")
+}
+
 impl FrcArgs {
     fn spec(&self) -> Result<FrcSpec> {
-        let harmonics = if self.harmonics == "auto" {
-            HarmonicsChoice::default()
-        } else {
-            match self.harmonics.parse::<usize>() {
-                Ok(h) if h >= 1 => HarmonicsChoice::Fixed(h),
-                _ => anyhow::bail!(
-                    "`--harmonics` = {} is outside the allowed range: a whole number >= 1 or \"auto\"",
-                    self.harmonics
+        let hb = self.method == MethodArg::Hb;
+        if !hb && (self.harmonics.is_some() || self.harmonics_tol.is_some()) {
+            return Err(not_applicable(
+                "--harmonics / --harmonics-tol",
+                "with --method shooting (harmonics are HB's)",
+            ));
+        }
+        if self.coordinate == CoordinateArg::Y && (self.turns.is_some() || self.cycle.is_some()) {
+            return Err(not_applicable(
+                "--turns / --cycle",
+                "with --coordinate y (they describe the crank angle)",
+            ));
+        }
+        let harmonics = match self.harmonics.as_deref() {
+            None | Some("auto") => HarmonicsChoice::default(),
+            Some(text) => match text.parse::<usize>() {
+                Ok(h) => HarmonicsChoice::Fixed(h),
+                Err(_) => anyhow::bail!(
+                    "`--harmonics` = {text} is outside the allowed range: a whole number in [1, 1024] or \"auto\""
                 ),
-            }
+            },
         };
-        let mut starts = Vec::new();
-        for s in &self.start {
-            let parts: Vec<Option<f64>> =
-                s.split(':').map(|p| p.trim().parse::<f64>().ok()).collect();
-            match parts.as_slice() {
-                [Some(omega), Some(amplitude)] => starts.push(StartPoint {
-                    omega: *omega,
-                    amplitude: *amplitude,
-                    sine: 0.0,
-                }),
-                [Some(omega), Some(amplitude), Some(sine)] => starts.push(StartPoint {
-                    omega: *omega,
-                    amplitude: *amplitude,
-                    sine: *sine,
-                }),
-                _ => anyhow::bail!(
-                    "`--start` = {s} is not of the form OMEGA:AMPLITUDE or OMEGA:AMPLITUDE:SINE (numbers)"
-                ),
-            }
+        if matches!(harmonics, HarmonicsChoice::Fixed(_)) && self.harmonics_tol.is_some() {
+            return Err(not_applicable(
+                "--harmonics-tol",
+                "with a fixed number of harmonics",
+            ));
         }
         Ok(FrcSpec {
-            method: match self.method {
-                MethodArg::Hb => Method::Hb,
-                MethodArg::Shooting => Method::Shooting,
-            },
+            method: if hb { Method::Hb } else { Method::Shooting },
             harmonics,
-            harmonics_tol: self.harmonics_tol,
-            starts,
-            coordinate: match self.coordinate {
-                CoordinateArg::Y => frc::Coordinate::Y,
-                CoordinateArg::Phi => frc::Coordinate::Phi,
-            },
-            turns: self.turns,
-            cycle: self.cycle,
+            harmonics_tol: self.harmonics_tol.unwrap_or(1e-7),
+            starts: self
+                .start
+                .iter()
+                .map(|s| parse_start(s))
+                .collect::<Result<_>>()?,
+            coordinate: self.coordinate.into(),
+            turns: self.turns.unwrap_or(0),
+            cycle: self.cycle.unwrap_or(1),
             ..self.model.spec()
         })
     }
 }
 
+/// OMEGA:AMPLITUDE or OMEGA:AMPLITUDE:SINE.
+fn parse_start(s: &str) -> Result<StartPoint> {
+    let parts: Vec<Option<f64>> = s.split(':').map(|p| p.trim().parse::<f64>().ok()).collect();
+    let (omega, amplitude, sine) = match parts.as_slice() {
+        [Some(w), Some(a)] => (*w, *a, 0.0),
+        [Some(w), Some(a), Some(b)] => (*w, *a, *b),
+        _ => anyhow::bail!(
+            "`--start` = {s} is not of the form OMEGA:AMPLITUDE or OMEGA:AMPLITUDE:SINE (numbers)"
+        ),
+    };
+    Ok(StartPoint {
+        omega,
+        amplitude,
+        sine,
+    })
+}
+
 impl SweepArgs {
-    fn options(&self) -> SweepOptions {
-        SweepOptions {
-            omega_min: self.model.omega_min,
-            omega_max: self.model.omega_max,
-            omega_step: self.omega_step,
+    fn spec(&self) -> SweepSpec {
+        SweepSpec {
+            label: String::new(),
+            coordinate: self.coordinate.into(),
             direction: match self.direction {
                 DirectionArg::Up => Direction::Up,
                 DirectionArg::Down => Direction::Down,
@@ -337,234 +373,260 @@ impl SweepArgs {
                 StartArg::Continue => Start::Continue,
                 StartArg::Rest => Start::Rest,
             },
+            omega_min: self.model.omega_min,
+            omega_max: self.model.omega_max,
+            omega_step: self.omega_step,
             integrator: match self.integrator {
-                IntegratorArg::Rk4 => Integrator::Rk4 {
-                    steps_per_period: self.steps_per_period,
-                },
-                IntegratorArg::Adaptive => Integrator::Adaptive { rtol: self.rtol },
+                IntegratorArg::Rk4 => IntegratorChoice::Rk4,
+                IntegratorArg::Adaptive => IntegratorChoice::Adaptive,
             },
-            dead_point_margin: self.model.dead_point_margin,
-            ..SweepOptions::default()
+            steps_per_period: self.steps_per_period,
+            rtol: self.rtol,
         }
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
-    match cli.command {
-        Command::Frc(args) => {
-            let spec = args.spec()?;
-            let resp = spec.run()?;
-            if let Some(dir) = &args.out {
-                for p in frc::write_response(&resp, dir, "frc")? {
-                    eprintln!("wrote {}", p.display());
-                }
-            }
-            if args.json {
-                println!("{}", serde_json::to_string_pretty(&resp.summary())?);
-            } else {
-                for (i, b) in resp.branches.iter().enumerate() {
-                    println!(
-                        "branch {i}: {} points, H = {}, ends: {:?} ({})",
-                        b.points.len(),
-                        b.harmonics,
-                        b.end_reason,
-                        b.end_message
-                    );
-                    for e in &b.events {
-                        println!(
-                            "  {:?} at Omega = {:.10}, TR = {:.6}, y in [{:.6}, {:.6}], stable after: {}",
-                            e.kind, e.omega, e.tr, e.y_min, e.y_max, e.stable_after
-                        );
-                    }
-                }
-            }
+/// Standard output: a closed pipe ends the command quietly (as other Unix tools do), any
+/// other failure to write (a full disk) is an error.
+struct Stdout;
+
+/// Writing to standard output failed because its reader went away.
+#[derive(Debug, thiserror::Error)]
+#[error("standard output was closed")]
+struct ClosedPipe;
+
+impl Stdout {
+    fn print(&self, text: &str) -> Result<()> {
+        let mut out = std::io::stdout().lock();
+        let r = out.write_all(text.as_bytes()).and_then(|_| out.flush());
+        match r {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(ClosedPipe.into()),
+            r => r.context("writing to standard output"),
         }
-        Command::Sweep(args) => {
-            let spec = args.model.spec();
-            let iso = spec.isolator()?;
-            let res = match (spec.excitation, args.coordinate) {
-                (frc::Excitation::Force, CoordinateArg::Y) => sweep::sweep(&iso, &args.options())?,
-                (frc::Excitation::Force, CoordinateArg::Phi) => sweep::sweep(
-                    &crank_inerter::model::CrankAngleIsolator::new(&iso)?,
-                    &args.options(),
-                )?,
-                (frc::Excitation::Base, CoordinateArg::Y) => sweep::sweep(
-                    &crank_inerter::model::BaseExcited::new(&iso, spec.fe)?,
-                    &args.options(),
-                )?,
-                (frc::Excitation::Base, CoordinateArg::Phi) => anyhow::bail!(
-                    "`--coordinate` = phi is outside the allowed range: the crank angle takes force excitation only"
-                ),
+    }
+
+    fn json<T: serde::Serialize>(&self, value: &T) -> Result<()> {
+        self.print(&format!("{}\n", serde_json::to_string_pretty(value)?))
+    }
+
+    fn written(&self, paths: &[PathBuf]) -> Result<()> {
+        let lines: String = paths
+            .iter()
+            .map(|p| format!("wrote {}\n", p.display()))
+            .collect();
+        self.print(&lines)
+    }
+}
+
+/// Says on stderr which files were written (stdout carries the result); a closed stderr is
+/// not an error of the command.
+fn note_written(paths: &[PathBuf]) {
+    let mut err = std::io::stderr().lock();
+    for p in paths {
+        let _ = writeln!(err, "wrote {}", p.display());
+    }
+}
+
+fn frc_command(args: &FrcArgs, out: &Stdout) -> Result<()> {
+    let spec = args.spec()?;
+    let resp = spec.run()?;
+    if let Some(dir) = &args.out {
+        let mut set = OutputSet::new(dir);
+        frc::add_response(&mut set, "", "frc", &resp)?;
+        note_written(&set.commit()?);
+    }
+    if args.json {
+        return out.json(&resp.summary());
+    }
+    let mut text = String::new();
+    for (i, b) in resp.branches.iter().enumerate() {
+        text += &format!(
+            "branch {i}: {} points, H = {}, ends at {} ({})\n",
+            b.points.len(),
+            b.harmonics,
+            b.end_reason,
+            b.end_message
+        );
+        for e in &b.events {
+            text += &format!(
+                "  {} at Omega = {:.10}, TR = {:.6}, y in [{:.6}, {:.6}], stable after: {}\n",
+                e.kind, e.omega, e.tr, e.y_min, e.y_max, e.stable_after
+            );
+        }
+    }
+    out.print(&text)
+}
+
+fn sweep_command(args: &SweepArgs, out: &Stdout) -> Result<()> {
+    let model = args.model.spec();
+    let res = args.spec().run(&model)?;
+    if let Some(dir) = &args.out {
+        let mut set = OutputSet::new(dir);
+        set.csv("sweep.csv", &res.points)?;
+        set.json("sweep.json", &res)?;
+        note_written(&set.commit()?);
+    }
+    if args.json {
+        return out.json(&res);
+    }
+    let mut text = format!("{} frequencies; ended: {}\n", res.points.len(), res.end);
+    for j in &res.jumps {
+        text += &format!(
+            "  jump from Omega = {:.4} (TR {:.4}) to Omega = {:.4} (TR {:.4})\n",
+            j.omega_from, j.tr_from, j.omega_to, j.tr_to
+        );
+    }
+    out.print(&text)
+}
+
+fn study_command(spec: &Path, out_dir: &Path, shard: Option<&str>, merge: bool) -> Result<()> {
+    let s = StudyFile::read(spec)?;
+    let context = || format!("running the study {}", spec.display());
+    let written = match (&s, shard, merge) {
+        (StudyFile::DesignSpace(d, path), shard, merge) if shard.is_some() || merge => {
+            let mode = match shard {
+                Some(text) => {
+                    let (k, n) = design_space::parse_shard(text).map_err(anyhow::Error::msg)?;
+                    design_space::SpaceMode::Shard(k, n)
+                }
+                None => design_space::SpaceMode::Merge,
             };
-            if let Some(dir) = &args.out {
-                study::output::write_csv(&dir.join("sweep.csv"), &res.points)?;
-                study::output::write_json(&dir.join("sweep.json"), &res)?;
-            }
-            if args.json {
-                println!("{}", serde_json::to_string_pretty(&res)?);
-            } else {
-                println!("{} frequencies, ends: {:?}", res.points.len(), res.end);
-                for j in &res.jumps {
-                    println!(
-                        "  jump from Omega = {:.4} (TR {:.4}) to Omega = {:.4} (TR {:.4})",
-                        j.omega_from, j.tr_from, j.omega_to, j.tr_to
-                    );
-                }
-            }
+            let bar = progress(if merge { 0 } else { s.work() });
+            let r = design_space::run_design_space(d, path, out_dir, mode, &|| bar.inc(1));
+            bar.finish_and_clear();
+            r.with_context(context)?
         }
+        (_, Some(_), _) | (_, _, true) => {
+            anyhow::bail!("--shard and --merge apply to design-space studies only")
+        }
+        _ => {
+            let bar = progress(s.work());
+            let r = s.run(out_dir, &|| bar.inc(1));
+            bar.finish_and_clear();
+            r.with_context(context)?
+        }
+    };
+    Stdout.written(&written)
+}
+
+fn identify_command(a: &IdentifyArgs, out: &Stdout) -> Result<()> {
+    let text = std::fs::read_to_string(&a.data)
+        .with_context(|| format!("reading {}", a.data.display()))?;
+    let d = identify::TestData::from_csv(&text, &a.data.display().to_string())?;
+    let opts = identify::IdentifyOptions {
+        r: a.r,
+        l: a.l,
+        flywheel_mass: a.flywheel_mass,
+        flywheel_radius: a.flywheel_radius,
+        x_b0_guess: a.x_b0_guess,
+        half_window: a.half_window,
+    };
+    let fit = identify::identify(&d, &opts)?;
+    if a.json {
+        return out.json(&fit);
+    }
+    out.print(&format!(
+        "x_B0 = {:.4} +- {:.4} mm\nI_m0 = {:.5e} +- {:.2e} kg m^2\nf_c  = {:.4} +- {:.4} N\nrms residual {:.4} N over {} samples ({} iterations{})\n",
+        1e3 * fit.x_b0,
+        1e3 * fit.x_b0_se,
+        fit.crankshaft_inertia,
+        fit.crankshaft_inertia_se,
+        fit.friction,
+        fit.friction_se,
+        fit.rms,
+        fit.samples,
+        fit.iterations,
+        if fit.differentiated {
+            format!(
+                "; velocity and acceleration from the displacement, half-window {} samples",
+                fit.half_window
+            )
+        } else {
+            String::new()
+        }
+    ))
+}
+
+fn optimise_command(spec: &Path, out_dir: &Path, out: &Stdout) -> Result<()> {
+    let s = StudyFile::read_design(spec)?;
+    let bar = progress((s.optimiser.starts * s.optimiser.sqp.max_iterations) as u64);
+    let result = study::design::run_design(&s, out_dir, &|| bar.inc(1));
+    bar.finish_and_clear();
+    let (summary, written) = result.with_context(|| format!("optimising {}", spec.display()))?;
+    let d = &summary.design;
+    let mut text = format!(
+        "optimum: r = {:.2} mm, l = {:.2} mm, R = {:.2} mm, m0 = {:.3} kg, x_B0 = {:.2} mm\n",
+        1e3 * d.r,
+        1e3 * d.l,
+        1e3 * d.flywheel_radius,
+        d.m0,
+        1e3 * d.x_b0
+    );
+    text += &format!(
+        "peak TR {:.4} (baseline {:.4}, classic inerter {:.4}); active: {}; {} iterations, {} evaluations, {:.1} s\n",
+        summary.peak_tr,
+        summary.baseline_peak_tr,
+        summary.classic_peak_tr,
+        summary.active.join(", "),
+        summary.iterations,
+        summary.evaluations,
+        summary.seconds
+    );
+    text += &format!(
+        "shooting re-evaluation: peak TR {:.6}, limits {}\n",
+        summary.shooting_check.peak_tr,
+        if summary.shooting_check.satisfies_limits {
+            "met"
+        } else {
+            "NOT met"
+        }
+    );
+    let sw = &summary.sweep_check;
+    for (name, r) in [("up", &sw.up), ("down", &sw.down)] {
+        text += &format!(
+            "sweep {name} over [{:.3}, {:.3}] Hz: max TR {:.4}, jumps {:?} Hz{}\n",
+            sw.range_hz[0],
+            sw.range_hz[1],
+            r.max_tr,
+            r.jumps_hz,
+            r.dead_point_at_hz.map_or(String::new(), |f| format!(
+                "; reached the dead-point margin at {f:.4} Hz"
+            ))
+        );
+    }
+    out.print(&text)?;
+    out.written(&written)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let out = Stdout;
+    match cli.command {
+        Command::Frc(args) => frc_command(&args, &out),
+        Command::Sweep(args) => sweep_command(&args, &out),
         Command::Study {
             spec,
-            out,
+            out: dir,
             shard,
             merge,
-        } => {
-            let s = study::StudyFile::read(&spec)?;
-            let written = match (&s, shard, merge) {
-                (study::StudyFile::DesignSpace(d, path), shard, merge)
-                    if shard.is_some() || merge =>
-                {
-                    let mode = match shard {
-                        Some(text) => {
-                            let (k, n) =
-                                design_space::parse_shard(&text).map_err(anyhow::Error::msg)?;
-                            design_space::SpaceMode::Shard(k, n)
-                        }
-                        None => design_space::SpaceMode::Merge,
-                    };
-                    let bar = progress(if merge { 0 } else { s.work() });
-                    let r = design_space::run_design_space(d, path, &out, mode, &|| bar.inc(1));
-                    bar.finish_and_clear();
-                    r
-                }
-                (_, Some(_), _) | (_, _, true) => {
-                    anyhow::bail!("--shard and --merge apply to design-space studies only")
-                }
-                _ => {
-                    let bar = progress(s.work());
-                    let r = s.run(&out, &|| bar.inc(1));
-                    bar.finish_and_clear();
-                    r
-                }
-            }
-            .with_context(|| format!("running the study {}", spec.display()))?;
-            for p in written {
-                println!("wrote {}", p.display());
-            }
-        }
-        Command::Identify {
-            data,
-            r,
-            l,
-            flywheel_mass,
-            flywheel_radius,
-            x_b0_guess,
-            half_window,
-            json,
-        } => {
-            let text = std::fs::read_to_string(&data)
-                .with_context(|| format!("reading {}", data.display()))?;
-            let d = identify::TestData::from_csv(&text, &data.display().to_string())?;
-            let opts = identify::IdentifyOptions {
-                r,
-                l,
-                flywheel_mass,
-                flywheel_radius,
-                x_b0_guess,
-                half_window,
-            };
-            let fit = identify::identify(&d, &opts)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&fit)?);
-            } else {
-                println!(
-                    "x_B0 = {:.4} +- {:.4} mm\nI_m0 = {:.5e} +- {:.2e} kg m^2\nf_c  = {:.4} +- {:.4} N\nrms residual {:.4} N over {} samples ({} iterations{})",
-                    1e3 * fit.x_b0,
-                    1e3 * fit.x_b0_se,
-                    fit.crankshaft_inertia,
-                    fit.crankshaft_inertia_se,
-                    fit.friction,
-                    fit.friction_se,
-                    fit.rms,
-                    fit.samples,
-                    fit.iterations,
-                    if fit.differentiated {
-                        "; velocity and acceleration from the displacement"
-                    } else {
-                        ""
-                    }
-                );
-            }
-        }
-        Command::Optimise { spec, out } => {
-            let s: design::DesignSpec = study::read_spec(&spec)?;
-            let bar = progress((s.optimiser.starts * s.optimiser.sqp.max_iterations) as u64);
-            let result = design::run_design(&s, &out, &|| bar.inc(1));
-            bar.finish_and_clear();
-            let (summary, written) =
-                result.with_context(|| format!("optimising {}", spec.display()))?;
-            let d = &summary.design;
-            println!(
-                "optimum: r = {:.2} mm, l = {:.2} mm, R = {:.2} mm, m0 = {:.3} kg, x_B0 = {:.2} mm",
-                1e3 * d.r,
-                1e3 * d.l,
-                1e3 * d.flywheel_radius,
-                d.m0,
-                1e3 * d.x_b0
-            );
-            println!(
-                "peak TR {:.4} (baseline {:.4}, classic inerter {:.4}); active: {}; {} iterations, {} evaluations, {:.1} s",
-                summary.peak_tr,
-                summary.baseline_peak_tr,
-                summary.classic_peak_tr,
-                summary.active.join(", "),
-                summary.iterations,
-                summary.evaluations,
-                summary.seconds
-            );
-            println!(
-                "shooting re-evaluation: peak TR {:.6}, limits {}",
-                summary.shooting_check.peak_tr,
-                if summary.shooting_check.satisfies_limits {
-                    "met"
-                } else {
-                    "NOT met"
-                }
-            );
-            let sw = &summary.sweep_check;
-            for (name, r) in [("up", &sw.up), ("down", &sw.down)] {
-                println!(
-                    "sweep {name} over [{:.3}, {:.3}] Hz: max TR {:.4}, jumps {:?} Hz{}",
-                    sw.range_hz[0],
-                    sw.range_hz[1],
-                    r.max_tr,
-                    r.jumps_hz,
-                    r.dead_point_at_hz.map_or(String::new(), |f| format!(
-                        "; reached the dead-point margin at {f:.4} Hz"
-                    ))
-                );
-            }
-            for p in written {
-                println!("wrote {}", p.display());
-            }
-        }
-        Command::Loops { spec, out } => {
+        } => study_command(&spec, &dir, shard.as_deref(), merge),
+        Command::Identify(args) => identify_command(&args, &out),
+        Command::Optimise { spec, out: dir } => optimise_command(&spec, &dir, &out),
+        Command::Loops { spec, out: dir } => {
             let s: loops::LoopsSpec = study::read_spec(&spec)?;
-            let written = loops::run(&s, &out)
+            let written = loops::run(&s, &dir)
+                .map_err(|e| e.in_file(&spec))
                 .with_context(|| format!("running the loops study {}", spec.display()))?;
-            for p in written {
-                println!("wrote {}", p.display());
-            }
+            out.written(&written)
         }
         Command::Table2 { json } => {
             let t = table2::compute()?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&t)?);
+                out.json(&t)
             } else {
-                print!("{}", table2::render_text(&t));
+                out.print(&table2::render_text(&t))
             }
         }
     }
-    Ok(())
 }
 
 /// A progress bar on stderr for `len` units of work; indicatif draws nothing when stderr is not
@@ -586,8 +648,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is::<ClosedPipe>() => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
             ExitCode::FAILURE
         }
     }

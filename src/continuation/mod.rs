@@ -724,6 +724,12 @@ pub fn trace<P: Problem>(
                 continue;
             }
         };
+        // A step that lands far beyond a parameter bound is shortened to end just past it, so
+        // the problem is never described (inspected) far outside the requested range.
+        if let Some(shorter) = overshoot(opts, last.p, tr.w.u[n], h) {
+            h = shorter;
+            continue;
+        }
         // The problem's failure to describe a converged point ends the branch there.
         let step = match tr.point(&c, tangent[n]) {
             Ok(point) => Step {
@@ -757,6 +763,19 @@ pub fn trace<P: Problem>(
     }
     branch.end = EndReason::MaxPoints;
     Ok(branch)
+}
+
+/// If a step of arclength h from parameter `from` to `to` goes beyond a bound by more than half
+/// the bound's size (a frequency bound of 0.001 overshot to nearly 0, where a period is
+/// endless), the step that ends just past the bound.
+fn overshoot(opts: &ContinuationOptions, from: f64, to: f64, h: f64) -> Option<f64> {
+    [opts.p_min, opts.p_max].into_iter().find_map(|bound| {
+        let (before, beyond) = ((bound - from).abs(), (to - bound).abs());
+        let crosses = (from - bound) * (to - bound) < 0.0;
+        let far = beyond > 0.5 * bound.abs() && beyond > 1e-12;
+        (crosses && far && h > opts.min_step)
+            .then(|| (h * 1.01 * before / (before + beyond)).max(opts.min_step))
+    })
 }
 
 /// Arclength position of an event point along the step from `last` (for ordering events).

@@ -89,10 +89,38 @@ impl<F: Fn(f64) -> Result<NondimIsolator, HbError>> AugmentedProblem<F> {
     }
 }
 
-const MONITORS: [MonitorSpec; 1] = [MonitorSpec {
-    name: "dead_point",
-    terminal: true,
-}];
+/// Index of the dead-point monitor (terminal).
+pub const DEAD_POINT: usize = 0;
+/// Index of the monitor whose zero is a fold of the response (a real multiplier at +1): the
+/// curve's point leaves or joins the stable responses there.
+pub const FOLD: usize = 1;
+/// Index of the monitor whose zero is a period doubling of the response.
+pub const PERIOD_DOUBLING: usize = 2;
+
+const MONITORS: [MonitorSpec; 3] = [
+    MonitorSpec {
+        name: "dead_point",
+        terminal: true,
+    },
+    MonitorSpec {
+        name: "fold",
+        terminal: false,
+    },
+    MonitorSpec {
+        name: "period_doubling",
+        terminal: false,
+    },
+];
+
+/// prod(mu_i - 1), the general form of det(M - I): changes sign where a real multiplier
+/// crosses +1.
+fn fold_test(mu: &[(f64, f64)]) -> f64 {
+    let mut z = (1.0, 0.0);
+    for &(re, im) in mu {
+        z = (z.0 * (re - 1.0) - z.1 * im, z.0 * im + z.1 * (re - 1.0));
+    }
+    z.0
+}
 
 impl<F: Fn(f64) -> Result<NondimIsolator, HbError>> Problem for AugmentedProblem<F> {
     type Error = HbError;
@@ -165,10 +193,12 @@ impl<F: Fn(f64) -> Result<NondimIsolator, HbError>> Problem for AugmentedProblem
         let n = 2 * self.h + 1;
         let m = (self.make)(q)?;
         let pt = super::outputs(&m, &u[..n], u[n], &mut self.dense, true);
-        out[0] = match self.limits {
+        out[DEAD_POINT] = match self.limits {
             Some((lo, hi)) => (hi - pt.y_max).min(pt.y_min - lo),
             None => 1.0,
         };
+        out[FOLD] = fold_test(&pt.multipliers);
+        out[PERIOD_DOUBLING] = Floquet::multipliers_period_doubling_test(&pt.multipliers);
         Ok(CurvePoint {
             q,
             omega: u[n],

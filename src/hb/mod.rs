@@ -24,7 +24,7 @@ use aft::HarmonicBalance;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum HbError {
     /// An option is out of range.
-    #[error("harmonic-balance option `{field}` = {value} is outside the allowed range {allowed}")]
+    #[error("harmonic-balance option `{field}` = {} is outside the allowed range {allowed}", crate::numeric::Num(*.value))]
     InvalidOption {
         /// The option.
         field: &'static str,
@@ -34,7 +34,7 @@ pub enum HbError {
         allowed: &'static str,
     },
     /// The trial response crossed a dead point (outside the model's domain).
-    #[error("at Omega = {omega} the trial response reaches y = {y}, beyond a dead point")]
+    #[error("at Omega = {} the trial response reaches y = {}, beyond a dead point", crate::numeric::Num(*.omega), crate::numeric::Num(*.y))]
     BeyondDeadPoint {
         /// Frequency.
         omega: f64,
@@ -42,7 +42,7 @@ pub enum HbError {
         y: f64,
     },
     /// A non-finite number appeared.
-    #[error("non-finite value in the harmonic balance at Omega = {omega}")]
+    #[error("a non-finite value in the harmonic balance at Omega = {}", crate::numeric::Num(*.omega))]
     NotFinite {
         /// Frequency.
         omega: f64,
@@ -53,6 +53,9 @@ pub enum HbError {
     /// The request is invalid.
     #[error(transparent)]
     Request(#[from] periodic::PeriodicError),
+    /// A model built for the computation is invalid.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
 }
 
 impl From<ContinuationError<HbError>> for HbError {
@@ -400,7 +403,7 @@ pub fn outputs<O: ForcedOscillator>(
         }
     }
     let fl = if stability {
-        floquet::floquet_from_coefficients(&kk, &cc, omega)
+        monodromy(model, x, omega, kk, cc)
     } else {
         None
     };
@@ -421,6 +424,40 @@ pub fn outputs<O: ForcedOscillator>(
         motion: None,
         state: x.to_vec(),
     }
+}
+
+/// Floquet multipliers of the HB solution x from the variational coefficients (k, c) on the
+/// output grid; where that grid's RK4 step would exceed 0.5 over the fastest local rate
+/// |c| + sqrt|k| (a long period at low Omega), on a grid fine enough.
+fn monodromy<O: ForcedOscillator>(
+    model: &O,
+    x: &[f64],
+    omega: f64,
+    kk: Vec<f64>,
+    cc: Vec<f64>,
+) -> Option<floquet::Floquet> {
+    let rate = kk
+        .iter()
+        .zip(&cc)
+        .map(|(k, c)| c.abs() + k.abs().sqrt())
+        .fold(0.0, f64::max);
+    let period = 2.0 * std::f64::consts::PI / omega;
+    let steps = kk.len() / 2;
+    let needed = (period * rate / 0.5).ceil() as usize;
+    if needed <= steps {
+        return floquet::floquet_from_coefficients(&kk, &cc, omega);
+    }
+    // The coefficients from the series itself (no FFT plan for an odd size of grid).
+    let m = 2 * needed;
+    let (w2, xi) = (omega * omega, model.xi());
+    let (k2, c2): (Vec<f64>, Vec<f64>) = (0..m)
+        .map(|i| {
+            let d = series(x, 2.0 * std::f64::consts::PI * i as f64 / m as f64);
+            let p = model.nonlinear(d[0], omega * d[1], w2 * d[2]);
+            floquet::linear_coefficients(xi, &p)
+        })
+        .unzip();
+    floquet::floquet_from_coefficients(&k2, &c2, omega)
 }
 
 /// Share of the response's amplitude carried by the upper half of the harmonics.

@@ -65,12 +65,20 @@ impl CrankAngleIsolator {
     /// The crank-angle form of a crank isolator (mu_in > 0: the flywheel carries the crank over
     /// its dead points).
     pub fn new(iso: &NondimIsolator) -> Result<Self, ModelError> {
-        let AnyInerter::Crank(c) = iso.inerter else {
-            return Err(ModelError::OutOfRange {
-                field: "inerter",
-                value: f64::NAN,
-                allowed: "a crank inerter (the crank angle needs a crank)".into(),
-            });
+        let c = match iso.inerter {
+            AnyInerter::Crank(c) => c,
+            AnyInerter::Classic(_) => {
+                return Err(ModelError::NeedsCrank {
+                    what: "the crank-angle formulation",
+                    has: "a classic inerter",
+                })
+            }
+            AnyInerter::None => {
+                return Err(ModelError::NeedsCrank {
+                    what: "the crank-angle formulation",
+                    has: "no inerter",
+                })
+            }
         };
         positive("mu_in", c.inertia)?;
         let g = c.geometry;

@@ -6,7 +6,7 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ModelError {
     /// A parameter is not a finite number.
-    #[error("`{field}` must be a finite number, got {value}")]
+    #[error("`{field}` must be a finite number, got {}", crate::numeric::Num(*.value))]
     NotFinite {
         /// Name of the offending field.
         field: &'static str,
@@ -14,7 +14,7 @@ pub enum ModelError {
         value: f64,
     },
     /// A parameter lies outside its allowed range.
-    #[error("`{field}` = {value} is outside the allowed range {allowed}")]
+    #[error("`{field}` = {} is outside the allowed range {allowed}", crate::numeric::Num(*.value))]
     OutOfRange {
         /// Name of the offending field.
         field: &'static str,
@@ -24,7 +24,7 @@ pub enum ModelError {
         allowed: String,
     },
     /// A displacement lies on or beyond a dead point of the crank (x_B outside (l - r, l + r)).
-    #[error("displacement x = {x} is outside the crank's stroke ({lower}, {upper}): the dead points x_B = l -+ r are singular")]
+    #[error("displacement x = {} is outside the crank's stroke ({}, {}): the dead points x_B = l -+ r are singular", crate::numeric::Num(*.x), crate::numeric::Num(*.lower), crate::numeric::Num(*.upper))]
     BeyondDeadPoint {
         /// The displacement asked for.
         x: f64,
@@ -32,6 +32,14 @@ pub enum ModelError {
         lower: f64,
         /// Upper end of the usable stroke (dead point x_B = l - r).
         upper: f64,
+    },
+    /// A formulation that needs a crank inerter was asked of an isolator without one.
+    #[error("{what} needs a crank inerter; this isolator has {has}")]
+    NeedsCrank {
+        /// What needs the crank (e.g. "the crank-angle formulation").
+        what: &'static str,
+        /// What the isolator has instead ("a classic inerter", "no inerter").
+        has: &'static str,
     },
 }
 
@@ -72,6 +80,26 @@ pub(crate) fn non_negative(field: &'static str, value: f64) -> Result<f64, Model
     }
 }
 
+/// Largest inertance ratio mu_in accepted: beyond it, rounding in 1 + mu_in A(Y) leaves the
+/// Floquet multipliers (and so the stability) without meaning.
+pub const MU_IN_MAX: f64 = 1e6;
+
+/// Checks an inertance ratio: finite, in [0, MU_IN_MAX].
+pub(crate) fn inertance_ratio(field: &'static str, value: f64) -> Result<f64, ModelError> {
+    non_negative(field, value)?;
+    if value <= MU_IN_MAX {
+        Ok(value)
+    } else {
+        Err(ModelError::OutOfRange {
+            field,
+            value,
+            allowed:
+                "[0, 1e6] (beyond, rounding in 1 + mu_in A(Y) leaves the stability without meaning)"
+                    .into(),
+        })
+    }
+}
+
 /// Checks that `value` is finite and inside the open interval (lo, hi).
 pub(crate) fn open_interval(
     field: &'static str,
@@ -86,7 +114,7 @@ pub(crate) fn open_interval(
         Err(ModelError::OutOfRange {
             field,
             value,
-            allowed: format!("({lo}, {hi})"),
+            allowed: format!("({}, {})", crate::numeric::Num(lo), crate::numeric::Num(hi)),
         })
     }
 }

@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::device::CrankDevice;
-use super::error::{non_negative, positive, ModelError};
+use super::error::{inertance_ratio, non_negative, positive, ModelError};
 use super::geometry::CrankGeometry;
 use super::inerter::{AnyInerter, ClassicInerter, CrankInerter, Inerter};
 
@@ -150,13 +150,13 @@ impl NondimIsolator {
         f_e: f64,
     ) -> Result<Self, ModelError> {
         let geometry = CrankGeometry::nondimensional(l_ratio, xb0_ratio)?;
-        let inerter = CrankInerter::new(geometry, non_negative("mu_in", mu_in)?)?;
+        let inerter = CrankInerter::new(geometry, inertance_ratio("mu_in", mu_in)?)?;
         Self::with_inerter(xi, f_e, AnyInerter::Crank(inerter))
     }
 
     /// The isolator with a classic inerter of inertance ratio mu_in.
     pub fn classic(mu_in: f64, xi: f64, f_e: f64) -> Result<Self, ModelError> {
-        let inerter = ClassicInerter::new(non_negative("mu_in", mu_in)?)?;
+        let inerter = ClassicInerter::new(inertance_ratio("mu_in", mu_in)?)?;
         Self::with_inerter(xi, f_e, AnyInerter::Classic(inerter))
     }
 

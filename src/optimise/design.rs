@@ -312,6 +312,20 @@ impl DesignProblem {
         self.inertia(d) / (d.r * d.r)
     }
 
+    /// Checks that the model can describe a design: its SI geometry (r > 0, l > r, x_B0 within
+    /// (l - r, l + r)), a positive flywheel, and the non-dimensional isolator it gives.
+    pub fn check_design(&self, d: &Design) -> Result<(), ModelError> {
+        crate::model::CrankGeometry::new(d.r, d.l, d.x_b0)?;
+        crate::model::CrankDevice::new(
+            crate::model::CrankGeometry::new(d.r, d.l, d.x_b0)?,
+            d.m0,
+            d.flywheel_radius,
+            self.isolator.crankshaft_inertia,
+            0.0,
+        )?;
+        self.nondim(d).map(|_| ())
+    }
+
     /// The non-dimensional isolator of a design (eqs 28-32): mu_in = I_m / (m r^2),
     /// L = l / r, X_B0 = x_B0 / r, F_e = f_e / (k r).
     pub fn nondim(&self, d: &Design) -> Result<NondimIsolator, ModelError> {

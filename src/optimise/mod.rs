@@ -100,6 +100,9 @@ pub struct StartOutcome {
 /// The result of the multi-start optimisation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Optimum {
+    /// Whether some start reached a design meeting every limit. If none did, `best` is the
+    /// least violating run (an outcome, not an error: the caller decides).
+    pub feasible: bool,
     /// Index of the best start.
     pub best_start: usize,
     /// The best run.
@@ -254,7 +257,8 @@ pub fn start_points(problem: &DesignProblem, n: usize) -> Result<Vec<[f64; 5]>, 
 }
 
 /// Multi-start SQP: every start runs in parallel (rayon), each sequentially, so the result is
-/// the same for any number of threads. The best feasible run wins (ties: the first start).
+/// the same for any number of threads. The best feasible run wins (ties: the first start); if
+/// no run is feasible, the least violating one is returned with `feasible = false`.
 pub fn optimise(
     problem: &DesignProblem,
     opts: &OptimiseOptions,
@@ -303,32 +307,33 @@ pub fn optimise(
                 .total_cmp(&b.1.best.peak_tr)
                 .then(a.0.cmp(&b.0))
         });
-    match best {
+    if let Some((i, r)) = best {
+        return Ok(Optimum {
+            feasible: true,
+            best_start: i,
+            best: r.clone(),
+            outcomes: outcomes.clone(),
+        });
+    }
+    let least = outcomes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, o)| o.run.as_ref().ok().map(|r| (i, r)))
+        .min_by(|a, b| a.1.best.max_violation.total_cmp(&b.1.best.max_violation));
+    match least {
         Some((i, r)) => Ok(Optimum {
+            feasible: false,
             best_start: i,
             best: r.clone(),
             outcomes: outcomes.clone(),
         }),
-        None => {
-            let least = outcomes
-                .iter()
-                .filter_map(|o| o.run.as_ref().ok())
-                .min_by(|a, b| a.best.max_violation.total_cmp(&b.best.max_violation));
-            match least {
-                Some(r) => Err(OptimiseError::NoFeasibleDesign {
-                    limit: r.best.worst_limit.clone(),
-                    violation: r.best.max_violation,
-                    starts: outcomes.len(),
-                }),
-                None => Err(OptimiseError::NoFeasibleDesign {
-                    limit: outcomes
-                        .first()
-                        .and_then(|o| o.run.as_ref().err().cloned())
-                        .unwrap_or_default(),
-                    violation: f64::INFINITY,
-                    starts: outcomes.len(),
-                }),
-            }
-        }
+        None => Err(OptimiseError::NoFeasibleDesign {
+            limit: outcomes
+                .first()
+                .and_then(|o| o.run.as_ref().err().cloned())
+                .unwrap_or_default(),
+            violation: f64::INFINITY,
+            starts: outcomes.len(),
+        }),
     }
 }

@@ -7,4 +7,4 @@ pub mod render;
 pub use figure::{
     Arrow, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel, Series,
 };
-pub use render::{render, PlotError, PALETTE};
+pub use render::{render, PlotError, Rendered, PALETTE};

@@ -33,14 +33,6 @@ pub enum PlotError {
         /// What is wrong.
         message: String,
     },
-    /// Writing the file failed.
-    #[error("writing {path}: {source}")]
-    Io {
-        /// The file being written.
-        path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
 }
 
 /// The house palette (Okabe-Ito, safe for colour-blind readers), black first.
@@ -77,41 +69,55 @@ fn register_fonts() {
     });
 }
 
-/// Draws `figure` to `<stem>.png` and `<stem>.svg`, returning the two paths.
-pub fn render(figure: &Figure, stem: &Path) -> Result<[PathBuf; 2], PlotError> {
-    register_fonts();
-    let png = stem.with_extension("png");
-    let svg = stem.with_extension("svg");
-    validate(figure, &png)?;
-
-    let tmp_png = temp_name(&png);
-    {
-        let root = BitMapBackend::new(&tmp_png, figure.size).into_drawing_area();
-        draw_figure(figure, root, &png)?;
-    }
-    let mut svg_text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg_text, figure.size).into_drawing_area();
-        draw_figure(figure, root, &svg)?;
-    }
-    let tmp_svg = temp_name(&svg);
-    std::fs::write(&tmp_svg, svg_text).map_err(|source| PlotError::Io {
-        path: svg.clone(),
-        source,
-    })?;
-    for (tmp, path) in [(&tmp_png, &png), (&tmp_svg, &svg)] {
-        std::fs::rename(tmp, path).map_err(|source| PlotError::Io {
-            path: path.clone(),
-            source,
-        })?;
-    }
-    Ok([png, svg])
+/// A figure drawn in both formats, in memory (the study writes the files).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rendered {
+    /// The PNG file's bytes.
+    pub png: Vec<u8>,
+    /// The SVG file's text.
+    pub svg: String,
 }
 
-/// A temporary sibling name that keeps the extension (the bitmap encoder reads it).
-fn temp_name(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
-    path.with_file_name(format!(".tmp-{}", name.unwrap_or_default()))
+/// Draws `figure` as PNG and SVG; `name` (the figure's file stem) is used in messages.
+pub fn render(figure: &Figure, name: &Path) -> Result<Rendered, PlotError> {
+    register_fonts();
+    let png_name = name.with_extension("png");
+    let svg_name = name.with_extension("svg");
+    validate(figure, &png_name)?;
+    let (w, h) = figure.size;
+    let mut rgb = vec![0u8; 3 * w as usize * h as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, figure.size).into_drawing_area();
+        draw_figure(figure, root, &png_name)?;
+    }
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, figure.size).into_drawing_area();
+        draw_figure(figure, root, &svg_name)?;
+    }
+    Ok(Rendered {
+        png: encode_png(&rgb, figure.size, &png_name)?,
+        svg,
+    })
+}
+
+/// PNG bytes of an RGB buffer.
+fn encode_png(rgb: &[u8], (w, h): (u32, u32), name: &Path) -> Result<Vec<u8>, PlotError> {
+    let err = |e: png::EncodingError| PlotError::Draw {
+        path: name.to_owned(),
+        message: e.to_string(),
+    };
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Best);
+        enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+        let mut writer = enc.write_header().map_err(err)?;
+        writer.write_image_data(rgb).map_err(err)?;
+    }
+    Ok(bytes)
 }
 
 fn validate(figure: &Figure, path: &Path) -> Result<(), PlotError> {

@@ -8,16 +8,16 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::output::write_json;
+use super::frc::check_omega_range;
+use super::output::{check_name, OutputSet};
 use super::StudyError;
 use crate::continuation::{ContinuationOptions, EndReason, EventKind as CEvent};
 use crate::hb::augmented::{condition_curve, Condition, CurvePoint};
 use crate::hb::fold::{fold_curve, FoldPoint};
 use crate::hb::{frequency_response, FrcRequest, Harmonics, HbError, HbOptions};
 use crate::model::NondimIsolator;
-use crate::plot::{
-    render, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
-};
+use crate::numeric::Num;
+use crate::plot::{Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::EventKind;
 
 /// The second parameter of a map.
@@ -78,6 +78,79 @@ pub struct BifurcationSpec {
     pub harmonics: usize,
 }
 
+/// Where the largest |Y| over the stable responses first reaches a level as the parameter
+/// grows: the minimum of the parameter along the level curve restricted to stable responses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Threshold {
+    /// The parameter's value.
+    pub q: f64,
+    /// The frequency there.
+    pub omega: f64,
+    /// Which side reaches the level: "upper" (y_max = level) or "lower" (y_min = -level).
+    pub side: String,
+    /// What the point is.
+    pub case: ThresholdCase,
+    /// True if it was located to the continuation's event tolerance.
+    pub located: bool,
+}
+
+/// What kind of point a threshold is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThresholdCase {
+    /// A turning point of the level curve in the parameter on its stable part: there the
+    /// largest |Y| is an interior maximum along the response.
+    InteriorTurningPoint,
+    /// The stable part of the level curve ends at a fold of the response.
+    Fold,
+    /// The stable part ends at a period doubling of the response.
+    PeriodDoubling,
+    /// The level curve's stable part reaches the end of the parameter range.
+    RangeEnd,
+}
+
+/// The threshold on one traced level curve: the lowest parameter among its located turning
+/// points on stable responses, the located ends of its stable parts, and its stable ends.
+pub fn level_threshold<E: std::error::Error>(
+    curve: &crate::continuation::Branch<CurvePoint, E>,
+    side: &str,
+) -> Option<Threshold> {
+    use crate::hb::augmented::{FOLD, PERIOD_DOUBLING};
+    let mut candidates: Vec<Threshold> = Vec::new();
+    let at = |p: &crate::continuation::Point<CurvePoint>, case, located| Threshold {
+        q: p.p,
+        omega: p.info.omega,
+        side: side.to_owned(),
+        case,
+        located,
+    };
+    // A stability boundary counts where a stable part of the curve ends (one side stable).
+    let bounds_stable = |after: usize| {
+        let side = |i: usize| curve.points.get(i).is_some_and(|p| p.info.stable);
+        side(after) || side(after + 1)
+    };
+    for e in &curve.events {
+        let case = match e.kind {
+            CEvent::Fold if e.point.info.stable => ThresholdCase::InteriorTurningPoint,
+            CEvent::Monitor(FOLD) if bounds_stable(e.after) => ThresholdCase::Fold,
+            CEvent::Monitor(PERIOD_DOUBLING) if bounds_stable(e.after) => {
+                ThresholdCase::PeriodDoubling
+            }
+            _ => continue,
+        };
+        candidates.push(at(&e.point, case, e.converged));
+    }
+    for p in [curve.points.first(), curve.points.last()]
+        .into_iter()
+        .flatten()
+    {
+        if p.info.stable && matches!(curve.end, EndReason::ParameterBound) {
+            candidates.push(at(p, ThresholdCase::RangeEnd, true));
+        }
+    }
+    candidates.into_iter().min_by(|a, b| a.q.total_cmp(&b.q))
+}
+
 /// The map's data.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BifurcationMap {
@@ -91,11 +164,13 @@ pub struct BifurcationMap {
     pub end: String,
     /// The period-doubling curve.
     pub period_doubling_curve: Vec<CurvePoint>,
-    /// The curve on which the response reaches the stroke level.
+    /// The curve on which the response reaches the stroke level on the upper side (y_max).
     pub stroke_curve: Vec<CurvePoint>,
-    /// The smallest parameter at which a stable response reaches the stroke level (value,
-    /// Omega).
-    pub stroke_reached: Option<(f64, f64)>,
+    /// The same on the lower side (y_min = -level).
+    pub stroke_curve_lower: Vec<CurvePoint>,
+    /// The smallest parameter at which a stable response reaches the stroke level, located
+    /// on the level curves (|Y| = level on either side).
+    pub stroke_reached: Option<Threshold>,
     /// Rows of the parameter (cell centres).
     pub fe: Vec<f64>,
     /// Columns of Omega (cell centres).
@@ -109,100 +184,131 @@ fn model(s: &BifurcationSpec, q: f64) -> Result<NondimIsolator, HbError> {
         Parameter::Fe => (s.mu_in, q),
         Parameter::MuIn => (q, s.f_e),
     };
-    NondimIsolator::crank(mu, s.xi, s.l_ratio, s.xb0_ratio, fe).map_err(|e| {
-        HbError::InvalidOption {
-            field: "model",
-            value: q,
-            allowed: if e.to_string().contains("f_e") {
-                "f_e > 0"
-            } else {
-                "a valid crank isolator (see the message of `crank frc` with these values)"
-            },
+    Ok(NondimIsolator::crank(mu, s.xi, s.l_ratio, s.xb0_ratio, fe)?)
+}
+
+impl BifurcationSpec {
+    /// Checks the spec (each key with its allowed range) before any work.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        if self.kind != "bifurcation_map" {
+            return Err(StudyError::invalid(
+                "kind",
+                format!("{:?}", self.kind),
+                "\"bifurcation_map\"",
+            ));
         }
-    })
-}
-
-fn solver(context: &str, e: impl std::fmt::Display) -> StudyError {
-    StudyError::Solver {
-        context: context.into(),
-        message: e.to_string(),
+        check_name("name", &self.name)?;
+        let pair = |a: [f64; 2]| format!("[{}, {}]", Num(a[0]), Num(a[1]));
+        let [a, b] = self.range;
+        if !(a > 0.0 && b > a && b.is_finite()) {
+            return Err(StudyError::invalid(
+                "range",
+                pair(self.range),
+                "[lo, hi] with 0 < lo < hi",
+            ));
+        }
+        if !(self.start >= a && self.start <= b) {
+            return Err(StudyError::invalid(
+                "start",
+                Num(self.start),
+                format!("inside `range` = {}", pair(self.range)),
+            ));
+        }
+        let [wa, wb] = self.omega_range;
+        check_omega_range("omega_range[0]", wa, "omega_range[1]", wb)?;
+        if !(2..=400).contains(&self.cells) {
+            return Err(StudyError::invalid("cells", self.cells, "[2, 400]"));
+        }
+        if !(2..=2000).contains(&self.omega_cells) {
+            return Err(StudyError::invalid(
+                "omega_cells",
+                self.omega_cells,
+                "[2, 2000]",
+            ));
+        }
+        if !(1..=256).contains(&self.harmonics) {
+            return Err(StudyError::invalid("harmonics", self.harmonics, "[1, 256]"));
+        }
+        if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 0.5) {
+            return Err(StudyError::invalid(
+                "dead_point_margin",
+                Num(self.dead_point_margin),
+                "[0, 0.5) (a fraction of the crank radius)",
+            ));
+        }
+        let usable = 1.0 - self.dead_point_margin;
+        if !(self.stroke_level > 0.0 && self.stroke_level < usable) {
+            return Err(StudyError::invalid(
+                "stroke_level",
+                Num(self.stroke_level),
+                format!(
+                    "(0, {}): |Y| inside the usable stroke 1 - dead_point_margin",
+                    Num(usable)
+                ),
+            ));
+        }
+        // The model at both ends of the range and at the start.
+        for (key, q) in [("range[0]", a), ("range[1]", b), ("start", self.start)] {
+            model(self, q)
+                .map_err(|e| StudyError::solver(format!("the isolator at `{key}`"), e))?;
+        }
+        Ok(())
     }
 }
 
-/// Checks the spec (each field with its allowed range).
-fn check(s: &BifurcationSpec, path: &Path) -> Result<(), StudyError> {
-    let bad = |m: String| {
-        Err(StudyError::Spec {
-            path: path.to_owned(),
-            message: m,
-        })
-    };
-    if s.kind != "bifurcation_map" {
-        return bad(format!("`kind` = {:?} must be \"bifurcation_map\"", s.kind));
-    }
-    let [a, b] = s.range;
-    if !(a > 0.0 && b > a && b.is_finite()) {
-        return bad(format!(
-            "`range` = {:?} must be [lo, hi] with 0 < lo < hi",
-            s.range
-        ));
-    }
-    if !(s.start >= a && s.start <= b) {
-        return bad(format!("`start` = {} must lie in `range`", s.start));
-    }
-    let [a, b] = s.omega_range;
-    if !(a > 0.0 && b > a && b.is_finite()) {
-        return bad(format!(
-            "`omega_range` = {:?} must be [lo, hi] with 0 < lo < hi",
-            s.omega_range
-        ));
-    }
-    if !(2..=400).contains(&s.cells) || !(2..=2000).contains(&s.omega_cells) {
-        return bad("`cells` must be in [2, 400] and `omega_cells` in [2, 2000]".into());
-    }
-    if !(1..=256).contains(&s.harmonics) {
-        return bad(format!("`harmonics` = {} must be in [1, 256]", s.harmonics));
-    }
-    model(s, s.start).map_err(|e| solver("model", e))?;
-    Ok(())
-}
-
-/// Computes the map.
-pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, StudyError> {
-    check(s, path)?;
+/// The fixed-H options and the request every response of a map uses.
+fn setup(s: &BifurcationSpec) -> (HbOptions, FrcRequest, ContinuationOptions) {
     let opts = HbOptions {
         harmonics: Harmonics::Fixed(s.harmonics),
         ..HbOptions::default()
     };
-    let req = |_: f64| FrcRequest {
+    let req = FrcRequest {
         omega_min: 0.1,
         omega_max: 10.0,
         dead_point_margin: s.dead_point_margin,
         starts: Vec::new(),
     };
-    // The fold of the response at `start`.
-    let m0 = model(s, s.start).map_err(|e| solver("model", e))?;
-    let r0 = frequency_response(&m0, &req(s.start), &opts)
-        .map_err(|e| solver("frequency response", e))?;
+    let copts = ContinuationOptions {
+        max_step: 0.05,
+        ..ContinuationOptions::default()
+    };
+    (opts, req, copts)
+}
+
+/// The one-parameter response at `start`, from which every curve starts.
+fn start_response(
+    s: &BifurcationSpec,
+) -> Result<(NondimIsolator, crate::response::FrequencyResponse), StudyError> {
+    let (opts, req, _) = setup(s);
+    let m0 = model(s, s.start).map_err(|e| StudyError::solver("the isolator at `start`", e))?;
+    let r0 = frequency_response(&m0, &req, &opts)
+        .map_err(|e| StudyError::solver("the frequency response at `start`", e))?;
+    Ok((m0, r0))
+}
+
+/// A fold curve's points, its turning points in the parameter (value, Omega) and how its two
+/// halves ended.
+type FoldCurve = (Vec<FoldPoint>, Vec<(f64, f64)>, String);
+
+/// The fold curve through the start response's fold, both ways.
+fn fold_curve_both_ways(
+    s: &BifurcationSpec,
+    r0: &crate::response::FrequencyResponse,
+    limits: Option<(f64, f64)>,
+) -> Result<FoldCurve, StudyError> {
+    let (.., copts) = setup(s);
     let fold = r0
         .branches
         .iter()
         .flat_map(|b| b.events.iter())
         .find(|e| e.kind == EventKind::Fold && !e.state.is_empty())
         .ok_or_else(|| {
-            solver(
-                "fold curve",
-                format!(
-                    "the response at the start value {} has no fold to start from",
-                    s.start
-                ),
+            StudyError::invalid(
+                "start",
+                Num(s.start),
+                "a value at which the frequency response has a fold to start the fold curve from",
             )
         })?;
-    let limits = req(s.start).limits(&m0);
-    let copts = ContinuationOptions {
-        max_step: 0.05,
-        ..ContinuationOptions::default()
-    };
     let trace = |dir: f64| {
         fold_curve(
             |q| model(s, q),
@@ -215,7 +321,7 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
             limits,
             &copts,
         )
-        .map_err(|e| solver("fold curve", e))
+        .map_err(|e| StudyError::solver("the fold curve", e))
     };
     let (down, up) = (trace(-1.0)?, trace(1.0)?);
     let mut curve: Vec<FoldPoint> = up.points.iter().rev().map(|p| p.info.clone()).collect();
@@ -227,16 +333,32 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
         .filter(|e| e.kind == CEvent::Fold)
         .map(|e| (e.point.p, e.point.info.omega))
         .collect();
-    let cusp = turns.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
     let describe = |e: &EndReason<HbError>| match e {
         EndReason::ParameterBound => "parameter bound".to_owned(),
         EndReason::Terminal { .. } => "dead-point margin".to_owned(),
         EndReason::MaxPoints => "point limit".to_owned(),
         EndReason::Failure { p, cause, .. } => format!("failed at {p}: {cause}"),
     };
-    // Period doubling and stroke curves, from the response at `start`, both ways.
-    let both = |condition: Condition, x: &[f64], omega: f64| -> Vec<CurvePoint> {
-        let run = |dir: f64| {
+    let end = format!("down: {}; up: {}", describe(&down.end), describe(&up.end));
+    Ok((curve, turns, end))
+}
+
+/// A condition curve traced both ways from (x, Omega) at `start`: every point in order, and
+/// each half as traced.
+fn condition_both_ways(
+    s: &BifurcationSpec,
+    condition: Condition,
+    x: &[f64],
+    omega: f64,
+    limits: Option<(f64, f64)>,
+) -> (
+    Vec<CurvePoint>,
+    Vec<crate::continuation::Branch<CurvePoint, HbError>>,
+) {
+    let (.., copts) = setup(s);
+    let halves: Vec<_> = [1.0, -1.0]
+        .into_iter()
+        .filter_map(|dir| {
             condition_curve(
                 |q| model(s, q),
                 s.harmonics,
@@ -249,38 +371,69 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
                 limits,
                 &copts,
             )
-            .map(|b| b.points.into_iter().map(|p| p.info).collect::<Vec<_>>())
-            .unwrap_or_default()
-        };
-        let mut c: Vec<CurvePoint> = run(1.0).into_iter().rev().collect();
-        c.extend(run(-1.0).into_iter().skip(1));
-        c
-    };
-    let pd = r0
-        .branches
-        .iter()
-        .flat_map(|b| b.events.iter())
-        .find(|e| e.kind == EventKind::PeriodDoubling && !e.state.is_empty());
-    let period_doubling_curve = pd.map_or_else(Vec::new, |e| {
-        both(Condition::PeriodDoubling, &e.state, e.omega)
-    });
-    // The first point of a stable part whose y_max crosses the stroke level.
+            .ok()
+            .map(|b| (dir, b))
+        })
+        .collect();
+    let mut points: Vec<CurvePoint> = Vec::new();
+    for (dir, b) in &halves {
+        let pts = b.points.iter().map(|p| p.info.clone());
+        if *dir > 0.0 {
+            points = pts.rev().collect();
+        } else {
+            points.extend(pts.skip(1));
+        }
+    }
+    (points, halves.into_iter().map(|(_, b)| b).collect())
+}
+
+/// The level curves |Y| = level on either side (y_max = level, y_min = -level), each from the
+/// first stable point of the start response where it crosses the level, and the threshold:
+/// the lower of the two sides' [`level_threshold`]s.
+fn level_curves(
+    s: &BifurcationSpec,
+    r0: &crate::response::FrequencyResponse,
+    limits: Option<(f64, f64)>,
+) -> ([Vec<CurvePoint>; 2], Option<Threshold>) {
     let level = s.stroke_level;
-    let crossing = r0.branches.iter().find_map(|b| {
-        b.points
-            .windows(2)
-            .find(|w| (w[0].y_max - level) * (w[1].y_max - level) <= 0.0 && w[0].stable)
-            .map(|w| (w[0].state.clone(), w[0].omega))
-    });
-    let stroke_curve = crossing.map_or_else(Vec::new, |(x, w)| {
-        both(Condition::Stroke { level, upper: true }, &x, w)
-    });
-    let stroke_reached = stroke_curve
-        .iter()
-        .filter(|p| p.stable)
-        .min_by(|a, b| a.q.total_cmp(&b.q))
-        .map(|p| (p.q, p.omega));
-    // Region counts on the grid.
+    let mut curves: [Vec<CurvePoint>; 2] = [Vec::new(), Vec::new()];
+    let mut reached: Option<Threshold> = None;
+    for (k, upper) in [true, false].into_iter().enumerate() {
+        let reach = |p: &crate::response::ResponsePoint| if upper { p.y_max } else { -p.y_min };
+        let crossing = r0.branches.iter().find_map(|b| {
+            b.points
+                .windows(2)
+                .find(|w| (reach(&w[0]) - level) * (reach(&w[1]) - level) <= 0.0 && w[0].stable)
+                .map(|w| (w[0].state.clone(), w[0].omega))
+        });
+        let Some((x, w)) = crossing else { continue };
+        let (points, halves) =
+            condition_both_ways(s, Condition::Stroke { level, upper }, &x, w, limits);
+        curves[k] = points;
+        let side = if upper { "upper" } else { "lower" };
+        for t in halves.iter().filter_map(|b| level_threshold(b, side)) {
+            if reached.as_ref().is_none_or(|r| t.q < r.q) {
+                reached = Some(t);
+            }
+        }
+    }
+    (curves, reached)
+}
+
+/// The smallest parameter at which a stable response first reaches the study's stroke level.
+pub fn stroke_threshold(s: &BifurcationSpec) -> Result<Option<Threshold>, StudyError> {
+    s.validate()?;
+    let (m0, r0) = start_response(s)?;
+    let (_, req, _) = setup(s);
+    Ok(level_curves(s, &r0, req.limits(&m0)).1)
+}
+
+/// Stable periodic responses per cell of the (Omega, parameter) grid: rows of the parameter
+/// (cell centres), columns of Omega, counts.
+type Counts = (Vec<f64>, Vec<f64>, Vec<Vec<u32>>);
+
+fn region_counts(s: &BifurcationSpec) -> Counts {
+    let (opts, req, _) = setup(s);
     let cell = |r: [f64; 2], n: usize, i: usize| r[0] + (r[1] - r[0]) * (i as f64 + 0.5) / n as f64;
     let fe: Vec<f64> = (0..s.cells).map(|j| cell(s.range, s.cells, j)).collect();
     let omega: Vec<f64> = (0..s.omega_cells)
@@ -292,7 +445,7 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
             let Ok(m) = model(s, f) else {
                 return vec![0; omega.len()];
             };
-            let Ok(r) = frequency_response(&m, &req(f), &opts) else {
+            let Ok(r) = frequency_response(&m, &req, &opts) else {
                 return vec![0; omega.len()];
             };
             let ranges: Vec<(f64, f64)> =
@@ -303,14 +456,36 @@ pub fn compute(s: &BifurcationSpec, path: &Path) -> Result<BifurcationMap, Study
                 .collect()
         })
         .collect();
+    (fe, omega, counts)
+}
+
+/// Computes the map.
+pub fn compute(s: &BifurcationSpec) -> Result<BifurcationMap, StudyError> {
+    s.validate()?;
+    let (m0, r0) = start_response(s)?;
+    let (_, req, _) = setup(s);
+    let limits = req.limits(&m0);
+    let (curve, turns, end) = fold_curve_both_ways(s, &r0, limits)?;
+    let cusp = turns.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
+    let pd = r0
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .find(|e| e.kind == EventKind::PeriodDoubling && !e.state.is_empty());
+    let period_doubling_curve = pd.map_or_else(Vec::new, |e| {
+        condition_both_ways(s, Condition::PeriodDoubling, &e.state, e.omega, limits).0
+    });
+    let ([upper, lower], stroke_reached) = level_curves(s, &r0, limits);
+    let (fe, omega, counts) = region_counts(s);
     Ok(BifurcationMap {
         fold_curve: curve,
         period_doubling_curve,
-        stroke_curve,
+        stroke_curve: upper,
+        stroke_curve_lower: lower,
         stroke_reached,
         cusp,
         turning_points: turns,
-        end: format!("down: {}; up: {}", describe(&down.end), describe(&up.end)),
+        end,
         fe,
         omega,
         counts,
@@ -360,9 +535,18 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
         LineStyle::Dotted,
         m.stroke_curve.iter().map(|c| (c.omega, c.q)).collect(),
     );
-    if let Some((q, w)) = m.stroke_reached {
+    p.add_line(
+        None,
+        2,
+        LineStyle::Dotted,
+        m.stroke_curve_lower
+            .iter()
+            .map(|c| (c.omega, c.q))
+            .collect(),
+    );
+    if let Some(t) = &m.stroke_reached {
         p.markers.push(Marker {
-            at: (w, q),
+            at: (t.omega, t.q),
             kind: MarkerKind::DeadPoint,
             colour: 2,
         });
@@ -401,12 +585,10 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
 }
 
 /// Runs the study: `<out>/<name>.png|svg` and `<out>/data/<name>.json`.
-pub fn run(s: &BifurcationSpec, path: &Path, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
-    let map = compute(s, path)?;
-    let mut written = Vec::new();
-    let p = out.join("data").join(format!("{}.json", s.name));
-    write_json(&p, &map)?;
-    written.push(p);
-    written.extend(render(&figure(s, &map), &out.join(&s.name))?);
-    Ok(written)
+pub fn run(s: &BifurcationSpec, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
+    let map = compute(s)?;
+    let mut set = OutputSet::new(out);
+    set.json(format!("data/{}.json", s.name), &map)?;
+    set.figure(&s.name, &figure(s, &map))?;
+    set.commit()
 }

@@ -172,24 +172,19 @@ pub fn check(
     hz: f64,
 ) -> Result<CrankAngleCheck, StudyError> {
     if !(census.0 > 0.0 && census.1 > census.0 && census.1.is_finite()) {
-        return Err(StudyError::Solver {
-            context: "crank-angle check".into(),
-            message: format!(
-                "census range [{}, {}] must have 0 < lo < hi",
-                census.0, census.1
-            ),
-        });
+        return Err(StudyError::invalid(
+            "census",
+            format!("[{}, {}]", census.0, census.1),
+            "[lo, hi] with 0 < lo < hi",
+        ));
     }
     let (c_lo, c_hi) = census;
-    let solver = |e: sweep::SweepError| StudyError::Solver {
-        context: "crank-angle check".into(),
-        message: e.to_string(),
-    };
+    let solver = |e: sweep::SweepError| StudyError::solver("the crank-angle check", e);
     let integrators = [
         (
             "rk4, 200 steps per period",
             Integrator::Rk4 {
-                steps_per_period: 200,
+                steps_per_period: Some(200),
             },
         ),
         ("dopri5, rtol 1e-12", Integrator::Adaptive { rtol: 1e-12 }),

@@ -7,17 +7,18 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::output::{write_csv, write_json};
+use super::output::{check_name, OutputSet};
 use super::StudyError;
 use crate::continuation;
 use crate::model::classic_transmissibility;
+use crate::numeric::Num;
 use crate::optimise::evaluate::{CriticalKind, Functional};
 use crate::optimise::{
     self, evaluate, Bounds, Design, DesignProblem, Evaluation, IsolatorSpec, Limits,
     OptimiseOptions,
 };
 use crate::periodic::FrcRequest;
-use crate::plot::{render, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
 use crate::shooting::{self, ShootingOptions, ShootingProblem};
 
@@ -48,23 +49,82 @@ fn default_name() -> String {
     "design".into()
 }
 
+/// Most starts of the multi-start optimiser.
+pub const MAX_STARTS: usize = 256;
+/// Most SQP iterations per start.
+pub const MAX_SQP_ITERATIONS: usize = 10_000;
+
 impl DesignSpec {
     /// The checked design problem.
     pub fn problem(&self) -> Result<DesignProblem, StudyError> {
-        let err = |e: optimise::OptimiseError| StudyError::Solver {
-            context: "design problem".into(),
-            message: e.to_string(),
-        };
+        let err = |e: optimise::OptimiseError| StudyError::solver("the design problem", e);
         if let Some(k) = &self.kind {
             if k != "design" {
-                return Err(StudyError::Solver {
-                    context: "design problem".into(),
-                    message: format!("`kind` = {k:?}: a design study has kind \"design\""),
-                });
+                return Err(StudyError::invalid(
+                    "kind",
+                    format!("{k:?}"),
+                    "\"design\" (a design study)",
+                ));
             }
         }
         let iso = self.isolator.resolve().map_err(err)?;
         DesignProblem::new(iso, self.bounds, self.limits).map_err(err)
+    }
+
+    /// Checks every key before any work: the problem, the band (in the Omega range every
+    /// solver accepts), the baseline and initial designs (which the model must describe), and
+    /// the optimiser's counts.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        check_name("name", &self.name)?;
+        let problem = self.problem()?;
+        let (lo, hi) = problem.isolator.band_omega();
+        let f0 = problem.isolator.omega0() / std::f64::consts::TAU;
+        let (a, b) = super::frc::OMEGA_RANGE;
+        if !(lo >= a && hi <= b) {
+            return Err(StudyError::invalid(
+                "isolator.band_hz",
+                format!(
+                    "[{}, {}]",
+                    Num(self.isolator.band_hz[0]),
+                    Num(self.isolator.band_hz[1])
+                ),
+                format!(
+                    "within [{}, {}] Hz: 1e-3 to 1e3 times the natural frequency {} Hz",
+                    Num(a * f0),
+                    Num(b * f0),
+                    Num(f0)
+                ),
+            ));
+        }
+        problem
+            .check_design(&self.baseline)
+            .map_err(|source| StudyError::model("the baseline design (`baseline`)", source))?;
+        for (i, d) in self.optimiser.initial.iter().enumerate() {
+            problem.check_design(d).map_err(|source| {
+                StudyError::model(
+                    format!("the initial design `optimiser.initial[{i}]`"),
+                    source,
+                )
+            })?;
+        }
+        let o = &self.optimiser;
+        if !(1..=MAX_STARTS).contains(&o.starts) {
+            return Err(StudyError::invalid(
+                "optimiser.starts",
+                o.starts,
+                "[1, 256]",
+            ));
+        }
+        if !(1..=MAX_SQP_ITERATIONS).contains(&o.sqp.max_iterations) {
+            return Err(StudyError::invalid(
+                "optimiser.sqp.max_iterations",
+                o.sqp.max_iterations,
+                "[1, 10000]",
+            ));
+        }
+        o.evaluation
+            .validate()
+            .map_err(|e| StudyError::solver("the evaluation options", e))
     }
 }
 
@@ -253,11 +313,8 @@ pub struct Summary {
     pub seconds: f64,
 }
 
-fn solver(context: &str, e: impl std::fmt::Display) -> StudyError {
-    StudyError::Solver {
-        context: context.into(),
-        message: e.to_string(),
-    }
+fn solver(context: &str, e: impl Into<super::SolverError>) -> StudyError {
+    StudyError::solver(context, e)
 }
 
 /// The report of an evaluated design.
@@ -479,7 +536,7 @@ pub fn sweep_check(problem: &DesignProblem, e: &Evaluation) -> Result<SweepCheck
             direction,
             start: Start::Continue,
             integrator: Integrator::Rk4 {
-                steps_per_period: 200,
+                steps_per_period: Some(200),
             },
             dead_point_margin: margin,
             ..SweepOptions::default()
@@ -772,9 +829,22 @@ pub fn run_design(
     tick: &(dyn Fn() + Sync),
 ) -> Result<(Summary, Vec<PathBuf>), StudyError> {
     let t0 = Instant::now();
+    spec.validate()?;
+    check_name("name", &spec.name)?;
     let problem = spec.problem()?;
     let opt = optimise::optimise(&problem, &spec.optimiser, tick)
-        .map_err(|e| solver("optimisation", e))?;
+        .map_err(|e| solver("the optimisation", e))?;
+    if !opt.feasible {
+        let r = &opt.best.best;
+        return Err(solver(
+            "the optimisation",
+            optimise::OptimiseError::NoFeasibleDesign {
+                limit: r.worst_limit.clone(),
+                violation: r.max_violation,
+                starts: opt.outcomes.len(),
+            },
+        ));
+    }
     let optimum = &opt.best.best;
     let z_base = problem.scaled(&spec.baseline);
     let baseline = evaluate(&problem, &z_base, &spec.optimiser.evaluation)
@@ -832,10 +902,8 @@ pub fn run_design(
         best_start: opt.best_start,
         seconds: t0.elapsed().as_secs_f64(),
     };
-    let mut written = Vec::new();
-    let path = out.join("summary.json");
-    write_json(&path, &summary)?;
-    written.push(path);
+    let mut set = OutputSet::new(out);
+    set.json("summary.json", &summary)?;
     let rows: Vec<HistoryRow> = opt
         .outcomes
         .iter()
@@ -854,10 +922,9 @@ pub fn run_design(
             })
         })
         .collect();
-    let path = out.join(format!("{}_history.csv", spec.name));
-    write_csv(&path, &rows)?;
-    written.push(path);
-    written.extend(render(
+    set.csv(format!("{}_history.csv", spec.name), &rows)?;
+    set.figure(
+        &format!("{}_frc", spec.name),
         &frc_figure(
             &problem,
             optimum,
@@ -865,11 +932,11 @@ pub fn run_design(
             classic_mu,
             &summary.crank_angle_check,
         ),
-        &out.join(format!("{}_frc", spec.name)),
-    )?);
-    written.extend(render(
+    )?;
+    set.figure(
+        &format!("{}_convergence", spec.name),
         &convergence_figure(&opt),
-        &out.join(format!("{}_convergence", spec.name)),
-    )?);
+    )?;
+    let written = set.commit()?;
     Ok((summary, written))
 }

@@ -9,12 +9,11 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::design::DesignSpec;
-use super::output::{write_csv, write_json};
+use super::output::{check_name, OutputSet};
 use super::{read_spec, StudyError};
+use crate::numeric::Num;
 use crate::optimise::{self, Design, DesignProblem};
-use crate::plot::{
-    render, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
-};
+use crate::plot::{Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 
 /// One axis of the grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -72,10 +71,10 @@ pub struct Cell {
     pub x: f64,
     /// y value (SI).
     pub y: f64,
-    /// Peak TR (NaN if the design could not be evaluated).
-    pub peak_tr: f64,
-    /// Normalised violations (<= 0 holds) of each limit, in [`LIMITS`] order (NaN if unknown).
-    pub violations: Vec<f64>,
+    /// Peak TR (none if the design could not be evaluated).
+    pub peak_tr: Option<f64>,
+    /// Normalised violations (<= 0 holds) of each limit, in [`LIMITS`] order (none if unknown).
+    pub violations: Vec<Option<f64>>,
     /// Every limit holds.
     pub feasible: bool,
     /// Why the cell could not be evaluated.
@@ -138,52 +137,71 @@ fn spec_error(path: &Path, message: String) -> StudyError {
     }
 }
 
+/// Everything a design-space map needs, resolved from its file: the design study, its
+/// problem, the fixed design and the optimum's peak TR (when read from a summary).
+pub struct Resolved {
+    /// The design study mapped.
+    pub design: DesignSpec,
+    /// Its problem.
+    pub problem: DesignProblem,
+    /// The fixed values of the other variables.
+    pub fixed: Design,
+    /// The optimum's peak TR.
+    pub optimum_tr: Option<f64>,
+}
+
 impl DesignSpaceSpec {
-    /// Reads the problem and the fixed design; checks the axes.
-    pub fn resolve(
-        &self,
-        path: &Path,
-    ) -> Result<(DesignSpec, DesignProblem, Design, Option<f64>), StudyError> {
+    /// Checks the keys that need no other file.
+    fn check_axes(&self) -> Result<(), StudyError> {
         if self.kind != "design_space" {
-            return Err(spec_error(
-                path,
-                format!("`kind` = {:?} must be \"design_space\"", self.kind),
+            return Err(StudyError::invalid(
+                "kind",
+                format!("{:?}", self.kind),
+                "\"design_space\"",
             ));
         }
+        check_name("name", &self.name)?;
         for (axis, a) in [("x", &self.x), ("y", &self.y)] {
             if var_index(&a.variable).is_none() {
-                return Err(spec_error(
-                    path,
-                    format!(
-                        "`{axis}.variable` = {:?} is not one of r, l, R, m0, x_b0",
-                        a.variable
-                    ),
+                return Err(StudyError::invalid(
+                    format!("{axis}.variable"),
+                    format!("{:?}", a.variable),
+                    "one of r, l, R, m0, x_b0",
                 ));
             }
             if !(a.range[0].is_finite() && a.range[1].is_finite() && a.range[1] > a.range[0]) {
-                return Err(spec_error(
-                    path,
-                    format!(
-                        "`{axis}.range` = {:?} must be [lo, hi] with lo < hi",
-                        a.range
-                    ),
+                return Err(StudyError::invalid(
+                    format!("{axis}.range"),
+                    format!("[{}, {}]", Num(a.range[0]), Num(a.range[1])),
+                    "[lo, hi] with lo < hi",
                 ));
             }
             if !(2..=400).contains(&a.cells) {
-                return Err(spec_error(
-                    path,
-                    format!("`{axis}.cells` = {} must be in [2, 400]", a.cells),
+                return Err(StudyError::invalid(
+                    format!("{axis}.cells"),
+                    a.cells,
+                    "[2, 400]",
                 ));
             }
         }
         if self.x.variable == self.y.variable {
-            return Err(spec_error(
-                path,
-                "`x.variable` and `y.variable` must differ".into(),
+            return Err(StudyError::invalid(
+                "y.variable",
+                format!("{:?}", self.y.variable),
+                "a variable other than `x.variable`",
             ));
         }
+        Ok(())
+    }
+
+    /// Reads the problem and the fixed design, checking every key (the fixed design must be
+    /// one the model can describe), before any work.
+    pub fn resolve(&self, path: &Path) -> Result<Resolved, StudyError> {
+        self.check_axes()?;
         let base = path.parent().unwrap_or(Path::new("."));
-        let design: DesignSpec = read_spec(&base.join(&self.problem))?;
+        let design_path = base.join(&self.problem);
+        let design: DesignSpec = read_spec(&design_path)?;
+        design.validate().map_err(|e| e.in_file(&design_path))?;
         let problem = design.problem()?;
         let (fixed, optimum_tr) = match (&self.fixed, &self.fixed_from) {
             (Some(d), None) => (*d, None),
@@ -197,14 +215,22 @@ impl DesignSpaceSpec {
                 (s.design, Some(s.peak_tr))
             }
             _ => {
-                return Err(spec_error(
-                    path,
-                    "give exactly one of `fixed` (a design) and `fixed_from` (a summary.json)"
-                        .into(),
+                return Err(StudyError::invalid(
+                    "fixed",
+                    "both or neither of `fixed` and `fixed_from`",
+                    "exactly one of `fixed` (a design) and `fixed_from` (a summary.json)",
                 ))
             }
         };
-        Ok((design, problem, fixed, optimum_tr))
+        problem
+            .check_design(&fixed)
+            .map_err(|source| StudyError::model("the fixed design (`fixed`)", source))?;
+        Ok(Resolved {
+            design,
+            problem,
+            fixed,
+            optimum_tr,
+        })
     }
 }
 
@@ -234,11 +260,12 @@ fn cell(
     p[var_index(&spec.y.variable).unwrap_or(1)] = y;
     let d = Design::from_array(p);
     let z = problem.scaled(&d);
-    let lin: Vec<f64> = problem
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let lin: Vec<Option<f64>> = problem
         .scaled_linear_constraints()
         .into_iter()
         .filter(|c| LIMITS.contains(&c.2))
-        .map(|(a, b, _)| (0..5).map(|k| a[k] * z[k]).sum::<f64>() - b)
+        .map(|(a, b, _)| finite((0..5).map(|k| a[k] * z[k]).sum::<f64>() - b))
         .collect();
     let blank = |error: String| Cell {
         index,
@@ -246,8 +273,8 @@ fn cell(
         j,
         x,
         y,
-        peak_tr: f64::NAN,
-        violations: [vec![f64::NAN; 4], lin.clone()].concat(),
+        peak_tr: None,
+        violations: [vec![None; 4], lin.clone()].concat(),
         feasible: false,
         error: Some(error),
     };
@@ -261,26 +288,27 @@ fn cell(
                 .fold(f64::NEG_INFINITY, f64::max)
                 / (hi - lo);
             let mut v = vec![
-                e.stroke.violation,
-                e.dead_point.violation,
-                e.force.violation,
-                if coverage.is_finite() { coverage } else { -1.0 },
+                finite(e.stroke.violation),
+                finite(e.dead_point.violation),
+                finite(e.force.violation),
+                Some(if coverage.is_finite() { coverage } else { -1.0 }),
             ];
             v.extend(lin.iter().copied());
             let tol = design.optimiser.sqp.feasibility_tolerance;
+            let holds = v.iter().all(|v| v.is_some_and(|v| v <= tol));
             Cell {
                 index,
                 i,
                 j,
                 x,
                 y,
-                peak_tr: e.peak_tr,
-                feasible: v.iter().all(|v| *v <= tol) && problem.linear_violation(&z).0 <= tol,
+                peak_tr: finite(e.peak_tr),
+                feasible: holds && problem.linear_violation(&z).0 <= tol,
                 violations: v,
                 error: None,
             }
         }
-        Err(e) => blank(e.to_string()),
+        Err(e) => blank(crate::study::error_chain(&e)),
     }
 }
 
@@ -326,7 +354,12 @@ pub fn run_design_space(
     mode: SpaceMode,
     tick: &(dyn Fn() + Sync),
 ) -> Result<Vec<PathBuf>, StudyError> {
-    let (design, problem, fixed, optimum_tr) = spec.resolve(path)?;
+    let Resolved {
+        design,
+        problem,
+        fixed,
+        optimum_tr,
+    } = spec.resolve(path)?;
     let total = spec.x.cells * spec.y.cells;
     let compute = |indices: Vec<usize>| -> Vec<Cell> {
         indices
@@ -349,15 +382,21 @@ pub fn run_design_space(
                 n,
                 cells,
             };
-            let p = shard_dir(out, &spec.name).join(format!("shard-{k}-of-{n}.json"));
-            write_json(&p, &shard)?;
-            return Ok(vec![p]);
+            let mut set = OutputSet::new(out);
+            set.json(
+                format!("{}_shards/shard-{k}-of-{n}.json", spec.name),
+                &shard,
+            )?;
+            return set.commit();
         }
         SpaceMode::Merge => merge(spec, &fixed, &shard_dir(out, &spec.name), total)?,
     };
     finish(spec, &fixed, optimum_tr, cells, out)
 }
 
+/// The cells of the complete shard set in `dir` (every k of one n, for this spec and fixed
+/// design). Shards of another n, or of another study, are left aside; if several sets are
+/// complete, the most recently written one is used.
 fn merge(
     spec: &DesignSpaceSpec,
     fixed: &Design,
@@ -368,7 +407,10 @@ fn merge(
         path: dir.to_owned(),
         source,
     })?;
-    let mut shards = Vec::new();
+    // n -> (shards, newest modification time)
+    let mut sets: std::collections::BTreeMap<usize, (Vec<Shard>, std::time::SystemTime)> =
+        Default::default();
+    let mut foreign = 0;
     for entry in read_dir.flatten() {
         let p = entry.path();
         if p.extension().and_then(|e| e.to_str()) != Some("json") {
@@ -381,33 +423,53 @@ fn merge(
         let s: Shard = serde_json::from_str(&text)
             .map_err(|e| spec_error(&p, format!("not a shard file: {e}")))?;
         if s.spec != *spec || s.fixed != *fixed {
-            return Err(spec_error(
-                &p,
-                "this shard belongs to a different study or fixed design".into(),
-            ));
+            foreign += 1;
+            continue;
         }
-        shards.push(s);
+        let time = entry
+            .metadata()
+            .and_then(|m| m.modified())
+            .unwrap_or(std::time::UNIX_EPOCH);
+        let e = sets
+            .entry(s.n)
+            .or_insert((Vec::new(), std::time::UNIX_EPOCH));
+        e.1 = e.1.max(time);
+        e.0.push(s);
     }
-    let n = shards.first().map_or(0, |s| s.n);
-    let mut have: Vec<usize> = shards.iter().filter(|s| s.n == n).map(|s| s.k).collect();
-    have.sort_unstable();
-    have.dedup();
-    let missing: Vec<usize> = (1..=n).filter(|k| !have.contains(k)).collect();
-    if n == 0 || !missing.is_empty() || shards.iter().any(|s| s.n != n) {
+    let missing = |n: usize, shards: &[Shard]| -> Vec<usize> {
+        (1..=n)
+            .filter(|k| !shards.iter().any(|s| s.k == *k))
+            .collect()
+    };
+    let complete = sets
+        .iter()
+        .filter(|(n, (shards, _))| missing(**n, shards).is_empty())
+        .max_by_key(|(_, (_, time))| *time)
+        .map(|(n, _)| *n);
+    let Some(n) = complete else {
+        let found: Vec<String> = sets
+            .iter()
+            .map(|(n, (shards, _))| format!("n = {n}: missing {:?}", missing(*n, shards)))
+            .collect();
         return Err(spec_error(
             dir,
             format!(
-                "shards incomplete: n = {n}, missing {missing:?} (all shards must use the same n)"
+                "no complete shard set for this study ({}; {foreign} shard files of another study or fixed design left aside)",
+                if found.is_empty() { "no shards".to_owned() } else { found.join("; ") }
             ),
         ));
-    }
+    };
+    let shards = sets.remove(&n).map(|s| s.0).unwrap_or_default();
     let mut cells: Vec<Cell> = shards.into_iter().flat_map(|s| s.cells).collect();
     cells.sort_by_key(|c| c.index);
     cells.dedup_by_key(|c| c.index);
     if cells.len() != total {
         return Err(spec_error(
             dir,
-            format!("shards hold {} of {total} cells", cells.len()),
+            format!(
+                "the shards of n = {n} hold {} of {total} cells",
+                cells.len()
+            ),
         ));
     }
     Ok(cells)
@@ -469,20 +531,24 @@ fn finish(
     };
     let mut tr = vec![vec![f64::NAN; nx]; ny];
     for c in &cells {
-        tr[c.j][c.i] = c.peak_tr;
+        tr[c.j][c.i] = c.peak_tr.unwrap_or(f64::NAN);
     }
     let best = cells
         .iter()
-        .filter(|c| c.feasible && c.peak_tr.is_finite())
-        .min_by(|a, b| a.peak_tr.total_cmp(&b.peak_tr));
+        .filter_map(|c| c.peak_tr.filter(|_| c.feasible).map(|t| (c, t)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(c, _)| c);
     let summary = SpaceSummary {
         fixed: *fixed,
         cells: cells.len(),
         feasible_cells: cells.iter().filter(|c| c.feasible).count(),
-        best_feasible_tr: best.map(|c| c.peak_tr),
+        best_feasible_tr: best.and_then(|c| c.peak_tr),
         best_feasible_at: best.map(|c| (c.x, c.y)),
         optimum_peak_tr: optimum_tr,
-        best_cell_vs_optimum: best.zip(optimum_tr).map(|(c, o)| c.peak_tr / o - 1.0),
+        best_cell_vs_optimum: best
+            .and_then(|c| c.peak_tr)
+            .zip(optimum_tr)
+            .map(|(t, o)| t / o - 1.0),
     };
     let mut panel = Panel::new(
         format!(
@@ -509,7 +575,7 @@ fn finish(
     for (k, name) in LIMITS.iter().enumerate() {
         let mut field = vec![vec![f64::NAN; nx]; ny];
         for c in &cells {
-            field[c.j][c.i] = c.violations.get(k).copied().unwrap_or(f64::NAN);
+            field[c.j][c.i] = c.violations.get(k).copied().flatten().unwrap_or(f64::NAN);
         }
         let segs = zero_contour(&xs, &ys, &field);
         for (m, s) in segs.into_iter().enumerate() {
@@ -545,7 +611,7 @@ fn finish(
     );
     let mut masked = vec![vec![f64::NAN; nx]; ny];
     for c in cells.iter().filter(|c| c.feasible) {
-        masked[c.j][c.i] = c.peak_tr;
+        masked[c.j][c.i] = c.peak_tr.unwrap_or(f64::NAN);
     }
     feasible_only.heat_map = panel.heat_map.clone().map(|h| HeatMap {
         values: masked,
@@ -569,16 +635,12 @@ fn finish(
         grid: (1, 2),
         size: (2000, 850),
     };
-    let mut written = Vec::new();
-    let p = out.join(format!("{}_cells.csv", spec.name));
+    let mut set = OutputSet::new(out);
     let rows: Vec<CellRow> = cells.iter().map(CellRow::from).collect();
-    write_csv(&p, &rows)?;
-    written.push(p);
-    let p = out.join(format!("{}_summary.json", spec.name));
-    write_json(&p, &summary)?;
-    written.push(p);
-    written.extend(render(&figure, &out.join(&spec.name))?);
-    Ok(written)
+    set.csv(format!("{}_cells.csv", spec.name), &rows)?;
+    set.json(format!("{}_summary.json", spec.name), &summary)?;
+    set.figure(&spec.name, &figure)?;
+    set.commit()
 }
 
 /// A cell as a CSV row.
@@ -588,21 +650,21 @@ struct CellRow {
     j: usize,
     x: f64,
     y: f64,
-    peak_tr: f64,
+    peak_tr: Option<f64>,
     feasible: bool,
-    stroke: f64,
-    dead_point: f64,
-    force: f64,
-    coverage: f64,
-    rod_crank_ratio: f64,
-    x_b0_upper: f64,
-    x_b0_lower: f64,
+    stroke: Option<f64>,
+    dead_point: Option<f64>,
+    force: Option<f64>,
+    coverage: Option<f64>,
+    rod_crank_ratio: Option<f64>,
+    x_b0_upper: Option<f64>,
+    x_b0_lower: Option<f64>,
     error: String,
 }
 
 impl From<&Cell> for CellRow {
     fn from(c: &Cell) -> Self {
-        let v = |k: usize| c.violations.get(k).copied().unwrap_or(f64::NAN);
+        let v = |k: usize| c.violations.get(k).copied().flatten();
         Self {
             i: c.i,
             j: c.j,

@@ -5,14 +5,16 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::output::{write_csv, write_json};
+use super::output::{check_name, OutputSet};
+use super::sweep::SweepSpec;
 use super::StudyError;
 use crate::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
 use crate::model::backbone::backbone_frequency;
 use crate::model::{classic_transmissibility, ForcedOscillator, NondimIsolator};
-use crate::plot::{render, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+use crate::numeric::Num;
+use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
-use crate::sweep::{self, Direction, SweepOptions, SweepResult};
+use crate::sweep::{Direction, SweepResult};
 
 /// Which inerter the isolator has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -39,7 +41,7 @@ pub enum Method {
 }
 
 /// Harmonics as written in a study or on the command line: a number or "auto".
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum HarmonicsChoice {
     /// A fixed number.
@@ -54,6 +56,42 @@ pub enum HarmonicsChoice {
 pub enum AutoWord {
     /// Choose H for the tolerance.
     Auto,
+}
+
+impl<'de> Deserialize<'de> for HarmonicsChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        const EXPECTED: &str = "a whole number in [1, 1024] or \"auto\"";
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = HarmonicsChoice;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(EXPECTED)
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Self::Value, E> {
+                usize::try_from(v)
+                    .map(HarmonicsChoice::Fixed)
+                    .map_err(|_| E::custom(format!("{v} is outside the allowed range: {EXPECTED}")))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Self::Value, E> {
+                match u64::try_from(v) {
+                    Ok(u) => self.visit_u64(u),
+                    Err(_) => Err(E::custom(format!(
+                        "{v} is outside the allowed range: {EXPECTED}"
+                    ))),
+                }
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+                if v == "auto" {
+                    Ok(HarmonicsChoice::Auto(AutoWord::Auto))
+                } else {
+                    Err(E::custom(format!(
+                        "{v:?} is outside the allowed range: {EXPECTED}"
+                    )))
+                }
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
 }
 
 impl Default for HarmonicsChoice {
@@ -158,13 +196,41 @@ impl Default for FrcSpec {
     }
 }
 
+/// The Omega range every command accepts: below it a period spans more than 6000 time units
+/// (integrations and monodromies grow without use), above it the inerter's inertia alone acts.
+pub const OMEGA_RANGE: (f64, f64) = (1e-3, 1e3);
+
+/// Checks a frequency range `[lo, hi]` given as the keys `lo_key`, `hi_key`.
+pub fn check_omega_range(lo_key: &str, lo: f64, hi_key: &str, hi: f64) -> Result<(), StudyError> {
+    let (a, b) = OMEGA_RANGE;
+    if !(lo.is_finite() && (a..b).contains(&lo)) {
+        return Err(StudyError::invalid(lo_key, Num(lo), "[1e-3, 1e3)"));
+    }
+    if !(hi.is_finite() && hi > lo && hi <= b) {
+        return Err(StudyError::invalid(
+            hi_key,
+            Num(hi),
+            format!("({}, 1e3], above `{lo_key}`", Num(lo)),
+        ));
+    }
+    Ok(())
+}
+
+/// Most extra starting points of one response.
+pub const MAX_STARTS: usize = 100;
+
 impl FrcSpec {
+    /// How messages name this response.
+    fn context(&self) -> String {
+        if self.label.is_empty() {
+            "the frequency response".into()
+        } else {
+            format!("the frequency response `{}`", self.label)
+        }
+    }
+
     /// The isolator, validated (each error names its field).
     pub fn isolator(&self) -> Result<NondimIsolator, StudyError> {
-        let ctx = |source| StudyError::Model {
-            context: format!("frequency response `{}`", self.label),
-            source,
-        };
         match self.inerter {
             InerterChoice::Crank => {
                 NondimIsolator::crank(self.mu_in, self.xi, self.l_ratio, self.xb0_ratio, self.fe)
@@ -172,27 +238,154 @@ impl FrcSpec {
             InerterChoice::Classic => NondimIsolator::classic(self.mu_in, self.xi, self.fe),
             InerterChoice::None => NondimIsolator::uncontrolled(self.xi, self.fe),
         }
-        .map_err(ctx)
+        .map_err(|source| StudyError::model(self.context(), source))
+    }
+
+    /// Checks every key against what can give a meaningful answer, before any work.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        let iso = self.isolator()?;
+        check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
+        if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 0.5) {
+            return Err(StudyError::invalid(
+                "dead_point_margin",
+                Num(self.dead_point_margin),
+                "[0, 0.5) (a fraction of the crank radius)",
+            ));
+        }
+        self.hb_options()?;
+        self.check_coordinate()?;
+        self.check_starts()?;
+        self.check_rest(&iso)
+    }
+
+    /// The coordinate, the turns and the cycle go together.
+    fn check_coordinate(&self) -> Result<(), StudyError> {
+        let phi = self.coordinate == Coordinate::Phi;
+        if phi && self.inerter != InerterChoice::Crank {
+            return Err(StudyError::invalid(
+                "coordinate",
+                "\"phi\"",
+                "\"y\" for a classic inerter or none (the crank angle needs a crank inerter)",
+            ));
+        }
+        if phi && self.excitation != Excitation::Force {
+            return Err(StudyError::invalid(
+                "coordinate",
+                "\"phi\"",
+                "\"y\" with base excitation (the crank angle takes force excitation)",
+            ));
+        }
+        if phi && self.mu_in <= 0.0 {
+            return Err(StudyError::invalid(
+                "mu_in",
+                Num(self.mu_in),
+                "> 0 with coordinate = \"phi\" (the flywheel carries the crank over its dead points)",
+            ));
+        }
+        if !phi && self.turns != 0 {
+            return Err(StudyError::invalid(
+                "turns",
+                self.turns,
+                "0 with coordinate = \"y\" (whole turns are a crank-angle notion)",
+            ));
+        }
+        if !(-4..=4).contains(&self.turns) {
+            return Err(StudyError::invalid("turns", self.turns, "[-4, 4]"));
+        }
+        if !phi && self.cycle != 1 {
+            return Err(StudyError::invalid(
+                "cycle",
+                self.cycle,
+                "1 with coordinate = \"y\" (several periods: coordinate = \"phi\")",
+            ));
+        }
+        if !(1..=8).contains(&self.cycle) {
+            return Err(StudyError::invalid("cycle", self.cycle, "[1, 8]"));
+        }
+        if phi && (self.turns != 0 || self.cycle != 1) && self.starts.is_empty() {
+            return Err(StudyError::invalid(
+                "starts",
+                "[]",
+                "at least one start (omega, amplitude = phi(0), sine = dphi/dtheta(0)) for a turning crank or a subharmonic response",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Each start inside the range with a finite guess.
+    fn check_starts(&self) -> Result<(), StudyError> {
+        if self.starts.len() > MAX_STARTS {
+            return Err(StudyError::invalid(
+                "starts",
+                format!("{} entries", self.starts.len()),
+                "at most 100 starts",
+            ));
+        }
+        for (i, st) in self.starts.iter().enumerate() {
+            if !(st.omega > self.omega_min && st.omega < self.omega_max) {
+                return Err(StudyError::invalid(
+                    format!("starts[{i}].omega"),
+                    Num(st.omega),
+                    format!(
+                        "({}, {}), inside the Omega range",
+                        Num(self.omega_min),
+                        Num(self.omega_max)
+                    ),
+                ));
+            }
+            for (key, v) in [("amplitude", st.amplitude), ("sine", st.sine)] {
+                if !v.is_finite() || v.abs() > 1e6 {
+                    return Err(StudyError::invalid(
+                        format!("starts[{i}].{key}"),
+                        Num(v),
+                        "a finite number of size at most 1e6",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// In Y, the rest position must lie clear of the dead-point margin (a branch starts there).
+    fn check_rest(&self, iso: &NondimIsolator) -> Result<(), StudyError> {
+        if self.coordinate == Coordinate::Phi {
+            return Ok(());
+        }
+        let Some((lo, hi)) = iso.stroke() else {
+            return Ok(());
+        };
+        let m = self.dead_point_margin * 0.5 * (hi - lo);
+        if lo + m < 0.0 && 0.0 < hi - m {
+            return Ok(());
+        }
+        let l = self.l_ratio;
+        Err(StudyError::invalid(
+            "xb0_ratio",
+            Num(self.xb0_ratio),
+            format!(
+                "({}, {}): the rest position Y = 0 lies within dead_point_margin = {} of a dead point",
+                Num(l - 1.0 + self.dead_point_margin),
+                Num(l + 1.0 - self.dead_point_margin),
+                Num(self.dead_point_margin)
+            ),
+        ))
     }
 
     fn hb_options(&self) -> Result<HbOptions, StudyError> {
         let harmonics = match self.harmonics {
-            HarmonicsChoice::Fixed(0) => {
-                return Err(invalid("harmonics", "0", "a whole number >= 1 or \"auto\""))
-            }
-            HarmonicsChoice::Fixed(h) if h > 1024 => {
-                return Err(invalid(
+            HarmonicsChoice::Fixed(h) if !(1..=1024).contains(&h) => {
+                return Err(StudyError::invalid(
                     "harmonics",
-                    &h.to_string(),
-                    "[1, 1024] or \"auto\"",
+                    h,
+                    "a whole number in [1, 1024] or \"auto\"",
                 ))
             }
             HarmonicsChoice::Fixed(h) => Harmonics::Fixed(h),
             HarmonicsChoice::Auto(_) => {
                 if !(self.harmonics_tol > 0.0 && self.harmonics_tol < 1.0) {
-                    return Err(invalid(
+                    return Err(StudyError::invalid(
                         "harmonics_tol",
-                        &self.harmonics_tol.to_string(),
+                        Num(self.harmonics_tol),
                         "(0, 1)",
                     ));
                 }
@@ -204,8 +397,12 @@ impl FrcSpec {
             }
         };
         let mut continuation = crate::continuation::ContinuationOptions::default();
-        if !(self.max_step.is_finite() && self.max_step > 0.0 && self.max_step <= 1.0) {
-            return Err(invalid("max_step", &self.max_step.to_string(), "(0, 1]"));
+        if !(self.max_step.is_finite() && self.max_step >= 1e-6 && self.max_step <= 1.0) {
+            return Err(StudyError::invalid(
+                "max_step",
+                Num(self.max_step),
+                "[1e-6, 1]",
+            ));
         }
         continuation.max_step = self.max_step;
         continuation.initial_step = continuation.initial_step.min(self.max_step);
@@ -216,8 +413,9 @@ impl FrcSpec {
         })
     }
 
-    /// Computes the frequency response.
+    /// Computes the frequency response (after [`FrcSpec::validate`]).
     pub fn run(&self) -> Result<FrequencyResponse, StudyError> {
+        self.validate()?;
         let iso = self.isolator()?;
         let req = FrcRequest {
             omega_min: self.omega_min,
@@ -226,31 +424,14 @@ impl FrcSpec {
             starts: self.starts.clone(),
         };
         let opts = self.hb_options()?;
-        let err = |message: String| StudyError::Solver {
-            context: format!("frequency response `{}`", self.label),
-            message,
-        };
-        if self.cycle != 1 && self.coordinate != Coordinate::Phi {
-            return Err(invalid(
-                "cycle",
-                &self.cycle.to_string(),
-                "1, or more with coordinate = \"phi\"",
-            ));
-        }
+        let ctx = self.context();
         if self.coordinate == Coordinate::Phi {
-            if self.excitation != Excitation::Force {
-                return Err(invalid("coordinate", "\"phi\"", "with force excitation"));
-            }
-            let ca = crate::model::CrankAngleIsolator::new(&iso).map_err(|source| {
-                StudyError::Model {
-                    context: format!("frequency response `{}`", self.label),
-                    source,
-                }
-            })?;
+            let ca = crate::model::CrankAngleIsolator::new(&iso)
+                .map_err(|source| StudyError::model(ctx.clone(), source))?;
             return match self.method {
                 Method::Hb => {
                     hb::phi::subharmonic_response(&ca, &req, &opts, self.turns, self.cycle)
-                        .map_err(|e| err(e.to_string()))
+                        .map_err(|e| StudyError::solver(ctx, e))
                 }
                 Method::Shooting => {
                     let sopts = crate::shooting::ShootingOptions {
@@ -261,20 +442,16 @@ impl FrcSpec {
                     crate::shooting::crank_angle::subharmonic_response(
                         &ca, &req, &sopts, self.turns, self.cycle,
                     )
-                    .map_err(|e| err(e.to_string()))
+                    .map_err(|e| StudyError::solver(ctx, e))
                 }
             };
         }
         match self.excitation {
-            Excitation::Force => self.solve(&iso, &req, opts).map_err(err),
+            Excitation::Force => self.solve(&iso, &req, opts),
             Excitation::Base => {
-                let base = crate::model::BaseExcited::new(&iso, self.fe).map_err(|source| {
-                    StudyError::Model {
-                        context: format!("frequency response `{}`", self.label),
-                        source,
-                    }
-                })?;
-                self.solve(&base, &req, opts).map_err(err)
+                let base = crate::model::BaseExcited::new(&iso, self.fe)
+                    .map_err(|source| StudyError::model(ctx, source))?;
+                self.solve(&base, &req, opts)
             }
         }
     }
@@ -285,24 +462,21 @@ impl FrcSpec {
         model: &O,
         req: &FrcRequest,
         opts: HbOptions,
-    ) -> Result<FrequencyResponse, String> {
+    ) -> Result<FrequencyResponse, StudyError> {
+        let ctx = self.context();
         match self.method {
-            Method::Hb => hb::frequency_response(model, req, &opts).map_err(|e| e.to_string()),
+            Method::Hb => {
+                hb::frequency_response(model, req, &opts).map_err(|e| StudyError::solver(ctx, e))
+            }
             Method::Shooting => {
                 let sopts = crate::shooting::ShootingOptions {
                     continuation: opts.continuation,
                     ..Default::default()
                 };
-                crate::shooting::frequency_response(model, req, &sopts).map_err(|e| e.to_string())
+                crate::shooting::frequency_response(model, req, &sopts)
+                    .map_err(|e| StudyError::solver(ctx, e))
             }
         }
-    }
-}
-
-fn invalid(field: &str, value: &str, allowed: &str) -> StudyError {
-    StudyError::Spec {
-        path: PathBuf::from("frequency response"),
-        message: format!("`{field}` = {value} is outside the allowed range {allowed}"),
     }
 }
 
@@ -353,17 +527,22 @@ pub fn csv_rows(resp: &FrequencyResponse) -> Vec<CsvRow> {
         .collect()
 }
 
-/// Writes `<dir>/<stem>.csv` (every point) and `<dir>/<stem>_summary.json`.
-pub fn write_response(
-    resp: &FrequencyResponse,
-    dir: &Path,
+/// Adds `<dir>/<stem>.csv` (every point) and `<dir>/<stem>_summary.json` to a set.
+pub fn add_response(
+    set: &mut OutputSet,
+    dir: &str,
     stem: &str,
-) -> Result<Vec<PathBuf>, StudyError> {
-    let csv = dir.join(format!("{stem}.csv"));
-    let json = dir.join(format!("{stem}_summary.json"));
-    write_csv(&csv, &csv_rows(resp))?;
-    write_json(&json, &resp.summary())?;
-    Ok(vec![csv, json])
+    resp: &FrequencyResponse,
+) -> Result<(), StudyError> {
+    let join = |f: String| {
+        if dir.is_empty() {
+            f
+        } else {
+            format!("{dir}/{f}")
+        }
+    };
+    set.csv(join(format!("{stem}.csv")), &csv_rows(resp))?;
+    set.json(join(format!("{stem}_summary.json")), &resp.summary())
 }
 
 /// The Fig. 15 study: several isolators over one range, a full and a zoomed panel.
@@ -425,56 +604,97 @@ impl Default for SweepCurve {
 }
 
 impl SweepCurve {
-    /// Runs the sweep of the named curve's isolator.
-    pub fn run(&self, curves: &[FrcSpec]) -> Result<SweepResult, StudyError> {
-        let Some(c) = curves.iter().find(|c| c.label == self.curve) else {
-            let labels: Vec<&str> = curves.iter().map(|c| c.label.as_str()).collect();
-            return Err(invalid(
-                "sweeps.curve",
-                &format!("{:?}", self.curve),
-                &format!("the label of a curve: {labels:?}"),
-            ));
-        };
-        let iso = c.isolator()?;
-        let opts = SweepOptions {
+    /// The sweep as a [`SweepSpec`] (RK4 with the paper's 200 steps per period, continued).
+    pub fn spec(&self) -> SweepSpec {
+        SweepSpec {
+            label: self.label.clone(),
+            coordinate: self.coordinate,
+            direction: self.direction,
             omega_min: self.omega_min,
             omega_max: self.omega_max,
             omega_step: self.omega_step,
-            direction: self.direction,
-            dead_point_margin: c.dead_point_margin,
-            ..SweepOptions::default()
-        };
-        let err = |e: crate::sweep::SweepError| StudyError::Solver {
-            context: format!("sweep `{}`", self.label),
-            message: e.to_string(),
-        };
-        match self.coordinate {
-            Coordinate::Y => sweep::sweep(&iso, &opts).map_err(err),
-            Coordinate::Phi => {
-                let ca = crate::model::CrankAngleIsolator::new(&iso).map_err(|source| {
-                    StudyError::Model {
-                        context: format!("sweep `{}`", self.label),
-                        source,
-                    }
-                })?;
-                sweep::sweep(&ca, &opts).map_err(err)
-            }
+            ..SweepSpec::default()
         }
+    }
+
+    /// The curve whose isolator is swept.
+    fn curve<'a>(&self, curves: &'a [FrcSpec]) -> Result<&'a FrcSpec, StudyError> {
+        curves
+            .iter()
+            .find(|c| c.label == self.curve)
+            .ok_or_else(|| {
+                let labels: Vec<&str> = curves.iter().map(|c| c.label.as_str()).collect();
+                StudyError::invalid(
+                    "curve",
+                    format!("{:?}", self.curve),
+                    format!("the label of a curve: {labels:?}"),
+                )
+            })
+    }
+
+    /// Checks the sweep against the curves.
+    pub fn validate(&self, curves: &[FrcSpec]) -> Result<(), StudyError> {
+        self.spec().validate(self.curve(curves)?)
+    }
+
+    /// Runs the sweep of the named curve's isolator.
+    pub fn run(&self, curves: &[FrcSpec]) -> Result<SweepResult, StudyError> {
+        self.spec().run(self.curve(curves)?)
     }
 }
 
-/// Runs the Fig. 15 study: responses, CSV and JSON data, and the figure.
+impl Fig15Spec {
+    /// Checks every key of the study (curves, sweeps, names) before any work.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        check_name("name", &self.name)?;
+        if !(self.zoom[0] > 0.0 && self.zoom[1] > self.zoom[0] && self.zoom[1].is_finite()) {
+            return Err(StudyError::invalid(
+                "zoom",
+                format!("[{}, {}]", Num(self.zoom[0]), Num(self.zoom[1])),
+                "[lo, hi] with 0 < lo < hi",
+            ));
+        }
+        if self.curves.is_empty() {
+            return Err(StudyError::invalid("curves", "[]", "at least one curve"));
+        }
+        let mut stems: Vec<String> = Vec::new();
+        for (i, c) in self.curves.iter().enumerate() {
+            c.validate().map_err(|e| e.at(&format!("curves[{i}]")))?;
+            unique_stem(&mut stems, &c.label, &format!("curves[{i}].label"))?;
+        }
+        for (i, s) in self.sweeps.iter().enumerate() {
+            s.validate(&self.curves)
+                .map_err(|e| e.at(&format!("sweeps[{i}]")))?;
+            unique_stem(
+                &mut stems,
+                &format!("sweep_{}", s.label),
+                &format!("sweeps[{i}].label"),
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Labels become file names: two that give the same file are an error naming the second.
+fn unique_stem(stems: &mut Vec<String>, label: &str, key: &str) -> Result<(), StudyError> {
+    let stem = slug(label);
+    if stems.contains(&stem) {
+        return Err(StudyError::invalid(
+            key,
+            format!("{label:?}"),
+            "a label whose file name differs from the others' (labels name the data files)",
+        ));
+    }
+    stems.push(stem);
+    Ok(())
+}
+
+/// Runs the Fig. 15 study: responses, CSV and JSON data, and the figure, written as one set.
 pub fn run_fig15(
     spec: &Fig15Spec,
     out: &Path,
 ) -> Result<(Vec<FrequencyResponse>, Vec<PathBuf>), StudyError> {
-    if !(spec.zoom[0] > 0.0 && spec.zoom[1] > spec.zoom[0]) {
-        return Err(invalid(
-            "zoom",
-            &format!("{:?}", spec.zoom),
-            "[lo, hi] with 0 < lo < hi",
-        ));
-    }
+    spec.validate()?;
     let responses: Vec<FrequencyResponse> = spec
         .curves
         .iter()
@@ -485,31 +705,23 @@ pub fn run_fig15(
         .iter()
         .map(|s| s.run(&spec.curves))
         .collect::<Result<_, _>>()?;
-    let mut written = Vec::new();
+    let mut set = OutputSet::new(out);
     for (c, r) in spec.curves.iter().zip(&responses) {
         let stem = format!("{}_{}", spec.name, slug(&c.label));
-        written.extend(write_response(r, &out.join("data"), &stem)?);
+        add_response(&mut set, "data", &stem, r)?;
     }
     for (s, r) in spec.sweeps.iter().zip(&sweeps) {
         let stem = format!("{}_sweep_{}", spec.name, slug(&s.label));
-        let (csv, json) = (
-            out.join("data").join(format!("{stem}.csv")),
-            out.join("data").join(format!("{stem}.json")),
-        );
-        write_csv(&csv, &r.points)?;
-        write_json(&json, r)?;
-        written.extend([csv, json]);
+        set.csv(format!("data/{stem}.csv"), &r.points)?;
+        set.json(format!("data/{stem}.json"), r)?;
     }
     let summary = fig15_summary(spec, &responses);
-    let path = out.join("data").join(format!("{}_summary.json", spec.name));
-    write_json(&path, &summary)?;
-    written.push(path);
-    let figure = fig15_figure(spec, &responses, &sweeps);
-    written.extend(render(&figure, &out.join(&spec.name))?);
-    Ok((responses, written))
+    set.json(format!("data/{}_summary.json", spec.name), &summary)?;
+    set.figure(&spec.name, &fig15_figure(spec, &responses, &sweeps))?;
+    Ok((responses, set.commit()?))
 }
 
-fn slug(s: &str) -> String {
+pub(crate) fn slug(s: &str) -> String {
     s.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() {

@@ -6,11 +6,12 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::output::write_csv;
+use super::output::{check_name, OutputSet};
 use super::StudyError;
 use crate::model::device::simulate_test;
 use crate::model::{CrankDevice, FrictionLaw, HarmonicMotion, TestRecord};
-use crate::plot::{render, Axis, Figure, HeatMap, LegendPosition, LineStyle, Panel};
+use crate::numeric::Num;
+use crate::plot::{Axis, Figure, HeatMap, LegendPosition, LineStyle, Panel};
 
 /// The loops study as read from TOML (SI units: m, kg, kg m^2, N, Hz).
 #[derive(Debug, Clone, Deserialize)]
@@ -116,34 +117,79 @@ struct Row {
     total_n: f64,
 }
 
-/// Runs the loops study: writes `<out>/<name>.png|.svg` and the CSV data of every figure.
-pub fn run(spec: &LoopsSpec, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
-    if spec.samples_per_cycle < 16 {
-        return Err(spec_error("samples_per_cycle", "must be at least 16"));
+/// Most samples per cycle of a simulated test.
+pub const MAX_SAMPLES_PER_CYCLE: usize = 100_000;
+/// Most curves (amplitudes, devices, frequencies) of one figure.
+pub const MAX_CURVES: usize = 16;
+
+impl FigureSpec {
+    /// The figure's file stem.
+    pub fn name(&self) -> &str {
+        match self {
+            FigureSpec::Test { name, .. }
+            | FigureSpec::Composition { name, .. }
+            | FigureSpec::Amplitudes { name, .. }
+            | FigureSpec::Devices { name, .. }
+            | FigureSpec::Frequencies { name, .. }
+            | FigureSpec::Maps { name, .. } => name,
+        }
     }
+
+    /// How many curves the figure draws.
+    fn curves(&self) -> usize {
+        match self {
+            FigureSpec::Amplitudes { amplitudes, .. } => amplitudes.len(),
+            FigureSpec::Devices { devices, .. } => devices.len(),
+            FigureSpec::Frequencies { frequencies, .. } => frequencies.len(),
+            _ => 1,
+        }
+    }
+}
+
+impl LoopsSpec {
+    /// Checks the counts and names of the study (each figure's numbers are checked as it is
+    /// built, before anything is written).
+    pub fn validate(&self) -> Result<(), StudyError> {
+        if !(16..=MAX_SAMPLES_PER_CYCLE).contains(&self.samples_per_cycle) {
+            return Err(StudyError::invalid(
+                "samples_per_cycle",
+                self.samples_per_cycle,
+                "[16, 100000]",
+            ));
+        }
+        for (i, f) in self.figures.iter().enumerate() {
+            check_name(&format!("figures[{i}].name"), f.name())?;
+            if !(1..=MAX_CURVES).contains(&f.curves()) {
+                return Err(StudyError::invalid(
+                    format!("figures[{i}]"),
+                    format!("{} curves", f.curves()),
+                    "1 to 16 amplitudes, devices or frequencies",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Runs the loops study: writes `<out>/<name>.png|.svg` and the CSV data of every figure, as
+/// one set.
+pub fn run(spec: &LoopsSpec, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
+    spec.validate()?;
     // Build every figure first so that a bad entry anywhere leaves no output at all.
     let built = spec
         .figures
         .iter()
-        .map(|f| build(spec, f))
+        .enumerate()
+        .map(|(i, f)| build(spec, f).map_err(|e| e.at(&format!("figures[{i}]"))))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut written = Vec::new();
+    let mut set = OutputSet::new(out);
     for (name, figure, records) in built {
         for (label, rec) in &records {
-            let path = out.join("data").join(format!("{name}_{label}.csv"));
-            write_csv(&path, &rows(rec))?;
-            written.push(path);
+            set.csv(format!("data/{name}_{label}.csv"), &rows(rec))?;
         }
-        written.extend(render(&figure, &out.join(&name))?);
+        set.figure(&name, &figure)?;
     }
-    Ok(written)
-}
-
-fn spec_error(field: &str, message: &str) -> StudyError {
-    StudyError::Spec {
-        path: PathBuf::from("loops study"),
-        message: format!("`{field}` {message}"),
-    }
+    set.commit()
 }
 
 fn rows(rec: &TestRecord) -> Vec<Row> {
@@ -176,12 +222,15 @@ type PartLine = (
 );
 
 fn device<'a>(spec: &'a LoopsSpec, key: &str) -> Result<&'a CrankDevice, StudyError> {
-    spec.devices.get(key).ok_or_else(|| StudyError::Spec {
-        path: PathBuf::from("loops study"),
-        message: format!(
-            "device `{key}` is not defined; defined devices: {:?}",
-            spec.devices.keys().collect::<Vec<_>>()
-        ),
+    spec.devices.get(key).ok_or_else(|| {
+        StudyError::invalid(
+            "device",
+            format!("{key:?}"),
+            format!(
+                "a device defined under [devices]: {:?}",
+                spec.devices.keys().collect::<Vec<_>>()
+            ),
+        )
     })
 }
 
@@ -194,7 +243,7 @@ fn test<'a>(
     let d = device(spec, key)?;
     let motion =
         HarmonicMotion::new(amplitude, frequency, d).map_err(|source| StudyError::Model {
-            context: format!("test of device `{key}`"),
+            context: format!("the test of device `{key}`"),
             source,
         })?;
     Ok((
@@ -422,13 +471,13 @@ fn maps(
     cells: usize,
 ) -> Result<Built, StudyError> {
     if !(2..=1000).contains(&cells) {
-        return Err(spec_error("cells", "must be in [2, 1000]"));
+        return Err(StudyError::invalid("cells", cells, "[2, 1000]"));
     }
     if !(max_acc.is_finite() && max_acc > 0.0) {
-        return Err(spec_error("max_acceleration", "must be a positive number"));
+        return Err(StudyError::invalid("max_acceleration", Num(max_acc), "> 0"));
     }
     if !(max_vel.is_finite() && max_vel > 0.0) {
-        return Err(spec_error("max_velocity", "must be a positive number"));
+        return Err(StudyError::invalid("max_velocity", Num(max_vel), "> 0"));
     }
     let d = device(spec, key)?;
     let (lo, hi) = d.geometry.usable_stroke(0.05);

@@ -7,13 +7,13 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::frc::{FrcSpec, HarmonicsChoice, Method};
-use super::output::{write_csv, write_json};
+use super::output::{check_name, OutputSet};
+use super::sweep::SweepSpec;
 use super::StudyError;
-use crate::plot::{
-    render, Arrow, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
-};
+use crate::numeric::Num;
+use crate::plot::{Arrow, Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
-use crate::sweep::{self, Direction, Integrator, Start, SweepOptions, SweepResult};
+use crate::sweep::{Direction, Start, SweepResult};
 
 /// The three-method figure of the Fig. 15 resonance.
 #[derive(Debug, Clone, Deserialize)]
@@ -51,67 +51,93 @@ pub struct WorkPrecisionSpec {
     pub reference_harmonics: usize,
 }
 
-fn solver_error(context: &str, e: impl std::fmt::Display) -> StudyError {
-    StudyError::Solver {
-        context: context.to_owned(),
-        message: e.to_string(),
-    }
-}
-
-fn sweep_opts(spec: &FrcSpec, lo: f64, hi: f64, step: f64, direction: Direction) -> SweepOptions {
-    SweepOptions {
+/// A sweep of the study's isolator: RK4 with the paper's 200 steps per period, continued.
+fn sweep_spec(lo: f64, hi: f64, step: f64, direction: Direction) -> SweepSpec {
+    SweepSpec {
+        label: format!(
+            "sweep {}",
+            if direction == Direction::Up {
+                "up"
+            } else {
+                "down"
+            }
+        ),
+        direction,
+        start: Start::Continue,
         omega_min: lo,
         omega_max: hi,
         omega_step: step,
-        direction,
-        start: Start::Continue,
-        integrator: Integrator::Rk4 {
-            steps_per_period: 200,
-        },
-        dead_point_margin: spec.dead_point_margin,
-        ..SweepOptions::default()
+        steps_per_period: Some(200),
+        ..SweepSpec::default()
+    }
+}
+
+/// The window must lie inside the model's range (the continuation covers it).
+fn check_window(window: [f64; 2], model: &FrcSpec) -> Result<(), StudyError> {
+    let [lo, hi] = window;
+    let inside = lo > 0.0 && hi > lo && lo >= model.omega_min && hi <= model.omega_max;
+    if inside {
+        return Ok(());
+    }
+    Err(StudyError::invalid(
+        "window",
+        format!("[{}, {}]", Num(lo), Num(hi)),
+        format!(
+            "[lo, hi] with lo < hi inside the model's range [{}, {}]",
+            Num(model.omega_min),
+            Num(model.omega_max)
+        ),
+    ))
+}
+
+impl MethodsSpec {
+    /// Checks every key before any work.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        check_name("name", &self.name)?;
+        self.model.validate().map_err(|e| e.at("model"))?;
+        check_window(self.window, &self.model)?;
+        let [lo, hi] = self.window;
+        for d in [Direction::Up, Direction::Down] {
+            sweep_spec(lo, hi, self.sweep_step, d)
+                .validate(&self.model)
+                .map_err(|e| match e {
+                    StudyError::Invalid {
+                        key,
+                        value,
+                        allowed,
+                    } if key == "omega_step" => StudyError::Invalid {
+                        key: "sweep_step".into(),
+                        value,
+                        allowed,
+                    },
+                    e => e,
+                })?;
+        }
+        Ok(())
     }
 }
 
 /// Runs the three-method study and draws `<out>/<name>.png|svg`.
 pub fn run_methods(spec: &MethodsSpec, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
+    spec.validate()?;
     let [lo, hi] = spec.window;
-    if !(lo > 0.0 && hi > lo) {
-        return Err(StudyError::Spec {
-            path: PathBuf::from("methods study"),
-            message: format!(
-                "`window` = {:?} must be [lo, hi] with 0 < lo < hi",
-                spec.window
-            ),
-        });
-    }
     let hb = spec.model.run()?;
     let shooting = FrcSpec {
         method: Method::Shooting,
         ..spec.model.clone()
     }
     .run()?;
-    let iso = spec.model.isolator()?;
-    let up = sweep::sweep(
-        &iso,
-        &sweep_opts(&spec.model, lo, hi, spec.sweep_step, Direction::Up),
-    )
-    .map_err(|e| solver_error("sweep up", e))?;
-    let down = sweep::sweep(
-        &iso,
-        &sweep_opts(&spec.model, lo, hi, spec.sweep_step, Direction::Down),
-    )
-    .map_err(|e| solver_error("sweep down", e))?;
-    let mut written = Vec::new();
-    let data = out.join("data");
+    let up = sweep_spec(lo, hi, spec.sweep_step, Direction::Up).run(&spec.model)?;
+    let down = sweep_spec(lo, hi, spec.sweep_step, Direction::Down).run(&spec.model)?;
+    let mut set = OutputSet::new(out);
     for (name, s) in [("up", &up), ("down", &down)] {
-        let p = data.join(format!("{}_sweep_{name}.json", spec.name));
-        write_json(&p, s)?;
-        written.push(p);
+        set.json(format!("data/{}_sweep_{name}.json", spec.name), s)?;
     }
-    let fig = methods_figure(spec, &hb, &shooting, &up, &down);
-    written.extend(render(&fig, &out.join(&spec.name))?);
-    Ok(written)
+    set.figure(
+        &spec.name,
+        &methods_figure(spec, &hb, &shooting, &up, &down),
+    )?;
+    set.commit()
 }
 
 fn methods_figure(
@@ -257,11 +283,81 @@ fn peak_of(r: &FrequencyResponse) -> Option<f64> {
         .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.max(t))))
 }
 
+/// Most settings of one method in a work-precision study.
+const MAX_SETTINGS: usize = 64;
+
+impl WorkPrecisionSpec {
+    /// Checks every key before any work.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        check_name("name", &self.name)?;
+        self.model.validate().map_err(|e| e.at("model"))?;
+        let many = |key: &str, n: usize| {
+            if n > MAX_SETTINGS {
+                Err(StudyError::invalid(
+                    key,
+                    format!("{n} entries"),
+                    "at most 64 settings",
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        many("hb_harmonics", self.hb_harmonics.len())?;
+        many("shooting_rtols", self.shooting_rtols.len())?;
+        many("sweep_steps", self.sweep_steps.len())?;
+        for (i, &h) in self.hb_harmonics.iter().enumerate() {
+            if !(1..=1024).contains(&h) {
+                return Err(StudyError::invalid(
+                    format!("hb_harmonics[{i}]"),
+                    h,
+                    "[1, 1024]",
+                ));
+            }
+        }
+        if !(1..=1024).contains(&self.reference_harmonics) {
+            return Err(StudyError::invalid(
+                "reference_harmonics",
+                self.reference_harmonics,
+                "[1, 1024]",
+            ));
+        }
+        for (i, &r) in self.shooting_rtols.iter().enumerate() {
+            shooting_options(r)
+                .validate()
+                .map_err(|e| StudyError::solver(format!("shooting_rtols[{i}]"), e))?;
+        }
+        let (lo, hi) = (self.model.omega_min, self.model.omega_max);
+        for (i, &step) in self.sweep_steps.iter().enumerate() {
+            sweep_spec(lo, hi, step, Direction::Up)
+                .validate(&self.model)
+                .map_err(|e| match e {
+                    StudyError::Invalid { value, allowed, .. } => StudyError::Invalid {
+                        key: format!("sweep_steps[{i}]"),
+                        value,
+                        allowed,
+                    },
+                    e => e.at(&format!("sweep_steps[{i}]")),
+                })?;
+        }
+        Ok(())
+    }
+}
+
+/// Shooting at one tolerance of the work-precision study.
+fn shooting_options(rtol: f64) -> crate::shooting::ShootingOptions {
+    crate::shooting::ShootingOptions {
+        rtol,
+        atol: rtol * 0.1,
+        ..Default::default()
+    }
+}
+
 /// Runs the work-precision study: CSV, JSON and `<out>/<name>.png|svg`.
 pub fn run_work_precision(
     spec: &WorkPrecisionSpec,
     out: &Path,
 ) -> Result<Vec<PathBuf>, StudyError> {
+    spec.validate()?;
     let reference = FrcSpec {
         harmonics: HarmonicsChoice::Fixed(spec.reference_harmonics),
         ..spec.model.clone()
@@ -270,9 +366,10 @@ pub fn run_work_precision(
     let (fold_ref, peak_ref) = match (fold_of(&reference), peak_of(&reference)) {
         (Some(f), Some(p)) => (f, p),
         _ => {
-            return Err(solver_error(
-                "work-precision reference",
-                "the reference response has no fold or no stable peak",
+            return Err(StudyError::invalid(
+                "model",
+                "this isolator",
+                "a response with a fold and a stable peak (the reference response has none to measure errors against)",
             ))
         }
     };
@@ -302,10 +399,7 @@ pub fn run_work_precision(
         })?;
     }
     for &rtol in &spec.shooting_rtols {
-        let s = FrcSpec {
-            method: Method::Shooting,
-            ..spec.model.clone()
-        };
+        let s = &spec.model;
         timed("shooting", rtol, &mut || {
             let iso = s.isolator()?;
             let req = crate::hb::FrcRequest {
@@ -314,27 +408,16 @@ pub fn run_work_precision(
                 dead_point_margin: s.dead_point_margin,
                 starts: Vec::new(),
             };
-            let opts = crate::shooting::ShootingOptions {
-                rtol,
-                atol: rtol * 0.1,
-                ..Default::default()
-            };
-            let r = crate::shooting::frequency_response(&iso, &req, &opts)
-                .map_err(|e| solver_error("shooting", e))?;
+            let r = crate::shooting::frequency_response(&iso, &req, &shooting_options(rtol))
+                .map_err(|e| StudyError::solver("shooting", e))?;
             Ok((fold_of(&r), peak_of(&r)))
         })?;
     }
-    let iso = spec.model.isolator()?;
     for &step in &spec.sweep_steps {
         let (lo, hi) = (spec.model.omega_min, spec.model.omega_max);
         timed("sweep", step, &mut || {
-            let up = sweep::sweep(&iso, &sweep_opts(&spec.model, lo, hi, step, Direction::Up))
-                .map_err(|e| solver_error("sweep", e))?;
-            let down = sweep::sweep(
-                &iso,
-                &sweep_opts(&spec.model, lo, hi, step, Direction::Down),
-            )
-            .map_err(|e| solver_error("sweep", e))?;
+            let up = sweep_spec(lo, hi, step, Direction::Up).run(&spec.model)?;
+            let down = sweep_spec(lo, hi, step, Direction::Down).run(&spec.model)?;
             // The fold as the sweep sees it: the middle of the upward jump nearest the reference.
             let fold = up
                 .jumps
@@ -350,15 +433,10 @@ pub fn run_work_precision(
             Ok((fold, peak))
         })?;
     }
-    let mut written = Vec::new();
-    let csv = out.join("data").join(format!("{}.csv", spec.name));
-    write_csv(&csv, &rows)?;
-    written.push(csv);
-    written.extend(render(
-        &work_precision_figure(spec, &rows),
-        &out.join(&spec.name),
-    )?);
-    Ok(written)
+    let mut set = OutputSet::new(out);
+    set.csv(format!("data/{}.csv", spec.name), &rows)?;
+    set.figure(&spec.name, &work_precision_figure(spec, &rows))?;
+    set.commit()
 }
 
 fn work_precision_figure(spec: &WorkPrecisionSpec, rows: &[WorkRow]) -> Figure {

@@ -8,6 +8,7 @@ pub mod frc;
 pub mod loops;
 pub mod methods;
 pub mod output;
+pub mod sweep;
 pub mod table2;
 
 use std::path::{Path, PathBuf};
@@ -17,15 +18,18 @@ use thiserror::Error;
 use crate::model::ModelError;
 use crate::plot::PlotError;
 
-/// Errors of the study layer: reading specs, invalid parameters, writing results.
+/// Errors of the study layer: reading specs, invalid parameters, solvers that could not start,
+/// writing results. Each variant's message names where; a wrapped error's own message follows
+/// it in the chain (`{:#}` in the binary), so no text is said twice.
 #[derive(Debug, Error)]
 pub enum StudyError {
     /// The study file could not be read.
-    #[error("reading {path}: {source}")]
+    #[error("reading {path}")]
     Read {
         /// The file.
         path: PathBuf,
         /// The I/O error.
+        #[source]
         source: std::io::Error,
     },
     /// The study file is not valid TOML for this study (unknown key, wrong type, missing key).
@@ -33,44 +37,176 @@ pub enum StudyError {
     Spec {
         /// The file.
         path: PathBuf,
-        /// What the parser said, naming the key.
+        /// What the parser said, naming the key and its line.
         message: String,
     },
-    /// A parameter of the study is invalid.
-    #[error("{context}: {source}")]
+    /// A key's value is outside what can give a meaningful answer.
+    #[error("`{key}` = {value} is outside the allowed range: {allowed}")]
+    Invalid {
+        /// The key, with its place (`curves[1].fe`).
+        key: String,
+        /// Its value as written.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// An error in a study file (the file named, the error after it).
+    #[error("{path}")]
+    InFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong in it.
+        #[source]
+        source: Box<StudyError>,
+    },
+    /// A model parameter is invalid.
+    #[error("{context}")]
     Model {
         /// Where in the study the parameter sits.
         context: String,
         /// The model's complaint.
+        #[source]
         source: ModelError,
     },
     /// A solver could not start (a failure along a branch is a result, not an error).
-    #[error("{context}: {message}")]
+    #[error("{context}")]
     Solver {
         /// Which computation.
         context: String,
-        /// The solver's message.
-        message: String,
+        /// The solver's error.
+        #[source]
+        source: SolverError,
+    },
+    /// A result file would land outside the output folder.
+    #[error("the result file {path:?} would lie outside the output folder")]
+    OutsideOutput {
+        /// The offending relative path.
+        path: PathBuf,
+    },
+    /// Two results of one command would be written to the same file.
+    #[error("two results would be written to {path} (give them different names or labels)")]
+    DuplicateOutput {
+        /// The file.
+        path: PathBuf,
     },
     /// Writing a result file failed.
-    #[error("writing {path}: {source}")]
+    #[error("writing {path}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
+        #[source]
         source: std::io::Error,
     },
     /// Encoding a CSV or JSON result failed.
-    #[error("encoding {path}: {message}")]
-    Csv {
+    #[error("encoding {path}")]
+    Encode {
         /// The file.
         path: PathBuf,
-        /// The encoder's message.
-        message: String,
+        /// The encoder's error.
+        #[source]
+        source: Box<output::EncodeError>,
     },
     /// Drawing a figure failed.
     #[error(transparent)]
     Plot(#[from] PlotError),
+}
+
+/// The solver errors a study passes on.
+#[derive(Debug, Error)]
+pub enum SolverError {
+    /// Harmonic balance.
+    #[error(transparent)]
+    Hb(#[from] crate::hb::HbError),
+    /// Shooting.
+    #[error(transparent)]
+    Shooting(#[from] crate::shooting::ShootingError),
+    /// Time-integration sweeps.
+    #[error(transparent)]
+    Sweep(#[from] crate::sweep::SweepError),
+    /// The design optimiser.
+    #[error(transparent)]
+    Optimise(#[from] crate::optimise::OptimiseError),
+    /// Identification.
+    #[error(transparent)]
+    Identify(#[from] crate::identify::IdentifyError),
+    /// A model built along the way.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+}
+
+impl StudyError {
+    /// The message with every cause after it ("a: b: c").
+    pub fn chain(&self) -> String {
+        error_chain(self)
+    }
+
+    /// A solver error with its context.
+    pub fn solver(context: impl Into<String>, source: impl Into<SolverError>) -> Self {
+        StudyError::Solver {
+            context: context.into(),
+            source: source.into(),
+        }
+    }
+
+    /// A model error with its context.
+    pub fn model(context: impl Into<String>, source: ModelError) -> Self {
+        StudyError::Model {
+            context: context.into(),
+            source,
+        }
+    }
+
+    /// A key out of range.
+    pub fn invalid(
+        key: impl Into<String>,
+        value: impl std::fmt::Display,
+        allowed: impl Into<String>,
+    ) -> Self {
+        StudyError::Invalid {
+            key: key.into(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+        }
+    }
+
+    /// This error, placed at `prefix` in the study (`curves[1]`): a key gains the prefix, any
+    /// other error names it as context.
+    pub fn at(self, prefix: &str) -> Self {
+        match self {
+            StudyError::Invalid {
+                key,
+                value,
+                allowed,
+            } => StudyError::Invalid {
+                key: format!("{prefix}.{key}"),
+                value,
+                allowed,
+            },
+            StudyError::Model { context, source } => StudyError::Model {
+                context: format!("{prefix} ({context})"),
+                source,
+            },
+            StudyError::Solver { context, source } => StudyError::Solver {
+                context: format!("{prefix} ({context})"),
+                source,
+            },
+            e => e,
+        }
+    }
+
+    /// This error, said to be in the file `path`.
+    pub fn in_file(self, path: &Path) -> Self {
+        match self {
+            e @ (StudyError::Spec { .. } | StudyError::Read { .. } | StudyError::InFile { .. }) => {
+                e
+            }
+            e => StudyError::InFile {
+                path: path.to_owned(),
+                source: Box::new(e),
+            },
+        }
+    }
 }
 
 /// A study file for `crank study`, chosen by its `kind` key.
@@ -86,44 +222,104 @@ pub enum StudyFile {
     Design(Box<design::DesignSpec>),
     /// Design-space map (with the path of its file, against which `problem` is resolved).
     DesignSpace(design_space::DesignSpaceSpec, PathBuf),
-    /// Two-parameter bifurcation map (with the path of its file, for messages).
-    Bifurcation(bifurcation::BifurcationSpec, PathBuf),
+    /// Two-parameter bifurcation map.
+    Bifurcation(bifurcation::BifurcationSpec),
 }
 
 /// Just the `kind` key of a study file.
 #[derive(serde::Deserialize)]
 struct KindOnly {
-    kind: Option<String>,
+    kind: Option<toml::Value>,
+}
+
+/// The kinds `crank study` runs.
+pub const KINDS: [&str; 6] = [
+    "frequency_responses",
+    "methods",
+    "work_precision",
+    "design",
+    "design_space",
+    "bifurcation_map",
+];
+
+/// The `kind` of a study file's text (None if it has none).
+fn kind_of(text: &str, path: &Path) -> Result<Option<String>, StudyError> {
+    let kind: KindOnly = parse_spec(text, path)?;
+    match kind.kind {
+        None => Ok(None),
+        Some(toml::Value::String(k)) => Ok(Some(k)),
+        Some(other) => Err(StudyError::Invalid {
+            key: "kind".into(),
+            value: other.to_string(),
+            allowed: format!("one of the words {KINDS:?}"),
+        }
+        .in_file(path)),
+    }
+}
+
+fn read_text(path: &Path) -> Result<String, StudyError> {
+    std::fs::read_to_string(path).map_err(|source| StudyError::Read {
+        path: path.to_owned(),
+        source,
+    })
 }
 
 impl StudyFile {
     /// Reads a study file: its `kind` picks the spec, which is then parsed with every key checked
-    /// (so an error names the key and its line).
+    /// (so an error names the key and its line) and validated as a whole before any work.
     pub fn read(path: &Path) -> Result<Self, StudyError> {
-        let text = std::fs::read_to_string(path).map_err(|source| StudyError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        let kind: KindOnly = parse_spec(&text, path)?;
-        match kind.kind.as_deref() {
-            Some("frequency_responses") => Ok(StudyFile::FrequencyResponses(parse_spec(&text, path)?)),
-            Some("methods") => Ok(StudyFile::Methods(parse_spec(&text, path)?)),
-            Some("work_precision") => Ok(StudyFile::WorkPrecision(parse_spec(&text, path)?)),
-            Some("design") => Ok(StudyFile::Design(Box::new(parse_spec(&text, path)?))),
-            Some("bifurcation_map") => Ok(StudyFile::Bifurcation(
-                parse_spec(&text, path)?,
-                path.to_owned(),
-            )),
-            Some("design_space") => Ok(StudyFile::DesignSpace(
-                parse_spec(&text, path)?,
-                path.to_owned(),
-            )),
-            other => Err(StudyError::Spec {
-                path: path.to_owned(),
-                message: format!(
-                    "`kind` = {other:?} is not one of \"frequency_responses\", \"methods\", \"work_precision\", \"design\", \"design_space\", \"bifurcation_map\""
-                ),
-            }),
+        let text = read_text(path)?;
+        let kind = kind_of(&text, path)?;
+        let study = match kind.as_deref() {
+            Some("frequency_responses") => StudyFile::FrequencyResponses(parse_spec(&text, path)?),
+            Some("methods") => StudyFile::Methods(parse_spec(&text, path)?),
+            Some("work_precision") => StudyFile::WorkPrecision(parse_spec(&text, path)?),
+            Some("design") => StudyFile::Design(Box::new(parse_spec(&text, path)?)),
+            Some("bifurcation_map") => StudyFile::Bifurcation(parse_spec(&text, path)?),
+            Some("design_space") => {
+                StudyFile::DesignSpace(parse_spec(&text, path)?, path.to_owned())
+            }
+            other => {
+                return Err(StudyError::Invalid {
+                    key: "kind".into(),
+                    value: other.map_or("(missing)".into(), |k| format!("{k:?}")),
+                    allowed: format!("one of {KINDS:?}"),
+                }
+                .in_file(path))
+            }
+        };
+        study.validate().map_err(|e| e.in_file(path))?;
+        Ok(study)
+    }
+
+    /// Reads a design study for `crank optimise`: a file of another kind is named as such.
+    pub fn read_design(path: &Path) -> Result<design::DesignSpec, StudyError> {
+        let text = read_text(path)?;
+        match kind_of(&text, path)?.as_deref() {
+            None | Some("design") => {}
+            Some(other) => {
+                return Err(StudyError::Invalid {
+                    key: "kind".into(),
+                    value: format!("{other:?}"),
+                    allowed: "\"design\": `crank optimise` takes a design study (run this file with `crank study`)".into(),
+                }
+                .in_file(path))
+            }
+        }
+        let spec: design::DesignSpec = parse_spec(&text, path)?;
+        spec.validate().map_err(|e| e.in_file(path))?;
+        Ok(spec)
+    }
+
+    /// Checks every key of the study before any work.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        match self {
+            StudyFile::FrequencyResponses(s) => s.validate(),
+            StudyFile::Methods(s) => s.validate(),
+            StudyFile::WorkPrecision(s) => s.validate(),
+            StudyFile::Design(s) => s.validate(),
+            StudyFile::DesignSpace(s, path) => s.resolve(path).map(|_| ()),
+            StudyFile::Bifurcation(s) => s.validate(),
         }
     }
 
@@ -138,7 +334,7 @@ impl StudyFile {
             StudyFile::DesignSpace(s, path) => {
                 design_space::run_design_space(s, path, out, design_space::SpaceMode::All, tick)
             }
-            StudyFile::Bifurcation(s, path) => bifurcation::run(s, path, out),
+            StudyFile::Bifurcation(s) => bifurcation::run(s, out),
         }
     }
 
@@ -150,6 +346,18 @@ impl StudyFile {
             _ => 0,
         }
     }
+}
+
+/// An error's message with every cause after it ("a: b: c"), for data files and messages.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
 }
 
 /// Reads and parses a TOML study file, rejecting unknown keys and wrong types.

@@ -282,3 +282,22 @@ class Chain2:
         a1 = (self.Fa * np.cos(s) - self.k1 * q1 - self.c1 * v1 - self.alpha * q1**3 + f12) / self.m1
         a2 = -f12 / self.m2
         return np.array([v1, v2, a1, a2])
+
+
+class Absorber:
+    """linear primary + (nonlinear) absorber, state (q1, q2, q1', q2'):
+       q1'' + c1 q1' + k1 q1 + c2 (q1' - q2') + ka (q1 - q2) + knl (q1 - q2)^3 = F cos(s)
+       m2 q2'' + c2 (q2' - q1') + ka (q2 - q1) + knl (q2 - q1)^3 = 0      (m1 = 1)"""
+    n = 4
+    pnames = ['Fa']
+
+    def __init__(self, k1=1.0, c1=0.02, m2=0.05, c2=0.01, ka=0.0, knl=1.0, Fa=0.01):
+        self.k1, self.c1, self.m2, self.c2, self.ka, self.knl, self.Fa = k1, c1, m2, c2, ka, knl, Fa
+
+    def F(self, s, X):
+        q1, q2, v1, v2 = X
+        w, dw = q1 - q2, v1 - v2
+        fc = self.c2 * dw + self.ka * w + self.knl * w**3
+        a1 = self.Fa * np.cos(s) - self.c1 * v1 - self.k1 * q1 - fc
+        a2 = fc / self.m2
+        return np.array([v1, v2, a1, a2])

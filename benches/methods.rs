@@ -26,12 +26,16 @@ fn methods(c: &mut Criterion) {
         ..HbOptions::default()
     };
     g.bench_function("hb_continuation", |b| {
-        b.iter(|| hb::frequency_response(black_box(&iso), &req, &hopts).map(|r| r.branches.len()))
+        b.iter(|| {
+            crank_inerter::periodic::harmonic_balance(black_box(&iso), &req, &hopts)
+                .map(|r| r.branches.len())
+        })
     });
     let sopts = ShootingOptions::default();
     g.bench_function("shooting_continuation", |b| {
         b.iter(|| {
-            shooting::frequency_response(black_box(&iso), &req, &sopts).map(|r| r.branches.len())
+            crank_inerter::periodic::shooting(black_box(&iso), &req, &sopts)
+                .map(|r| r.branches.len())
         })
     });
     let wopts = SweepOptions {

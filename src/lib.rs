@@ -6,7 +6,9 @@
 // Index loops mirror the equations (harmonic k, sample i) and are kept as written.
 #![allow(clippy::needless_range_loop)]
 
+pub mod branch;
 pub mod continuation;
+pub mod floquet;
 pub mod hb;
 pub mod identify;
 pub mod linalg;

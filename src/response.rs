@@ -1,48 +1,14 @@
-//! Frequency responses as plain data, the same for every method (harmonic balance, shooting):
-//! branches of periodic responses, their points, their events and how each ended.
+//! Frequency responses as plain data, the same for every method and every model: branches of
+//! periodic responses, their points, their events and how each ended. A point reports what
+//! every response has (each degree of freedom's extremes, the stability) and the outputs and
+//! limit distances its model declares, named once per response.
+
+use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-/// How TR is defined for a non-sinusoidal response.
-///
-/// `tr_peak` = max over a period of |F_T| / F_e (the figure's and the summary's TR);
-/// `tr_h1` = amplitude of the first harmonic of F_T over F_e.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ResponsePoint {
-    /// Forcing frequency Omega.
-    pub omega: f64,
-    /// Peak transmissibility max |F_T| / F_e (eqs 33-34).
-    pub tr_peak: f64,
-    /// First-harmonic transmissibility |F_T,1| / F_e.
-    pub tr_h1: f64,
-    /// Largest displacement over the period.
-    pub y_max: f64,
-    /// Smallest displacement over the period.
-    pub y_min: f64,
-    /// Distance from y_max to the upper dead point (None without a stroke limit).
-    pub upper_dead_point_distance: Option<f64>,
-    /// Distance from y_min to the lower dead point (None without a stroke limit).
-    pub lower_dead_point_distance: Option<f64>,
-    /// Peak of |F_I| over the period, the inerter force (non-dimensional, eq 33's inertia part).
-    pub inerter_force_peak: f64,
-    /// True if every Floquet multiplier lies inside the unit circle.
-    pub stable: bool,
-    /// Floquet multipliers (re, im) by decreasing modulus.
-    pub multipliers: Vec<(f64, f64)>,
-    /// Harmonics used (HB) or 0 (time-domain methods).
-    pub harmonics: usize,
-    /// HB only: share of the amplitude in the upper half of the harmonics (convergence check).
-    pub tail_share: Option<f64>,
-    /// Crank-angle solvers only: how the crank moves (None for the slider coordinate Y, where
-    /// the crank always swings on one side of the dead points).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub motion: Option<CrankMotion>,
-    /// The solver's unknowns at this point (HB coefficients [c0, a1, b1, ...] or the shooting
-    /// initial state [y(0), dy/dtheta(0)]), to restart or re-solve from it.
-    pub state: Vec<f64>,
-}
-
-/// How the crank moves over a period of a periodic response.
+/// How a rotating coordinate moves over a period (the crank angle: a crank swings, goes over a
+/// dead point, or turns).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CrankMotion {
@@ -53,6 +19,66 @@ pub enum CrankMotion {
     OverDeadPoint,
     /// It turns whole turns per period: the slider reverses twice per turn.
     Turning,
+}
+
+/// One periodic response at one frequency.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResponsePoint {
+    /// Forcing frequency Omega.
+    pub omega: f64,
+    /// Per degree of freedom, the largest displacement over the period.
+    pub q_max: Vec<f64>,
+    /// Per degree of freedom, the smallest displacement over the period.
+    pub q_min: Vec<f64>,
+    /// The model's declared outputs, in the order of [`FrequencyResponse::outputs`].
+    pub outputs: Vec<f64>,
+    /// Per declared limit: (upper end - the signal's maximum, the signal's minimum - lower end).
+    pub limits: Vec<(f64, f64)>,
+    /// True if every Floquet multiplier lies inside the unit circle.
+    pub stable: bool,
+    /// Floquet multipliers (re, im) by decreasing modulus.
+    pub multipliers: Vec<(f64, f64)>,
+    /// Harmonics used (HB) or 0 (time-domain methods).
+    pub harmonics: usize,
+    /// HB only: share of the amplitude in the upper half of the harmonics (convergence check).
+    pub tail_share: Option<f64>,
+    /// Crank-angle solvers only: how the crank moves.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<CrankMotion>,
+    /// The solver's unknowns at this point (HB coefficients, one block of [c0, a1, b1, ...] per
+    /// degree of freedom, or the shooting initial state [q(0), dq/dtheta(0)]), to restart or
+    /// re-solve from it.
+    pub state: Vec<f64>,
+}
+
+impl ResponsePoint {
+    /// The largest displacement of the first degree of freedom (y for one).
+    pub fn y_max(&self) -> f64 {
+        self.q_max.first().copied().unwrap_or(f64::NAN)
+    }
+
+    /// The smallest displacement of the first degree of freedom.
+    pub fn y_min(&self) -> f64 {
+        self.q_min.first().copied().unwrap_or(f64::NAN)
+    }
+
+    /// The largest |q| of degree of freedom `dof` over the period.
+    pub fn amplitude(&self, dof: usize) -> f64 {
+        self.q_max[dof].abs().max(self.q_min[dof].abs())
+    }
+
+    /// Output k (see [`FrequencyResponse::outputs`]); NaN if the model declares fewer.
+    pub fn output(&self, k: usize) -> f64 {
+        self.outputs.get(k).copied().unwrap_or(f64::NAN)
+    }
+
+    /// The smallest distance to an end of any limit (infinite without limits).
+    pub fn limit_distance(&self) -> f64 {
+        self.limits
+            .iter()
+            .map(|(u, l)| u.min(*l))
+            .fold(f64::INFINITY, f64::min)
+    }
 }
 
 /// The kinds of events on a branch.
@@ -67,7 +93,8 @@ pub enum EventKind {
     NeimarkSacker,
     /// Simple branch point.
     BranchPoint,
-    /// The response reached the dead-point margin: the branch stops here.
+    /// The response reached the margin of a model limit (a crank's dead point): the branch
+    /// stops here.
     DeadPoint,
     /// Stability changed between two points with no bifurcation located there.
     StabilityChange,
@@ -93,21 +120,14 @@ pub struct ResponseEvent {
     pub kind: EventKind,
     /// Frequency.
     pub omega: f64,
-    /// Peak transmissibility there.
-    pub tr: f64,
-    /// Largest displacement there.
-    pub y_max: f64,
-    /// Smallest displacement there.
-    pub y_min: f64,
     /// Stability of the branch just after the event (in arclength order).
     pub stable_after: bool,
     /// False if the location did not reach its tolerance.
     pub located: bool,
     /// Index of the branch point just before the event.
     pub after: usize,
-    /// The solver's unknowns at the event (as [`ResponsePoint::state`]); not serialised.
-    #[serde(skip)]
-    pub state: Vec<f64>,
+    /// The response at the event.
+    pub point: ResponsePoint,
 }
 
 /// How a branch ended.
@@ -116,7 +136,7 @@ pub struct ResponseEvent {
 pub enum EndReason {
     /// It reached an end of the Omega range.
     Range,
-    /// The motion came within the margin of a dead point.
+    /// The motion came within the margin of a model limit (a dead point).
     DeadPoint,
     /// The solver failed (see the message); points before it are kept.
     Failure,
@@ -132,12 +152,12 @@ impl std::fmt::Display for EndReason {
     }
 }
 
-/// A (frequency, TR) pair.
+/// A (frequency, value) pair.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Peak {
     /// Frequency.
     pub omega: f64,
-    /// Transmissibility (tr_peak).
+    /// The value (for the first output of the isolators, TR).
     pub tr: f64,
 }
 
@@ -148,7 +168,7 @@ pub struct ResponseBranch {
     pub end_reason: EndReason,
     /// Why, in words (where and what for a failure or a dead point).
     pub end_message: String,
-    /// Harmonics used (0 for time-domain methods).
+    /// Harmonics used (0 for time-domain methods; the largest where HB changed H along it).
     pub harmonics: usize,
     /// Points in arclength order.
     pub points: Vec<ResponsePoint>,
@@ -173,57 +193,75 @@ impl ResponseBranch {
         self
     }
 
-    /// The (Omega, TR) of the first and last points.
-    pub fn ends(&self) -> Vec<(f64, f64)> {
+    /// The first and last points.
+    fn end_points(&self) -> Vec<&ResponsePoint> {
         [self.points.first(), self.points.last()]
             .into_iter()
             .flatten()
-            .map(|p| (p.omega, p.tr_peak))
             .collect()
     }
 
-    /// True if the two branches share an end point: continuation is deterministic, so they are
-    /// the same branch (traced from different starts).
+    /// True if the two branches share an end point (the same frequency and displacement
+    /// extremes): continuation is deterministic, so they are the same branch traced from
+    /// different starts.
     pub fn shares_end_with(&self, other: &ResponseBranch) -> bool {
-        self.ends().iter().any(|a| {
-            other
-                .ends()
-                .iter()
-                .any(|b| (a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-6 * (1.0 + a.1.abs()))
-        })
+        let same = |a: &ResponsePoint, b: &ResponsePoint| {
+            let close = |x: &[f64], y: &[f64]| {
+                x.len() == y.len()
+                    && x.iter()
+                        .zip(y)
+                        .all(|(p, q)| (p - q).abs() < 1e-6 * (1.0 + p.abs()))
+            };
+            (a.omega - b.omega).abs() < 1e-9
+                && close(&a.q_max, &b.q_max)
+                && close(&a.q_min, &b.q_min)
+        };
+        self.end_points()
+            .iter()
+            .any(|a| other.end_points().iter().any(|b| same(a, b)))
     }
 
-    /// The highest tr_peak among stable responses: stable points, and the bifurcations that
-    /// bound a stable part (where the stable response ends, its TR is a supremum).
-    pub fn peak(&self) -> Option<Peak> {
+    /// The highest output k among stable responses: stable points, and the bifurcations that
+    /// bound a stable part (where the stable response ends, its value is a supremum).
+    pub fn peak_of(&self, k: usize) -> Option<Peak> {
         let points = self
             .points
             .iter()
             .filter(|p| p.stable)
-            .map(|p| (p.omega, p.tr_peak));
-        let bounds = self.stability_bounds().map(|e| (e.omega, e.tr));
+            .map(|p| (p.omega, p.output(k)));
+        let bounds = self
+            .stability_bounds()
+            .map(|e| (e.omega, e.point.output(k)));
         points
             .chain(bounds)
+            .filter(|(_, v)| v.is_finite())
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(omega, tr)| Peak { omega, tr })
     }
 
-    /// The largest |y| over stable responses (points and the bifurcations bounding them).
-    pub fn y_max_stable(&self) -> f64 {
-        let points = self
-            .points
-            .iter()
-            .filter(|p| p.stable)
-            .map(|p| (p.y_max, p.y_min));
-        let bounds = self.stability_bounds().map(|e| (e.y_max, e.y_min));
+    /// [`ResponseBranch::peak_of`] the first output (TR for the isolators).
+    pub fn peak(&self) -> Option<Peak> {
+        self.peak_of(0)
+    }
+
+    /// The largest |q| of degree of freedom `dof` over stable responses (points and the
+    /// bifurcations bounding them).
+    pub fn amplitude_stable(&self, dof: usize) -> f64 {
+        let points = self.points.iter().filter(|p| p.stable);
+        let bounds = self.stability_bounds().map(|e| &e.point);
         points
             .chain(bounds)
-            .map(|(a, b)| a.abs().max(b.abs()))
+            .map(|p| p.amplitude(dof))
             .fold(0.0, f64::max)
     }
 
+    /// [`ResponseBranch::amplitude_stable`] of the first degree of freedom.
+    pub fn y_max_stable(&self) -> f64 {
+        self.amplitude_stable(0)
+    }
+
     /// Events where a stable part of the branch ends (fold, period doubling, Neimark-Sacker).
-    fn stability_bounds(&self) -> impl Iterator<Item = &ResponseEvent> + Clone {
+    pub fn stability_bounds(&self) -> impl Iterator<Item = &ResponseEvent> + Clone {
         self.events.iter().filter(|e| {
             matches!(
                 e.kind,
@@ -269,40 +307,46 @@ impl ResponseBranch {
         ranges
     }
 
-    /// The highest tr_peak among all points.
-    pub fn peak_all(&self) -> Option<Peak> {
-        peak(self.points.iter())
+    /// The highest output k among all points.
+    pub fn peak_all_of(&self, k: usize) -> Option<Peak> {
+        self.points
+            .iter()
+            .filter(|p| p.output(k).is_finite())
+            .max_by(|a, b| a.output(k).total_cmp(&b.output(k)))
+            .map(|p| Peak {
+                omega: p.omega,
+                tr: p.output(k),
+            })
     }
 
-    /// The largest |y| on the branch.
+    /// The largest |q| of degree of freedom 0 on the branch.
     pub fn y_max(&self) -> f64 {
         self.points
             .iter()
-            .map(|p| p.y_max.abs().max(p.y_min.abs()))
+            .map(|p| p.amplitude(0))
             .fold(0.0, f64::max)
     }
 }
 
-fn peak<'a>(points: impl Iterator<Item = &'a ResponsePoint>) -> Option<Peak> {
-    points
-        .max_by(|a, b| a.tr_peak.total_cmp(&b.tr_peak))
-        .map(|p| Peak {
-            omega: p.omega,
-            tr: p.tr_peak,
-        })
-}
-
-/// A whole frequency response: every branch found over the range.
+/// A whole frequency response: every branch found over the range, with the names of what its
+/// points report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrequencyResponse {
-    /// "hb" or "shooting".
+    /// "hb", "shooting", ...
     pub method: String,
     /// Lower end of the Omega range.
     pub omega_min: f64,
     /// Upper end of the Omega range.
     pub omega_max: f64,
-    /// Dead-point margin, as a fraction of the crank radius (the one-sided stroke).
+    /// Limit margin, as a share of each limit's half-width (for a crank inerter, of the crank
+    /// radius: the dead-point margin).
     pub dead_point_margin: f64,
+    /// Names of the degrees of freedom, in the order of the points' `q_max` and `q_min`.
+    pub dofs: Vec<String>,
+    /// Names of the declared outputs, in the order of the points' `outputs`.
+    pub outputs: Vec<String>,
+    /// Names of the declared limits, in the order of the points' `limits`.
+    pub limits: Vec<String>,
     /// The branches.
     pub branches: Vec<ResponseBranch>,
 }
@@ -325,17 +369,55 @@ pub struct BranchSummary {
     pub points: usize,
     /// Harmonics used.
     pub harmonics: usize,
-    /// Largest |y| over the branch (the points' `y_max` and `y_min` are signed).
+    /// Largest |q| of the first degree of freedom over the branch (the points' `y_max` and
+    /// `y_min` are signed).
     pub abs_y_max: f64,
-    /// Highest TR among stable points.
+    /// Highest first output (TR) among stable points.
     pub peak: Option<Peak>,
-    /// Highest TR among all points.
+    /// Highest first output among all points.
     pub peak_all: Option<Peak>,
-    /// The events.
-    pub events: Vec<ResponseEvent>,
+    /// The events, each with its frequency and the values there.
+    pub events: Vec<EventSummary>,
+}
+
+/// An event in a summary: kind, frequency, stability after, and every value of the response
+/// there by name (the outputs, `<dof>_max` and `<dof>_min`, and for the isolators `tr` and
+/// `y_max`, `y_min`).
+#[derive(Debug, Clone, Serialize)]
+pub struct EventSummary {
+    /// The kind.
+    pub kind: EventKind,
+    /// Frequency.
+    pub omega: f64,
+    /// Stability just after the event.
+    pub stable_after: bool,
+    /// False if the location did not reach its tolerance.
+    pub located: bool,
+    /// Index of the branch point just before it.
+    pub after: usize,
+    /// The values by name.
+    #[serde(flatten)]
+    pub values: BTreeMap<String, f64>,
 }
 
 impl FrequencyResponse {
+    /// The values of a point by name: each output, `<dof>_max` and `<dof>_min` for each degree
+    /// of freedom, and `tr` for the first output.
+    pub fn named_values(&self, p: &ResponsePoint) -> BTreeMap<String, f64> {
+        let mut v = BTreeMap::new();
+        for (name, x) in self.outputs.iter().zip(&p.outputs) {
+            v.insert(name.clone(), *x);
+        }
+        if let Some(first) = p.outputs.first() {
+            v.insert("tr".into(), *first);
+        }
+        for (i, d) in self.dofs.iter().enumerate() {
+            v.insert(format!("{d}_max"), p.q_max[i]);
+            v.insert(format!("{d}_min"), p.q_min[i]);
+        }
+        v
+    }
+
     /// The summary printed by `--json`.
     pub fn summary(&self) -> Summary {
         Summary {
@@ -349,10 +431,26 @@ impl FrequencyResponse {
                     harmonics: b.harmonics,
                     abs_y_max: b.y_max(),
                     peak: b.peak(),
-                    peak_all: b.peak_all(),
-                    events: b.events.clone(),
+                    peak_all: b.peak_all_of(0),
+                    events: b
+                        .events
+                        .iter()
+                        .map(|e| EventSummary {
+                            kind: e.kind,
+                            omega: e.omega,
+                            stable_after: e.stable_after,
+                            located: e.located,
+                            after: e.after,
+                            values: self.named_values(&e.point),
+                        })
+                        .collect(),
                 })
                 .collect(),
         }
+    }
+
+    /// The index of a declared output by name.
+    pub fn output_index(&self, name: &str) -> Option<usize> {
+        self.outputs.iter().position(|o| o == name)
     }
 }

@@ -1,38 +1,70 @@
 //! Frequency sweeps by time integration, as the paper computed Fig. 15 and as a practitioner
 //! without continuation would: step Omega up or down, integrate to a steady state at each
-//! frequency, record TR, and report every jump.
+//! frequency, record the response, and report every jump.
 //!
 //! Steady state: the state is sampled once per forcing period (a Poincare section at phase 0);
 //! after `min_periods`, the response is steady when the samples repeat with some cycle of k
 //! periods (k = 1, or up to 4 for a subharmonic response): each of the last 3k equal to the one k
 //! before to `steady_tol` (relative to the state's size). A frequency that does not settle within
-//! `max_periods` is kept and flagged `period = 0` (a longer cycle, chaos or a slow
-//! transient).
+//! `max_periods` is kept and flagged `period = 0` (a longer cycle, chaos, a quasi-periodic
+//! motion or a slow transient).
 //!
 //! Integration is in the phase theta = Omega tau (period 2 pi), so carrying the state over from
-//! one frequency to the next keeps the forcing phase continuous.
+//! one frequency to the next keeps the forcing phase continuous. The state is (q, dq/dtheta) of
+//! the model's N coordinates.
 
 use std::f64::consts::TAU;
 
-use ode_solvers::{Dopri5, OutputType, SVector, System};
+use ode_solvers::{DVector, Dopri5, OutputType, System};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::model::{CrankAngleIsolator, ForcedOscillator};
+use crate::model::{AccelerationWork, CrankAngleIsolator, ForcedSystem, LimitSpec, OutputSpec};
 use crate::response::CrankMotion;
 
-/// What a sweep needs from a model: its equation of motion in its own coordinate q (the slider
-/// displacement y, or the crank angle phi), and what is observed of the motion.
+/// What a sweep observes of the motion at one instant: the first coordinate's displacement (the
+/// slider's for the crank angle) and the first declared output's signal, scaled (TR for the
+/// isolators).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// Displacement.
+    pub y: f64,
+    /// The output's value (its peak over a period is the sweep's `tr`).
+    pub value: f64,
+}
+
+/// What a sweep needs from a model: its equation of motion in its own coordinates q (the
+/// displacements, or the crank angle phi), and what is observed of the motion.
 pub trait SweepModel: Sync {
-    /// q'' at (q, q'), phase theta and frequency omega.
-    fn accel(&self, q: f64, v: f64, theta: f64, omega: f64) -> f64;
-    /// The slider displacement, and the transmissibility sample with its normalisation (see
-    /// [`ForcedOscillator::transmissibility_sample`]), at (q, q', q'').
-    fn observe(&self, q: f64, v: f64, a: f64, theta: f64, omega: f64) -> (f64, f64, f64);
-    /// The interval q must stay in, given the dead-point margin as a fraction of the half-stroke.
-    fn limits(&self, margin: f64) -> (f64, f64);
+    /// Number of coordinates N.
+    fn dofs(&self) -> usize;
+    /// Scratch space for [`SweepModel::accel`].
+    fn work(&self) -> AccelerationWork {
+        AccelerationWork::new(self.dofs())
+    }
+    /// q'' at (q, q'), phase theta and frequency omega into `a`; false if it cannot be solved.
+    fn accel(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        theta: f64,
+        omega: f64,
+        work: &mut AccelerationWork,
+        a: &mut [f64],
+    ) -> bool;
+    /// What is observed at (q, q', q'').
+    fn observe(&self, q: &[f64], v: &[f64], a: &[f64], theta: f64, omega: f64) -> Observation;
+    /// True if q lies inside every limit kept `margin` (a share of each half-width) from its
+    /// ends.
+    fn inside(&self, q: &[f64], margin: f64) -> bool;
+    /// The size beyond which a state has blown up (infinite if unbounded).
+    fn blow_up(&self) -> f64 {
+        f64::INFINITY
+    }
     /// The state (q, dq/dtheta) at rest.
-    fn rest(&self) -> [f64; 2];
+    fn rest(&self) -> Vec<f64> {
+        vec![0.0; 2 * self.dofs()]
+    }
     /// True if q is an angle: states a whole turn apart are the same, and the crank's motion is
     /// classified.
     fn angular(&self) -> bool {
@@ -45,47 +77,96 @@ pub trait SweepModel: Sync {
     }
 }
 
-impl<O: ForcedOscillator> SweepModel for O {
-    fn accel(&self, q: f64, v: f64, theta: f64, omega: f64) -> f64 {
-        self.acceleration(q, v, theta, omega)
+/// The limits and first output of a system, read once.
+fn limit_inside(limits: &[LimitSpec], q: &[f64], margin: f64) -> bool {
+    limits.iter().all(|l| {
+        let (lo, hi) = l.usable(margin);
+        let s: f64 = l.signal.q.iter().map(|(j, c)| c * q[*j]).sum();
+        s > lo && s < hi
+    })
+}
+
+impl<S: ForcedSystem> SweepModel for S {
+    fn dofs(&self) -> usize {
+        ForcedSystem::dofs(self)
     }
-    fn observe(&self, q: f64, _v: f64, a: f64, theta: f64, omega: f64) -> (f64, f64, f64) {
-        let (t, n) = self.transmissibility_sample(q, a, theta, omega);
-        (q, t, n)
+    fn accel(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        theta: f64,
+        omega: f64,
+        work: &mut AccelerationWork,
+        a: &mut [f64],
+    ) -> bool {
+        self.acceleration(q, v, theta, omega, work, a)
     }
-    fn limits(&self, margin: f64) -> (f64, f64) {
-        match self.stroke() {
-            Some((lo, hi)) => {
-                let m = margin * 0.5 * (hi - lo);
-                (lo + m, hi - m)
-            }
-            None => (f64::NEG_INFINITY, f64::INFINITY),
-        }
+    fn observe(&self, q: &[f64], v: &[f64], a: &[f64], theta: f64, _omega: f64) -> Observation {
+        let first: Option<OutputSpec> = self.outputs().into_iter().next();
+        let value = match &first {
+            Some(o) => o.signal.value(self, q, v, a, theta) * o.scale.abs(),
+            None => q[0],
+        };
+        Observation { y: q[0], value }
     }
-    fn rest(&self) -> [f64; 2] {
-        [0.0, 0.0]
+    fn inside(&self, q: &[f64], margin: f64) -> bool {
+        limit_inside(&self.limits(), q, margin)
+    }
+    fn blow_up(&self) -> f64 {
+        self.limits()
+            .iter()
+            .map(|l| 10.0 * (l.upper - l.lower).abs())
+            .fold(f64::INFINITY, f64::min)
     }
     fn natural_rate(&self) -> f64 {
-        // sqrt(stiffness / mass) of the linearisation at rest, and at least the spring's 1.
-        let p = self.nonlinear(0.0, 0.0, 0.0);
-        ((1.0 + p.dy) / (1.0 + p.da)).abs().sqrt().max(1.0)
+        // sqrt(stiffness / mass) of the linearisation at rest (the largest ratio of diagonal
+        // entries), and at least the spring's 1.
+        let n = ForcedSystem::dofs(self);
+        let lin = self.linear();
+        let mut t = crate::model::NonlinearTerms::new(n);
+        let zero = vec![0.0; n];
+        self.nonlinear(&zero, &zero, &zero, &mut t);
+        (0..n)
+            .map(|i| {
+                let e = i * n + i;
+                ((lin.stiffness[e] + t.dq[e]) / (lin.mass[e] + t.da[e]))
+                    .abs()
+                    .sqrt()
+            })
+            .filter(|r| r.is_finite())
+            .fold(1.0, f64::max)
     }
 }
 
 /// The crank angle goes over the dead points: no limits.
 impl SweepModel for CrankAngleIsolator {
-    fn accel(&self, q: f64, v: f64, theta: f64, _omega: f64) -> f64 {
-        self.acceleration(q, v, theta)
+    fn dofs(&self) -> usize {
+        1
     }
-    fn observe(&self, q: f64, v: f64, a: f64, theta: f64, _omega: f64) -> (f64, f64, f64) {
-        let (y, _, ya) = self.slider(q, v, a);
-        (y, self.f_e * theta.cos() - ya, self.f_e)
+    fn accel(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        theta: f64,
+        _omega: f64,
+        _work: &mut AccelerationWork,
+        a: &mut [f64],
+    ) -> bool {
+        a[0] = self.acceleration(q[0], v[0], theta);
+        a[0].is_finite()
     }
-    fn limits(&self, _margin: f64) -> (f64, f64) {
-        (f64::NEG_INFINITY, f64::INFINITY)
+    fn observe(&self, q: &[f64], v: &[f64], a: &[f64], theta: f64, _omega: f64) -> Observation {
+        let (y, _, ya) = self.slider(q[0], v[0], a[0]);
+        Observation {
+            y,
+            value: (self.f_e * theta.cos() - ya) / self.f_e,
+        }
     }
-    fn rest(&self) -> [f64; 2] {
-        [self.rest_angle(), 0.0]
+    fn inside(&self, _q: &[f64], _margin: f64) -> bool {
+        true
+    }
+    fn rest(&self) -> Vec<f64> {
+        vec![self.rest_angle(), 0.0]
     }
     fn angular(&self) -> bool {
         true
@@ -125,13 +206,8 @@ pub enum SweepError {
         allowed: &'static str,
     },
     /// The rest position (where a sweep starts) lies within the dead-point margin.
-    #[error("the rest position y = 0 lies within the dead-point margin (usable stroke [{}, {}]): move x_b0 away from the dead points or lower dead_point_margin", crate::numeric::Num(*.lo), crate::numeric::Num(*.hi))]
-    RestInsideMargin {
-        /// Lower end of the usable stroke.
-        lo: f64,
-        /// Upper end.
-        hi: f64,
-    },
+    #[error("the rest position lies within the dead-point margin: move x_b0 away from the dead points or lower dead_point_margin")]
+    RestInsideMargin,
     /// The fixed RK4 step given is not stable at the lowest frequency of the sweep.
     #[error("sweep option `steps_per_period` = {steps} is outside the allowed range: RK4 needs at least {needed} steps per period at Omega = {} to be stable (omit it to choose automatically)", crate::numeric::Num(*.omega))]
     TooFewSteps {
@@ -210,7 +286,7 @@ pub struct SweepOptions {
     /// The state (q, dq/dtheta) the first frequency starts from (default: rest). With
     /// `start = rest` every frequency starts from it.
     #[serde(default)]
-    pub initial_state: Option<[f64; 2]>,
+    pub initial_state: Option<Vec<f64>>,
 }
 
 impl Default for SweepOptions {
@@ -244,10 +320,11 @@ impl SweepOptions {
                 allowed,
             })
         };
-        if let Err((field, value, allowed)) =
-            crate::periodic::check_range(self.omega_min, self.omega_max)
-        {
-            return bad(field, value, allowed);
+        if !(self.omega_min.is_finite() && self.omega_min > 0.0) {
+            return bad("omega_min", self.omega_min, "> 0");
+        }
+        if !(self.omega_max.is_finite() && self.omega_max > self.omega_min) {
+            return bad("omega_max", self.omega_max, "> omega_min");
         }
         let span = self.omega_max - self.omega_min;
         if !(self.omega_step > 0.0 && self.omega_step <= span) {
@@ -286,7 +363,7 @@ impl SweepOptions {
         if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 1.0) {
             return bad("dead_point_margin", self.dead_point_margin, "[0, 1)");
         }
-        if let Some(z) = self.initial_state {
+        if let Some(z) = &self.initial_state {
             if let Some(v) = z.iter().find(|v| !v.is_finite()) {
                 return bad("initial_state", *v, "finite numbers");
             }
@@ -316,11 +393,14 @@ pub struct SweepPoint {
     pub motion: Option<CrankMotion>,
     /// Crank-angle sweeps: whole crank turns over the recorded cycle (0 for y).
     pub turns: i32,
-    /// q (y or phi) at phase 0 at the start of the recorded cycle: with `dq0`, a start for
-    /// continuation (shooting takes it as it is, see [`SweepPoint::state`]).
+    /// The first coordinate q (y or phi) at phase 0 at the start of the recorded cycle: with
+    /// `dq0`, a start for continuation (shooting takes it as it is, see [`SweepPoint::state`]).
     pub q0: f64,
     /// dq/dtheta there.
     pub dq0: f64,
+    /// The whole state (q, dq/dtheta) there for more than one coordinate (empty for one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub full_state: Vec<f64>,
     /// Crank-angle sweeps: times the crank went over a dead point while settling at this
     /// frequency, the last (recorded) period excluded (0 for y, which cannot).
     pub dead_point_crossings: usize,
@@ -333,8 +413,12 @@ impl SweepPoint {
     }
 
     /// The state (q, dq/dtheta) at phase 0 at the start of the recorded cycle.
-    pub fn state(&self) -> [f64; 2] {
-        [self.q0, self.dq0]
+    pub fn state(&self) -> Vec<f64> {
+        if self.full_state.is_empty() {
+            vec![self.q0, self.dq0]
+        } else {
+            self.full_state.clone()
+        }
     }
 }
 
@@ -389,7 +473,7 @@ pub struct SweepResult {
 }
 
 /// Samples (theta, state) over one period.
-type Samples = Vec<(f64, [f64; 2])>;
+type Samples = Vec<(f64, Vec<f64>)>;
 
 /// Why one period could not be integrated.
 enum PeriodError {
@@ -424,128 +508,235 @@ impl std::fmt::Display for SweepEnd {
     }
 }
 
-/// The phase-form right-hand side: z = (q, dq/dtheta).
-fn rhs<O: SweepModel>(model: &O, omega: f64, theta: f64, z: [f64; 2]) -> [f64; 2] {
-    let a = model.accel(z[0], omega * z[1], theta, omega);
-    [z[1], a / (omega * omega)]
+/// The phase-form right-hand side z' = (w, a / Omega^2) of z = (q, w = dq/dtheta), with its
+/// scratch space.
+struct Rhs<'a, O: SweepModel> {
+    model: &'a O,
+    omega: f64,
+    n: usize,
+    work: AccelerationWork,
+    v: Vec<f64>,
+    a: Vec<f64>,
+}
+
+impl<'a, O: SweepModel> Rhs<'a, O> {
+    fn new(model: &'a O, omega: f64) -> Self {
+        let n = model.dofs();
+        Self {
+            model,
+            omega,
+            n,
+            work: model.work(),
+            v: vec![0.0; n],
+            a: vec![0.0; n],
+        }
+    }
+
+    fn eval(&mut self, theta: f64, z: &[f64], dz: &mut [f64]) {
+        let (n, w) = (self.n, self.omega);
+        for i in 0..n {
+            self.v[i] = w * z[n + i];
+        }
+        let ok = self
+            .model
+            .accel(&z[..n], &self.v, theta, w, &mut self.work, &mut self.a);
+        for i in 0..n {
+            dz[i] = z[n + i];
+            dz[n + i] = if ok { self.a[i] / (w * w) } else { f64::NAN };
+        }
+    }
 }
 
 struct PhaseFlow<'a, O: SweepModel> {
-    model: &'a O,
-    omega: f64,
+    rhs: std::cell::RefCell<Rhs<'a, O>>,
 }
 
-impl<O: SweepModel> System<f64, SVector<f64, 2>> for PhaseFlow<'_, O> {
-    fn system(&self, theta: f64, z: &SVector<f64, 2>, dz: &mut SVector<f64, 2>) {
-        let d = rhs(self.model, self.omega, theta, [z[0], z[1]]);
-        dz[0] = d[0];
-        dz[1] = d[1];
+impl<O: SweepModel> System<f64, DVector<f64>> for PhaseFlow<'_, O> {
+    fn system(&self, theta: f64, z: &DVector<f64>, dz: &mut DVector<f64>) {
+        self.rhs
+            .borrow_mut()
+            .eval(theta, z.as_slice(), dz.as_mut_slice());
     }
 }
 
-/// Integrates one period from z; returns the end state and, if asked, samples (theta, z).
+/// What one period's integration observes of the state: blow-up, the limits, and (for an
+/// angle) crossings of the dead points at whole multiples of pi.
+struct Watch<'a, O: SweepModel> {
+    model: &'a O,
+    margin: f64,
+    span: f64,
+}
+
+impl<O: SweepModel> Watch<'_, O> {
+    fn check(&self, z: &[f64]) -> Result<(), PeriodError> {
+        if z.iter().any(|v| !v.is_finite()) || z[..z.len() / 2].iter().any(|q| q.abs() > self.span)
+        {
+            return Err(PeriodError::Diverged);
+        }
+        if !self.model.inside(&z[..z.len() / 2], self.margin) {
+            return Err(PeriodError::DeadPoint);
+        }
+        Ok(())
+    }
+
+    fn side(q: f64) -> f64 {
+        (q / std::f64::consts::PI).floor()
+    }
+}
+
+/// Integrates one period from z; returns the end state, the samples (theta, z) if asked, and
+/// the crossings of the first coordinate over multiples of pi.
 fn period<O: SweepModel>(
     model: &O,
     omega: f64,
-    z: [f64; 2],
+    z: &[f64],
     integ: Integrator,
-    limits: (f64, f64),
+    margin: f64,
     samples: Option<usize>,
-) -> Result<([f64; 2], Samples, usize), PeriodError> {
-    let inside = |y: f64| y > limits.0 && y < limits.1;
-    // For an angle: the dead points are at whole multiples of pi.
-    let side = |q: f64| (q / std::f64::consts::PI).floor();
-    let mut crossings = 0;
-    // A step that lands this far outside the limits (or off the numbers) blew up.
-    let span = if limits.1.is_finite() {
-        10.0 * (limits.1 - limits.0).abs()
-    } else {
-        f64::INFINITY
+) -> Result<(Vec<f64>, Samples, usize), PeriodError> {
+    let watch = Watch {
+        model,
+        margin,
+        span: model.blow_up(),
     };
-    let blown = |q: f64, v: f64| !(q.is_finite() && v.is_finite()) || q.abs() > span;
     match integ {
         Integrator::Rk4 { steps_per_period } => {
             let n = steps_per_period.unwrap_or_else(|| rk4_steps(model, omega, None));
-            let h = TAU / n as f64;
-            let mut z = z;
-            let mut out = Vec::new();
-            let mut last_side = side(z[0]);
-            for i in 0..n {
-                let t = i as f64 * h;
-                if samples.is_some() {
-                    out.push((t, z));
-                }
-                let k1 = rhs(model, omega, t, z);
-                let k2 = rhs(
-                    model,
-                    omega,
-                    t + 0.5 * h,
-                    [z[0] + 0.5 * h * k1[0], z[1] + 0.5 * h * k1[1]],
-                );
-                let k3 = rhs(
-                    model,
-                    omega,
-                    t + 0.5 * h,
-                    [z[0] + 0.5 * h * k2[0], z[1] + 0.5 * h * k2[1]],
-                );
-                let k4 = rhs(model, omega, t + h, [z[0] + h * k3[0], z[1] + h * k3[1]]);
-                for j in 0..2 {
-                    z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
-                }
-                if blown(z[0], z[1]) {
-                    return Err(PeriodError::Diverged);
-                }
-                if !inside(z[0]) {
-                    return Err(PeriodError::DeadPoint);
-                }
-                let now = side(z[0]);
-                crossings += usize::from(now != last_side);
-                last_side = now;
-            }
-            Ok((z, out, crossings))
+            rk4_period(model, omega, z, n, &watch, samples.is_some())
         }
-        Integrator::Adaptive { rtol } => {
-            let flow = PhaseFlow { model, omega };
-            let z0 = SVector::<f64, 2>::new(z[0], z[1]);
-            let mut s = Dopri5::new(flow, 0.0, TAU, TAU, z0, rtol, rtol * 0.1);
-            s.set_output(OutputType::Sparse);
-            s.integrate()
-                .map_err(|e| PeriodError::Failure(e.to_string()))?;
-            let (ts, zs) = (s.x_out(), s.y_out());
-            if zs.iter().any(|v| blown(v[0], v[1])) {
-                return Err(PeriodError::Diverged);
+        Integrator::Adaptive { rtol } => adaptive_period(model, omega, z, rtol, &watch, samples),
+    }
+}
+
+/// One period of classic RK4 with n steps.
+fn rk4_period<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    z: &[f64],
+    n: usize,
+    watch: &Watch<'_, O>,
+    sample: bool,
+) -> Result<(Vec<f64>, Samples, usize), PeriodError> {
+    let h = TAU / n as f64;
+    let d = z.len();
+    let mut rhs = Rhs::new(model, omega);
+    let mut z = z.to_vec();
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (
+        vec![0.0; d],
+        vec![0.0; d],
+        vec![0.0; d],
+        vec![0.0; d],
+        vec![0.0; d],
+    );
+    let mut out = Vec::new();
+    let mut crossings = 0;
+    let mut last_side = Watch::<O>::side(z[0]);
+    for i in 0..n {
+        let t = i as f64 * h;
+        if sample {
+            out.push((t, z.clone()));
+        }
+        rhs.eval(t, &z, &mut k1);
+        for j in 0..d {
+            tmp[j] = z[j] + 0.5 * h * k1[j];
+        }
+        rhs.eval(t + 0.5 * h, &tmp, &mut k2);
+        for j in 0..d {
+            tmp[j] = z[j] + 0.5 * h * k2[j];
+        }
+        rhs.eval(t + 0.5 * h, &tmp, &mut k3);
+        for j in 0..d {
+            tmp[j] = z[j] + h * k3[j];
+        }
+        rhs.eval(t + h, &tmp, &mut k4);
+        for j in 0..d {
+            z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+        }
+        watch.check(&z)?;
+        let now = Watch::<O>::side(z[0]);
+        crossings += usize::from(now != last_side);
+        last_side = now;
+    }
+    Ok((z, out, crossings))
+}
+
+/// One period of adaptive Dopri5 (rtol, atol = rtol / 10).
+fn adaptive_period<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    z: &[f64],
+    rtol: f64,
+    watch: &Watch<'_, O>,
+    samples: Option<usize>,
+) -> Result<(Vec<f64>, Samples, usize), PeriodError> {
+    let flow = || PhaseFlow {
+        rhs: std::cell::RefCell::new(Rhs::new(model, omega)),
+    };
+    let z0 = DVector::from_column_slice(z);
+    let mut s = Dopri5::new(flow(), 0.0, TAU, TAU, z0.clone(), rtol, rtol * 0.1);
+    s.set_output(OutputType::Sparse);
+    s.integrate()
+        .map_err(|e| PeriodError::Failure(e.to_string()))?;
+    let zs = s.y_out();
+    for v in zs {
+        watch.check(v.as_slice())?;
+    }
+    let crossings = zs
+        .windows(2)
+        .filter(|w| Watch::<O>::side(w[0][0]) != Watch::<O>::side(w[1][0]))
+        .count();
+    let end = zs
+        .last()
+        .map(|v| v.as_slice().to_vec())
+        .ok_or(PeriodError::Failure("no output".into()))?;
+    let mut out = Vec::new();
+    if let Some(m) = samples {
+        // Uniform samples for the outputs: a second, dense pass (its interior points are
+        // reliable; the end state comes from the Sparse pass above).
+        let mut d = Dopri5::new(flow(), 0.0, TAU, TAU / m as f64, z0, rtol, rtol * 0.1);
+        d.integrate()
+            .map_err(|e| PeriodError::Failure(e.to_string()))?;
+        out = d
+            .x_out()
+            .iter()
+            .zip(d.y_out())
+            .take(m)
+            .map(|(t, v)| (*t, v.as_slice().to_vec()))
+            .collect();
+    }
+    Ok((end, out, crossings))
+}
+
+/// Integrates until the Poincare samples repeat (or max_periods): the number of periods, the
+/// cycle found (0 if none), the dead-point crossings, and the state (wrapped for an angle).
+fn settle_cycle<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    z: &mut Vec<f64>,
+    integrator: Integrator,
+    opts: &SweepOptions,
+) -> Result<(usize, usize, usize), PeriodError> {
+    let angular = model.angular();
+    let mut history: Vec<Vec<f64>> = vec![z.clone()];
+    let (mut cycle, mut periods, mut crossings) = (0, 0, 0);
+    while periods < opts.max_periods {
+        let (mut next, _, c) = period(model, omega, z, integrator, opts.dead_point_margin, None)?;
+        if angular {
+            // An angle is kept in [-pi, pi): a whole turn is the same state.
+            next[0] = wrapped(next[0]);
+            crossings += c;
+        }
+        *z = next;
+        periods += 1;
+        history.push(z.clone());
+        if periods >= opts.min_periods {
+            cycle = repeats(&history, angular, opts.steady_tol);
+            if cycle > 0 {
+                break;
             }
-            if zs.iter().any(|v| !inside(v[0])) {
-                return Err(PeriodError::DeadPoint);
-            }
-            crossings = zs
-                .windows(2)
-                .filter(|w| side(w[0][0]) != side(w[1][0]))
-                .count();
-            let end = zs
-                .last()
-                .map(|v| [v[0], v[1]])
-                .ok_or(PeriodError::Failure("no output".into()))?;
-            let mut out = Vec::new();
-            if let Some(m) = samples {
-                // Uniform samples for the outputs: a second, dense pass (its interior points
-                // are reliable; the end state comes from the Sparse pass above).
-                let flow = PhaseFlow { model, omega };
-                let mut d = Dopri5::new(flow, 0.0, TAU, TAU / m as f64, z0, rtol, rtol * 0.1);
-                d.integrate()
-                    .map_err(|e| PeriodError::Failure(e.to_string()))?;
-                out = d
-                    .x_out()
-                    .iter()
-                    .zip(d.y_out())
-                    .take(m)
-                    .map(|(t, v)| (*t, [v[0], v[1]]))
-                    .collect();
-            }
-            let _ = ts;
-            Ok((end, out, crossings))
         }
     }
+    Ok((periods, cycle, crossings))
 }
 
 /// The steady response at one frequency from the state z (the state at phase 0 is updated to
@@ -553,11 +744,10 @@ fn period<O: SweepModel>(
 fn settle_at<O: SweepModel>(
     model: &O,
     omega: f64,
-    state: &mut [f64; 2],
+    state: &mut Vec<f64>,
     opts: &SweepOptions,
-    limits: (f64, f64),
 ) -> Result<SweepPoint, SweepEnd> {
-    let angular = model.angular();
+    let _angular = model.angular();
     let (samples, integrator) = match opts.integrator {
         Integrator::Rk4 { steps_per_period } => {
             let n = rk4_steps(model, omega, steps_per_period);
@@ -570,93 +760,79 @@ fn settle_at<O: SweepModel>(
         }
         Integrator::Adaptive { .. } => (1024, opts.integrator),
     };
-    let mut z = *state;
-    let mut history: Vec<[f64; 2]> = vec![z];
-    let mut cycle = 0;
-    let mut periods = 0;
-    let mut failure = None;
-    let mut crossings = 0;
-    while periods < opts.max_periods {
-        match period(model, omega, z, integrator, limits, None) {
-            // An angle is kept in [-pi, pi): a whole turn is the same state.
-            Ok((next, _, c)) if angular => {
-                z = [wrapped(next[0]), next[1]];
-                crossings += c;
-            }
-            Ok((next, _, _)) => z = next,
-            Err(e) => {
-                failure = Some(e);
-                break;
-            }
-        }
-        periods += 1;
-        history.push(z);
-        if periods >= opts.min_periods {
-            cycle = repeats(&history, angular, opts.steady_tol);
-            if cycle > 0 {
-                break;
-            }
-        }
-    }
-    let diverged = SweepEnd::Diverged {
-        omega,
-        steps_per_period: match integrator {
-            Integrator::Rk4 { .. } => samples,
-            Integrator::Adaptive { .. } => 0,
+    let ended = |e: PeriodError| match e {
+        PeriodError::DeadPoint => SweepEnd::DeadPoint { omega },
+        PeriodError::Diverged => SweepEnd::Diverged {
+            omega,
+            steps_per_period: match integrator {
+                Integrator::Rk4 { .. } => samples,
+                Integrator::Adaptive { .. } => 0,
+            },
+        },
+        PeriodError::Failure(m) => SweepEnd::Failure {
+            message: format!("at Omega = {omega}: {m}"),
         },
     };
-    let end = match failure {
-        Some(PeriodError::DeadPoint) => Some(SweepEnd::DeadPoint { omega }),
-        Some(PeriodError::Diverged) => Some(diverged.clone()),
-        Some(PeriodError::Failure(m)) => Some(SweepEnd::Failure {
-            message: format!("at Omega = {omega}: {m}"),
-        }),
-        None => None,
-    };
-    if let Some(end) = end {
-        return Err(end);
-    }
+    let mut z = state.clone();
+    let (periods, cycle, crossings) =
+        settle_cycle(model, omega, &mut z, integrator, opts).map_err(ended)?;
     // The recorded cycle: one period, or the whole cycle of a subharmonic response.
     let record = cycle.max(1);
     let mut trace = Vec::with_capacity(record * samples);
     let mut turns = 0;
-    let mut zc = z;
+    let mut zc = z.clone();
     for _ in 0..record {
-        match period(model, omega, zc, integrator, limits, Some(samples)) {
-            Ok((next, t, _)) => {
-                turns += ((next[0] - zc[0]) / TAU).round() as i32;
-                trace.extend(t);
-                zc = next;
-            }
-            Err(PeriodError::DeadPoint) => return Err(SweepEnd::DeadPoint { omega }),
-            Err(PeriodError::Diverged) => return Err(diverged),
-            Err(PeriodError::Failure(m)) => {
-                return Err(SweepEnd::Failure {
-                    message: format!("at Omega = {omega}: {m}"),
-                })
-            }
-        }
+        let (next, t, _) = period(
+            model,
+            omega,
+            &zc,
+            integrator,
+            opts.dead_point_margin,
+            Some(samples),
+        )
+        .map_err(ended)?;
+        turns += ((next[0] - zc[0]) / TAU).round() as i32;
+        trace.extend(t);
+        zc = next;
     }
+    let p = observe_cycle(model, omega, &trace, &z, (periods, cycle, crossings, turns));
+    *state = z;
+    Ok(p)
+}
+
+/// The sweep point of a recorded cycle `trace` that starts at the state z.
+fn observe_cycle<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    trace: &Samples,
+    z: &[f64],
+    (periods, cycle, crossings, turns): (usize, usize, usize, i32),
+) -> SweepPoint {
+    let n = model.dofs();
+    let mut work = model.work();
+    let (mut v, mut a) = (vec![0.0; n], vec![0.0; n]);
     let mut tr = 0.0f64;
-    let mut norm = 1.0;
     let (mut y_max, mut y_min) = (f64::NEG_INFINITY, f64::INFINITY);
-    for (theta, s) in &trace {
-        let a = model.accel(s[0], omega * s[1], *theta, omega);
-        let (y, q, n) = model.observe(s[0], omega * s[1], a, *theta, omega);
-        tr = tr.max(q.abs());
-        norm = n;
-        y_max = y_max.max(y);
-        y_min = y_min.min(y);
+    for (theta, s) in trace {
+        for i in 0..n {
+            v[i] = omega * s[n + i];
+        }
+        model.accel(&s[..n], &v, *theta, omega, &mut work, &mut a);
+        let o = model.observe(&s[..n], &v, &a, *theta, omega);
+        tr = tr.max(o.value.abs());
+        y_max = y_max.max(o.y);
+        y_min = y_min.min(o.y);
     }
+    let angular = model.angular();
     let (motion, turns) = if angular {
         let phis: Vec<f64> = trace.iter().map(|(_, s)| s[0]).collect();
         (Some(CrankAngleIsolator::motion(&phis, turns)), turns)
     } else {
         (None, 0)
     };
-    let p = SweepPoint {
+    SweepPoint {
         omega,
-        tr: tr / norm,
+        tr,
         y_max,
         y_min,
         periods,
@@ -665,10 +841,9 @@ fn settle_at<O: SweepModel>(
         turns,
         dead_point_crossings: crossings,
         q0: z[0],
-        dq0: z[1],
-    };
-    *state = z;
-    Ok(p)
+        dq0: z[n],
+        full_state: if n > 1 { z.to_vec() } else { Vec::new() },
+    }
 }
 
 /// The RK4 steps per period at omega: the given count, or the default raised where it would not
@@ -703,42 +878,47 @@ pub const MAX_CYCLE: usize = 4;
 /// k > 1, the k samples of the cycle distinct (by more than sqrt(tol)). The second condition
 /// keeps a decaying transient whose Poincare multipliers are near a k-th root of unity (it
 /// nearly repeats every k periods) from passing for a subharmonic response. 0 if none.
-fn repeats(history: &[[f64; 2]], angular: bool, tol: f64) -> usize {
+fn repeats(history: &[Vec<f64>], angular: bool, tol: f64) -> usize {
     let n = history.len();
-    let dist = |a: [f64; 2], b: [f64; 2]| {
-        let scale = 1.0f64.max(a[0].abs()).max(a[1].abs());
-        let dq = if angular {
-            wrapped(a[0] - b[0])
-        } else {
-            a[0] - b[0]
-        };
-        dq.abs().max((a[1] - b[1]).abs()) / scale
+    let dist = |a: &[f64], b: &[f64]| {
+        let scale = a.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let d = a.iter().zip(b).enumerate().fold(0.0f64, |m, (i, (x, y))| {
+            let dq = if angular && i == 0 {
+                wrapped(x - y)
+            } else {
+                x - y
+            };
+            m.max(dq.abs())
+        });
+        d / scale
     };
     (1..=MAX_CYCLE)
         .find(|&k| {
             n > 4 * k
-                && (1..=3 * k).all(|d| dist(history[n - d], history[n - d - k]) < tol)
-                && (1..=k)
-                    .all(|i| (i + 1..=k).all(|j| dist(history[n - i], history[n - j]) > tol.sqrt()))
+                && (1..=3 * k).all(|d| dist(&history[n - d], &history[n - d - k]) < tol)
+                && (1..=k).all(|i| {
+                    (i + 1..=k).all(|j| dist(&history[n - i], &history[n - j]) > tol.sqrt())
+                })
         })
         .unwrap_or(0)
 }
 
 /// The state the first frequency starts from: the options' initial state or rest, which must lie
 /// inside the limits.
-fn start_state<O: SweepModel>(
-    model: &O,
-    opts: &SweepOptions,
-    limits: (f64, f64),
-) -> Result<[f64; 2], SweepError> {
-    let z = opts.initial_state.unwrap_or_else(|| model.rest());
-    if z[0] > limits.0 && z[0] < limits.1 {
+fn start_state<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<Vec<f64>, SweepError> {
+    let z = opts.initial_state.clone().unwrap_or_else(|| model.rest());
+    let n = model.dofs();
+    if z.len() != 2 * n {
+        return Err(SweepError::InvalidOption {
+            field: "initial_state",
+            value: z.len() as f64,
+            allowed: "2 N numbers (q and dq/dtheta of each coordinate)",
+        });
+    }
+    if model.inside(&z[..n], opts.dead_point_margin) {
         Ok(z)
     } else if opts.initial_state.is_none() {
-        Err(SweepError::RestInsideMargin {
-            lo: limits.0,
-            hi: limits.1,
-        })
+        Err(SweepError::RestInsideMargin)
     } else {
         Err(SweepError::InvalidOption {
             field: "initial_state",
@@ -753,7 +933,7 @@ fn start_state<O: SweepModel>(
 pub fn check<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<(), SweepError> {
     opts.validate()?;
     check_steps(model, opts)?;
-    start_state(model, opts, model.limits(opts.dead_point_margin)).map(|_| ())
+    start_state(model, opts).map(|_| ())
 }
 
 /// The steady response of `model` at one frequency omega from the state z (q, dq/dtheta) at
@@ -761,7 +941,7 @@ pub fn check<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<(), SweepE
 pub fn settle<O: SweepModel>(
     model: &O,
     omega: f64,
-    z: [f64; 2],
+    z: &[f64],
     opts: &SweepOptions,
 ) -> Result<Result<SweepPoint, SweepEnd>, SweepError> {
     // A range around omega only so that `validate` checks every other option.
@@ -769,22 +949,18 @@ pub fn settle<O: SweepModel>(
         omega_min: omega,
         omega_max: 2.0 * omega,
         omega_step: omega,
-        initial_state: Some(z),
+        initial_state: Some(z.to_vec()),
         ..opts.clone()
     };
-    o.validate()?;
-    check_steps(model, &o)?;
-    let limits = model.limits(o.dead_point_margin);
-    let mut state = start_state(model, &o, limits)?;
-    Ok(settle_at(model, omega, &mut state, &o, limits))
+    check(model, &o)?;
+    let mut state = start_state(model, &o)?;
+    Ok(settle_at(model, omega, &mut state, &o))
 }
 
-/// Runs a frequency sweep of `model` (in y: a [`ForcedOscillator`]; or in the crank angle: a
+/// Runs a frequency sweep of `model` (any [`ForcedSystem`], or the crank angle: a
 /// [`CrankAngleIsolator`], which goes over the dead points and may turn whole turns).
 pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResult, SweepError> {
-    opts.validate()?;
-    check_steps(model, opts)?;
-    let limits = model.limits(opts.dead_point_margin);
+    check(model, opts)?;
     let n = ((opts.omega_max - opts.omega_min) / opts.omega_step).round() as usize;
     let omegas: Vec<f64> = (0..=n)
         .map(|i| {
@@ -797,13 +973,13 @@ pub fn sweep<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<SweepResul
         .collect();
     let mut points: Vec<SweepPoint> = Vec::new();
     let mut jumps = Vec::new();
-    let start = start_state(model, opts, limits)?;
-    let mut z = start;
+    let start = start_state(model, opts)?;
+    let mut z = start.clone();
     for &omega in &omegas {
         if opts.start == Start::Rest {
-            z = start;
+            z = start.clone();
         }
-        let p = match settle_at(model, omega, &mut z, opts, limits) {
+        let p = match settle_at(model, omega, &mut z, opts) {
             Ok(p) => p,
             Err(end) => return Ok(SweepResult { points, jumps, end }),
         };

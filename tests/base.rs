@@ -3,10 +3,11 @@
 //! shooting on the crank isolator.
 
 use crank_inerter::hb::aft::HarmonicBalance;
-use crank_inerter::hb::{frequency_response, FrcRequest, Harmonics, HbOptions};
+use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions};
 use crank_inerter::model::{classic_transmissibility, BaseExcited, NondimIsolator};
+use crank_inerter::periodic::harmonic_balance as frequency_response;
 use crank_inerter::response::EventKind;
-use crank_inerter::shooting::{self, ShootingOptions};
+use crank_inerter::shooting::ShootingOptions;
 use faer::Mat;
 
 fn request() -> FrcRequest {
@@ -35,12 +36,15 @@ fn classic_base_transmissibility_is_the_exact_one() {
     for p in r.branches.iter().flat_map(|b| b.points.iter()) {
         let exact = classic_transmissibility(0.5, 0.02, p.omega);
         assert!(
-            (p.tr_peak - exact).abs() < 1e-9 * exact,
+            (p.output(crank_inerter::model::isolator_outputs::TR_PEAK) - exact).abs()
+                < 1e-9 * exact,
             "{} {} {exact}",
             p.omega,
-            p.tr_peak
+            p.output(crank_inerter::model::isolator_outputs::TR_PEAK)
         );
-        assert!((p.tr_h1 - exact).abs() < 1e-9 * exact);
+        assert!(
+            (p.output(crank_inerter::model::isolator_outputs::TR_H1) - exact).abs() < 1e-9 * exact
+        );
         n += 1;
     }
     assert!(n > 20);
@@ -74,14 +78,22 @@ fn base_excited_crank_hb_agrees_with_shooting() {
     let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
     let base = BaseExcited::new(&iso, 0.05).unwrap();
     let hb = frequency_response(&base, &request(), &hb_opts()).unwrap();
-    let sh = shooting::frequency_response(&base, &request(), &ShootingOptions::default()).unwrap();
+    let sh =
+        crank_inerter::periodic::shooting(&base, &request(), &ShootingOptions::default()).unwrap();
     let events = |r: &crank_inerter::response::FrequencyResponse| {
         let mut e: Vec<(EventKind, f64, f64)> = r
             .branches
             .iter()
             .flat_map(|b| b.events.iter())
             .filter(|e| e.kind == EventKind::Fold)
-            .map(|e| (e.kind, e.omega, e.tr))
+            .map(|e| {
+                (
+                    e.kind,
+                    e.omega,
+                    e.point
+                        .output(crank_inerter::model::isolator_outputs::TR_PEAK),
+                )
+            })
             .collect();
         e.sort_by(|a, b| a.1.total_cmp(&b.1));
         e

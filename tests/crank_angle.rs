@@ -96,7 +96,8 @@ fn crank_angle_needs_a_crank_with_inertia() {
 }
 
 use crank_inerter::continuation::{newton, ContinuationOptions};
-use crank_inerter::hb::{frequency_response, FrcRequest, Harmonics, HbOptions};
+use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions};
+use crank_inerter::periodic::harmonic_balance as frequency_response;
 use crank_inerter::periodic::StartPoint;
 use crank_inerter::response::EventKind;
 use crank_inerter::shooting::crank_angle::{self, PhiShooting};
@@ -130,7 +131,7 @@ fn phi_and_y_formulations_agree_away_from_the_dead_points() {
     let b = &hb.branches[0];
     let g = CrankGeometry::nondimensional(10.0, 10.0).unwrap();
     let mut checked = 0;
-    for p in b.points.iter().filter(|p| p.y_max < 0.8) {
+    for p in b.points.iter().filter(|p| p.y_max() < 0.8) {
         let x = &p.state;
         let h = (x.len() - 1) / 2;
         let y0 = x[0] + (1..=h).map(|k| x[2 * k - 1]).sum::<f64>();
@@ -141,11 +142,14 @@ fn phi_and_y_formulations_agree_away_from_the_dead_points() {
         newton(&mut sh, &mut s, p.omega, &ContinuationOptions::default()).unwrap();
         let q = sh.outputs(&s, p.omega).unwrap();
         assert!(
-            (q.tr_peak - p.tr_peak).abs() < 1e-8 * p.tr_peak,
+            (q.output(crank_inerter::model::isolator_outputs::TR_PEAK)
+                - p.output(crank_inerter::model::isolator_outputs::TR_PEAK))
+            .abs()
+                < 1e-8 * p.output(crank_inerter::model::isolator_outputs::TR_PEAK),
             "Omega {}: phi {} vs Y {}",
             p.omega,
-            q.tr_peak,
-            p.tr_peak
+            q.output(crank_inerter::model::isolator_outputs::TR_PEAK),
+            p.output(crank_inerter::model::isolator_outputs::TR_PEAK)
         );
         assert_eq!(q.stable, p.stable);
         checked += 1;
@@ -179,11 +183,20 @@ fn a_turning_crank_is_a_stable_periodic_response_of_fig15() {
         .find(|e| e.kind == EventKind::Fold)
         .expect("the turning branch folds");
     assert!((fold.omega - 1.2762).abs() < 1e-3, "fold at {}", fold.omega);
-    assert!(fold.tr > 40.0, "TR at the fold {}", fold.tr);
+    assert!(
+        fold.point
+            .output(crank_inerter::model::isolator_outputs::TR_PEAK)
+            > 40.0,
+        "TR at the fold {}",
+        fold.point
+            .output(crank_inerter::model::isolator_outputs::TR_PEAK)
+    );
     // Stable turning responses over a band containing 0.7 to 1.2, with TR above 10.
     let stable: Vec<_> = b.points.iter().filter(|p| p.stable).collect();
     assert!(stable.iter().any(|p| p.omega < 0.7) && stable.iter().any(|p| p.omega > 1.2));
-    assert!(stable.iter().all(|p| p.tr_peak > 10.0));
+    assert!(stable
+        .iter()
+        .all(|p| p.output(crank_inerter::model::isolator_outputs::TR_PEAK) > 10.0));
     // A turning crank without a start is refused with a message.
     let mut none = req.clone();
     none.starts.clear();

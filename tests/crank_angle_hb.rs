@@ -127,11 +127,14 @@ fn phi_hb_and_phi_shooting_agree_on_the_swinging_branches() {
             newton(&mut sh, &mut s, p.omega, &ContinuationOptions::default()).unwrap();
             let q = sh.outputs(&s, p.omega).unwrap();
             assert!(
-                (q.tr_peak - p.tr_peak).abs() < 1e-7 * p.tr_peak,
+                (q.output(crank_inerter::model::isolator_outputs::TR_PEAK)
+                    - p.output(crank_inerter::model::isolator_outputs::TR_PEAK))
+                .abs()
+                    < 1e-7 * p.output(crank_inerter::model::isolator_outputs::TR_PEAK),
                 "Omega {}: shooting {} vs HB {}",
                 p.omega,
-                q.tr_peak,
-                p.tr_peak
+                q.output(crank_inerter::model::isolator_outputs::TR_PEAK),
+                p.output(crank_inerter::model::isolator_outputs::TR_PEAK)
             );
             assert_eq!(q.stable, p.stable, "Omega {}", p.omega);
             assert_eq!(p.motion, Some(CrankMotion::Swinging));
@@ -144,7 +147,7 @@ fn phi_hb_and_phi_shooting_agree_on_the_swinging_branches() {
 #[test]
 fn phi_hb_agrees_with_y_hb_away_from_the_dead_points() {
     let (nd, ca) = fig15();
-    let y = hb::frequency_response(
+    let y = crank_inerter::periodic::harmonic_balance(
         &nd,
         &request(0.1, 0.7, vec![]),
         &HbOptions {
@@ -155,9 +158,9 @@ fn phi_hb_agrees_with_y_hb_away_from_the_dead_points() {
     .unwrap();
     let g = CrankGeometry::nondimensional(10.0, 10.0).unwrap();
     let h = 32;
-    let mut problem = PhiHbProblem::new(&ca, 0, h, 0).unwrap();
+    let mut problem = PhiHbProblem::new(&ca, 0, h).unwrap();
     let mut checked = 0;
-    for p in y.branches[0].points.iter().filter(|p| p.y_max < 0.8) {
+    for p in y.branches[0].points.iter().filter(|p| p.y_max() < 0.8) {
         // The crank angle phi(Y(theta)) on a grid, projected on H harmonics: the first guess.
         let m = 256;
         let mut x = vec![0.0; 2 * h + 1];
@@ -181,13 +184,16 @@ fn phi_hb_agrees_with_y_hb_away_from_the_dead_points() {
         .unwrap();
         let q = problem.outputs(&x, p.omega);
         assert!(
-            (q.tr_peak - p.tr_peak).abs() < 1e-8 * p.tr_peak,
+            (q.output(crank_inerter::model::isolator_outputs::TR_PEAK)
+                - p.output(crank_inerter::model::isolator_outputs::TR_PEAK))
+            .abs()
+                < 1e-8 * p.output(crank_inerter::model::isolator_outputs::TR_PEAK),
             "Omega {}: phi {} vs Y {}",
             p.omega,
-            q.tr_peak,
-            p.tr_peak
+            q.output(crank_inerter::model::isolator_outputs::TR_PEAK),
+            p.output(crank_inerter::model::isolator_outputs::TR_PEAK)
         );
-        assert!((q.y_max - p.y_max).abs() < 1e-9);
+        assert!((q.y_max() - p.y_max()).abs() < 1e-9);
         assert_eq!(q.stable, p.stable);
         checked += 1;
         if checked == 8 {
@@ -220,7 +226,7 @@ fn phi_hb_and_phi_shooting_find_the_same_turning_crank() {
     // Each event integrated over one period from its HB initial state: periodic to 1e-8 (the
     // shooting residual; Newton at fixed Omega is singular at a fold) and the same TR.
     for e in [fold, pd] {
-        let s = phi::phase_zero_state(&e.state, 1, 1);
+        let s = phi::phase_zero_state(&e.point.state, 1, 1);
         let mut sh = PhiShooting::new(&ca, 1, ShootingOptions::default());
         let mut res = [0.0; 2];
         sh.residual(&s, e.omega, &mut res).unwrap();
@@ -231,16 +237,29 @@ fn phi_hb_and_phi_shooting_find_the_same_turning_crank() {
         );
         let q = sh.outputs(&s, e.omega).unwrap();
         assert!(
-            (q.tr_peak - e.tr).abs() < 1e-7 * e.tr,
+            (q.output(crank_inerter::model::isolator_outputs::TR_PEAK)
+                - e.point
+                    .output(crank_inerter::model::isolator_outputs::TR_PEAK))
+            .abs()
+                < 1e-7
+                    * e.point
+                        .output(crank_inerter::model::isolator_outputs::TR_PEAK),
             "{:?} at {}: shooting {} vs HB {}",
             e.kind,
             e.omega,
-            q.tr_peak,
-            e.tr
+            q.output(crank_inerter::model::isolator_outputs::TR_PEAK),
+            e.point
+                .output(crank_inerter::model::isolator_outputs::TR_PEAK)
         );
     }
     // Where shooting in phi puts them (tests/crank_angle.rs): fold 1.2762, TR above 40.
-    assert!((fold.omega - 1.2762).abs() < 1e-3 && fold.tr > 40.0);
+    assert!(
+        (fold.omega - 1.2762).abs() < 1e-3
+            && fold
+                .point
+                .output(crank_inerter::model::isolator_outputs::TR_PEAK)
+                > 40.0
+    );
     assert!((pd.omega - 0.5806).abs() < 1e-3, "PD at {}", pd.omega);
 }
 
@@ -261,7 +280,11 @@ fn swinging_branches_approach_the_separatrix_where_y_stops() {
         .min_by(|p, q| p.omega.total_cmp(&q.omega))
         .unwrap();
     assert!(low.omega < 0.301, "{}", low.omega);
-    assert!(low.y_max > 0.99999 && low.y_max < 1.0, "{}", low.y_max);
+    assert!(
+        low.y_max() > 0.99999 && low.y_max() < 1.0,
+        "{}",
+        low.y_max()
+    );
     assert_eq!(low.motion, Some(CrankMotion::Swinging));
     assert!(!low.stable);
     // The instability is the saddle's: the largest multiplier is huge, which is why shooting
@@ -272,10 +295,15 @@ fn swinging_branches_approach_the_separatrix_where_y_stops() {
     let h = low.harmonics;
     let mut x = vec![0.0; 4 * h + 1];
     x[..low.state.len()].copy_from_slice(&low.state);
-    let mut p2 = PhiHbProblem::new(&ca, 0, 2 * h, 0).unwrap();
+    let mut p2 = PhiHbProblem::new(&ca, 0, 2 * h).unwrap();
     newton(&mut p2, &mut x, low.omega, &ContinuationOptions::default()).unwrap();
     let q = p2.outputs(&x, low.omega);
-    assert!((q.tr_peak - low.tr_peak).abs() < 1e-8 * low.tr_peak);
+    assert!(
+        (q.output(crank_inerter::model::isolator_outputs::TR_PEAK)
+            - low.output(crank_inerter::model::isolator_outputs::TR_PEAK))
+        .abs()
+            < 1e-8 * low.output(crank_inerter::model::isolator_outputs::TR_PEAK)
+    );
     // phi stays below pi: the crank never reaches the dead point.
     let max_phi = hb::series_grid(&x, 4096)
         .0

@@ -3,8 +3,9 @@
 
 use crank_inerter::continuation::{ContinuationOptions, EndReason, EventKind as CEvent};
 use crank_inerter::hb::fold::fold_curve;
-use crank_inerter::hb::{frequency_response, FrcRequest, Harmonics, HbError, HbOptions};
+use crank_inerter::hb::{FrcRequest, Harmonics, HbError, HbOptions};
 use crank_inerter::model::NondimIsolator;
+use crank_inerter::periodic::harmonic_balance as frequency_response;
 use crank_inerter::response::EventKind;
 
 const H: usize = 32;
@@ -61,7 +62,7 @@ fn fold_curve_points_are_one_parameter_folds_and_the_cusp_is_located() {
     let curve = fold_curve(
         model,
         H,
-        &e.state,
+        &e.point.state,
         e.omega,
         0.05,
         -1.0,
@@ -141,7 +142,7 @@ fn period_doubling_curve_points_are_one_parameter_period_doublings() {
         model,
         H,
         Condition::PeriodDoubling,
-        &e.state,
+        &e.point.state,
         e.omega,
         0.05,
         -1.0,
@@ -184,7 +185,10 @@ fn largest_stable_amplitude(fe: f64) -> f64 {
     let mut best = f64::NEG_INFINITY;
     for b in &r.branches {
         let p = &b.points;
-        let amp: Vec<f64> = p.iter().map(|q| q.y_max.abs().max(q.y_min.abs())).collect();
+        let amp: Vec<f64> = p
+            .iter()
+            .map(|q| q.y_max().abs().max(q.y_min().abs()))
+            .collect();
         // Arclength along the branch in (coefficients, Omega).
         let mut s = vec![0.0];
         for w in p.windows(2) {

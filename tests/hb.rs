@@ -4,8 +4,9 @@
 
 use crank_inerter::continuation::ContinuationOptions;
 use crank_inerter::hb::aft::HarmonicBalance;
-use crank_inerter::hb::{frequency_response, FrcRequest, Harmonics, HbOptions};
+use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions};
 use crank_inerter::model::{classic_transmissibility, Duffing, Linear, NondimIsolator};
+use crank_inerter::periodic::harmonic_balance as frequency_response;
 use crank_inerter::response::{EndReason, EventKind, FrequencyResponse};
 use faer::Mat;
 
@@ -38,12 +39,15 @@ fn classic_inerter_matches_analytic_transmissibility() {
     for p in &b.points {
         let exact = classic_transmissibility(0.5, 0.02, p.omega);
         assert!(
-            (p.tr_peak - exact).abs() < 1e-9 * exact,
+            (p.output(crank_inerter::model::isolator_outputs::TR_PEAK) - exact).abs()
+                < 1e-9 * exact,
             "Omega {}: {} vs {exact}",
             p.omega,
-            p.tr_peak
+            p.output(crank_inerter::model::isolator_outputs::TR_PEAK)
         );
-        assert!((p.tr_h1 - exact).abs() < 1e-9 * exact);
+        assert!(
+            (p.output(crank_inerter::model::isolator_outputs::TR_H1) - exact).abs() < 1e-9 * exact
+        );
         assert!(p.stable);
     }
 }
@@ -57,7 +61,8 @@ fn crank_with_zero_inertance_matches_uncontrolled_isolator() {
     for p in &r.branches[0].points {
         let exact = classic_transmissibility(0.0, 0.02, p.omega);
         assert!(
-            (p.tr_peak - exact).abs() < 1e-9 * exact,
+            (p.output(crank_inerter::model::isolator_outputs::TR_PEAK) - exact).abs()
+                < 1e-9 * exact,
             "Omega {}",
             p.omega
         );
@@ -185,7 +190,7 @@ fn duffing_single_harmonic_folds_match_closed_form() {
     // At H = 1 the amplitude A = y_max and Omega obey the closed-form relation; at a fold,
     // Omega(A) is extremal, so neighbouring amplitudes give frequencies on one side only.
     for f in folds {
-        let a = f.y_max;
+        let a = f.point.y_max();
         let ws = d.single_harmonic_frequencies(a);
         let on_curve = ws.iter().any(|w| (w - f.omega).abs() < 1e-9);
         assert!(
@@ -213,7 +218,16 @@ fn duffing_single_harmonic_folds_match_closed_form() {
 fn events(r: &FrequencyResponse) -> Vec<(EventKind, f64, f64)> {
     r.branches
         .iter()
-        .flat_map(|b| b.events.iter().map(|e| (e.kind, e.omega, e.tr)))
+        .flat_map(|b| {
+            b.events.iter().map(|e| {
+                (
+                    e.kind,
+                    e.omega,
+                    e.point
+                        .output(crank_inerter::model::isolator_outputs::TR_PEAK),
+                )
+            })
+        })
         .collect()
 }
 

@@ -16,7 +16,7 @@ fn integrator_reproduces_the_forced_linear_steady_state() {
         xi: 0.05,
         forcing: 0.3,
     };
-    let mut p = ShootingProblem::new(&lin, None, ShootingOptions::default());
+    let mut p = ShootingProblem::new(&lin, 0.0, ShootingOptions::default());
     for &w in &[0.4, 1.0, 2.5] {
         let (a, b) = lin.steady_state(w);
         // y = a cos(theta) + b sin(theta): y(0) = a, dy/dtheta(0) = b.
@@ -42,7 +42,7 @@ fn integrator_reproduces_the_forced_linear_steady_state() {
 #[test]
 fn shooting_jacobian_matches_finite_differences() {
     let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
-    let mut p = ShootingProblem::new(&iso, None, ShootingOptions::default());
+    let mut p = ShootingProblem::new(&iso, 0.0, ShootingOptions::default());
     let (x, w) = ([0.6, 0.1], 0.7);
     let mut r = [0.0; 2];
     let mut jx = Mat::zeros(2, 2);
@@ -84,19 +84,29 @@ fn request() -> FrcRequest {
 fn events(r: &FrequencyResponse) -> Vec<(EventKind, f64, f64)> {
     r.branches
         .iter()
-        .flat_map(|b| b.events.iter().map(|e| (e.kind, e.omega, e.tr)))
+        .flat_map(|b| {
+            b.events.iter().map(|e| {
+                (
+                    e.kind,
+                    e.omega,
+                    e.point
+                        .output(crank_inerter::model::isolator_outputs::TR_PEAK),
+                )
+            })
+        })
         .collect()
 }
 
 #[test]
 fn shooting_and_hb_agree_on_fig15() {
     let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
-    let sh = shooting::frequency_response(&iso, &request(), &ShootingOptions::default()).unwrap();
+    let sh =
+        crank_inerter::periodic::shooting(&iso, &request(), &ShootingOptions::default()).unwrap();
     let hopts = HbOptions {
         harmonics: Harmonics::Fixed(48),
         ..HbOptions::default()
     };
-    let hbr = hb::frequency_response(&iso, &request(), &hopts).unwrap();
+    let hbr = crank_inerter::periodic::harmonic_balance(&iso, &request(), &hopts).unwrap();
     // Every event: same kind, frequency to 1e-6 (we see 1e-9), TR to 1e-6.
     let (es, eh) = (events(&sh), events(&hbr));
     assert_eq!(es.len(), eh.len(), "{es:?} vs {eh:?}");
@@ -108,8 +118,8 @@ fn shooting_and_hb_agree_on_fig15() {
 
     // Point by point: re-solve each shooting point by HB from its own Fourier coefficients and
     // compare TR and stability (HB monodromy against shooting Floquet multipliers).
-    let sp = ShootingProblem::new(&iso, None, ShootingOptions::default());
-    let mut hp = HbProblem::new(&iso, 48, None, 0).unwrap();
+    let sp = ShootingProblem::new(&iso, 0.0, ShootingOptions::default());
+    let mut hp = HbProblem::new(&iso, 48, 0.0, hb::StabilityMethod::Hill).unwrap();
     let copts = ContinuationOptions::default();
     let m = 512;
     let fft = RealFftPlanner::<f64>::new().plan_fft_forward(m);
@@ -129,13 +139,21 @@ fn shooting_and_hb_agree_on_fig15() {
             continuation::newton(&mut hp, &mut c, p.omega, &copts).unwrap();
             let q = hp.outputs(&c, p.omega);
             assert!(
-                (q.tr_peak - p.tr_peak).abs() < 1e-6 * p.tr_peak,
+                (q.output(crank_inerter::model::isolator_outputs::TR_PEAK)
+                    - p.output(crank_inerter::model::isolator_outputs::TR_PEAK))
+                .abs()
+                    < 1e-6 * p.output(crank_inerter::model::isolator_outputs::TR_PEAK),
                 "Omega {}: {} vs {}",
                 p.omega,
-                q.tr_peak,
-                p.tr_peak
+                q.output(crank_inerter::model::isolator_outputs::TR_PEAK),
+                p.output(crank_inerter::model::isolator_outputs::TR_PEAK)
             );
-            assert!((q.tr_h1 - p.tr_h1).abs() < 1e-6 * p.tr_h1);
+            assert!(
+                (q.output(crank_inerter::model::isolator_outputs::TR_H1)
+                    - p.output(crank_inerter::model::isolator_outputs::TR_H1))
+                .abs()
+                    < 1e-6 * p.output(crank_inerter::model::isolator_outputs::TR_H1)
+            );
             let margin = p
                 .multipliers
                 .iter()

@@ -35,7 +35,7 @@ fn settle(ca: &CrankAngleIsolator, omega: f64, z: [f64; 2]) -> SweepPoint {
         integrator: Integrator::Adaptive { rtol: 1e-12 },
         ..SweepOptions::default()
     };
-    sweep::settle(ca, omega, z, &opts).unwrap().unwrap()
+    sweep::settle(ca, omega, &z, &opts).unwrap().unwrap()
 }
 
 #[test]
@@ -72,9 +72,9 @@ fn shooting_over_two_periods_confirms_the_sweeps_orbit() {
     );
     let q = sh.outputs(&x, 0.5).unwrap();
     assert!(
-        (q.tr_peak - p.tr).abs() < 1e-4 * p.tr,
+        (q.output(crank_inerter::model::isolator_outputs::TR_PEAK) - p.tr).abs() < 1e-4 * p.tr,
         "{} vs {}",
-        q.tr_peak,
+        q.output(crank_inerter::model::isolator_outputs::TR_PEAK),
         p.tr
     );
     assert!(q.stable, "{:?}", q.multipliers);
@@ -96,7 +96,12 @@ fn stable_range(b: &ResponseBranch) -> ((f64, f64), f64, f64) {
         .map(|w| (w[0].omega.min(w[1].omega), w[0].omega.max(w[1].omega)))
         .unwrap();
     let fold = b.events.iter().find(|e| e.kind == EventKind::Fold).unwrap();
-    (change, fold.omega, fold.tr)
+    (
+        change,
+        fold.omega,
+        fold.point
+            .output(crank_inerter::model::isolator_outputs::TR_PEAK),
+    )
 }
 
 #[test]
@@ -151,11 +156,14 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
         newton(&mut two, &mut s, q.omega, &ContinuationOptions::default()).unwrap();
         let o = two.outputs(&s, q.omega).unwrap();
         assert!(
-            (o.tr_peak - q.tr_peak).abs() < 1e-7 * q.tr_peak,
+            (o.output(crank_inerter::model::isolator_outputs::TR_PEAK)
+                - q.output(crank_inerter::model::isolator_outputs::TR_PEAK))
+            .abs()
+                < 1e-7 * q.output(crank_inerter::model::isolator_outputs::TR_PEAK),
             "Omega {}: shooting {} vs HB {}",
             q.omega,
-            o.tr_peak,
-            q.tr_peak
+            o.output(crank_inerter::model::isolator_outputs::TR_PEAK),
+            q.output(crank_inerter::model::isolator_outputs::TR_PEAK)
         );
         assert_eq!(o.stable, q.stable, "Omega {}", q.omega);
         assert_eq!(q.motion, Some(CrankMotion::OverDeadPoint));
@@ -167,7 +175,7 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
         .points
         .iter()
         .filter(|p| p.stable)
-        .map(|p| p.tr_peak)
+        .map(|p| p.output(crank_inerter::model::isolator_outputs::TR_PEAK))
         .fold(0.0, f64::max);
     assert!(peak > 4.0, "{peak}");
     // Without a start a subharmonic family is refused with a message.

@@ -173,6 +173,10 @@ struct FrcArgs {
     /// default 1e-7).
     #[arg(long, allow_negative_numbers = true)]
     harmonics_tol: Option<f64>,
+    /// HB only: stability by Hill's method (hill, the default) or by the monodromy along the
+    /// orbit (monodromy).
+    #[arg(long, value_enum)]
+    stability: Option<StabilityArg>,
     /// An extra starting point OMEGA:AMPLITUDE (guess y = AMPLITUDE cos(Omega tau)); repeatable.
     /// With --coordinate phi: OMEGA:PHI0[:DPHI0] (phi(0) and dphi/dtheta(0)).
     #[arg(long, value_name = "OMEGA:AMPLITUDE")]
@@ -286,6 +290,12 @@ enum InerterArg {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum StabilityArg {
+    Hill,
+    Monodromy,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum MethodArg {
     Hb,
     Shooting,
@@ -303,6 +313,12 @@ impl FrcArgs {
             return Err(not_applicable(
                 "--harmonics / --harmonics-tol",
                 "with --method shooting (harmonics are HB's)",
+            ));
+        }
+        if !hb && self.stability.is_some() {
+            return Err(not_applicable(
+                "--stability",
+                "with --method shooting (its multipliers are the monodromy's)",
             ));
         }
         if self.coordinate == CoordinateArg::Y && (self.turns.is_some() || self.cycle.is_some()) {
@@ -329,6 +345,10 @@ impl FrcArgs {
         Ok(FrcSpec {
             method: if hb { Method::Hb } else { Method::Shooting },
             harmonics,
+            stability: match self.stability {
+                Some(StabilityArg::Monodromy) => crank_inerter::hb::StabilityMethod::Monodromy,
+                _ => crank_inerter::hb::StabilityMethod::Hill,
+            },
             harmonics_tol: self.harmonics_tol.unwrap_or(1e-7),
             starts: self
                 .start
@@ -450,7 +470,13 @@ fn frc_command(args: &FrcArgs, out: &Stdout) -> Result<()> {
         for e in &b.events {
             text += &format!(
                 "  {} at Omega = {:.10}, TR = {:.6}, y in [{:.6}, {:.6}], stable after: {}\n",
-                e.kind, e.omega, e.tr, e.y_min, e.y_max, e.stable_after
+                e.kind,
+                e.omega,
+                e.point
+                    .output(crank_inerter::model::isolator_outputs::TR_PEAK),
+                e.point.y_min(),
+                e.point.y_max(),
+                e.stable_after
             );
         }
     }

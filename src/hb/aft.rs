@@ -1,15 +1,18 @@
-//! Harmonic balance of a forced oscillator with alternating frequency-time (AFT) evaluation.
+//! Harmonic balance of a forced system of N degrees of freedom with alternating
+//! frequency-time (AFT) evaluation.
 //!
-//! Unknowns x = [c0, a1, b1, ..., aH, bH] of y(theta) = c0 + sum_k a_k cos(k theta) +
-//! b_k sin(k theta), theta = Omega tau. The residual is the projection of
-//! y'' + 2 xi y' + y + g(y, y', y'') - F cos(theta) on the same harmonics: linear terms exactly in
-//! the frequency domain, g by sampling N points per period and a real FFT. The Jacobian is the
-//! exact derivative of this discrete residual: the spectra of dg/dy, dg/dy', dg/dy'' convolved
-//! with each basis function (circular indices), O(H^2) after three FFTs.
+//! Unknowns: for each degree of freedom j (in order), the coefficients
+//! [c0, a1, b1, ..., aH, bH] of q_j(theta) = c0 + sum_k a_k cos(k theta) + b_k sin(k theta),
+//! theta = Omega tau, so x has N (2H + 1) entries, one block per degree of freedom. The
+//! residual is the projection of M q'' + C q' + K q + g(q, q', q'') - f on the same harmonics:
+//! the linear part exactly in the frequency domain, g by sampling N_s points per period and a
+//! real FFT. The Jacobian is the exact derivative of this discrete residual: block (i, j) holds
+//! the spectra of dg_i/dq_j, dg_i/dq'_j, dg_i/dq''_j convolved with each basis function
+//! (circular indices), O(H^2) after three FFTs, computed only for the pairs the model couples.
 //!
-//! Oversampling: N = 8 (H + 1), about four times the 2H + 1 samples that
-//! Nyquist needs. g is rational in y, so it has harmonics of every order and aliasing never
-//! vanishes; with N >= 8(H + 1) the first harmonics that fold back onto the retained ones are
+//! Oversampling: N_s = 8 (H + 1), about four times the 2H + 1 samples that Nyquist needs. g is
+//! rational in q for a crank inerter, so it has harmonics of every order and aliasing never
+//! vanishes; with N_s >= 8(H + 1) the first harmonics that fold back onto the retained ones are
 //! those above 7H, whose share is far below the truncation error at H, and the Jacobian's
 //! convolution (which reaches 2H) stays alias-free as well.
 
@@ -20,7 +23,7 @@ use realfft::num_complex::Complex;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 
 use super::HbError;
-use crate::model::ForcedOscillator;
+use crate::model::{ForcedSystem, Forcing, LimitSpec, LinearPart, NonlinearTerms};
 
 type C = Complex<f64>;
 
@@ -29,38 +32,54 @@ pub fn samples_for(harmonics: usize) -> usize {
     (8 * (harmonics + 1)).max(16)
 }
 
-/// Harmonic balance workspace for one oscillator and one H: FFT plans and every buffer.
-pub struct HarmonicBalance<'m, O: ForcedOscillator> {
-    /// The oscillator.
-    pub model: &'m O,
+/// The limits of a model as (lower, upper, (dof, coefficient) terms) of q, for the AFT's
+/// domain check.
+type Bounds = Vec<(f64, f64, Vec<(usize, f64)>)>;
+
+/// Harmonic balance workspace for one system and one H: FFT plans and every buffer.
+pub struct HarmonicBalance<'m, S: ForcedSystem + ?Sized> {
+    /// The system.
+    pub model: &'m S,
+    dofs: usize,
     h: usize,
     n: usize,
     fft: Transform,
-    /// Time samples of g, dg/dy, dg/dv, dg/da, dg/dOmega (FFT inputs, overwritten by it).
-    time: [Vec<f64>; 5],
-    /// Samples of y, dy/dtheta, d2y/dtheta2.
-    y: Vec<f64>,
-    yt: Vec<f64>,
-    ytt: Vec<f64>,
-    /// Normalised spectra of g, dg/dy, dg/dv, dg/da and dg/dOmega.
-    sg: Vec<C>,
-    sgy: Vec<C>,
-    sgv: Vec<C>,
-    sga: Vec<C>,
-    sgo: Vec<C>,
-    /// Two-sided spectra of dg/dy, dg/da, dg/dv on harmonics -2H..2H, for the Jacobian.
+    linear: LinearPart,
+    couplings: Vec<(usize, usize)>,
+    bounds: Bounds,
+    forcing: Forcing,
+    slope: Forcing,
+    terms: NonlinearTerms,
+    /// Samples (per dof) of q, dq/dtheta, d2q/dtheta2.
+    q: Vec<Vec<f64>>,
+    qt: Vec<Vec<f64>>,
+    qtt: Vec<Vec<f64>>,
+    /// Per-instant scratch of the sampled state (dof-sized).
+    at: [Vec<f64>; 3],
+    /// Time samples and normalised half spectra of g_i and dg_i/dOmega (per dof).
+    g_time: Vec<Vec<f64>>,
+    g_spec: Vec<Vec<C>>,
+    go_time: Vec<Vec<f64>>,
+    go_spec: Vec<Vec<C>>,
+    /// Per coupling: time samples and spectra of dg/dq, dg/da, dg/dv.
+    p_time: Vec<[Vec<f64>; 3]>,
+    p_spec: Vec<[Vec<C>; 3]>,
+    /// Two-sided spectra on harmonics -2H..2H, for the Jacobian.
     ext: [Vec<C>; 3],
+    /// A (2H + 1)-square block of the Jacobian.
+    block: Mat<f64>,
 }
 
-impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
+impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
     /// A workspace for `harmonics` harmonics (H >= 1) with the default oversampling.
-    pub fn new(model: &'m O, harmonics: usize) -> Result<Self, HbError> {
+    pub fn new(model: &'m S, harmonics: usize) -> Result<Self, HbError> {
         Self::with_samples(model, harmonics, samples_for(harmonics))
     }
 
     /// A workspace with an explicit number of samples per period (even, >= 2H + 2).
-    pub fn with_samples(model: &'m O, harmonics: usize, samples: usize) -> Result<Self, HbError> {
-        // 1024 harmonics already mean a 2049-square dense Jacobian (34 MB).
+    pub fn with_samples(model: &'m S, harmonics: usize, samples: usize) -> Result<Self, HbError> {
+        let dofs = model.dofs();
+        // 1024 harmonics already mean a 2049-square dense Jacobian per degree of freedom.
         if harmonics == 0 || harmonics > 1024 {
             return Err(HbError::InvalidOption {
                 field: "harmonics",
@@ -75,22 +94,47 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
                 allowed: "even and >= 2H + 2",
             });
         }
-        let m = samples / 2 + 1;
+        if dofs == 0 || dofs * (2 * harmonics + 1) > 20_000 {
+            return Err(HbError::InvalidOption {
+                field: "harmonics",
+                value: harmonics as f64,
+                allowed: "at most 20000 unknowns N (2H + 1) in all",
+            });
+        }
+        let half = samples / 2 + 1;
+        let couplings = model.couplings();
+        let zeros = |m: usize| vec![0.0; m];
+        let spec = || vec![C::default(); half];
         Ok(Self {
             model,
+            dofs,
             h: harmonics,
             n: samples,
             fft: Transform::new(samples),
-            time: std::array::from_fn(|_| vec![0.0; samples]),
-            y: vec![0.0; samples],
-            yt: vec![0.0; samples],
-            ytt: vec![0.0; samples],
-            sg: vec![C::default(); m],
-            sgy: vec![C::default(); m],
-            sgv: vec![C::default(); m],
-            sga: vec![C::default(); m],
-            sgo: vec![C::default(); m],
+            linear: model.linear(),
+            bounds: limit_bounds(&model.limits()),
+            forcing: Forcing::zeros(dofs),
+            slope: Forcing::zeros(dofs),
+            terms: NonlinearTerms::new(dofs),
+            q: vec![zeros(samples); dofs],
+            qt: vec![zeros(samples); dofs],
+            qtt: vec![zeros(samples); dofs],
+            at: std::array::from_fn(|_| zeros(dofs)),
+            g_time: vec![zeros(samples); dofs],
+            g_spec: vec![spec(); dofs],
+            go_time: vec![zeros(samples); dofs],
+            go_spec: vec![spec(); dofs],
+            p_time: couplings
+                .iter()
+                .map(|_| std::array::from_fn(|_| zeros(samples)))
+                .collect(),
+            p_spec: couplings
+                .iter()
+                .map(|_| std::array::from_fn(|_| spec()))
+                .collect(),
+            couplings,
             ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
+            block: Mat::zeros(2 * harmonics + 1, 2 * harmonics + 1),
         })
     }
 
@@ -99,81 +143,145 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
         self.h
     }
 
-    /// Number of unknowns 2H + 1.
-    pub fn dim(&self) -> usize {
-        2 * self.h + 1
+    /// Number of degrees of freedom N.
+    pub fn dofs(&self) -> usize {
+        self.dofs
     }
 
-    /// Samples per period N.
+    /// Number of unknowns N (2H + 1).
+    pub fn dim(&self) -> usize {
+        self.dofs * (2 * self.h + 1)
+    }
+
+    /// Samples per period.
     pub fn samples(&self) -> usize {
         self.n
     }
 
-    /// Inverse real FFT of the coefficients scaled by (i k)^order into `out`.
-    fn synth(&mut self, x: &[f64], order: u32, which: u8) {
-        let out = match which {
-            0 => &mut self.y,
-            1 => &mut self.yt,
-            _ => &mut self.ytt,
-        };
-        self.fft.synth(x, self.h, order, out);
-    }
-
-    /// Forward real FFT of time buffer `which`, normalised by 1/N, into its spectrum.
-    fn analyse(&mut self, which: u8) {
-        let input = &mut self.time[which as usize];
-        let out = match which {
-            0 => &mut self.sg,
-            1 => &mut self.sgy,
-            2 => &mut self.sgv,
-            3 => &mut self.sga,
-            _ => &mut self.sgo,
-        };
-        self.fft.analyse(input, out);
-    }
-
-    /// Samples y, y', y'' at the current coefficients and checks them against the stroke.
+    /// Samples q, dq/dtheta, d2q/dtheta2 of every degree of freedom at the coefficients x, and
+    /// checks them against the model's limits.
     fn sample(&mut self, x: &[f64], omega: f64) -> Result<(), HbError> {
         if x.iter().any(|v| !v.is_finite()) || !omega.is_finite() {
             return Err(HbError::NotFinite { omega });
         }
-        self.synth(x, 0, 0);
-        self.synth(x, 1, 1);
-        self.synth(x, 2, 2);
-        if let Some((lo, hi)) = self.model.stroke() {
-            for &y in &self.y {
-                if !(y > lo && y < hi) {
-                    return Err(HbError::BeyondDeadPoint { omega, y });
+        let m = 2 * self.h + 1;
+        for j in 0..self.dofs {
+            let xj = &x[j * m..(j + 1) * m];
+            self.fft.synth(xj, self.h, 0, &mut self.q[j]);
+            self.fft.synth(xj, self.h, 1, &mut self.qt[j]);
+            self.fft.synth(xj, self.h, 2, &mut self.qtt[j]);
+        }
+        for (lo, hi, terms) in &self.bounds {
+            for i in 0..self.n {
+                let s: f64 = terms.iter().map(|(j, c)| c * self.q[*j][i]).sum();
+                if !(s > *lo && s < *hi) {
+                    return Err(HbError::BeyondDeadPoint { omega, y: s });
                 }
             }
         }
         Ok(())
     }
 
-    /// Writes the linear part and the projection of the sampled g (in `sg`) into r.
-    fn assemble_residual(&self, x: &[f64], omega: f64, r: &mut [f64]) {
-        let xi = self.model.xi();
-        r[0] = x[0] + self.sg[0].re;
-        for k in 1..=self.h {
-            let (a, b) = (x[2 * k - 1], x[2 * k]);
-            let kw = k as f64 * omega;
-            let d = 1.0 - kw * kw;
-            r[2 * k - 1] = d * a + 2.0 * xi * kw * b + 2.0 * self.sg[k].re;
-            r[2 * k] = d * b - 2.0 * xi * kw * a - 2.0 * self.sg[k].im;
+    /// Evaluates the model at sample i (q, v = Omega q_theta, a = Omega^2 q_thetatheta).
+    fn evaluate(&mut self, i: usize, omega: f64) {
+        let w2 = omega * omega;
+        for j in 0..self.dofs {
+            self.at[0][j] = self.q[j][i];
+            self.at[1][j] = omega * self.qt[j][i];
+            self.at[2][j] = w2 * self.qtt[j][i];
         }
-        r[1] -= self.model.forcing_at(omega);
+        let [q, v, a] = &self.at;
+        self.model.nonlinear(q, v, a, &mut self.terms);
+    }
+
+    /// Writes the linear part, the projection of the sampled g (in `g_spec`) and the forcing
+    /// into r.
+    fn assemble_residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) {
+        let (nd, h) = (self.dofs, self.h);
+        let m = 2 * h + 1;
+        let lin = &self.linear;
+        self.model.forcing(omega, &mut self.forcing);
+        for i in 0..nd {
+            let ri = &mut r[i * m..(i + 1) * m];
+            let g = &self.g_spec[i];
+            ri[0] = g[0].re;
+            for k in 1..=h {
+                ri[2 * k - 1] = 2.0 * g[k].re;
+                ri[2 * k] = -2.0 * g[k].im;
+            }
+            for j in 0..nd {
+                let (mm, cc, kk) = (
+                    lin.mass[i * nd + j],
+                    lin.damping[i * nd + j],
+                    lin.stiffness[i * nd + j],
+                );
+                if mm == 0.0 && cc == 0.0 && kk == 0.0 {
+                    continue;
+                }
+                let xj = &x[j * m..(j + 1) * m];
+                ri[0] += kk * xj[0];
+                for k in 1..=h {
+                    let (a, b) = (xj[2 * k - 1], xj[2 * k]);
+                    let kw = k as f64 * omega;
+                    let d = kk - kw * kw * mm;
+                    ri[2 * k - 1] += d * a + cc * kw * b;
+                    ri[2 * k] += d * b - cc * kw * a;
+                }
+            }
+            ri[1] -= self.forcing.cos[i];
+            ri[2] -= self.forcing.sin[i];
+        }
     }
 
     /// The HB residual at coefficients x and frequency omega.
     pub fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError> {
         self.sample(x, omega)?;
         for i in 0..self.n {
-            let (y, v, a) = (self.y[i], omega * self.yt[i], omega * omega * self.ytt[i]);
-            self.time[0][i] = self.model.nonlinear(y, v, a).g;
+            self.evaluate(i, omega);
+            for j in 0..self.dofs {
+                self.g_time[j][i] = self.terms.g[j];
+            }
         }
-        self.analyse(0);
+        for j in 0..self.dofs {
+            self.fft.analyse(&mut self.g_time[j], &mut self.g_spec[j]);
+        }
         self.assemble_residual(x, omega, r);
         check_finite(r, omega)
+    }
+
+    /// Samples g, its partials for every coupling and dg/dOmega, then one FFT each.
+    fn sample_partials(&mut self, omega: f64) {
+        let nd = self.dofs;
+        for i in 0..self.n {
+            self.evaluate(i, omega);
+            let t = &self.terms;
+            for r in 0..nd {
+                self.g_time[r][i] = t.g[r];
+                // dg_r/dOmega, since v = Omega q_theta and a = Omega^2 q_thetatheta.
+                let mut go = 0.0;
+                for j in 0..nd {
+                    go += t.dv[r * nd + j] * self.qt[j][i]
+                        + 2.0 * omega * t.da[r * nd + j] * self.qtt[j][i];
+                }
+                self.go_time[r][i] = go;
+            }
+            for (c, &(r, j)) in self.couplings.iter().enumerate() {
+                let p = &mut self.p_time[c];
+                p[0][i] = t.dq[r * nd + j];
+                p[1][i] = t.da[r * nd + j];
+                p[2][i] = t.dv[r * nd + j];
+            }
+        }
+        for r in 0..nd {
+            self.fft.analyse(&mut self.g_time[r], &mut self.g_spec[r]);
+            self.fft.analyse(&mut self.go_time[r], &mut self.go_spec[r]);
+        }
+        for c in 0..self.couplings.len() {
+            for k in 0..3 {
+                self.fft
+                    .analyse(&mut self.p_time[c][k], &mut self.p_spec[c][k]);
+            }
+        }
     }
 
     /// Residual, Jacobian dr/dx and derivative dr/dOmega, exact for the discrete AFT.
@@ -186,51 +294,147 @@ impl<'m, O: ForcedOscillator> HarmonicBalance<'m, O> {
         jw: &mut [f64],
     ) -> Result<(), HbError> {
         self.sample(x, omega)?;
-        let n = self.n;
-        // Sample g and its partials once, then one FFT each.
-        for i in 0..n {
-            let (y, v, a) = (self.y[i], omega * self.yt[i], omega * omega * self.ytt[i]);
-            let p = self.model.nonlinear(y, v, a);
-            self.time[0][i] = p.g;
-            self.time[1][i] = p.dy;
-            self.time[2][i] = p.dv;
-            self.time[3][i] = p.da;
-            // dg/dOmega, since v = Omega y_theta and a = Omega^2 y_thetatheta.
-            self.time[4][i] = p.dv * self.yt[i] + 2.0 * omega * p.da * self.ytt[i];
-        }
-        for pass in 0..5u8 {
-            self.analyse(pass);
-        }
+        self.sample_partials(omega);
         self.assemble_residual(x, omega, r);
         check_finite(r, omega)?;
-
-        let xi = self.model.xi();
-        let h = self.h;
-        let dim = self.dim();
-        let [sgy, sga, sgv] = [&self.sgy, &self.sga, &self.sgv];
-        convolution_jacobian([sgy, sga, sgv], n, h, omega, &mut self.ext, jx);
-        // Linear part.
-        jx[(0, 0)] += 1.0;
-        for k in 1..=h {
-            let kw = k as f64 * omega;
-            let d = 1.0 - kw * kw;
-            jx[(2 * k - 1, 2 * k - 1)] += d;
-            jx[(2 * k - 1, 2 * k)] += 2.0 * xi * kw;
-            jx[(2 * k, 2 * k - 1)] -= 2.0 * xi * kw;
-            jx[(2 * k, 2 * k)] += d;
+        let (_nd, h) = (self.dofs, self.h);
+        let m = 2 * h + 1;
+        jx.fill(0.0);
+        // Nonlinear blocks, only where the model couples.
+        for c in 0..self.couplings.len() {
+            let (i, j) = self.couplings[c];
+            let [sy, sa, sv] = &self.p_spec[c];
+            convolution_jacobian(
+                [sy, sa, sv],
+                self.n,
+                h,
+                omega,
+                &mut self.ext,
+                &mut self.block,
+            );
+            jx.as_mut()
+                .submatrix_mut(i * m, j * m, m, m)
+                .copy_from(&self.block);
         }
-        // dr/dOmega.
-        jw[0] = self.sgo[0].re;
-        for k in 1..=h {
-            let (a, b) = (x[2 * k - 1], x[2 * k]);
-            let kf = k as f64;
-            jw[2 * k - 1] = -2.0 * kf * kf * omega * a + 2.0 * xi * kf * b + 2.0 * self.sgo[k].re;
-            jw[2 * k] = -2.0 * kf * kf * omega * b - 2.0 * xi * kf * a - 2.0 * self.sgo[k].im;
-        }
-        jw[1] -= self.model.forcing_slope(omega);
-        debug_assert_eq!(jx.nrows(), dim);
+        self.add_linear_jacobian(omega, jx);
+        self.omega_derivative(x, omega, jw);
         Ok(())
     }
+
+    /// Adds the linear part's blocks (K - (k Omega)^2 M, +-k Omega C) to jx.
+    fn add_linear_jacobian(&self, omega: f64, jx: &mut Mat<f64>) {
+        let (nd, h) = (self.dofs, self.h);
+        let m = 2 * h + 1;
+        let lin = &self.linear;
+        for i in 0..nd {
+            for j in 0..nd {
+                let (mm, cc, kk) = (
+                    lin.mass[i * nd + j],
+                    lin.damping[i * nd + j],
+                    lin.stiffness[i * nd + j],
+                );
+                let (ri, cj) = (i * m, j * m);
+                jx[(ri, cj)] += kk;
+                for k in 1..=h {
+                    let kw = k as f64 * omega;
+                    let d = kk - kw * kw * mm;
+                    jx[(ri + 2 * k - 1, cj + 2 * k - 1)] += d;
+                    jx[(ri + 2 * k - 1, cj + 2 * k)] += cc * kw;
+                    jx[(ri + 2 * k, cj + 2 * k - 1)] -= cc * kw;
+                    jx[(ri + 2 * k, cj + 2 * k)] += d;
+                }
+            }
+        }
+    }
+
+    /// dr/dOmega: the linear part's, the sampled g's (in `go_spec`) and the forcing's slope.
+    fn omega_derivative(&mut self, x: &[f64], omega: f64, jw: &mut [f64]) {
+        let (nd, h) = (self.dofs, self.h);
+        let m = 2 * h + 1;
+        self.model.forcing_slope(omega, &mut self.slope);
+        let lin = &self.linear;
+        for i in 0..nd {
+            let wi = &mut jw[i * m..(i + 1) * m];
+            let g = &self.go_spec[i];
+            wi[0] = g[0].re;
+            for k in 1..=h {
+                wi[2 * k - 1] = 2.0 * g[k].re;
+                wi[2 * k] = -2.0 * g[k].im;
+            }
+            for j in 0..nd {
+                let (mm, cc) = (lin.mass[i * nd + j], lin.damping[i * nd + j]);
+                let xj = &x[j * m..(j + 1) * m];
+                for k in 1..=h {
+                    let (a, b) = (xj[2 * k - 1], xj[2 * k]);
+                    let kf = k as f64;
+                    wi[2 * k - 1] += -2.0 * kf * kf * omega * mm * a + cc * kf * b;
+                    wi[2 * k] += -2.0 * kf * kf * omega * mm * b - cc * kf * a;
+                }
+            }
+            wi[1] -= self.slope.cos[i];
+            wi[2] -= self.slope.sin[i];
+        }
+    }
+}
+
+impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
+    /// The matrices of Hill's quadratic eigenvalue problem at the solution x
+    /// ([`super::hill`]): J0 = dR/dx, J1 = 2 P(M_e) D + P(C_e), J2 = P(M_e).
+    pub fn hill(&mut self, x: &[f64], omega: f64) -> Result<super::hill::HillMatrices, HbError> {
+        let (nd, h, dim) = (self.dofs, self.h, self.dim());
+        let m = 2 * h + 1;
+        let mut j0 = Mat::zeros(dim, dim);
+        let (mut r, mut jw) = (vec![0.0; dim], vec![0.0; dim]);
+        self.jacobian(x, omega, &mut r, &mut j0, &mut jw)?;
+        let (mut j1, mut j2) = (Mat::zeros(dim, dim), Mat::zeros(dim, dim));
+        let zero = vec![C::default(); self.n / 2 + 1];
+        for c in 0..self.couplings.len() {
+            let (i, j) = self.couplings[c];
+            for (slot, target) in [(1, &mut j2), (2, &mut j1)] {
+                let f = &self.p_spec[c][slot];
+                convolution_jacobian(
+                    [f, &zero, &zero],
+                    self.n,
+                    h,
+                    omega,
+                    &mut self.ext,
+                    &mut self.block,
+                );
+                let mut t = target.as_mut().submatrix_mut(i * m, j * m, m, m);
+                for a in 0..m {
+                    for b in 0..m {
+                        t[(a, b)] += self.block[(a, b)];
+                    }
+                }
+            }
+        }
+        let lin = &self.linear;
+        for i in 0..nd {
+            for j in 0..nd {
+                for d in 0..m {
+                    j2[(i * m + d, j * m + d)] += lin.mass[i * nd + j];
+                    j1[(i * m + d, j * m + d)] += lin.damping[i * nd + j];
+                }
+            }
+        }
+        super::hill::add_inertia_derivative(&mut j1, &j2, nd, h, omega);
+        Ok(super::hill::HillMatrices {
+            j0,
+            j1,
+            j2,
+            dofs: nd,
+            harmonics: h,
+            omega,
+        })
+    }
+}
+
+/// The limits as bounds on linear combinations of q.
+fn limit_bounds(limits: &[LimitSpec]) -> Bounds {
+    limits
+        .iter()
+        .map(|l| (l.lower, l.upper, l.signal.q.clone()))
+        .collect()
 }
 
 /// Real FFT plans and buffers for N samples per period: synthesis of a Fourier series and its

@@ -8,10 +8,10 @@
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
-use super::aft::{self, HarmonicBalance};
-use super::floquet::Floquet;
-use super::HbError;
+use super::aft::HarmonicBalance;
+use super::{point_outputs, samples_for, HbError, Samples, StabilityMethod};
 use crate::continuation::{self, Branch, ContinuationOptions, MonitorSpec, Problem};
+use crate::floquet;
 use crate::model::NondimIsolator;
 
 /// The condition a curve follows.
@@ -50,7 +50,7 @@ pub struct AugmentedProblem<F: Fn(f64) -> Result<NondimIsolator, HbError>> {
     h: usize,
     condition: Condition,
     limits: Option<(f64, f64)>,
-    dense: aft::Dense,
+    samples: Samples,
 }
 
 const STEP: f64 = 1e-7;
@@ -63,26 +63,31 @@ impl<F: Fn(f64) -> Result<NondimIsolator, HbError>> AugmentedProblem<F> {
         condition: Condition,
         limits: Option<(f64, f64)>,
     ) -> Self {
-        let steps = (2 * aft::samples_for(harmonics)).max(1024);
         Self {
             make,
             h: harmonics,
             condition,
             limits,
-            dense: aft::Dense::new(2 * steps),
+            samples: samples_for(1, harmonics),
         }
     }
 
     fn tau(&mut self, m: &NondimIsolator, x: &[f64], omega: f64) -> f64 {
-        let stability = self.condition == Condition::PeriodDoubling;
-        let pt = super::outputs(m, x, omega, &mut self.dense, stability);
+        // The monodromy's det(M + I) is smooth where two real multipliers meet.
+        let stability = match self.condition {
+            Condition::PeriodDoubling => StabilityMethod::Monodromy,
+            Condition::Stroke { .. } => StabilityMethod::None,
+        };
+        let Ok(pt) = point_outputs(m, x, omega, &mut self.samples, stability) else {
+            return f64::NAN;
+        };
         match self.condition {
-            Condition::PeriodDoubling => Floquet::multipliers_period_doubling_test(&pt.multipliers),
+            Condition::PeriodDoubling => floquet::period_doubling_test(&pt.multipliers),
             Condition::Stroke { level, upper } => {
                 if upper {
-                    pt.y_max - level
+                    pt.y_max() - level
                 } else {
-                    -pt.y_min - level
+                    -pt.y_min() - level
                 }
             }
         }
@@ -111,16 +116,6 @@ const MONITORS: [MonitorSpec; 3] = [
         terminal: false,
     },
 ];
-
-/// prod(mu_i - 1), the general form of det(M - I): changes sign where a real multiplier
-/// crosses +1.
-fn fold_test(mu: &[(f64, f64)]) -> f64 {
-    let mut z = (1.0, 0.0);
-    for &(re, im) in mu {
-        z = (z.0 * (re - 1.0) - z.1 * im, z.0 * im + z.1 * (re - 1.0));
-    }
-    z.0
-}
 
 impl<F: Fn(f64) -> Result<NondimIsolator, HbError>> Problem for AugmentedProblem<F> {
     type Error = HbError;
@@ -192,18 +187,18 @@ impl<F: Fn(f64) -> Result<NondimIsolator, HbError>> Problem for AugmentedProblem
     fn inspect(&mut self, u: &[f64], q: f64, out: &mut [f64]) -> Result<CurvePoint, HbError> {
         let n = 2 * self.h + 1;
         let m = (self.make)(q)?;
-        let pt = super::outputs(&m, &u[..n], u[n], &mut self.dense, true);
+        let pt = point_outputs(&m, &u[..n], u[n], &mut self.samples, StabilityMethod::Hill)?;
         out[DEAD_POINT] = match self.limits {
-            Some((lo, hi)) => (hi - pt.y_max).min(pt.y_min - lo),
+            Some((lo, hi)) => (hi - pt.y_max()).min(pt.y_min() - lo),
             None => 1.0,
         };
-        out[FOLD] = fold_test(&pt.multipliers);
-        out[PERIOD_DOUBLING] = Floquet::multipliers_period_doubling_test(&pt.multipliers);
+        out[FOLD] = floquet::fold_test(&pt.multipliers);
+        out[PERIOD_DOUBLING] = floquet::period_doubling_test(&pt.multipliers);
         Ok(CurvePoint {
             q,
             omega: u[n],
-            y_max: pt.y_max,
-            y_min: pt.y_min,
+            y_max: pt.y_max(),
+            y_min: pt.y_min(),
             stable: pt.stable,
         })
     }

@@ -1,24 +1,45 @@
-//! Harmonic balance: periodic responses of a [`ForcedOscillator`] as Fourier coefficients,
-//! continued in Omega by the generic [`crate::continuation`] code, with stability from the
-//! monodromy of the linearised equation ([`floquet`]).
+//! Harmonic balance: periodic responses of a [`ForcedSystem`] as Fourier coefficients,
+//! continued in Omega by the generic [`crate::continuation`] code, with stability by Hill's
+//! method ([`hill`], the default) or by the monodromy along the orbit, and the harmonics chosen
+//! per segment of a branch.
+//!
+//! ```
+//! use crank_inerter::hb::{HbOptions, Harmonics};
+//! use crank_inerter::model::Duffing;
+//! use crank_inerter::periodic::{harmonic_balance, FrcRequest};
+//! use crank_inerter::response::EventKind;
+//!
+//! let duffing = Duffing { xi: 0.025, alpha: 0.1, forcing: 0.18 };
+//! let req = FrcRequest { omega_min: 0.5, omega_max: 1.6, ..FrcRequest::default() };
+//! let opts = HbOptions { harmonics: Harmonics::Fixed(1), ..HbOptions::default() };
+//! let resp = harmonic_balance(&duffing, &req, &opts).unwrap();
+//! let folds: Vec<f64> = resp.branches.iter()
+//!     .flat_map(|b| &b.events)
+//!     .filter(|e| e.kind == EventKind::Fold)
+//!     .map(|e| e.omega)
+//!     .collect();
+//! assert_eq!(folds.len(), 2); // 1.2675370 and 1.1155859 (the one-harmonic closed form)
+//! ```
 
 pub mod aft;
 pub mod augmented;
-pub mod floquet;
 pub mod fold;
 pub mod free;
+pub mod hill;
+pub mod outputs;
 pub mod phi;
 
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::branch::{self, BranchRequest, BranchSolver, Names, RequestError, Start};
 use crate::continuation::{self, ContinuationError, ContinuationOptions, MonitorSpec, Problem};
-use crate::model::ForcedOscillator;
-use crate::periodic;
+use crate::model::{ForcedSystem, LimitSpec};
 pub use crate::periodic::{FrcRequest, StartPoint};
-use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
+use crate::response::{ResponseBranch, ResponsePoint};
 use aft::HarmonicBalance;
+pub use outputs::{argmax, refine_max, series, tail_share_blocks, ModelView, Samples};
 
 /// Errors of the harmonic-balance layer.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -33,12 +54,12 @@ pub enum HbError {
         /// The allowed range.
         allowed: &'static str,
     },
-    /// The trial response crossed a dead point (outside the model's domain).
-    #[error("at Omega = {} the trial response reaches y = {}, beyond a dead point", crate::numeric::Num(*.omega), crate::numeric::Num(*.y))]
+    /// The trial response crossed a model limit (a dead point: outside the model's domain).
+    #[error("at Omega = {} the trial response reaches {}, beyond a dead point", crate::numeric::Num(*.omega), crate::numeric::Num(*.y))]
     BeyondDeadPoint {
         /// Frequency.
         omega: f64,
-        /// The offending displacement.
+        /// The offending value of the limited signal.
         y: f64,
     },
     /// A non-finite number appeared.
@@ -52,7 +73,7 @@ pub enum HbError {
     Continuation(Box<ContinuationError<HbError>>),
     /// The request is invalid.
     #[error(transparent)]
-    Request(#[from] periodic::PeriodicError),
+    Request(#[from] RequestError),
     /// A model built for the computation is invalid.
     #[error(transparent)]
     Model(#[from] crate::model::ModelError),
@@ -70,28 +91,44 @@ impl From<ContinuationError<HbError>> for HbError {
 pub enum Harmonics {
     /// Exactly this many.
     Fixed(usize),
-    /// Double H from `start` (up to `max`) until, at every point of a branch, the upper half of
-    /// the harmonics carries less than `tol` of the response's (root-sum-square) amplitude.
+    /// Per segment of a branch: H doubles (up to `max`) where the upper half of the harmonics
+    /// comes to carry more than `tol` of the response's (root-sum-square) amplitude, and halves
+    /// (down to `start`) where half the harmonics would carry less than tol / 16.
     Auto {
         /// Tolerance on the share of the top half of the harmonics.
         tol: f64,
-        /// First H tried.
+        /// First and smallest H.
         start: usize,
         /// Largest H allowed.
         max: usize,
     },
 }
 
+/// How the stability of an HB solution is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StabilityMethod {
+    /// Hill's method: the Floquet exponents of the HB approximation itself (the default: its
+    /// verdict is the approximation's at any H).
+    #[default]
+    Hill,
+    /// The monodromy of the variational equation integrated along the HB orbit (RK4). Its test
+    /// functions det(M + I), det(M) - 1 are smooth through the meeting of two real
+    /// multipliers, which the design optimiser's gradients rely on.
+    Monodromy,
+    /// None: no point is reported stable and no period doubling is detected.
+    None,
+}
+
 /// Options of the harmonic-balance frequency response.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HbOptions {
-    /// Harmonics (default: auto, tol 1e-7, from 8 up to 256).
+    /// Harmonics (default: automatic per segment, tol 1e-7, from 8 up to 256).
     pub harmonics: Harmonics,
-    /// RK4 steps per period for the monodromy (default 0: max(2N, 512), N the AFT samples).
+    /// RK4 steps per period for the monodromy (default 0: max(2 N_s, 1024), N_s the AFT samples).
     pub stability_steps: usize,
-    /// Compute Floquet stability at every point (default true). Without it no point is
-    /// reported stable and period doublings are not detected.
-    pub stability: bool,
+    /// How stability is computed (default Hill's method).
+    pub stability: StabilityMethod,
     /// Continuation options (bounds are set from the Omega range).
     pub continuation: ContinuationOptions,
 }
@@ -105,8 +142,37 @@ impl Default for HbOptions {
                 max: 256,
             },
             stability_steps: 0,
-            stability: true,
+            stability: StabilityMethod::Hill,
             continuation: ContinuationOptions::default(),
+        }
+    }
+}
+
+impl HbOptions {
+    /// Checks the options.
+    pub fn validate(&self) -> Result<(), HbError> {
+        self.continuation.validate()?;
+        match self.harmonics {
+            Harmonics::Fixed(h) if !(1..=1024).contains(&h) => Err(HbError::InvalidOption {
+                field: "harmonics",
+                value: h as f64,
+                allowed: "[1, 1024]",
+            }),
+            Harmonics::Auto { tol, .. } if !(tol > 0.0 && tol < 1.0) => {
+                Err(HbError::InvalidOption {
+                    field: "harmonics.tol",
+                    value: tol,
+                    allowed: "(0, 1)",
+                })
+            }
+            Harmonics::Auto { start, max, .. } if !(1 <= start && start <= max && max <= 1024) => {
+                Err(HbError::InvalidOption {
+                    field: "harmonics.max",
+                    value: max as f64,
+                    allowed: "[start, 1024] with start >= 1",
+                })
+            }
+            _ => Ok(()),
         }
     }
 }
@@ -114,10 +180,14 @@ impl Default for HbOptions {
 /// What the harmonic-balance continuation problem needs of a discretised periodic problem: its
 /// residual on the Fourier coefficients, the exact Jacobian, and the outputs at a solution.
 pub trait Balance {
-    /// Number of unknowns 2H + 1.
+    /// Number of unknowns.
     fn dim(&self) -> usize;
-    /// AFT samples per period N.
-    fn samples(&self) -> usize;
+    /// Degrees of freedom (blocks of 2H + 1 unknowns).
+    fn dofs(&self) -> usize {
+        1
+    }
+    /// Harmonics H.
+    fn harmonics(&self) -> usize;
     /// The residual at coefficients x and frequency omega.
     fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError>;
     /// Residual, Jacobian dr/dx and dr/dOmega.
@@ -129,26 +199,55 @@ pub trait Balance {
         jx: &mut Mat<f64>,
         jw: &mut [f64],
     ) -> Result<(), HbError>;
-    /// TR, extremes, forces and (with `stability`) Floquet multipliers at a solution, on the
-    /// grid of `dense`.
-    fn outputs(
-        &self,
-        x: &[f64],
-        omega: f64,
-        dense: &mut aft::Dense,
-        stability: bool,
-    ) -> ResponsePoint;
+    /// Every output at a solution.
+    fn outputs(&mut self, x: &[f64], omega: f64, stability: StabilityMethod) -> ResponsePoint;
+    /// The model's limits (for the margin monitor).
+    fn limits(&self) -> Vec<LimitSpec> {
+        Vec::new()
+    }
 }
 
-impl<O: ForcedOscillator> Balance for HarmonicBalance<'_, O> {
-    fn dim(&self) -> usize {
-        HarmonicBalance::dim(self)
+/// The HB of a [`ForcedSystem`] with its dense output grid.
+pub struct SystemBalance<'m, S: ForcedSystem + ?Sized> {
+    hb: HarmonicBalance<'m, S>,
+    view: ModelView,
+    samples: Samples,
+}
+
+impl<'m, S: ForcedSystem + ?Sized> SystemBalance<'m, S> {
+    /// H harmonics; `steps` RK4 steps per period for a monodromy (0: max(2 N_s, 1024)).
+    pub fn new(model: &'m S, harmonics: usize, steps: usize) -> Result<Self, HbError> {
+        let hb = HarmonicBalance::new(model, harmonics)?;
+        let steps = if steps == 0 {
+            (2 * hb.samples()).max(1024)
+        } else {
+            steps
+        };
+        Ok(Self {
+            view: ModelView::of(model),
+            samples: Samples::new(model.dofs(), 2 * steps),
+            hb,
+        })
     }
-    fn samples(&self) -> usize {
-        HarmonicBalance::samples(self)
+
+    /// The AFT workspace.
+    pub fn hb(&mut self) -> &mut HarmonicBalance<'m, S> {
+        &mut self.hb
+    }
+}
+
+impl<S: ForcedSystem + ?Sized> Balance for SystemBalance<'_, S> {
+    fn dim(&self) -> usize {
+        self.hb.dim()
+    }
+    fn dofs(&self) -> usize {
+        self.hb.dofs()
+    }
+    fn harmonics(&self) -> usize {
+        self.hb.harmonics()
     }
     fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError> {
-        HarmonicBalance::residual(self, x, omega, r)
+        self.hb.residual(x, omega, r)
     }
     fn jacobian(
         &mut self,
@@ -158,78 +257,104 @@ impl<O: ForcedOscillator> Balance for HarmonicBalance<'_, O> {
         jx: &mut Mat<f64>,
         jw: &mut [f64],
     ) -> Result<(), HbError> {
-        HarmonicBalance::jacobian(self, x, omega, r, jx, jw)
+        self.hb.jacobian(x, omega, r, jx, jw)
     }
-    fn outputs(
-        &self,
-        x: &[f64],
-        omega: f64,
-        dense: &mut aft::Dense,
-        stability: bool,
-    ) -> ResponsePoint {
-        outputs(self.model, x, omega, dense, stability)
+    fn outputs(&mut self, x: &[f64], omega: f64, stability: StabilityMethod) -> ResponsePoint {
+        outputs::outputs(
+            &mut self.hb,
+            &self.view,
+            x,
+            omega,
+            &mut self.samples,
+            stability,
+        )
+    }
+    fn limits(&self) -> Vec<LimitSpec> {
+        self.view.limits.clone()
     }
 }
 
-/// A harmonic balance as a continuation problem in Omega, with dead-point and bifurcation
-/// monitors; each converged point is described by a [`ResponsePoint`].
+/// Index of the monitor that ends a segment where the tail share exceeds the tolerance.
+const TAIL_UP: usize = 3;
+/// Index of the monitor that ends a segment where half the harmonics would do.
+const TAIL_DOWN: usize = 4;
+
+/// The standard monitors and the two of the automatic harmonics.
+const MONITORS: [MonitorSpec; 5] = [
+    branch::MONITORS[0],
+    branch::MONITORS[1],
+    branch::MONITORS[2],
+    MonitorSpec {
+        name: "tail_above_tolerance",
+        terminal: true,
+    },
+    MonitorSpec {
+        name: "half_the_harmonics_would_do",
+        terminal: true,
+    },
+];
+
+/// The automatic harmonics' thresholds for one segment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tail {
+    tol: f64,
+    refine: bool,
+    coarsen: bool,
+}
+
+/// A harmonic balance as a continuation problem in Omega, with the limit and bifurcation
+/// monitors (and those of the automatic harmonics); each converged point is described by a
+/// [`ResponsePoint`].
 pub struct BalanceProblem<B: Balance> {
     hb: B,
-    limits: Option<(f64, f64)>,
-    dense: aft::Dense,
-    stability: bool,
+    margins: Vec<f64>,
+    stability: StabilityMethod,
+    tail: Option<Tail>,
 }
 
-/// Harmonic balance of a [`ForcedOscillator`] as a continuation problem.
-pub type HbProblem<'m, O> = BalanceProblem<HarmonicBalance<'m, O>>;
+/// Harmonic balance of a [`ForcedSystem`] as a continuation problem.
+pub type HbProblem<'m, S> = BalanceProblem<SystemBalance<'m, S>>;
 
 impl<B: Balance> BalanceProblem<B> {
-    /// The problem of a balance; `limits` is the usable stroke for the dead-point monitors;
-    /// `steps` RK4 steps per period for the monodromy (0: the default, max(2N, 1024)).
-    pub fn from_balance(hb: B, limits: Option<(f64, f64)>, steps: usize) -> Self {
-        let steps = if steps == 0 {
-            (2 * hb.samples()).max(1024)
-        } else {
-            steps
+    /// The problem of a balance; `margin` is the request's share of each limit's half-width.
+    pub fn from_balance(hb: B, margin: f64, stability: StabilityMethod) -> Self {
+        let req = BranchRequest {
+            omega_min: 1.0,
+            omega_max: 2.0,
+            margin,
         };
         Self {
-            dense: aft::Dense::new(2 * steps),
+            margins: req.margins(&hb.limits()),
             hb,
-            limits,
-            stability: true,
+            stability,
+            tail: None,
         }
     }
 
-    /// Switches the Floquet analysis at each point on or off.
-    pub fn with_stability(mut self, on: bool) -> Self {
-        self.stability = on;
-        self
-    }
-
-    /// The HB workspace.
+    /// The balance.
     pub fn hb(&mut self) -> &mut B {
         &mut self.hb
     }
 
     /// All outputs at a solution.
     pub fn outputs(&mut self, x: &[f64], omega: f64) -> ResponsePoint {
-        self.hb.outputs(x, omega, &mut self.dense, self.stability)
+        self.hb.outputs(x, omega, self.stability)
     }
 }
 
-impl<'m, O: ForcedOscillator> HbProblem<'m, O> {
-    /// A problem with H harmonics; `limits` is the usable stroke for the dead-point monitors;
-    /// `steps` RK4 steps per period for the monodromy (0: the default, max(2N, 1024)).
+impl<'m, S: ForcedSystem + ?Sized> HbProblem<'m, S> {
+    /// A problem with H harmonics, the limit margin (share of each limit's half-width) and a
+    /// stability method.
     pub fn new(
-        model: &'m O,
+        model: &'m S,
         harmonics: usize,
-        limits: Option<(f64, f64)>,
-        steps: usize,
+        margin: f64,
+        stability: StabilityMethod,
     ) -> Result<Self, HbError> {
         Ok(Self::from_balance(
-            HarmonicBalance::new(model, harmonics)?,
-            limits,
-            steps,
+            SystemBalance::new(model, harmonics, 0)?,
+            margin,
+            stability,
         ))
     }
 }
@@ -258,317 +383,234 @@ impl<B: Balance> Problem for BalanceProblem<B> {
     }
 
     fn monitors(&self) -> &[MonitorSpec] {
-        &periodic::MONITORS
+        if self.tail.is_some() {
+            &MONITORS
+        } else {
+            &MONITORS[..3]
+        }
     }
 
     fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<ResponsePoint, HbError> {
         let pt = self.outputs(x, p);
-        if self.stability && pt.multipliers.is_empty() {
+        let stability = self.stability != StabilityMethod::None;
+        if stability && pt.multipliers.is_empty() {
             return Err(HbError::NotFinite { omega: p });
         }
-        periodic::fill_monitors(&pt, self.limits, self.stability, out);
+        branch::fill_monitors(&pt, &self.margins, stability, out);
+        if let Some(t) = self.tail {
+            let dofs = self.hb.dofs();
+            out[TAIL_UP] = if t.refine {
+                t.tol - tail_share_blocks(x, dofs)
+            } else {
+                1.0
+            };
+            out[TAIL_DOWN] = if t.coarsen {
+                tail_share_blocks(&resize(x, dofs, self.hb.harmonics() / 2), dofs) - t.tol / 16.0
+            } else {
+                1.0
+            };
+        }
         Ok(pt)
     }
 }
 
-/// Value and the first four theta-derivatives of the Fourier series x at phase theta.
-pub(crate) fn series(x: &[f64], theta: f64) -> [f64; 5] {
-    let mut d = [x[0], 0.0, 0.0, 0.0, 0.0];
-    // cos(k theta), sin(k theta) by the angle-addition recurrence (one sin_cos in all).
-    let (s1, c1) = theta.sin_cos();
-    let (mut s, mut c) = (0.0, 1.0);
-    for k in 1..=(x.len() - 1) / 2 {
-        (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
-        let (a, b) = (x[2 * k - 1], x[2 * k]);
-        let kf = k as f64;
-        let (p, q) = (a * c + b * s, -a * s + b * c);
-        d[0] += p;
-        d[1] += kf * q;
-        d[2] -= kf * kf * p;
-        d[3] -= kf * kf * kf * q;
-        d[4] += kf.powi(4) * p;
-    }
-    d
-}
-
-/// Refines a maximum of f(theta) (with f', f'') by Newton from a grid maximum at `theta`
-/// (grid spacing `dt`); keeps the grid value if Newton leaves the neighbouring cells.
-pub(crate) fn refine_max(
-    theta: f64,
-    dt: f64,
-    grid_value: f64,
-    f: impl Fn(f64) -> (f64, f64, f64),
-) -> f64 {
-    let mut t = theta;
-    for _ in 0..10 {
-        let (_, d1, d2) = f(t);
-        if d2.is_nan() || d2 >= 0.0 {
-            return grid_value;
-        }
-        let next = t - d1 / d2;
-        if (next - theta).abs() > dt {
-            return grid_value;
-        }
-        let done = (next - t).abs() < 1e-14;
-        t = next;
-        if done {
-            break;
-        }
-    }
-    f(t).0.max(grid_value)
-}
-
-pub(crate) fn argmax(v: impl Iterator<Item = f64>) -> (usize, f64) {
-    v.enumerate()
-        .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, x)| {
-            if x > bv {
-                (i, x)
-            } else {
-                (bi, bv)
-            }
-        })
-}
-
-/// TR, displacement extremes, inerter force peak and stability of the HB solution x at omega.
-/// `dense` is the grid used for the extrema (refined by Newton on the series) and the monodromy.
-pub fn outputs<O: ForcedOscillator>(
-    model: &O,
+/// Every output of the HB solution x of `model` (its H from x's length) at omega, on the
+/// grid `samples`.
+pub fn point_outputs<S: ForcedSystem + ?Sized>(
+    model: &S,
     x: &[f64],
     omega: f64,
-    dense: &mut aft::Dense,
-    stability: bool,
-) -> ResponsePoint {
-    let h = (x.len() - 1) / 2;
-    let fe = model.forcing_at(omega);
-    let w2 = omega * omega;
-    dense.eval(x);
-    let m = dense.len();
-    let dt = 2.0 * std::f64::consts::PI / m as f64;
-    let phase = |i: usize| i as f64 * dt;
-    let (tr_h1, tr_peak) = match model.base_amplitude() {
-        // Base excitation: the absolute displacement y + U cos(theta) over U.
-        Some(u) => {
-            let q = |t: f64, d: &[f64; 5], sg: f64| {
-                let (s, c) = t.sin_cos();
-                (
-                    sg * (d[0] + u * c),
-                    sg * (d[1] - u * s),
-                    sg * (d[2] - u * c),
-                )
-            };
-            let (imax, vmax) = argmax((0..m).map(|i| (dense.y[i] + u * phase(i).cos()).abs()));
-            let sg = (dense.y[imax] + u * phase(imax).cos()).signum();
-            let peak = refine_max(phase(imax), dt, vmax, |t| q(t, &series(x, t), sg));
-            ((x[1] + u).hypot(x[2]) / u, peak / u)
-        }
-        None => {
-            // First harmonic of F_T = F cos(theta) - y'' (eq 33 with eq 32), exact in the HB
-            // sense; its peak with F_T = F cos(theta) - Omega^2 y_thetatheta.
-            let ft = |t: f64, d: &[f64; 5], sg: f64| {
-                let (s, c) = t.sin_cos();
-                (
-                    sg * (fe * c - w2 * d[2]),
-                    sg * (-fe * s - w2 * d[3]),
-                    sg * (-fe * c - w2 * d[4]),
-                )
-            };
-            let (imax, vmax) =
-                argmax((0..m).map(|i| (fe * phase(i).cos() - w2 * dense.ytt[i]).abs()));
-            let sg = (fe * phase(imax).cos() - w2 * dense.ytt[imax]).signum();
-            let peak = refine_max(phase(imax), dt, vmax, |t| ft(t, &series(x, t), sg));
-            ((fe + w2 * x[1]).hypot(w2 * x[2]) / fe, peak / fe)
-        }
-    };
-    let (iy, vy) = argmax(dense.y.iter().copied());
-    let y_max = refine_max(phase(iy), dt, vy, |t| {
-        let d = series(x, t);
-        (d[0], d[1], d[2])
-    });
-    let (iy, vy) = argmax(dense.y.iter().map(|v| -v));
-    let y_min = -refine_max(phase(iy), dt, vy, |t| {
-        let d = series(x, t);
-        (-d[0], -d[1], -d[2])
-    });
-    // One pass over the grid: the inerter force and the variational coefficients.
-    let xi = model.xi();
-    let mut force_peak = 0.0f64;
-    let (mut kk, mut cc) = (Vec::with_capacity(m), Vec::with_capacity(m));
-    for i in 0..m {
-        let p = model.nonlinear(dense.y[i], omega * dense.yt[i], w2 * dense.ytt[i]);
-        force_peak = force_peak.max(p.g.abs());
-        if stability {
-            let (k, c) = floquet::linear_coefficients(xi, &p);
-            kk.push(k);
-            cc.push(c);
-        }
-    }
-    let fl = if stability {
-        monodromy(model, x, omega, kk, cc)
-    } else {
-        None
-    };
-    let stroke = model.stroke();
-    ResponsePoint {
+    samples: &mut Samples,
+    stability: StabilityMethod,
+) -> Result<ResponsePoint, HbError> {
+    let h = (x.len() / model.dofs().max(1) - 1) / 2;
+    let mut hb = HarmonicBalance::new(model, h)?;
+    Ok(outputs::outputs(
+        &mut hb,
+        &ModelView::of(model),
+        x,
         omega,
-        tr_peak,
-        tr_h1,
-        y_max,
-        y_min,
-        upper_dead_point_distance: stroke.map(|(_, hi)| hi - y_max),
-        lower_dead_point_distance: stroke.map(|(lo, _)| y_min - lo),
-        inerter_force_peak: force_peak,
-        stable: fl.as_ref().is_some_and(|f| f.stable()),
-        multipliers: fl.map(|f| f.multipliers).unwrap_or_default(),
-        harmonics: h,
-        tail_share: Some(tail_share(x)),
-        motion: None,
-        state: x.to_vec(),
-    }
+        samples,
+        stability,
+    ))
 }
 
-/// Floquet multipliers of the HB solution x from the variational coefficients (k, c) on the
-/// output grid; where that grid's RK4 step would exceed 0.5 over the fastest local rate
-/// |c| + sqrt|k| (a long period at low Omega), on a grid fine enough.
-fn monodromy<O: ForcedOscillator>(
-    model: &O,
-    x: &[f64],
-    omega: f64,
-    kk: Vec<f64>,
-    cc: Vec<f64>,
-) -> Option<floquet::Floquet> {
-    let rate = kk
-        .iter()
-        .zip(&cc)
-        .map(|(k, c)| c.abs() + k.abs().sqrt())
-        .fold(0.0, f64::max);
-    let period = 2.0 * std::f64::consts::PI / omega;
-    let steps = kk.len() / 2;
-    let needed = (period * rate / 0.5).ceil() as usize;
-    if needed <= steps {
-        return floquet::floquet_from_coefficients(&kk, &cc, omega);
-    }
-    // The coefficients from the series itself (no FFT plan for an odd size of grid).
-    let m = 2 * needed;
-    let (w2, xi) = (omega * omega, model.xi());
-    let (k2, c2): (Vec<f64>, Vec<f64>) = (0..m)
-        .map(|i| {
-            let d = series(x, 2.0 * std::f64::consts::PI * i as f64 / m as f64);
-            let p = model.nonlinear(d[0], omega * d[1], w2 * d[2]);
-            floquet::linear_coefficients(xi, &p)
-        })
-        .unzip();
-    floquet::floquet_from_coefficients(&k2, &c2, omega)
+/// The output grid [`SystemBalance`] uses for H harmonics of N degrees of freedom.
+pub fn samples_for(dofs: usize, harmonics: usize) -> Samples {
+    Samples::new(dofs, 2 * (2 * aft::samples_for(harmonics)).max(1024))
 }
 
-/// Share of the response's amplitude carried by the upper half of the harmonics.
-pub fn tail_share(x: &[f64]) -> f64 {
-    let h = (x.len() - 1) / 2;
-    let amp = |k: usize| x[2 * k - 1].hypot(x[2 * k]);
-    let total: f64 = (1..=h).map(|k| amp(k).powi(2)).sum::<f64>().sqrt();
-    let tail: f64 = (h / 2 + 1..=h).map(|k| amp(k).powi(2)).sum::<f64>().sqrt();
-    if total > 0.0 {
-        tail / total
-    } else {
-        0.0
-    }
-}
-
-/// Traces one branch with H harmonics from the linear guess at `omega0`.
-fn trace_branch<O: ForcedOscillator>(
-    model: &O,
-    req: &FrcRequest,
-    opts: &HbOptions,
-    harmonics: usize,
-    omega0: f64,
-    amplitude: Option<(f64, f64)>,
-    direction: f64,
-) -> Result<ResponseBranch, HbError> {
-    let limits = req.limits(model);
-    let mut problem = HbProblem::new(model, harmonics, limits, opts.stability_steps)?
-        .with_stability(opts.stability);
-    let mut copts = opts.continuation.clone();
-    copts.p_min = req.omega_min;
-    copts.p_max = req.omega_max;
-    let x0 = match amplitude {
-        Some((a, b)) => {
-            let mut x = vec![0.0; 2 * harmonics + 1];
-            x[1] = a;
-            x[2] = b;
-            x
-        }
-        None => {
-            let (a, b) = periodic::linear_guess(model, omega0);
-            let mut x = vec![0.0; 2 * harmonics + 1];
-            x[1] = a;
-            x[2] = b;
-            x
-        }
-    };
-    let branch = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
-    Ok(periodic::convert(&branch, harmonics, limits))
-}
-
-/// One branch traced by `trace(H)` with the harmonics chosen by `harmonics`: the given H, or H
-/// doubled (from `start` up to `max`) until the top half of the harmonics carries less than
-/// `tol` of the amplitude at every point.
-pub(crate) fn with_harmonics(
-    harmonics: Harmonics,
-    trace: impl Fn(usize) -> Result<ResponseBranch, HbError>,
-) -> Result<ResponseBranch, HbError> {
-    match harmonics {
-        Harmonics::Fixed(h) => trace(h),
-        Harmonics::Auto { tol, start, max } => {
-            if !(tol > 0.0 && tol < 1.0) {
-                return Err(HbError::InvalidOption {
-                    field: "harmonics.tol",
-                    value: tol,
-                    allowed: "(0, 1)",
-                });
-            }
-            let mut h = start.max(2);
-            loop {
-                let b = trace(h)?;
-                let worst = b
-                    .points
-                    .iter()
-                    .filter_map(|p| p.tail_share)
-                    .fold(0.0, f64::max);
-                if worst < tol || 2 * h > max {
-                    return Ok(b);
-                }
-                h *= 2;
-            }
-        }
-    }
-}
-
-/// Every branch over [omega_min, omega_max]: continuation from both ends, merged where they
-/// are one branch, with H chosen per branch when `opts.harmonics` is automatic.
-pub fn frequency_response<O: ForcedOscillator>(
-    model: &O,
-    req: &FrcRequest,
-    opts: &HbOptions,
-) -> Result<FrequencyResponse, HbError> {
-    req.validate()?;
-    opts.continuation.validate()?;
-    let run = |omega0: f64, amp: Option<(f64, f64)>, dir: f64| {
-        with_harmonics(opts.harmonics, |h| {
-            trace_branch(model, req, opts, h, omega0, amp, dir)
-        })
-    };
-    let branches = periodic::assemble(req, run)?;
-    Ok(FrequencyResponse {
-        method: "hb".into(),
-        omega_min: req.omega_min,
-        omega_max: req.omega_max,
-        dead_point_margin: req.dead_point_margin,
-        branches,
-    })
-}
-
-/// y, dy/dtheta and d2y/dtheta2 of HB coefficients at m equally spaced phases (exact).
+/// y, dy/dtheta and d2y/dtheta2 of one series' coefficients at m equally spaced phases (exact).
 pub fn series_grid(x: &[f64], m: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     let mut d = aft::Dense::new(m);
     d.eval(x);
     (d.y, d.yt, d.ytt)
+}
+
+/// HB coefficients (one block of 2H + 1 per degree of freedom) padded with zeros or cut to
+/// `h` harmonics.
+pub fn resize(x: &[f64], dofs: usize, h: usize) -> Vec<f64> {
+    let m_old = x.len() / dofs.max(1);
+    let m = 2 * h + 1;
+    let mut out = vec![0.0; dofs * m];
+    for j in 0..dofs {
+        let n = m.min(m_old);
+        out[j * m..j * m + n].copy_from_slice(&x[j * m_old..j * m_old + n]);
+    }
+    out
+}
+
+/// One branch of a harmonic balance traced in segments: from `x0` (for H = h0) at omega0 one
+/// way, with the harmonics fixed or chosen per segment (`opts.harmonics`); `make(h)` builds
+/// the balance for h harmonics.
+pub fn trace_segments<B: Balance>(
+    make: &dyn Fn(usize) -> Result<B, HbError>,
+    guess: &dyn Fn(usize) -> Vec<f64>,
+    omega0: f64,
+    direction: f64,
+    req: &BranchRequest,
+    opts: &HbOptions,
+) -> Result<ResponseBranch, HbError> {
+    opts.validate()?;
+    let (mut h, auto) = match opts.harmonics {
+        Harmonics::Fixed(h) => (h, None),
+        Harmonics::Auto { tol, start, max } => (start, Some((tol, start, max))),
+    };
+    let mut copts = opts.continuation.clone();
+    copts.p_min = req.omega_min;
+    copts.p_max = req.omega_max;
+    let mut x = guess(h);
+    let (mut omega, mut dir) = (omega0, direction);
+    // At the start, enough harmonics for the tolerance.
+    if let Some((tol, _, max)) = auto {
+        loop {
+            let mut p = BalanceProblem::from_balance(make(h)?, req.margin, StabilityMethod::None);
+            continuation::newton(&mut p, &mut x, omega, &copts)?;
+            if tail_share_blocks(&x, p.hb.dofs()) <= tol || 2 * h > max {
+                break;
+            }
+            x = resize(&x, p.hb.dofs(), 2 * h);
+            h *= 2;
+        }
+    }
+    let mut out: Option<ResponseBranch> = None;
+    for _ in 0..64 {
+        let balance = make(h)?;
+        let dofs = balance.dofs();
+        let mut problem = BalanceProblem::from_balance(balance, req.margin, opts.stability);
+        problem.tail = auto.map(|(tol, start, max)| Tail {
+            tol,
+            refine: 2 * h <= max,
+            coarsen: h / 2 >= start,
+        });
+        let traced = match continuation::trace(&mut problem, &x, omega, dir, &copts) {
+            Ok(b) => b,
+            // A later segment that cannot restart ends the branch where the last one did.
+            Err(e) => match out {
+                Some(mut b) => {
+                    b.end_reason = crate::response::EndReason::Failure;
+                    b.end_message = format!(
+                        "the harmonics could not be changed at Omega = {}: {e}",
+                        crate::numeric::Num(omega)
+                    );
+                    return Ok(b);
+                }
+                None => return Err(e.into()),
+            },
+        };
+        let next_h = match traced.end {
+            continuation::EndReason::Terminal { monitor: TAIL_UP } => Some(2 * h),
+            continuation::EndReason::Terminal { monitor: TAIL_DOWN } => Some(h / 2),
+            _ => None,
+        };
+        let segment = branch::convert(&traced, h);
+        out = Some(match out {
+            Some(b) => branch::append(b, segment),
+            None => segment,
+        });
+        let (Some(nh), Some(last)) = (next_h, traced.points.last()) else {
+            break;
+        };
+        x = resize(&last.x, dofs, nh);
+        omega = last.p;
+        if last.tangent_p != 0.0 {
+            dir = last.tangent_p.signum();
+        }
+        h = nh;
+    }
+    out.ok_or(HbError::NotFinite { omega })
+}
+
+/// The frequency response of a [`ForcedSystem`] by harmonic balance, as the driver calls it.
+pub struct HbSolver<'m, S: ForcedSystem + ?Sized> {
+    model: &'m S,
+    opts: HbOptions,
+}
+
+impl<'m, S: ForcedSystem + ?Sized> HbSolver<'m, S> {
+    /// The solver for a model with its options (checked here).
+    pub fn new(model: &'m S, opts: HbOptions) -> Result<Self, HbError> {
+        opts.validate()?;
+        Ok(Self { model, opts })
+    }
+
+    /// The first guess with H harmonics for a start.
+    fn guess(&self, start: &Start, h: usize) -> Vec<f64> {
+        let n = self.model.dofs();
+        let m = 2 * h + 1;
+        match start {
+            Start::Linear { omega } => {
+                let mut x = vec![0.0; n * m];
+                for (j, (a, b)) in crate::model::system::linear_response(self.model, *omega)
+                    .into_iter()
+                    .enumerate()
+                {
+                    (x[j * m + 1], x[j * m + 2]) = (a, b);
+                }
+                x
+            }
+            Start::Guess {
+                amplitude, sine, ..
+            } => {
+                let mut x = vec![0.0; n * m];
+                (x[1], x[2]) = (*amplitude, *sine);
+                x
+            }
+            Start::State { state, .. } => resize(state, n, h),
+        }
+    }
+}
+
+impl<S: ForcedSystem + ?Sized> BranchSolver for HbSolver<'_, S> {
+    type Error = HbError;
+
+    fn method(&self) -> String {
+        "hb".into()
+    }
+
+    fn names(&self) -> Names {
+        Names {
+            dofs: self.model.dof_names(),
+            outputs: self.model.outputs().into_iter().map(|o| o.name).collect(),
+            limits: self.model.limits().into_iter().map(|l| l.name).collect(),
+        }
+    }
+
+    fn branch(
+        &self,
+        start: &Start,
+        direction: f64,
+        request: &BranchRequest,
+    ) -> Result<ResponseBranch, HbError> {
+        request.validate()?;
+        let steps = self.opts.stability_steps;
+        trace_segments(
+            &|h| SystemBalance::new(self.model, h, steps),
+            &|h| self.guess(start, h),
+            start.omega(),
+            direction,
+            request,
+            &self.opts,
+        )
+    }
 }

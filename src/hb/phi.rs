@@ -15,9 +15,10 @@ use faer::Mat;
 use realfft::num_complex::Complex;
 
 use super::aft::{check_finite, convolution_jacobian, samples_for, Dense, Transform};
-use super::{floquet, with_harmonics, BalanceProblem, HbError, HbOptions};
-use crate::continuation;
-use crate::model::CrankAngleIsolator;
+use super::{hill, trace_segments, Balance, HbError, HbOptions, StabilityMethod};
+use crate::branch::{BranchRequest, BranchSolver, Names, Start};
+use crate::floquet;
+use crate::model::{isolator_outputs, CrankAngleIsolator, LimitSpec};
 use crate::periodic::{self, FrcRequest};
 use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
 
@@ -38,6 +39,8 @@ pub struct PhiBalance<'m> {
     /// Their normalised half spectra.
     spec: [Vec<C>; 5],
     ext: [Vec<C>; 3],
+    /// The output grid (and the monodromy's).
+    dense: Dense,
 }
 
 impl<'m> PhiBalance<'m> {
@@ -66,6 +69,7 @@ impl<'m> PhiBalance<'m> {
             time: std::array::from_fn(|_| vec![0.0; n]),
             spec: std::array::from_fn(|_| vec![C::default(); n / 2 + 1]),
             ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
+            dense: Dense::new(2 * (2 * n).max(1024)),
         })
     }
 
@@ -139,6 +143,43 @@ impl<'m> PhiBalance<'m> {
         project(&self.spec[4], self.h, jw);
         Ok(())
     }
+
+    /// Hill's matrices at the solution x (see [`super::hill`]): J0 = dR/dx, J2 = P(R_a),
+    /// J1 = 2 P(R_a) D + P(R_v), over the response's own period.
+    pub fn hill(&mut self, x: &[f64], omega: f64) -> Result<hill::HillMatrices, HbError> {
+        let dim = self.dim();
+        let mut j0 = Mat::zeros(dim, dim);
+        let (mut r, mut jw) = (vec![0.0; dim], vec![0.0; dim]);
+        self.jacobian(x, omega, &mut r, &mut j0, &mut jw)?;
+        let w = omega / self.cycle as f64;
+        let zero = vec![C::default(); self.n / 2 + 1];
+        let (mut j1, mut j2) = (Mat::zeros(dim, dim), Mat::zeros(dim, dim));
+        convolution_jacobian(
+            [&self.spec[2], &zero, &zero],
+            self.n,
+            self.h,
+            w,
+            &mut self.ext,
+            &mut j2,
+        );
+        convolution_jacobian(
+            [&self.spec[3], &zero, &zero],
+            self.n,
+            self.h,
+            w,
+            &mut self.ext,
+            &mut j1,
+        );
+        hill::add_inertia_derivative(&mut j1, &j2, 1, self.h, w);
+        Ok(hill::HillMatrices {
+            j0,
+            j1,
+            j2,
+            dofs: 1,
+            harmonics: self.h,
+            omega: w,
+        })
+    }
 }
 
 /// Harmonics 0..H of a normalised half spectrum as [c0, a1, b1, ...].
@@ -176,7 +217,8 @@ fn slider_at(
 
 /// TR, the slider's extremes, the inerter force peak, stability and the crank's motion of the
 /// crank-angle HB solution x (periodic part of phi over `cycle` forcing periods, `turns` turns in
-/// them) at omega, on the grid of `dense`.
+/// them) at omega, on the grid of `dense`; the multipliers by the monodromy of the variational
+/// equation (Hill's come from [`PhiBalance::hill`]).
 pub fn outputs(
     model: &CrankAngleIsolator,
     turns: i32,
@@ -184,7 +226,7 @@ pub fn outputs(
     x: &[f64],
     omega: f64,
     dense: &mut Dense,
-    stability: bool,
+    monodromy: bool,
 ) -> ResponsePoint {
     let k = turns as f64;
     let (p, w) = (cycle.max(1) as f64, omega / cycle.max(1) as f64);
@@ -207,10 +249,10 @@ pub fn outputs(
         im += t * theta.sin();
         force_peak = force_peak.max((t - 2.0 * model.xi * yv - y).abs());
         (phis[i], ft[i], ys[i]) = (phi, t, y);
-        if stability {
+        if monodromy {
             let d = model.partials(phi, v, a, theta);
-            kk.push(d.d_phi / d.d_a);
-            cc.push(d.d_v / d.d_a);
+            kk.push(vec![d.d_phi / d.d_a]);
+            cc.push(vec![d.d_v / d.d_a]);
         }
     }
     let at = |t: f64| slider_at(model, k, x, w, t);
@@ -224,39 +266,47 @@ pub fn outputs(
     let (i, v) = super::argmax(ys.iter().map(|y| -y));
     let y_min = -refine_max(i as f64 * dt, dt, v, |t| -at(t)[0]);
     // The monodromy over the whole response period 2 pi / w.
-    let fl = if stability {
-        floquet::floquet_from_coefficients(&kk, &cc, w)
+    let multipliers = if monodromy {
+        floquet::monodromy(1, &kk, &cc, w).map(|f| f.multipliers)
     } else {
         None
     };
-    let (lo, hi) = (
-        model.position(0.0).y,
-        model.position(std::f64::consts::PI).y,
-    );
-    ResponsePoint {
+    let (lo, hi) = dead_points(model);
+    let mut pt = ResponsePoint {
         omega,
-        tr_peak,
-        tr_h1: 2.0 * f64::hypot(re, im) / m as f64 / fe,
-        y_max,
-        y_min,
-        upper_dead_point_distance: Some(hi - y_max),
-        lower_dead_point_distance: Some(y_min - lo),
-        inerter_force_peak: force_peak,
-        stable: fl.as_ref().is_some_and(|f| f.stable()),
-        multipliers: fl.map(|f| f.multipliers).unwrap_or_default(),
+        q_max: vec![y_max],
+        q_min: vec![y_min],
+        outputs: vec![
+            tr_peak,
+            2.0 * f64::hypot(re, im) / m as f64 / fe,
+            force_peak,
+        ],
+        limits: vec![(hi - y_max, y_min - lo)],
+        stable: false,
+        multipliers: multipliers.unwrap_or_default(),
         harmonics: (x.len() - 1) / 2,
-        tail_share: Some(super::tail_share(x)),
+        tail_share: Some(super::tail_share_blocks(x, 1)),
         motion: Some(CrankAngleIsolator::motion(&phis, turns)),
         state: x.to_vec(),
-    }
+    };
+    pt.stable = floquet::stable(&pt.multipliers);
+    pt
 }
 
-impl super::Balance for PhiBalance<'_> {
+/// Y at the inner and outer dead points (phi = 0 and pi).
+fn dead_points(model: &CrankAngleIsolator) -> (f64, f64) {
+    (
+        model.position(0.0).y,
+        model.position(std::f64::consts::PI).y,
+    )
+}
+
+impl Balance for PhiBalance<'_> {
     fn dim(&self) -> usize {
         PhiBalance::dim(self)
     }
-    fn samples(&self) -> usize {
-        self.n
+    fn harmonics(&self) -> usize {
+        self.h
     }
     fn residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) -> Result<(), HbError> {
         PhiBalance::residual(self, x, omega, r)
@@ -271,36 +321,45 @@ impl super::Balance for PhiBalance<'_> {
     ) -> Result<(), HbError> {
         PhiBalance::jacobian(self, x, omega, r, jx, jw)
     }
-    fn outputs(&self, x: &[f64], omega: f64, dense: &mut Dense, stability: bool) -> ResponsePoint {
-        outputs(
+    fn outputs(&mut self, x: &[f64], omega: f64, stability: StabilityMethod) -> ResponsePoint {
+        let monodromy = stability == StabilityMethod::Monodromy;
+        let mut pt = outputs(
             self.model,
             self.turns as i32,
             self.cycle,
             x,
             omega,
-            dense,
-            stability,
-        )
+            &mut self.dense,
+            monodromy,
+        );
+        if stability == StabilityMethod::Hill {
+            let s = self.hill(x, omega).ok().and_then(|h| hill::stability(&h));
+            pt.multipliers = s.map(|s| s.multipliers).unwrap_or_default();
+            pt.stable = floquet::stable(&pt.multipliers);
+        }
+        pt
+    }
+    fn limits(&self) -> Vec<LimitSpec> {
+        // The crank angle goes over the dead points: no limit stops it.
+        Vec::new()
     }
 }
 
 /// Crank-angle harmonic balance as a continuation problem in Omega (no dead-point limits: phi
-/// goes over them).
-pub type PhiHbProblem<'m> = BalanceProblem<PhiBalance<'m>>;
+/// goes over them), with Hill's stability.
+pub type PhiHbProblem<'m> = super::BalanceProblem<PhiBalance<'m>>;
 
 impl<'m> PhiHbProblem<'m> {
-    /// A problem with H harmonics and `turns` turns per period; `steps` RK4 steps per period for
-    /// the monodromy (0: max(2N, 1024)).
+    /// A problem with H harmonics and `turns` turns per forcing period.
     pub fn new(
         model: &'m CrankAngleIsolator,
         turns: i32,
         harmonics: usize,
-        steps: usize,
     ) -> Result<Self, HbError> {
-        Ok(Self::from_balance(
+        Ok(super::BalanceProblem::from_balance(
             PhiBalance::new(model, turns, harmonics)?,
-            None,
-            steps,
+            0.0,
+            StabilityMethod::Hill,
         ))
     }
 }
@@ -387,6 +446,96 @@ fn guess_from_state(
     x
 }
 
+/// Crank-angle harmonic balance as the driver calls it: `turns` whole turns per response
+/// period of `cycle` forcing periods.
+pub struct PhiSolver<'m> {
+    model: &'m CrankAngleIsolator,
+    turns: i32,
+    cycle: usize,
+    opts: HbOptions,
+}
+
+impl<'m> PhiSolver<'m> {
+    /// The solver (cycle in [1, 16]).
+    pub fn new(
+        model: &'m CrankAngleIsolator,
+        turns: i32,
+        cycle: usize,
+        opts: HbOptions,
+    ) -> Result<Self, HbError> {
+        if !(1..=16).contains(&cycle) {
+            return Err(HbError::InvalidOption {
+                field: "cycle",
+                value: cycle as f64,
+                allowed: "[1, 16] forcing periods",
+            });
+        }
+        opts.validate()?;
+        Ok(Self {
+            model,
+            turns,
+            cycle,
+            opts,
+        })
+    }
+}
+
+impl BranchSolver for PhiSolver<'_> {
+    type Error = HbError;
+
+    fn method(&self) -> String {
+        let turns = self.turns;
+        if self.cycle == 1 {
+            format!("hb_phi_turns_{turns}")
+        } else {
+            format!("hb_phi_turns_{turns}_cycle_{}", self.cycle)
+        }
+    }
+
+    fn names(&self) -> Names {
+        Names {
+            dofs: vec!["y".into()],
+            outputs: isolator_outputs::NAMES
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            limits: vec!["dead_point".into()],
+        }
+    }
+
+    fn starts_at_range_ends(&self) -> bool {
+        self.turns == 0 && self.cycle == 1
+    }
+
+    fn branch(
+        &self,
+        start: &Start,
+        direction: f64,
+        request: &BranchRequest,
+    ) -> Result<ResponseBranch, HbError> {
+        let (model, turns, cycle) = (self.model, self.turns, self.cycle);
+        let omega0 = start.omega();
+        let guess = |h: usize| match start {
+            Start::Guess {
+                amplitude, sine, ..
+            } if cycle > 1 => guess_from_state(model, turns, cycle, h, omega0, (*amplitude, *sine)),
+            Start::Guess {
+                amplitude, sine, ..
+            } => first_guess(model, turns, h, omega0, Some((*amplitude, *sine))),
+            Start::State { state, .. } => super::resize(state, 1, h),
+            Start::Linear { .. } => first_guess(model, turns, h, omega0, None),
+        };
+        trace_segments(
+            &|h| Ok(PhiBalance::new(model, turns, h)?.with_cycle(cycle)),
+            &guess,
+            omega0,
+            direction,
+            request,
+            &self.opts,
+        )
+    }
+}
+
 /// Every branch over the request's range in the crank angle with `turns` turns per period, by
 /// harmonic balance. Starts are (omega, amplitude = phi(0), sine = dphi/dtheta(0)), as for
 /// shooting in phi; a turning crank is traced from its starts only. The request's dead-point
@@ -410,42 +559,8 @@ pub fn subharmonic_response(
     turns: i32,
     cycle: usize,
 ) -> Result<FrequencyResponse, HbError> {
-    if !(1..=16).contains(&cycle) {
-        return Err(HbError::InvalidOption {
-            field: "cycle",
-            value: cycle as f64,
-            allowed: "[1, 16] forcing periods",
-        });
-    }
-    req.validate()?;
-    opts.continuation.validate()?;
-    let trace = |h: usize, omega0: f64, start: Option<(f64, f64)>, dir: f64| {
-        let balance = PhiBalance::new(model, turns, h)?.with_cycle(cycle);
-        let mut problem = BalanceProblem::from_balance(balance, None, opts.stability_steps)
-            .with_stability(opts.stability);
-        let mut copts = opts.continuation.clone();
-        copts.p_min = req.omega_min;
-        copts.p_max = req.omega_max;
-        let x0 = match start {
-            Some(state) if cycle > 1 => guess_from_state(model, turns, cycle, h, omega0, state),
-            _ => first_guess(model, turns, h, omega0, start),
-        };
-        let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
-        Ok::<ResponseBranch, HbError>(periodic::convert(&branch, h, None))
-    };
-    let run = |omega0: f64, start: Option<(f64, f64)>, dir: f64| {
-        with_harmonics(opts.harmonics, |h| trace(h, omega0, start, dir))
-    };
-    let branches = periodic::assemble_turning(req, turns != 0 || cycle > 1, run)?;
-    Ok(FrequencyResponse {
-        method: if cycle == 1 {
-            format!("hb_phi_turns_{turns}")
-        } else {
-            format!("hb_phi_turns_{turns}_cycle_{cycle}")
-        },
-        omega_min: req.omega_min,
-        omega_max: req.omega_max,
-        dead_point_margin: 0.0,
-        branches,
-    })
+    let mut r =
+        periodic::frequency_response(&PhiSolver::new(model, turns, cycle, opts.clone())?, req)?;
+    r.dead_point_margin = 0.0;
+    Ok(r)
 }

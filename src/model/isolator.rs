@@ -50,15 +50,40 @@ pub struct Scales {
     pub force: f64,
 }
 
-/// The non-dimensional isolator of eq 32.
+/// The non-dimensional isolator of eq 32, with any inerter `I` (the built-in ones by default,
+/// or one implemented outside this crate).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct NondimIsolator {
+pub struct NondimIsolator<I = AnyInerter> {
     /// Damping ratio xi = c / (2 sqrt(m k)).
     pub xi: f64,
     /// Non-dimensional force amplitude F_e = f_e / (k r).
     pub f_e: f64,
     /// The inerter in non-dimensional units (geometry in units of r, inertia mu_in).
-    pub inerter: AnyInerter,
+    pub inerter: I,
+}
+
+impl<I: Inerter> NondimIsolator<I> {
+    /// An isolator with any non-dimensional inerter; xi >= 0, F_e > 0.
+    pub fn with_inerter(xi: f64, f_e: f64, inerter: I) -> Result<Self, ModelError> {
+        non_negative("xi", xi)?;
+        positive("f_e", f_e)?;
+        Ok(Self { xi, f_e, inerter })
+    }
+
+    /// The residual of eq 32 at phase theta = Omega tau: zero on a solution.
+    pub fn residual(&self, y: f64, v: f64, acc: f64, theta: f64) -> f64 {
+        acc + self.transmitted_force(y, v, acc) - self.f_e * theta.cos()
+    }
+
+    /// Non-dimensional transmitted force F_T = mu_in (A Y'' + B Y'^2) + 2 xi Y' + Y (eq 33).
+    pub fn transmitted_force(&self, y: f64, v: f64, acc: f64) -> f64 {
+        self.inerter.force(y, v, acc) + 2.0 * self.xi * v + y
+    }
+
+    /// The open interval of Y between the dead points (None without a stroke limit).
+    pub fn stroke(&self) -> Option<(f64, f64)> {
+        self.inerter.stroke()
+    }
 }
 
 impl Isolator {
@@ -165,13 +190,6 @@ impl NondimIsolator {
         Self::with_inerter(xi, f_e, AnyInerter::None)
     }
 
-    /// An isolator with any non-dimensional inerter; xi >= 0, F_e > 0.
-    pub fn with_inerter(xi: f64, f_e: f64, inerter: AnyInerter) -> Result<Self, ModelError> {
-        non_negative("xi", xi)?;
-        positive("f_e", f_e)?;
-        Ok(Self { xi, f_e, inerter })
-    }
-
     /// The nominal inertance-to-mass ratio mu_in (0 without inerter).
     pub fn mu_in(&self) -> f64 {
         match self.inerter {
@@ -179,16 +197,6 @@ impl NondimIsolator {
             AnyInerter::Classic(c) => c.inertance,
             AnyInerter::None => 0.0,
         }
-    }
-
-    /// The residual of eq 32 at phase theta = Omega tau: zero on a solution.
-    pub fn residual(&self, y: f64, v: f64, acc: f64, theta: f64) -> f64 {
-        acc + self.transmitted_force(y, v, acc) - self.f_e * theta.cos()
-    }
-
-    /// Non-dimensional transmitted force F_T = mu_in (A Y'' + B Y'^2) + 2 xi Y' + Y (eq 33).
-    pub fn transmitted_force(&self, y: f64, v: f64, acc: f64) -> f64 {
-        self.inerter.force(y, v, acc) + 2.0 * self.xi * v + y
     }
 
     /// The SI isolator with mass m (kg), stiffness k (N/m) and, for a crank, the crank radius r

@@ -9,6 +9,7 @@ pub mod geometry;
 pub mod inerter;
 pub mod isolator;
 pub mod oscillator;
+pub mod system;
 
 pub use crank_angle::CrankAngleIsolator;
 pub use device::{CrankDevice, ForceParts, FrictionLaw, HarmonicMotion, TestRecord};
@@ -17,5 +18,10 @@ pub use geometry::{Coefficients, CrankGeometry};
 pub use inerter::{AnyInerter, ClassicInerter, CrankInerter, Inerter, InertiaTerms, NoInerter};
 pub use isolator::{Isolator, NondimIsolator, Scales, SiInerter};
 pub use oscillator::{
-    classic_transmissibility, BaseExcited, Duffing, ForcedOscillator, Linear, Partials,
+    classic_transmissibility, isolator_outputs, BaseExcited, Duffing, ForcedOscillator, Linear,
+    Partials,
+};
+pub use system::{
+    AccelerationWork, ForcedSystem, Forcing, LimitSpec, LinearPart, NonlinearTerms, OutputSpec,
+    Signal, Statistic,
 };

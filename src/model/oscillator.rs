@@ -1,14 +1,17 @@
-//! Forced single-degree-of-freedom oscillators in non-dimensional form, the problem definition
-//! that the periodic solvers (harmonic balance, shooting, sweeps) work on:
+//! Forced single-degree-of-freedom oscillators in non-dimensional form,
 //!
-//!   y'' + 2 xi y' + y + g(y, y', y'') = F cos(theta),   theta = Omega tau.
+//!   y'' + 2 xi y' + y + g(y, y', y'') = F cos(theta),   theta = Omega tau,
 //!
-//! The crank isolator of eq 32 has g = mu_in (A(y) y'' + B(y) y'^2); the canonical test models
-//! are the linear oscillator (g = 0, exact response known) and the Duffing oscillator
-//! (g = alpha y^3, single-harmonic folds in closed form).
+//! each a [`ForcedSystem`] with one degree of freedom. The crank isolator of eq 32 has
+//! g = mu_in (A(y) y'' + B(y) y'^2) and declares its transmissibilities, inerter force and dead
+//! points; the canonical test models are the linear oscillator (g = 0, exact response known)
+//! and the Duffing oscillator (g = alpha y^3, single-harmonic folds in closed form).
 
 use super::inerter::Inerter;
 use super::isolator::NondimIsolator;
+use super::system::{
+    ForcedSystem, Forcing, LimitSpec, LinearPart, NonlinearTerms, OutputSpec, Signal, Statistic,
+};
 
 /// The nonlinear force g and its partial derivatives at one instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -23,25 +26,35 @@ pub struct Partials {
     pub da: f64,
 }
 
-/// What a periodic solver needs from a forced oscillator.
+/// A forced single-degree-of-freedom oscillator, the small problem definition a user writes
+/// for one coordinate: y'' + 2 xi y' + y + g(y, y', y'') = F(Omega) cos(theta). Every such
+/// oscillator is a [`ForcedSystem`] with N = 1 (M = 1, C = 2 xi, K = 1), so every solver takes
+/// it.
+///
+/// ```
+/// use crank_inerter::model::{ForcedOscillator, Partials};
+/// /// y'' + 2 xi y' + y + y^3 = F cos(theta).
+/// struct Hardening { xi: f64, f: f64 }
+/// impl ForcedOscillator for Hardening {
+///     fn xi(&self) -> f64 { self.xi }
+///     fn forcing(&self) -> f64 { self.f }
+///     fn nonlinear(&self, y: f64, _v: f64, _a: f64) -> Partials {
+///         Partials { g: y * y * y, dy: 3.0 * y * y, dv: 0.0, da: 0.0 }
+///     }
+/// }
+/// # let _ = Hardening { xi: 0.05, f: 0.1 };
+/// ```
 pub trait ForcedOscillator: Send + Sync {
     /// Damping ratio xi of the linear part.
     fn xi(&self) -> f64;
-    /// Forcing amplitude F.
+    /// Forcing amplitude F (for base excitation, the base amplitude U).
     fn forcing(&self) -> f64;
-    /// The nonlinear force and its partials at displacement y, velocity v, acceleration a.
+    /// The nonlinear force and its partials at displacement y, velocity v, acceleration a
+    /// (g must be affine in a, as an inertia force is).
     fn nonlinear(&self, y: f64, v: f64, a: f64) -> Partials;
-    /// The open interval of admissible displacements (dead points), `None` if unbounded.
-    fn stroke(&self) -> Option<(f64, f64)>;
-    /// Force transmitted to the base, 2 xi y' + y + g (eq 33 for the isolator).
-    fn transmitted_force(&self, y: f64, v: f64, a: f64) -> f64 {
-        2.0 * self.xi() * v + y + self.nonlinear(y, v, a).g
-    }
-    /// The acceleration solving the equation of motion at (y, v), phase theta and frequency
-    /// omega.
-    fn acceleration(&self, y: f64, v: f64, theta: f64, omega: f64) -> f64;
-    /// Forcing amplitude at frequency omega (default: [`ForcedOscillator::forcing`]; a base
-    /// excitation of amplitude U forces the relative motion with U omega^2).
+    /// The amplitude of the force on the mass at frequency omega (default
+    /// [`ForcedOscillator::forcing`]; a base excitation of amplitude U forces the relative
+    /// motion with U omega^2).
     fn forcing_at(&self, _omega: f64) -> f64 {
         self.forcing()
     }
@@ -49,28 +62,147 @@ pub trait ForcedOscillator: Send + Sync {
     fn forcing_slope(&self, _omega: f64) -> f64 {
         0.0
     }
-    /// The base-motion amplitude U for a base-excited model (None: force excitation). Its
-    /// transmissibility is then max |y + U cos(theta)| / U, the absolute displacement of the mass
-    /// over the base's.
-    fn base_amplitude(&self) -> Option<f64> {
-        None
+    /// Outputs beyond the displacement's extremes (default: the force transmissibility, the
+    /// peak and first harmonic of F_T = 2 xi y' + y + g = F cos(theta) - y'' over F; the
+    /// isolators add their inerter force).
+    fn outputs(&self) -> Vec<OutputSpec> {
+        force_transmissibility(self.forcing())
     }
-    /// The quantity whose peak over a period, over its normalisation, is the transmissibility:
-    /// F_T = F cos(theta) - y'' (eq 33 with eq 32) over F for force excitation, y + U cos(theta)
-    /// over U for base excitation. Returns (value, normalisation).
-    fn transmissibility_sample(&self, y: f64, a: f64, theta: f64, omega: f64) -> (f64, f64) {
-        match self.base_amplitude() {
-            Some(u) => (y + u * theta.cos(), u),
-            None => {
-                let f = self.forcing_at(omega);
-                (f * theta.cos() - a, f)
-            }
-        }
+    /// Limits of the domain (default none; a crank inerter's dead points).
+    fn limits(&self) -> Vec<LimitSpec> {
+        Vec::new()
+    }
+    /// A nonlinear signal for outputs (default 0; signal 0 of the isolators is g, the
+    /// inerter force).
+    fn nonlinear_signal(&self, _k: usize, _y: f64, _v: f64, _a: f64) -> f64 {
+        0.0
     }
 }
 
+impl<O: ForcedOscillator> ForcedSystem for O {
+    fn dofs(&self) -> usize {
+        1
+    }
+
+    fn linear(&self) -> LinearPart {
+        LinearPart {
+            n: 1,
+            mass: vec![1.0],
+            damping: vec![2.0 * self.xi()],
+            stiffness: vec![1.0],
+        }
+    }
+
+    fn nonlinear(&self, q: &[f64], v: &[f64], a: &[f64], out: &mut NonlinearTerms) {
+        let p = ForcedOscillator::nonlinear(self, q[0], v[0], a[0]);
+        (out.g[0], out.dq[0], out.dv[0], out.da[0]) = (p.g, p.dy, p.dv, p.da);
+    }
+
+    fn couplings(&self) -> Vec<(usize, usize)> {
+        vec![(0, 0)]
+    }
+
+    fn forcing(&self, omega: f64, out: &mut Forcing) {
+        out.cos[0] = self.forcing_at(omega);
+        out.sin[0] = 0.0;
+    }
+
+    fn forcing_slope(&self, omega: f64, out: &mut Forcing) {
+        out.cos[0] = ForcedOscillator::forcing_slope(self, omega);
+        out.sin[0] = 0.0;
+    }
+
+    fn outputs(&self) -> Vec<OutputSpec> {
+        ForcedOscillator::outputs(self)
+    }
+
+    fn limits(&self) -> Vec<LimitSpec> {
+        ForcedOscillator::limits(self)
+    }
+
+    fn nonlinear_signal(&self, k: usize, q: &[f64], v: &[f64], a: &[f64]) -> f64 {
+        ForcedOscillator::nonlinear_signal(self, k, q[0], v[0], a[0])
+    }
+}
+
+/// Names of the outputs the isolators declare, in their order.
+pub mod isolator_outputs {
+    /// Peak transmissibility max |F_T| / F_e (eqs 33-34), or max |y + x_g| / U under base
+    /// excitation.
+    pub const TR_PEAK: usize = 0;
+    /// First-harmonic transmissibility.
+    pub const TR_H1: usize = 1;
+    /// Peak of |F_I|, the inerter force (non-dimensional).
+    pub const INERTER_FORCE: usize = 2;
+    /// The names, in order.
+    pub const NAMES: [&str; 3] = ["tr_peak", "tr_h1", "inerter_force_peak"];
+}
+
+/// The peak and first harmonic of the transmissibility signal `tr` over `norm`.
+fn transmissibility(tr: Signal, norm: f64) -> Vec<OutputSpec> {
+    let [peak, h1, _] = isolator_outputs::NAMES;
+    vec![
+        OutputSpec {
+            name: peak.into(),
+            signal: tr.clone(),
+            statistic: Statistic::PeakAbs,
+            scale: 1.0 / norm,
+        },
+        OutputSpec {
+            name: h1.into(),
+            signal: tr,
+            statistic: Statistic::FirstHarmonic,
+            scale: 1.0 / norm,
+        },
+    ]
+}
+
+/// The force transmissibility of a unit-mass oscillator under a force of amplitude F:
+/// F_T = F cos(theta) - y'' (the equation of motion read for the force into the base), over F.
+pub fn force_transmissibility(f: f64) -> Vec<OutputSpec> {
+    transmissibility(
+        Signal {
+            a: vec![(0, -1.0)],
+            cos: f,
+            ..Signal::default()
+        },
+        f,
+    )
+}
+
+/// The isolators' outputs: the transmissibility of `tr` (its peak and first harmonic, over
+/// `norm`) and the peak of the inerter force (nonlinear signal 0).
+fn isolator_outputs(tr: Signal, norm: f64) -> Vec<OutputSpec> {
+    let [.., force] = isolator_outputs::NAMES;
+    let mut out = transmissibility(tr, norm);
+    out.push(OutputSpec {
+        name: force.into(),
+        signal: Signal {
+            nonlinear: vec![(0, 1.0)],
+            ..Signal::default()
+        },
+        statistic: Statistic::PeakAbs,
+        scale: 1.0,
+    });
+    out
+}
+
+/// The dead points of an inerter as the limit of y.
+fn stroke_limit<I: Inerter>(inerter: &I) -> Vec<LimitSpec> {
+    inerter
+        .stroke()
+        .map(|(lower, upper)| LimitSpec {
+            name: "dead_point".into(),
+            signal: Signal::displacement(0),
+            lower,
+            upper,
+        })
+        .into_iter()
+        .collect()
+}
+
 /// The inerter's force g = m(y) a + c(y) v^2 and its partials (eq 32's inertia terms).
-fn inerter_partials(inerter: &crate::model::AnyInerter, y: f64, v: f64, a: f64) -> Partials {
+fn inerter_partials<I: Inerter>(inerter: &I, y: f64, v: f64, a: f64) -> Partials {
     let t = inerter.terms(y);
     Partials {
         g: t.inertance * a + t.velocity * v * v,
@@ -80,7 +212,7 @@ fn inerter_partials(inerter: &crate::model::AnyInerter, y: f64, v: f64, a: f64) 
     }
 }
 
-impl ForcedOscillator for NondimIsolator {
+impl<I: Inerter + Clone> ForcedOscillator for NondimIsolator<I> {
     fn xi(&self) -> f64 {
         self.xi
     }
@@ -93,14 +225,22 @@ impl ForcedOscillator for NondimIsolator {
         inerter_partials(&self.inerter, y, v, a)
     }
 
-    fn stroke(&self) -> Option<(f64, f64)> {
-        self.inerter.stroke()
+    fn outputs(&self) -> Vec<OutputSpec> {
+        // F_T = F cos(theta) - y'' (eq 33 with eq 32), over F.
+        let tr = Signal {
+            a: vec![(0, -1.0)],
+            cos: self.f_e,
+            ..Signal::default()
+        };
+        isolator_outputs(tr, self.f_e)
     }
 
-    fn acceleration(&self, y: f64, v: f64, theta: f64, _omega: f64) -> f64 {
-        // (1 + m(y)) y'' = F cos(theta) - c(y) y'^2 - 2 xi y' - y   (eq 32)
-        let t = self.inerter.terms(y);
-        (self.f_e * theta.cos() - t.velocity * v * v - 2.0 * self.xi * v - y) / (1.0 + t.inertance)
+    fn limits(&self) -> Vec<LimitSpec> {
+        stroke_limit(&self.inerter)
+    }
+
+    fn nonlinear_signal(&self, _k: usize, y: f64, v: f64, a: f64) -> f64 {
+        self.inerter.force(y, v, a)
     }
 }
 
@@ -132,6 +272,24 @@ impl BaseExcited {
 }
 
 impl ForcedOscillator for BaseExcited {
+    fn outputs(&self) -> Vec<OutputSpec> {
+        // The absolute displacement y + U cos(theta), over U.
+        let tr = Signal {
+            q: vec![(0, 1.0)],
+            cos: self.amplitude,
+            ..Signal::default()
+        };
+        isolator_outputs(tr, self.amplitude)
+    }
+
+    fn limits(&self) -> Vec<LimitSpec> {
+        stroke_limit(&self.inerter)
+    }
+
+    fn nonlinear_signal(&self, _k: usize, y: f64, v: f64, a: f64) -> f64 {
+        self.inerter.force(y, v, a)
+    }
+
     fn xi(&self) -> f64 {
         self.xi
     }
@@ -148,22 +306,8 @@ impl ForcedOscillator for BaseExcited {
         2.0 * self.amplitude * omega
     }
 
-    fn base_amplitude(&self) -> Option<f64> {
-        Some(self.amplitude)
-    }
-
     fn nonlinear(&self, y: f64, v: f64, a: f64) -> Partials {
         inerter_partials(&self.inerter, y, v, a)
-    }
-
-    fn stroke(&self) -> Option<(f64, f64)> {
-        self.inerter.stroke()
-    }
-
-    fn acceleration(&self, y: f64, v: f64, theta: f64, omega: f64) -> f64 {
-        let t = self.inerter.terms(y);
-        (self.forcing_at(omega) * theta.cos() - t.velocity * v * v - 2.0 * self.xi * v - y)
-            / (1.0 + t.inertance)
     }
 }
 
@@ -194,14 +338,6 @@ impl ForcedOscillator for Duffing {
             dv: 0.0,
             da: 0.0,
         }
-    }
-
-    fn stroke(&self) -> Option<(f64, f64)> {
-        None
-    }
-
-    fn acceleration(&self, y: f64, v: f64, theta: f64, _omega: f64) -> f64 {
-        self.forcing * theta.cos() - 2.0 * self.xi * v - y - self.alpha * y * y * y
     }
 }
 
@@ -257,14 +393,6 @@ impl ForcedOscillator for Linear {
 
     fn nonlinear(&self, _y: f64, _v: f64, _a: f64) -> Partials {
         Partials::default()
-    }
-
-    fn stroke(&self) -> Option<(f64, f64)> {
-        None
-    }
-
-    fn acceleration(&self, y: f64, v: f64, theta: f64, _omega: f64) -> f64 {
-        self.forcing * theta.cos() - 2.0 * self.xi * v - y
     }
 }
 

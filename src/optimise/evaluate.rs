@@ -34,10 +34,10 @@ use serde::{Deserialize, Serialize};
 use super::design::{Design, DesignProblem};
 use super::OptimiseError;
 use crate::continuation::{self, ContinuationOptions};
-use crate::hb::{self, aft, Harmonics, HbOptions, HbProblem};
+use crate::hb::{self, aft, Harmonics, HbOptions, HbProblem, StabilityMethod};
 use crate::linalg::DenseLu;
 use crate::model::backbone::backbone_frequency;
-use crate::model::{ForcedOscillator, NondimIsolator};
+use crate::model::NondimIsolator;
 use crate::periodic::{FrcRequest, StartPoint};
 use crate::response::{EndReason, EventKind, FrequencyResponse, ResponseBranch};
 
@@ -275,9 +275,20 @@ pub fn measures(
     model: &NondimIsolator,
     x: &[f64],
     omega: f64,
-    dense: &mut aft::Dense,
+    samples: &mut hb::Samples,
 ) -> Measures {
-    let pt = hb::outputs(model, x, omega, dense, false);
+    let pt = match hb::point_outputs(model, x, omega, samples, StabilityMethod::None) {
+        Ok(pt) => pt,
+        Err(_) => {
+            return Measures {
+                tr: f64::NAN,
+                stroke: f64::NAN,
+                dead: f64::NAN,
+                force: f64::NAN,
+            }
+        }
+    };
+    let dense = &samples.grids[0];
     // F_I = F cos(theta) - Omega^2 y'' - 2 xi Omega y' - y (eq 32 read for the inerter force):
     // band-limited, so its peak is refined by Newton on the series like TR's.
     let fe = model.f_e;
@@ -304,12 +315,14 @@ pub fn measures(
     });
     let r = d.r;
     let dead = pt
-        .upper_dead_point_distance
+        .limits
+        .first()
+        .map(|l| l.0)
         .unwrap_or(f64::INFINITY)
-        .min(pt.lower_dead_point_distance.unwrap_or(f64::INFINITY));
+        .min(pt.limits.first().map(|l| l.1).unwrap_or(f64::INFINITY));
     Measures {
-        tr: pt.tr_peak,
-        stroke: r * pt.y_max.abs().max(pt.y_min.abs()),
+        tr: pt.output(crate::model::isolator_outputs::TR_PEAK),
+        stroke: r * pt.y_max().abs().max(pt.y_min().abs()),
         dead: r * dead,
         force: problem.isolator.k * r * force_nd,
     }
@@ -409,8 +422,8 @@ impl<'m> Local<'m> {
 }
 
 /// The dense grid used for measures and monodromies at H harmonics (as [`HbProblem`]'s).
-fn dense_for(harmonics: usize) -> aft::Dense {
-    aft::Dense::new(2 * (2 * aft::samples_for(harmonics)).max(1024))
+fn dense_for(harmonics: usize) -> hb::Samples {
+    hb::samples_for(1, harmonics)
 }
 
 /// The test function that vanishes at an end point of the given kind.
@@ -423,7 +436,7 @@ fn tau(
     local: &mut Local,
     z: &[f64],
     t: &[f64],
-    dense: &mut aft::Dense,
+    dense: &mut hb::Samples,
     edge: f64,
     margin_si: f64,
 ) -> f64 {
@@ -435,7 +448,10 @@ fn tau(
         // meet): det(M + I) = (1 + mu_1)(1 + mu_2) for period doubling, det M - 1 for
         // Neimark-Sacker (a complex pair has |mu|^2 = det M).
         CriticalKind::PeriodDoubling | CriticalKind::NeimarkSacker => {
-            let pt = hb::outputs(model, &z[..n], z[n], dense, true);
+            let Ok(pt) = hb::point_outputs(model, &z[..n], z[n], dense, StabilityMethod::Monodromy)
+            else {
+                return f64::NAN;
+            };
             let mu = &pt.multipliers;
             if mu.len() != 2 {
                 return f64::NAN;
@@ -487,21 +503,24 @@ pub fn evaluate(
     let hb_opts = HbOptions {
         harmonics: opts.harmonics,
         stability_steps: 0,
-        stability: true,
+        // The IFT test functions det(M + I), det M - 1 are smooth functions of the monodromy.
+        stability: StabilityMethod::Monodromy,
         continuation: opts.continuation.clone(),
     };
     let solver_error = |e: hb::HbError| OptimiseError::Design {
         design,
         message: e.to_string(),
     };
-    let mut response = hb::frequency_response(&model, &req, &hb_opts).map_err(solver_error)?;
+    let mut response =
+        crate::periodic::harmonic_balance(&model, &req, &hb_opts).map_err(solver_error)?;
     let seeds = guard(&model, &req, &response, opts);
     let guard_branches = if seeds.is_empty() {
         0
     } else {
         let before = response.branches.len();
         req.starts = seeds;
-        response = hb::frequency_response(&model, &req, &hb_opts).map_err(solver_error)?;
+        response =
+            crate::periodic::harmonic_balance(&model, &req, &hb_opts).map_err(solver_error)?;
         response.branches.len().saturating_sub(before)
     };
 
@@ -708,10 +727,14 @@ fn guard(
     };
     let half = hi.min(-lo);
     let harmonics = 16;
-    let Ok(problem) = HbProblem::new(model, harmonics, req.limits(model), 0) else {
+    let Ok(mut problem) = HbProblem::new(
+        model,
+        harmonics,
+        req.dead_point_margin,
+        StabilityMethod::None,
+    ) else {
         return Vec::new();
     };
-    let mut problem = problem.with_stability(false);
     let mut seeds = Vec::new();
     for share in &opts.guard_amplitudes {
         let amp = share * half;
@@ -738,13 +761,13 @@ fn guard(
                 } else {
                     (omega - a.omega) / (c.omega - a.omega)
                 };
-                let y = a.y_max + f * (c.y_max - a.y_max);
-                (y - pt.y_max).abs() < 1e-3 + 0.02 * pt.y_max.abs()
+                let y = a.y_max() + f * (c.y_max() - a.y_max());
+                (y - pt.y_max()).abs() < 1e-3 + 0.02 * pt.y_max().abs()
             })
         });
         let inside = req
             .limits(model)
-            .is_none_or(|(l, h)| pt.y_max < h && pt.y_min > l);
+            .is_none_or(|(l, h)| pt.y_max() < h && pt.y_min() > l);
         if !known && inside {
             seeds.push(StartPoint {
                 omega,
@@ -767,8 +790,12 @@ fn stable_parts(
 ) -> Vec<Vec<Node>> {
     let pts = &branch.points;
     let n = pts.len();
-    let mut dense = dense_for(branch.harmonics.max(1));
+    // Every node at the branch's largest H (segments with fewer harmonics padded with zeros,
+    // which the tolerance allows), so that charts between nodes are of one size.
+    let h = branch.harmonics.max(1);
+    let mut dense = dense_for(h);
     let mut node = |state: &[f64], omega: f64, kind| {
+        let state = &hb::resize(state, 1, h);
         let mut z = state.to_vec();
         z.push(omega);
         let m = measures(problem, d, model, state, omega, &mut dense);
@@ -789,7 +816,7 @@ fn stable_parts(
     let bound = |after: usize| {
         branch.events.iter().find(|e| {
             e.after == after
-                && !e.state.is_empty()
+                && !e.point.state.is_empty()
                 && matches!(
                     e.kind,
                     EventKind::Fold | EventKind::PeriodDoubling | EventKind::NeimarkSacker
@@ -815,14 +842,14 @@ fn stable_parts(
         let mut nodes = Vec::new();
         let start_event = if i > 0 { bound(i - 1) } else { None };
         if let Some(e) = start_event {
-            nodes.push(node(&e.state, e.omega, Some(kind_of(e.kind))));
+            nodes.push(node(&e.point.state, e.omega, Some(kind_of(e.kind))));
         }
         for k in i..=j {
             nodes.push(node(&pts[k].state, pts[k].omega, None));
         }
         let end_event = if j + 1 < n { bound(j) } else { None };
         if let Some(e) = end_event {
-            nodes.push(node(&e.state, e.omega, Some(kind_of(e.kind))));
+            nodes.push(node(&e.point.state, e.omega, Some(kind_of(e.kind))));
         }
         if start_event.is_none() {
             let k = end_kind(i, &nodes[0].m);

@@ -12,10 +12,14 @@ use std::f64::consts::TAU;
 use faer::Mat;
 use ode_solvers::System;
 
-use super::{periodic_max, periodicity, run_flow, Full, ShootingError, ShootingOptions};
+use super::{
+    end_multipliers, periodic_max, periodicity, run_flow, Full, Layout, ShootingError,
+    ShootingOptions,
+};
+use crate::branch::{self, BranchRequest, BranchSolver, Names, Start};
 use crate::continuation::{self, MonitorSpec, Problem};
-use crate::linalg::multipliers;
-use crate::model::CrankAngleIsolator;
+use crate::floquet;
+use crate::model::{isolator_outputs, CrankAngleIsolator};
 use crate::periodic::{self, FrcRequest};
 use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
 
@@ -42,16 +46,18 @@ impl PhiFlow<'_> {
 impl System<f64, Full> for PhiFlow<'_> {
     fn system(&self, theta: f64, z: &Full, dz: &mut Full) {
         let (w2, w) = (self.omega * self.omega, self.omega);
+        let l = Layout { n: 1 };
         let (a, ap, av) = self.accel(z[0], w * z[1], theta);
         dz[0] = z[1];
         dz[1] = a / w2;
         let (j10, j11) = (ap / w2, av / w);
-        dz[2] = z[3];
-        dz[3] = j10 * z[2] + j11 * z[3];
-        dz[4] = z[5];
-        dz[5] = j10 * z[4] + j11 * z[5];
-        dz[6] = z[7];
-        dz[7] = j10 * z[6] + j11 * z[7] + av * z[1] / w2 - 2.0 * a / (w2 * w);
+        for c in 0..2 {
+            dz[l.phi(0, c)] = z[l.phi(1, c)];
+            dz[l.phi(1, c)] = j10 * z[l.phi(0, c)] + j11 * z[l.phi(1, c)];
+        }
+        dz[l.sens(0)] = z[l.sens(1)];
+        dz[l.sens(1)] =
+            j10 * z[l.sens(0)] + j11 * z[l.sens(1)] + av * z[1] / w2 - 2.0 * a / (w2 * w);
     }
 }
 
@@ -69,7 +75,11 @@ fn integrate(
     let (end, ts, zs) = run_flow(PhiFlow { model, omega }, x, omega, opts, dense, end, || {
         Ok(())
     })?;
-    Ok((end.unwrap_or_else(Full::zeros), ts, zs))
+    Ok((
+        end.unwrap_or_else(|| Full::zeros(Layout { n: 1 }.len())),
+        ts,
+        zs,
+    ))
 }
 
 /// Shooting in the crank angle for periodic responses with `turns` whole crank turns per
@@ -128,20 +138,19 @@ impl<'m> PhiShooting<'m> {
         let abs: Vec<f64> = ft.iter().map(|f| f.abs()).collect();
         let neg: Vec<f64> = ys.iter().map(|y| -y).collect();
         let (y_max, y_min) = (periodic_max(&ys), -periodic_max(&neg));
-        let mono = Mat::from_fn(2, 2, |i, j| end[2 + 2 * j + i]);
-        let mu = multipliers(&mono).unwrap_or_default();
-        let mult: Vec<(f64, f64)> = mu.iter().map(|z| (z.re, z.im)).collect();
+        let mult = end_multipliers(&end, 2);
         let (lo, hi) = (md.position(0.0).y, md.position(std::f64::consts::PI).y);
         Ok(ResponsePoint {
             omega,
-            tr_peak: periodic_max(&abs) / fe,
-            tr_h1: 2.0 * re.hypot(im) / n / fe,
-            y_max,
-            y_min,
-            upper_dead_point_distance: Some(hi - y_max),
-            lower_dead_point_distance: Some(y_min - lo),
-            inerter_force_peak: fi.iter().copied().fold(0.0, f64::max),
-            stable: !mult.is_empty() && mult.iter().all(|&(r, i)| r.hypot(i) < 1.0),
+            q_max: vec![y_max],
+            q_min: vec![y_min],
+            outputs: vec![
+                periodic_max(&abs) / fe,
+                2.0 * re.hypot(im) / n / fe,
+                fi.iter().copied().fold(0.0, f64::max),
+            ],
+            limits: vec![(hi - y_max, y_min - lo)],
+            stable: floquet::stable(&mult),
             multipliers: mult,
             harmonics: 0,
             tail_share: None,
@@ -179,7 +188,7 @@ impl Problem for PhiShooting<'_> {
     }
 
     fn monitors(&self) -> &[MonitorSpec] {
-        &periodic::MONITORS
+        &branch::MONITORS
     }
 
     fn inspect(
@@ -190,7 +199,7 @@ impl Problem for PhiShooting<'_> {
     ) -> Result<ResponsePoint, ShootingError> {
         let pt = self.outputs(x, p)?;
         // No dead-point limits: the crank angle goes over them.
-        periodic::fill_monitors(&pt, None, true, out);
+        branch::fill_monitors(&pt, &[], true, out);
         Ok(pt)
     }
 }
@@ -208,6 +217,100 @@ pub fn frequency_response(
     subharmonic_response(model, req, opts, turns, 1)
 }
 
+/// Shooting in the crank angle as the driver calls it: `turns` whole turns per response period
+/// of `cycle` forcing periods. Starts without a guess: a crank swinging about its rest angle
+/// with the linear response's amplitude (turns = 0), or turning at the forcing frequency from
+/// phi = 0 (turns != 0).
+pub struct PhiShootingSolver<'m> {
+    model: &'m CrankAngleIsolator,
+    turns: i32,
+    cycle: usize,
+    opts: ShootingOptions,
+}
+
+impl<'m> PhiShootingSolver<'m> {
+    /// The solver (cycle in [1, 16]).
+    pub fn new(
+        model: &'m CrankAngleIsolator,
+        turns: i32,
+        cycle: usize,
+        opts: ShootingOptions,
+    ) -> Result<Self, ShootingError> {
+        if !(1..=16).contains(&cycle) {
+            return Err(ShootingError::InvalidOption {
+                field: "cycle",
+                value: cycle as f64,
+                allowed: "[1, 16] forcing periods",
+            });
+        }
+        opts.validate()?;
+        Ok(Self {
+            model,
+            turns,
+            cycle,
+            opts,
+        })
+    }
+}
+
+impl BranchSolver for PhiShootingSolver<'_> {
+    type Error = ShootingError;
+
+    fn method(&self) -> String {
+        let turns = self.turns;
+        if self.cycle == 1 {
+            format!("shooting_phi_turns_{turns}")
+        } else {
+            format!("shooting_phi_turns_{turns}_cycle_{}", self.cycle)
+        }
+    }
+
+    fn names(&self) -> Names {
+        Names {
+            dofs: vec!["y".into()],
+            outputs: isolator_outputs::NAMES
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            limits: vec!["dead_point".into()],
+        }
+    }
+
+    fn starts_at_range_ends(&self) -> bool {
+        self.turns == 0 && self.cycle == 1
+    }
+
+    fn branch(
+        &self,
+        start: &Start,
+        direction: f64,
+        req: &BranchRequest,
+    ) -> Result<ResponseBranch, ShootingError> {
+        let (model, turns) = (self.model, self.turns);
+        let mut problem = PhiShooting::new(model, turns, self.opts.clone()).with_cycle(self.cycle);
+        let mut copts = self.opts.continuation.clone();
+        copts.p_min = req.omega_min;
+        copts.p_max = req.omega_max;
+        let omega0 = start.omega();
+        let x0 = match (start, turns) {
+            (
+                Start::Guess {
+                    amplitude, sine, ..
+                },
+                _,
+            ) => vec![*amplitude, *sine],
+            (Start::State { state, .. }, _) => state[..2].to_vec(),
+            (Start::Linear { .. }, 0) => {
+                let (rest, a, b) = model.linear_swing(omega0);
+                vec![rest + a, b]
+            }
+            (Start::Linear { .. }, _) => vec![0.0, turns as f64],
+        };
+        let b = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
+        Ok(branch::convert(&b, 0))
+    }
+}
+
 /// As [`frequency_response`] for responses that repeat after `cycle` forcing periods, with
 /// `turns` whole turns per response period; a subharmonic (cycle > 1) or turning response is
 /// traced from the request's starts only (its amplitude = phi(0), sine = dphi/dtheta(0), e.g. a
@@ -219,42 +322,8 @@ pub fn subharmonic_response(
     turns: i32,
     cycle: usize,
 ) -> Result<FrequencyResponse, ShootingError> {
-    if !(1..=16).contains(&cycle) {
-        return Err(ShootingError::InvalidOption {
-            field: "cycle",
-            value: cycle as f64,
-            allowed: "[1, 16] forcing periods",
-        });
-    }
-    req.validate()?;
-    opts.validate()?;
-    let run =
-        |omega0: f64, amp: Option<(f64, f64)>, dir: f64| -> Result<ResponseBranch, ShootingError> {
-            let mut problem = PhiShooting::new(model, turns, opts.clone()).with_cycle(cycle);
-            let mut copts = opts.continuation.clone();
-            copts.p_min = req.omega_min;
-            copts.p_max = req.omega_max;
-            let x0 = match (amp, turns) {
-                (Some((a, b)), _) => vec![a, b],
-                (None, 0) => {
-                    let (rest, a, b) = model.linear_swing(omega0);
-                    vec![rest + a, b]
-                }
-                (None, _) => vec![0.0, turns as f64],
-            };
-            let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
-            Ok(periodic::convert(&branch, 0, None))
-        };
-    let branches = periodic::assemble_turning(req, turns != 0 || cycle > 1, run)?;
-    Ok(FrequencyResponse {
-        method: if cycle == 1 {
-            format!("shooting_phi_turns_{turns}")
-        } else {
-            format!("shooting_phi_turns_{turns}_cycle_{cycle}")
-        },
-        omega_min: req.omega_min,
-        omega_max: req.omega_max,
-        dead_point_margin: 0.0,
-        branches,
-    })
+    let solver = PhiShootingSolver::new(model, turns, cycle, opts.clone())?;
+    let mut r = periodic::frequency_response(&solver, req)?;
+    r.dead_point_margin = 0.0;
+    Ok(r)
 }

@@ -1,38 +1,43 @@
-//! Single shooting over one forcing period, with Floquet stability from the monodromy matrix.
+//! Single shooting over one forcing period for a [`ForcedSystem`] of N degrees of freedom, with
+//! Floquet stability from the monodromy matrix.
 //!
 //! The independent variable is the phase theta = Omega tau, so the period is always 2 pi. With
-//! w = dy/dtheta the state z = (y, w) obeys z' = (w, a(y, Omega w, theta) / Omega^2), a the
-//! acceleration of the oscillator in tau. Integrated with it: the variational matrix Phi
-//! (Phi' = J Phi, the monodromy at 2 pi) and the sensitivity s = dz/dOmega. The shooting residual
-//! is z(2 pi; x, Omega) - x with Jacobians Phi(2 pi) - I and s(2 pi), continued in Omega by the
-//! generic [`crate::continuation`] code.
+//! w = dq/dtheta the state z = (q, w) obeys z' = (w, a(q, Omega w, theta) / Omega^2), a the
+//! accelerations of the system in tau. Integrated with it: the variational matrix Phi
+//! (2N x 2N, Phi' = J Phi, the monodromy at 2 pi) and the sensitivity s = dz/dOmega. The
+//! shooting residual is z(2 pi; x, Omega) - x with Jacobians Phi(2 pi) - I and s(2 pi),
+//! continued in Omega by the generic [`crate::continuation`] code.
 //!
-//! Integrator: ode_solvers' Dopri5 with Sparse output (its last point is exactly at 2 pi).
-//! Dop853 is avoided (wrong nodes for non-autonomous systems in ode_solvers 0.6.2), and so is the
-//! Dense output's final point; a test with a forced linear oscillator, whose steady state is
-//! known exactly, would catch either problem.
+//! Integrator: ode_solvers' Dopri5 with Sparse output (its last point is exactly at 2 pi) on a
+//! dynamic vector of 2N + 4N^2 + 2N entries. Dop853 is avoided (wrong nodes for non-autonomous
+//! systems in ode_solvers 0.6.2), and so is the Dense output's final point; a test with a forced
+//! linear oscillator, whose steady state is known exactly, would catch either problem.
 
 pub mod crank_angle;
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::f64::consts::TAU;
 
 use faer::Mat;
-use ode_solvers::{Dopri5, OutputType, SVector, System};
+use ode_solvers::{DVector, Dopri5, OutputType, System};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::branch::{self, BranchRequest, BranchSolver, Names, RequestError, Start};
 use crate::continuation::{self, ContinuationError, ContinuationOptions, MonitorSpec, Problem};
+use crate::floquet;
 use crate::linalg::multipliers;
-use crate::model::ForcedOscillator;
-use crate::periodic::{self, FrcRequest, PeriodicError};
-use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
+use crate::model::{
+    AccelerationWork, ForcedSystem, Forcing, LimitSpec, LinearPart, NonlinearTerms, OutputSpec,
+    Statistic,
+};
+use crate::response::{ResponseBranch, ResponsePoint};
 
 /// Errors of the shooting layer.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ShootingError {
     /// An option is out of range.
-    #[error("shooting option `{field}` = {value} is outside the allowed range {allowed}")]
+    #[error("shooting option `{field}` = {} is outside the allowed range {allowed}", crate::numeric::Num(*.value))]
     InvalidOption {
         /// The option.
         field: &'static str,
@@ -42,7 +47,7 @@ pub enum ShootingError {
         allowed: &'static str,
     },
     /// The trajectory reached a dead point during the period.
-    #[error("at Omega = {omega} the trajectory reaches a dead point (phase {theta:.4} of 2 pi)")]
+    #[error("at Omega = {} the trajectory reaches a dead point (phase {theta:.4} of 2 pi)", crate::numeric::Num(*.omega))]
     BeyondDeadPoint {
         /// Frequency.
         omega: f64,
@@ -50,7 +55,7 @@ pub enum ShootingError {
         theta: f64,
     },
     /// The integrator failed.
-    #[error("integration failed at Omega = {omega}: {message}")]
+    #[error("the integration failed at Omega = {}: {message}", crate::numeric::Num(*.omega))]
     Integration {
         /// Frequency.
         omega: f64,
@@ -62,7 +67,7 @@ pub enum ShootingError {
     Continuation(Box<ContinuationError<ShootingError>>),
     /// The request is invalid.
     #[error(transparent)]
-    Request(#[from] PeriodicError),
+    Request(#[from] RequestError),
 }
 
 impl From<ContinuationError<ShootingError>> for ShootingError {
@@ -119,64 +124,196 @@ impl ShootingOptions {
     }
 }
 
-/// The state equations in the phase, with optional variational and sensitivity parts.
-struct Flow<'a, O: ForcedOscillator> {
-    model: &'a O,
+/// The integrated vector: state z = (q, w) (2N), then the variational matrix Phi column by
+/// column (4N^2), then the Omega-sensitivity s (2N).
+pub(crate) type Full = DVector<f64>;
+
+/// Offsets in a [`Full`] vector for N degrees of freedom.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Layout {
+    /// Degrees of freedom.
+    pub n: usize,
+}
+
+impl Layout {
+    /// State dimension 2N.
+    pub fn dim(self) -> usize {
+        2 * self.n
+    }
+    /// Phi[r][c] (row r, column c of the 2N x 2N variational matrix).
+    pub fn phi(self, r: usize, c: usize) -> usize {
+        self.dim() + c * self.dim() + r
+    }
+    /// s[r].
+    pub fn sens(self, r: usize) -> usize {
+        self.dim() + self.dim() * self.dim() + r
+    }
+    /// Length of the whole vector.
+    pub fn len(self) -> usize {
+        self.dim() * (self.dim() + 2)
+    }
+}
+
+/// The state equations in the phase, with the variational and sensitivity parts.
+struct Flow<'a, S: ForcedSystem + ?Sized> {
+    model: &'a S,
     omega: f64,
-    stroke: Option<(f64, f64)>,
-    out_of_stroke: &'a Cell<Option<f64>>,
+    n: usize,
+    linear: LinearPart,
+    bounds: Vec<LimitSpec>,
+    work: RefCell<FlowWork>,
+    out_of_domain: &'a Cell<Option<f64>>,
 }
 
-impl<O: ForcedOscillator> Flow<'_, O> {
-    /// Acceleration in tau and its partials da/dy, da/dv.
-    /// Acceleration in tau, its partials da/dy, da/dv, and its explicit omega-derivative
-    /// through the forcing amplitude.
-    fn accel(&self, y: f64, v: f64, theta: f64) -> (f64, f64, f64, f64) {
-        let a = self.model.acceleration(y, v, theta, self.omega);
-        let p = self.model.nonlinear(y, v, a);
-        let mass = 1.0 + p.da;
-        (
-            a,
-            -(1.0 + p.dy) / mass,
-            -(2.0 * self.model.xi() + p.dv) / mass,
-            self.model.forcing_slope(self.omega) * theta.cos() / mass,
-        )
-    }
+/// Scratch space of one flow evaluation.
+struct FlowWork {
+    acc: AccelerationWork,
+    terms: NonlinearTerms,
+    slope: Forcing,
+    q: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+    /// M_e^-1 (K + dg/dq), M_e^-1 (C + dg/dq') (row-major) and M_e^-1 df/dOmega.
+    kt: Vec<f64>,
+    ct: Vec<f64>,
+    ft: Vec<f64>,
 }
 
-pub(crate) type Full = SVector<f64, 8>;
-
-impl<O: ForcedOscillator> System<f64, Full> for Flow<'_, O> {
-    fn system(&self, theta: f64, z: &Full, dz: &mut Full) {
-        let (w2, w) = (self.omega * self.omega, self.omega);
-        let (a, ay, av, aw) = self.accel(z[0], w * z[1], theta);
-        dz[0] = z[1];
-        dz[1] = a / w2;
-        // J = [[0, 1], [a_y / W^2, a_v / W]]
-        let (j10, j11) = (ay / w2, av / w);
-        // Phi stored column-major: (z2, z3) first column, (z4, z5) second.
-        dz[2] = z[3];
-        dz[3] = j10 * z[2] + j11 * z[3];
-        dz[4] = z[5];
-        dz[5] = j10 * z[4] + j11 * z[5];
-        // s' = J s + df/dW, df/dW = (0, (a_v w + a_W) / W^2 - 2 a / W^3), a_W the forcing's
-        dz[6] = z[7];
-        dz[7] = j10 * z[6] + j11 * z[7] + (av * z[1] + aw) / w2 - 2.0 * a / (w2 * w);
-    }
-
-    fn solout(&mut self, theta: f64, z: &Full, _dz: &Full) -> bool {
-        match self.stroke {
-            Some((lo, hi)) if !(z[0] > lo && z[0] < hi) => {
-                self.out_of_stroke.set(Some(theta));
-                true
-            }
-            _ => false,
+impl<'a, S: ForcedSystem + ?Sized> Flow<'a, S> {
+    fn new(model: &'a S, omega: f64, flag: &'a Cell<Option<f64>>) -> Self {
+        let n = model.dofs();
+        Self {
+            model,
+            omega,
+            n,
+            linear: model.linear(),
+            bounds: model.limits(),
+            work: RefCell::new(FlowWork {
+                acc: AccelerationWork::new(n),
+                terms: NonlinearTerms::new(n),
+                slope: Forcing::zeros(n),
+                q: vec![0.0; n],
+                v: vec![0.0; n],
+                a: vec![0.0; n],
+                kt: vec![0.0; n * n],
+                ct: vec![0.0; n * n],
+                ft: vec![0.0; n],
+            }),
+            out_of_domain: flag,
         }
     }
 }
 
-/// The periodicity residual r = z(2 pi) - x - (shift, 0) of a shot whose end state `e` carries
-/// the variational matrix and the Omega-sensitivity after the state, and (if asked) its
+/// The accelerations at (q, v) and phase theta, and the linearisation of a about them:
+/// M_e da = -(K + g_q) dq - (C + g_v) dv + f_Omega dOmega, M_e = M + g_a.
+fn linearised<S: ForcedSystem + ?Sized>(
+    model: &S,
+    lin: &LinearPart,
+    theta: f64,
+    omega: f64,
+    w: &mut FlowWork,
+) -> bool {
+    let n = lin.n;
+    if !model.acceleration(&w.q, &w.v, theta, omega, &mut w.acc, &mut w.a) {
+        return false;
+    }
+    model.nonlinear(&w.q, &w.v, &w.a, &mut w.terms);
+    model.forcing_slope(omega, &mut w.slope);
+    let (s, c) = theta.sin_cos();
+    let t = &w.terms;
+    let mut me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
+    if n == 1 {
+        let m = me[0];
+        w.kt[0] = (lin.stiffness[0] + t.dq[0]) / m;
+        w.ct[0] = (lin.damping[0] + t.dv[0]) / m;
+        w.ft[0] = (w.slope.cos[0] * c + w.slope.sin[0] * s) / m;
+        return m != 0.0;
+    }
+    // Columns of [K + g_q | C + g_v | f_Omega] solved one by one against M_e.
+    let mut col = vec![0.0; n];
+    for which in 0..(2 * n + 1) {
+        for r in 0..n {
+            col[r] = match which {
+                j if j < n => lin.stiffness[r * n + j] + t.dq[r * n + j],
+                j if j < 2 * n => lin.damping[r * n + j - n] + t.dv[r * n + j - n],
+                _ => w.slope.cos[r] * c + w.slope.sin[r] * s,
+            };
+        }
+        let mut m = me.clone();
+        if !crate::model::system::solve_dense(n, &mut m, &mut col) {
+            return false;
+        }
+        for r in 0..n {
+            match which {
+                j if j < n => w.kt[r * n + j] = col[r],
+                j if j < 2 * n => w.ct[r * n + j - n] = col[r],
+                _ => w.ft[r] = col[r],
+            }
+        }
+    }
+    me.clear();
+    true
+}
+
+impl<S: ForcedSystem + ?Sized> System<f64, Full> for Flow<'_, S> {
+    fn system(&self, theta: f64, z: &Full, dz: &mut Full) {
+        let (n, w, w2) = (self.n, self.omega, self.omega * self.omega);
+        let l = Layout { n };
+        let d = l.dim();
+        let mut wk = self.work.borrow_mut();
+        for i in 0..n {
+            wk.q[i] = z[i];
+            wk.v[i] = w * z[n + i];
+        }
+        if !linearised(self.model, &self.linear, theta, w, &mut wk) {
+            for i in 0..dz.len() {
+                dz[i] = f64::NAN;
+            }
+            return;
+        }
+        for i in 0..n {
+            dz[i] = z[n + i];
+            dz[n + i] = wk.a[i] / w2;
+        }
+        // J = [[0, I], [-K~ / W^2, -C~ / W]] applied to each column of Phi and to s.
+        let jac = |col: &dyn Fn(usize) -> f64, out: &mut dyn FnMut(usize, f64)| {
+            for i in 0..n {
+                out(i, col(n + i));
+                let mut acc = 0.0;
+                for j in 0..n {
+                    acc -= wk.kt[i * n + j] * col(j) / w2 + wk.ct[i * n + j] * col(n + j) / w;
+                }
+                out(n + i, acc);
+            }
+        };
+        for c in 0..d {
+            jac(&|r| z[l.phi(r, c)], &mut |r, v| dz[l.phi(r, c)] = v);
+        }
+        // s' = J s + df/dW, df/dW = (0, (a_v w + a_W) / W^2 - 2 a / W^3).
+        jac(&|r| z[l.sens(r)], &mut |r, v| dz[l.sens(r)] = v);
+        for i in 0..n {
+            let mut av_w = 0.0;
+            for j in 0..n {
+                av_w -= wk.ct[i * n + j] * z[n + j];
+            }
+            dz[l.sens(n + i)] += (av_w + wk.ft[i]) / w2 - 2.0 * wk.a[i] / (w2 * w);
+        }
+    }
+
+    fn solout(&mut self, theta: f64, z: &Full, _dz: &Full) -> bool {
+        let outside = self.bounds.iter().any(|b| {
+            let s: f64 = b.signal.q.iter().map(|(j, c)| c * z[*j]).sum();
+            !(s > b.lower && s < b.upper)
+        });
+        if outside {
+            self.out_of_domain.set(Some(theta));
+        }
+        outside
+    }
+}
+
+/// The periodicity residual r = z(2 pi) - x - (shift, 0, ...) of a shot whose end vector `e`
+/// carries the variational matrix and the Omega-sensitivity after the state, and (if asked) its
 /// Jacobian in x and Omega.
 pub(crate) fn periodicity(
     e: &Full,
@@ -185,73 +322,31 @@ pub(crate) fn periodicity(
     r: &mut [f64],
     jacobian: Option<(&mut Mat<f64>, &mut [f64])>,
 ) {
-    r[0] = e[0] - x[0] - shift;
-    r[1] = e[1] - x[1];
+    let d = x.len();
+    let l = Layout { n: d / 2 };
+    for i in 0..d {
+        r[i] = e[i] - x[i];
+    }
+    r[0] -= shift;
     if let Some((jx, jp)) = jacobian {
-        jx[(0, 0)] = e[2] - 1.0;
-        jx[(1, 0)] = e[3];
-        jx[(0, 1)] = e[4];
-        jx[(1, 1)] = e[5] - 1.0;
-        jp[0] = e[6];
-        jp[1] = e[7];
+        for row in 0..d {
+            for c in 0..d {
+                jx[(row, c)] = e[l.phi(row, c)] - if row == c { 1.0 } else { 0.0 };
+            }
+            jp[row] = e[l.sens(row)];
+        }
     }
 }
 
-/// Result of one shooting integration.
-struct Shot {
-    end: Full,
-}
-
-fn integrate<O: ForcedOscillator>(
-    model: &O,
-    x: &[f64],
-    omega: f64,
-    opts: &ShootingOptions,
-    dense: Option<usize>,
-) -> Result<(Shot, Vec<f64>, Vec<Full>), ShootingError> {
-    integrate_to(model, x, omega, opts, dense, TAU)
-}
-
-/// Integrates state, variational matrix and Omega-sensitivity from phase 0 to `end`.
-fn integrate_to<O: ForcedOscillator>(
-    model: &O,
-    x: &[f64],
-    omega: f64,
-    opts: &ShootingOptions,
-    dense: Option<usize>,
-    end_phase: f64,
-) -> Result<(Shot, Vec<f64>, Vec<Full>), ShootingError> {
-    let flag = Cell::new(None);
-    let flow = Flow {
-        model,
-        omega,
-        stroke: model.stroke(),
-        out_of_stroke: &flag,
-    };
-    let (end, ts, zs) = run_flow(flow, x, omega, opts, dense, end_phase, || {
-        match flag.get() {
-            Some(theta) => Err(ShootingError::BeyondDeadPoint { omega, theta }),
-            None => Ok(()),
-        }
-    })?;
-    Ok((
-        Shot {
-            end: end.unwrap_or_else(Full::zeros),
-        },
-        ts,
-        zs,
-    ))
-}
-
-/// A flow's end state (None with dense output), output phases and states.
+/// A flow's end vector (None with dense output), output phases and vectors.
 pub(crate) type FlowRun = (Option<Full>, Vec<f64>, Vec<Full>);
 
-/// Integrates a phase-form flow with its variational and Omega-sensitivity state, from
-/// (x, identity, 0) over [0, end_phase], by Dopri5; `check` runs right after the integration
-/// (the Y flow's dead-point flag). Returns the end state (None with dense output, whose last
-/// point may be off) and the outputs.
-pub(crate) fn run_flow<S: System<f64, Full>>(
-    flow: S,
+/// Integrates a phase-form flow with its variational and Omega-sensitivity parts from
+/// (x, identity, 0) over [0, end_phase] by Dopri5; `check` runs right after the integration
+/// (a domain flag). Returns the end vector (None with dense output, whose last point may be
+/// off) and the outputs.
+pub(crate) fn run_flow<F: System<f64, Full>>(
+    flow: F,
     x: &[f64],
     omega: f64,
     opts: &ShootingOptions,
@@ -265,7 +360,12 @@ pub(crate) fn run_flow<S: System<f64, Full>>(
             message: "non-finite state or frequency".into(),
         });
     }
-    let z0 = Full::from_column_slice(&[x[0], x[1], 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
+    let l = Layout { n: x.len() / 2 };
+    let mut z0 = Full::zeros(l.len());
+    for (i, v) in x.iter().enumerate() {
+        z0[i] = *v;
+        z0[l.phi(i, i)] = 1.0;
+    }
     let dx = dense.map_or(end_phase, |m| end_phase / m as f64);
     let mut solver = Dopri5::from_param(
         flow,
@@ -299,10 +399,13 @@ pub(crate) fn run_flow<S: System<f64, Full>>(
     if dense.is_some() {
         return Ok((None, ts, zs));
     }
-    let end = *zs.last().ok_or_else(|| ShootingError::Integration {
-        omega,
-        message: "no output".into(),
-    })?;
+    let end = zs
+        .last()
+        .cloned()
+        .ok_or_else(|| ShootingError::Integration {
+            omega,
+            message: "no output".into(),
+        })?;
     if (ts.last().copied().unwrap_or(0.0) - end_phase).abs() > 1e-9
         || end.iter().any(|v| !v.is_finite())
     {
@@ -314,109 +417,23 @@ pub(crate) fn run_flow<S: System<f64, Full>>(
     Ok((Some(end), ts, zs))
 }
 
-/// Single shooting as a continuation problem in Omega; each point is a [`ResponsePoint`].
-pub struct ShootingProblem<'m, O: ForcedOscillator> {
-    model: &'m O,
-    limits: Option<(f64, f64)>,
-    opts: ShootingOptions,
-}
-
-impl<'m, O: ForcedOscillator> ShootingProblem<'m, O> {
-    /// A problem; `limits` is the usable stroke for the dead-point monitors.
-    pub fn new(model: &'m O, limits: Option<(f64, f64)>, opts: ShootingOptions) -> Self {
-        Self {
-            model,
-            limits,
-            opts,
+/// Integrates state, variational matrix and Omega-sensitivity from phase 0 to `end_phase`.
+fn integrate_to<S: ForcedSystem + ?Sized>(
+    model: &S,
+    x: &[f64],
+    omega: f64,
+    opts: &ShootingOptions,
+    dense: Option<usize>,
+    end_phase: f64,
+) -> Result<FlowRun, ShootingError> {
+    let flag = Cell::new(None);
+    let flow = Flow::new(model, omega, &flag);
+    run_flow(flow, x, omega, opts, dense, end_phase, || {
+        match flag.get() {
+            Some(theta) => Err(ShootingError::BeyondDeadPoint { omega, theta }),
+            None => Ok(()),
         }
-    }
-
-    /// Monodromy matrix at a periodic solution (initial state x).
-    pub fn monodromy(&self, x: &[f64], omega: f64) -> Result<[[f64; 2]; 2], ShootingError> {
-        let (shot, _, _) = integrate(self.model, x, omega, &self.opts, None)?;
-        let e = shot.end;
-        Ok([[e[2], e[4]], [e[3], e[5]]])
-    }
-
-    /// Phases and states at the m phases theta_i = 2 pi i / m of the trajectory starting at x.
-    fn samples(
-        &self,
-        x: &[f64],
-        omega: f64,
-        m: usize,
-    ) -> Result<(Vec<f64>, Vec<Full>), ShootingError> {
-        let (_, mut ts, mut zs) = integrate(self.model, x, omega, &self.opts, Some(m))?;
-        if ts.len() < m {
-            return Err(ShootingError::Integration {
-                omega,
-                message: format!("dense output has {} of {m} samples", ts.len()),
-            });
-        }
-        // The Dense output's last point (at 2 pi) is not used.
-        ts.truncate(m);
-        zs.truncate(m);
-        Ok((ts, zs))
-    }
-
-    /// y at the m phases theta_i = 2 pi i / m of the trajectory starting at x.
-    pub fn trajectory(&self, x: &[f64], omega: f64, m: usize) -> Result<Vec<f64>, ShootingError> {
-        Ok(self.samples(x, omega, m)?.1.iter().map(|z| z[0]).collect())
-    }
-
-    /// Outputs of the periodic solution starting at x: TR, extremes, force peak, stability.
-    pub fn outputs(&self, x: &[f64], omega: f64) -> Result<ResponsePoint, ShootingError> {
-        let m = self.opts.samples;
-        let (ts, zs) = self.samples(x, omega, m)?;
-        let mut ft = Vec::with_capacity(m);
-        let mut norm = 1.0;
-        let mut ys = Vec::with_capacity(m);
-        let mut force_peak = 0.0f64;
-        for i in 0..m {
-            let (theta, z) = (ts[i], &zs[i]);
-            let (y, v) = (z[0], omega * z[1]);
-            let a = self.model.acceleration(y, v, theta, omega);
-            force_peak = force_peak.max(self.model.nonlinear(y, v, a).g.abs());
-            // F_T = F cos(theta) - y'' (eq 33 with eq 32), or the absolute displacement.
-            let (q, n) = self.model.transmissibility_sample(y, a, theta, omega);
-            norm = n;
-            ft.push(q);
-            ys.push(y);
-        }
-        let (re, im) = ft.iter().enumerate().fold((0.0, 0.0), |(re, im), (i, f)| {
-            let t = TAU * i as f64 / m as f64;
-            (re + f * t.cos(), im + f * t.sin())
-        });
-        let tr_h1 = 2.0 * re.hypot(im) / m as f64 / norm;
-        let abs: Vec<f64> = ft.iter().map(|f| f.abs()).collect();
-        let neg: Vec<f64> = ys.iter().map(|y| -y).collect();
-        let tr_peak = periodic_max(&abs) / norm;
-        let y_max = periodic_max(&ys);
-        let y_min = -periodic_max(&neg);
-        let mono = self.monodromy(x, omega)?;
-        let mat = Mat::from_fn(2, 2, |i, j| mono[i][j]);
-        let mu: Vec<(f64, f64)> = multipliers(&mat)
-            .unwrap_or_default()
-            .iter()
-            .map(|z| (z.re, z.im))
-            .collect();
-        let stroke = self.model.stroke();
-        Ok(ResponsePoint {
-            omega,
-            tr_peak,
-            tr_h1,
-            y_max,
-            y_min,
-            upper_dead_point_distance: stroke.map(|(_, hi)| hi - y_max),
-            lower_dead_point_distance: stroke.map(|(lo, _)| y_min - lo),
-            inerter_force_peak: force_peak,
-            stable: !mu.is_empty() && mu.iter().all(|&(r, i)| r.hypot(i) < 1.0),
-            multipliers: mu,
-            harmonics: 0,
-            tail_share: None,
-            motion: None,
-            state: x.to_vec(),
-        })
-    }
+    })
 }
 
 /// The maximum of a periodic sampled signal, refined by a parabola through the top three samples.
@@ -437,17 +454,165 @@ pub(crate) fn periodic_max(v: &[f64]) -> f64 {
     }
 }
 
-impl<O: ForcedOscillator> Problem for ShootingProblem<'_, O> {
+/// The monodromy (the variational matrix at the end) and its multipliers.
+fn end_multipliers(e: &Full, d: usize) -> Vec<(f64, f64)> {
+    let l = Layout { n: d / 2 };
+    let mono = Mat::from_fn(d, d, |i, j| e[l.phi(i, j)]);
+    multipliers(&mono)
+        .unwrap_or_default()
+        .iter()
+        .map(|z| (z.re, z.im))
+        .collect()
+}
+
+/// The statistic of an output from its samples over the period (parabola-refined peak, or the
+/// first harmonic by a discrete Fourier sum).
+fn sampled_output(spec: &OutputSpec, values: &[f64], phases: &[f64]) -> f64 {
+    let v = match spec.statistic {
+        Statistic::PeakAbs => {
+            let abs: Vec<f64> = values.iter().map(|x| x.abs()).collect();
+            periodic_max(&abs)
+        }
+        Statistic::FirstHarmonic => {
+            let (re, im) = values
+                .iter()
+                .zip(phases)
+                .fold((0.0, 0.0), |(re, im), (f, t)| {
+                    (re + f * t.cos(), im + f * t.sin())
+                });
+            2.0 * re.hypot(im) / values.len() as f64
+        }
+    };
+    v * spec.scale.abs()
+}
+
+/// Single shooting as a continuation problem in Omega; each point is a [`ResponsePoint`].
+pub struct ShootingProblem<'m, S: ForcedSystem + ?Sized> {
+    model: &'m S,
+    margins: Vec<f64>,
+    outputs: Vec<OutputSpec>,
+    limits: Vec<LimitSpec>,
+    opts: ShootingOptions,
+}
+
+impl<'m, S: ForcedSystem + ?Sized> ShootingProblem<'m, S> {
+    /// A problem; `margin` is the share of each limit's half-width that stops a branch.
+    pub fn new(model: &'m S, margin: f64, opts: ShootingOptions) -> Self {
+        let limits = model.limits();
+        let req = BranchRequest {
+            omega_min: 1.0,
+            omega_max: 2.0,
+            margin,
+        };
+        Self {
+            model,
+            margins: req.margins(&limits),
+            outputs: model.outputs(),
+            limits,
+            opts,
+        }
+    }
+
+    /// Monodromy multipliers at a periodic solution (initial state x).
+    pub fn multipliers(&self, x: &[f64], omega: f64) -> Result<Vec<(f64, f64)>, ShootingError> {
+        let (end, _, _) = integrate_to(self.model, x, omega, &self.opts, None, TAU)?;
+        Ok(end
+            .map(|e| end_multipliers(&e, x.len()))
+            .unwrap_or_default())
+    }
+
+    /// Phases and states at the m phases theta_i = 2 pi i / m of the trajectory from x.
+    fn samples(
+        &self,
+        x: &[f64],
+        omega: f64,
+        m: usize,
+    ) -> Result<(Vec<f64>, Vec<Full>), ShootingError> {
+        let (_, mut ts, mut zs) = integrate_to(self.model, x, omega, &self.opts, Some(m), TAU)?;
+        if ts.len() < m {
+            return Err(ShootingError::Integration {
+                omega,
+                message: format!("dense output has {} of {m} samples", ts.len()),
+            });
+        }
+        // The Dense output's last point (at 2 pi) is not used.
+        ts.truncate(m);
+        zs.truncate(m);
+        Ok((ts, zs))
+    }
+
+    /// The first degree of freedom at the m phases theta_i = 2 pi i / m of the trajectory.
+    pub fn trajectory(&self, x: &[f64], omega: f64, m: usize) -> Result<Vec<f64>, ShootingError> {
+        Ok(self.samples(x, omega, m)?.1.iter().map(|z| z[0]).collect())
+    }
+
+    /// Outputs of the periodic solution starting at x: extremes, declared outputs, limits,
+    /// stability.
+    pub fn outputs(&self, x: &[f64], omega: f64) -> Result<ResponsePoint, ShootingError> {
+        let n = x.len() / 2;
+        let m = self.opts.samples;
+        let (ts, zs) = self.samples(x, omega, m)?;
+        let mut work = AccelerationWork::new(n);
+        let (mut q, mut v, mut a) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let mut series = vec![vec![0.0; m]; n];
+        let mut values = vec![vec![0.0; m]; self.outputs.len()];
+        let mut lim = vec![vec![0.0; m]; self.limits.len()];
+        for i in 0..m {
+            let (theta, z) = (ts[i], &zs[i]);
+            for j in 0..n {
+                (q[j], v[j]) = (z[j], omega * z[n + j]);
+                series[j][i] = z[j];
+            }
+            self.model
+                .acceleration(&q, &v, theta, omega, &mut work, &mut a);
+            for (k, spec) in self.outputs.iter().enumerate() {
+                values[k][i] = spec.signal.value(self.model, &q, &v, &a, theta);
+            }
+            for (k, l) in self.limits.iter().enumerate() {
+                lim[k][i] = l.signal.q.iter().map(|(j, c)| c * q[*j]).sum();
+            }
+        }
+        let max = |s: &[f64]| periodic_max(s);
+        let min = |s: &[f64]| -periodic_max(&s.iter().map(|x| -x).collect::<Vec<_>>());
+        let mu = self.multipliers(x, omega)?;
+        Ok(ResponsePoint {
+            omega,
+            q_max: series.iter().map(|s| max(s)).collect(),
+            q_min: series.iter().map(|s| min(s)).collect(),
+            outputs: self
+                .outputs
+                .iter()
+                .zip(&values)
+                .map(|(spec, vals)| sampled_output(spec, vals, &ts))
+                .collect(),
+            limits: self
+                .limits
+                .iter()
+                .zip(&lim)
+                .map(|(l, s)| (l.upper - max(s), min(s) - l.lower))
+                .collect(),
+            stable: floquet::stable(&mu),
+            multipliers: mu,
+            harmonics: 0,
+            tail_share: None,
+            motion: None,
+            state: x.to_vec(),
+        })
+    }
+}
+
+impl<S: ForcedSystem + ?Sized> Problem for ShootingProblem<'_, S> {
     type Error = ShootingError;
     type Info = ResponsePoint;
 
     fn dim(&self) -> usize {
-        2
+        2 * self.model.dofs()
     }
 
     fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), ShootingError> {
-        let (shot, _, _) = integrate(self.model, x, p, &self.opts, None)?;
-        periodicity(&shot.end, x, 0.0, r, None);
+        let (end, _, _) = integrate_to(self.model, x, p, &self.opts, None, TAU)?;
+        let e = end.unwrap_or_else(|| Full::zeros(Layout { n: x.len() / 2 }.len()));
+        periodicity(&e, x, 0.0, r, None);
         Ok(())
     }
 
@@ -459,13 +624,14 @@ impl<O: ForcedOscillator> Problem for ShootingProblem<'_, O> {
         jx: &mut Mat<f64>,
         jp: &mut [f64],
     ) -> Result<(), ShootingError> {
-        let (shot, _, _) = integrate(self.model, x, p, &self.opts, None)?;
-        periodicity(&shot.end, x, 0.0, r, Some((jx, jp)));
+        let (end, _, _) = integrate_to(self.model, x, p, &self.opts, None, TAU)?;
+        let e = end.unwrap_or_else(|| Full::zeros(Layout { n: x.len() / 2 }.len()));
+        periodicity(&e, x, 0.0, r, Some((jx, jp)));
         Ok(())
     }
 
     fn monitors(&self) -> &[MonitorSpec] {
-        &periodic::MONITORS
+        &branch::MONITORS
     }
 
     fn inspect(
@@ -475,7 +641,7 @@ impl<O: ForcedOscillator> Problem for ShootingProblem<'_, O> {
         out: &mut [f64],
     ) -> Result<ResponsePoint, ShootingError> {
         let pt = self.outputs(x, p)?;
-        periodic::fill_monitors(&pt, self.limits, true, out);
+        branch::fill_monitors(&pt, &self.margins, true, out);
         Ok(pt)
     }
 }
@@ -483,7 +649,7 @@ impl<O: ForcedOscillator> Problem for ShootingProblem<'_, O> {
 /// The free undamped isolator: eq 32 with xi = 0 and F_e = 0 (for backbones).
 struct Free<'a>(&'a crate::model::NondimIsolator);
 
-impl ForcedOscillator for Free<'_> {
+impl crate::model::ForcedOscillator for Free<'_> {
     fn xi(&self) -> f64 {
         0.0
     }
@@ -491,14 +657,10 @@ impl ForcedOscillator for Free<'_> {
         0.0
     }
     fn nonlinear(&self, y: f64, v: f64, a: f64) -> crate::model::Partials {
-        self.0.nonlinear(y, v, a)
+        crate::model::ForcedOscillator::nonlinear(self.0, y, v, a)
     }
-    fn stroke(&self) -> Option<(f64, f64)> {
-        self.0.stroke()
-    }
-    fn acceleration(&self, y: f64, v: f64, _theta: f64, _omega: f64) -> f64 {
-        let t = crate::model::Inerter::terms(&self.0.inerter, y);
-        (-t.velocity * v * v - y) / (1.0 + t.inertance)
+    fn limits(&self) -> Vec<LimitSpec> {
+        crate::model::ForcedOscillator::limits(self.0)
     }
 }
 
@@ -513,7 +675,7 @@ struct FreeShooting<'a> {
 impl FreeShooting<'_> {
     /// State, variational matrix and sensitivity half a period after the turning point y = a.
     fn half_period(&self, omega: f64, a: f64) -> Result<Full, ShootingError> {
-        let (shot, _, _) = integrate_to(
+        let (end, _, _) = integrate_to(
             &self.model,
             &[a, 0.0],
             omega,
@@ -521,7 +683,10 @@ impl FreeShooting<'_> {
             None,
             std::f64::consts::PI,
         )?;
-        Ok(shot.end)
+        end.ok_or(ShootingError::Integration {
+            omega,
+            message: "no output".into(),
+        })
     }
 }
 
@@ -547,9 +712,10 @@ impl Problem for FreeShooting<'_> {
         jp: &mut [f64],
     ) -> Result<(), ShootingError> {
         let e = self.half_period(x[0], p)?;
+        let l = Layout { n: 1 };
         r[0] = e[1];
-        jx[(0, 0)] = e[7]; // d(dy/dtheta)/dOmega
-        jp[0] = e[3]; // d(dy/dtheta)/dy(0): Phi[1][0]
+        jx[(0, 0)] = e[l.sens(1)]; // d(dy/dtheta)/dOmega
+        jp[0] = e[l.phi(1, 0)]; // d(dy/dtheta)/dy(0)
         Ok(())
     }
 
@@ -580,37 +746,64 @@ pub fn backbone(
     Ok(b.points.into_iter().map(|p| p.info).collect())
 }
 
-/// Every branch over the range by shooting, in the same form as [`crate::hb::frequency_response`].
-pub fn frequency_response<O: ForcedOscillator>(
-    model: &O,
-    req: &FrcRequest,
-    opts: &ShootingOptions,
-) -> Result<FrequencyResponse, ShootingError> {
-    req.validate()?;
-    opts.validate()?;
-    let limits = req.limits(model);
-    let run =
-        |omega0: f64, amp: Option<(f64, f64)>, dir: f64| -> Result<ResponseBranch, ShootingError> {
-            let mut problem = ShootingProblem::new(model, limits, opts.clone());
-            let mut copts = opts.continuation.clone();
-            copts.p_min = req.omega_min;
-            copts.p_max = req.omega_max;
-            // x = (y(0), dy/dtheta(0)) of the first guess y = a cos(theta) + b sin(theta).
-            let x0 = match amp {
-                Some((a, b)) => vec![a, b],
-                None => {
-                    let (a, b) = periodic::linear_guess(model, omega0);
-                    vec![a, b]
+/// The frequency response of a [`ForcedSystem`] by shooting, as the driver calls it.
+pub struct ShootingSolver<'m, S: ForcedSystem + ?Sized> {
+    model: &'m S,
+    opts: ShootingOptions,
+}
+
+impl<'m, S: ForcedSystem + ?Sized> ShootingSolver<'m, S> {
+    /// The solver for a model with its options (checked here).
+    pub fn new(model: &'m S, opts: ShootingOptions) -> Result<Self, ShootingError> {
+        opts.validate()?;
+        Ok(Self { model, opts })
+    }
+}
+
+impl<S: ForcedSystem + ?Sized> BranchSolver for ShootingSolver<'_, S> {
+    type Error = ShootingError;
+
+    fn method(&self) -> String {
+        "shooting".into()
+    }
+
+    fn names(&self) -> Names {
+        Names {
+            dofs: self.model.dof_names(),
+            outputs: self.model.outputs().into_iter().map(|o| o.name).collect(),
+            limits: self.model.limits().into_iter().map(|l| l.name).collect(),
+        }
+    }
+
+    fn branch(
+        &self,
+        start: &Start,
+        direction: f64,
+        req: &BranchRequest,
+    ) -> Result<ResponseBranch, ShootingError> {
+        req.validate()?;
+        let n = self.model.dofs();
+        let mut problem = ShootingProblem::new(self.model, req.margin, self.opts.clone());
+        let mut copts = self.opts.continuation.clone();
+        copts.p_min = req.omega_min;
+        copts.p_max = req.omega_max;
+        // x = (q(0), dq/dtheta(0)) of the first guess q = a cos(theta) + b sin(theta).
+        let mut x0 = vec![0.0; 2 * n];
+        match start {
+            Start::Linear { omega } => {
+                for (j, (a, b)) in crate::model::system::linear_response(self.model, *omega)
+                    .into_iter()
+                    .enumerate()
+                {
+                    (x0[j], x0[n + j]) = (a, b);
                 }
-            };
-            let branch = continuation::trace(&mut problem, &x0, omega0, dir, &copts)?;
-            Ok(periodic::convert(&branch, 0, limits))
-        };
-    Ok(FrequencyResponse {
-        method: "shooting".into(),
-        omega_min: req.omega_min,
-        omega_max: req.omega_max,
-        dead_point_margin: req.dead_point_margin,
-        branches: periodic::assemble(req, run)?,
-    })
+            }
+            Start::Guess {
+                amplitude, sine, ..
+            } => (x0[0], x0[n]) = (*amplitude, *sine),
+            Start::State { state, .. } => x0.copy_from_slice(&state[..2 * n]),
+        }
+        let b = continuation::trace(&mut problem, &x0, start.omega(), direction, &copts)?;
+        Ok(branch::convert(&b, 0))
+    }
 }

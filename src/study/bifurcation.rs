@@ -14,9 +14,10 @@ use super::StudyError;
 use crate::continuation::{ContinuationOptions, EndReason, EventKind as CEvent};
 use crate::hb::augmented::{condition_curve, Condition, CurvePoint};
 use crate::hb::fold::{fold_curve, FoldPoint};
-use crate::hb::{frequency_response, FrcRequest, Harmonics, HbError, HbOptions};
+use crate::hb::{FrcRequest, Harmonics, HbError, HbOptions};
 use crate::model::NondimIsolator;
 use crate::numeric::Num;
+use crate::periodic::harmonic_balance as frequency_response;
 use crate::plot::{Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::EventKind;
 
@@ -301,7 +302,7 @@ fn fold_curve_both_ways(
         .branches
         .iter()
         .flat_map(|b| b.events.iter())
-        .find(|e| e.kind == EventKind::Fold && !e.state.is_empty())
+        .find(|e| e.kind == EventKind::Fold && !e.point.state.is_empty())
         .ok_or_else(|| {
             StudyError::invalid(
                 "start",
@@ -313,7 +314,7 @@ fn fold_curve_both_ways(
         fold_curve(
             |q| model(s, q),
             s.harmonics,
-            &fold.state,
+            &fold.point.state,
             fold.omega,
             s.start,
             dir,
@@ -399,7 +400,7 @@ fn level_curves(
     let mut curves: [Vec<CurvePoint>; 2] = [Vec::new(), Vec::new()];
     let mut reached: Option<Threshold> = None;
     for (k, upper) in [true, false].into_iter().enumerate() {
-        let reach = |p: &crate::response::ResponsePoint| if upper { p.y_max } else { -p.y_min };
+        let reach = |p: &crate::response::ResponsePoint| if upper { p.y_max() } else { -p.y_min() };
         let crossing = r0.branches.iter().find_map(|b| {
             b.points
                 .windows(2)
@@ -471,9 +472,16 @@ pub fn compute(s: &BifurcationSpec) -> Result<BifurcationMap, StudyError> {
         .branches
         .iter()
         .flat_map(|b| b.events.iter())
-        .find(|e| e.kind == EventKind::PeriodDoubling && !e.state.is_empty());
+        .find(|e| e.kind == EventKind::PeriodDoubling && !e.point.state.is_empty());
     let period_doubling_curve = pd.map_or_else(Vec::new, |e| {
-        condition_both_ways(s, Condition::PeriodDoubling, &e.state, e.omega, limits).0
+        condition_both_ways(
+            s,
+            Condition::PeriodDoubling,
+            &e.point.state,
+            e.omega,
+            limits,
+        )
+        .0
     });
     let ([upper, lower], stroke_reached) = level_curves(s, &r0, limits);
     let (fe, omega, counts) = region_counts(s);

@@ -63,7 +63,7 @@ pub struct Attractor {
     /// Smallest slider displacement.
     pub y_min: f64,
     /// The state (phi, dphi/dtheta) at phase 0 on it, a start for continuation.
-    pub state: [f64; 2],
+    pub state: Vec<f64>,
 }
 
 /// A family of turning responses traced by harmonic balance in phi from a turning motion the
@@ -231,7 +231,7 @@ pub fn check(
                 ..SweepOptions::default()
             };
             for z in &states {
-                let settled = sweep::settle(model, omega, *z, &opts);
+                let settled = sweep::settle(model, omega, &z[..], &opts);
                 if let Ok(p) = settled.map_err(solver)? {
                     let a = attractor(&p);
                     let same = |b: &Attractor| {
@@ -302,7 +302,10 @@ fn turning_families(
                 && b.points.windows(2).any(|w| {
                     let (p, q) = (&w[0], &w[1]);
                     (p.omega - omega) * (q.omega - omega) <= 0.0
-                        && (p.tr_peak - a.tr).abs().min((q.tr_peak - a.tr).abs()) < 0.05 * a.tr
+                        && (p.output(crate::model::isolator_outputs::TR_PEAK) - a.tr)
+                            .abs()
+                            .min((q.output(crate::model::isolator_outputs::TR_PEAK) - a.tr).abs())
+                            < 0.05 * a.tr
                 })
         });
         if on_traced {
@@ -333,8 +336,16 @@ fn turning_families(
             .points
             .iter()
             .filter(|p| p.stable)
-            .max_by(|p, q| p.tr_peak.total_cmp(&q.tr_peak))
-            .map(|p| (p.tr_peak, p.omega * hz));
+            .max_by(|p, q| {
+                p.output(crate::model::isolator_outputs::TR_PEAK)
+                    .total_cmp(&q.output(crate::model::isolator_outputs::TR_PEAK))
+            })
+            .map(|p| {
+                (
+                    p.output(crate::model::isolator_outputs::TR_PEAK),
+                    p.omega * hz,
+                )
+            });
         let family = TurningFamily {
             turns: a.turns,
             found_at_hz: *f,
@@ -348,7 +359,13 @@ fn turning_families(
             curve: b
                 .points
                 .iter()
-                .map(|p| (p.omega * hz, p.tr_peak, p.stable))
+                .map(|p| {
+                    (
+                        p.omega * hz,
+                        p.output(crate::model::isolator_outputs::TR_PEAK),
+                        p.stable,
+                    )
+                })
                 .collect(),
         };
         out.push((family, b));

@@ -20,7 +20,7 @@ use crate::optimise::{
 use crate::periodic::FrcRequest;
 use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
-use crate::shooting::{self, ShootingOptions, ShootingProblem};
+use crate::shooting::{ShootingOptions, ShootingProblem};
 
 /// A design study file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -418,20 +418,26 @@ pub fn shooting_check(
         starts: Vec::new(),
     };
     let opts = ShootingOptions::default();
-    let resp = shooting::frequency_response(&model, &req, &opts)
+    let resp = crate::periodic::shooting(&model, &req, &opts)
         .map_err(|er| solver("shooting check", er))?;
-    let problem_s = ShootingProblem::new(&model, req.limits(&model), opts.clone());
+    let problem_s = ShootingProblem::new(&model, req.dead_point_margin, opts.clone());
     let (k, r) = (problem.isolator.k, d.r);
     let mut worst = (0.0f64, 0.0f64, f64::INFINITY, 0.0f64);
     let mut take = |p: &crate::response::ResponsePoint| {
-        worst.0 = worst.0.max(p.tr_peak);
-        worst.1 = worst.1.max(r * p.y_max.abs().max(p.y_min.abs()));
+        worst.0 = worst
+            .0
+            .max(p.output(crate::model::isolator_outputs::TR_PEAK));
+        worst.1 = worst.1.max(r * p.y_max().abs().max(p.y_min().abs()));
         let dead = p
-            .upper_dead_point_distance
+            .limits
+            .first()
+            .map(|l| l.0)
             .unwrap_or(f64::INFINITY)
-            .min(p.lower_dead_point_distance.unwrap_or(f64::INFINITY));
+            .min(p.limits.first().map(|l| l.1).unwrap_or(f64::INFINITY));
         worst.2 = worst.2.min(r * dead);
-        worst.3 = worst.3.max(k * r * p.inerter_force_peak);
+        worst.3 = worst
+            .3
+            .max(k * r * p.output(crate::model::isolator_outputs::INERTER_FORCE));
     };
     let mut ranges = Vec::new();
     for b in &resp.branches {
@@ -443,8 +449,8 @@ pub fn shooting_check(
                 ev.kind,
                 EventKind::Fold | EventKind::PeriodDoubling | EventKind::NeimarkSacker
             );
-            if bounds_stable && !ev.state.is_empty() {
-                if let Ok(p) = problem_s.outputs(&ev.state, ev.omega) {
+            if bounds_stable && !ev.point.state.is_empty() {
+                if let Ok(p) = problem_s.outputs(&ev.point.state, ev.omega) {
                     take(&p);
                 }
             }
@@ -468,7 +474,7 @@ pub fn shooting_check(
         let y0 = x[0] + (1..=h).map(|q| x[2 * q - 1]).sum::<f64>();
         let v0 = (1..=h).map(|q| q as f64 * x[2 * q]).sum::<f64>();
         let mut s = vec![y0, v0];
-        let mut ps = ShootingProblem::new(&model, req.limits(&model), opts.clone());
+        let mut ps = ShootingProblem::new(&model, req.dead_point_margin, opts.clone());
         if continuation::newton(&mut ps, &mut s, c.omega, &copts).is_ok() {
             if let Ok(p) = ps.outputs(&s, c.omega) {
                 if p.stable {
@@ -587,7 +593,13 @@ fn tr_lines(resp: &FrequencyResponse, hz: f64) -> Vec<Vec<(f64, f64, bool)>> {
         .map(|b| {
             b.points
                 .iter()
-                .map(|p| (p.omega * hz, p.tr_peak, p.stable))
+                .map(|p| {
+                    (
+                        p.omega * hz,
+                        p.output(crate::model::isolator_outputs::TR_PEAK),
+                        p.stable,
+                    )
+                })
                 .collect()
         })
         .collect()
@@ -620,7 +632,10 @@ fn add_response(panel: &mut Panel, resp: &FrequencyResponse, hz: f64, colour: us
                 _ => continue,
             };
             panel.markers.push(Marker {
-                at: (e.omega * hz, e.tr),
+                at: (
+                    e.omega * hz,
+                    e.point.output(crate::model::isolator_outputs::TR_PEAK),
+                ),
                 kind,
                 colour,
             });

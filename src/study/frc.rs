@@ -10,7 +10,7 @@ use super::sweep::SweepSpec;
 use super::StudyError;
 use crate::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
 use crate::model::backbone::backbone_frequency;
-use crate::model::{classic_transmissibility, ForcedOscillator, NondimIsolator};
+use crate::model::{classic_transmissibility, NondimIsolator};
 use crate::numeric::Num;
 use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
@@ -160,6 +160,9 @@ pub struct FrcSpec {
     pub method: Method,
     /// Harmonics for HB.
     pub harmonics: HarmonicsChoice,
+    /// HB only: stability by Hill's method ("hill", the default) or by the monodromy along the
+    /// orbit ("monodromy").
+    pub stability: hb::StabilityMethod,
     /// Tolerance of the automatic choice of H (share of the top half of the harmonics).
     pub harmonics_tol: f64,
     /// Dead-point margin as a fraction of the crank radius.
@@ -188,6 +191,7 @@ impl Default for FrcSpec {
             omega_max: 10.0,
             method: Method::Hb,
             harmonics: HarmonicsChoice::default(),
+            stability: hb::StabilityMethod::Hill,
             harmonics_tol: 1e-7,
             dead_point_margin: 0.01,
             max_step: 0.2,
@@ -408,6 +412,7 @@ impl FrcSpec {
         continuation.initial_step = continuation.initial_step.min(self.max_step);
         Ok(HbOptions {
             harmonics,
+            stability: self.stability,
             continuation,
             ..HbOptions::default()
         })
@@ -465,15 +470,14 @@ impl FrcSpec {
     ) -> Result<FrequencyResponse, StudyError> {
         let ctx = self.context();
         match self.method {
-            Method::Hb => {
-                hb::frequency_response(model, req, &opts).map_err(|e| StudyError::solver(ctx, e))
-            }
+            Method::Hb => crate::periodic::harmonic_balance(model, req, &opts)
+                .map_err(|e| StudyError::solver(ctx, e)),
             Method::Shooting => {
                 let sopts = crate::shooting::ShootingOptions {
                     continuation: opts.continuation,
                     ..Default::default()
                 };
-                crate::shooting::frequency_response(model, req, &sopts)
+                crate::periodic::shooting(model, req, &sopts)
                     .map_err(|e| StudyError::solver(ctx, e))
             }
         }
@@ -514,12 +518,12 @@ pub fn csv_rows(resp: &FrequencyResponse) -> Vec<CsvRow> {
             b.points.iter().map(move |p| CsvRow {
                 branch: i,
                 omega: p.omega,
-                tr_peak: p.tr_peak,
-                tr_h1: p.tr_h1,
-                y_max: p.y_max,
-                y_min: p.y_min,
+                tr_peak: p.output(crate::model::isolator_outputs::TR_PEAK),
+                tr_h1: p.output(crate::model::isolator_outputs::TR_H1),
+                y_max: p.y_max(),
+                y_min: p.y_min(),
                 stable: p.stable,
-                inerter_force_peak: p.inerter_force_peak,
+                inerter_force_peak: p.output(crate::model::isolator_outputs::INERTER_FORCE),
                 harmonics: p.harmonics,
                 motion: p.motion,
             })
@@ -773,9 +777,11 @@ fn fig15_figure(
         spec.curves.iter().map(|c| c.omega_max).fold(0.0, f64::max),
     );
     let tr_all = responses.iter().flat_map(|r| {
-        r.branches
-            .iter()
-            .flat_map(|b| b.points.iter().map(|p| p.tr_peak))
+        r.branches.iter().flat_map(|b| {
+            b.points
+                .iter()
+                .map(|p| p.output(crate::model::isolator_outputs::TR_PEAK))
+        })
     });
     let (mut tmin, mut tmax) = (f64::INFINITY, 0.0f64);
     for t in tr_all {
@@ -793,7 +799,7 @@ fn fig15_figure(
         .iter()
         .flat_map(|r| r.branches.iter().flat_map(|b| b.points.iter()))
         .filter(|p| p.omega >= spec.zoom[0] && p.omega <= spec.zoom[1])
-        .map(|p| p.tr_peak);
+        .map(|p| p.output(crate::model::isolator_outputs::TR_PEAK));
     let mut zoom = Panel::new(
         "(b) resonance region   ● fold   ▲ period doubling   ■ dead-point margin",
         Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),
@@ -808,7 +814,13 @@ fn fig15_figure(
             let pts: Vec<(f64, f64, bool)> = b
                 .points
                 .iter()
-                .map(|p| (p.omega, p.tr_peak, p.stable))
+                .map(|p| {
+                    (
+                        p.omega,
+                        p.output(crate::model::isolator_outputs::TR_PEAK),
+                        p.stable,
+                    )
+                })
                 .collect();
             for (stable, run) in runs(&pts) {
                 let style = if stable {
@@ -830,7 +842,10 @@ fn fig15_figure(
             }
             for e in &b.events {
                 let m = Marker {
-                    at: (e.omega, e.tr),
+                    at: (
+                        e.omega,
+                        e.point.output(crate::model::isolator_outputs::TR_PEAK),
+                    ),
                     kind: marker_kind(e.kind),
                     colour: ci,
                 };
@@ -892,7 +907,7 @@ fn fig15_figure(
             let pts: Vec<(f64, f64, bool)> = b
                 .points
                 .iter()
-                .map(|p| (p.omega, p.y_max.abs().max(p.y_min.abs()), p.stable))
+                .map(|p| (p.omega, p.y_max().abs().max(p.y_min().abs()), p.stable))
                 .collect();
             for (stable, run) in runs(&pts) {
                 let style = if stable {
@@ -990,8 +1005,8 @@ pub fn crossings(
     for (bi, b) in resp.branches.iter().enumerate() {
         for w in b.points.windows(2) {
             let (d0, d1) = (
-                w[0].tr_peak - reference(w[0].omega),
-                w[1].tr_peak - reference(w[1].omega),
+                w[0].output(crate::model::isolator_outputs::TR_PEAK) - reference(w[0].omega),
+                w[1].output(crate::model::isolator_outputs::TR_PEAK) - reference(w[1].omega),
             );
             if d0 * d1 >= 0.0 {
                 continue;
@@ -1000,7 +1015,7 @@ pub fn crossings(
             let h = w[0].harmonics;
             let same = h > 0 && w[1].harmonics == h && w[0].state.len() == 2 * h + 1;
             let refined = same
-                .then(|| hb::HbProblem::new(iso, h, None, 0).ok())
+                .then(|| hb::HbProblem::new(iso, h, 0.0, hb::StabilityMethod::None).ok())
                 .flatten()
                 .and_then(|mut problem| {
                     let mut solve = |t: f64| -> Option<(f64, f64)> {
@@ -1012,7 +1027,13 @@ pub fn crossings(
                             .map(|(a, b)| a + t * (b - a))
                             .collect();
                         crate::continuation::newton(&mut problem, &mut x, omega, &copts).ok()?;
-                        Some((omega, problem.outputs(&x, omega).tr_peak - reference(omega)))
+                        Some((
+                            omega,
+                            problem
+                                .outputs(&x, omega)
+                                .output(crate::model::isolator_outputs::TR_PEAK)
+                                - reference(omega),
+                        ))
                     };
                     let (mut t0, mut f0, mut t1, mut f1) = (0.0, d0, 1.0, d1);
                     let mut best = None;

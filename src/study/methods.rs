@@ -154,7 +154,7 @@ fn methods_figure(
         .iter()
         .flat_map(|b| b.points.iter())
         .filter(|p| in_window(p.omega))
-        .map(|p| p.tr_peak)
+        .map(|p| p.output(crate::model::isolator_outputs::TR_PEAK))
         .chain(up.points.iter().map(|p| p.tr))
         .chain(down.points.iter().map(|p| p.tr));
     let mut panel = Panel::new(
@@ -168,7 +168,13 @@ fn methods_figure(
         let pts: Vec<(f64, f64, bool)> = b
             .points
             .iter()
-            .map(|p| (p.omega, p.tr_peak, p.stable))
+            .map(|p| {
+                (
+                    p.omega,
+                    p.output(crate::model::isolator_outputs::TR_PEAK),
+                    p.stable,
+                )
+            })
             .collect();
         for (stable, run) in super::frc::runs(&pts) {
             let i = usize::from(!stable);
@@ -190,7 +196,10 @@ fn methods_figure(
                 _ => MarkerKind::BranchPoint,
             };
             panel.markers.push(Marker {
-                at: (e.omega, e.tr),
+                at: (
+                    e.omega,
+                    e.point.output(crate::model::isolator_outputs::TR_PEAK),
+                ),
                 kind,
                 colour: 0,
             });
@@ -199,7 +208,7 @@ fn methods_figure(
     for b in &shooting.branches {
         for p in b.points.iter().filter(|p| in_window(p.omega)) {
             panel.markers.push(Marker {
-                at: (p.omega, p.tr_peak),
+                at: (p.omega, p.output(crate::model::isolator_outputs::TR_PEAK)),
                 kind: MarkerKind::BranchPoint,
                 colour: 5,
             });
@@ -408,7 +417,7 @@ pub fn run_work_precision(
                 dead_point_margin: s.dead_point_margin,
                 starts: Vec::new(),
             };
-            let r = crate::shooting::frequency_response(&iso, &req, &shooting_options(rtol))
+            let r = crate::periodic::shooting(&iso, &req, &shooting_options(rtol))
                 .map_err(|e| StudyError::solver("shooting", e))?;
             Ok((fold_of(&r), peak_of(&r)))
         })?;

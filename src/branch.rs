@@ -1,0 +1,371 @@
+//! What the frequency-response driver ([`crate::periodic`]) asks of a periodic solver: one
+//! trait, [`BranchSolver`] (a branch from a start, one way, over a range), and what solvers
+//! share to answer it: the request's range and margin, the standard monitors (a model limit's
+//! margin, period doubling, Neimark-Sacker) and the conversion of a continuation branch into a
+//! [`ResponseBranch`] with classified events.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::continuation::{self, EndReason as CEnd, EventKind as CEvent, MonitorSpec};
+use crate::floquet;
+use crate::model::LimitSpec;
+use crate::response::{EndReason, EventKind, ResponseBranch, ResponseEvent, ResponsePoint};
+
+/// An invalid frequency-response request.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RequestError {
+    /// A field is out of range.
+    #[error("option `{field}` = {} is outside the allowed range {allowed}", crate::numeric::Num(*.value))]
+    InvalidOption {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+}
+
+/// Where a branch starts.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Start {
+    /// The response of the system linearised about rest, at omega.
+    Linear {
+        /// Frequency.
+        omega: f64,
+    },
+    /// A first guess q_0 = amplitude cos(theta) + sine sin(theta) for the first degree of
+    /// freedom (crank-angle solvers: phi(0) = amplitude, dphi/dtheta(0) = sine), at omega.
+    Guess {
+        /// Frequency.
+        omega: f64,
+        /// Cos amplitude (or phi(0)).
+        amplitude: f64,
+        /// Sin amplitude (or dphi/dtheta(0)).
+        sine: f64,
+    },
+    /// The solver's own unknowns at omega (an earlier point's `state`; HB coefficients are
+    /// padded or cut to the solver's H).
+    State {
+        /// Frequency.
+        omega: f64,
+        /// The unknowns.
+        state: Vec<f64>,
+    },
+}
+
+impl Start {
+    /// The start's frequency.
+    pub fn omega(&self) -> f64 {
+        match self {
+            Start::Linear { omega } | Start::Guess { omega, .. } | Start::State { omega, .. } => {
+                *omega
+            }
+        }
+    }
+}
+
+/// The range and margin of a branch.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BranchRequest {
+    /// Lower end of the Omega range (> 0).
+    pub omega_min: f64,
+    /// Upper end (> omega_min).
+    pub omega_max: f64,
+    /// A branch stops when a model limit's signal comes within this share of the limit's
+    /// half-width of either end (a crank inerter: this fraction of the crank radius from a
+    /// dead point).
+    pub margin: f64,
+}
+
+impl BranchRequest {
+    /// Checks the request.
+    pub fn validate(&self) -> Result<(), RequestError> {
+        let bad = |field, value, allowed| {
+            Err(RequestError::InvalidOption {
+                field,
+                value,
+                allowed,
+            })
+        };
+        if !(self.omega_min.is_finite() && self.omega_min > 0.0) {
+            return bad("omega_min", self.omega_min, "> 0");
+        }
+        if !(self.omega_max.is_finite() && self.omega_max > self.omega_min) {
+            return bad("omega_max", self.omega_max, "> omega_min");
+        }
+        if !(self.margin >= 0.0 && self.margin < 1.0) {
+            return bad("dead_point_margin", self.margin, "[0, 1)");
+        }
+        Ok(())
+    }
+
+    /// Each limit's margin in its own units (a share of its half-width).
+    pub fn margins(&self, limits: &[LimitSpec]) -> Vec<f64> {
+        limits
+            .iter()
+            .map(|l| self.margin * 0.5 * (l.upper - l.lower))
+            .collect()
+    }
+}
+
+/// Names of what a solver's points report: degrees of freedom, outputs, limits.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Names {
+    /// Degrees of freedom.
+    pub dofs: Vec<String>,
+    /// Declared outputs.
+    pub outputs: Vec<String>,
+    /// Declared limits.
+    pub limits: Vec<String>,
+}
+
+/// A periodic solver as the driver sees it.
+pub trait BranchSolver: Sync {
+    /// The solver's failure to start a branch.
+    type Error: std::error::Error + From<RequestError>;
+
+    /// The method's name in results ("hb", "shooting", ...).
+    fn method(&self) -> String;
+
+    /// What the points report.
+    fn names(&self) -> Names;
+
+    /// True if the ends of the range have a small-amplitude start (false for responses that
+    /// need a start of their own, as a turning crank or a subharmonic response).
+    fn starts_at_range_ends(&self) -> bool {
+        true
+    }
+
+    /// One branch from `start`, towards increasing Omega if `direction > 0`.
+    fn branch(
+        &self,
+        start: &Start,
+        direction: f64,
+        request: &BranchRequest,
+    ) -> Result<ResponseBranch, Self::Error>;
+}
+
+/// Index of the limit monitor (terminal): the smallest distance of any limit's signal to the
+/// margin of an end.
+pub const LIMIT: usize = 0;
+/// Index of the period-doubling monitor.
+pub const PERIOD_DOUBLING: usize = 1;
+/// Index of the Neimark-Sacker monitor.
+pub const NEIMARK_SACKER: usize = 2;
+
+/// The standard monitors of a periodic response.
+pub const MONITORS: [MonitorSpec; 3] = [
+    MonitorSpec {
+        name: "limit",
+        terminal: true,
+    },
+    MonitorSpec {
+        name: "period_doubling",
+        terminal: false,
+    },
+    MonitorSpec {
+        name: "neimark_sacker",
+        terminal: false,
+    },
+];
+
+/// Fills the standard monitors from a point's outputs; `margins` per limit (see
+/// [`BranchRequest::margins`]).
+pub fn fill_monitors(pt: &ResponsePoint, margins: &[f64], stability: bool, out: &mut [f64]) {
+    let closest = pt
+        .limits
+        .iter()
+        .zip(margins)
+        .map(|((up, lo), m)| (up - m).min(lo - m))
+        .fold(f64::INFINITY, f64::min);
+    out[LIMIT] = if closest.is_finite() { closest } else { 1.0 };
+    if stability {
+        out[PERIOD_DOUBLING] = floquet::period_doubling_test(&pt.multipliers);
+        out[NEIMARK_SACKER] = floquet::neimark_sacker_test(&pt.multipliers);
+    } else {
+        out[PERIOD_DOUBLING] = 1.0;
+        out[NEIMARK_SACKER] = -1.0;
+    }
+}
+
+/// What a user can change when a branch fails for `cause`.
+fn advice<E: std::error::Error>(cause: &continuation::StepFailure<E>) -> &'static str {
+    use continuation::StepFailure as F;
+    match cause {
+        F::Diverged { .. } | F::TurnedTooSharply | F::Singular | F::NoTangent => {
+            "try a smaller `max_step` (or `min_step`), or more harmonics for HB"
+        }
+        F::NotFinite => "try a smaller `max_step`; the response may have left the model's range",
+        F::Problem(_) => "the model's range ends here; a start beyond it may trace the rest",
+    }
+}
+
+/// The response event of a continuation event, or None if it is no bifurcation (a
+/// parameter bound, a solver's own monitor, a neutral saddle of real multipliers).
+fn classify(
+    e: &continuation::Event<ResponsePoint>,
+    points: &[ResponsePoint],
+) -> Option<ResponseEvent> {
+    let kind = match e.kind {
+        CEvent::Fold => EventKind::Fold,
+        CEvent::BranchPoint => EventKind::BranchPoint,
+        CEvent::Monitor(LIMIT) => EventKind::DeadPoint,
+        CEvent::Monitor(PERIOD_DOUBLING) => EventKind::PeriodDoubling,
+        CEvent::Monitor(NEIMARK_SACKER) => {
+            if !floquet::has_complex_pair(&e.point.info.multipliers) {
+                return None; // a neutral saddle (real multipliers with product 1)
+            }
+            EventKind::NeimarkSacker
+        }
+        CEvent::Monitor(_) | CEvent::ParameterBound => return None,
+    };
+    let out = &e.point.info;
+    let next = points.get(e.after + 1).unwrap_or(out);
+    Some(ResponseEvent {
+        kind,
+        omega: e.point.p,
+        stable_after: if kind == EventKind::DeadPoint {
+            out.stable
+        } else {
+            next.stable
+        },
+        located: e.converged,
+        after: e.after,
+        point: out.clone(),
+    })
+}
+
+/// Every change of stability between points that no located bifurcation explains.
+fn unexplained_changes<E: std::error::Error>(
+    branch: &continuation::Branch<ResponsePoint, E>,
+    points: &[ResponsePoint],
+) -> Vec<ResponseEvent> {
+    let mut out = Vec::new();
+    for i in 1..points.len() {
+        if points[i].stable == points[i - 1].stable {
+            continue;
+        }
+        let explained = branch.events.iter().any(|e| {
+            e.after == i - 1
+                && matches!(
+                    e.kind,
+                    CEvent::Fold
+                        | CEvent::Monitor(PERIOD_DOUBLING)
+                        | CEvent::Monitor(NEIMARK_SACKER)
+                )
+        });
+        let terminal_end = i == points.len() - 1 && matches!(branch.end, CEnd::Terminal { .. });
+        if !explained && !terminal_end {
+            out.push(ResponseEvent {
+                kind: EventKind::StabilityChange,
+                omega: points[i].omega,
+                stable_after: points[i].stable,
+                located: false,
+                after: i - 1,
+                point: points[i].clone(),
+            });
+        }
+    }
+    out
+}
+
+/// Turns a continuation branch into a response branch with classified events (a solver's own
+/// monitors beyond the standard three are not events).
+pub fn convert<E: std::error::Error>(
+    branch: &continuation::Branch<ResponsePoint, E>,
+    harmonics: usize,
+) -> ResponseBranch {
+    let points: Vec<ResponsePoint> = branch.points.iter().map(|p| p.info.clone()).collect();
+    let mut events: Vec<ResponseEvent> = branch
+        .events
+        .iter()
+        .filter_map(|e| classify(e, &points))
+        .collect();
+    events.extend(unexplained_changes(branch, &points));
+    events.sort_by_key(|e| e.after);
+    let (end_reason, end_message) = match &branch.end {
+        CEnd::ParameterBound => (
+            EndReason::Range,
+            "reached the end of the Omega range".to_owned(),
+        ),
+        CEnd::Terminal { .. } => {
+            let last = points.last();
+            (
+                EndReason::DeadPoint,
+                format!(
+                    "the motion reached the dead-point margin at Omega = {:.6} (y in [{:.6}, {:.6}])",
+                    last.map_or(f64::NAN, |p| p.omega),
+                    last.map_or(f64::NAN, |p| p.y_min()),
+                    last.map_or(f64::NAN, |p| p.y_max()),
+                ),
+            )
+        }
+        CEnd::MaxPoints => (
+            EndReason::Failure,
+            "the maximum number of points was reached".to_owned(),
+        ),
+        CEnd::Failure { p, step, cause } => (
+            EndReason::Failure,
+            format!(
+                "the solver stopped at Omega = {}: {cause}, with the step down to {step:.1e}; {}",
+                crate::numeric::Num(*p),
+                advice(cause)
+            ),
+        ),
+    };
+    ResponseBranch {
+        end_reason,
+        end_message,
+        harmonics,
+        points,
+        events,
+    }
+}
+
+/// Appends `next` (which starts at `a`'s last point, re-solved) to `a`: the joint kept once,
+/// events re-indexed, `next`'s end.
+pub fn append(mut a: ResponseBranch, next: ResponseBranch) -> ResponseBranch {
+    let offset = a.points.len().saturating_sub(1);
+    let skip = usize::from(!a.points.is_empty());
+    a.points.extend(next.points.into_iter().skip(skip));
+    a.events.extend(next.events.into_iter().map(|mut e| {
+        e.after += offset;
+        e
+    }));
+    a.harmonics = a.harmonics.max(next.harmonics);
+    a.end_reason = next.end_reason;
+    a.end_message = next.end_message;
+    a
+}
+
+/// Joins the two halves traced from one start point: the backward half reversed, then the
+/// forward half. Reports the more serious of the two ends.
+pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
+    let rank = |e: EndReason| match e {
+        EndReason::Range => 0,
+        EndReason::DeadPoint => 1,
+        EndReason::Failure => 2,
+    };
+    let (end_reason, first) = if rank(back.end_reason) > rank(fwd.end_reason) {
+        (back.end_reason, &back.end_message)
+    } else {
+        (fwd.end_reason, &fwd.end_message)
+    };
+    let end_message = format!(
+        "{first} (one end: {}; other end: {})",
+        back.end_message, fwd.end_message
+    );
+    let mut b = back.clone().reversed();
+    let offset = b.points.len().saturating_sub(1);
+    b.points.extend(fwd.points.into_iter().skip(1));
+    b.events.extend(fwd.events.into_iter().map(|mut e| {
+        e.after += offset;
+        e
+    }));
+    b.harmonics = b.harmonics.max(fwd.harmonics);
+    b.end_reason = end_reason;
+    b.end_message = end_message;
+    b
+}

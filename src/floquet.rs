@@ -1,0 +1,205 @@
+//! Floquet multipliers of periodic solutions, shared by every solver and by the driver that
+//! classifies their events: stability, the test functions whose sign changes locate folds,
+//! period doublings and Neimark-Sacker points, and the monodromy of a linear periodic system
+//! by RK4 on a grid where its coefficients are known.
+
+use faer::{c64, Mat};
+
+use crate::linalg::multipliers;
+
+/// Floquet multipliers (re, im).
+pub type Multipliers = Vec<(f64, f64)>;
+
+/// True if every multiplier lies strictly inside the unit circle (and there is at least one).
+pub fn stable(mu: &[(f64, f64)]) -> bool {
+    !mu.is_empty() && mu.iter().all(|&(re, im)| re.hypot(im) < 1.0)
+}
+
+/// Re prod(mu_i + s): det(M + s I) for the multipliers of M.
+fn shifted_product(mu: &[(f64, f64)], s: f64) -> f64 {
+    let mut z = (1.0, 0.0);
+    for &(re, im) in mu {
+        z = (z.0 * (re + s) - z.1 * im, z.0 * im + z.1 * (re + s));
+    }
+    z.0
+}
+
+/// det(I + M) from the multipliers: changes sign where a real multiplier crosses -1 (period
+/// doubling).
+pub fn period_doubling_test(mu: &[(f64, f64)]) -> f64 {
+    shifted_product(mu, 1.0)
+}
+
+/// (-1)^n det(I - M), i.e. prod(mu_i - 1): changes sign where a real multiplier crosses +1.
+pub fn fold_test(mu: &[(f64, f64)]) -> f64 {
+    shifted_product(mu, -1.0)
+}
+
+/// The Neimark-Sacker test: |mu|^2 - 1 of the complex pair of largest modulus, or -1 when no
+/// complex pair is near the unit circle. Its sign changes where a complex pair crosses
+/// |mu| = 1. For two multipliers this is det(M) - 1 whenever they are complex.
+pub fn neimark_sacker_test(mu: &[(f64, f64)]) -> f64 {
+    if mu.len() == 2 {
+        // det(M) - 1, smooth through the meeting of two real multipliers.
+        let (a, b) = (mu[0], mu[1]);
+        return a.0 * b.0 - a.1 * b.1 - 1.0;
+    }
+    mu.iter()
+        .filter(|m| m.1 > 1e-12)
+        .map(|m| m.0 * m.0 + m.1 * m.1 - 1.0)
+        .fold(-1.0, f64::max)
+}
+
+/// True if any multiplier has a non-zero imaginary part.
+pub fn has_complex_pair(mu: &[(f64, f64)]) -> bool {
+    mu.iter().any(|&(_, im)| im.abs() > 1e-12)
+}
+
+/// The angle arg(mu) / (2 pi) of the complex pair nearest the unit circle: at a Neimark-Sacker
+/// point, the ratio of the new frequency to the forcing's.
+pub fn frequency_ratio(mu: &[(f64, f64)]) -> Option<f64> {
+    mu.iter()
+        .filter(|m| m.1 > 1e-12)
+        .min_by(|a, b| {
+            let d = |m: &&(f64, f64)| (m.0.hypot(m.1) - 1.0).abs();
+            d(a).total_cmp(&d(b))
+        })
+        .map(|m| m.1.atan2(m.0) / std::f64::consts::TAU)
+}
+
+/// The monodromy matrix (2N x 2N, row-major, state (d, d')) and its multipliers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Floquet {
+    /// Row-major monodromy.
+    pub monodromy: Vec<f64>,
+    /// Multipliers by decreasing modulus.
+    pub multipliers: Multipliers,
+}
+
+impl Floquet {
+    /// True if every multiplier lies strictly inside the unit circle.
+    pub fn stable(&self) -> bool {
+        stable(&self.multipliers)
+    }
+}
+
+/// The monodromy of d'' + C(theta) d' + K(theta) d = 0 (N degrees of freedom) over one period
+/// 2 pi / omega, from K and C (each N x N, row-major) at m equally spaced phases: m / 2 RK4
+/// steps, the midpoints on the odd phases. For N = 1 the arithmetic is that of the scalar
+/// equation d'' + c d' + k d = 0.
+pub fn monodromy(n: usize, k: &[Vec<f64>], c: &[Vec<f64>], omega: f64) -> Option<Floquet> {
+    let m = k.len();
+    let period = std::f64::consts::TAU / omega;
+    let h = period / (m / 2) as f64;
+    let dim = 2 * n;
+    // z = (d, d'); z' = (d', -K d - C d').
+    let f = |i: usize, z: &[f64], out: &mut [f64]| {
+        let (kk, cc) = (&k[i % m], &c[i % m]);
+        for r in 0..n {
+            out[r] = z[n + r];
+            let mut acc = 0.0;
+            for j in 0..n {
+                acc -= kk[r * n + j] * z[j] + cc[r * n + j] * z[n + j];
+            }
+            out[n + r] = acc;
+        }
+    };
+    let mut mono = vec![0.0; dim * dim];
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (
+        vec![0.0; dim],
+        vec![0.0; dim],
+        vec![0.0; dim],
+        vec![0.0; dim],
+        vec![0.0; dim],
+    );
+    for col in 0..dim {
+        let mut z = vec![0.0; dim];
+        z[col] = 1.0;
+        for s in 0..m / 2 {
+            let (i0, i1, i2) = (2 * s, 2 * s + 1, 2 * s + 2);
+            f(i0, &z, &mut k1);
+            axpy(&z, 0.5 * h, &k1, &mut tmp);
+            f(i1, &tmp, &mut k2);
+            axpy(&z, 0.5 * h, &k2, &mut tmp);
+            f(i1, &tmp, &mut k3);
+            axpy(&z, h, &k3, &mut tmp);
+            f(i2, &tmp, &mut k4);
+            for j in 0..dim {
+                z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+            }
+        }
+        for r in 0..dim {
+            mono[r * dim + col] = z[r];
+        }
+    }
+    if mono.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mat = Mat::from_fn(dim, dim, |i, j| mono[i * dim + j]);
+    let mu: Vec<c64> = multipliers(&mat)?;
+    Some(Floquet {
+        monodromy: mono,
+        multipliers: mu.iter().map(|z| (z.re, z.im)).collect(),
+    })
+}
+
+/// out = z + a * d.
+fn axpy(z: &[f64], a: f64, d: &[f64], out: &mut [f64]) {
+    for j in 0..z.len() {
+        out[j] = z[j] + a * d[j];
+    }
+}
+
+/// The local rate |c| + sqrt|k| bound of d'' + C d' + K d = 0 from its coefficients: the RK4
+/// step over this rate must stay small for the monodromy to be accurate.
+pub fn fastest_rate(n: usize, k: &[Vec<f64>], c: &[Vec<f64>]) -> f64 {
+    let norm = |a: &[f64]| -> f64 {
+        (0..n)
+            .map(|r| (0..n).map(|j| a[r * n + j].abs()).sum::<f64>())
+            .fold(0.0, f64::max)
+    };
+    k.iter()
+        .zip(c)
+        .map(|(kk, cc)| norm(cc) + norm(kk).sqrt())
+        .fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_damped_linear_oscillator_has_multipliers_exp_of_its_exponents() {
+        // d'' + 2 xi d' + d = 0: exponents -xi +- i sqrt(1 - xi^2).
+        let (xi, omega, m) = (0.05, 0.7, 4096);
+        let k = vec![vec![1.0]; m];
+        let c = vec![vec![2.0 * xi]; m];
+        let f = monodromy(1, &k, &c, omega).unwrap();
+        let t = std::f64::consts::TAU / omega;
+        let modulus = (-xi * t).exp();
+        for &(re, im) in &f.multipliers {
+            assert!((re.hypot(im) - modulus).abs() < 1e-9);
+        }
+        let arg = (1.0 - xi * xi).sqrt() * t;
+        let got = f.multipliers[0].1.atan2(f.multipliers[0].0).abs();
+        let want = (arg.sin()).atan2(arg.cos()).abs();
+        assert!((got - want).abs() < 1e-8, "{got} {want}");
+    }
+
+    #[test]
+    fn the_tests_change_sign_at_their_crossings() {
+        assert!(period_doubling_test(&[(-0.9, 0.0), (0.1, 0.0)]) > 0.0);
+        assert!(period_doubling_test(&[(-1.1, 0.0), (0.1, 0.0)]) < 0.0);
+        assert!(fold_test(&[(0.9, 0.0), (0.1, 0.0)]) > 0.0);
+        assert!(fold_test(&[(1.1, 0.0), (0.1, 0.0)]) < 0.0);
+        let pair = |r: f64| [(r * 0.6, r * 0.8), (r * 0.6, -r * 0.8)];
+        assert!(neimark_sacker_test(&pair(0.99)) < 0.0 && neimark_sacker_test(&pair(1.01)) > 0.0);
+        let four = [pair(1.01)[0], pair(1.01)[1], (0.2, 0.0), (0.1, 0.0)];
+        assert!(neimark_sacker_test(&four) > 0.0);
+        assert!(
+            (frequency_ratio(&pair(1.0)).unwrap() - 0.8f64.atan2(0.6) / std::f64::consts::TAU)
+                .abs()
+                < 1e-15
+        );
+    }
+}

@@ -1,0 +1,406 @@
+//! Stability of a harmonic-balance solution by Hill's method: the Floquet exponents of the HB
+//! approximation itself, from the same AFT Jacobian, so that its verdict is the approximation's
+//! at any H (the monodromy integrated along a truncated orbit is not: at small H it reports
+//! stability changes the approximation does not have).
+//!
+//! A perturbation d = e^(lambda tau) u(theta), u periodic, of M q'' + C q' + K q + g = f obeys
+//!   [M_e d^2 + C_e d + K_e] u + lambda [2 M_e d + C_e] u + lambda^2 M_e u = 0,
+//! with M_e = M + dg/dq'', C_e = C + dg/dq', K_e = K + dg/dq along the solution and d = d/dtau.
+//! Truncated to the HB harmonics this is the quadratic eigenvalue problem
+//!   (J0 + lambda J1 + lambda^2 J2) u = 0,   J0 = dR/dx (the HB Jacobian),
+//!   J1 = 2 P(M_e) D + P(C_e),   J2 = P(M_e),
+//! P(f) the projection of multiplication by f (the AFT convolution) and D the derivative on the
+//! coefficients. Each true exponent appears with copies lambda + i k Omega (u shifted by k
+//! harmonics). The 2N exponents are chosen by the standard criterion: the copies whose
+//! eigenvectors are most symmetric about harmonic 0 (their harmonic centroid nearest 0); the
+//! multipliers are exp(lambda T), T = 2 pi / Omega, the same for every copy.
+//!
+//! Only the eigenvalues near the imaginary axis are needed: for more than 64 unknowns they come
+//! from shift-and-invert Arnoldi on the linearised pencil (one LU of J0 + s J1 + s^2 J2 per
+//! point), otherwise from faer's full eigendecomposition. A forced system has no trivial
+//! exponent; an autonomous one would have lambda = 0 (the phase), which this selection keeps.
+
+use faer::{c64, Mat};
+
+use crate::linalg::DenseLu;
+
+/// The quadratic eigenvalue problem of one HB solution.
+#[derive(Debug, Clone)]
+pub struct HillMatrices {
+    /// dR/dx.
+    pub j0: Mat<f64>,
+    /// The first-order coefficient 2 P(M_e) D + P(C_e).
+    pub j1: Mat<f64>,
+    /// The second-order coefficient P(M_e).
+    pub j2: Mat<f64>,
+    /// Degrees of freedom N.
+    pub dofs: usize,
+    /// Harmonics H.
+    pub harmonics: usize,
+    /// Frequency Omega.
+    pub omega: f64,
+}
+
+/// Adds 2 J2 D to J1, D the derivative d/dtau on the coefficients (one block of 2H + 1 per
+/// degree of freedom): (J2 D)[:, a_k] = -k Omega J2[:, b_k], (J2 D)[:, b_k] = k Omega J2[:, a_k].
+pub fn add_inertia_derivative(j1: &mut Mat<f64>, j2: &Mat<f64>, dofs: usize, h: usize, omega: f64) {
+    let m = 2 * h + 1;
+    let dim = j2.nrows();
+    for j in 0..dofs {
+        for k in 1..=h {
+            let kw = k as f64 * omega;
+            let (ca, cb) = (j * m + 2 * k - 1, j * m + 2 * k);
+            for row in 0..dim {
+                let (va, vb) = (j2[(row, ca)], j2[(row, cb)]);
+                j1[(row, ca)] -= 2.0 * kw * vb;
+                j1[(row, cb)] += 2.0 * kw * va;
+            }
+        }
+    }
+}
+
+/// Floquet exponents (per unit tau) and multipliers of an HB solution by Hill's method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HillStability {
+    /// The 2N exponents chosen (re, im).
+    pub exponents: Vec<(f64, f64)>,
+    /// exp(lambda T), by decreasing modulus.
+    pub multipliers: Vec<(f64, f64)>,
+}
+
+/// The 2N Floquet exponents of the Hill problem `m` and their multipliers; None if the
+/// eigenvalue solver fails.
+pub fn stability(m: &HillMatrices) -> Option<HillStability> {
+    let n = m.j0.nrows();
+    let want = 2 * m.dofs;
+    let candidates = if 2 * n <= 24 {
+        full_eigen(m)?
+    } else {
+        let mut k = (4 * m.dofs + 2).min(2 * n);
+        loop {
+            let c = arnoldi_nearest(m, k)?;
+            let chosen = select(m, &c, want);
+
+            if chosen.len() == want || k >= 2 * n {
+                break c;
+            }
+            k = (2 * k).min(2 * n);
+            if k == 2 * n {
+                break full_eigen(m)?;
+            }
+        }
+    };
+    let chosen = select(m, &candidates, want);
+    if chosen.len() != want {
+        return None;
+    }
+    let t = std::f64::consts::TAU / m.omega;
+    let mut multipliers: Vec<(f64, f64)> = chosen
+        .iter()
+        .map(|l| {
+            let z = (c64::new(l.re, l.im) * t).exp();
+            (z.re, z.im)
+        })
+        .collect();
+    multipliers.sort_by(|a, b| {
+        b.0.hypot(b.1)
+            .total_cmp(&a.0.hypot(a.1))
+            .then(b.0.total_cmp(&a.0))
+    });
+    Some(HillStability {
+        exponents: chosen.iter().map(|l| (l.re, l.im)).collect(),
+        multipliers,
+    })
+}
+
+/// An eigenvalue lambda of the pencil with the u part of its eigenvector (length N (2H + 1)).
+struct Candidate {
+    lambda: c64,
+    u: Vec<c64>,
+}
+
+/// The harmonic centroid sum_k k |c_k|^2 / sum |c_k|^2 of a vector of coefficients (per degree
+/// of freedom [c0, a1, b1, ...]), with complex harmonics c_k = (a_k - i b_k) / 2,
+/// c_-k = (a_k + i b_k) / 2.
+fn centroid(u: &[c64], dofs: usize, h: usize) -> f64 {
+    let m = 2 * h + 1;
+    let (mut num, mut den) = (0.0, 0.0);
+    for j in 0..dofs {
+        let b = &u[j * m..(j + 1) * m];
+        den += b[0].norm_sqr();
+        for k in 1..=h {
+            let (a, s) = (b[2 * k - 1], b[2 * k]);
+            let i = c64::new(0.0, 1.0);
+            let plus = (a - i * s) * 0.5;
+            let minus = (a + i * s) * 0.5;
+            let (wp, wm) = (plus.norm_sqr(), minus.norm_sqr());
+            num += k as f64 * (wp - wm);
+            den += wp + wm;
+        }
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+/// The `want` exponents: each candidate moved to its most symmetric copy lambda + i s Omega
+/// (s the nearest whole number to its eigenvector's centroid), copies of one exponent kept
+/// once, the most symmetric first.
+fn select(m: &HillMatrices, candidates: &[Candidate], want: usize) -> Vec<c64> {
+    let mut moved: Vec<(c64, f64)> = candidates
+        .iter()
+        .filter(|c| c.lambda.re.is_finite() && c.lambda.im.is_finite())
+        .map(|c| {
+            let cen = centroid(&c.u, m.dofs, m.harmonics);
+            let s = cen.round();
+            (c.lambda + c64::new(0.0, s * m.omega), (cen - s).abs())
+        })
+        .collect();
+    moved.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let mut out: Vec<c64> = Vec::new();
+    let scale = m.omega.max(1e-300);
+    for (l, _) in moved {
+        if out.len() == want {
+            break;
+        }
+        let copy = out.iter().any(|o| {
+            let d = (l - o) / c64::new(0.0, scale);
+            (d.re - d.re.round()).abs() < 1e-6 && d.im.abs() < 1e-6
+        });
+        if !copy {
+            out.push(l);
+        }
+    }
+    out
+}
+
+/// Every eigenvalue of the linearised pencil, by faer: [[0, I], [-J2^-1 J0, -J2^-1 J1]].
+fn full_eigen(m: &HillMatrices) -> Option<Vec<Candidate>> {
+    let n = m.j0.nrows();
+    let mut lu = DenseLu::new(n);
+    lu.matrix_mut().copy_from(&m.j2);
+    if !lu.factor() {
+        return None;
+    }
+    let mut a = Mat::<f64>::zeros(2 * n, 2 * n);
+    for i in 0..n {
+        a[(i, n + i)] = 1.0;
+    }
+    let mut col = vec![0.0; n];
+    for j in 0..n {
+        for (src, off) in [(&m.j0, 0), (&m.j1, n)] {
+            for i in 0..n {
+                col[i] = -src[(i, j)];
+            }
+            lu.solve_in_place(&mut col);
+            for i in 0..n {
+                a[(n + i, off + j)] = col[i];
+            }
+        }
+    }
+    let e = a.eigen().ok()?;
+    let (u, s) = (e.U(), e.S());
+    Some(
+        (0..2 * n)
+            .map(|k| Candidate {
+                lambda: s[k],
+                u: (0..n).map(|i| u[(i, k)]).collect(),
+            })
+            .collect(),
+    )
+}
+
+/// The k eigenvalues of the pencil nearest the shift sigma = -Omega / 4, by Arnoldi on
+/// (A - sigma B)^-1 B with full reorthogonalisation. Each application costs one solve with
+/// Q(sigma) = J0 + sigma J1 + sigma^2 J2 (factored once).
+fn arnoldi_nearest(m: &HillMatrices, k: usize) -> Option<Vec<Candidate>> {
+    let n = m.j0.nrows();
+    let dim = 2 * n;
+    let sigma = -0.25 * m.omega;
+    let mut lu = DenseLu::new(n);
+    {
+        let q = lu.matrix_mut();
+        for i in 0..n {
+            for j in 0..n {
+                q[(i, j)] = m.j0[(i, j)] + sigma * m.j1[(i, j)] + sigma * sigma * m.j2[(i, j)];
+            }
+        }
+    }
+    if !lu.factor() {
+        return None;
+    }
+    // Row-major copies for fast products.
+    let rows = |a: &Mat<f64>| -> Vec<f64> {
+        let mut v = vec![0.0; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                v[i * n + j] = a[(i, j)];
+            }
+        }
+        v
+    };
+    let j2 = rows(&m.j2);
+    // J1 + sigma J2, so that an application costs two products and one solve.
+    let j1s: Vec<f64> = rows(&m.j1)
+        .iter()
+        .zip(&j2)
+        .map(|(a, b)| a + sigma * b)
+        .collect();
+    let matvec = |a: &[f64], x: &[f64], out: &mut [f64]| {
+        for (o, row) in out.iter_mut().zip(a.chunks_exact(n)) {
+            *o = row.iter().zip(x).map(|(p, q)| p * q).sum();
+        }
+    };
+    // w = (A - sigma B)^-1 B v, v = [v1; v2], B v = [v1; J2 v2]:
+    // w1 = -Q^-1 (J2 v2 + (J1 + sigma J2) v1), w2 = v1 + sigma w1.
+    let (mut r2, mut t1) = (vec![0.0; n], vec![0.0; n]);
+    let mut apply = |v: &[f64], w: &mut [f64]| {
+        let (v1, v2) = v.split_at(n);
+        matvec(&j2, v2, &mut r2);
+        matvec(&j1s, v1, &mut t1);
+        let (w1, w2) = w.split_at_mut(n);
+        for i in 0..n {
+            w1[i] = -(r2[i] + t1[i]);
+        }
+        lu.solve_in_place(w1);
+        for i in 0..n {
+            w2[i] = v1[i] + sigma * w1[i];
+        }
+    };
+    let steps = (2 * k + 10).max(24).min(dim);
+    let (basis, hess, beta) = arnoldi(&mut apply, dim, steps)?;
+    let p = hess.ncols();
+    let mut theta = hess.eigenvalues().ok()?;
+    theta.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
+    let mut out = Vec::new();
+    for t in theta.into_iter().filter(|t| t.norm() > 0.0) {
+        if out.len() == k {
+            break;
+        }
+        let Some(y) = hessenberg_vector(&hess, t) else {
+            continue;
+        };
+        // A Ritz pair whose residual beta |y_p| is small against its value.
+        if beta * y[p - 1].norm() > 1e-9 * t.norm() {
+            continue;
+        }
+        let u: Vec<c64> = (0..n)
+            .map(|r| {
+                (0..p)
+                    .map(|c| y[c] * basis[c][r])
+                    .fold(c64::new(0.0, 0.0), |a, b| a + b)
+            })
+            .collect();
+        out.push(Candidate {
+            lambda: c64::new(sigma, 0.0) + t.inv(),
+            u,
+        });
+    }
+    Some(out)
+}
+
+/// A unit eigenvector of the upper Hessenberg matrix h for its eigenvalue theta, by one step of
+/// inverse iteration (elimination on h - theta I, shifted off the exact eigenvalue by a relative
+/// 1e-12 so that it stays solvable): O(p^2), as h has one subdiagonal.
+fn hessenberg_vector(h: &Mat<f64>, theta: c64) -> Option<Vec<c64>> {
+    let p = h.nrows();
+    let shift = theta + c64::new(1e-12 * theta.norm().max(1e-300), 0.0);
+    // Row-major copy of h - shift I (only the upper Hessenberg part is non-zero).
+    let mut a: Vec<c64> = vec![c64::new(0.0, 0.0); p * p];
+    for i in 0..p {
+        for j in i.saturating_sub(1)..p {
+            a[i * p + j] = c64::new(h[(i, j)], 0.0);
+        }
+        a[i * p + i] -= shift;
+    }
+    let mut y: Vec<c64> = (0..p)
+        .map(|i| c64::new(1.0 + 0.1 * i as f64, 0.0))
+        .collect();
+    let l1 = |z: c64| z.re.abs() + z.im.abs();
+    // Eliminate the subdiagonal, pivoting between rows k and k + 1.
+    for k in 0..p.saturating_sub(1) {
+        if l1(a[(k + 1) * p + k]) > l1(a[k * p + k]) {
+            for j in k..p {
+                a.swap(k * p + j, (k + 1) * p + j);
+            }
+            y.swap(k, k + 1);
+        }
+        let d = a[k * p + k];
+        if l1(d) == 0.0 {
+            a[k * p + k] = c64::new(1e-300, 0.0);
+        }
+        let f = a[(k + 1) * p + k] / a[k * p + k];
+        if l1(f) != 0.0 {
+            for j in k..p {
+                let v = a[k * p + j];
+                a[(k + 1) * p + j] -= f * v;
+            }
+            let yk = y[k];
+            y[k + 1] -= f * yk;
+        }
+    }
+    for r in (0..p).rev() {
+        let mut s = y[r];
+        for j in r + 1..p {
+            s -= a[r * p + j] * y[j];
+        }
+        let d = a[r * p + r];
+        y[r] = if l1(d) == 0.0 { s / 1e-300 } else { s / d };
+    }
+    let norm = y.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+    if !(norm.is_finite() && norm > 0.0) {
+        return None;
+    }
+    y.iter_mut().for_each(|z| *z /= norm);
+    Some(y)
+}
+
+/// `steps` Arnoldi steps of the operator from a fixed start vector: the orthonormal basis, the
+/// square Hessenberg matrix and the last subdiagonal entry beta (fewer steps, beta = 0, if the
+/// Krylov space closes).
+fn arnoldi(
+    apply: &mut impl FnMut(&[f64], &mut [f64]),
+    dim: usize,
+    steps: usize,
+) -> Option<(Vec<Vec<f64>>, Mat<f64>, f64)> {
+    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    // A start with weight on every unknown (deterministic).
+    let mut v0: Vec<f64> = (0..dim)
+        .map(|i| 1.0 + 0.37 * ((i * 7919) % 101) as f64 / 101.0)
+        .collect();
+    let s = norm(&v0);
+    v0.iter_mut().for_each(|a| *a /= s);
+    let mut basis = vec![v0];
+    let mut h = Mat::<f64>::zeros(steps + 1, steps);
+    let mut w = vec![0.0; dim];
+    for j in 0..steps {
+        apply(&basis[j], &mut w);
+        if w.iter().any(|a| !a.is_finite()) {
+            return None;
+        }
+        // Classical Gram-Schmidt, twice.
+        for _ in 0..2 {
+            for (i, b) in basis.iter().enumerate() {
+                let c: f64 = b.iter().zip(&w).map(|(x, y)| x * y).sum();
+                h[(i, j)] += c;
+                w.iter_mut().zip(b).for_each(|(x, y)| *x -= c * y);
+            }
+        }
+        let beta = norm(&w);
+        if beta < 1e-14 {
+            let p = j + 1;
+            return Some((basis, h.as_ref().submatrix(0, 0, p, p).to_owned(), 0.0));
+        }
+        h[(j + 1, j)] = beta;
+        basis.push(w.iter().map(|a| a / beta).collect());
+    }
+    let beta = h[(steps, steps - 1)];
+    basis.truncate(steps);
+    Some((
+        basis,
+        h.as_ref().submatrix(0, 0, steps, steps).to_owned(),
+        beta,
+    ))
+}

@@ -1,0 +1,435 @@
+//! What is reported of a harmonic-balance solution of a [`ForcedSystem`]: each degree of
+//! freedom's extremes, the model's declared outputs and limit distances, and the stability, by
+//! Hill's method or by the monodromy along the orbit.
+//!
+//! Extremes and peaks of signals linear in the motion are refined by Newton on the Fourier
+//! series from the largest grid sample (exact in the HB sense); peaks of signals with a
+//! nonlinear part by golden-section search on the exactly evaluated signal.
+
+use super::aft::{Dense, HarmonicBalance};
+use super::{hill, HbError, StabilityMethod};
+use crate::floquet;
+use crate::model::{
+    ForcedSystem, LimitSpec, LinearPart, NonlinearTerms, OutputSpec, Signal, Statistic,
+};
+use crate::response::ResponsePoint;
+
+/// What the outputs need of a model once: its linear part, outputs and limits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelView {
+    /// Degrees of freedom.
+    pub dofs: usize,
+    /// M, C, K.
+    pub linear: LinearPart,
+    /// Declared outputs.
+    pub outputs: Vec<OutputSpec>,
+    /// Declared limits.
+    pub limits: Vec<LimitSpec>,
+}
+
+impl ModelView {
+    /// The view of a model.
+    pub fn of<S: ForcedSystem + ?Sized>(model: &S) -> Self {
+        Self {
+            dofs: model.dofs(),
+            linear: model.linear(),
+            outputs: model.outputs(),
+            limits: model.limits(),
+        }
+    }
+}
+
+/// Value and the first four theta-derivatives of the Fourier series x at phase theta.
+pub fn series(x: &[f64], theta: f64) -> [f64; 5] {
+    let mut d = [x[0], 0.0, 0.0, 0.0, 0.0];
+    // cos(k theta), sin(k theta) by the angle-addition recurrence (one sin_cos in all).
+    let (s1, c1) = theta.sin_cos();
+    let (mut s, mut c) = (0.0, 1.0);
+    for k in 1..=(x.len() - 1) / 2 {
+        (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
+        let (a, b) = (x[2 * k - 1], x[2 * k]);
+        let kf = k as f64;
+        let (p, q) = (a * c + b * s, -a * s + b * c);
+        d[0] += p;
+        d[1] += kf * q;
+        d[2] -= kf * kf * p;
+        d[3] -= kf * kf * kf * q;
+        d[4] += kf.powi(4) * p;
+    }
+    d
+}
+
+/// Refines a maximum of f(theta) (with f', f'') by Newton from a grid maximum at `theta`
+/// (grid spacing `dt`); keeps the grid value if Newton leaves the neighbouring cells.
+pub fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> (f64, f64, f64)) -> f64 {
+    let mut t = theta;
+    for _ in 0..10 {
+        let (_, d1, d2) = f(t);
+        if d2.is_nan() || d2 >= 0.0 {
+            return grid_value;
+        }
+        let next = t - d1 / d2;
+        if (next - theta).abs() > dt {
+            return grid_value;
+        }
+        let done = (next - t).abs() < 1e-14;
+        t = next;
+        if done {
+            break;
+        }
+    }
+    f(t).0.max(grid_value)
+}
+
+/// The index and value of the largest element.
+pub fn argmax(v: impl Iterator<Item = f64>) -> (usize, f64) {
+    v.enumerate()
+        .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, x)| {
+            if x > bv {
+                (i, x)
+            } else {
+                (bi, bv)
+            }
+        })
+}
+
+/// Share of a series' amplitude carried by the upper half of its harmonics (every degree of
+/// freedom together; x holds one block of 2H + 1 per degree of freedom).
+pub fn tail_share_blocks(x: &[f64], dofs: usize) -> f64 {
+    let m = x.len() / dofs.max(1);
+    let h = (m - 1) / 2;
+    let (mut total, mut tail) = (0.0, 0.0);
+    for j in 0..dofs {
+        let b = &x[j * m..(j + 1) * m];
+        for k in 1..=h {
+            let a2 = b[2 * k - 1].powi(2) + b[2 * k].powi(2);
+            total += a2;
+            if k > h / 2 {
+                tail += a2;
+            }
+        }
+    }
+    if total > 0.0 {
+        (tail / total).sqrt()
+    } else {
+        0.0
+    }
+}
+
+/// The series of one degree of freedom's block.
+fn block(x: &[f64], dofs: usize, j: usize) -> &[f64] {
+    let m = x.len() / dofs;
+    &x[j * m..(j + 1) * m]
+}
+
+/// A linear signal's value and two theta-derivatives at theta, from the series.
+fn linear_signal(s: &Signal, x: &[f64], dofs: usize, omega: f64, theta: f64) -> [f64; 3] {
+    let mut out = [0.0; 3];
+    let (w, w2) = (omega, omega * omega);
+    let mut add = |terms: &[(usize, f64)], scale: f64, order: usize| {
+        for (j, c) in terms {
+            let d = series(block(x, dofs, *j), theta);
+            for (k, o) in out.iter_mut().enumerate() {
+                *o += c * scale * d[order + k];
+            }
+        }
+    };
+    add(&s.q, 1.0, 0);
+    add(&s.v, w, 1);
+    add(&s.a, w2, 2);
+    let (sn, cs) = theta.sin_cos();
+    out[0] += s.cos * cs + s.sin * sn;
+    out[1] += -s.cos * sn + s.sin * cs;
+    out[2] += -s.cos * cs - s.sin * sn;
+    out
+}
+
+/// The state (q, q', q'') of every degree of freedom at theta, from the series.
+fn state_at(x: &[f64], dofs: usize, omega: f64, theta: f64, out: &mut [Vec<f64>; 3]) {
+    for j in 0..dofs {
+        let d = series(block(x, dofs, j), theta);
+        out[0][j] = d[0];
+        out[1][j] = omega * d[1];
+        out[2][j] = omega * omega * d[2];
+    }
+}
+
+/// The sampled motion of an HB solution on a dense grid: per degree of freedom y, y_theta,
+/// y_thetatheta.
+pub struct Samples {
+    /// Per degree of freedom.
+    pub grids: Vec<Dense>,
+}
+
+impl Samples {
+    /// A grid of m phases for N degrees of freedom.
+    pub fn new(dofs: usize, m: usize) -> Self {
+        Self {
+            grids: (0..dofs).map(|_| Dense::new(m)).collect(),
+        }
+    }
+
+    /// Number of phases.
+    pub fn len(&self) -> usize {
+        self.grids.first().map_or(0, Dense::len)
+    }
+
+    /// True if there are no phases.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn eval(&mut self, x: &[f64]) {
+        let dofs = self.grids.len();
+        for (j, g) in self.grids.iter_mut().enumerate() {
+            g.eval(block(x, dofs, j));
+        }
+    }
+}
+
+/// The statistic of one output over the period.
+fn output_value<S: ForcedSystem + ?Sized>(
+    model: &S,
+    spec: &OutputSpec,
+    x: &[f64],
+    dofs: usize,
+    omega: f64,
+    grid_values: &[f64],
+) -> f64 {
+    let m = grid_values.len();
+    let dt = std::f64::consts::TAU / m as f64;
+    match spec.statistic {
+        Statistic::FirstHarmonic if spec.signal.is_linear() => {
+            // Exact first harmonic: q -> (a1, b1), q' -> Omega (b1, -a1), q'' -> -Omega^2 (a1, b1).
+            let (mut c, mut s) = (spec.signal.cos, spec.signal.sin);
+            let w = omega;
+            for (j, k) in &spec.signal.q {
+                let b = block(x, dofs, *j);
+                (c, s) = (c + k * b[1], s + k * b[2]);
+            }
+            for (j, k) in &spec.signal.v {
+                let b = block(x, dofs, *j);
+                (c, s) = (c + k * w * b[2], s - k * w * b[1]);
+            }
+            for (j, k) in &spec.signal.a {
+                let b = block(x, dofs, *j);
+                (c, s) = (c - k * w * w * b[1], s - k * w * w * b[2]);
+            }
+            c.hypot(s) * spec.scale.abs()
+        }
+        Statistic::FirstHarmonic => {
+            let (re, im) = grid_values
+                .iter()
+                .enumerate()
+                .fold((0.0, 0.0), |(r, i), (k, v)| {
+                    let t = k as f64 * dt;
+                    (r + v * t.cos(), i + v * t.sin())
+                });
+            2.0 * re.hypot(im) / m as f64 * spec.scale.abs()
+        }
+        Statistic::PeakAbs => {
+            let (imax, vmax) = argmax(grid_values.iter().map(|v| v.abs()));
+            let sg = grid_values[imax].signum();
+            let theta = imax as f64 * dt;
+            let peak = if spec.signal.is_linear() {
+                refine_max(theta, dt, vmax, |t| {
+                    let d = linear_signal(&spec.signal, x, dofs, omega, t);
+                    (sg * d[0], sg * d[1], sg * d[2])
+                })
+            } else {
+                let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
+                crate::numeric::golden_max(theta - dt, theta + dt, 1e-10, |t| {
+                    state_at(x, dofs, omega, t, &mut st);
+                    let v = spec.signal.value(model, &st[0], &st[1], &st[2], t);
+                    Some((sg * v, ()))
+                })
+                .map_or(vmax, |(_, v, _)| v.max(vmax))
+            };
+            peak * spec.scale.abs()
+        }
+    }
+}
+
+/// Max and min over the period of a linear signal of q, refined on the series.
+fn extremes(s: &Signal, x: &[f64], dofs: usize, omega: f64, samples: &Samples) -> (f64, f64) {
+    let m = samples.len();
+    let dt = std::f64::consts::TAU / m as f64;
+    let value = |i: usize| -> f64 { s.q.iter().map(|(j, c)| c * samples.grids[*j].y[i]).sum() };
+    let vals: Vec<f64> = (0..m).map(value).collect();
+    let refine = |sign: f64| {
+        let (i, v) = argmax(vals.iter().map(|v| sign * v));
+        sign * refine_max(i as f64 * dt, dt, v, |t| {
+            let d = linear_signal(s, x, dofs, omega, t);
+            (sign * d[0], sign * d[1], sign * d[2])
+        })
+    };
+    (refine(1.0), refine(-1.0))
+}
+
+/// Everything reported of the HB solution x at omega; `samples` is the dense grid of the
+/// extrema and the monodromy. With Hill's method `hb` (the same H) gives the Hill matrices.
+pub fn outputs<S: ForcedSystem + ?Sized>(
+    hb: &mut HarmonicBalance<'_, S>,
+    view: &ModelView,
+    x: &[f64],
+    omega: f64,
+    samples: &mut Samples,
+    stability: StabilityMethod,
+) -> ResponsePoint {
+    let model = hb.model;
+    let dofs = view.dofs;
+    samples.eval(x);
+    let m = samples.len();
+    let dt = std::f64::consts::TAU / m as f64;
+    // Each degree of freedom's extremes.
+    let (mut q_max, mut q_min) = (vec![0.0; dofs], vec![0.0; dofs]);
+    for j in 0..dofs {
+        (q_max[j], q_min[j]) = extremes(&Signal::displacement(j), x, dofs, omega, samples);
+    }
+    // One pass over the grid: the state, the outputs' samples, the variational coefficients.
+    let mut terms = NonlinearTerms::new(dofs);
+    let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
+    let mut out_samples = vec![vec![0.0; m]; view.outputs.len()];
+    let monodromy = stability == StabilityMethod::Monodromy;
+    let (mut kk, mut cc) = (Vec::new(), Vec::new());
+    for i in 0..m {
+        let theta = i as f64 * dt;
+        for j in 0..dofs {
+            let g = &samples.grids[j];
+            (st[0][j], st[1][j], st[2][j]) = (g.y[i], omega * g.yt[i], omega * omega * g.ytt[i]);
+        }
+        for (k, spec) in view.outputs.iter().enumerate() {
+            out_samples[k][i] = spec.signal.value(model, &st[0], &st[1], &st[2], theta);
+        }
+        if monodromy {
+            model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
+            let (k, c) = variational(&view.linear, &terms);
+            kk.push(k);
+            cc.push(c);
+        }
+    }
+    let outputs: Vec<f64> = view
+        .outputs
+        .iter()
+        .zip(&out_samples)
+        .map(|(spec, vals)| output_value(model, spec, x, dofs, omega, vals))
+        .collect();
+    let limits: Vec<(f64, f64)> = view
+        .limits
+        .iter()
+        .map(|l| {
+            let (hi, lo) = extremes(&l.signal, x, dofs, omega, samples);
+            (l.upper - hi, lo - l.lower)
+        })
+        .collect();
+    let multipliers = match stability {
+        StabilityMethod::Monodromy => {
+            monodromy_floquet(model, view, x, omega, kk, cc).map(|f| f.multipliers)
+        }
+        StabilityMethod::Hill => hb
+            .hill(x, omega)
+            .ok()
+            .and_then(|h| hill::stability(&h))
+            .map(|s| s.multipliers),
+        StabilityMethod::None => None,
+    };
+    let multipliers = multipliers.unwrap_or_default();
+    ResponsePoint {
+        omega,
+        q_max,
+        q_min,
+        outputs,
+        limits,
+        stable: floquet::stable(&multipliers),
+        multipliers,
+        harmonics: hb.harmonics(),
+        tail_share: Some(tail_share_blocks(x, dofs)),
+        motion: None,
+        state: x.to_vec(),
+    }
+}
+
+/// The coefficients of the variational equation d'' + C d' + K d = 0 at one instant:
+/// K = M_e^-1 (K + dg/dq), C = M_e^-1 (C + dg/dq'), M_e = M + dg/dq''. For one degree of
+/// freedom, k = (1 + g_y) / (1 + g_a) and c = (2 xi + g_v) / (1 + g_a).
+pub fn variational(lin: &LinearPart, t: &NonlinearTerms) -> (Vec<f64>, Vec<f64>) {
+    let n = lin.n;
+    if n == 1 {
+        let mass = lin.mass[0] + t.da[0];
+        return (
+            vec![(lin.stiffness[0] + t.dq[0]) / mass],
+            vec![(lin.damping[0] + t.dv[0]) / mass],
+        );
+    }
+    let me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
+    let (mut k, mut c) = (vec![f64::NAN; n * n], vec![f64::NAN; n * n]);
+    let mut col = vec![0.0; n];
+    for j in 0..2 * n {
+        for r in 0..n {
+            col[r] = if j < n {
+                lin.stiffness[r * n + j] + t.dq[r * n + j]
+            } else {
+                lin.damping[r * n + j - n] + t.dv[r * n + j - n]
+            };
+        }
+        let mut m = me.clone();
+        if !crate::model::system::solve_dense(n, &mut m, &mut col) {
+            return (k, c);
+        }
+        for r in 0..n {
+            if j < n {
+                k[r * n + j] = col[r];
+            } else {
+                c[r * n + j - n] = col[r];
+            }
+        }
+    }
+    (k, c)
+}
+
+/// Floquet multipliers by the monodromy of the variational equation along the HB orbit, from
+/// its coefficients on the output grid; where that grid's RK4 step would exceed 0.5 over the
+/// fastest local rate (a long period at low Omega), on a grid fine enough.
+fn monodromy_floquet<S: ForcedSystem + ?Sized>(
+    model: &S,
+    view: &ModelView,
+    x: &[f64],
+    omega: f64,
+    kk: Vec<Vec<f64>>,
+    cc: Vec<Vec<f64>>,
+) -> Option<floquet::Floquet> {
+    let n = view.dofs;
+    let rate = floquet::fastest_rate(n, &kk, &cc);
+    let period = std::f64::consts::TAU / omega;
+    let needed = (period * rate / 0.5).ceil() as usize;
+    if needed <= kk.len() / 2 {
+        return floquet::monodromy(n, &kk, &cc, omega);
+    }
+    // The coefficients from the series itself (no FFT plan for an odd size of grid).
+    let m = 2 * needed;
+    let mut terms = NonlinearTerms::new(n);
+    let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; n]);
+    let (mut k2, mut c2) = (Vec::with_capacity(m), Vec::with_capacity(m));
+    for i in 0..m {
+        let theta = std::f64::consts::TAU * i as f64 / m as f64;
+        state_at(x, n, omega, theta, &mut st);
+        model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
+        let (k, c) = variational(&view.linear, &terms);
+        k2.push(k);
+        c2.push(c);
+    }
+    floquet::monodromy(n, &k2, &c2, omega)
+}
+
+/// Floquet exponents of the HB solution x by Hill's method (for tests and studies that want
+/// the exponents themselves, not only the multipliers).
+pub fn hill_exponents<S: ForcedSystem + ?Sized>(
+    model: &S,
+    harmonics: usize,
+    x: &[f64],
+    omega: f64,
+) -> Result<Option<hill::HillStability>, HbError> {
+    let mut hb = HarmonicBalance::new(model, harmonics)?;
+    let m = hb.hill(x, omega)?;
+    Ok(hill::stability(&m))
+}

@@ -233,6 +233,9 @@ fn classify(
         },
         located: e.converged,
         after: e.after,
+        frequency_ratio: (kind == EventKind::NeimarkSacker)
+            .then(|| floquet::frequency_ratio(&out.multipliers))
+            .flatten(),
         point: out.clone(),
     })
 }
@@ -264,6 +267,7 @@ fn unexplained_changes<E: std::error::Error>(
                 stable_after: points[i].stable,
                 located: false,
                 after: i - 1,
+                frequency_ratio: None,
                 point: points[i].clone(),
             });
         }

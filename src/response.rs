@@ -126,6 +126,10 @@ pub struct ResponseEvent {
     pub located: bool,
     /// Index of the branch point just before the event.
     pub after: usize,
+    /// Neimark-Sacker points: arg(mu) / (2 pi) of the critical complex pair, the ratio of the
+    /// new frequency to the forcing's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frequency_ratio: Option<f64>,
     /// The response at the event.
     pub point: ResponsePoint,
 }
@@ -395,6 +399,9 @@ pub struct EventSummary {
     pub located: bool,
     /// Index of the branch point just before it.
     pub after: usize,
+    /// Neimark-Sacker points: the frequency ratio arg(mu) / (2 pi).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frequency_ratio: Option<f64>,
     /// The values by name.
     #[serde(flatten)]
     pub values: BTreeMap<String, f64>,
@@ -441,6 +448,7 @@ impl FrequencyResponse {
                             stable_after: e.stable_after,
                             located: e.located,
                             after: e.after,
+                            frequency_ratio: e.frequency_ratio,
                             values: self.named_values(&e.point),
                         })
                         .collect(),

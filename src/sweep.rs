@@ -482,6 +482,25 @@ enum PeriodError {
     Failure(String),
 }
 
+impl PeriodError {
+    /// How a sweep at omega with this integrator ends on the failure.
+    fn ended(self, omega: f64, integrator: Integrator) -> SweepEnd {
+        match self {
+            PeriodError::DeadPoint => SweepEnd::DeadPoint { omega },
+            PeriodError::Diverged => SweepEnd::Diverged {
+                omega,
+                steps_per_period: match integrator {
+                    Integrator::Rk4 { steps_per_period } => steps_per_period.unwrap_or(0),
+                    Integrator::Adaptive { .. } => 0,
+                },
+            },
+            PeriodError::Failure(m) => SweepEnd::Failure {
+                message: format!("at Omega = {omega}: {m}"),
+            },
+        }
+    }
+}
+
 impl std::fmt::Display for SweepEnd {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         use crate::numeric::Num;
@@ -747,7 +766,6 @@ fn settle_at<O: SweepModel>(
     state: &mut Vec<f64>,
     opts: &SweepOptions,
 ) -> Result<SweepPoint, SweepEnd> {
-    let _angular = model.angular();
     let (samples, integrator) = match opts.integrator {
         Integrator::Rk4 { steps_per_period } => {
             let n = rk4_steps(model, omega, steps_per_period);
@@ -760,19 +778,7 @@ fn settle_at<O: SweepModel>(
         }
         Integrator::Adaptive { .. } => (1024, opts.integrator),
     };
-    let ended = |e: PeriodError| match e {
-        PeriodError::DeadPoint => SweepEnd::DeadPoint { omega },
-        PeriodError::Diverged => SweepEnd::Diverged {
-            omega,
-            steps_per_period: match integrator {
-                Integrator::Rk4 { .. } => samples,
-                Integrator::Adaptive { .. } => 0,
-            },
-        },
-        PeriodError::Failure(m) => SweepEnd::Failure {
-            message: format!("at Omega = {omega}: {m}"),
-        },
-    };
+    let ended = |e: PeriodError| e.ended(omega, integrator);
     let mut z = state.clone();
     let (periods, cycle, crossings) =
         settle_cycle(model, omega, &mut z, integrator, opts).map_err(ended)?;
@@ -955,6 +961,41 @@ pub fn settle<O: SweepModel>(
     check(model, &o)?;
     let mut state = start_state(model, &o)?;
     Ok(settle_at(model, omega, &mut state, &o))
+}
+
+/// The state one forcing period after z (q, dq/dtheta at phase 0) at frequency omega, with the
+/// integrator and limits of `opts` (its range is not used): one step of the Poincare map, for
+/// following quasi-periodic or subharmonic motions period by period.
+pub fn advance<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    z: &[f64],
+    opts: &SweepOptions,
+) -> Result<Result<Vec<f64>, SweepEnd>, SweepError> {
+    let o = SweepOptions {
+        omega_min: omega,
+        omega_max: 2.0 * omega,
+        omega_step: omega,
+        initial_state: Some(z.to_vec()),
+        ..opts.clone()
+    };
+    check(model, &o)?;
+    let integrator = match opts.integrator {
+        Integrator::Rk4 { steps_per_period } => Integrator::Rk4 {
+            steps_per_period: Some(rk4_steps(model, omega, steps_per_period)),
+        },
+        adaptive => adaptive,
+    };
+    Ok(
+        period(model, omega, z, integrator, opts.dead_point_margin, None)
+            .map(|(mut end, _, _)| {
+                if model.angular() {
+                    end[0] = wrapped(end[0]);
+                }
+                end
+            })
+            .map_err(|e| e.ended(omega, integrator)),
+    )
 }
 
 /// Runs a frequency sweep of `model` (any [`ForcedSystem`], or the crank angle: a

@@ -109,6 +109,7 @@ fn invalid_inputs_name_their_field() {
         ModelError::NotFinite { field, .. } | ModelError::OutOfRange { field, .. } => field,
         ModelError::BeyondDeadPoint { .. } => "dead point",
         ModelError::NeedsCrank { .. } => "inerter",
+        ModelError::System { .. } | ModelError::SingularMass { .. } => "system",
     };
     let g = CrankGeometry::new(0.015, 0.1, 0.1).unwrap();
     let cases: Vec<(Result<(), ModelError>, &str)> = vec![

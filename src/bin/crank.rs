@@ -74,66 +74,98 @@ enum Command {
     },
 }
 
-/// The isolator and the range (non-dimensional, eq 32); defaults are Fig. 15's.
+/// The isolator and the range (non-dimensional, eq 32); defaults are Fig. 15's. With
+/// `--system`, the flags --mu-in, --xi, --l-ratio, --xb0-ratio and --fe given set the system's
+/// parameters of those names.
 #[derive(Debug, clap::Args)]
 struct ModelArgs {
+    /// A mechanical network from a system file (e.g. studies/systems/isolator.toml) instead of
+    /// the isolator of the flags below.
+    #[arg(long)]
+    system: Option<PathBuf>,
     /// Inerter: crank, classic or none.
-    #[arg(long, value_enum, default_value = "crank")]
-    inerter: InerterArg,
-    /// Nominal inertance-to-mass ratio mu_in, in [0, 1e6].
-    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
-    mu_in: f64,
-    /// Damping ratio xi (>= 0).
-    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
-    xi: f64,
-    /// L = l / r (> 1).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
-    l_ratio: f64,
-    /// X_B0 = x_B0 / r, in (L - 1, L + 1).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
-    xb0_ratio: f64,
-    /// Force amplitude F_e = f_e / (k r) (> 0); with --excitation base, the base amplitude
-    /// U = u_g / r.
-    #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
-    fe: f64,
+    #[arg(long, value_enum)]
+    inerter: Option<InerterArg>,
+    /// Nominal inertance-to-mass ratio mu_in, in [0, 1e6] (default 0.5).
+    #[arg(long, allow_negative_numbers = true)]
+    mu_in: Option<f64>,
+    /// Damping ratio xi (>= 0; default 0.02).
+    #[arg(long, allow_negative_numbers = true)]
+    xi: Option<f64>,
+    /// L = l / r (> 1; default 10).
+    #[arg(long, allow_negative_numbers = true)]
+    l_ratio: Option<f64>,
+    /// X_B0 = x_B0 / r, in (L - 1, L + 1) (default 10).
+    #[arg(long, allow_negative_numbers = true)]
+    xb0_ratio: Option<f64>,
+    /// Force amplitude F_e = f_e / (k r) (> 0; default 0.05); with --excitation base, the base
+    /// amplitude U = u_g / r.
+    #[arg(long, allow_negative_numbers = true)]
+    fe: Option<f64>,
     /// What drives the isolator: a force on the mass, or harmonic base motion (TR is then the
     /// absolute displacement transmissibility).
-    #[arg(long, value_enum, default_value = "force")]
-    excitation: ExcitationArg,
+    #[arg(long, value_enum)]
+    excitation: Option<ExcitationArg>,
     /// Lower end of the Omega range, in [1e-3, 1e3).
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     omega_min: f64,
     /// Upper end of the Omega range, in (omega-min, 1e3].
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     omega_max: f64,
-    /// Stop this fraction of the crank radius before a dead point, in [0, 0.5).
+    /// Stop this fraction of the crank radius before a dead point, in [0, 0.5) (with a system:
+    /// this share of each crank's half-stroke).
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     dead_point_margin: f64,
 }
 
 impl ModelArgs {
-    fn spec(&self) -> FrcSpec {
-        FrcSpec {
+    fn spec(&self) -> Result<FrcSpec> {
+        let d = FrcSpec::default();
+        let named = [
+            ("mu_in", self.mu_in),
+            ("xi", self.xi),
+            ("l_ratio", self.l_ratio),
+            ("xb0_ratio", self.xb0_ratio),
+            ("fe", self.fe),
+        ];
+        let parameters = match &self.system {
+            Some(_) => {
+                if self.inerter.is_some() || self.excitation.is_some() {
+                    return Err(not_applicable(
+                        "--inerter / --excitation",
+                        "with --system (the system file says what it holds)",
+                    ));
+                }
+                named
+                    .iter()
+                    .filter_map(|(k, v)| v.map(|v| (k.to_string(), v)))
+                    .collect()
+            }
+            None => Default::default(),
+        };
+        Ok(FrcSpec {
             label: String::new(),
-            inerter: match self.inerter {
+            inerter: match self.inerter.unwrap_or(InerterArg::Crank) {
                 InerterArg::Crank => InerterChoice::Crank,
                 InerterArg::Classic => InerterChoice::Classic,
                 InerterArg::None => InerterChoice::None,
             },
-            mu_in: self.mu_in,
-            xi: self.xi,
-            l_ratio: self.l_ratio,
-            xb0_ratio: self.xb0_ratio,
-            fe: self.fe,
-            excitation: match self.excitation {
+            mu_in: self.mu_in.unwrap_or(d.mu_in),
+            xi: self.xi.unwrap_or(d.xi),
+            l_ratio: self.l_ratio.unwrap_or(d.l_ratio),
+            xb0_ratio: self.xb0_ratio.unwrap_or(d.xb0_ratio),
+            fe: self.fe.unwrap_or(d.fe),
+            excitation: match self.excitation.unwrap_or(ExcitationArg::Force) {
                 ExcitationArg::Force => frc::Excitation::Force,
                 ExcitationArg::Base => frc::Excitation::Base,
             },
             omega_min: self.omega_min,
             omega_max: self.omega_max,
             dead_point_margin: self.dead_point_margin,
-            ..FrcSpec::default()
-        }
+            system: self.system.clone().map(frc::SystemSource::Path),
+            parameters,
+            ..d
+        })
     }
 }
 
@@ -358,7 +390,7 @@ impl FrcArgs {
             coordinate: self.coordinate.into(),
             turns: self.turns.unwrap_or(0),
             cycle: self.cycle.unwrap_or(1),
-            ..self.model.spec()
+            ..self.model.spec()?
         })
     }
 }
@@ -484,7 +516,7 @@ fn frc_command(args: &FrcArgs, out: &Stdout) -> Result<()> {
 }
 
 fn sweep_command(args: &SweepArgs, out: &Stdout) -> Result<()> {
-    let model = args.model.spec();
+    let model = args.model.spec()?;
     let res = args.spec().run(&model)?;
     if let Some(dir) = &args.out {
         let mut set = OutputSet::new(dir);

@@ -33,6 +33,22 @@ pub enum ModelError {
         /// Upper end of the usable stroke (dead point x_B = l - r).
         upper: f64,
     },
+    /// A key of a system file is invalid.
+    #[error("`{key}` = {value} is outside the allowed range: {allowed}")]
+    System {
+        /// The key, with its place (`elements[2].k`).
+        key: String,
+        /// Its value as written.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// A node has no inertia (no mass and no inerter), so the mass matrix is singular.
+    #[error("node `{node}` has no inertia (no mass and no inerter at it): the mass matrix is singular; give it a mass or join it to an inerter")]
+    SingularMass {
+        /// The node(s).
+        node: String,
+    },
     /// A formulation that needs a crank inerter was asked of an isolator without one.
     #[error("{what} needs a crank inerter; this isolator has {has}")]
     NeedsCrank {

@@ -8,6 +8,7 @@ pub mod error;
 pub mod geometry;
 pub mod inerter;
 pub mod isolator;
+pub mod network;
 pub mod oscillator;
 pub mod system;
 

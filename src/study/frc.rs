@@ -10,11 +10,13 @@ use super::sweep::SweepSpec;
 use super::StudyError;
 use crate::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
 use crate::model::backbone::backbone_frequency;
+use crate::model::network::{Network, SystemSpec};
 use crate::model::{classic_transmissibility, NondimIsolator};
 use crate::numeric::Num;
 use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{EventKind, FrequencyResponse};
 use crate::sweep::{Direction, SweepResult};
+use std::collections::BTreeMap;
 
 /// Which inerter the isolator has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -171,6 +173,32 @@ pub struct FrcSpec {
     pub max_step: f64,
     /// Extra starting points, e.g. `[{ omega = 0.7, amplitude = 1.0 }]` for an upper branch.
     pub starts: Vec<StartPoint>,
+    /// A mechanical network instead of the isolator above: a system file's path (relative to
+    /// the working directory) or an inline `[system]` table ([`crate::model::network`]). The
+    /// isolator's own keys are then not used.
+    pub system: Option<SystemSource>,
+    /// Values for the system's named parameters (e.g. from `--mu-in`).
+    pub parameters: BTreeMap<String, f64>,
+}
+
+/// Where a system comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum SystemSource {
+    /// A system file.
+    Path(PathBuf),
+    /// An inline table.
+    Inline(Box<SystemSpec>),
+}
+
+impl SystemSource {
+    /// The system's spec.
+    pub fn spec(&self) -> Result<SystemSpec, StudyError> {
+        match self {
+            SystemSource::Path(p) => super::read_spec(p),
+            SystemSource::Inline(s) => Ok((**s).clone()),
+        }
+    }
 }
 
 impl Default for FrcSpec {
@@ -196,6 +224,8 @@ impl Default for FrcSpec {
             dead_point_margin: 0.01,
             max_step: 0.2,
             starts: Vec::new(),
+            system: None,
+            parameters: BTreeMap::new(),
         }
     }
 }
@@ -245,8 +275,41 @@ impl FrcSpec {
         .map_err(|source| StudyError::model(self.context(), source))
     }
 
+    /// The network of `system`, its parameters set (None for the isolator).
+    pub fn network(&self) -> Result<Option<Network>, StudyError> {
+        let Some(src) = &self.system else {
+            if let Some(k) = self.parameters.keys().next() {
+                return Err(StudyError::invalid(
+                    "parameters",
+                    format!("{{ {k} = ... }}"),
+                    "none without a `system` (parameters name a system's numbers)",
+                ));
+            }
+            return Ok(None);
+        };
+        let mut spec = src.spec()?;
+        let ctx = || format!("{} (its system)", self.context());
+        spec.set_parameters(&self.parameters)
+            .map_err(|e| StudyError::model(ctx(), e))?;
+        spec.build()
+            .map(Some)
+            .map_err(|e| StudyError::model(ctx(), e))
+    }
+
     /// Checks every key against what can give a meaningful answer, before any work.
     pub fn validate(&self) -> Result<(), StudyError> {
+        if self.network()?.is_some() {
+            check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
+            self.hb_options()?;
+            if self.coordinate != Coordinate::Y || self.turns != 0 || self.cycle != 1 {
+                return Err(StudyError::invalid(
+                    "coordinate",
+                    "\"phi\"",
+                    "\"y\" with a system (the crank angle is a one-node isolator's form)",
+                ));
+            }
+            return self.check_starts();
+        }
         let iso = self.isolator()?;
         check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
         if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 0.5) {
@@ -421,7 +484,6 @@ impl FrcSpec {
     /// Computes the frequency response (after [`FrcSpec::validate`]).
     pub fn run(&self) -> Result<FrequencyResponse, StudyError> {
         self.validate()?;
-        let iso = self.isolator()?;
         let req = FrcRequest {
             omega_min: self.omega_min,
             omega_max: self.omega_max,
@@ -429,6 +491,10 @@ impl FrcSpec {
             starts: self.starts.clone(),
         };
         let opts = self.hb_options()?;
+        if let Some(net) = self.network()? {
+            return self.solve(&net, &req, opts);
+        }
+        let iso = self.isolator()?;
         let ctx = self.context();
         if self.coordinate == Coordinate::Phi {
             let ca = crate::model::CrankAngleIsolator::new(&iso)
@@ -462,7 +528,7 @@ impl FrcSpec {
     }
 
     /// Runs the chosen method on any model.
-    fn solve<O: crate::model::ForcedOscillator>(
+    fn solve<O: crate::model::ForcedSystem>(
         &self,
         model: &O,
         req: &FrcRequest,

@@ -98,9 +98,8 @@ impl SweepSpec {
         }
     }
 
-    /// Checks the sweep and its isolator before any integration.
+    /// Checks the sweep and its isolator (or system) before any integration.
     pub fn validate(&self, model: &FrcSpec) -> Result<(), StudyError> {
-        let iso = model.isolator()?;
         check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
         let span = self.omega_max - self.omega_min;
         if !(self.omega_step > 0.0 && self.omega_step <= span) {
@@ -137,6 +136,20 @@ impl SweepSpec {
             }
             _ => {}
         }
+        let check = |e: sweep::SweepError| StudyError::solver(self.context(), e);
+        let opts = self.options(model);
+        opts.validate().map_err(check)?;
+        if let Some(net) = model.network()? {
+            if self.coordinate == Coordinate::Phi {
+                return Err(StudyError::invalid(
+                    "coordinate",
+                    "\"phi\"",
+                    "\"y\" with a system (the crank angle is a one-node isolator's form)",
+                ));
+            }
+            return sweep::check(&net, &opts).map_err(check);
+        }
+        let iso = model.isolator()?;
         if self.coordinate == Coordinate::Phi {
             let phi_ok = model.inerter == InerterChoice::Crank
                 && model.excitation == Excitation::Force
@@ -149,9 +162,6 @@ impl SweepSpec {
                 ));
             }
         }
-        let check = |e: sweep::SweepError| StudyError::solver(self.context(), e);
-        let opts = self.options(model);
-        opts.validate().map_err(check)?;
         // The model-dependent checks (a stable RK4 step, the rest position inside the margin).
         match (self.coordinate, model.excitation) {
             (Coordinate::Phi, _) => {
@@ -171,9 +181,12 @@ impl SweepSpec {
     /// Runs the sweep of the isolator `model` (after [`SweepSpec::validate`]).
     pub fn run(&self, model: &FrcSpec) -> Result<SweepResult, StudyError> {
         self.validate(model)?;
-        let iso = model.isolator()?;
         let opts = self.options(model);
         let err = |e: sweep::SweepError| StudyError::solver(self.context(), e);
+        if let Some(net) = model.network()? {
+            return sweep::sweep(&net, &opts).map_err(err);
+        }
+        let iso = model.isolator()?;
         let model_err = |source| StudyError::model(self.context(), source);
         match (self.coordinate, model.excitation) {
             (Coordinate::Phi, _) => {

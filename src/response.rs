@@ -21,6 +21,17 @@ pub enum CrankMotion {
     Turning,
 }
 
+impl CrankMotion {
+    /// The name used in files ("swinging", "over_dead_point", "turning").
+    pub fn name(self) -> &'static str {
+        match self {
+            CrankMotion::Swinging => "swinging",
+            CrankMotion::OverDeadPoint => "over_dead_point",
+            CrankMotion::Turning => "turning",
+        }
+    }
+}
+
 /// One periodic response at one frequency.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ResponsePoint {

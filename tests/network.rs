@@ -432,3 +432,78 @@ fn hb_at(net: &Network, x0: &[f64], omega: f64) -> Option<ResponsePoint> {
     crank_inerter::continuation::newton(&mut problem, &mut x, omega, &Default::default()).ok()?;
     Some(problem.outputs(&x, omega))
 }
+
+/// The curves of studies/tid.toml.
+fn tid_curves() -> Vec<crank_inerter::study::frc::FrcSpec> {
+    match crank_inerter::study::StudyFile::read(std::path::Path::new("studies/tid.toml")) {
+        Ok(crank_inerter::study::StudyFile::Systems(s)) => s.curves,
+        other => panic!("studies/tid.toml is a system_responses study: {other:?}"),
+    }
+}
+
+#[test]
+fn the_classic_tid_has_its_exact_complex_response() {
+    let curves = tid_curves();
+    let classic = curves.iter().find(|c| c.label == "classic TID").unwrap();
+    let net = classic.network().unwrap().unwrap();
+    assert_eq!(net.dofs(), 2, "primary and the massless device node");
+    let r = classic.run().unwrap();
+    // By hand: z = k_d + i w c_d, X = F / (1 - w^2 + 0.02 i w + z - z^2 / (z - b w^2)),
+    // D = z X / (z - b w^2).
+    let (kd, cd, b, f) = (0.0826446, 0.0305191, 0.1, 0.05);
+    type C = (f64, f64);
+    let mul = |p: C, q: C| (p.0 * q.0 - p.1 * q.1, p.0 * q.1 + p.1 * q.0);
+    let div = |p: C, q: C| {
+        let d = q.0 * q.0 + q.1 * q.1;
+        ((p.0 * q.0 + p.1 * q.1) / d, (p.1 * q.0 - p.0 * q.1) / d)
+    };
+    let mut checked = 0;
+    for p in r.branches.iter().flat_map(|b| &b.points) {
+        let w = p.omega;
+        let z = (kd, w * cd);
+        let s = (kd - b * w * w, w * cd);
+        let zz = div(mul(z, z), s);
+        let den = (1.0 - w * w + z.0 - zz.0, 0.02 * w + z.1 - zz.1);
+        let x = div((f, 0.0), den);
+        let d = div(mul(z, x), s);
+        let (xa, da) = (x.0.hypot(x.1), d.0.hypot(d.1));
+        assert!((p.amplitude(0) - xa).abs() < 1e-10 * xa, "primary at {w}");
+        assert!((p.amplitude(1) - da).abs() < 1e-10 * da, "device at {w}");
+        assert!(p.stable);
+        checked += 1;
+    }
+    assert!(checked > 15, "{checked} points");
+}
+
+#[test]
+fn a_crank_tid_at_small_stroke_is_the_classic_tid() {
+    // The crank's inertance I a(u) equals I a(0) = b at u = 0, so as the forcing goes to zero
+    // its response tends to the classic TID's (the first harmonics' relative difference of order
+    // stroke^2).
+    let curves = tid_curves();
+    let pick = |label: &str| curves.iter().find(|c| c.label.starts_with(label)).unwrap();
+    let mut crank = pick("crank TID").clone();
+    let mut classic = pick("classic TID").clone();
+    let mut worst = [0.0f64; 2];
+    for (i, force) in [1e-3, 1e-4].into_iter().enumerate() {
+        for c in [&mut crank, &mut classic] {
+            c.parameters.insert("force".into(), force);
+        }
+        let (a, b) = (
+            crank.network().unwrap().unwrap(),
+            classic.network().unwrap().unwrap(),
+        );
+        for omega in [0.8, 0.9, 1.0, 1.1] {
+            let (pa, pb) = (hb_at(&a, &[], omega), hb_at(&b, &[], omega));
+            let (pa, pb) = (pa.unwrap(), pb.unwrap());
+            // The first harmonic (the peak also sees the crank's quadratic offset, of order
+            // stroke^2 against an amplitude of order stroke: first order in the forcing).
+            let h1 = |p: &ResponsePoint| p.state[1].hypot(p.state[2]);
+            let rel = (h1(&pa) - h1(&pb)).abs() / h1(&pb);
+            worst[i] = worst[i].max(rel);
+        }
+    }
+    assert!(worst[1] < 1e-4, "{worst:?}");
+    // Quadratic in the stroke: ten times less forcing, about a hundred times closer.
+    assert!(worst[0] / worst[1] > 50.0, "{worst:?}");
+}

@@ -145,20 +145,32 @@ fn centroid(u: &[c64], dofs: usize, h: usize) -> f64 {
     }
 }
 
-/// The `want` exponents: each candidate moved to its most symmetric copy lambda + i s Omega
-/// (s the nearest whole number to its eigenvector's centroid), copies of one exponent kept
-/// once, the most symmetric first.
+/// The `want` exponents, from the candidates whose eigenvectors are most symmetric about
+/// harmonic 0 (centroid nearest 0, to a hundredth of a harmonic) and, among equally symmetric
+/// ones, nearest the real axis (the fundamental strip |Im| <= Omega / 2): copies of one
+/// exponent are kept once. Each is reported as its most symmetric copy lambda + i s Omega (s
+/// the whole number nearest its centroid); the multiplier is the same for every copy.
+///
+/// The tie-break matters when H is small: at H = 1 a symmetric oscillator's perturbations of
+/// harmonic 0 and of harmonic 1 decouple and both have centroid exactly 0, but only the
+/// harmonic-1 exponents are the HB approximation's own (one of them is 0 exactly where the HB
+/// Jacobian is singular, at its folds); the harmonic-0 ones are truncated copies whose partner
+/// harmonic 2 is missing.
 fn select(m: &HillMatrices, candidates: &[Candidate], want: usize) -> Vec<c64> {
-    let mut moved: Vec<(c64, f64)> = candidates
+    let mut moved: Vec<(c64, (i64, f64))> = candidates
         .iter()
         .filter(|c| c.lambda.re.is_finite() && c.lambda.im.is_finite())
         .map(|c| {
             let cen = centroid(&c.u, m.dofs, m.harmonics);
             let s = cen.round();
-            (c.lambda + c64::new(0.0, s * m.omega), (cen - s).abs())
+            let symmetry = (100.0 * cen.abs()).round() as i64;
+            (
+                c.lambda + c64::new(0.0, s * m.omega),
+                (symmetry, c.lambda.im.abs()),
+            )
         })
         .collect();
-    moved.sort_by(|a, b| a.1.total_cmp(&b.1));
+    moved.sort_by(|a, b| a.1 .0.cmp(&b.1 .0).then(a.1 .1.total_cmp(&b.1 .1)));
     let mut out: Vec<c64> = Vec::new();
     let scale = m.omega.max(1e-300);
     for (l, _) in moved {
@@ -250,7 +262,7 @@ fn arnoldi_nearest(m: &HillMatrices, k: usize) -> Option<Vec<Candidate>> {
         .collect();
     let matvec = |a: &[f64], x: &[f64], out: &mut [f64]| {
         for (o, row) in out.iter_mut().zip(a.chunks_exact(n)) {
-            *o = row.iter().zip(x).map(|(p, q)| p * q).sum();
+            *o = dot(row, x);
         }
     };
     // w = (A - sigma B)^-1 B v, v = [v1; v2], B v = [v1; J2 v2]:
@@ -360,12 +372,30 @@ fn hessenberg_vector(h: &Mat<f64>, theta: c64) -> Option<Vec<c64>> {
 /// `steps` Arnoldi steps of the operator from a fixed start vector: the orthonormal basis, the
 /// square Hessenberg matrix and the last subdiagonal entry beta (fewer steps, beta = 0, if the
 /// Krylov space closes).
+/// x . y with four partial sums, so that the compiler can vectorise it.
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
+    let tail: f64 = xc
+        .remainder()
+        .iter()
+        .zip(yc.remainder())
+        .map(|(a, b)| a * b)
+        .sum();
+    for (a, b) in xc.zip(yc) {
+        for l in 0..4 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
 fn arnoldi(
     apply: &mut impl FnMut(&[f64], &mut [f64]),
     dim: usize,
     steps: usize,
 ) -> Option<(Vec<Vec<f64>>, Mat<f64>, f64)> {
-    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let norm = |v: &[f64]| dot(v, v).sqrt();
     // A start with weight on every unknown (deterministic).
     let mut v0: Vec<f64> = (0..dim)
         .map(|i| 1.0 + 0.37 * ((i * 7919) % 101) as f64 / 101.0)
@@ -383,7 +413,7 @@ fn arnoldi(
         // Classical Gram-Schmidt, twice.
         for _ in 0..2 {
             for (i, b) in basis.iter().enumerate() {
-                let c: f64 = b.iter().zip(&w).map(|(x, y)| x * y).sum();
+                let c = dot(b, &w);
                 h[(i, j)] += c;
                 w.iter_mut().zip(b).for_each(|(x, y)| *x -= c * y);
             }

@@ -23,6 +23,6 @@ pub use oscillator::{
     Partials,
 };
 pub use system::{
-    AccelerationWork, ForcedSystem, Forcing, LimitSpec, LinearPart, NonlinearTerms, OutputSpec,
-    Signal, Statistic,
+    natural_frequencies, rest_linearisation, AccelerationWork, ForcedSystem, Forcing, LimitSpec,
+    LinearPart, NonlinearTerms, OutputSpec, Signal, Statistic,
 };

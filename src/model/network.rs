@@ -33,7 +33,7 @@ use super::system::{
 
 /// A number in a system file: a value, the name of one of the system's parameters, or a
 /// parameter times a factor.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum Value {
     /// A number.
@@ -47,6 +47,49 @@ pub enum Value {
         /// The factor.
         factor: f64,
     },
+}
+
+/// The `{ parameter, factor }` form of a [`Value`].
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScaledValue {
+    parameter: String,
+    factor: f64,
+}
+
+impl<'de> Deserialize<'de> for Value {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = Value;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str(
+                    "a number, a parameter's name or { parameter = \"name\", factor = number }",
+                )
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Value, E> {
+                Ok(Value::Number(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Value, E> {
+                Ok(Value::Number(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Value, E> {
+                Ok(Value::Number(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Value, E> {
+                Ok(Value::Parameter(v.to_owned()))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<Value, A::Error> {
+                let s =
+                    ScaledValue::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                Ok(Value::Scaled {
+                    parameter: s.parameter,
+                    factor: s.factor,
+                })
+            }
+        }
+        d.deserialize_any(Visit)
+    }
 }
 
 /// Units of a system file.
@@ -279,6 +322,27 @@ pub struct SystemSpec {
     pub outputs: Vec<OutputRequest>,
 }
 
+/// Nodes, elements and outputs added to a system: a device on a structure, so that one
+/// structure's file serves the variants of a study (with a crank inerter, a classic one, none).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SystemAddition {
+    /// Nodes added after the system's own.
+    pub nodes: Vec<NodeSpec>,
+    /// Elements added after the system's own.
+    pub elements: Vec<ElementSpec>,
+    /// Outputs added after the system's own (the default transmissibility, if the system
+    /// declares none, is kept first).
+    pub outputs: Vec<OutputRequest>,
+}
+
+impl SystemAddition {
+    /// Whether it adds nothing.
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty() && self.elements.is_empty() && self.outputs.is_empty()
+    }
+}
+
 /// The scales of a system's internal units: mass, frequency (rad/s per unit of Omega) and
 /// length; 1 for a non-dimensional system.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -459,6 +523,29 @@ impl SystemSpec {
     /// Builds the network, checking every key.
     pub fn build(&self) -> Result<Network, ModelError> {
         Builder::new(self)?.build()
+    }
+
+    /// The system with `add`'s nodes, elements and outputs appended.
+    pub fn extend(&mut self, add: &SystemAddition) {
+        if self.outputs.is_empty() && !add.outputs.is_empty() {
+            self.outputs.push(self.default_output());
+        }
+        self.nodes.extend(add.nodes.iter().cloned());
+        self.elements.extend(add.elements.iter().cloned());
+        self.outputs.extend(add.outputs.iter().cloned());
+    }
+
+    /// The output of a system that declares none: its transmissibility (of the first node's
+    /// displacement under base excitation).
+    fn default_output(&self) -> OutputRequest {
+        OutputRequest::Transmissibility {
+            name: "tr_peak".into(),
+            node: match &self.excitation {
+                ExcitationSpec::Base { .. } => self.nodes.first().map(|n| n.name.clone()),
+                ExcitationSpec::Force { .. } => None,
+            },
+            statistic: StatisticChoice::Peak,
+        }
     }
 }
 
@@ -859,14 +946,7 @@ impl<'s> Builder<'s> {
     /// The requested outputs as signals (default: the transmissibility), in SI for an SI system.
     fn outputs(&self, net: &Network, built: &[Built]) -> Result<Vec<OutputSpec>, ModelError> {
         let requests = if self.spec.outputs.is_empty() {
-            vec![OutputRequest::Transmissibility {
-                name: "tr_peak".into(),
-                node: match &self.spec.excitation {
-                    ExcitationSpec::Base { .. } => Some(self.names[0].clone()),
-                    ExcitationSpec::Force { .. } => None,
-                },
-                statistic: StatisticChoice::Peak,
-            }]
+            vec![self.spec.default_output()]
         } else {
             self.spec.outputs.clone()
         };

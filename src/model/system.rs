@@ -279,15 +279,62 @@ pub trait ForcedSystem: Send + Sync {
     }
 }
 
+/// The system linearised about rest (q = q' = q'' = 0): its linear part plus the nonlinear
+/// elements' partials there (for an inerter, its inertance at the rest position).
+pub fn rest_linearisation<S: ForcedSystem + ?Sized>(model: &S) -> LinearPart {
+    let n = model.dofs();
+    let mut lin = model.linear();
+    let mut t = NonlinearTerms::new(n);
+    let zero = vec![0.0; n];
+    model.nonlinear(&zero, &zero, &zero, &mut t);
+    for e in 0..n * n {
+        lin.mass[e] += t.da[e];
+        lin.damping[e] += t.dv[e];
+        lin.stiffness[e] += t.dq[e];
+    }
+    lin
+}
+
+/// The undamped natural frequencies of the system linearised about rest, ascending: the
+/// square roots of the eigenvalues of K x = w^2 M x (by the Cholesky factor of M and faer's
+/// symmetric eigenvalues). None if the mass matrix is not positive definite; a negative
+/// eigenvalue (an unstable rest) gives NaN.
+pub fn natural_frequencies<S: ForcedSystem + ?Sized>(model: &S) -> Option<Vec<f64>> {
+    let lin = rest_linearisation(model);
+    let n = lin.n;
+    let sym = |v: &[f64]| faer::Mat::from_fn(n, n, |i, j| 0.5 * (v[i * n + j] + v[j * n + i]));
+    let chol = sym(&lin.mass).llt(faer::Side::Lower).ok()?;
+    let l = chol.L();
+    // A = L^-1 K L^-T by forward substitution on the columns, twice (K is symmetric).
+    let forward = |b: &faer::Mat<f64>| {
+        let mut x = b.clone();
+        for c in 0..n {
+            for i in 0..n {
+                let s: f64 = (0..i).map(|k| l[(i, k)] * x[(k, c)]).sum();
+                x[(i, c)] = (x[(i, c)] - s) / l[(i, i)];
+            }
+        }
+        x
+    };
+    let x = forward(&sym(&lin.stiffness));
+    let a = forward(&x.transpose().to_owned());
+    let lambda = sym_values(&a)?;
+    Some(lambda.into_iter().map(f64::sqrt).collect())
+}
+
+/// The eigenvalues of a (numerically) symmetric matrix, ascending.
+fn sym_values(a: &faer::Mat<f64>) -> Option<Vec<f64>> {
+    let n = a.nrows();
+    let s = faer::Mat::from_fn(n, n, |i, j| 0.5 * (a[(i, j)] + a[(j, i)]));
+    s.self_adjoint_eigenvalues(faer::Side::Lower).ok()
+}
+
 /// The steady response of the system linearised about rest (q = q' = q'' = 0, its nonlinear
 /// partials there included) at frequency omega: per degree of freedom (a, b) of
 /// q = a cos(theta) + b sin(theta). A first guess for continuation at small amplitude.
 pub fn linear_response<S: ForcedSystem + ?Sized>(model: &S, omega: f64) -> Vec<(f64, f64)> {
     let n = model.dofs();
-    let lin = model.linear();
-    let mut t = NonlinearTerms::new(n);
-    let zero = vec![0.0; n];
-    model.nonlinear(&zero, &zero, &zero, &mut t);
+    let lin = rest_linearisation(model);
     let mut f = Forcing::zeros(n);
     model.forcing(omega, &mut f);
     // (K_e - Omega^2 M_e + i Omega C_e) X = f_c - i f_s with q = Re(X e^(i theta)), X = a - i b,
@@ -298,8 +345,8 @@ pub fn linear_response<S: ForcedSystem + ?Sized>(model: &S, omega: f64) -> Vec<(
     for i in 0..n {
         for j in 0..n {
             let e = i * n + j;
-            let re = lin.stiffness[e] + t.dq[e] - w2 * (lin.mass[e] + t.da[e]);
-            let im = omega * (lin.damping[e] + t.dv[e]);
+            let re = lin.stiffness[e] - w2 * lin.mass[e];
+            let im = omega * lin.damping[e];
             m[i * dim + j] = re;
             m[i * dim + n + j] = -im;
             m[(n + i) * dim + j] = im;

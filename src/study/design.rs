@@ -609,7 +609,7 @@ fn tr_lines(resp: &FrequencyResponse, hz: f64) -> Vec<Vec<(f64, f64, bool)>> {
 fn add_response(panel: &mut Panel, resp: &FrequencyResponse, hz: f64, colour: usize, label: &str) {
     let mut labelled = false;
     for line in tr_lines(resp, hz) {
-        for (stable, run) in super::frc::runs(&line) {
+        for (stable, run) in super::draw::runs(&line) {
             let style = if stable {
                 LineStyle::Solid
             } else {
@@ -720,7 +720,7 @@ fn frc_figure(
         ),
     ];
     for (i, t) in crank.turning.iter().enumerate() {
-        for (stable, run) in super::frc::runs(&t.curve) {
+        for (stable, run) in super::draw::runs(&t.curve) {
             let label = (i == 0 && stable).then_some("optimum, turning crank (HB in phi)");
             let style = if stable {
                 LineStyle::Solid

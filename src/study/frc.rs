@@ -10,11 +10,11 @@ use super::sweep::SweepSpec;
 use super::StudyError;
 use crate::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
 use crate::model::backbone::backbone_frequency;
-use crate::model::network::{Network, SystemSpec};
+use crate::model::network::{Network, SystemAddition, SystemSpec};
 use crate::model::{classic_transmissibility, NondimIsolator};
 use crate::numeric::Num;
 use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
-use crate::response::{EventKind, FrequencyResponse};
+use crate::response::FrequencyResponse;
 use crate::sweep::{Direction, SweepResult};
 use std::collections::BTreeMap;
 
@@ -179,16 +179,42 @@ pub struct FrcSpec {
     pub system: Option<SystemSource>,
     /// Values for the system's named parameters (e.g. from `--mu-in`).
     pub parameters: BTreeMap<String, f64>,
+    /// Nodes, elements and outputs added to the system (a device on a structure).
+    pub add: SystemAddition,
 }
 
-/// Where a system comes from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Where a system comes from: a path (a string) or an inline table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum SystemSource {
     /// A system file.
     Path(PathBuf),
     /// An inline table.
     Inline(Box<SystemSpec>),
+}
+
+impl<'de> Deserialize<'de> for SystemSource {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = SystemSource;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a system file's path (a string) or a system table")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<SystemSource, E> {
+                Ok(SystemSource::Path(PathBuf::from(v)))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<SystemSource, A::Error> {
+                let spec =
+                    SystemSpec::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                Ok(SystemSource::Inline(Box::new(spec)))
+            }
+        }
+        d.deserialize_any(Visit)
+    }
 }
 
 impl SystemSource {
@@ -226,6 +252,7 @@ impl Default for FrcSpec {
             starts: Vec::new(),
             system: None,
             parameters: BTreeMap::new(),
+            add: SystemAddition::default(),
         }
     }
 }
@@ -285,9 +312,17 @@ impl FrcSpec {
                     "none without a `system` (parameters name a system's numbers)",
                 ));
             }
+            if !self.add.is_empty() {
+                return Err(StudyError::invalid(
+                    "add",
+                    "{ ... }",
+                    "none without a `system` (it adds to a system's nodes and elements)",
+                ));
+            }
             return Ok(None);
         };
         let mut spec = src.spec()?;
+        spec.extend(&self.add);
         let ctx = || format!("{} (its system)", self.context());
         spec.set_parameters(&self.parameters)
             .map_err(|e| StudyError::model(ctx(), e))?;
@@ -550,53 +585,6 @@ impl FrcSpec {
     }
 }
 
-/// One CSV row per point of a frequency response.
-#[derive(Debug, Clone, Serialize)]
-pub struct CsvRow {
-    /// Branch index.
-    pub branch: usize,
-    /// Frequency.
-    pub omega: f64,
-    /// Peak TR.
-    pub tr_peak: f64,
-    /// First-harmonic TR.
-    pub tr_h1: f64,
-    /// Largest y.
-    pub y_max: f64,
-    /// Smallest y.
-    pub y_min: f64,
-    /// Stability.
-    pub stable: bool,
-    /// Peak inerter force.
-    pub inerter_force_peak: f64,
-    /// Harmonics.
-    pub harmonics: usize,
-    /// Crank-angle solvers: swinging, over_dead_point or turning (empty for Y).
-    pub motion: Option<crate::response::CrankMotion>,
-}
-
-/// The CSV rows of a response.
-pub fn csv_rows(resp: &FrequencyResponse) -> Vec<CsvRow> {
-    resp.branches
-        .iter()
-        .enumerate()
-        .flat_map(|(i, b)| {
-            b.points.iter().map(move |p| CsvRow {
-                branch: i,
-                omega: p.omega,
-                tr_peak: p.output(crate::model::isolator_outputs::TR_PEAK),
-                tr_h1: p.output(crate::model::isolator_outputs::TR_H1),
-                y_max: p.y_max(),
-                y_min: p.y_min(),
-                stable: p.stable,
-                inerter_force_peak: p.output(crate::model::isolator_outputs::INERTER_FORCE),
-                harmonics: p.harmonics,
-                motion: p.motion,
-            })
-        })
-        .collect()
-}
-
 /// Adds `<dir>/<stem>.csv` (every point) and `<dir>/<stem>_summary.json` to a set.
 pub fn add_response(
     set: &mut OutputSet,
@@ -611,7 +599,10 @@ pub fn add_response(
             format!("{dir}/{f}")
         }
     };
-    set.csv(join(format!("{stem}.csv")), &csv_rows(resp))?;
+    set.table(
+        join(format!("{stem}.csv")),
+        &super::table::response_table(resp),
+    )?;
     set.json(join(format!("{stem}_summary.json")), &resp.summary())
 }
 
@@ -803,32 +794,7 @@ pub(crate) fn slug(s: &str) -> String {
         .collect()
 }
 
-/// Splits a branch into runs of equal stability: (stable, points).
-pub(crate) fn runs(points: &[(f64, f64, bool)]) -> Vec<(bool, Vec<(f64, f64)>)> {
-    let mut out: Vec<(bool, Vec<(f64, f64)>)> = Vec::new();
-    for &(x, y, s) in points {
-        match out.last_mut() {
-            Some((st, pts)) if *st == s => pts.push((x, y)),
-            Some((_, pts)) => {
-                let joint = *pts.last().unwrap_or(&(x, y));
-                out.push((s, vec![joint, (x, y)]));
-            }
-            None => out.push((s, vec![(x, y)])),
-        }
-    }
-    out
-}
-
-fn marker_kind(k: EventKind) -> MarkerKind {
-    match k {
-        EventKind::Fold => MarkerKind::Fold,
-        EventKind::PeriodDoubling => MarkerKind::PeriodDoubling,
-        EventKind::NeimarkSacker => MarkerKind::NeimarkSacker,
-        EventKind::BranchPoint => MarkerKind::BranchPoint,
-        EventKind::DeadPoint => MarkerKind::DeadPoint,
-        EventKind::StabilityChange => MarkerKind::Point,
-    }
-}
+use super::draw::runs;
 
 fn fig15_figure(
     spec: &Fig15Spec,
@@ -874,53 +840,11 @@ fn fig15_figure(
     full.legend = LegendPosition::UpperRight;
     zoom.legend = LegendPosition::UpperRight;
     for (ci, (c, r)) in spec.curves.iter().zip(responses).enumerate() {
-        let mut labelled_solid = false;
-        let mut labelled_dashed = false;
-        for b in &r.branches {
-            let pts: Vec<(f64, f64, bool)> = b
-                .points
-                .iter()
-                .map(|p| {
-                    (
-                        p.omega,
-                        p.output(crate::model::isolator_outputs::TR_PEAK),
-                        p.stable,
-                    )
-                })
-                .collect();
-            for (stable, run) in runs(&pts) {
-                let style = if stable {
-                    LineStyle::Solid
-                } else {
-                    LineStyle::Dashed
-                };
-                let label = if stable && !labelled_solid {
-                    labelled_solid = true;
-                    Some(c.label.clone())
-                } else if !stable && !labelled_dashed {
-                    labelled_dashed = true;
-                    Some(format!("{} (unstable)", c.label))
-                } else {
-                    None
-                };
-                full.add_line(label.as_deref(), ci, style, run.clone());
-                zoom.add_line(label.as_deref(), ci, style, run);
-            }
-            for e in &b.events {
-                let m = Marker {
-                    at: (
-                        e.omega,
-                        e.point.output(crate::model::isolator_outputs::TR_PEAK),
-                    ),
-                    kind: marker_kind(e.kind),
-                    colour: ci,
-                };
-                full.markers.push(m.clone());
-                if e.omega >= spec.zoom[0] && e.omega <= spec.zoom[1] {
-                    zoom.markers.push(m);
-                }
-            }
-        }
+        let tr = |p: &crate::response::ResponsePoint| {
+            Some(p.output(crate::model::isolator_outputs::TR_PEAK))
+        };
+        super::draw::branches(&mut full, r, ci, &c.label, &tr);
+        super::draw::branches(&mut zoom, r, ci, &c.label, &tr);
     }
     // Sweeps: their steady responses joined in sweep order (a jump is a vertical segment), and a
     // square where a sweep ran into the dead-point margin.

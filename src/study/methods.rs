@@ -176,7 +176,7 @@ fn methods_figure(
                 )
             })
             .collect();
-        for (stable, run) in super::frc::runs(&pts) {
+        for (stable, run) in super::draw::runs(&pts) {
             let i = usize::from(!stable);
             let label = first[i].then_some(if stable { "HB, stable" } else { "HB, unstable" });
             first[i] = false;

@@ -4,11 +4,14 @@ pub mod bifurcation;
 pub mod crank_check;
 pub mod design;
 pub mod design_space;
+pub mod draw;
 pub mod frc;
 pub mod loops;
 pub mod methods;
 pub mod output;
 pub mod sweep;
+pub mod systems;
+pub mod table;
 pub mod table2;
 
 use std::path::{Path, PathBuf};
@@ -224,6 +227,8 @@ pub enum StudyFile {
     DesignSpace(design_space::DesignSpaceSpec, PathBuf),
     /// Two-parameter bifurcation map.
     Bifurcation(bifurcation::BifurcationSpec),
+    /// Frequency responses of mechanical networks, one panel per quantity.
+    Systems(systems::SystemsSpec),
 }
 
 /// Just the `kind` key of a study file.
@@ -233,13 +238,14 @@ struct KindOnly {
 }
 
 /// The kinds `crank study` runs.
-pub const KINDS: [&str; 6] = [
+pub const KINDS: [&str; 7] = [
     "frequency_responses",
     "methods",
     "work_precision",
     "design",
     "design_space",
     "bifurcation_map",
+    "system_responses",
 ];
 
 /// The `kind` of a study file's text (None if it has none).
@@ -276,6 +282,7 @@ impl StudyFile {
             Some("work_precision") => StudyFile::WorkPrecision(parse_spec(&text, path)?),
             Some("design") => StudyFile::Design(Box::new(parse_spec(&text, path)?)),
             Some("bifurcation_map") => StudyFile::Bifurcation(parse_spec(&text, path)?),
+            Some("system_responses") => StudyFile::Systems(parse_spec(&text, path)?),
             Some("design_space") => {
                 StudyFile::DesignSpace(parse_spec(&text, path)?, path.to_owned())
             }
@@ -320,6 +327,7 @@ impl StudyFile {
             StudyFile::Design(s) => s.validate(),
             StudyFile::DesignSpace(s, path) => s.resolve(path).map(|_| ()),
             StudyFile::Bifurcation(s) => s.validate(),
+            StudyFile::Systems(s) => s.validate(),
         }
     }
 
@@ -335,6 +343,7 @@ impl StudyFile {
                 design_space::run_design_space(s, path, out, design_space::SpaceMode::All, tick)
             }
             StudyFile::Bifurcation(s) => bifurcation::run(s, out),
+            StudyFile::Systems(s) => systems::run(s, out),
         }
     }
 

@@ -11,6 +11,7 @@ use std::fs::OpenOptions;
 use std::io::Write;
 use std::path::{Component, Path, PathBuf};
 
+use super::table::Table;
 use super::StudyError;
 use crate::plot::{render, Figure};
 
@@ -127,6 +128,23 @@ impl OutputSet {
         let mut w = csv::Writer::from_writer(Vec::new());
         for r in rows {
             w.serialize(r).map_err(|e| encode(EncodeError::Csv(e)))?;
+        }
+        let bytes = w
+            .into_inner()
+            .map_err(|e| encode(EncodeError::Io(e.into_error())))?;
+        self.add(rel, bytes)
+    }
+
+    /// Adds a table as CSV.
+    pub fn table(&mut self, rel: impl AsRef<Path>, table: &Table) -> Result<(), StudyError> {
+        let rel = rel.as_ref();
+        let encode = |source| StudyError::Encode {
+            path: rel.to_owned(),
+            source: Box::new(source),
+        };
+        let mut w = csv::Writer::from_writer(Vec::new());
+        for r in std::iter::once(&table.header).chain(&table.rows) {
+            w.write_record(r).map_err(|e| encode(EncodeError::Csv(e)))?;
         }
         let bytes = w
             .into_inner()

@@ -1,0 +1,268 @@
+//! Stability by Hill's method against independent truth: the closed-form single-harmonic Duffing
+//! folds (at H = 1 the approximation changes stability there and nowhere else), the exact
+//! Floquet exponents of the linear oscillator, and the monodromy at converged H on Fig. 15 in
+//! both coordinates.
+
+use crank_inerter::hb::{self, phi, FrcRequest, Harmonics, HbOptions, StabilityMethod};
+use crank_inerter::model::{CrankAngleIsolator, Duffing, Linear, NondimIsolator};
+use crank_inerter::periodic::{harmonic_balance, StartPoint};
+use crank_inerter::response::{EventKind, FrequencyResponse};
+
+fn request(lo: f64, hi: f64) -> FrcRequest {
+    FrcRequest {
+        omega_min: lo,
+        omega_max: hi,
+        dead_point_margin: 0.01,
+        starts: Vec::new(),
+    }
+}
+
+fn options(h: Harmonics, stability: StabilityMethod) -> HbOptions {
+    HbOptions {
+        harmonics: h,
+        stability,
+        ..HbOptions::default()
+    }
+}
+
+/// The single-harmonic fold (A^2 = p, Omega^2 = s) nearest a guess, by Newton on
+/// G = p [(k - s)^2 + 4 xi^2 s] - F^2 = 0 and dG/dp = 0, k = 1 + 3 alpha p / 4.
+fn closed_form_fold(d: &Duffing, amp: f64, omega: f64) -> f64 {
+    let (a, x2) = (d.alpha, 4.0 * d.xi * d.xi);
+    let (mut p, mut s) = (amp * amp, omega * omega);
+    for _ in 0..60 {
+        let u = 1.0 + 0.75 * a * p - s;
+        let g = p * (u * u + x2 * s) - d.forcing * d.forcing;
+        let gp = u * u + x2 * s + 1.5 * a * p * u;
+        let (g_p, g_s) = (gp, p * (-2.0 * u + x2));
+        let (gp_p, gp_s) = (3.0 * a * u + 1.125 * a * a * p, -2.0 * u + x2 - 1.5 * a * p);
+        let det = g_p * gp_s - g_s * gp_p;
+        let dp = (g * gp_s - g_s * gp) / det;
+        let ds = (g_p * gp - gp_p * g) / det;
+        p -= dp;
+        s -= ds;
+        if dp.abs() < 1e-16 * p.abs() && ds.abs() < 1e-16 * s {
+            break;
+        }
+    }
+    s.sqrt()
+}
+
+/// Checks that every change of stability between neighbouring points of a branch is a fold
+/// located between them, and returns the fold frequencies.
+fn stability_changes_only_at_folds(r: &FrequencyResponse) -> Vec<f64> {
+    let mut folds = Vec::new();
+    for b in &r.branches {
+        for e in &b.events {
+            assert_eq!(
+                e.kind,
+                EventKind::Fold,
+                "event {:?} at Omega {} that the single-harmonic theory does not have",
+                e.kind,
+                e.omega
+            );
+            folds.push(e.omega);
+        }
+        for (i, w) in b.points.windows(2).enumerate() {
+            if w[0].stable != w[1].stable {
+                assert!(
+                    b.events.iter().any(|e| e.after == i),
+                    "stability changes between Omega {} and {} with no fold there",
+                    w[0].omega,
+                    w[1].omega
+                );
+            }
+        }
+    }
+    folds
+}
+
+fn duffing_h1_changes_stability_at_its_closed_form_folds(d: Duffing, lo: f64, hi: f64) {
+    let r = harmonic_balance(
+        &d,
+        &request(lo, hi),
+        &options(Harmonics::Fixed(1), StabilityMethod::Hill),
+    )
+    .unwrap();
+    let folds = stability_changes_only_at_folds(&r);
+    assert_eq!(folds.len(), 2, "two folds, found {folds:?}");
+    for e in r.branches.iter().flat_map(|b| &b.events) {
+        let exact = closed_form_fold(&d, e.point.y_max(), e.omega);
+        assert!(
+            (e.omega - exact).abs() < 1e-9,
+            "fold {} vs closed form {exact}",
+            e.omega
+        );
+    }
+    // The middle (saddle) branch is unstable throughout, the other two stable: the flags flip
+    // at both folds, so a branch traced through both has exactly two changes.
+    let flips: usize = r
+        .branches
+        .iter()
+        .map(|b| {
+            b.points
+                .windows(2)
+                .filter(|w| w[0].stable != w[1].stable)
+                .count()
+        })
+        .sum();
+    assert_eq!(flips, 2);
+}
+
+#[test]
+fn duffing_at_h1_changes_stability_only_at_the_closed_form_folds() {
+    let d = Duffing {
+        xi: 0.025,
+        alpha: 0.1,
+        forcing: 0.18,
+    };
+    duffing_h1_changes_stability_at_its_closed_form_folds(d, 0.5, 1.6);
+    let exact = [
+        closed_form_fold(&d, 1.08, 1.1155859),
+        closed_form_fold(&d, 2.84, 1.2675370),
+    ];
+    assert!((exact[0] - 1.1155859).abs() < 1e-7 && (exact[1] - 1.2675370).abs() < 1e-7);
+}
+
+#[test]
+fn lightly_damped_strong_duffing_at_h1_changes_stability_only_at_its_folds() {
+    let d = Duffing {
+        xi: 0.005,
+        alpha: 1.0,
+        forcing: 0.01,
+    };
+    duffing_h1_changes_stability_at_its_closed_form_folds(d, 0.5, 1.6);
+}
+
+#[test]
+fn monodromy_along_a_truncated_orbit_reports_a_change_the_approximation_does_not_have() {
+    // The reason for Hill's method: at H = 1 the RK4 monodromy integrates the variational
+    // equation along an orbit that is not a solution and reports a spurious change near 1.2389.
+    let d = Duffing {
+        xi: 0.025,
+        alpha: 0.1,
+        forcing: 0.18,
+    };
+    let r = harmonic_balance(
+        &d,
+        &request(0.5, 1.6),
+        &options(Harmonics::Fixed(1), StabilityMethod::Monodromy),
+    )
+    .unwrap();
+    let extra: Vec<f64> = r
+        .branches
+        .iter()
+        .flat_map(|b| &b.events)
+        .filter(|e| e.kind != EventKind::Fold)
+        .map(|e| e.omega)
+        .collect();
+    assert!(
+        extra.iter().any(|w| (w - 1.2389).abs() < 2e-3),
+        "expected the monodromy's spurious change near 1.2389, found {extra:?}"
+    );
+}
+
+#[test]
+fn linear_oscillator_exponents_are_exact() {
+    for xi in [0.02, 0.1, 0.5] {
+        let lin = Linear { xi, forcing: 0.3 };
+        for omega in [0.3, 1.0, 2.7] {
+            let (a, b) = lin.steady_state(omega);
+            let h = 4;
+            let mut x = vec![0.0; 2 * h + 1];
+            x[1] = a;
+            x[2] = b;
+            let s = hb::outputs::hill_exponents(&lin, h, &x, omega)
+                .unwrap()
+                .expect("Hill exponents");
+            let wd = (1.0 - xi * xi).sqrt();
+            assert_eq!(s.exponents.len(), 2);
+            let mut ims: Vec<f64> = s.exponents.iter().map(|e| e.1).collect();
+            ims.sort_by(f64::total_cmp);
+            for e in &s.exponents {
+                assert!((e.0 + xi).abs() < 1e-12, "xi {xi} Omega {omega}: {e:?}");
+            }
+            assert!((ims[0] + wd).abs() < 1e-12 && (ims[1] - wd).abs() < 1e-12);
+            // Multipliers exp(lambda T): modulus exp(-xi T).
+            let t = std::f64::consts::TAU / omega;
+            for m in &s.multipliers {
+                assert!((m.0.hypot(m.1) - (-xi * t).exp()).abs() < 1e-12);
+            }
+        }
+    }
+}
+
+fn fig15() -> NondimIsolator {
+    NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap()
+}
+
+/// Stable flags of two responses traced with the same continuation, point by point, and the
+/// period doublings of both.
+fn compare(a: &FrequencyResponse, b: &FrequencyResponse) -> (Vec<f64>, Vec<f64>) {
+    assert_eq!(a.branches.len(), b.branches.len());
+    for (ba, bb) in a.branches.iter().zip(&b.branches) {
+        assert_eq!(ba.points.len(), bb.points.len());
+        for (p, q) in ba.points.iter().zip(&bb.points) {
+            assert!((p.omega - q.omega).abs() < 1e-9);
+            assert_eq!(p.stable, q.stable, "stability at Omega {}", p.omega);
+        }
+    }
+    let pds = |r: &FrequencyResponse| -> Vec<f64> {
+        r.branches
+            .iter()
+            .flat_map(|b| &b.events)
+            .filter(|e| e.kind == EventKind::PeriodDoubling)
+            .map(|e| e.omega)
+            .collect()
+    };
+    (pds(a), pds(b))
+}
+
+#[test]
+fn hill_and_monodromy_agree_on_fig15_at_converged_h() {
+    let iso = fig15();
+    let req = request(0.1, 10.0);
+    let hill = harmonic_balance(
+        &iso,
+        &req,
+        &options(Harmonics::Fixed(48), StabilityMethod::Hill),
+    )
+    .unwrap();
+    let mono = harmonic_balance(
+        &iso,
+        &req,
+        &options(Harmonics::Fixed(48), StabilityMethod::Monodromy),
+    )
+    .unwrap();
+    let (ph, pm) = compare(&hill, &mono);
+    assert_eq!(ph.len(), 1, "one period doubling: {ph:?}");
+    assert_eq!(pm.len(), 1, "one period doubling: {pm:?}");
+    // Reference: shooting with DOP853 (tests/reference/REFERENCES.md): 0.569723929385.
+    for w in [ph[0], pm[0]] {
+        assert!((w - 0.569_723_929_385).abs() < 1e-7, "PD at {w}");
+    }
+}
+
+#[test]
+fn hill_and_monodromy_agree_on_the_turning_crank() {
+    let nd = fig15();
+    let ca = CrankAngleIsolator::new(&nd).unwrap();
+    let start = StartPoint {
+        omega: 0.7,
+        amplitude: 2.6214,
+        sine: 0.974,
+    };
+    let req = FrcRequest {
+        starts: vec![start],
+        ..request(0.3, 2.0)
+    };
+    let run = |s| phi::frequency_response(&ca, &req, &options(Harmonics::Fixed(40), s), 1);
+    let hill = run(StabilityMethod::Hill).unwrap();
+    let mono = run(StabilityMethod::Monodromy).unwrap();
+    let (ph, pm) = compare(&hill, &mono);
+    assert_eq!(ph.len(), pm.len());
+    assert!(!ph.is_empty(), "the turning branch has a period doubling");
+    for (a, b) in ph.iter().zip(&pm) {
+        assert!((a - b).abs() < 1e-7, "PD {a} vs {b}");
+    }
+}

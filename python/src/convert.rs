@@ -84,7 +84,10 @@ pub fn response<'py>(py: Python<'py>, resp: &FrequencyResponse) -> PyResult<Boun
     d.set_item("dofs", &resp.dofs)?;
     d.set_item("outputs", &resp.outputs)?;
     d.set_item("limits", &resp.limits)?;
-    let branches = d.get_item("branches")?.cast_into::<PyList>()?;
+    let branches = d
+        .get_item("branches")?
+        .ok_or_else(|| PyRuntimeError::new_err("a summary without branches"))?
+        .cast_into::<PyList>()?;
     for (b, summary) in resp.branches.iter().zip(branches.iter()) {
         branch_columns(py, resp, b, &summary.cast_into::<PyDict>()?)?;
     }

@@ -97,9 +97,18 @@ where
             let _ = tx.send(outcome);
         })
         .map_err(|e| PyRuntimeError::new_err(format!("starting the computation: {e}")))?;
+    // The receiver is used from the detached closure, which must be Send.
+    let rx = Mutex::new(rx);
+    let recv = |timeout: Option<Duration>| {
+        let rx = rx.lock().map_err(|_| mpsc::RecvTimeoutError::Disconnected)?;
+        match timeout {
+            Some(t) => rx.recv_timeout(t),
+            None => rx.recv().map_err(|_| mpsc::RecvTimeoutError::Disconnected),
+        }
+    };
     let mut reported = u64::MAX;
     loop {
-        match py.detach(|| rx.recv_timeout(POLL)) {
+        match py.detach(|| recv(Some(POLL))) {
             Ok(outcome) => {
                 report(progress, &control, total, &mut reported)?;
                 return settle(outcome, &control);
@@ -116,7 +125,7 @@ where
             control.cancel.store(true, Ordering::Relaxed);
             if stops == Stops::Checks {
                 // Let the work unwind (its result, whatever it is, is dropped).
-                let _ = py.detach(|| rx.recv());
+                let _ = py.detach(|| recv(None));
             }
             return Err(e);
         }

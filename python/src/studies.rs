@@ -3,11 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use core_::identify::{self, IdentifyError, IdentifyOptions, TestData};
+use core_::identify::{IdentifyError, IdentifyOptions, TestData};
 use core_::study::design::DesignSpec;
 use core_::study::design_space::{self, DesignSpaceSpec, SpaceMode};
 use core_::study::loops::LoopsSpec;
-use core_::study::{self, StudyError, StudyFile};
+use core_::study::{self as core_study, StudyError, StudyFile};
 use numpy::PyReadonlyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -91,7 +91,7 @@ pub fn optimise<'py>(
     let s = design_spec(spec)?;
     let total = (s.optimiser.starts * s.optimiser.sqp.max_iterations) as u64;
     let (summary, written) = runner::run(py, progress, total, Stops::Checks, move |c| {
-        study::design::run_design(&s, &out, &|| c.tick()).map_err(study_err)
+        core_study::design::run_design(&s, &out, &|| c.tick()).map_err(study_err)
     })?;
     let d = convert::to_py(py, &summary)?;
     d.set_item("written", paths(written))?;
@@ -114,7 +114,7 @@ pub fn loops(
                 Some(p) => p.extract()?,
                 None => "studies/loops.toml".into(),
             };
-            (study::read_spec(&p).map_err(study_err)?, Some(p))
+            (core_study::read_spec(&p).map_err(study_err)?, Some(p))
         }
     };
     let in_file = move |e: StudyError| match &file {
@@ -178,7 +178,7 @@ pub fn identify<'py>(
         t,
     };
     let opts = IdentifyOptions { r, l, flywheel_mass, flywheel_radius, x_b0_guess, half_window };
-    let fit = py.detach(|| identify::identify(&data, &opts)).map_err(identify_error)?;
+    let fit = py.detach(|| core_::identify::identify(&data, &opts)).map_err(identify_error)?;
     convert::to_py(py, &fit)
 }
 
@@ -187,7 +187,7 @@ fn identify_error(e: IdentifyError) -> PyErr {
         IdentifyError::Unphysical { .. } | IdentifyError::NotConverged { .. } => {
             solver_error("identification", &e)
         }
-        e => PyValueError::new_err(study::error_chain(&e)),
+        e => PyValueError::new_err(core_study::error_chain(&e)),
     }
 }
 

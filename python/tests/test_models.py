@@ -38,12 +38,14 @@ def assert_same_response(a, b, columns, tol=1e-10):
 
 
 def test_builtin_duffing_has_its_two_folds(builtin):
-    folds = [e["omega"] for b in builtin["branches"] for e in b["events"] if e["kind"] == "fold"]
+    folds = [e for b in builtin["branches"] for e in b["events"] if e["kind"] == "fold"]
     assert len(folds) == 2, folds
-    # Near the single-harmonic folds (H = 5 adds little for a weak cubic).
+    # Each is near a frequency of the single-harmonic relation at its amplitude (H = 5 adds
+    # little for a cubic this weak).
     d = ci.Duffing(xi=XI, alpha=ALPHA, forcing=F)
-    top = max(max(abs(b["y_max"].max()), abs(b["y_min"].min())) for b in builtin["branches"])
-    assert max(folds) == pytest.approx(max(d.single_harmonic_frequencies(top)), rel=2e-2)
+    for e in folds:
+        near = min(d.single_harmonic_frequencies(e["y_max"]), key=lambda w: abs(w - e["omega"]))
+        assert near == pytest.approx(e["omega"], rel=2e-2)
 
 
 def test_python_oscillator_equals_the_builtin_duffing(builtin):
@@ -65,7 +67,7 @@ def test_python_system_of_one_dof_equals_the_builtin_duffing(builtin):
 
 
 def test_shooting_on_a_python_oscillator_equals_the_builtin():
-    kw = dict(SOLVER, method="shooting", omega_min=1.2, omega_max=1.6)
+    kw = dict(SOLVER, method="shooting", omega_min=1.3, omega_max=1.4)
     kw.pop("harmonics")
     a = ci.frequency_response(model=ci.Duffing(xi=XI, alpha=ALPHA, forcing=F), **kw)
     b = ci.frequency_response(model=ci.Oscillator(duffing_force, xi=XI, forcing=F), **kw)

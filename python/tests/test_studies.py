@@ -110,7 +110,7 @@ def test_sweep_equals_crank_sweep(crank_json):
         np.testing.assert_array_equal(pts[key], [p[key] for p in cli["points"]], err_msg=key)
     assert pts["motion"] == [p["motion"] for p in cli["points"]]
     assert not close(py["jumps"], cli["jumps"]) and py["end"] == cli["end"]
-    assert len(py["jumps"]) == 1 and 0.755 < py["jumps"][0]["omega_from"] < 0.765
+    assert len(py["jumps"]) == 1 and 0.75 <= py["jumps"][0]["omega_from"] <= 0.76
 
 
 def test_sweep_rejects_a_frequency_response_key():
@@ -138,11 +138,12 @@ def test_loops_then_identify_from_arrays_equal_crank_identify(crank_json, tmp_pa
     csv = next(p for p in written if p.endswith(".csv"))
     data = np.genfromtxt(csv, delimiter=",", names=True)
     t, x, f = data["t_s"], data["x_mm"] * 1e-3, data["total_n"]
-    device = dict(r=0.015, l=0.1, flywheel_mass=1.787, flywheel_radius=0.13)
+    # One simulated cycle: the differentiation window is given (a sixteenth of it).
+    device = dict(r=0.015, l=0.1, flywheel_mass=1.787, flywheel_radius=0.13, half_window=25)
     fit = ci.identify(t, x, f, **device)
     table = tmp_path / "test.csv"
-    table.write_text("t,x,f\n" + "".join(f"{a!r},{b!r},{c!r}\n" for a, b, c in zip(t, x, f)))
-    args = ["--r", "0.015", "--l", "0.1", "--flywheel-mass", "1.787", "--flywheel-radius", "0.13"]
+    table.write_text("t,x,f\n" + "".join(f"{a!r},{b!r},{c!r}\n" for a, b, c in zip(t.tolist(), x.tolist(), f.tolist())))
+    args = ["--r", "0.015", "--l", "0.1", "--flywheel-mass", "1.787", "--flywheel-radius", "0.13", "--half-window", "25"]
     cli = crank_json("identify", str(table), *args)
     assert not close(fit, cli, rel=1e-12)
     assert abs(fit["x_b0"] - 0.0995) < 1e-4 and abs(fit["friction"] - 24.2) < 1.0

@@ -36,12 +36,20 @@ fn dict_of<'py, T: Serialize>(py: Python<'py>, value: &T) -> PyResult<Bound<'py,
 }
 
 /// A float64 column of the points.
-fn column<'py, P>(py: Python<'py>, points: &[P], f: impl Fn(&P) -> f64) -> Bound<'py, PyArray1<f64>> {
+fn column<'py, P>(
+    py: Python<'py>,
+    points: &[P],
+    f: impl Fn(&P) -> f64,
+) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_vec(py, points.iter().map(f).collect())
 }
 
 /// An int64 column of the points.
-fn int_column<'py, P>(py: Python<'py>, points: &[P], f: impl Fn(&P) -> i64) -> Bound<'py, PyArray1<i64>> {
+fn int_column<'py, P>(
+    py: Python<'py>,
+    points: &[P],
+    f: impl Fn(&P) -> i64,
+) -> Bound<'py, PyArray1<i64>> {
     PyArray1::from_vec(py, points.iter().map(f).collect())
 }
 
@@ -55,7 +63,9 @@ fn pairs<'py>(py: Python<'py>, rows: &[&[(f64, f64)]]) -> PyResult<Bound<'py, Py
             flat.extend([a, b]);
         }
     }
-    Ok(PyArray1::from_vec(py, flat).reshape([rows.len(), m, 2])?.into_any())
+    Ok(PyArray1::from_vec(py, flat)
+        .reshape([rows.len(), m, 2])?
+        .into_any())
 }
 
 /// Sets `key` unless the dict has it already (then `point_<key>`: a model's output named like a
@@ -120,13 +130,24 @@ fn branch_columns(
     set_column(d, "multipliers", pairs(py, &rows)?)?;
     let rows: Vec<&[(f64, f64)]> = p.iter().map(|q| q.limits.as_slice()).collect();
     set_column(d, "limit_gaps", pairs(py, &rows)?)?;
-    set_column(d, "point_harmonics", int_column(py, p, |q| q.harmonics as i64))?;
-    set_column(d, "tail_share", column(py, p, |q| q.tail_share.unwrap_or(f64::NAN)))?;
+    set_column(
+        d,
+        "point_harmonics",
+        int_column(py, p, |q| q.harmonics as i64),
+    )?;
+    set_column(
+        d,
+        "tail_share",
+        column(py, p, |q| q.tail_share.unwrap_or(f64::NAN)),
+    )?;
     if p.iter().any(|q| q.motion.is_some()) {
         let motion: Vec<_> = p.iter().map(|q| q.motion).collect();
         set_column(d, "motion", to_py(py, &motion)?)?;
     }
-    let states: Vec<_> = p.iter().map(|q: &ResponsePoint| PyArray1::from_slice(py, &q.state)).collect();
+    let states: Vec<_> = p
+        .iter()
+        .map(|q: &ResponsePoint| PyArray1::from_slice(py, &q.state))
+        .collect();
     set_column(d, "state", PyList::new(py, states)?)?;
     Ok(())
 }
@@ -160,7 +181,10 @@ fn sweep_columns<'py>(py: Python<'py>, p: &[SweepPoint]) -> PyResult<Bound<'py, 
             .iter()
             .flat_map(|q| (0..width).map(|k| q.full_state.get(k).copied().unwrap_or(f64::NAN)))
             .collect();
-        d.set_item("full_state", PyArray1::from_vec(py, flat).reshape([p.len(), width])?)?;
+        d.set_item(
+            "full_state",
+            PyArray1::from_vec(py, flat).reshape([p.len(), width])?,
+        )?;
     }
     let crossings = int_column(py, p, |q| q.dead_point_crossings as i64);
     d.set_item("dead_point_crossings", crossings)?;

@@ -62,7 +62,11 @@ pub fn frequency_response<'py>(
             }
             frc.validate().map_err(|e| study_error(&e))?;
             let model = Model::extract(m)?;
-            let stops = if model.calls_python() { Stops::Checks } else { Stops::Never };
+            let stops = if model.calls_python() {
+                Stops::Checks
+            } else {
+                Stops::Never
+            };
             runner::run(py, progress, 0, stops, move |c| {
                 solve_model(&frc, &model, c).map_err(|e| study_error(&e))
             })?
@@ -79,11 +83,29 @@ fn solve_model(
 ) -> Result<FrequencyResponse, StudyError> {
     match model {
         Model::Oscillator { xi, forcing, f } => {
-            let run = OscillatorRun { xi: *xi, forcing: *forcing, f, control };
+            let run = OscillatorRun {
+                xi: *xi,
+                forcing: *forcing,
+                f,
+                control,
+            };
             solve(spec, &run)
         }
-        Model::System { linear, cos, sin, f, names } => {
-            let run = SystemRun { linear, cos, sin, f, names: names.as_deref(), control };
+        Model::System {
+            linear,
+            cos,
+            sin,
+            f,
+            names,
+        } => {
+            let run = SystemRun {
+                linear,
+                cos,
+                sin,
+                f,
+                names: names.as_deref(),
+                control,
+            };
             solve(spec, &run)
         }
         Model::Duffing(d) => solve(spec, d),
@@ -130,7 +152,8 @@ fn solve<S: ForcedSystem>(spec: &FrcSpec, model: &S) -> Result<FrequencyResponse
                 continuation,
                 ..Default::default()
             };
-            core_::periodic::shooting(model, &req, &opts).map_err(|e| StudyError::solver(context, e))
+            core_::periodic::shooting(model, &req, &opts)
+                .map_err(|e| StudyError::solver(context, e))
         }
     }
 }
@@ -152,6 +175,29 @@ pub fn sweep<'py>(
         s.run(&m).map_err(|e| study_error(&e))
     })?;
     convert::sweep(py, &res)
+}
+
+/// For BENCHMARKS.md: `repeat` times, the seconds of the spec's `validate` and `run` alone, in
+/// Rust on this thread (the core's own time), and of converting the result to Python.
+#[pyfunction]
+pub fn _bench_frc(
+    py: Python<'_>,
+    spec: &Bound<'_, PyDict>,
+    repeat: usize,
+) -> PyResult<Vec<(f64, f64)>> {
+    let frc: FrcSpec = convert::spec_from(spec.as_any())?;
+    let mut out = Vec::with_capacity(repeat);
+    for _ in 0..repeat {
+        let t = std::time::Instant::now();
+        let resp = py
+            .detach(|| frc.validate().and_then(|_| frc.run()))
+            .map_err(|e| study_error(&e))?;
+        let run = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        convert::response(py, &resp)?;
+        out.push((run, t.elapsed().as_secs_f64()));
+    }
+    Ok(out)
 }
 
 /// The default values of a spec's keys ("frc" or "sweep").

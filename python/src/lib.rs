@@ -18,6 +18,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(frc::frequency_response, m)?)?;
     m.add_function(wrap_pyfunction!(frc::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(frc::defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(frc::_bench_frc, m)?)?;
     m.add_function(wrap_pyfunction!(studies::study, m)?)?;
     m.add_function(wrap_pyfunction!(studies::optimise, m)?)?;
     m.add_function(wrap_pyfunction!(studies::loops, m)?)?;

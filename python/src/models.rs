@@ -32,11 +32,17 @@ impl Oscillator {
     #[pyo3(signature = (nonlinear, *, xi, forcing))]
     fn new(nonlinear: Bound<'_, PyAny>, xi: f64, forcing: f64) -> PyResult<Self> {
         if !nonlinear.is_callable() {
-            return Err(PyTypeError::new_err("`nonlinear` must be callable: (y, v, a) -> (g, dg_dy, dg_dv, dg_da)"));
+            return Err(PyTypeError::new_err(
+                "`nonlinear` must be callable: (y, v, a) -> (g, dg_dy, dg_dv, dg_da)",
+            ));
         }
         check_finite("xi", xi, xi >= 0.0, ">= 0")?;
         check_finite("forcing", forcing, true, "a finite number")?;
-        Ok(Self { xi, forcing, nonlinear: nonlinear.unbind() })
+        Ok(Self {
+            xi,
+            forcing,
+            nonlinear: nonlinear.unbind(),
+        })
     }
 
     fn __repr__(&self) -> String {
@@ -72,7 +78,9 @@ impl System {
         let fc = flat("forcing_cos", &forcing_cos, None)?;
         let n = fc.len();
         if n == 0 {
-            return Err(PyValueError::new_err("`forcing_cos` must have one entry per degree of freedom (N >= 1)"));
+            return Err(PyValueError::new_err(
+                "`forcing_cos` must have one entry per degree of freedom (N >= 1)",
+            ));
         }
         let fs = match &forcing_sin {
             Some(a) => flat("forcing_sin", a, Some(n))?,
@@ -85,14 +93,25 @@ impl System {
             stiffness: flat("stiffness", &stiffness, Some(n * n))?,
         };
         if !nonlinear.is_callable() {
-            return Err(PyTypeError::new_err("`nonlinear` must be callable: (q, v, a) -> (g, dg_dq, dg_dv, dg_da)"));
+            return Err(PyTypeError::new_err(
+                "`nonlinear` must be callable: (q, v, a) -> (g, dg_dq, dg_dv, dg_da)",
+            ));
         }
         if let Some(names) = &dof_names {
             if names.len() != n {
-                return Err(PyValueError::new_err(format!("`dof_names` has {} names for {n} degrees of freedom", names.len())));
+                return Err(PyValueError::new_err(format!(
+                    "`dof_names` has {} names for {n} degrees of freedom",
+                    names.len()
+                )));
             }
         }
-        Ok(Self { linear, forcing_cos: fc, forcing_sin: fs, nonlinear: nonlinear.unbind(), names: dof_names })
+        Ok(Self {
+            linear,
+            forcing_cos: fc,
+            forcing_sin: fs,
+            nonlinear: nonlinear.unbind(),
+            names: dof_names,
+        })
     }
 
     /// Number of degrees of freedom.
@@ -128,7 +147,10 @@ impl Duffing {
 
     fn __repr__(&self) -> String {
         let d = &self.0;
-        format!("Duffing(xi={}, alpha={}, forcing={})", d.xi, d.alpha, d.forcing)
+        format!(
+            "Duffing(xi={}, alpha={}, forcing={})",
+            d.xi, d.alpha, d.forcing
+        )
     }
 }
 
@@ -156,20 +178,32 @@ fn check_finite(key: &str, v: f64, ok: bool, allowed: &str) -> PyResult<()> {
     if v.is_finite() && ok {
         Ok(())
     } else {
-        Err(PyValueError::new_err(format!("`{key}` = {v} is outside the allowed range: {allowed}")))
+        Err(PyValueError::new_err(format!(
+            "`{key}` = {v} is outside the allowed range: {allowed}"
+        )))
     }
 }
 
 /// An array's entries in row-major order, `len` of them if given.
-fn flat(key: &str, a: &PyArrayLikeDyn<'_, f64, AllowTypeChange>, len: Option<usize>) -> PyResult<Vec<f64>> {
+fn flat(
+    key: &str,
+    a: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    len: Option<usize>,
+) -> PyResult<Vec<f64>> {
     let v: Vec<f64> = a.as_array().iter().copied().collect();
     if let Some(n) = len {
         if v.len() != n {
-            return Err(PyValueError::new_err(format!("`{key}` has {} entries (shape {:?}); expected {n}", v.len(), a.shape())));
+            return Err(PyValueError::new_err(format!(
+                "`{key}` has {} entries (shape {:?}); expected {n}",
+                v.len(),
+                a.shape()
+            )));
         }
     }
     if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(PyValueError::new_err(format!("`{key}` holds {x}; expected finite numbers")));
+        return Err(PyValueError::new_err(format!(
+            "`{key}` holds {x}; expected finite numbers"
+        )));
     }
     Ok(v)
 }
@@ -179,7 +213,13 @@ pub enum Model {
     /// A Python oscillator.
     Oscillator { xi: f64, forcing: f64, f: Py<PyAny> },
     /// A Python system.
-    System { linear: LinearPart, cos: Vec<f64>, sin: Vec<f64>, f: Py<PyAny>, names: Option<Vec<String>> },
+    System {
+        linear: LinearPart,
+        cos: Vec<f64>,
+        sin: Vec<f64>,
+        f: Py<PyAny>,
+        names: Option<Vec<String>>,
+    },
     /// The built-in Duffing oscillator.
     Duffing(CoreDuffing),
     /// The built-in linear oscillator.
@@ -192,7 +232,11 @@ impl Model {
         let py = obj.py();
         if let Ok(o) = obj.cast::<Oscillator>() {
             let o = o.get();
-            return Ok(Model::Oscillator { xi: o.xi, forcing: o.forcing, f: o.nonlinear.clone_ref(py) });
+            return Ok(Model::Oscillator {
+                xi: o.xi,
+                forcing: o.forcing,
+                f: o.nonlinear.clone_ref(py),
+            });
         }
         if let Ok(s) = obj.cast::<System>() {
             let s = s.get();
@@ -210,7 +254,9 @@ impl Model {
         if let Ok(l) = obj.cast::<Linear>() {
             return Ok(Model::Linear(l.get().0));
         }
-        Err(PyTypeError::new_err("`model` must be a crank_inerter.Oscillator, System, Duffing or Linear"))
+        Err(PyTypeError::new_err(
+            "`model` must be a crank_inerter.Oscillator, System, Duffing or Linear",
+        ))
     }
 
     /// True if the model calls Python (and so checks for an interrupt at every call).
@@ -239,7 +285,10 @@ impl ForcedOscillator for OscillatorRun<'_> {
     fn nonlinear(&self, y: f64, v: f64, a: f64) -> Partials {
         self.control.stop_if_cancelled();
         Python::attach(|py| {
-            let r = self.f.call1(py, (y, v, a)).and_then(|r| r.extract::<(f64, f64, f64, f64)>(py));
+            let r = self
+                .f
+                .call1(py, (y, v, a))
+                .and_then(|r| r.extract::<(f64, f64, f64, f64)>(py));
             match r {
                 Ok((g, dy, dv, da)) => Partials { g, dy, dv, da },
                 Err(e) => self.control.fail(wrap(py, e, "Oscillator.nonlinear")),
@@ -270,12 +319,29 @@ pub struct SystemRun<'a> {
 }
 
 impl SystemRun<'_> {
-    fn call(&self, py: Python<'_>, q: &[f64], v: &[f64], a: &[f64], out: &mut NonlinearTerms) -> PyResult<()> {
+    fn call(
+        &self,
+        py: Python<'_>,
+        q: &[f64],
+        v: &[f64],
+        a: &[f64],
+        out: &mut NonlinearTerms,
+    ) -> PyResult<()> {
         let n = self.linear.n;
-        let args = (PyArray1::from_slice(py, q), PyArray1::from_slice(py, v), PyArray1::from_slice(py, a));
+        let args = (
+            PyArray1::from_slice(py, q),
+            PyArray1::from_slice(py, v),
+            PyArray1::from_slice(py, a),
+        );
         let r = self.f.call1(py, args)?;
-        let (g, dq, dv, da): (Bound<PyAny>, Bound<PyAny>, Bound<PyAny>, Bound<PyAny>) = r.extract(py)?;
-        for (key, obj, dst, len) in [("g", &g, &mut out.g, n), ("dg_dq", &dq, &mut out.dq, n * n), ("dg_dv", &dv, &mut out.dv, n * n), ("dg_da", &da, &mut out.da, n * n)] {
+        let (g, dq, dv, da): (Bound<PyAny>, Bound<PyAny>, Bound<PyAny>, Bound<PyAny>) =
+            r.extract(py)?;
+        for (key, obj, dst, len) in [
+            ("g", &g, &mut out.g, n),
+            ("dg_dq", &dq, &mut out.dq, n * n),
+            ("dg_dv", &dv, &mut out.dv, n * n),
+            ("dg_da", &da, &mut out.da, n * n),
+        ] {
             let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj.extract()?;
             let vals = flat(key, &arr, Some(len))?;
             dst.copy_from_slice(&vals);

@@ -100,7 +100,9 @@ where
     // The receiver is used from the detached closure, which must be Send.
     let rx = Mutex::new(rx);
     let recv = |timeout: Option<Duration>| {
-        let rx = rx.lock().map_err(|_| mpsc::RecvTimeoutError::Disconnected)?;
+        let rx = rx
+            .lock()
+            .map_err(|_| mpsc::RecvTimeoutError::Disconnected)?;
         match timeout {
             Some(t) => rx.recv_timeout(t),
             None => rx.recv().map_err(|_| mpsc::RecvTimeoutError::Disconnected),
@@ -115,7 +117,9 @@ where
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => {
-                return Err(PyRuntimeError::new_err("the computation ended without a result"))
+                return Err(PyRuntimeError::new_err(
+                    "the computation ended without a result",
+                ))
             }
         }
         let checked = py

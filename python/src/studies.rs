@@ -18,7 +18,10 @@ use crate::errors::{solver_error, study_error};
 use crate::runner::{self, Stops};
 
 fn paths(written: Vec<PathBuf>) -> Vec<String> {
-    written.into_iter().map(|p| p.display().to_string()).collect()
+    written
+        .into_iter()
+        .map(|p| p.display().to_string())
+        .collect()
 }
 
 fn study_err(e: StudyError) -> PyErr {
@@ -40,7 +43,9 @@ pub fn study(
     let s = StudyFile::read(&path).map_err(study_err)?;
     let mode = match (shard.as_deref(), merge) {
         (Some(_), true) => {
-            return Err(PyValueError::new_err("`shard` and `merge` exclude each other"))
+            return Err(PyValueError::new_err(
+                "`shard` and `merge` exclude each other",
+            ))
         }
         (Some(text), false) => {
             let (k, n) = design_space::parse_shard(text).map_err(PyValueError::new_err)?;
@@ -50,10 +55,20 @@ pub fn study(
         (None, false) => None,
     };
     if mode.is_some() && !matches!(s, StudyFile::DesignSpace(..)) {
-        return Err(PyValueError::new_err("`shard` and `merge` apply to design-space studies only"));
+        return Err(PyValueError::new_err(
+            "`shard` and `merge` apply to design-space studies only",
+        ));
     }
-    let total = if mode == Some(SpaceMode::Merge) { 0 } else { s.work() };
-    let stops = if total > 0 { Stops::Checks } else { Stops::Never };
+    let total = if mode == Some(SpaceMode::Merge) {
+        0
+    } else {
+        s.work()
+    };
+    let stops = if total > 0 {
+        Stops::Checks
+    } else {
+        Stops::Never
+    };
     let written = runner::run(py, progress, total, stops, move |c| {
         let tick = || c.tick();
         let r = match (&s, mode) {
@@ -140,7 +155,9 @@ fn samples(key: &str, a: PyReadonlyArray1<'_, f64>, n: Option<usize>) -> PyResul
         }
     }
     if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-        return Err(PyValueError::new_err(format!("`{key}`[{i}] = {x} is not a finite number")));
+        return Err(PyValueError::new_err(format!(
+            "`{key}`[{i}] = {x} is not a finite number"
+        )));
     }
     Ok(v)
 }
@@ -177,8 +194,17 @@ pub fn identify<'py>(
         a: a.map(|a| samples("a", a, n)).transpose()?,
         t,
     };
-    let opts = IdentifyOptions { r, l, flywheel_mass, flywheel_radius, x_b0_guess, half_window };
-    let fit = py.detach(|| core_::identify::identify(&data, &opts)).map_err(identify_error)?;
+    let opts = IdentifyOptions {
+        r,
+        l,
+        flywheel_mass,
+        flywheel_radius,
+        x_b0_guess,
+        half_window,
+    };
+    let fit = py
+        .detach(|| core_::identify::identify(&data, &opts))
+        .map_err(identify_error)?;
     convert::to_py(py, &fit)
 }
 
@@ -212,7 +238,11 @@ pub fn design_space_cells(path: PathBuf) -> PyResult<Vec<usize>> {
 
 /// Evaluates one cell of a design-space study (a dict with `crank study --shard`'s cell keys).
 #[pyfunction]
-pub fn evaluate_cell<'py>(py: Python<'py>, path: PathBuf, cell: usize) -> PyResult<Bound<'py, PyAny>> {
+pub fn evaluate_cell<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    cell: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     let s = space_study(&path)?;
     let total = s.x.cells * s.y.cells;
     if cell >= total {

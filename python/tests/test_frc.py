@@ -129,3 +129,19 @@ def test_to_dataframe_has_a_row_per_point(fig15):
     assert len(df) == sum(b["points"] for b in fig15["branches"])
     assert {"branch", "omega", "tr", "stable", "y_max"} <= set(df.columns)
     np.testing.assert_array_equal(df[df.branch == 0].omega.to_numpy(), fig15["branches"][0]["omega"])
+
+
+def test_ctrl_c_returns_at_once_from_a_builtin_response():
+    """The core's frequency responses take no callback: the interrupt is raised at once and the
+    run, left on its thread, finishes there (README: Interrupting)."""
+    import _thread
+    import threading
+    import time
+
+    timer = threading.Timer(0.2, _thread.interrupt_main)
+    timer.start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        ci.frequency_response(max_step=0.005)
+    timer.cancel()
+    assert time.monotonic() - t0 < 0.6

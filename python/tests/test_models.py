@@ -67,7 +67,7 @@ def test_python_system_of_one_dof_equals_the_builtin_duffing(builtin):
 
 
 def test_shooting_on_a_python_oscillator_equals_the_builtin():
-    kw = dict(SOLVER, method="shooting", omega_min=1.3, omega_max=1.4)
+    kw = dict(SOLVER, method="shooting", omega_min=2.6, omega_max=2.8, max_step=0.2)
     kw.pop("harmonics")
     a = ci.frequency_response(model=ci.Duffing(xi=XI, alpha=ALPHA, forcing=F), **kw)
     b = ci.frequency_response(model=ci.Oscillator(duffing_force, xi=XI, forcing=F), **kw)

@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# CI of the Python package: a fresh venv, `pip install ./python pytest numpy dask[distributed]`,
+# then pytest, whose results are compared with the `crank` command built from the same core.
+#
+#   bash python/ci.sh            (from anywhere; .ci/run calls it after `cargo test`)
+#
+# Environment: CRANK_BIN, a `crank` binary to compare with (default: the repository's
+# target/debug/crank, which `cargo test` builds; built here if missing); CRANK_PY_TARGET_DIR,
+# the Cargo target directory of the extension's build (default python/target); CRANK_PY_VENV,
+# the venv (default python/.venv-ci, recreated each run). CARGO_BUILD_JOBS is passed on.
+set -euo pipefail
+
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(dirname "$here")"
+venv="${CRANK_PY_VENV:-$here/.venv-ci}"
+py_target="${CRANK_PY_TARGET_DIR:-$here/target}"
+start=$SECONDS
+
+step() { printf '\n== python/ci.sh: %s (%ds)\n' "$1" "$((SECONDS - start))"; }
+fail() { printf '\npython/ci.sh: FAILED: %s\n' "$1" >&2; exit 1; }
+trap 'fail "the command on line $LINENO exited with status $?"' ERR
+
+step "venv $venv"
+python3 -m venv --clear "$venv"
+"$venv/bin/python" -m pip install --quiet --upgrade pip
+
+step "pip install ./python pytest numpy dask[distributed] (builds the extension, release)"
+CARGO_TARGET_DIR="$py_target" "$venv/bin/python" -m pip install --quiet \
+  "$here" pytest numpy "dask[distributed]"
+
+if [[ -z "${CRANK_BIN:-}" ]]; then
+  step "the crank command (cargo build --bin crank in the repository: a no-op after cargo test)"
+  (cd "$root" && cargo build --locked --bin crank)
+  CRANK_BIN="${CARGO_TARGET_DIR:-$root/target}/debug/crank"
+fi
+[[ -x "$CRANK_BIN" ]] || fail "no crank binary at $CRANK_BIN"
+export CRANK_BIN
+
+step "pytest (against $CRANK_BIN)"
+# The pytest executable, not `python -m pytest`: the working directory stays off sys.path, so
+# the installed package is tested, not the source folder.
+cd "$here"
+"$venv/bin/pytest" tests -q -p no:cacheprovider --durations=10 || fail "pytest"
+step "done"

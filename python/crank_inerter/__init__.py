@@ -135,7 +135,7 @@ def frequency_response(
     ``omega_min``, ``omega_max``, ``dead_point_margin``, ``dofs``, ``outputs``, ``limits``, and
     per branch the per-point columns, each a numpy array of the branch's n points:
     ``omega`` (n,) float64; one (n,) float64 per output (``tr_peak``, ``tr_h1``,
-    ``inerter_force`` for the isolators) and ``tr`` (the first output); ``<dof>_max``,
+    ``inerter_force_peak`` for the isolators) and ``tr`` (the first output); ``<dof>_max``,
     ``<dof>_min`` (n,) float64 (``y_max``, ``y_min`` for one degree of freedom); ``stable``
     (n,) bool; ``multipliers`` (n, m, 2) float64 (Floquet multipliers, re and im, by
     decreasing modulus); ``limit_gaps`` (n, L, 2) float64; ``point_harmonics`` (n,) int64;

@@ -153,3 +153,14 @@ def test_loops_then_identify_from_arrays_equal_crank_identify(crank_json, tmp_pa
         ci.identify(np.zeros_like(t), x, f, **device)
     with pytest.raises(ci.SolverError):
         ci.identify(t, x, -f, **device)
+
+
+def test_optimise_reports_progress_and_raises_solver_error_when_nothing_is_feasible(tmp_path):
+    # One start of the multi-start optimiser does not reach a feasible design for this problem
+    # (studies/design.toml uses ten): the core's failure is a SolverError with its message.
+    seen = []
+    with pytest.raises(ci.SolverError, match="no feasible design found from 1 starts"):
+        ci.optimise(DATA / "design.toml", tmp_path, progress=lambda d, t: seen.append((d, t)))
+    assert seen and all(t == seen[0][1] > 0 for _, t in seen)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen) and seen[-1][0] > 0
+    assert not any(tmp_path.iterdir()), "a failed optimisation writes nothing"

@@ -21,3 +21,13 @@ pub mod response;
 pub mod shooting;
 pub mod study;
 pub mod sweep;
+
+/// The types most programs need: models and their traits, the frequency-response request and
+/// options, the solvers' entry points and the results.
+pub mod prelude {
+    pub use crate::hb::{Harmonics, HbOptions, StabilityMethod};
+    pub use crate::model::{ForcedOscillator, ForcedSystem, Inerter, NondimIsolator, Partials};
+    pub use crate::periodic::{harmonic_balance, shooting, FrcRequest, StartPoint};
+    pub use crate::response::{EventKind, FrequencyResponse, ResponseBranch, ResponsePoint};
+    pub use crate::shooting::ShootingOptions;
+}

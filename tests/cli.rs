@@ -140,7 +140,7 @@ fn frc_rejects_bad_flags_naming_the_field() {
         ),
         (vec!["--harmonics", "0"], vec!["harmonics", "[1, 1024]"]),
         (vec!["--harmonics", "many"], vec!["--harmonics"]),
-        (vec!["--fe", "nan"], vec!["f_e"]),
+        (vec!["--fe", "nan"], vec!["fe"]),
         (vec!["--mu-in", "-1"], vec!["mu_in"]),
         (
             vec!["--dead-point-margin", "1.5"],
@@ -542,7 +542,7 @@ fn new_commands_reject_bad_input_naming_the_field() {
     assert_fails_naming(&out, &["inerter", "crank"]);
     // Base excitation needs a positive amplitude.
     let out = crank(&["frc", "--excitation", "base", "--fe", "-0.1"]);
-    assert_fails_naming(&out, &["f_e"]);
+    assert_fails_naming(&out, &["fe"]);
     // A bifurcation map with an impossible range names it.
     let dir = scratch("bifurcation-bad");
     let text = std::fs::read_to_string("studies/bifurcation_map.toml")

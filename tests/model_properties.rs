@@ -155,7 +155,7 @@ fn invalid_inputs_name_their_field() {
         ),
         (
             NondimIsolator::classic(0.5, 0.02, f64::NAN).map(|_| ()),
-            "f_e",
+            "fe",
         ),
     ];
     for (result, expected) in cases {

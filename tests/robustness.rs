@@ -671,3 +671,42 @@ fn a_branch_that_fails_says_where_and_what_to_try() {
     let b = &v["branches"][0];
     assert!(b.get("abs_y_max").is_some() && b.get("y_max").is_none());
 }
+
+#[test]
+fn shard_auto_reads_a_slurm_array_task_and_refuses_what_is_not_one() {
+    use crank_inerter::study::design_space::shard_from_env;
+    let env = |pairs: &'static [(&'static str, &'static str)]| {
+        move |k: &str| {
+            pairs
+                .iter()
+                .find(|(n, _)| *n == k)
+                .map(|(_, v)| v.to_string())
+        }
+    };
+    let ok = shard_from_env(env(&[
+        ("SLURM_ARRAY_TASK_ID", "3"),
+        ("SLURM_ARRAY_TASK_MIN", "1"),
+        ("SLURM_ARRAY_TASK_COUNT", "8"),
+    ]));
+    assert_eq!(ok, Ok((3, 8)));
+    let zero_based = shard_from_env(env(&[
+        ("SLURM_ARRAY_TASK_ID", "0"),
+        ("SLURM_ARRAY_TASK_COUNT", "4"),
+    ]));
+    assert_eq!(zero_based, Ok((1, 4)));
+    for bad in [
+        env(&[("SLURM_ARRAY_TASK_COUNT", "4")]),
+        env(&[
+            ("SLURM_ARRAY_TASK_ID", "x"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ]),
+        env(&[
+            ("SLURM_ARRAY_TASK_ID", "9"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "8"),
+        ]),
+    ] {
+        let e = shard_from_env(bad).unwrap_err();
+        assert!(e.contains("SLURM") || e.contains("task"), "{e}");
+    }
+}

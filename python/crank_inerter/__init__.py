@@ -70,6 +70,7 @@ _SWEEP_MODEL_KEYS = (
     "excitation",
     "dead_point_margin",
     "parameters",
+    "add",
 )
 
 
@@ -122,7 +123,8 @@ def frequency_response(
     ``harmonics`` (a number or "auto"), ``stability``, ``harmonics_tol``,
     ``dead_point_margin``, ``max_step``, ``starts`` (tables ``{omega, amplitude, sine}`` or
     tuples), ``system`` (a system file's path, or an inline table, for an N-DOF network) and
-    ``parameters`` (the system's named numbers). See ``defaults("frc")``.
+    ``parameters`` (the system's named numbers), ``add`` (nodes, elements and outputs added to
+    the system). See ``defaults("frc")``.
 
     ``model``: an ``Oscillator``, ``System``, ``Duffing`` or ``Linear`` instead of the
     isolator; only the solver's keys then apply (range, method, harmonics, stability,

@@ -2,12 +2,9 @@
 //! study files' and `crank frc` / `crank sweep`'s), checked by the specs' own `validate`, run by
 //! their own `run`; or a frequency response of a model given from Python.
 
-use core_::continuation::ContinuationOptions;
-use core_::hb::{Harmonics, HbOptions};
 use core_::model::ForcedSystem;
-use core_::periodic::FrcRequest;
 use core_::response::FrequencyResponse;
-use core_::study::frc::{FrcSpec, HarmonicsChoice, Method};
+use core_::study::frc::FrcSpec;
 use core_::study::sweep::SweepSpec;
 use core_::study::StudyError;
 use pyo3::exceptions::PyValueError;
@@ -113,49 +110,9 @@ fn solve_model(
     }
 }
 
-/// The options `FrcSpec::run` gives its solver, for any model (the spec validated).
+/// The spec's method and options on any model.
 fn solve<S: ForcedSystem>(spec: &FrcSpec, model: &S) -> Result<FrequencyResponse, StudyError> {
-    let req = FrcRequest {
-        omega_min: spec.omega_min,
-        omega_max: spec.omega_max,
-        dead_point_margin: spec.dead_point_margin,
-        starts: spec.starts.clone(),
-    };
-    let mut continuation = ContinuationOptions::default();
-    continuation.max_step = spec.max_step;
-    continuation.initial_step = continuation.initial_step.min(spec.max_step);
-    let context = if spec.label.is_empty() {
-        "the frequency response".to_owned()
-    } else {
-        format!("the frequency response `{}`", spec.label)
-    };
-    match spec.method {
-        Method::Hb => {
-            let opts = HbOptions {
-                harmonics: match spec.harmonics {
-                    HarmonicsChoice::Fixed(h) => Harmonics::Fixed(h),
-                    HarmonicsChoice::Auto(_) => Harmonics::Auto {
-                        tol: spec.harmonics_tol,
-                        start: 8,
-                        max: 256,
-                    },
-                },
-                stability: spec.stability,
-                continuation,
-                ..HbOptions::default()
-            };
-            core_::periodic::harmonic_balance(model, &req, &opts)
-                .map_err(|e| StudyError::solver(context, e))
-        }
-        Method::Shooting => {
-            let opts = core_::shooting::ShootingOptions {
-                continuation,
-                ..Default::default()
-            };
-            core_::periodic::shooting(model, &req, &opts)
-                .map_err(|e| StudyError::solver(context, e))
-        }
-    }
+    spec.run_on(model)
 }
 
 /// A sweep by time integration: `sweep` holds the `SweepSpec` keys, `model` the `FrcSpec` keys

@@ -7,7 +7,6 @@ mod errors;
 mod frc;
 mod models;
 mod runner;
-mod space;
 mod studies;
 
 use pyo3::prelude::*;

@@ -252,7 +252,7 @@ pub fn evaluate_cell<'py>(
     }
     let c = runner::run(py, None, 0, Stops::Never, move |_| {
         let resolved = s.resolve(&path).map_err(study_err)?;
-        Ok(crate::space::cell(&s, &resolved, cell))
+        Ok(design_space::evaluate_cell(&s, &resolved, cell))
     })?;
     convert::to_py(py, &c)
 }
@@ -270,7 +270,8 @@ pub fn design_space_map(
     let s = space_study(&path)?;
     let cells: Vec<design_space::Cell> = convert::spec_from(cells)?;
     let written = runner::run(py, None, 0, Stops::Never, move |_| {
-        crate::space::map(&s, &path, cells, &out)
+        let resolved = s.resolve(&path).map_err(study_err)?;
+        design_space::map_cells(&s, &resolved, cells, &out).map_err(study_err)
     })?;
     Ok(paths(written))
 }

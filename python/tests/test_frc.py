@@ -82,14 +82,7 @@ def test_base_excitation_and_a_system_file_equal_the_cli(crank_json, in_repo):
 @pytest.mark.parametrize(
     "kwargs, key",
     [
-        pytest.param(
-            {"fe": -1.0},
-            "fe",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="the core's NondimIsolator names it `f_e` (src/model/isolator.rs); core change requested",
-            ),
-        ),
+        ({"fe": -1.0}, "fe"),
         ({"xi": -1.0}, "xi"),
         ({"xb0_ratio": 20.0}, "xb0_ratio"),
         ({"omega_max": 0.05}, "omega_max"),

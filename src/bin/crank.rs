@@ -48,7 +48,8 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "figures")]
         out: PathBuf,
-        /// Design-space studies only: compute shard k of n (e.g. 3/8) into <out>/<name>_shards/.
+        /// Design-space studies only: compute shard k of n (e.g. 3/8, or auto in a SLURM job array)
+        /// into <out>/<name>_shards/.
         #[arg(long)]
         shard: Option<String>,
         /// Design-space studies only: merge the shards in <out>/<name>_shards/ and draw the map.

@@ -66,7 +66,7 @@ impl<I: Inerter> NondimIsolator<I> {
     /// An isolator with any non-dimensional inerter; xi >= 0, F_e > 0.
     pub fn with_inerter(xi: f64, f_e: f64, inerter: I) -> Result<Self, ModelError> {
         non_negative("xi", xi)?;
-        positive("f_e", f_e)?;
+        positive("fe", f_e)?;
         Ok(Self { xi, f_e, inerter })
     }
 

@@ -245,6 +245,87 @@ fn centre(a: &GridAxis, i: usize, fixed: &Design) -> f64 {
 }
 
 /// Evaluates one cell.
+/// The shard of a SLURM job array task (`--shard auto`): k = SLURM_ARRAY_TASK_ID -
+/// SLURM_ARRAY_TASK_MIN + 1 (minimum 0 if unset), n = SLURM_ARRAY_TASK_COUNT; the array must be
+/// contiguous (`--array=1-8`, not `--array=1,5`). `var` reads a variable (the environment, or a
+/// test's table).
+pub fn shard_from_env(var: impl Fn(&str) -> Option<String>) -> Result<(usize, usize), String> {
+    let read = |name: &str| -> Result<usize, String> {
+        let v = var(name).ok_or_else(|| {
+            format!("`--shard auto`: {name} is not set (auto is for a SLURM job array task)")
+        })?;
+        v.trim()
+            .parse()
+            .map_err(|_| format!("`--shard auto`: {name} = {v:?} is not a whole number"))
+    };
+    let (id, count) = (
+        read("SLURM_ARRAY_TASK_ID")?,
+        read("SLURM_ARRAY_TASK_COUNT")?,
+    );
+    let min = match var("SLURM_ARRAY_TASK_MIN") {
+        Some(_) => read("SLURM_ARRAY_TASK_MIN")?,
+        None => 0,
+    };
+    let k = id
+        .checked_sub(min)
+        .map(|d| d + 1)
+        .filter(|k| *k >= 1 && *k <= count)
+        .ok_or_else(|| {
+            format!(
+                "`--shard auto`: task {id} (minimum {min}) is not one of {count} tasks (the array must be contiguous)"
+            )
+        })?;
+    Ok((k, count))
+}
+
+/// Cell `index` (row-major, x fastest) of a resolved map: the design there, evaluated. Cells are
+/// independent, so a distributed engine may compute them anywhere and give them to
+/// [`map_cells`].
+pub fn evaluate_cell(spec: &DesignSpaceSpec, resolved: &Resolved, index: usize) -> Cell {
+    cell(
+        spec,
+        &resolved.design,
+        &resolved.problem,
+        &resolved.fixed,
+        index,
+    )
+}
+
+/// Writes the map (CSV, summary, figure) into `out` from every cell, computed anywhere.
+pub fn map_cells(
+    spec: &DesignSpaceSpec,
+    resolved: &Resolved,
+    cells: Vec<Cell>,
+    out: &Path,
+) -> Result<Vec<PathBuf>, StudyError> {
+    let total = spec.x.cells * spec.y.cells;
+    let mut seen = vec![false; total];
+    for c in &cells {
+        match seen.get_mut(c.index) {
+            Some(s) if !*s => *s = true,
+            _ => {
+                return Err(StudyError::invalid(
+                    "cells",
+                    format!("cell {}", c.index),
+                    format!("each of the {total} cells once"),
+                ))
+            }
+        }
+    }
+    let missing: Vec<usize> = (0..total).filter(|&k| !seen[k]).collect();
+    if !missing.is_empty() {
+        let shown: Vec<usize> = missing.iter().copied().take(20).collect();
+        return Err(StudyError::invalid(
+            "cells",
+            format!("{} cells, missing indices {shown:?}", cells.len()),
+            format!("each of the {total} cells once"),
+        ));
+    }
+    let mut cells = cells;
+    cells.sort_by_key(|c| c.index);
+    finish(spec, &resolved.fixed, resolved.optimum_tr, cells, out)
+}
+
 fn cell(
     spec: &DesignSpaceSpec,
     design: &DesignSpec,
@@ -314,6 +395,9 @@ fn cell(
 
 /// Parses "k/n" (1 <= k <= n).
 pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    if s.trim() == "auto" {
+        return shard_from_env(|k| std::env::var(k).ok());
+    }
     let (k, n) = s
         .split_once('/')
         .ok_or_else(|| format!("`--shard {s}`: expected k/n, e.g. 2/8"))?;

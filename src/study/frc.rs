@@ -562,6 +562,25 @@ impl FrcSpec {
         }
     }
 
+    /// Computes the frequency response of any model (one built outside the crate, say) with
+    /// this spec's range, method and options; the isolator's own keys are not used.
+    pub fn run_on<O: crate::model::ForcedSystem>(
+        &self,
+        model: &O,
+    ) -> Result<FrequencyResponse, StudyError> {
+        check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
+        let req = FrcRequest {
+            omega_min: self.omega_min,
+            omega_max: self.omega_max,
+            dead_point_margin: self.dead_point_margin,
+            starts: self.starts.clone(),
+        };
+        req.validate()
+            .map_err(|e| StudyError::solver(self.context(), crate::hb::HbError::from(e)))?;
+        let opts = self.hb_options()?;
+        self.solve(model, &req, opts)
+    }
+
     /// Runs the chosen method on any model.
     fn solve<O: crate::model::ForcedSystem>(
         &self,

@@ -507,3 +507,21 @@ fn a_crank_tid_at_small_stroke_is_the_classic_tid() {
     // Quadratic in the stroke: ten times less forcing, about a hundred times closer.
     assert!(worst[0] / worst[1] > 50.0, "{worst:?}");
 }
+
+#[test]
+fn names_that_are_not_identifiers_are_refused_naming_the_key() {
+    for (text, key) in [
+        (
+            TWO_DOF.replacen("name = \"a\"", "name = \"../x\"", 1),
+            "nodes[0].name",
+        ),
+        (
+            TWO_DOF.replacen("kind = \"spring\"", "kind = \"spring\"\nname = \"k,1\"", 1),
+            "elements[0].name",
+        ),
+    ] {
+        let spec: SystemSpec = toml::from_str(&text).expect("parses");
+        let e = spec.build().expect_err("refused").to_string();
+        assert!(e.contains(key) && e.contains("letters, digits"), "{e}");
+    }
+}

@@ -462,6 +462,25 @@ fn bad(field: &str, value: f64, allowed: &str) -> ModelError {
     }
 }
 
+/// A node's, element's or output's name: it becomes a CSV column and part of messages, so it is
+/// a plain identifier (a letter or `_`, then letters, digits or `_`; at most 64 characters).
+fn check_identifier(key: &str, name: &str) -> Result<(), ModelError> {
+    let mut chars = name.chars();
+    let first_ok = chars
+        .next()
+        .is_some_and(|c| c.is_ascii_alphabetic() || c == '_');
+    let rest_ok = chars.all(|c| c.is_ascii_alphanumeric() || c == '_');
+    if first_ok && rest_ok && name.len() <= 64 {
+        Ok(())
+    } else {
+        Err(bad_name(
+            key,
+            name,
+            "a name of letters, digits and `_`, starting with a letter or `_`, at most 64 characters",
+        ))
+    }
+}
+
 fn bad_name(field: &str, value: &str, allowed: &str) -> ModelError {
     ModelError::System {
         key: field.to_owned(),
@@ -574,6 +593,7 @@ impl<'s> Builder<'s> {
         let mut masses = Vec::new();
         for (i, node) in spec.nodes.iter().enumerate() {
             let key = format!("nodes[{i}]");
+            check_identifier(&format!("{key}.name"), &node.name)?;
             if node.name == "ground" || node.name.is_empty() || names.contains(&node.name) {
                 return Err(bad_name(
                     &format!("{key}.name"),
@@ -783,6 +803,9 @@ impl<'s> Builder<'s> {
             ElementSpec::Inerter { .. } => "inerter",
             ElementSpec::CrankInerter(_) => "crank_inerter",
         };
+        if let Some(n) = name {
+            check_identifier(&format!("{key}.name"), n)?;
+        }
         let name = name.clone().unwrap_or_else(|| format!("{kind}{e}"));
         let (nodes, at_ground) = self.incidence(&key, between)?;
         let mut kcb = [0.0; 3];
@@ -1059,6 +1082,7 @@ impl<'s> Builder<'s> {
                     )),
                 },
             };
+        check_identifier(&format!("{key}.name"), name)?;
         Ok(OutputSpec {
             name: name.clone(),
             signal,

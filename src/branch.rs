@@ -279,7 +279,7 @@ fn unexplained_changes<E: std::error::Error>(
 /// monitors beyond the standard three are not events).
 pub fn convert<E: std::error::Error>(
     branch: &continuation::Branch<ResponsePoint, E>,
-    harmonics: usize,
+    harmonics: Option<usize>,
 ) -> ResponseBranch {
     let points: Vec<ResponsePoint> = branch.points.iter().map(|p| p.info.clone()).collect();
     let mut events: Vec<ResponseEvent> = branch

@@ -2,14 +2,22 @@
 
 use std::fmt;
 
-/// A number as a person reads it in a message: the shortest exact form for ordinary sizes,
+/// A number as a person reads it in a message: twelve significant digits at most, in the shortest
+/// form for ordinary sizes,
 /// scientific notation for the very large and very small (1e300 is not printed as 301 digits).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Num(pub f64);
 
 impl fmt::Display for Num {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // Twelve significant digits: a range computed as hi - lo reads 0.0005, not
+        // 0.0004999999999999449.
         let v = self.0;
+        let v = if v.is_finite() && v != 0.0 {
+            format!("{v:.11e}").parse().unwrap_or(v)
+        } else {
+            v
+        };
         let a = v.abs();
         if v == 0.0 || !v.is_finite() || (1e-4..1e9).contains(&a) {
             write!(f, "{v}")
@@ -56,6 +64,15 @@ pub fn golden_max<T>(
     })
 }
 
+/// Deserializes `[lo, hi]` from exactly two numbers: TOML's reader fills a fixed-size array
+/// from a longer one and drops the rest, which would hide a mistyped range.
+pub fn exact_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    use serde::Deserialize;
+    let v: Vec<f64> = Vec::deserialize(d)?;
+    <[f64; 2]>::try_from(v.as_slice())
+        .map_err(|_| serde::de::Error::invalid_length(v.len(), &"an array of two numbers [lo, hi]"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::{golden_max, Num};
@@ -68,6 +85,7 @@ mod tests {
         assert_eq!(Num(12345.0).to_string(), "12345");
         assert_eq!(Num(f64::NAN).to_string(), "NaN");
         assert_eq!(Num(0.0).to_string(), "0");
+        assert_eq!(Num(0.0015 - 0.001).to_string(), "0.0005");
     }
 
     #[test]

@@ -49,8 +49,8 @@ pub struct ResponsePoint {
     pub stable: bool,
     /// Floquet multipliers (re, im) by decreasing modulus.
     pub multipliers: Vec<(f64, f64)>,
-    /// Harmonics used (HB) or 0 (time-domain methods).
-    pub harmonics: usize,
+    /// Harmonics used (HB); none for time-domain methods.
+    pub harmonics: Option<usize>,
     /// HB only: share of the amplitude in the upper half of the harmonics (convergence check).
     pub tail_share: Option<f64>,
     /// Crank-angle solvers only: how the crank moves.
@@ -183,8 +183,8 @@ pub struct ResponseBranch {
     pub end_reason: EndReason,
     /// Why, in words (where and what for a failure or a dead point).
     pub end_message: String,
-    /// Harmonics used (0 for time-domain methods; the largest where HB changed H along it).
-    pub harmonics: usize,
+    /// Harmonics used (the largest where HB changed H along it); none for time-domain methods.
+    pub harmonics: Option<usize>,
     /// Points in arclength order.
     pub points: Vec<ResponsePoint>,
     /// Events in arclength order.
@@ -382,8 +382,8 @@ pub struct BranchSummary {
     pub end_message: String,
     /// Number of points.
     pub points: usize,
-    /// Harmonics used.
-    pub harmonics: usize,
+    /// Harmonics used; none for time-domain methods.
+    pub harmonics: Option<usize>,
     /// Largest |q| of the first degree of freedom over the branch (the points' `y_max` and
     /// `y_min` are signed).
     pub abs_y_max: f64,

@@ -119,8 +119,8 @@ impl<S: ForcedSystem> SweepModel for S {
             .fold(f64::INFINITY, f64::min)
     }
     fn natural_rate(&self) -> f64 {
-        // sqrt(stiffness / mass) of the linearisation at rest (the largest ratio of diagonal
-        // entries), and at least the spring's 1.
+        // The fastest rate |lambda| of m lambda^2 + c lambda + k = 0 on each diagonal entry of
+        // the linearisation at rest (sqrt(k / m) unless overdamped), and at least the spring's 1.
         let n = ForcedSystem::dofs(self);
         let lin = self.linear();
         let mut t = crate::model::NonlinearTerms::new(n);
@@ -129,9 +129,15 @@ impl<S: ForcedSystem> SweepModel for S {
         (0..n)
             .map(|i| {
                 let e = i * n + i;
-                ((lin.stiffness[e] + t.dq[e]) / (lin.mass[e] + t.da[e]))
-                    .abs()
-                    .sqrt()
+                let m = (lin.mass[e] + t.da[e]).abs();
+                let c = (lin.damping[e] + t.dv[e]).abs();
+                let k = (lin.stiffness[e] + t.dq[e]).abs();
+                let d = c * c - 4.0 * m * k;
+                if d > 0.0 {
+                    (c + d.sqrt()) / (2.0 * m)
+                } else {
+                    (k / m).sqrt()
+                }
             })
             .filter(|r| r.is_finite())
             .fold(1.0, f64::max)
@@ -172,8 +178,9 @@ impl SweepModel for CrankAngleIsolator {
         true
     }
     fn natural_rate(&self) -> f64 {
-        // The crank angle's mass Y_phi^2 + mu_in is smallest at the dead points.
-        (1.0 / self.mu_in).sqrt().max(1.0)
+        // The crank angle's mass Y_phi^2 + mu_in is smallest at the dead points; its damping
+        // 2 xi Y_phi^2 over that mass is at most 2 xi.
+        (1.0 / self.mu_in).sqrt().max(2.0 * self.xi).max(1.0)
     }
 }
 
@@ -217,6 +224,19 @@ pub enum SweepError {
         needed: usize,
         /// The lowest frequency of the sweep.
         omega: f64,
+    },
+    /// The model is too stiff (or the frequency too low) for fixed-step RK4 at any count we
+    /// would take.
+    #[error("RK4 would need {needed} steps per period at Omega = {} (at most {max}): the model's fastest rate is {} times the forcing frequency; use the adaptive integrator or raise omega_min", crate::numeric::Num(*.omega), crate::numeric::Num(*.rate / *.omega))]
+    TooStiff {
+        /// Steps needed at the lowest frequency.
+        needed: f64,
+        /// Most steps per period taken.
+        max: usize,
+        /// The lowest frequency of the sweep.
+        omega: f64,
+        /// The model's fastest rate.
+        rate: f64,
     },
 }
 
@@ -327,7 +347,7 @@ impl SweepOptions {
             return bad("omega_max", self.omega_max, "> omega_min");
         }
         let span = self.omega_max - self.omega_min;
-        if !(self.omega_step > 0.0 && self.omega_step <= span) {
+        if !(self.omega_step > 0.0 && self.omega_step <= span * (1.0 + 1e-12)) {
             return bad("omega_step", self.omega_step, "(0, omega_max - omega_min]");
         }
         if span / self.omega_step > 1e6 {
@@ -858,12 +878,26 @@ fn rk4_steps<O: SweepModel>(model: &O, omega: f64, given: Option<usize>) -> usiz
     given.unwrap_or_else(|| DEFAULT_RK4_STEPS.max(rk4_steps_needed(model, omega)))
 }
 
-/// A given RK4 step count must be stable at the lowest frequency.
+/// Most RK4 steps per forcing period a sweep takes.
+pub const MAX_RK4_STEPS: usize = 1 << 20;
+
+/// RK4 must be stable at the lowest frequency with at most [`MAX_RK4_STEPS`]; a given step
+/// count must be enough.
 fn check_steps<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<(), SweepError> {
-    if let Integrator::Rk4 {
-        steps_per_period: Some(n),
-    } = opts.integrator
-    {
+    let Integrator::Rk4 { steps_per_period } = opts.integrator else {
+        return Ok(());
+    };
+    let rate = model.natural_rate();
+    let needed = (TAU * rate / (0.5 * opts.omega_min)).ceil();
+    if needed.is_nan() || needed > MAX_RK4_STEPS as f64 {
+        return Err(SweepError::TooStiff {
+            needed,
+            max: MAX_RK4_STEPS,
+            omega: opts.omega_min,
+            rate,
+        });
+    }
+    if let Some(n) = steps_per_period {
         let needed = rk4_steps_needed(model, opts.omega_min);
         if n < needed {
             return Err(SweepError::TooFewSteps {

@@ -483,7 +483,7 @@ fn design_space_shards_merge_to_the_whole_grid() {
         "--shard",
         "3/2",
     ]);
-    assert_fails_naming(&bad, &["--shard 3/2", "1 <= k <= n"]);
+    assert_fails_naming(&bad, &["`--shard` = \"3/2\"", "1 <= k <= n"]);
 }
 
 #[test]

@@ -292,7 +292,7 @@ fn swinging_branches_approach_the_separatrix_where_y_stops() {
     let mu = low.multipliers[0].0.hypot(low.multipliers[0].1);
     assert!(mu > 1e6, "largest multiplier {mu:e}");
     // The point is converged in H: twice the harmonics give the same TR.
-    let h = low.harmonics;
+    let h = low.harmonics.unwrap();
     let mut x = vec![0.0; 4 * h + 1];
     x[..low.state.len()].copy_from_slice(&low.state);
     let mut p2 = PhiHbProblem::new(&ca, 0, 2 * h).unwrap();

@@ -245,6 +245,29 @@ fn inputs_that_cannot_give_a_meaningful_answer_are_refused() {
         &crank(&["frc", "--mu-in", "1e15"]),
         &["mu_in", "1e15", "[0, 1e6]"],
     );
+    // A damping ratio so large that every time step would have to be that much finer (it
+    // panicked in the monodromy's step count, and hung the sweeps, before it was bounded).
+    for xi in ["1e300", "1e6"] {
+        for cmd in ["frc", "sweep"] {
+            fails_naming(&crank(&[cmd, "--xi", xi]), &["xi", "[0, 100]"]);
+        }
+    }
+    // Allowed damping at a frequency so low that fixed-step RK4 would need over a million
+    // steps per period: refused before any integration, saying what to change.
+    fails_naming(
+        &crank(&[
+            "sweep",
+            "--xi",
+            "100",
+            "--omega-min",
+            "0.001",
+            "--omega-max",
+            "0.002",
+            "--omega-step",
+            "0.001",
+        ]),
+        &["1048576", "adaptive integrator", "omega_min"],
+    );
     let dir = scratch("meaningless");
     let bif = std::fs::read_to_string("studies/bifurcation_map.toml")
         .unwrap()
@@ -334,6 +357,22 @@ fn shards_with_failing_cells_merge_to_the_unsharded_run() {
     )
     .unwrap();
     assert!(summary["cells"].as_u64() == Some(4));
+    // More shards than cells: refused before any work, naming the flag and the bound.
+    fails_naming(
+        &crank(&["study", s, "--out", sh, "--shard", "1/5"]),
+        &["--shard", "at most the number of cells, 4"],
+    );
+    // A cell moved off the grid (or taken from another map) is refused on merge.
+    let shard = sharded.join("design_space_shards/shard-1-of-2.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&shard).unwrap()).unwrap();
+    let x = v["cells"][0]["x"].as_f64().unwrap();
+    v["cells"][0]["x"] = serde_json::json!(x * 1.01);
+    std::fs::write(&shard, v.to_string()).unwrap();
+    fails_naming(
+        &crank(&["study", s, "--out", sh, "--merge"]),
+        &["cells[index = 0].x", "the map's grid"],
+    );
 }
 
 // ---- Files outside --out ------------------------------------------------------------------
@@ -549,7 +588,11 @@ fn a_study_is_checked_whole_before_any_work() {
         &crank(&["study", p.to_str().unwrap(), "--out", o]),
         &["window", "model's range"],
     );
-    let wp = std::fs::read_to_string("studies/solvers.toml").unwrap();
+    // (The peers' CSV is named relative to the study file: here, from the copy's folder.)
+    let peers = std::path::absolute("benches/peers/results.csv").unwrap();
+    let wp = std::fs::read_to_string("studies/solvers.toml")
+        .unwrap()
+        .replace("../benches/peers/results.csv", peers.to_str().unwrap());
     let steps = wp.lines().find(|l| l.starts_with("sweep_steps")).unwrap();
     let p = dir.join("wp.toml");
     std::fs::write(&p, wp.replace(steps, "sweep_steps = [0.0]")).unwrap();
@@ -688,12 +731,12 @@ fn shard_auto_reads_a_slurm_array_task_and_refuses_what_is_not_one() {
         ("SLURM_ARRAY_TASK_MIN", "1"),
         ("SLURM_ARRAY_TASK_COUNT", "8"),
     ]));
-    assert_eq!(ok, Ok((3, 8)));
+    assert_eq!(ok.unwrap(), (3, 8));
     let zero_based = shard_from_env(env(&[
         ("SLURM_ARRAY_TASK_ID", "0"),
         ("SLURM_ARRAY_TASK_COUNT", "4"),
     ]));
-    assert_eq!(zero_based, Ok((1, 4)));
+    assert_eq!(zero_based.unwrap(), (1, 4));
     for bad in [
         env(&[("SLURM_ARRAY_TASK_COUNT", "4")]),
         env(&[
@@ -706,7 +749,272 @@ fn shard_auto_reads_a_slurm_array_task_and_refuses_what_is_not_one() {
             ("SLURM_ARRAY_TASK_COUNT", "8"),
         ]),
     ] {
-        let e = shard_from_env(bad).unwrap_err();
-        assert!(e.contains("SLURM") || e.contains("task"), "{e}");
+        let e = shard_from_env(bad).unwrap_err().to_string();
+        assert!(e.contains("SLURM_ARRAY_TASK_ID"), "{e}");
     }
+}
+
+// ---- Keys that do not apply, shapes that do not fit ------------------------------------------
+
+/// A copy of a committed study with one edit, in `dir`.
+fn edited(dir: &Path, study: &str, from: &str, to: &str) -> PathBuf {
+    let text = std::fs::read_to_string(format!("studies/{study}")).unwrap();
+    assert!(text.contains(from), "{study} has no `{from}`");
+    let path = dir.join(study);
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    path
+}
+
+fn study_in(path: &Path, out: &Path) -> Output {
+    crank(&[
+        "study",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+#[test]
+fn a_key_that_does_not_apply_is_refused_not_ignored() {
+    let dir = scratch("applies");
+    let out = dir.join("out");
+    for (args, key) in [
+        (vec!["frc", "--inerter", "none", "--mu-in", "0.7"], "mu_in"),
+        (
+            vec!["frc", "--inerter", "classic", "--l-ratio", "5"],
+            "l_ratio",
+        ),
+        (
+            vec!["frc", "--coordinate", "phi", "--dead-point-margin", "0.1"],
+            "dead_point_margin",
+        ),
+        (
+            vec!["sweep", "--coordinate", "phi", "--dead-point-margin", "0.1"],
+            "dead_point_margin",
+        ),
+    ] {
+        fails_naming(&crank(&args), &[key, "not given"]);
+    }
+    // The same rules hold in study files, where the command line's own checks do not run.
+    let fig15 = edited(
+        &dir,
+        "fig15.toml",
+        "harmonics = 3\n",
+        "harmonics = 3\nharmonics_tol = 1e-3\n",
+    );
+    fails_naming(
+        &study_in(&fig15, &out),
+        &["curves[1].harmonics_tol", "not given"],
+    );
+    let methods = edited(
+        &dir,
+        "fig15_methods.toml",
+        "[model]\n",
+        "[model]\nmethod = \"shooting\"\n",
+    );
+    fails_naming(
+        &study_in(&methods, &out),
+        &["model.method", "runs HB, shooting and sweeps"],
+    );
+    let solvers = edited(
+        &dir,
+        "solvers.toml",
+        "[model]\n",
+        "[model]\nmethod = \"shooting\"\n",
+    );
+    fails_naming(&study_in(&solvers, &out), &["model.method"]);
+    assert!(files(&out).is_empty());
+}
+
+#[test]
+fn a_range_is_exactly_two_numbers() {
+    let dir = scratch("pairs");
+    let out = dir.join("out");
+    for (study, from, to) in [
+        (
+            "fig15_methods.toml",
+            "window = [0.5, 0.9]",
+            "window = [0.5, 0.9, 2.0]",
+        ),
+        (
+            "bifurcation_map.toml",
+            "range = [0.005, 0.08]",
+            "range = [0.005, 0.08, 1.0]",
+        ),
+    ] {
+        let p = edited(&dir, study, from, to);
+        fails_naming(&study_in(&p, &out), &["invalid length 3", "two numbers"]);
+    }
+    assert!(files(&out).is_empty());
+}
+
+#[test]
+fn values_beyond_what_the_model_can_mean_are_refused_up_front() {
+    let dir = scratch("beyond");
+    let out = dir.join("out");
+    // Undamped: no stability, no bounded resonance.
+    fails_naming(
+        &crank(&["frc", "--inerter", "none", "--xi", "0"]),
+        &["xi", "(0, 100]"],
+    );
+    // A test at 1e300 Hz wrote NaN rows; now the frequency has a bound.
+    let loops = edited(&dir, "loops.toml", "frequency = 2.0", "frequency = 1e300");
+    fails_naming(
+        &crank(&[
+            "loops",
+            "--spec",
+            loops.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["frequency", "1e300", "(0, 1000] Hz"],
+    );
+    // A bifurcation map to F_e = 10 ran on for minutes.
+    let bif = edited(
+        &dir,
+        "bifurcation_map.toml",
+        "range = [0.005, 0.08]",
+        "range = [0.005, 10.0]",
+    );
+    fails_naming(&study_in(&bif, &out), &["range", "F_e < 1"]);
+    assert!(files(&out).is_empty());
+}
+
+#[test]
+fn no_csv_holds_a_non_finite_number() {
+    use crank_inerter::study::output::OutputSet;
+    #[derive(serde::Serialize)]
+    struct Row {
+        a: f64,
+        b: f64,
+    }
+    let dir = scratch("nonfinite");
+    let mut set = OutputSet::new(&dir);
+    let e = set
+        .csv(
+            "x.csv",
+            &[
+                Row { a: 1.0, b: 2.0 },
+                Row {
+                    a: 3.0,
+                    b: f64::NAN,
+                },
+            ],
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("x.csv") && e.contains("`b`") && e.contains("row 2"),
+        "{e}"
+    );
+    let e = set
+        .csv(
+            "y.csv",
+            &[Row {
+                a: f64::INFINITY,
+                b: 0.0,
+            }],
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("`a`"), "{e}");
+}
+
+#[test]
+fn an_output_folder_that_cannot_hold_the_results_is_refused_before_any_work() {
+    let dir = scratch("outdir");
+    let file = dir.join("a_file");
+    std::fs::write(&file, "x").unwrap();
+    let long = dir.join("a".repeat(300));
+    for out in [&file, &file.join("below"), &long] {
+        let t = std::time::Instant::now();
+        fails_naming(
+            &crank(&[
+                "study",
+                "studies/fig15.toml",
+                "--out",
+                out.to_str().unwrap(),
+            ]),
+            &["--out"],
+        );
+        // Refused before the responses (which take seconds), not when writing.
+        assert!(t.elapsed().as_secs_f64() < 5.0, "refused only after work");
+        fails_naming(&crank(&["frc", "--out", out.to_str().unwrap()]), &["--out"]);
+    }
+    let label = "x".repeat(300);
+    let fig15 = edited(
+        &dir,
+        "fig15.toml",
+        "label = \"uncontrolled\"",
+        &format!("label = \"{label}\""),
+    );
+    fails_naming(
+        &study_in(&fig15, &dir.join("o")),
+        &["curves[2].label", "at most 100"],
+    );
+    assert!(!dir.join("o").exists());
+}
+
+#[test]
+fn flags_with_negative_counts_and_help_to_a_full_device_say_so() {
+    for (args, flag) in [
+        (
+            vec!["frc", "--coordinate", "phi", "--cycle", "-1"],
+            "--cycle",
+        ),
+        (
+            vec!["sweep", "--steps-per-period", "-5"],
+            "--steps-per-period",
+        ),
+    ] {
+        let o = crank(&args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(flag) && err.contains("-"), "{err}");
+        assert!(!err.contains("unexpected argument"), "{err}");
+    }
+    if let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") {
+        let o = Command::new(env!("CARGO_BIN_EXE_crank"))
+            .arg("--help")
+            .stdout(full)
+            .output()
+            .unwrap();
+        fails_naming(&o, &["standard output", "No space left"]);
+    }
+    // Shooting has no harmonics, and says so rather than "H = 0".
+    let o = crank(&[
+        "frc",
+        "--method",
+        "shooting",
+        "--omega-min",
+        "0.3",
+        "--omega-max",
+        "0.5",
+    ]);
+    ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        !text.contains("H = 0") && text.contains("shooting"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_loops_error_names_its_file_once() {
+    let dir = scratch("loops_once");
+    let loops = edited(&dir, "loops.toml", "frequency = 2.0", "frequency = -1.0");
+    let o = crank(&[
+        "loops",
+        "--spec",
+        loops.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
+    fails_naming(&o, &["frequency", "loops.toml"]);
+    assert_eq!(
+        stderr(&o).matches("loops.toml").count(),
+        1,
+        "{}",
+        stderr(&o)
+    );
 }

@@ -140,7 +140,7 @@ def frequency_response(
     ``inerter_force_peak`` for the isolators) and ``tr`` (the first output); ``<dof>_max``,
     ``<dof>_min`` (n,) float64 (``y_max``, ``y_min`` for one degree of freedom); ``stable``
     (n,) bool; ``multipliers`` (n, m, 2) float64 (Floquet multipliers, re and im, by
-    decreasing modulus); ``limit_gaps`` (n, L, 2) float64; ``point_harmonics`` (n,) int64;
+    decreasing modulus); ``limit_gaps`` (n, L, 2) float64; ``point_harmonics`` (n,) float64 (NaN for shooting);
     ``tail_share`` (n,) float64 (NaN where not HB); ``state``, a list of n float64 arrays (the
     solver's unknowns); ``motion`` (crank-angle responses) a list of n strings.
 

@@ -133,7 +133,7 @@ fn branch_columns(
     set_column(
         d,
         "point_harmonics",
-        int_column(py, p, |q| q.harmonics as i64),
+        column(py, p, |q| q.harmonics.map_or(f64::NAN, |h| h as f64)),
     )?;
     set_column(
         d,

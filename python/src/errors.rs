@@ -27,6 +27,7 @@ pub fn study_error(e: &StudyError) -> PyErr {
         | E::Model { .. }
         | E::OutsideOutput { .. }
         | E::DuplicateOutput { .. }
+        | E::NonFinite { .. }
         | E::InFile { .. } => PyValueError::new_err(message),
     }
 }

@@ -48,7 +48,7 @@ pub fn study(
             ))
         }
         (Some(text), false) => {
-            let (k, n) = design_space::parse_shard(text).map_err(PyValueError::new_err)?;
+            let (k, n) = design_space::parse_shard(text).map_err(study_err)?;
             Some(SpaceMode::Shard(k, n))
         }
         (None, true) => Some(SpaceMode::Merge),

@@ -44,7 +44,7 @@ def test_columns_have_the_documented_shapes_and_dtypes(fig15):
         for key in ["omega", "tr", "y_max", "y_min", "tail_share", *fig15["outputs"]]:
             assert b[key].dtype == np.float64 and b[key].shape == (n,), key
         assert b["stable"].dtype == np.bool_ and b["stable"].shape == (n,)
-        assert b["point_harmonics"].dtype == np.int64 and b["point_harmonics"].shape == (n,)
+        assert b["point_harmonics"].dtype == np.float64 and b["point_harmonics"].shape == (n,)
         m = b["multipliers"]
         assert m.dtype == np.float64 and m.ndim == 3 and m.shape[0] == n and m.shape[2] == 2
         assert b["limit_gaps"].shape == (n, len(fig15["limits"]), 2)

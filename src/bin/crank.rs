@@ -222,8 +222,8 @@ struct FrcArgs {
     #[arg(long, allow_negative_numbers = true)]
     turns: Option<i32>,
     /// With --coordinate phi only: forcing periods per response period (2 for a period-doubled
-    /// response; needs --start, e.g. a sweep's q0:dq0).
-    #[arg(long)]
+    /// response; needs --start, e.g. a sweep's q0:dq0), in [1, 8].
+    #[arg(long, allow_negative_numbers = true)]
     cycle: Option<usize>,
     /// Write frc.csv (every point) and frc_summary.json here.
     #[arg(long)]
@@ -251,7 +251,7 @@ struct SweepArgs {
     #[arg(long, value_enum, default_value = "rk4")]
     integrator: IntegratorArg,
     /// RK4 only: steps per forcing period (default 200, more where 200 is not stable).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     steps_per_period: Option<usize>,
     /// Adaptive only: relative tolerance (default 1e-9).
     #[arg(long, allow_negative_numbers = true)]
@@ -290,7 +290,7 @@ struct IdentifyArgs {
     x_b0_guess: Option<f64>,
     /// Half-width in samples of the window that differentiates the displacement (default: a
     /// sixteenth of the samples per cycle, found from the record).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     half_window: Option<usize>,
     /// Print JSON.
     #[arg(long)]
@@ -494,9 +494,10 @@ fn frc_command(args: &FrcArgs, out: &Stdout) -> Result<()> {
     let mut text = String::new();
     for (i, b) in resp.branches.iter().enumerate() {
         text += &format!(
-            "branch {i}: {} points, H = {}, ends at {} ({})\n",
+            "branch {i}: {} points, {}, ends at {} ({})\n",
             b.points.len(),
-            b.harmonics,
+            b.harmonics
+                .map_or("shooting".to_owned(), |h| format!("H = {h}")),
             b.end_reason,
             b.end_message
         );
@@ -545,7 +546,7 @@ fn study_command(spec: &Path, out_dir: &Path, shard: Option<&str>, merge: bool) 
         (StudyFile::DesignSpace(d, path), shard, merge) if shard.is_some() || merge => {
             let mode = match shard {
                 Some(text) => {
-                    let (k, n) = design_space::parse_shard(text).map_err(anyhow::Error::msg)?;
+                    let (k, n) = design_space::parse_shard(text)?;
                     design_space::SpaceMode::Shard(k, n)
                 }
                 None => design_space::SpaceMode::Merge,
@@ -657,8 +658,23 @@ fn optimise_command(spec: &Path, out_dir: &Path, out: &Stdout) -> Result<()> {
     out.written(&written)
 }
 
+/// The output folder a command writes into, if any.
+fn out_dir(command: &Command) -> Option<&Path> {
+    match command {
+        Command::Loops { out, .. } | Command::Study { out, .. } | Command::Optimise { out, .. } => {
+            Some(out)
+        }
+        Command::Frc(a) => a.out.as_deref(),
+        Command::Sweep(a) => a.out.as_deref(),
+        Command::Identify(_) | Command::Table2 { .. } => None,
+    }
+}
+
 fn run(cli: Cli) -> Result<()> {
     let out = Stdout;
+    if let Some(dir) = out_dir(&cli.command) {
+        crank_inerter::study::output::check_out("--out", dir)?;
+    }
     match cli.command {
         Command::Frc(args) => frc_command(&args, &out),
         Command::Sweep(args) => sweep_command(&args, &out),
@@ -672,8 +688,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Optimise { spec, out: dir } => optimise_command(&spec, &dir, &out),
         Command::Loops { spec, out: dir } => {
             let s: loops::LoopsSpec = study::read_spec(&spec)?;
+            s.validate().map_err(|e| e.in_file(&spec))?;
             let written = loops::run(&s, &dir)
-                .map_err(|e| e.in_file(&spec))
                 .with_context(|| format!("running the loops study {}", spec.display()))?;
             out.written(&written)
         }
@@ -703,8 +719,31 @@ fn progress(len: u64) -> indicatif::ProgressBar {
     bar
 }
 
+/// Help and version go to standard output like any other result (a full device is an error,
+/// a closed pipe ends quietly); usage errors go to standard error with clap's exit code 2.
+fn parse() -> Result<Cli, ExitCode> {
+    match Cli::try_parse() {
+        Ok(cli) => Ok(cli),
+        Err(e) if e.use_stderr() => {
+            let _ = e.print();
+            Err(ExitCode::from(2))
+        }
+        Err(e) => match Stdout.print(&e.render().to_string()) {
+            Ok(()) => Err(ExitCode::SUCCESS),
+            Err(e) if e.is::<ClosedPipe>() => Err(ExitCode::SUCCESS),
+            Err(e) => {
+                let _ = writeln!(std::io::stderr(), "error: {e:#}");
+                Err(ExitCode::FAILURE)
+            }
+        },
+    }
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match parse() {
+        Ok(cli) => cli,
+        Err(code) => return code,
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.is::<ClosedPipe>() => ExitCode::SUCCESS,

@@ -47,6 +47,10 @@ pub trait Problem {
     fn monitors(&self) -> &[MonitorSpec] {
         &[]
     }
+    /// The parameter's name in messages (a frequency response says "Omega").
+    fn parameter_name(&self) -> &'static str {
+        "p"
+    }
     /// What the problem reports at each converged point (its outputs), kept with the point.
     type Info: Clone + std::fmt::Debug;
     /// Describes a converged point: fills the monitor values and returns the point's info.
@@ -183,8 +187,10 @@ pub enum ContinuationError<E: std::error::Error> {
         allowed: &'static str,
     },
     /// No solution could be found at the starting point.
-    #[error("no solution at the start p = {}: {cause}", crate::numeric::Num(*.p))]
+    #[error("no solution at the start {name} = {}: {cause}", crate::numeric::Num(*.p))]
     Start {
+        /// The parameter's name ([`Problem::parameter_name`]).
+        name: &'static str,
         /// The parameter.
         p: f64,
         /// Why.
@@ -205,7 +211,8 @@ impl<E: std::error::Error> ContinuationError<E> {
                 value,
                 allowed,
             },
-            ContinuationError::Start { p, cause } => ContinuationError::Start {
+            ContinuationError::Start { name, p, cause } => ContinuationError::Start {
+                name,
                 p,
                 cause: cause.map_problem(f),
             },
@@ -298,7 +305,8 @@ pub fn newton<P: Problem>(
     p: f64,
     opts: &ContinuationOptions,
 ) -> Result<(usize, f64), ContinuationError<P::Error>> {
-    let start = |cause| ContinuationError::Start { p, cause };
+    let name = problem.parameter_name();
+    let start = |cause| ContinuationError::Start { name, p, cause };
     let n = problem.dim();
     let mut w = Work::new(n);
     let mut e = vec![0.0; n + 1];
@@ -681,6 +689,7 @@ pub fn trace<P: Problem>(
     opts.validate()?;
     let n = problem.dim();
     let mut x = x0.to_vec();
+    let name = problem.parameter_name();
     let (iterations, residual) = newton(problem, &mut x, p0, opts)?;
     let mut tr = Tracer {
         problem,
@@ -691,7 +700,7 @@ pub fn trace<P: Problem>(
     tr.w.u[n] = p0;
     let mut e = vec![0.0; n + 1];
     e[n] = direction.signum();
-    let start = |cause| ContinuationError::Start { p: p0, cause };
+    let start = |cause| ContinuationError::Start { name, p: p0, cause };
     let (mut t, mut det_sign) = tr.tangent(&e).map_err(start)?;
     let first = Corrected {
         iterations,

@@ -360,6 +360,9 @@ impl<'m, S: ForcedSystem + ?Sized> HbProblem<'m, S> {
 }
 
 impl<B: Balance> Problem for BalanceProblem<B> {
+    fn parameter_name(&self) -> &'static str {
+        "Omega"
+    }
     type Error = HbError;
     type Info = ResponsePoint;
 
@@ -523,7 +526,7 @@ pub fn trace_segments<B: Balance>(
             continuation::EndReason::Terminal { monitor: TAIL_DOWN } => Some(h / 2),
             _ => None,
         };
-        let segment = branch::convert(&traced, h);
+        let segment = branch::convert(&traced, Some(h));
         out = Some(match out {
             Some(b) => branch::append(b, segment),
             None => segment,

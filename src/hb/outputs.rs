@@ -342,7 +342,7 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         limits,
         stable: floquet::stable(&multipliers),
         multipliers,
-        harmonics: hb.harmonics(),
+        harmonics: Some(hb.harmonics()),
         tail_share: Some(tail_share_blocks(x, dofs)),
         motion: None,
         state: x.to_vec(),
@@ -387,6 +387,9 @@ pub fn variational(lin: &LinearPart, t: &NonlinearTerms) -> (Vec<f64>, Vec<f64>)
     (k, c)
 }
 
+/// Most RK4 steps of one monodromy (a rate of 1e4 at Omega = 1e-3 needs about 1.3e8).
+const MAX_MONODROMY_STEPS: usize = 1 << 22;
+
 /// Floquet multipliers by the monodromy of the variational equation along the HB orbit, from
 /// its coefficients on the output grid; where that grid's RK4 step would exceed 0.5 over the
 /// fastest local rate (a long period at low Omega), on a grid fine enough.
@@ -401,7 +404,12 @@ fn monodromy_floquet<S: ForcedSystem + ?Sized>(
     let n = view.dofs;
     let rate = floquet::fastest_rate(n, &kk, &cc);
     let period = std::f64::consts::TAU / omega;
-    let needed = (period * rate / 0.5).ceil() as usize;
+    let needed = (period * rate / 0.5).ceil();
+    if needed.is_nan() || needed > MAX_MONODROMY_STEPS as f64 {
+        // Stiffer than any grid we would integrate on: the stability is left unknown.
+        return None;
+    }
+    let needed = needed as usize;
     if needed <= kk.len() / 2 {
         return floquet::monodromy(n, &kk, &cc, omega);
     }

@@ -284,7 +284,7 @@ pub fn outputs(
         limits: vec![(hi - y_max, y_min - lo)],
         stable: false,
         multipliers: multipliers.unwrap_or_default(),
-        harmonics: (x.len() - 1) / 2,
+        harmonics: Some((x.len() - 1) / 2),
         tail_share: Some(super::tail_share_blocks(x, 1)),
         motion: Some(CrankAngleIsolator::motion(&phis, turns)),
         state: x.to_vec(),

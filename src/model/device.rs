@@ -174,18 +174,31 @@ pub struct HarmonicMotion {
     pub frequency: f64,
 }
 
+/// Highest frequency of a simulated device test (Hz).
+pub const MAX_TEST_FREQUENCY: f64 = 1000.0;
+
 impl HarmonicMotion {
     /// A motion that stays strictly inside the device's stroke.
     pub fn new(amplitude: f64, frequency: f64, device: &CrankDevice) -> Result<Self, ModelError> {
         positive("amplitude", amplitude)?;
         positive("frequency", frequency)?;
+        if frequency > MAX_TEST_FREQUENCY {
+            return Err(ModelError::OutOfRange {
+                field: "frequency",
+                value: frequency,
+                allowed: "(0, 1000] Hz (the forces grow as its square; beyond, no rig runs)".into(),
+            });
+        }
         let (lo, hi) = device.geometry.stroke();
         let max = hi.min(-lo);
         if amplitude >= max {
             return Err(ModelError::OutOfRange {
                 field: "amplitude",
                 value: amplitude,
-                allowed: format!("(0, {max}) so that x_b0 -+ X stays between the dead points"),
+                allowed: format!(
+                    "(0, {}) so that x_b0 -+ X stays between the dead points",
+                    crate::numeric::Num(max)
+                ),
             });
         }
         Ok(Self {

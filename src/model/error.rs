@@ -116,6 +116,25 @@ pub(crate) fn inertance_ratio(field: &'static str, value: f64) -> Result<f64, Mo
     }
 }
 
+/// Largest damping ratio: far beyond critical damping (1) the response is quasi-static, and
+/// the fastest decay rate (about 2 xi) would make every time step of a sweep or a monodromy
+/// that many times finer.
+pub const XI_MAX: f64 = 100.0;
+
+/// Checks a damping ratio: finite, in [0, XI_MAX].
+pub(crate) fn damping_ratio(field: &'static str, value: f64) -> Result<f64, ModelError> {
+    non_negative(field, value)?;
+    if value <= XI_MAX {
+        Ok(value)
+    } else {
+        Err(ModelError::OutOfRange {
+            field,
+            value,
+            allowed: "[0, 100] (beyond, the motion is quasi-static and the time steps that many times finer)".into(),
+        })
+    }
+}
+
 /// Checks that `value` is finite and inside the open interval (lo, hi).
 pub(crate) fn open_interval(
     field: &'static str,

@@ -57,7 +57,7 @@ impl CrankGeometry {
             return Err(ModelError::OutOfRange {
                 field: "l",
                 value: l,
-                allowed: format!("> r = {r}"),
+                allowed: format!("> r = {}", crate::numeric::Num(r)),
             });
         }
         open_interval("x_b0", x_b0, l - r, l + r)?;

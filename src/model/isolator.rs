@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::device::CrankDevice;
-use super::error::{inertance_ratio, non_negative, positive, ModelError};
+use super::error::{damping_ratio, inertance_ratio, non_negative, positive, ModelError};
 use super::geometry::CrankGeometry;
 use super::inerter::{AnyInerter, ClassicInerter, CrankInerter, Inerter};
 
@@ -63,9 +63,9 @@ pub struct NondimIsolator<I = AnyInerter> {
 }
 
 impl<I: Inerter> NondimIsolator<I> {
-    /// An isolator with any non-dimensional inerter; xi >= 0, F_e > 0.
+    /// An isolator with any non-dimensional inerter; xi in [0, 100], F_e > 0.
     pub fn with_inerter(xi: f64, f_e: f64, inerter: I) -> Result<Self, ModelError> {
-        non_negative("xi", xi)?;
+        damping_ratio("xi", xi)?;
         positive("fe", f_e)?;
         Ok(Self { xi, f_e, inerter })
     }

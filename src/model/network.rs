@@ -454,6 +454,9 @@ struct Built {
     nonlinear: Option<usize>,
 }
 
+/// Largest size of a value in a system file (SI: 1e15 kg, N/m or N s/m is beyond any structure).
+pub const MAX_VALUE: f64 = 1e15;
+
 fn bad(field: &str, value: f64, allowed: &str) -> ModelError {
     ModelError::System {
         key: field.to_owned(),
@@ -498,24 +501,24 @@ impl SystemSpec {
                 bad_name(
                     key,
                     p,
-                    "a number or the name of a parameter under [system.parameters]",
+                    "a number or the name of a parameter under [parameters]",
                 )
             })?,
             Value::Scaled { parameter, factor } => {
                 factor
                     * self.parameters.get(parameter).ok_or_else(|| {
-                        bad_name(
-                            key,
-                            parameter,
-                            "the name of a parameter under [system.parameters]",
-                        )
+                        bad_name(key, parameter, "the name of a parameter under [parameters]")
                     })?
             }
         };
-        if x.is_finite() {
+        if x.is_finite() && x.abs() <= MAX_VALUE {
             Ok(x)
         } else {
-            Err(bad(key, x, "a finite number"))
+            Err(bad(
+                key,
+                x,
+                "a finite number of size at most 1e15 (beyond, the system's rates are too far apart for any solver)",
+            ))
         }
     }
 

@@ -64,6 +64,7 @@ pub struct IsolatorSpec {
     /// Amplitude of the harmonic force f_e (N).
     pub f_e: f64,
     /// Frequency band [f_lo, f_hi] (Hz) over which the peak transmissibility counts.
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub band_hz: [f64; 2],
     /// Rotational inertia of the crankshaft itself, added to the flywheel's m0 R^2 / 2 (kg m^2,
     /// default 0).
@@ -83,6 +84,7 @@ pub struct DesignIsolator {
     /// Amplitude of the harmonic force f_e (N).
     pub f_e: f64,
     /// Frequency band (Hz).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub band_hz: [f64; 2],
     /// Crankshaft inertia (kg m^2).
     pub crankshaft_inertia: f64,
@@ -111,15 +113,20 @@ impl DesignIsolator {
 #[serde(deny_unknown_fields)]
 pub struct Bounds {
     /// Crank radius r (m).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub r: [f64; 2],
     /// Connecting-rod length l (m).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub l: [f64; 2],
     /// Flywheel radius R (m).
     #[serde(rename = "R")]
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub flywheel_radius: [f64; 2],
     /// Flywheel mass m0 (kg).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub m0: [f64; 2],
     /// Slider position at rest x_B0 (m).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub x_b0: [f64; 2],
 }
 

@@ -792,7 +792,7 @@ fn stable_parts(
     let n = pts.len();
     // Every node at the branch's largest H (segments with fewer harmonics padded with zeros,
     // which the tolerance allows), so that charts between nodes are of one size.
-    let h = branch.harmonics.max(1);
+    let h = branch.harmonics.unwrap_or(1).max(1);
     let mut dense = dense_for(h);
     let mut node = |state: &[f64], omega: f64, kind| {
         let state = &hb::resize(state, 1, h);

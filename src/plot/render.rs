@@ -84,6 +84,7 @@ pub fn render(figure: &Figure, name: &Path) -> Result<Rendered, PlotError> {
     let png_name = name.with_extension("png");
     let svg_name = name.with_extension("svg");
     validate(figure, &png_name)?;
+    let figure = &printable(figure);
     let (w, h) = figure.size;
     let mut rgb = vec![0u8; 3 * w as usize * h as usize];
     {
@@ -99,6 +100,34 @@ pub fn render(figure: &Figure, name: &Path) -> Result<Rendered, PlotError> {
         png: encode_png(&rgb, figure.size, &png_name)?,
         svg,
     })
+}
+
+/// The figure with every text's control characters (which SVG, being XML, cannot hold, and
+/// which draw as boxes in a PNG) replaced by spaces.
+fn printable(figure: &Figure) -> Figure {
+    let clean = |s: &mut String| {
+        if s.chars().any(char::is_control) {
+            *s = s
+                .chars()
+                .map(|c| if c.is_control() { ' ' } else { c })
+                .collect();
+        }
+    };
+    let mut f = figure.clone();
+    clean(&mut f.title);
+    for p in &mut f.panels {
+        clean(&mut p.title);
+        clean(&mut p.x.label);
+        clean(&mut p.y.label);
+        p.series
+            .iter_mut()
+            .filter_map(|s| s.label.as_mut())
+            .for_each(clean);
+        if let Some(h) = p.heat_map.as_mut() {
+            clean(&mut h.label);
+        }
+    }
+    f
 }
 
 /// PNG bytes of an RGB buffer.
@@ -604,5 +633,34 @@ mod tests {
         assert_eq!(tick(10.0), "10");
         assert_eq!(tick(2.5), "2.5");
         assert_eq!(tick(1e-6), "1e-6");
+    }
+
+    #[test]
+    fn control_characters_in_any_text_never_reach_the_svg() {
+        let nasty = "a\u{1}b\u{1b}[31mc\td\ne";
+        let ax = || crate::plot::Axis::linear(nasty, 0.0, 1.0);
+        let mut p = Panel::new(nasty, ax(), ax());
+        p.add_line(
+            Some(nasty),
+            1,
+            LineStyle::Solid,
+            vec![(0.0, 0.0), (1.0, 1.0)],
+        );
+        let fig = Figure {
+            title: nasty.into(),
+            panels: vec![p],
+            grid: (1, 1),
+            size: (400, 300),
+        };
+        let r = render(&fig, Path::new("t")).unwrap();
+        // XML 1.0 allows no control character but tab, newline and carriage return, which
+        // plotters itself writes between elements.
+        let bad: Vec<char> = r
+            .svg
+            .chars()
+            .filter(|c| c.is_control() && !matches!(c, '\t' | '\n' | '\r'))
+            .collect();
+        assert!(bad.is_empty(), "{bad:?}");
+        assert!(r.svg.contains("a b [31mc d e"), "the text is kept, spaced");
     }
 }

@@ -152,7 +152,7 @@ impl<'m> PhiShooting<'m> {
             limits: vec![(hi - y_max, y_min - lo)],
             stable: floquet::stable(&mult),
             multipliers: mult,
-            harmonics: 0,
+            harmonics: None,
             tail_share: None,
             motion: Some(CrankAngleIsolator::motion(&phis, self.turns as i32)),
             state: x.to_vec(),
@@ -161,6 +161,9 @@ impl<'m> PhiShooting<'m> {
 }
 
 impl Problem for PhiShooting<'_> {
+    fn parameter_name(&self) -> &'static str {
+        "Omega"
+    }
     type Error = ShootingError;
     type Info = ResponsePoint;
 
@@ -307,7 +310,7 @@ impl BranchSolver for PhiShootingSolver<'_> {
             (Start::Linear { .. }, _) => vec![0.0, turns as f64],
         };
         let b = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
-        Ok(branch::convert(&b, 0))
+        Ok(branch::convert(&b, None))
     }
 }
 

@@ -593,7 +593,7 @@ impl<'m, S: ForcedSystem + ?Sized> ShootingProblem<'m, S> {
                 .collect(),
             stable: floquet::stable(&mu),
             multipliers: mu,
-            harmonics: 0,
+            harmonics: None,
             tail_share: None,
             motion: None,
             state: x.to_vec(),
@@ -602,6 +602,9 @@ impl<'m, S: ForcedSystem + ?Sized> ShootingProblem<'m, S> {
 }
 
 impl<S: ForcedSystem + ?Sized> Problem for ShootingProblem<'_, S> {
+    fn parameter_name(&self) -> &'static str {
+        "Omega"
+    }
     type Error = ShootingError;
     type Info = ResponsePoint;
 
@@ -804,6 +807,6 @@ impl<S: ForcedSystem + ?Sized> BranchSolver for ShootingSolver<'_, S> {
             Start::State { state, .. } => x0.copy_from_slice(&state[..2 * n]),
         }
         let b = continuation::trace(&mut problem, &x0, start.omega(), direction, &copts)?;
-        Ok(branch::convert(&b, 0))
+        Ok(branch::convert(&b, None))
     }
 }

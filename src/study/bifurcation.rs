@@ -64,12 +64,14 @@ pub struct BifurcationSpec {
     /// The curves start from the response at this value of the parameter.
     pub start: f64,
     /// Range of the parameter [lo, hi].
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub range: [f64; 2],
     /// Rows of the region map.
     pub cells: usize,
     /// The stroke level |Y| whose curve is traced (the response "at the stroke limit").
     pub stroke_level: f64,
     /// Omega range of the map [lo, hi].
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub omega_range: [f64; 2],
     /// Columns of the region map.
     pub omega_cells: usize,
@@ -208,6 +210,26 @@ impl BifurcationSpec {
                 "[lo, hi] with 0 < lo < hi",
             ));
         }
+        let (top, why) = match self.parameter {
+            Parameter::Fe => (
+                1.0,
+                "F_e < 1 (at 1 the static deflection reaches the crank radius)",
+            ),
+            Parameter::MuIn => (
+                100.0,
+                "mu_in <= 100 (beyond, the flywheel's inertia alone acts)",
+            ),
+        };
+        if !(b < top || (self.parameter == Parameter::MuIn && b <= top)) {
+            return Err(StudyError::invalid(
+                "range",
+                pair(self.range),
+                format!("[lo, hi] with 0 < lo < hi and {why}"),
+            ));
+        }
+        // The fixed values too, whichever is the parameter.
+        NondimIsolator::crank(self.mu_in, self.xi, self.l_ratio, self.xb0_ratio, self.f_e)
+            .map_err(|e| StudyError::model("the isolator's fixed values", e))?;
         if !(self.start >= a && self.start <= b) {
             return Err(StudyError::invalid(
                 "start",

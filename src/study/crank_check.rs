@@ -97,8 +97,10 @@ pub struct CensusPoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CrankAngleCheck {
     /// The range swept (Hz).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub range_hz: [f64; 2],
     /// The range of the census (Hz).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub census_hz: [f64; 2],
     /// Sweeps up and down with RK4 (200 steps per period) and Dopri5 (rtol 1e-12).
     pub sweeps: Vec<PhiSweepReport>,

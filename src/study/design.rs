@@ -168,6 +168,7 @@ pub struct IsolatorReport {
     /// Force amplitude (N).
     pub f_e: f64,
     /// The band (Hz).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub band_hz: [f64; 2],
     /// Natural frequency sqrt(k/m) / 2 pi (Hz).
     pub f0_hz: f64,
@@ -243,6 +244,7 @@ pub struct SweepReport {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SweepCheck {
     /// The swept range (Hz): the band within [f_peak / 2, 2 f_peak].
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub range_hz: [f64; 2],
     /// Sweeping up.
     pub up: SweepReport,

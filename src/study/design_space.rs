@@ -22,6 +22,7 @@ pub struct GridAxis {
     /// The design variable: r, l, R, m0 or x_b0.
     pub variable: String,
     /// Range of cell centres [first, last] (SI).
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub range: [f64; 2],
     /// If true, `range` is an offset from the fixed design's value (default false).
     #[serde(default)]
@@ -206,9 +207,12 @@ impl DesignSpaceSpec {
         let (fixed, optimum_tr) = match (&self.fixed, &self.fixed_from) {
             (Some(d), None) => (*d, None),
             (None, Some(p)) => {
-                let text = std::fs::read_to_string(p).map_err(|source| StudyError::Read {
-                    path: p.clone(),
-                    source,
+                let text = std::fs::read_to_string(p).map_err(|source| {
+                    StudyError::invalid(
+                        "fixed_from",
+                        format!("{:?}", p.display().to_string()),
+                        format!("a design summary.json that can be read, relative to the working folder ({source})"),
+                    )
                 })?;
                 let s: super::design::Summary = serde_json::from_str(&text)
                     .map_err(|e| spec_error(p, format!("not a design summary: {e}")))?;
@@ -225,12 +229,37 @@ impl DesignSpaceSpec {
         problem
             .check_design(&fixed)
             .map_err(|source| StudyError::model("the fixed design (`fixed`)", source))?;
+        self.check_span(&design, &fixed)?;
         Ok(Resolved {
             design,
             problem,
             fixed,
             optimum_tr,
         })
+    }
+}
+
+impl DesignSpaceSpec {
+    /// Every cell's value is a physical size: positive, and at most ten times the design
+    /// study's upper bound of that variable (a map may look past the bounds, not past reason).
+    fn check_span(&self, design: &DesignSpec, fixed: &Design) -> Result<(), StudyError> {
+        for (axis, a) in [("x", &self.x), ("y", &self.y)] {
+            let k = var_index(&a.variable).unwrap_or(0);
+            let upper = design.bounds.to_array()[k][1];
+            let (lo, hi) = (centre(a, 0, fixed), centre(a, a.cells - 1, fixed));
+            if !(lo > 0.0 && hi <= 10.0 * upper) {
+                return Err(StudyError::invalid(
+                    format!("{axis}.range"),
+                    format!("cells from {} to {}", Num(lo), Num(hi)),
+                    format!(
+                        "cells in (0, {}], above zero and at most ten times the upper bound of `{}` in the design study",
+                        Num(10.0 * upper),
+                        a.variable
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -249,14 +278,18 @@ fn centre(a: &GridAxis, i: usize, fixed: &Design) -> f64 {
 /// SLURM_ARRAY_TASK_MIN + 1 (minimum 0 if unset), n = SLURM_ARRAY_TASK_COUNT; the array must be
 /// contiguous (`--array=1-8`, not `--array=1,5`). `var` reads a variable (the environment, or a
 /// test's table).
-pub fn shard_from_env(var: impl Fn(&str) -> Option<String>) -> Result<(usize, usize), String> {
-    let read = |name: &str| -> Result<usize, String> {
+pub fn shard_from_env(var: impl Fn(&str) -> Option<String>) -> Result<(usize, usize), StudyError> {
+    let read = |name: &str| -> Result<usize, StudyError> {
         let v = var(name).ok_or_else(|| {
-            format!("`--shard auto`: {name} is not set (auto is for a SLURM job array task)")
+            StudyError::invalid(
+                name,
+                "(not set)",
+                "a whole number: `--shard auto` is for a SLURM job array task",
+            )
         })?;
         v.trim()
             .parse()
-            .map_err(|_| format!("`--shard auto`: {name} = {v:?} is not a whole number"))
+            .map_err(|_| StudyError::invalid(name, format!("{v:?}"), "a whole number"))
     };
     let (id, count) = (
         read("SLURM_ARRAY_TASK_ID")?,
@@ -271,8 +304,12 @@ pub fn shard_from_env(var: impl Fn(&str) -> Option<String>) -> Result<(usize, us
         .map(|d| d + 1)
         .filter(|k| *k >= 1 && *k <= count)
         .ok_or_else(|| {
-            format!(
-                "`--shard auto`: task {id} (minimum {min}) is not one of {count} tasks (the array must be contiguous)"
+            StudyError::invalid(
+                "SLURM_ARRAY_TASK_ID",
+                id,
+                format!(
+                    "one of the {count} tasks from SLURM_ARRAY_TASK_MIN = {min} on (the array must be contiguous)"
+                ),
             )
         })?;
     Ok((k, count))
@@ -298,9 +335,31 @@ pub fn map_cells(
     cells: Vec<Cell>,
     out: &Path,
 ) -> Result<Vec<PathBuf>, StudyError> {
-    let total = spec.x.cells * spec.y.cells;
+    check_cells(spec, &resolved.fixed, &cells)?;
+    let mut cells = cells;
+    cells.sort_by_key(|c| c.index);
+    finish(spec, &resolved.fixed, resolved.optimum_tr, cells, out)
+}
+
+/// Every cell of the map exactly once, each where its index says (column, row and the
+/// variables' values): cells from shards or another engine are checked before they are drawn.
+fn check_cells(spec: &DesignSpaceSpec, fixed: &Design, cells: &[Cell]) -> Result<(), StudyError> {
+    let (nx, total) = (spec.x.cells, spec.x.cells * spec.y.cells);
     let mut seen = vec![false; total];
-    for c in &cells {
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-300);
+    for c in cells {
+        let wrong = |what: &str| {
+            StudyError::invalid(
+                format!("cells[index = {}].{what}", c.index),
+                match what {
+                    "i" => c.i.to_string(),
+                    "j" => c.j.to_string(),
+                    "x" => Num(c.x).to_string(),
+                    _ => Num(c.y).to_string(),
+                },
+                "the value of the map's grid at that index (the cell belongs to another map)",
+            )
+        };
         match seen.get_mut(c.index) {
             Some(s) if !*s => *s = true,
             _ => {
@@ -310,6 +369,30 @@ pub fn map_cells(
                     format!("each of the {total} cells once"),
                 ))
             }
+        }
+        let (i, j) = (c.index % nx, c.index / nx);
+        if c.i != i {
+            return Err(wrong("i"));
+        }
+        if c.j != j {
+            return Err(wrong("j"));
+        }
+        if !close(c.x, centre(&spec.x, i, fixed)) {
+            return Err(wrong("x"));
+        }
+        if !close(c.y, centre(&spec.y, j, fixed)) {
+            return Err(wrong("y"));
+        }
+        let bad_number = |v: &Option<f64>| v.is_some_and(|v| !v.is_finite());
+        if c.peak_tr.is_some_and(|t| !(t.is_finite() && t >= 0.0))
+            || c.violations.len() != LIMITS.len()
+            || c.violations.iter().any(bad_number)
+        {
+            return Err(StudyError::invalid(
+                format!("cells[index = {}]", c.index),
+                "its peak_tr or violations",
+                "a finite peak TR >= 0 and one finite violation (or none) per limit",
+            ));
         }
     }
     let missing: Vec<usize> = (0..total).filter(|&k| !seen[k]).collect();
@@ -321,9 +404,7 @@ pub fn map_cells(
             format!("each of the {total} cells once"),
         ));
     }
-    let mut cells = cells;
-    cells.sort_by_key(|c| c.index);
-    finish(spec, &resolved.fixed, resolved.optimum_tr, cells, out)
+    Ok(())
 }
 
 fn cell(
@@ -393,24 +474,24 @@ fn cell(
     }
 }
 
-/// Parses "k/n" (1 <= k <= n).
-pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+/// Parses `--shard`: "k/n" (whole numbers, 1 <= k <= n) or "auto" (a SLURM job array task).
+/// Whether n fits the study (at most one shard per cell) is checked when it runs.
+pub fn parse_shard(s: &str) -> Result<(usize, usize), StudyError> {
     if s.trim() == "auto" {
         return shard_from_env(|k| std::env::var(k).ok());
     }
-    let (k, n) = s
-        .split_once('/')
-        .ok_or_else(|| format!("`--shard {s}`: expected k/n, e.g. 2/8"))?;
-    let (k, n): (usize, usize) = (
-        k.trim()
-            .parse()
-            .map_err(|_| format!("`--shard {s}`: k is not a whole number"))?,
-        n.trim()
-            .parse()
-            .map_err(|_| format!("`--shard {s}`: n is not a whole number"))?,
-    );
+    let bad = || {
+        StudyError::invalid(
+            "--shard",
+            format!("{s:?}"),
+            "k/n with whole numbers 1 <= k <= n (e.g. 2/8), or auto in a SLURM job array",
+        )
+    };
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let k: usize = k.trim().parse().map_err(|_| bad())?;
+    let n: usize = n.trim().parse().map_err(|_| bad())?;
     if !(n >= 1 && k >= 1 && k <= n) {
-        return Err(format!("`--shard {s}`: need 1 <= k <= n"));
+        return Err(bad());
     }
     Ok((k, n))
 }
@@ -458,6 +539,13 @@ pub fn run_design_space(
     let cells = match mode {
         SpaceMode::All => compute((0..total).collect()),
         SpaceMode::Shard(k, n) => {
+            if n > total {
+                return Err(StudyError::invalid(
+                    "--shard",
+                    format!("{k}/{n}"),
+                    format!("n at most the number of cells, {total} (one cell per shard or more)"),
+                ));
+            }
             let cells = compute((0..total).filter(|i| i % n == k - 1).collect());
             let shard = Shard {
                 spec: spec.clone(),
@@ -510,6 +598,14 @@ fn merge(
             foreign += 1;
             continue;
         }
+        if !(s.k >= 1 && s.k <= s.n && s.n <= total) {
+            return Err(StudyError::invalid(
+                "k/n",
+                format!("{}/{}", s.k, s.n),
+                format!("1 <= k <= n <= {total}, the number of cells (not a shard of this map)"),
+            )
+            .in_file(&p));
+        }
         let time = entry
             .metadata()
             .and_then(|m| m.modified())
@@ -545,17 +641,8 @@ fn merge(
     };
     let shards = sets.remove(&n).map(|s| s.0).unwrap_or_default();
     let mut cells: Vec<Cell> = shards.into_iter().flat_map(|s| s.cells).collect();
+    check_cells(spec, fixed, &cells).map_err(|e| e.in_file(dir))?;
     cells.sort_by_key(|c| c.index);
-    cells.dedup_by_key(|c| c.index);
-    if cells.len() != total {
-        return Err(spec_error(
-            dir,
-            format!(
-                "the shards of n = {n} hold {} of {total} cells",
-                cells.len()
-            ),
-        ));
-    }
     Ok(cells)
 }
 

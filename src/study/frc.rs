@@ -333,6 +333,7 @@ impl FrcSpec {
 
     /// Checks every key against what can give a meaningful answer, before any work.
     pub fn validate(&self) -> Result<(), StudyError> {
+        check_label("label", &self.label)?;
         if self.network()?.is_some() {
             check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
             self.hb_options()?;
@@ -347,6 +348,8 @@ impl FrcSpec {
         }
         let iso = self.isolator()?;
         check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
+        check_damped(self.xi)?;
+        self.check_applicable()?;
         if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 0.5) {
             return Err(StudyError::invalid(
                 "dead_point_margin",
@@ -358,6 +361,64 @@ impl FrcSpec {
         self.check_coordinate()?;
         self.check_starts()?;
         self.check_rest(&iso)
+    }
+
+    /// A key that does not apply to the method, the harmonics, the inerter or the coordinate
+    /// chosen is an error, not silently ignored. (A key is taken as given when it differs from
+    /// its default; a default written out changes nothing and passes.)
+    fn check_applicable(&self) -> Result<(), StudyError> {
+        let d = Self::default();
+        let refuse =
+            |key: &str, value: String, why: &str| Err(StudyError::invalid(key, value, why));
+        if self.method == Method::Shooting {
+            if let HarmonicsChoice::Fixed(h) = self.harmonics {
+                return refuse(
+                    "harmonics",
+                    h.to_string(),
+                    "not given with method = \"shooting\" (harmonics are HB's)",
+                );
+            }
+            if self.stability != d.stability {
+                return refuse(
+                    "stability",
+                    "\"monodromy\"".into(),
+                    "not given with method = \"shooting\" (its multipliers are the monodromy's)",
+                );
+            }
+        }
+        let fixed = matches!(self.harmonics, HarmonicsChoice::Fixed(_));
+        if (fixed || self.method == Method::Shooting) && self.harmonics_tol != d.harmonics_tol {
+            return refuse("harmonics_tol", Num(self.harmonics_tol).to_string(), "not given with a fixed number of harmonics or with shooting (it steers the automatic choice of H)");
+        }
+        if self.inerter == InerterChoice::None && !(self.mu_in == d.mu_in || self.mu_in == 0.0) {
+            return refuse(
+                "mu_in",
+                Num(self.mu_in).to_string(),
+                "not given with inerter = \"none\" (there is no inertance)",
+            );
+        }
+        if self.inerter != InerterChoice::Crank {
+            for (key, v, dv) in [
+                ("l_ratio", self.l_ratio, d.l_ratio),
+                ("xb0_ratio", self.xb0_ratio, d.xb0_ratio),
+            ] {
+                if v != dv {
+                    return refuse(
+                        key,
+                        Num(v).to_string(),
+                        "not given without a crank inerter (it is the crank's geometry)",
+                    );
+                }
+            }
+        }
+        if self.coordinate == Coordinate::Phi && self.dead_point_margin != d.dead_point_margin {
+            return refuse(
+                "dead_point_margin",
+                Num(self.dead_point_margin).to_string(),
+                "not given with coordinate = \"phi\" (the crank angle goes over the dead points)",
+            );
+        }
+        Ok(())
     }
 
     /// The coordinate, the turns and the cycle go together.
@@ -634,6 +695,7 @@ pub struct Fig15Spec {
     /// Output file stem.
     pub name: String,
     /// Omega range of the zoomed panel.
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub zoom: [f64; 2],
     /// The curves.
     pub curves: Vec<FrcSpec>,
@@ -753,6 +815,35 @@ impl Fig15Spec {
         }
         Ok(())
     }
+}
+
+/// A forced response needs damping: without it the Floquet multipliers lie on the unit circle
+/// (stability has no meaning), transients never die out, and the linear resonance is unbounded.
+pub(crate) fn check_damped(xi: f64) -> Result<(), StudyError> {
+    if xi == 0.0 {
+        return Err(StudyError::invalid(
+            "xi",
+            0,
+            "(0, 100] for a forced response (undamped, stability has no meaning and the resonance no bound; backbones are the undamped curves)",
+        ));
+    }
+    Ok(())
+}
+
+/// Most characters of a label (a legend entry, and part of a data file's name).
+pub const MAX_LABEL: usize = 100;
+
+/// A label names a legend entry and a data file: at most [`MAX_LABEL`] characters.
+pub(crate) fn check_label(key: &str, label: &str) -> Result<(), StudyError> {
+    let n = label.chars().count();
+    if n > MAX_LABEL {
+        return Err(StudyError::invalid(
+            key,
+            format!("{n} characters"),
+            "at most 100 characters (it names a legend entry and a data file)",
+        ));
+    }
+    Ok(())
 }
 
 /// Labels become file names: two that give the same file are an error naming the second.
@@ -1021,8 +1112,8 @@ pub fn crossings(
                 continue;
             }
             let linear = w[0].omega + d0 / (d0 - d1) * (w[1].omega - w[0].omega);
-            let h = w[0].harmonics;
-            let same = h > 0 && w[1].harmonics == h && w[0].state.len() == 2 * h + 1;
+            let h = w[0].harmonics.unwrap_or(0);
+            let same = h > 0 && w[1].harmonics == Some(h) && w[0].state.len() == 2 * h + 1;
             let refined = same
                 .then(|| hb::HbProblem::new(iso, h, 0.0, hb::StabilityMethod::None).ok())
                 .flatten()

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::frc::{FrcSpec, HarmonicsChoice, Method};
 use super::output::{check_name, OutputSet};
+use super::peers::{self, PeerRow};
 use super::sweep::SweepSpec;
 use super::StudyError;
 use crate::numeric::Num;
@@ -26,6 +27,7 @@ pub struct MethodsSpec {
     /// The isolator (its Omega range is the continuation range).
     pub model: FrcSpec,
     /// Omega range of the figure and of the sweeps.
+    #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub window: [f64; 2],
     /// Sweep step.
     pub sweep_step: f64,
@@ -47,8 +49,14 @@ pub struct WorkPrecisionSpec {
     pub shooting_rtols: Vec<f64>,
     /// Sweep steps tried (RK4, 200 steps per period, over the model's whole Omega range).
     pub sweep_steps: Vec<f64>,
-    /// Harmonics of the reference solution.
+    /// Harmonics of the reference solution (HB, whatever `model.method` says).
     pub reference_harmonics: usize,
+    /// Optional results CSV of the peer tools (`benches/peers/run.sh` writes one), relative to
+    /// the study file: its rows join the figure as their own series, with errors against this
+    /// study's reference, and `data/<name>_peers.csv`. Their times come from that script's own
+    /// run (whole process), not from this one.
+    #[serde(default)]
+    pub peers: Option<PathBuf>,
 }
 
 /// A sweep of the study's isolator: RK4 with the paper's 200 steps per period, continued.
@@ -70,6 +78,19 @@ fn sweep_spec(lo: f64, hi: f64, step: f64, direction: Direction) -> SweepSpec {
         steps_per_period: Some(200),
         ..SweepSpec::default()
     }
+}
+
+/// A comparison runs every method itself: a model that names one would have its curves
+/// labelled by a method they were not computed with.
+fn check_every_method(model: &FrcSpec) -> Result<(), StudyError> {
+    if model.method != Method::Hb {
+        return Err(StudyError::invalid(
+            "model.method",
+            "\"shooting\"",
+            "not given in a comparison of methods (the study runs HB, shooting and sweeps itself)",
+        ));
+    }
+    Ok(())
 }
 
 /// The window must lie inside the model's range (the continuation covers it).
@@ -94,6 +115,7 @@ impl MethodsSpec {
     /// Checks every key before any work.
     pub fn validate(&self) -> Result<(), StudyError> {
         check_name("name", &self.name)?;
+        check_every_method(&self.model)?;
         self.model.validate().map_err(|e| e.at("model"))?;
         check_window(self.window, &self.model)?;
         let [lo, hi] = self.window;
@@ -299,6 +321,7 @@ impl WorkPrecisionSpec {
     /// Checks every key before any work.
     pub fn validate(&self) -> Result<(), StudyError> {
         check_name("name", &self.name)?;
+        check_every_method(&self.model)?;
         self.model.validate().map_err(|e| e.at("model"))?;
         let many = |key: &str, n: usize| {
             if n > MAX_SETTINGS {
@@ -314,6 +337,25 @@ impl WorkPrecisionSpec {
         many("hb_harmonics", self.hb_harmonics.len())?;
         many("shooting_rtols", self.shooting_rtols.len())?;
         many("sweep_steps", self.sweep_steps.len())?;
+        if self.hb_harmonics.len() + self.shooting_rtols.len() + self.sweep_steps.len() == 0 {
+            return Err(StudyError::invalid(
+                "hb_harmonics",
+                "[] (and shooting_rtols = [], sweep_steps = [])",
+                "at least one setting of one method",
+            ));
+        }
+        if let Some(p) = &self.peers {
+            peers::read(p).map_err(|e| {
+                StudyError::invalid(
+                    "peers",
+                    format!("{:?}", p.display().to_string()),
+                    format!(
+                        "a results CSV of benches/peers/run.sh, relative to the study file ({})",
+                        super::error_chain(&e)
+                    ),
+                )
+            })?;
+        }
         for (i, &h) in self.hb_harmonics.iter().enumerate() {
             if !(1..=1024).contains(&h) {
                 return Err(StudyError::invalid(
@@ -367,7 +409,9 @@ pub fn run_work_precision(
     out: &Path,
 ) -> Result<Vec<PathBuf>, StudyError> {
     spec.validate()?;
+    let peer_rows = spec.peers.as_deref().map(peers::read).transpose()?;
     let reference = FrcSpec {
+        method: Method::Hb,
         harmonics: HarmonicsChoice::Fixed(spec.reference_harmonics),
         ..spec.model.clone()
     }
@@ -400,6 +444,7 @@ pub fn run_work_precision(
     };
     for &h in &spec.hb_harmonics {
         let s = FrcSpec {
+            method: Method::Hb,
             harmonics: HarmonicsChoice::Fixed(h),
             ..spec.model.clone()
         };
@@ -442,15 +487,28 @@ pub fn run_work_precision(
             Ok((fold, peak))
         })?;
     }
+    let peer_rows = peer_rows
+        .map(|p| peers::errors(&p, fold_ref, peak_ref))
+        .unwrap_or_default();
     let mut set = OutputSet::new(out);
     set.csv(format!("data/{}.csv", spec.name), &rows)?;
-    set.figure(&spec.name, &work_precision_figure(spec, &rows))?;
+    if spec.peers.is_some() {
+        set.csv(format!("data/{}_peers.csv", spec.name), &peer_rows)?;
+    }
+    set.figure(&spec.name, &work_precision_figure(spec, &rows, &peer_rows))?;
     set.commit()
 }
 
-fn work_precision_figure(spec: &WorkPrecisionSpec, rows: &[WorkRow]) -> Figure {
+fn work_precision_figure(
+    spec: &WorkPrecisionSpec,
+    rows: &[WorkRow],
+    peer_rows: &[PeerRow],
+) -> Figure {
     let floor = 1e-14;
-    let times = rows.iter().map(|r| r.seconds);
+    let times = rows
+        .iter()
+        .map(|r| r.seconds)
+        .chain(peer_rows.iter().map(|r| r.seconds));
     let (tmin, tmax) = times.fold((f64::INFINITY, 0.0f64), |(a, b), t| (a.min(t), b.max(t)));
     let x = Axis::log("wall time [s] (one run, one core)", tmin / 2.0, tmax * 2.0);
     let mut panels = Vec::new();
@@ -458,6 +516,16 @@ fn work_precision_figure(spec: &WorkPrecisionSpec, rows: &[WorkRow]) -> Figure {
         ("(a) error of the fold frequency", 0usize),
         ("(b) relative error of the stable peak TR", 1),
     ] {
+        let error = |fold: Option<f64>, peak: Option<f64>| if pick == 0 { fold } else { peak };
+        let top = rows
+            .iter()
+            .filter_map(|r| error(r.fold_error, r.peak_error))
+            .chain(
+                peer_rows
+                    .iter()
+                    .filter_map(|r| error(r.fold_error, r.peak_error)),
+            )
+            .fold(floor, f64::max);
         let mut p = Panel::new(
             title,
             x.clone(),
@@ -468,21 +536,17 @@ fn work_precision_figure(spec: &WorkPrecisionSpec, rows: &[WorkRow]) -> Figure {
                     "|TR_peak - reference| / reference"
                 },
                 floor,
-                1.0,
+                top * 3.0,
             ),
         );
-        p.legend = LegendPosition::UpperRight;
+        // The lower right corner holds the slow and accurate, where no method lies.
+        p.legend = LegendPosition::LowerRight;
         for (c, method) in ["hb", "shooting", "sweep"].iter().enumerate() {
             let pts: Vec<(f64, f64)> = rows
                 .iter()
                 .filter(|r| r.method == *method)
                 .filter_map(|r| {
-                    let e = if pick == 0 {
-                        r.fold_error
-                    } else {
-                        r.peak_error
-                    };
-                    e.map(|e| (r.seconds, e.max(floor)))
+                    error(r.fold_error, r.peak_error).map(|e| (r.seconds, e.max(floor)))
                 })
                 .collect();
             for &q in &pts {
@@ -493,16 +557,25 @@ fn work_precision_figure(spec: &WorkPrecisionSpec, rows: &[WorkRow]) -> Figure {
                 });
             }
             let label = match *method {
-                "hb" => format!("HB, H in {:?}", spec.hb_harmonics),
-                "shooting" => "shooting, rtol 1e-4 .. 1e-11".to_owned(),
-                _ => "RK4 sweeps up + down, steps as listed".to_owned(),
+                "hb" => format!(
+                    "HB, H = {} .. {}",
+                    spec.hb_harmonics.iter().min().unwrap_or(&0),
+                    spec.hb_harmonics.iter().max().unwrap_or(&0)
+                ),
+                "shooting" => "shooting, rtol as listed".to_owned(),
+                _ => "RK4 sweeps up + down".to_owned(),
             };
             p.add_line(Some(&label), c + 1, LineStyle::Solid, pts);
         }
+        peers::draw(&mut p, peer_rows, pick, floor, 4);
         panels.push(p);
     }
     Figure {
-        title: "Work-precision of the three methods on the Fig. 15 crank response (errors floored at 1e-14)".into(),
+        title: if peer_rows.is_empty() {
+            "Work-precision of the three methods on the Fig. 15 crank response (errors floored at 1e-14)".into()
+        } else {
+            "Work-precision on the Fig. 15 crank response: our three methods (this run) and the peers (dotted, their own run; errors floored at 1e-14)".into()
+        },
         panels,
         grid: (1, 2),
         size: (2000, 800),

@@ -9,6 +9,7 @@ pub mod frc;
 pub mod loops;
 pub mod methods;
 pub mod output;
+pub mod peers;
 pub mod sweep;
 pub mod systems;
 pub mod table;
@@ -85,6 +86,16 @@ pub enum StudyError {
     OutsideOutput {
         /// The offending relative path.
         path: PathBuf,
+    },
+    /// A result would hold a non-finite number (the inputs overflow the model).
+    #[error("the result {path} would hold a non-finite value (column `{column}`, row {row}): the inputs overflow the model; give smaller values")]
+    NonFinite {
+        /// The file, relative to the output folder.
+        path: PathBuf,
+        /// The column's name.
+        column: String,
+        /// The data row (1 = the first after the header).
+        row: usize,
     },
     /// Two results of one command would be written to the same file.
     #[error("two results would be written to {path} (give them different names or labels)")]
@@ -263,6 +274,15 @@ fn kind_of(text: &str, path: &Path) -> Result<Option<String>, StudyError> {
     }
 }
 
+/// A path written in a study file, taken relative to that file's folder.
+fn relative_to(study: &Path, p: PathBuf) -> PathBuf {
+    if p.is_absolute() {
+        p
+    } else {
+        study.parent().unwrap_or(Path::new(".")).join(p)
+    }
+}
+
 fn read_text(path: &Path) -> Result<String, StudyError> {
     std::fs::read_to_string(path).map_err(|source| StudyError::Read {
         path: path.to_owned(),
@@ -279,7 +299,11 @@ impl StudyFile {
         let study = match kind.as_deref() {
             Some("frequency_responses") => StudyFile::FrequencyResponses(parse_spec(&text, path)?),
             Some("methods") => StudyFile::Methods(parse_spec(&text, path)?),
-            Some("work_precision") => StudyFile::WorkPrecision(parse_spec(&text, path)?),
+            Some("work_precision") => {
+                let mut s: methods::WorkPrecisionSpec = parse_spec(&text, path)?;
+                s.peers = s.peers.map(|p| relative_to(path, p));
+                StudyFile::WorkPrecision(s)
+            }
             Some("design") => StudyFile::Design(Box::new(parse_spec(&text, path)?)),
             Some("bifurcation_map") => StudyFile::Bifurcation(parse_spec(&text, path)?),
             Some("system_responses") => StudyFile::Systems(parse_spec(&text, path)?),
@@ -287,12 +311,17 @@ impl StudyFile {
                 StudyFile::DesignSpace(parse_spec(&text, path)?, path.to_owned())
             }
             other => {
+                let loops = other.is_none() && text.contains("samples_per_cycle");
                 return Err(StudyError::Invalid {
                     key: "kind".into(),
                     value: other.map_or("(missing)".into(), |k| format!("{k:?}")),
-                    allowed: format!("one of {KINDS:?}"),
+                    allowed: if loops {
+                        format!("one of {KINDS:?} (this file looks like a loops study: run it with `crank loops --spec FILE`)")
+                    } else {
+                        format!("one of {KINDS:?}")
+                    },
                 }
-                .in_file(path))
+                .in_file(path));
             }
         };
         study.validate().map_err(|e| e.in_file(path))?;

@@ -41,6 +41,70 @@ pub fn check_name(key: &str, name: &str) -> Result<(), StudyError> {
     }
 }
 
+/// A CSV result never holds NaN or an infinity: a value that overflowed is an error naming
+/// the file, the column and the row, not a number a reader would take for data.
+fn check_finite(rel: &Path, bytes: &[u8]) -> Result<(), StudyError> {
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(bytes);
+    let mut header: Vec<String> = Vec::new();
+    for (row, record) in r.records().enumerate() {
+        let Ok(record) = record else { continue };
+        if row == 0 {
+            header = record.iter().map(str::to_owned).collect();
+            continue;
+        }
+        if let Some((col, _)) = record
+            .iter()
+            .enumerate()
+            .find(|(_, f)| matches!(f.trim(), "NaN" | "inf" | "-inf" | "+inf"))
+        {
+            return Err(StudyError::NonFinite {
+                path: rel.to_owned(),
+                column: header.get(col).cloned().unwrap_or_else(|| col.to_string()),
+                row,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// An output folder given by the user (`key` names it): a directory, or a path where one can
+/// be made, each part a legal file name. Checked before any work, so that a run is not lost
+/// at the end on a path that could never hold it.
+pub fn check_out(key: &str, out: &Path) -> Result<(), StudyError> {
+    let refuse = |allowed: &str| {
+        Err(StudyError::invalid(
+            key,
+            format!("{:?}", out.display().to_string()),
+            allowed,
+        ))
+    };
+    if out.as_os_str().is_empty() {
+        return refuse("a folder path (empty)");
+    }
+    if out.exists() && !out.is_dir() {
+        return refuse(
+            "a folder: this path is a file (the command writes several files into --out)",
+        );
+    }
+    if out.components().any(|c| c.as_os_str().len() > 255) {
+        return refuse("a path whose every part is at most 255 bytes (the file system's limit)");
+    }
+    let mut up = out.parent();
+    while let Some(p) = up {
+        if p.exists() {
+            if !p.is_dir() {
+                return refuse("a path below folders, not below a file");
+            }
+            break;
+        }
+        up = p.parent();
+    }
+    Ok(())
+}
+
 /// The file system operations a commit needs; the real one, or a test double that fails on
 /// purpose (a full disk) to check that nothing is half-written.
 pub trait FileSystem {
@@ -132,6 +196,7 @@ impl OutputSet {
         let bytes = w
             .into_inner()
             .map_err(|e| encode(EncodeError::Io(e.into_error())))?;
+        check_finite(rel, &bytes)?;
         self.add(rel, bytes)
     }
 
@@ -149,6 +214,7 @@ impl OutputSet {
         let bytes = w
             .into_inner()
             .map_err(|e| encode(EncodeError::Io(e.into_error())))?;
+        check_finite(rel, &bytes)?;
         self.add(rel, bytes)
     }
 

@@ -100,9 +100,10 @@ impl SweepSpec {
 
     /// Checks the sweep and its isolator (or system) before any integration.
     pub fn validate(&self, model: &FrcSpec) -> Result<(), StudyError> {
+        super::frc::check_label("label", &self.label)?;
         check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
         let span = self.omega_max - self.omega_min;
-        if !(self.omega_step > 0.0 && self.omega_step <= span) {
+        if !(self.omega_step > 0.0 && self.omega_step <= span * (1.0 + 1e-12)) {
             return Err(StudyError::invalid(
                 "omega_step",
                 Num(self.omega_step),
@@ -150,6 +151,7 @@ impl SweepSpec {
             return sweep::check(&net, &opts).map_err(check);
         }
         let iso = model.isolator()?;
+        super::frc::check_damped(model.xi)?;
         if self.coordinate == Coordinate::Phi {
             let phi_ok = model.inerter == InerterChoice::Crank
                 && model.excitation == Excitation::Force
@@ -159,6 +161,13 @@ impl SweepSpec {
                     "coordinate",
                     "\"phi\"",
                     "\"y\" unless the isolator has a crank inerter with mu_in > 0 under force excitation",
+                ));
+            }
+            if model.dead_point_margin != FrcSpec::default().dead_point_margin {
+                return Err(StudyError::invalid(
+                    "dead_point_margin",
+                    Num(model.dead_point_margin),
+                    "not given with coordinate = \"phi\" (the crank angle goes over the dead points)",
                 ));
             }
         }

@@ -43,7 +43,7 @@ pub fn response_table(resp: &FrequencyResponse) -> Table {
                 i.to_string(),
                 num(p.omega),
                 p.stable.to_string(),
-                p.harmonics.to_string(),
+                p.harmonics.map_or(String::new(), |h| h.to_string()),
             ];
             if motion {
                 row.push(p.motion.map(|m| m.name().to_owned()).unwrap_or_default());

@@ -67,10 +67,22 @@ pub fn golden_max<T>(
 /// Deserializes `[lo, hi]` from exactly two numbers: TOML's reader fills a fixed-size array
 /// from a longer one and drops the rest, which would hide a mistyped range.
 pub fn exact_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
-    use serde::Deserialize;
-    let v: Vec<f64> = Vec::deserialize(d)?;
-    <[f64; 2]>::try_from(v.as_slice())
-        .map_err(|_| serde::de::Error::invalid_length(v.len(), &"an array of two numbers [lo, hi]"))
+    struct Pair;
+    impl<'de> serde::de::Visitor<'de> for Pair {
+        type Value = [f64; 2];
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("an array of two numbers [lo, hi]")
+        }
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<[f64; 2], A::Error> {
+            let mut v = Vec::new();
+            while let Some(x) = seq.next_element::<f64>()? {
+                v.push(x);
+            }
+            <[f64; 2]>::try_from(v.as_slice())
+                .map_err(|_| serde::de::Error::invalid_length(v.len(), &self))
+        }
+    }
+    d.deserialize_any(Pair)
 }
 
 #[cfg(test)]

@@ -29,10 +29,11 @@ CARGO_TARGET_DIR="$py_target" "$venv/bin/python" -m pip install --quiet \
   "$here" pytest numpy "dask[distributed]"
 
 if [[ -z "${CRANK_BIN:-}" ]]; then
-  # In the profile `cargo test` builds it in (its artifacts are not the dev profile's even
-  # with the same settings), so that after `cargo test` this is a no-op, not a 3-minute rebuild.
-  step "the crank command (cargo build --profile test --bin crank: a no-op after cargo test)"
-  (cd "$root" && cargo build --locked --profile test --bin crank)
+  # As `cargo test` builds it (with the dev-dependencies' features unified in), so that after
+  # `cargo test` this is a no-op; `cargo build --bin crank` resolves other features and
+  # rebuilt the dependencies for about 4 minutes.
+  step "the crank command (cargo test --no-run: a no-op after cargo test)"
+  (cd "$root" && cargo test --locked --no-run)
   CRANK_BIN="${CARGO_TARGET_DIR:-$root/target}/debug/crank"
 fi
 [[ -x "$CRANK_BIN" ]] || fail "no crank binary at $CRANK_BIN"

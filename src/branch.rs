@@ -3,6 +3,19 @@
 //! share to answer it: the request's range and margin, the standard monitors (a model limit's
 //! margin, period doubling, Neimark-Sacker) and the conversion of a continuation branch into a
 //! [`ResponseBranch`] with classified events.
+//!
+//! ```
+//! use crank_inerter::hb::{HbOptions, HbSolver};
+//! use crank_inerter::model::Linear;
+//! use crank_inerter::periodic::{frequency_response, FrcRequest};
+//!
+//! // Any solver behind the trait serves the driver; here harmonic balance on a linear oscillator.
+//! let model = Linear { xi: 0.05, forcing: 1.0 };
+//! let solver = HbSolver::new(&model, HbOptions::default()).unwrap();
+//! let request = FrcRequest { omega_min: 0.5, omega_max: 1.5, ..FrcRequest::default() };
+//! let response = frequency_response(&solver, &request).unwrap();
+//! assert_eq!(response.branches.len(), 1);
+//! ```
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;

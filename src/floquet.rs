@@ -2,6 +2,20 @@
 //! classifies their events: stability, the test functions whose sign changes locate folds,
 //! period doublings and Neimark-Sacker points, and the monodromy of a linear periodic system
 //! by RK4 on a grid where its coefficients are known.
+//!
+//! ```
+//! use crank_inerter::floquet::{monodromy, stable};
+//!
+//! // q'' + 2 xi q' + q = 0 (one DOF, constant coefficients on a 400-phase grid): its multipliers
+//! // are exp(lambda 2 pi / omega) with lambda = -xi +- i sqrt(1 - xi^2), so |mu| = exp(-2 pi xi).
+//! let (xi, omega) = (0.05, 1.0);
+//! let k = vec![vec![1.0]; 400];
+//! let c = vec![vec![2.0 * xi]; 400];
+//! let f = monodromy(1, &k, &c, omega).unwrap();
+//! assert!(f.stable() && stable(&f.multipliers));
+//! let modulus = f.multipliers[0].0.hypot(f.multipliers[0].1);
+//! assert!((modulus - (-2.0 * std::f64::consts::PI * xi).exp()).abs() < 1e-6);
+//! ```
 
 use faer::{c64, Mat};
 

@@ -10,6 +10,25 @@
 //! least-squares fit (quintic) of the displacement (Savitzky-Golay) over a window of samples. Standard
 //! errors are sqrt(diag(s^2 (J^T J)^-1)) with s^2 = SSR / (n - 3): they assume independent force
 //! noise and exact kinematics.
+//!
+//! ```
+//! use crank_inerter::identify::{identify, IdentifyOptions, TestData};
+//! use crank_inerter::model::{device::simulate_test, CrankDevice, CrankGeometry, FrictionLaw,
+//!                            HarmonicMotion};
+//!
+//! // A noise-free 12 mm, 2 Hz test of a device with known x_B0, I_m0 and f_c, fitted back.
+//! let geometry = CrankGeometry::new(0.015, 0.1, 0.0995).unwrap();
+//! let device = CrankDevice::new(geometry, 1.787, 0.13, 2.1e-3, 6.0).unwrap();
+//! let motion = HarmonicMotion::new(0.012, 2.0, &device).unwrap();
+//! let rec = simulate_test(&device, &motion, 3, 400, FrictionLaw::Coulomb);
+//! let data = TestData { t: rec.t.clone(), x: rec.x.clone(),
+//!                       f: rec.force.iter().map(|p| p.total).collect(), a: Some(rec.acc.clone()) };
+//! let opts = IdentifyOptions { r: 0.015, l: 0.1, flywheel_mass: 1.787, flywheel_radius: 0.13,
+//!                              x_b0_guess: None, half_window: None };
+//! let fit = identify(&data, &opts).unwrap();
+//! // x_B0 to 1e-6 m (it comes out within 1e-8); f_c within 0.1 N of 6 (5.94 from this record).
+//! assert!((fit.x_b0 - 0.0995).abs() < 1e-6 && (fit.friction - 6.0).abs() < 0.1);
+//! ```
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;

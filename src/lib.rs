@@ -2,6 +2,18 @@
 //!
 //! Rooms, with arrows pointing one way: [`model`] (physics) -> solvers -> continuation ->
 //! optimisation -> studies; [`plot`] draws results and knows nothing of solvers.
+//!
+//! ```
+//! use crank_inerter::prelude::*;
+//!
+//! // The isolator of eq 32 with Fig. 15's crank inerter: mu_in 0.5, xi 0.02, L = X_B0 = 10 r,
+//! // F_e 0.05, its response over Omega in [0.3, 0.5] by harmonic balance with stability.
+//! let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+//! let request = FrcRequest { omega_min: 0.3, omega_max: 0.5, ..FrcRequest::default() };
+//! let response = harmonic_balance(&iso, &request, &HbOptions::default()).unwrap();
+//! let branch = &response.branches[0];
+//! assert!(branch.points.iter().all(|p| p.stable && p.y_max() < 9.0));
+//! ```
 #![warn(missing_docs)]
 // Index loops mirror the equations (harmonic k, sample i) and are kept as written.
 #![allow(clippy::needless_range_loop)]

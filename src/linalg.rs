@@ -1,5 +1,18 @@
 //! Dense linear algebra on faer with preallocated workspace: an in-place partial-pivot LU that
 //! Newton iterations reuse without allocating, and Floquet multipliers from faer's eigenvalues.
+//!
+//! ```
+//! use crank_inerter::linalg::DenseLu;
+//!
+//! let mut lu = DenseLu::new(2);
+//! let m = lu.matrix_mut();
+//! m[(0, 0)] = 2.0; m[(0, 1)] = 1.0;
+//! m[(1, 0)] = 1.0; m[(1, 1)] = 3.0;
+//! assert!(lu.factor());
+//! let mut b = [3.0, 4.0]; // the solution is (1, 1)
+//! lu.solve_in_place(&mut b);
+//! assert!((b[0] - 1.0).abs() < 1e-14 && (b[1] - 1.0).abs() < 1e-14);
+//! ```
 
 use std::mem::MaybeUninit;
 

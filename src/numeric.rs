@@ -1,4 +1,11 @@
 //! Small numerical kernels shared by several rooms (no model, no solver).
+//!
+//! ```
+//! use crank_inerter::numeric::Num;
+//!
+//! // Numbers in messages: shortest form, at most 12 significant digits.
+//! assert_eq!(Num(0.1 + 0.2).to_string(), "0.3");
+//! ```
 
 use std::fmt;
 

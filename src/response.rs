@@ -2,6 +2,27 @@
 //! periodic responses, their points, their events and how each ended. A point reports what
 //! every response has (each degree of freedom's extremes, the stability) and the outputs and
 //! limit distances its model declares, named once per response.
+//!
+//! ```
+//! use crank_inerter::model::Linear;
+//! use crank_inerter::prelude::*;
+//!
+//! // A linear oscillator's response: the outputs it declares, and the highest transmissibility
+//! // among the branch's points.
+//! let xi = 0.05;
+//! let model = Linear { xi, forcing: 1.0 };
+//! let req = FrcRequest { omega_min: 0.5, omega_max: 1.5, ..FrcRequest::default() };
+//! let resp = harmonic_balance(&model, &req, &HbOptions::default()).unwrap();
+//! assert_eq!(resp.outputs, ["tr_peak", "tr_h1"]);
+//! let peak = resp.branches[0].peak().unwrap();
+//! // The exact peak: TR^2 = (1 + (2 xi W)^2) / ((1 - W^2)^2 + (2 xi W)^2) is largest at
+//! // W^2 = (sqrt(1 + 8 xi^2) - 1) / (4 xi^2); the points straddle it.
+//! let w2 = ((1.0 + 8.0 * xi * xi).sqrt() - 1.0) / (4.0 * xi * xi);
+//! let d2 = 4.0 * xi * xi * w2;
+//! let exact = ((1.0 + d2) / ((1.0 - w2).powi(2) + d2)).sqrt();
+//! assert!(peak.tr <= exact * (1.0 + 1e-12) && peak.tr > exact * (1.0 - 1e-4));
+//! assert!((peak.omega - w2.sqrt()).abs() < 1e-2);
+//! ```
 
 use std::collections::BTreeMap;
 

@@ -12,6 +12,19 @@
 //! Integration is in the phase theta = Omega tau (period 2 pi), so carrying the state over from
 //! one frequency to the next keeps the forcing phase continuous. The state is (q, dq/dtheta) of
 //! the model's N coordinates.
+//!
+//! ```
+//! use crank_inerter::model::Duffing;
+//! use crank_inerter::sweep::{sweep, Direction, SweepOptions};
+//!
+//! // A hardening Duffing oscillator swept up through its fold: the response jumps down.
+//! let duffing = Duffing { xi: 0.1, alpha: 1.0, forcing: 0.3 };
+//! let opts = SweepOptions { omega_min: 1.0, omega_max: 2.0, omega_step: 0.02,
+//!                           direction: Direction::Up, ..SweepOptions::default() };
+//! let result = sweep(&duffing, &opts).unwrap();
+//! assert_eq!(result.jumps.len(), 1);
+//! assert!(result.jumps[0].tr_to < result.jumps[0].tr_from);
+//! ```
 
 use std::f64::consts::TAU;
 

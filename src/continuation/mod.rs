@@ -6,6 +6,42 @@
 //! and the angle between successive tangents. Events: folds (the tangent's p component changes
 //! sign), simple branch points (the bordered determinant changes sign), and the problem's own
 //! monitors (period doubling, dead points, ...), each located by a bracketing secant search.
+//!
+//! ```
+//! use crank_inerter::continuation::{trace, ContinuationOptions, EventKind, Problem};
+//! use faer::Mat;
+//!
+//! /// x^3 - x - p = 0: an S-shaped branch with folds at p = +-2 / (3 sqrt 3).
+//! struct Cubic;
+//! impl Problem for Cubic {
+//!     type Error = std::fmt::Error;
+//!     type Info = ();
+//!     fn dim(&self) -> usize { 1 }
+//!     fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), Self::Error> {
+//!         r[0] = x[0].powi(3) - x[0] - p;
+//!         Ok(())
+//!     }
+//!     fn jacobian(&mut self, x: &[f64], p: f64, r: &mut [f64], jx: &mut Mat<f64>,
+//!                 jp: &mut [f64]) -> Result<(), Self::Error> {
+//!         self.residual(x, p, r)?;
+//!         jx[(0, 0)] = 3.0 * x[0] * x[0] - 1.0;
+//!         jp[0] = -1.0;
+//!         Ok(())
+//!     }
+//!     fn inspect(&mut self, _: &[f64], _: f64, _: &mut [f64]) -> Result<(), Self::Error> {
+//!         Ok(())
+//!     }
+//! }
+//!
+//! let opts = ContinuationOptions { p_min: -1.0, p_max: 1.0, max_step: 0.05,
+//!                                  ..ContinuationOptions::default() };
+//! let x0 = -1.3247179572447460; // the root at p = -1
+//! let branch = trace(&mut Cubic, &[x0], -1.0, 1.0, &opts).unwrap();
+//! let folds: Vec<f64> = branch.events.iter()
+//!     .filter(|e| e.kind == EventKind::Fold).map(|e| e.point.p).collect();
+//! assert_eq!(folds.len(), 2);
+//! assert!((folds[0] - 2.0 / (3.0 * 3f64.sqrt())).abs() < 1e-9);
+//! ```
 
 mod options;
 

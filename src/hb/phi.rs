@@ -9,7 +9,7 @@
 //! equation is sampled at N phases and projected on the harmonics by a real FFT, and the
 //! Jacobian is the exact derivative of that discrete residual (the same convolution as the
 //! Y-formulation's, [`super::aft`]). Stability comes from the monodromy of the linearised
-//! equation R_a d'' + R_v d' + R_phi d = 0 ([`super::floquet`]).
+//! equation R_a d'' + R_v d' + R_phi d = 0 ([`crate::floquet`]).
 
 use faer::Mat;
 use realfft::num_complex::Complex;

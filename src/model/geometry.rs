@@ -189,7 +189,7 @@ impl CrankGeometry {
 
     /// a, b and their slopes at x (eqs 17-18). Outside the stroke the values are not finite.
     ///
-    /// With u = x_B, N = u^2 + l^2 - r^2 and D as in [`Self::radicand`], a = N^2 / (u^2 D) and
+    /// With u = x_B, N = u^2 + l^2 - r^2 and D as in `radicand`, a = N^2 / (u^2 D) and
     /// b = a g with g = 1/u + 2u(r^2 + l^2 - u^2)/D - 2u/N, since d/dx = -d/du and
     /// dD/du = 4u(r^2 + l^2 - u^2). Then da/dx = 2b and db/dx = a (2 g^2 - dg/du).
     pub fn coefficients(&self, x: f64) -> Coefficients {

@@ -1,9 +1,22 @@
 //! Design optimisation of a crank inerter: minimise the peak force transmissibility over a
 //! frequency band, under stroke, dead-point, force and size limits.
 //!
-//! [`design`] states the problem (no solver code), [`evaluate`] turns a design into its
-//! frequency response, critical points and gradients (harmonic balance), [`sqp`] is the local
+//! [`design`] states the problem (no solver code), [`evaluate`](mod@evaluate) turns a design into its
+//! frequency response, critical points and gradients (harmonic balance), [`sqp`](mod@sqp) is the local
 //! optimiser, and [`optimise`] runs it from a space-filling set of starts in parallel.
+//!
+//! ```
+//! use crank_inerter::optimise::{evaluate, EvalOptions};
+//! use crank_inerter::study::StudyFile;
+//!
+//! // The committed design study's problem, one design (the centre of its box) evaluated: peak
+//! // transmissibility over the band and the margin of every limit. `crank optimise` runs the
+//! // whole search.
+//! let spec = StudyFile::read_design("studies/design.toml".as_ref()).unwrap();
+//! let problem = spec.problem().unwrap();
+//! let e = evaluate(&problem, &[0.5; 5], &EvalOptions::default()).unwrap();
+//! assert!(e.peak_tr > 1.0 && e.max_violation.is_finite());
+//! ```
 
 pub mod design;
 pub mod evaluate;

@@ -1,6 +1,6 @@
 //! Plain descriptions of figures: panels, axes, series, markers, arrows and heat maps.
 //!
-//! Studies build these from their results; [`super::render`] draws them. Nothing here knows how
+//! Studies build these from their results; [`super::render()`] draws them. Nothing here knows how
 //! the numbers were computed.
 
 use serde::{Deserialize, Serialize};

@@ -12,6 +12,22 @@
 //! dynamic vector of 2N + 4N^2 + 2N entries. Dop853 is avoided (wrong nodes for non-autonomous
 //! systems in ode_solvers 0.6.2), and so is the Dense output's final point; a test with a forced
 //! linear oscillator, whose steady state is known exactly, would catch either problem.
+//!
+//! ```
+//! use crank_inerter::model::Linear;
+//! use crank_inerter::periodic::{shooting, FrcRequest};
+//! use crank_inerter::shooting::ShootingOptions;
+//!
+//! // Shooting's monodromy of a damped linear oscillator: |mu| = exp(-2 pi xi / Omega).
+//! let model = Linear { xi: 0.05, forcing: 1.0 };
+//! let req = FrcRequest { omega_min: 0.9, omega_max: 1.1, ..FrcRequest::default() };
+//! let resp = shooting(&model, &req, &ShootingOptions::default()).unwrap();
+//! let p = &resp.branches[0].points[0];
+//! let expected = (-2.0 * std::f64::consts::PI * 0.05 / p.omega).exp();
+//! for &(re, im) in &p.multipliers {
+//!     assert!((re.hypot(im) - expected).abs() < 1e-6);
+//! }
+//! ```
 
 pub mod crank_angle;
 

@@ -646,7 +646,7 @@ fn merge(
     Ok(cells)
 }
 
-/// Marching squares: segments where the field v (cell centres, v[j][i]) crosses zero.
+/// Marching squares: segments where the field v (cell centres, `v[j][i]`) crosses zero.
 pub fn zero_contour(xs: &[f64], ys: &[f64], v: &[Vec<f64>]) -> Vec<[(f64, f64); 2]> {
     let mut segs = Vec::new();
     let cross = |a: (f64, f64, f64), b: (f64, f64, f64)| -> Option<(f64, f64)> {

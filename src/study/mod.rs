@@ -1,4 +1,15 @@
 //! Studies: TOML specifications in `studies/` turned into results, data files and figures.
+//!
+//! ```
+//! use crank_inerter::study::frc::FrcSpec;
+//! use crank_inerter::study::{error_chain, parse_spec};
+//!
+//! // A frequency-response study as a TOML table; a key out of range is refused before any work,
+//! // with the key and the allowed range named.
+//! let bad: FrcSpec = parse_spec("xi = -1.0", "example.toml".as_ref()).unwrap();
+//! let err = error_chain(&bad.validate().unwrap_err());
+//! assert!(err.contains("xi"));
+//! ```
 
 pub mod bifurcation;
 pub mod crank_check;

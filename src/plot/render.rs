@@ -6,6 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
+use plotters::chart::SeriesAnno;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
@@ -211,6 +213,44 @@ fn tick(v: f64) -> String {
 
 type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
+/// A panel's chart: data mapped to an internal linear coordinate on both axes.
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Data to the chart's internal coordinate: log10 on a log axis, the value on a linear one, so
+/// one code path serves the four scale combinations.
+#[derive(Clone, Copy)]
+struct Scale {
+    x_log: bool,
+    y_log: bool,
+}
+
+impl Scale {
+    fn x(self, v: f64) -> f64 {
+        if self.x_log {
+            v.log10()
+        } else {
+            v
+        }
+    }
+
+    fn y(self, v: f64) -> f64 {
+        if self.y_log {
+            v.log10()
+        } else {
+            v
+        }
+    }
+
+    fn point(self, (a, b): (f64, f64)) -> (f64, f64) {
+        (self.x(a), self.y(b))
+    }
+
+    /// True if the point can be drawn: finite, and positive on a log axis.
+    fn shows(self, (a, b): (f64, f64)) -> bool {
+        a.is_finite() && b.is_finite() && (!self.x_log || a > 0.0) && (!self.y_log || b > 0.0)
+    }
+}
+
 fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
     let (area, bar) = match panel.heat_map {
         Some(_) => {
@@ -222,32 +262,66 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
     };
     let x = &panel.x;
     let y = &with_legend_headroom(panel, area.dim_in_pixel().1);
-    // One code path for the four scale combinations: map data to an internal linear coordinate.
-    let fx = |v: f64| if x.log { v.log10() } else { v };
-    let fy = |v: f64| if y.log { v.log10() } else { v };
+    let scale = Scale {
+        x_log: x.log,
+        y_log: y.log,
+    };
     let mut chart = ChartBuilder::on(&area)
         .caption(&panel.title, (FONT, SIZES.1))
         .margin(14)
         .x_label_area_size(64)
         .y_label_area_size(96)
-        .build_cartesian_2d(fx(x.min)..fx(x.max), fy(y.min)..fy(y.max))?;
-    // On a log axis the internal coordinate is log10(value): label whole decades only.
-    let label = |log: bool, v: f64| {
-        if !log {
-            tick(v)
-        } else if (v - v.round()).abs() < 1e-6 {
-            let e = v.round() as i32;
-            if e.abs() >= 4 {
-                format!("1e{e}")
-            } else {
-                tick(10f64.powi(e))
-            }
+        .build_cartesian_2d(
+            scale.x(x.min)..scale.x(x.max),
+            scale.y(y.min)..scale.y(y.max),
+        )?;
+    draw_mesh(&mut chart, x, y)?;
+    if let Some(h) = &panel.heat_map {
+        draw_heat_map(&mut chart, h, scale)?;
+    }
+    let bounds = (
+        scale.x(x.min),
+        scale.x(x.max),
+        scale.y(y.min),
+        scale.y(y.max),
+    );
+    let labelled = draw_series(&mut chart, panel, scale, bounds)?;
+    draw_markers(&mut chart, panel, scale)?;
+    draw_arrows(&chart, panel, scale)?;
+    if labelled {
+        draw_legend(&mut chart, panel.legend)?;
+    }
+    if let (Some(h), Some(bar)) = (&panel.heat_map, bar) {
+        draw_colour_bar(h, &bar)?;
+    }
+    Ok(())
+}
+
+/// A tick label: on a log axis the internal coordinate is log10(value), labelled at whole
+/// decades only.
+fn tick_label(log: bool, v: f64) -> String {
+    if !log {
+        tick(v)
+    } else if (v - v.round()).abs() < 1e-6 {
+        let e = v.round() as i32;
+        if e.abs() >= 4 {
+            format!("1e{e}")
         } else {
-            String::new()
+            tick(10f64.powi(e))
         }
-    };
-    let xfmt = |v: &f64| label(x.log, *v);
-    let yfmt = |v: &f64| label(y.log, *v);
+    } else {
+        String::new()
+    }
+}
+
+/// The grid, the axes' labels and their ticks.
+fn draw_mesh<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    x: &super::figure::Axis,
+    y: &super::figure::Axis,
+) -> DrawResult<DB> {
+    let xfmt = |v: &f64| tick_label(x.log, *v);
+    let yfmt = |v: &f64| tick_label(y.log, *v);
     let count = |a: &super::figure::Axis| {
         if a.log {
             ((a.max.log10() - a.min.log10()).ceil() as usize + 1).max(2)
@@ -267,62 +341,51 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
         .y_label_formatter(&yfmt)
         .light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(215, 215, 215))
-        .draw()?;
+        .draw()
+}
 
-    if let Some(h) = &panel.heat_map {
-        let (lo, hi) = value_range(h);
-        for (j, row) in h.values.iter().enumerate() {
-            for (i, &v) in row.iter().enumerate() {
-                if !v.is_finite() || i + 1 >= h.x_edges.len() || j + 1 >= h.y_edges.len() {
-                    continue;
-                }
-                let c = colour_map(v, lo, hi);
-                chart.draw_series(std::iter::once(Rectangle::new(
-                    [
-                        (fx(h.x_edges[i]), fy(h.y_edges[j])),
-                        (fx(h.x_edges[i + 1]), fy(h.y_edges[j + 1])),
-                    ],
-                    c.filled(),
-                )))?;
+/// The heat map's finite cells as filled rectangles.
+fn draw_heat_map<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    h: &HeatMap,
+    scale: Scale,
+) -> DrawResult<DB> {
+    let (lo, hi) = value_range(h);
+    for (j, row) in h.values.iter().enumerate() {
+        for (i, &v) in row.iter().enumerate() {
+            if !v.is_finite() || i + 1 >= h.x_edges.len() || j + 1 >= h.y_edges.len() {
+                continue;
             }
+            let corners = [
+                scale.point((h.x_edges[i], h.y_edges[j])),
+                scale.point((h.x_edges[i + 1], h.y_edges[j + 1])),
+            ];
+            let cell = Rectangle::new(corners, colour_map(v, lo, hi).filled());
+            chart.draw_series(std::iter::once(cell))?;
         }
     }
+    Ok(())
+}
 
+/// Every line, clipped to the axes, with its legend entry; true if any line has a label.
+fn draw_series<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    panel: &Panel,
+    scale: Scale,
+    bounds: (f64, f64, f64, f64),
+) -> Result<bool, DrawingAreaErrorKind<DB::ErrorType>> {
     let mut labelled = false;
     for s in &panel.series {
-        let c = colour(s.colour);
+        let style = colour(s.colour).stroke_width(LINE_WIDTH);
         let pts: Vec<(f64, f64)> = s
             .points
             .iter()
-            .filter(|(a, b)| {
-                a.is_finite() && b.is_finite() && (!x.log || *a > 0.0) && (!y.log || *b > 0.0)
-            })
-            .map(|&(a, b)| (fx(a), fy(b)))
+            .filter(|&&p| scale.shows(p))
+            .map(|&p| scale.point(p))
             .collect();
-        let style = c.stroke_width(LINE_WIDTH);
-        let bounds = (fx(x.min), fx(x.max), fy(y.min), fy(y.max));
         let mut last = None;
         for piece in clip(&pts, bounds) {
-            last = Some(match s.style {
-                LineStyle::Solid => {
-                    // The bitmap backend fills thick paths even-odd, so a path that retraces
-                    // itself (a conservative force loop) would cancel out: draw monotone runs.
-                    let mut a = None;
-                    for run in monotone_runs(&piece) {
-                        a = Some(chart.draw_series(LineSeries::new(run, style))?);
-                    }
-                    match a {
-                        Some(a) => a,
-                        None => chart.draw_series(LineSeries::new(Vec::new(), style))?,
-                    }
-                }
-                LineStyle::Dashed => {
-                    chart.draw_series(DashedLineSeries::new(piece, 12, 8, style))?
-                }
-                LineStyle::Dotted => {
-                    chart.draw_series(DashedLineSeries::new(piece, 3, 6, style))?
-                }
-            });
+            last = Some(draw_line(chart, piece, s.style, style)?);
         }
         let anno = match last {
             Some(a) => a,
@@ -330,21 +393,54 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
         };
         if let Some(label) = &s.label {
             labelled = true;
-            let dashed = s.style;
+            let (dash, gap) = match s.style {
+                LineStyle::Solid => (30, 0),
+                LineStyle::Dashed => (12, 8),
+                LineStyle::Dotted => (3, 6),
+            };
             anno.label(label).legend(move |(px, py)| {
-                let (dash, gap) = match dashed {
-                    LineStyle::Solid => (30, 0),
-                    LineStyle::Dashed => (12, 8),
-                    LineStyle::Dotted => (3, 6),
-                };
                 DashedPathElement::new(vec![(px, py), (px + 30, py)], dash, gap, style)
             });
         }
     }
+    Ok(labelled)
+}
 
+/// One clipped piece of a line in its style; returns the series' annotation handle.
+fn draw_line<'c, 'a, DB: DrawingBackend>(
+    chart: &'c mut Chart<'a, DB>,
+    piece: Vec<(f64, f64)>,
+    line: LineStyle,
+    style: ShapeStyle,
+) -> Result<&'c mut SeriesAnno<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    match line {
+        LineStyle::Solid => {
+            // The bitmap backend fills thick paths even-odd, so a path that retraces itself (a
+            // conservative force loop) would cancel out: draw monotone runs, one series.
+            let runs = monotone_runs(&piece);
+            if runs.is_empty() {
+                return chart.draw_series(LineSeries::new(Vec::new(), style));
+            }
+            let elements: Vec<PathElement<(f64, f64)>> = runs
+                .into_iter()
+                .map(|run| PathElement::new(run, style))
+                .collect();
+            chart.draw_series(elements)
+        }
+        LineStyle::Dashed => chart.draw_series(DashedLineSeries::new(piece, 12, 8, style)),
+        LineStyle::Dotted => chart.draw_series(DashedLineSeries::new(piece, 3, 6, style)),
+    }
+}
+
+/// The event markers, each kind its own shape.
+fn draw_markers<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    panel: &Panel,
+    scale: Scale,
+) -> DrawResult<DB> {
     for m in &panel.markers {
         let c = colour(m.colour);
-        let at = (fx(m.at.0), fy(m.at.1));
+        let at = scale.point(m.at);
         if !(at.0.is_finite() && at.1.is_finite()) {
             continue;
         }
@@ -369,12 +465,20 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
             }
         };
     }
+    Ok(())
+}
 
+/// The arrows, drawn in pixels so that their heads keep their shape on any scale.
+fn draw_arrows<DB: DrawingBackend>(
+    chart: &Chart<'_, DB>,
+    panel: &Panel,
+    scale: Scale,
+) -> DrawResult<DB> {
     for a in &panel.arrows {
         let c = colour(a.colour).stroke_width(LINE_WIDTH);
         let (p, q) = (
-            chart.backend_coord(&(fx(a.from.0), fy(a.from.1))),
-            chart.backend_coord(&(fx(a.to.0), fy(a.to.1))),
+            chart.backend_coord(&scale.point(a.from)),
+            chart.backend_coord(&scale.point(a.to)),
         );
         let base = chart.plotting_area().get_base_pixel();
         let (p, q) = ((p.0 - base.0, p.1 - base.1), (q.0 - base.0, q.1 - base.1));
@@ -394,29 +498,29 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
             colour(a.colour).filled(),
         ))?;
     }
-
-    if labelled {
-        let pos = match panel.legend {
-            LegendPosition::UpperLeft => SeriesLabelPosition::UpperLeft,
-            LegendPosition::UpperRight => SeriesLabelPosition::UpperRight,
-            LegendPosition::LowerLeft => SeriesLabelPosition::LowerLeft,
-            LegendPosition::LowerRight => SeriesLabelPosition::LowerRight,
-        };
-        chart
-            .configure_series_labels()
-            .position(pos)
-            .margin(12)
-            .legend_area_size(40)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(150, 150, 150))
-            .label_font((FONT, SIZES.4))
-            .draw()?;
-    }
-
-    if let (Some(h), Some(bar)) = (&panel.heat_map, bar) {
-        draw_colour_bar(h, &bar)?;
-    }
     Ok(())
+}
+
+/// The legend box in its corner.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    legend: LegendPosition,
+) -> DrawResult<DB> {
+    let pos = match legend {
+        LegendPosition::UpperLeft => SeriesLabelPosition::UpperLeft,
+        LegendPosition::UpperRight => SeriesLabelPosition::UpperRight,
+        LegendPosition::LowerLeft => SeriesLabelPosition::LowerLeft,
+        LegendPosition::LowerRight => SeriesLabelPosition::LowerRight,
+    };
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .margin(12)
+        .legend_area_size(40)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(150, 150, 150))
+        .label_font((FONT, SIZES.4))
+        .draw()
 }
 
 /// Pixel height of one legend row and of the legend's margins.

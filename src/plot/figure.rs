@@ -128,6 +128,10 @@ pub enum LegendPosition {
     LowerLeft,
     /// Lower right corner.
     LowerRight,
+    /// The first corner (upper right, upper left, lower left, lower right) where the legend's
+    /// box covers no line and no marker; upper right, above the data, when every corner is
+    /// taken.
+    Clear,
 }
 
 /// A gridded field drawn as colours, with a colour bar.

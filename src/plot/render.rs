@@ -261,7 +261,11 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
         None => (area.clone(), None),
     };
     let x = &panel.x;
-    let y = &with_legend_headroom(panel, area.dim_in_pixel().1);
+    let (legend, clear) = resolve_legend(panel, area.dim_in_pixel());
+    let y = &match clear {
+        true => panel.y.clone(),
+        false => with_legend_headroom(panel, legend, area.dim_in_pixel().1),
+    };
     let scale = Scale {
         x_log: x.log,
         y_log: y.log,
@@ -289,7 +293,7 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
     draw_markers(&mut chart, panel, scale)?;
     draw_arrows(&chart, panel, scale)?;
     if labelled {
-        draw_legend(&mut chart, panel.legend)?;
+        draw_legend(&mut chart, legend)?;
     }
     if let (Some(h), Some(bar)) = (&panel.heat_map, bar) {
         draw_colour_bar(h, &bar)?;
@@ -508,7 +512,7 @@ fn draw_legend<'a, DB: DrawingBackend + 'a>(
 ) -> DrawResult<DB> {
     let pos = match legend {
         LegendPosition::UpperLeft => SeriesLabelPosition::UpperLeft,
-        LegendPosition::UpperRight => SeriesLabelPosition::UpperRight,
+        LegendPosition::UpperRight | LegendPosition::Clear => SeriesLabelPosition::UpperRight,
         LegendPosition::LowerLeft => SeriesLabelPosition::LowerLeft,
         LegendPosition::LowerRight => SeriesLabelPosition::LowerRight,
     };
@@ -528,10 +532,14 @@ const LEGEND_ROW: u32 = 30;
 
 /// The y axis raised so that a legend in an upper corner sits above the data, which the axis was
 /// fitted to: no legend hides data.
-fn with_legend_headroom(panel: &Panel, area_height: u32) -> super::figure::Axis {
+fn with_legend_headroom(
+    panel: &Panel,
+    legend: LegendPosition,
+    area_height: u32,
+) -> super::figure::Axis {
     let rows = panel.series.iter().filter(|s| s.label.is_some()).count() as u32;
     let upper = matches!(
-        panel.legend,
+        legend,
         LegendPosition::UpperLeft | LegendPosition::UpperRight
     );
     let mut y = panel.y.clone();
@@ -548,6 +556,74 @@ fn with_legend_headroom(panel: &Panel, area_height: u32) -> super::figure::Axis 
         y.max += (y.max - y.min) * f / (1.0 - f);
     }
     y
+}
+
+/// The corner a [`LegendPosition::Clear`] legend goes to (any other position as given): the
+/// legend's box is estimated in pixels (rows of [`LEGEND_ROW`], the longest label's width) and
+/// tested, in the axes' unit square, against every line segment and marker. True with it if
+/// the corner was found clear of data (no headroom needed).
+fn resolve_legend(panel: &Panel, (w, h): (u32, u32)) -> (LegendPosition, bool) {
+    if panel.legend != LegendPosition::Clear {
+        return (panel.legend, false);
+    }
+    let labels: Vec<&String> = panel
+        .series
+        .iter()
+        .filter_map(|s| s.label.as_ref())
+        .collect();
+    let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
+    let plot_w = f64::from(w.saturating_sub(96 + 28).max(100));
+    let plot_h = f64::from(h.saturating_sub(40 + 64 + 28).max(100));
+    // Margin 12, swatch 30 and gap, about 10 px a character at the legend's size, border.
+    let box_w = (12.0 + 46.0 + 10.0 * chars as f64 + 12.0) / plot_w;
+    let box_h = (12.0 + f64::from(LEGEND_ROW) * labels.len() as f64 + 12.0) / plot_h;
+    let unit = |a: &super::figure::Axis, v: f64| {
+        if a.log {
+            (v.log10() - a.min.log10()) / (a.max.log10() - a.min.log10())
+        } else {
+            (v - a.min) / (a.max - a.min)
+        }
+    };
+    let to_unit = |p: (f64, f64)| (unit(&panel.x, p.0), unit(&panel.y, p.1));
+    let corners = [
+        (
+            LegendPosition::UpperRight,
+            (1.0 - box_w, 1.0),
+            (1.0 - box_h, 1.0),
+        ),
+        (LegendPosition::UpperLeft, (0.0, box_w), (1.0 - box_h, 1.0)),
+        (LegendPosition::LowerLeft, (0.0, box_w), (0.0, box_h)),
+        (LegendPosition::LowerRight, (1.0 - box_w, 1.0), (0.0, box_h)),
+    ];
+    let covers = |(bx, by): ((f64, f64), (f64, f64))| {
+        let inside = |(u, v): (f64, f64)| u >= bx.0 && u <= bx.1 && v >= by.0 && v <= by.1;
+        let line_hits = panel.series.iter().any(|s| {
+            let pts: Vec<(f64, f64)> = s
+                .points
+                .iter()
+                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .map(|&p| to_unit(p))
+                .collect();
+            pts.windows(2).any(|seg| {
+                let (p, q) = (seg[0], seg[1]);
+                // Sampled finely enough for a box a few hundredths of the axes wide.
+                let n = ((q.0 - p.0).hypot(q.1 - p.1) / 0.005)
+                    .ceil()
+                    .clamp(1.0, 400.0) as usize;
+                (0..=n).any(|i| {
+                    let t = i as f64 / n as f64;
+                    inside((p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)))
+                })
+            }) || pts.iter().any(|&p| inside(p))
+        });
+        line_hits || panel.markers.iter().any(|m| inside(to_unit(m.at)))
+    };
+    corners
+        .into_iter()
+        .find(|&(_, bx, by)| !covers((bx, by)))
+        .map_or((LegendPosition::UpperRight, false), |(pos, _, _)| {
+            (pos, true)
+        })
 }
 
 /// Clips a polyline to the box (x0, x1, y0, y1): the visible pieces, cut where they leave it.
@@ -730,6 +806,56 @@ fn viridis(t: f64) -> RGBColor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn panel_with(lines: Vec<Vec<(f64, f64)>>) -> Panel {
+        let mut p = Panel::new(
+            "t",
+            crate::plot::Axis::linear("x", 0.0, 1.0),
+            crate::plot::Axis::linear("y", 0.0, 1.0),
+        );
+        p.legend = LegendPosition::Clear;
+        for (i, l) in lines.into_iter().enumerate() {
+            p.add_line(Some("a label"), i, LineStyle::Solid, l);
+        }
+        p
+    }
+
+    #[test]
+    fn a_clear_legend_goes_to_the_first_corner_no_line_crosses() {
+        // A rising diagonal crosses the lower-left and upper-right corners only.
+        let p = panel_with(vec![vec![(0.0, 0.0), (1.0, 1.0)]]);
+        assert_eq!(
+            resolve_legend(&p, (900, 700)),
+            (LegendPosition::UpperLeft, true)
+        );
+        // A segment passing through the upper-left box between two far points is seen too.
+        let p = panel_with(vec![
+            vec![(0.0, 0.0), (1.0, 1.0)],
+            vec![(0.0, 0.9), (0.5, 0.9)],
+        ]);
+        assert_eq!(
+            resolve_legend(&p, (900, 700)),
+            (LegendPosition::LowerRight, true)
+        );
+    }
+
+    #[test]
+    fn a_clear_legend_with_every_corner_taken_sits_above_the_data() {
+        let p = panel_with(vec![
+            vec![(0.0, 0.0), (1.0, 1.0)],
+            vec![(0.0, 1.0), (1.0, 0.0)],
+        ]);
+        let (pos, clear) = resolve_legend(&p, (900, 700));
+        assert_eq!((pos, clear), (LegendPosition::UpperRight, false));
+        assert!(with_legend_headroom(&p, pos, 700).max > 1.0);
+        // A given corner is kept as given.
+        let mut q = p.clone();
+        q.legend = LegendPosition::LowerLeft;
+        assert_eq!(
+            resolve_legend(&q, (900, 700)),
+            (LegendPosition::LowerLeft, false)
+        );
+    }
 
     #[test]
     fn tick_labels_are_compact() {

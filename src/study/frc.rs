@@ -9,11 +9,9 @@ use super::output::{check_name, OutputSet};
 use super::sweep::SweepSpec;
 use super::StudyError;
 use crate::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
-use crate::model::backbone::backbone_frequency;
 use crate::model::network::{Network, SystemAddition, SystemSpec};
 use crate::model::{classic_transmissibility, NondimIsolator};
 use crate::numeric::Num;
-use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::FrequencyResponse;
 use crate::sweep::{Direction, SweepResult};
 use std::collections::BTreeMap;
@@ -888,7 +886,9 @@ pub fn run_fig15(
     }
     let summary = fig15_summary(spec, &responses);
     set.json(format!("data/{}_summary.json", spec.name), &summary)?;
-    set.figure(&spec.name, &fig15_figure(spec, &responses, &sweeps))?;
+    for (stem, figure) in super::frc_figure::figures(spec, &responses, &sweeps) {
+        set.figure(&stem, &figure)?;
+    }
     Ok((responses, set.commit()?))
 }
 
@@ -902,193 +902,6 @@ pub(crate) fn slug(s: &str) -> String {
             }
         })
         .collect()
-}
-
-use super::draw::runs;
-
-fn fig15_figure(
-    spec: &Fig15Spec,
-    responses: &[FrequencyResponse],
-    sweeps: &[SweepResult],
-) -> Figure {
-    let (lo, hi) = (
-        spec.curves
-            .iter()
-            .map(|c| c.omega_min)
-            .fold(f64::INFINITY, f64::min),
-        spec.curves.iter().map(|c| c.omega_max).fold(0.0, f64::max),
-    );
-    let tr_all = responses.iter().flat_map(|r| {
-        r.branches.iter().flat_map(|b| {
-            b.points
-                .iter()
-                .map(|p| p.output(crate::model::isolator_outputs::TR_PEAK))
-        })
-    });
-    let (mut tmin, mut tmax) = (f64::INFINITY, 0.0f64);
-    for t in tr_all {
-        tmin = tmin.min(t);
-        tmax = tmax.max(t);
-    }
-    let tmin = 10f64.powf(tmin.max(1e-6).log10().floor());
-    let tmax = (1.3 * tmax).max(tmin * 10.0);
-    let mut full = Panel::new(
-        format!("(a) force transmissibility, Omega in [{lo}, {hi}]"),
-        Axis::log("frequency ratio Omega = omega / omega_0", lo, hi),
-        Axis::log("force transmissibility TR = max|F_T| / F_e", tmin, tmax),
-    );
-    let zoom_tr = responses
-        .iter()
-        .flat_map(|r| r.branches.iter().flat_map(|b| b.points.iter()))
-        .filter(|p| p.omega >= spec.zoom[0] && p.omega <= spec.zoom[1])
-        .map(|p| p.output(crate::model::isolator_outputs::TR_PEAK));
-    let mut zoom = Panel::new(
-        "(b) resonance region   ● fold   ▲ period doubling   ■ dead-point margin",
-        Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),
-        Axis::fit("TR = max|F_T| / F_e", zoom_tr.chain([0.0])),
-    );
-    full.legend = LegendPosition::UpperRight;
-    zoom.legend = LegendPosition::UpperRight;
-    for (ci, (c, r)) in spec.curves.iter().zip(responses).enumerate() {
-        let tr = |p: &crate::response::ResponsePoint| {
-            Some(p.output(crate::model::isolator_outputs::TR_PEAK))
-        };
-        super::draw::branches(&mut full, r, ci, &c.label, &tr);
-        super::draw::branches(&mut zoom, r, ci, &c.label, &tr);
-    }
-    // Sweeps: their steady responses joined in sweep order (a jump is a vertical segment), and a
-    // square where a sweep ran into the dead-point margin.
-    for (si, (s, r)) in spec.sweeps.iter().zip(sweeps).enumerate() {
-        let colour = spec.curves.len() + si;
-        let pts: Vec<(f64, f64)> = r.points.iter().map(|p| (p.omega, p.tr)).collect();
-        zoom.add_line(Some(&s.label), colour, LineStyle::Dotted, pts);
-        if let (crate::sweep::SweepEnd::DeadPoint { omega }, Some(last)) = (&r.end, r.points.last())
-        {
-            zoom.markers.push(Marker {
-                at: (*omega, last.tr),
-                kind: MarkerKind::DeadPoint,
-                colour,
-            });
-        }
-    }
-    // The analytic classic-inerter curve, as an independent reference.
-    if let Some(c) = spec
-        .curves
-        .iter()
-        .find(|c| c.inerter == InerterChoice::Classic)
-    {
-        let n = 400;
-        let pts: Vec<(f64, f64)> = (0..=n)
-            .map(|i| {
-                let w = lo * (hi / lo).powf(i as f64 / n as f64);
-                (w, classic_transmissibility(c.mu_in, c.xi, w))
-            })
-            .collect();
-        full = full.line(
-            Some("classic, analytic (section 6)"),
-            7,
-            LineStyle::Dotted,
-            pts,
-        );
-    }
-    // (c) The response amplitude max|y| against the backbone of the free undamped motion.
-    let mut amp = Panel::new(
-        "(c) amplitude max|Y| and backbone (xi = 0, F_e = 0)",
-        Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),
-        Axis::linear("max |Y| = max |y| / r", 0.0, 1.05 * stroke_extent(spec)),
-    );
-    amp.legend = LegendPosition::UpperRight;
-    let mut backbone_drawn = false;
-    for (ci, (c, r)) in spec.curves.iter().zip(responses).enumerate() {
-        if c.inerter != InerterChoice::Crank {
-            continue;
-        }
-        for b in &r.branches {
-            let pts: Vec<(f64, f64, bool)> = b
-                .points
-                .iter()
-                .map(|p| (p.omega, p.y_max().abs().max(p.y_min().abs()), p.stable))
-                .collect();
-            for (stable, run) in runs(&pts) {
-                let style = if stable {
-                    LineStyle::Solid
-                } else {
-                    LineStyle::Dashed
-                };
-                amp.add_line(None, ci, style, run);
-            }
-        }
-        if backbone_drawn {
-            continue;
-        }
-        backbone_drawn = true;
-        if let Ok(iso) = c.isolator() {
-            let backbone: Vec<(f64, f64)> = (1..=400)
-                .map(|i| 0.995 * f64::from(i) / 400.0)
-                .filter_map(|a| backbone_frequency(&iso, a).map(|w| (w, a)))
-                .collect();
-            amp.add_line(
-                Some("backbone (energy quadrature)"),
-                7,
-                LineStyle::Dotted,
-                backbone,
-            );
-            // The same backbone by HB continuation of free orbits, as markers on the line.
-            if let Ok(points) = crate::hb::free::backbone(&iso, 32, 0.01, 0.95) {
-                for p in points.iter().step_by(3) {
-                    amp.markers.push(Marker {
-                        at: (p.omega, p.amplitude),
-                        kind: MarkerKind::BranchPoint,
-                        colour: 7,
-                    });
-                }
-                amp.add_line(
-                    Some("backbone, HB free orbits (circles)"),
-                    7,
-                    LineStyle::Solid,
-                    Vec::new(),
-                );
-            }
-        }
-        for (si, r) in sweeps.iter().enumerate() {
-            let pts: Vec<(f64, f64)> = r
-                .points
-                .iter()
-                .map(|p| (p.omega, p.y_max.abs().max(p.y_min.abs())))
-                .collect();
-            amp.add_line(None, spec.curves.len() + si, LineStyle::Dotted, pts);
-        }
-        if let Some((lo, hi)) = c.isolator().ok().and_then(|i| i.stroke()) {
-            for (name, d) in [("upper", hi), ("lower", lo)] {
-                amp.add_line(
-                    Some(&format!("{name} dead point |Y| = {:.3}", d.abs())),
-                    2,
-                    if name == "upper" {
-                        LineStyle::Dotted
-                    } else {
-                        LineStyle::Dashed
-                    },
-                    vec![(spec.zoom[0], d.abs()), (spec.zoom[1], d.abs())],
-                );
-            }
-        }
-    }
-    Figure {
-        title: spec.title.clone(),
-        panels: vec![full, zoom, amp],
-        grid: (1, 3),
-        size: (2700, 820),
-    }
-}
-
-/// The largest |Y| of a dead point of the study's crank curves (1 for X_B0 = L).
-fn stroke_extent(spec: &Fig15Spec) -> f64 {
-    spec.curves
-        .iter()
-        .filter(|c| c.inerter == InerterChoice::Crank)
-        .filter_map(|c| c.isolator().ok().and_then(|i| i.stroke()))
-        .map(|(lo, hi)| lo.abs().max(hi.abs()))
-        .fold(1.0, f64::max)
 }
 
 /// Where an HB response's TR (tr_peak) crosses a reference curve: bracketed between

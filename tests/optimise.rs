@@ -269,3 +269,28 @@ fn bad_problems_name_the_field_or_the_tightest_limit() {
         o.best.best.worst_limit
     );
 }
+
+#[test]
+fn when_no_start_can_be_evaluated_the_error_says_so_with_the_first_cause_typed() {
+    // A corrector allowed one iteration to a residual no arithmetic reaches: no design's
+    // response can start, so no start runs at all (not "no feasible design").
+    let p = problem();
+    let mut opts = short_opts(2, 1);
+    opts.evaluation.continuation.max_iterations = 1;
+    opts.evaluation.continuation.residual_tol = 1e-300;
+    let e = optimise::optimise(&p, &opts, &|| {}).unwrap_err();
+    match &e {
+        OptimiseError::NoStartRan { starts, first } => {
+            assert_eq!(*starts, 2);
+            assert!(
+                matches!(
+                    &**first,
+                    OptimiseError::Design { reason, .. }
+                        if matches!(**reason, optimise::DesignFailure::Solver(_))
+                ),
+                "{first}"
+            );
+        }
+        other => panic!("expected NoStartRan, got {other}"),
+    }
+}

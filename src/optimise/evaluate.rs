@@ -486,12 +486,10 @@ pub fn evaluate(
     opts: &EvalOptions,
 ) -> Result<Evaluation, OptimiseError> {
     let design = problem.design(z);
-    let model = problem
-        .nondim(&design)
-        .map_err(|source| OptimiseError::Design {
-            design,
-            message: source.to_string(),
-        })?;
+    let model = problem.nondim(&design).map_err(|e| OptimiseError::Design {
+        design,
+        reason: Box::new(e.into()),
+    })?;
     let (w_lo, w_hi) = problem.isolator.band_omega();
     let margin_si = opts.request_margin_share * problem.limits.dead_point_margin;
     let mut req = FrcRequest {
@@ -509,7 +507,7 @@ pub fn evaluate(
     };
     let solver_error = |e: hb::HbError| OptimiseError::Design {
         design,
-        message: e.to_string(),
+        reason: Box::new(e.into()),
     };
     let mut response =
         crate::periodic::harmonic_balance(&model, &req, &hb_opts).map_err(solver_error)?;
@@ -557,7 +555,7 @@ pub fn evaluate(
     let Some(peak) = worst(Functional::Tr) else {
         return Err(OptimiseError::Design {
             design,
-            message: "no stable periodic response anywhere in the band".into(),
+            reason: Box::new(super::DesignFailure::NoStableResponse),
         });
     };
     let (peak_tr, peak_hz) = (peak.value, peak.omega * hz);

@@ -48,12 +48,20 @@ pub enum OptimiseError {
         allowed: String,
     },
     /// A design could not be evaluated (impossible geometry or a solver that could not start).
-    #[error("design r = {:.6} m, l = {:.6} m, R = {:.6} m, m0 = {:.6} kg, x_B0 = {:.6} m: {message}", design.r, design.l, design.flywheel_radius, design.m0, design.x_b0)]
+    #[error("design r = {:.6} m, l = {:.6} m, R = {:.6} m, m0 = {:.6} kg, x_B0 = {:.6} m: {reason}", design.r, design.l, design.flywheel_radius, design.m0, design.x_b0)]
     Design {
         /// The design.
         design: Design,
         /// What went wrong.
-        message: String,
+        reason: Box<DesignFailure>,
+    },
+    /// No start could run at all: each one's design failed to evaluate.
+    #[error("none of the {starts} starts could be evaluated; the first: {first}")]
+    NoStartRan {
+        /// Starts tried.
+        starts: usize,
+        /// The first start's failure.
+        first: Box<OptimiseError>,
     },
     /// The linear limits (budgets, rod-to-crank ratio, x_B0 range) cannot all hold within the
     /// bounds.
@@ -74,6 +82,20 @@ pub enum OptimiseError {
         /// Starts run.
         starts: usize,
     },
+}
+
+/// Why one design could not be evaluated.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum DesignFailure {
+    /// The geometry or the isolator built from it is impossible.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
+    /// Harmonic balance could not trace the design's response.
+    #[error(transparent)]
+    Solver(#[from] crate::hb::HbError),
+    /// The design has no stable periodic response anywhere in the band.
+    #[error("no stable periodic response anywhere in the band")]
+    NoStableResponse,
 }
 
 /// Options of the multi-start optimisation.
@@ -102,16 +124,16 @@ impl Default for OptimiseOptions {
 }
 
 /// One start's outcome.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StartOutcome {
     /// Scaled start point.
     pub start: [f64; 5],
     /// The run, or why it could not start.
-    pub run: Result<SqpRun, String>,
+    pub run: Result<SqpRun, OptimiseError>,
 }
 
 /// The result of the multi-start optimisation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Optimum {
     /// Whether some start reached a design meeting every limit. If none did, `best` is the
     /// least violating run (an outcome, not an error: the caller decides).
@@ -304,7 +326,7 @@ pub fn optimise(
         .par_iter()
         .map(|z0| StartOutcome {
             start: *z0,
-            run: sqp(problem, z0, &opts.evaluation, &opts.sqp, tick).map_err(|e| e.to_string()),
+            run: sqp(problem, z0, &opts.evaluation, &opts.sqp, tick),
         })
         .collect();
     let tol = opts.sqp.feasibility_tolerance;
@@ -340,13 +362,16 @@ pub fn optimise(
             best: r.clone(),
             outcomes: outcomes.clone(),
         }),
-        None => Err(OptimiseError::NoFeasibleDesign {
-            limit: outcomes
-                .first()
-                .and_then(|o| o.run.as_ref().err().cloned())
-                .unwrap_or_default(),
-            violation: f64::INFINITY,
-            starts: outcomes.len(),
+        None => Err(match outcomes.first().map(|o| &o.run) {
+            Some(Err(first)) => OptimiseError::NoStartRan {
+                starts: outcomes.len(),
+                first: Box::new(first.clone()),
+            },
+            _ => OptimiseError::NoFeasibleDesign {
+                limit: String::new(),
+                violation: f64::INFINITY,
+                starts: outcomes.len(),
+            },
         }),
     }
 }

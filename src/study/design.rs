@@ -18,8 +18,7 @@ use crate::optimise::{
     OptimiseOptions,
 };
 use crate::periodic::FrcRequest;
-use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
-use crate::response::{EventKind, FrequencyResponse};
+use crate::response::EventKind;
 use crate::shooting::{ShootingOptions, ShootingProblem};
 
 /// A design study file.
@@ -423,28 +422,11 @@ pub fn shooting_check(
     let resp = crate::periodic::shooting(&model, &req, &opts)
         .map_err(|er| solver("shooting check", er))?;
     let problem_s = ShootingProblem::new(&model, req.dead_point_margin, opts.clone());
-    let (k, r) = (problem.isolator.k, d.r);
-    let mut worst = (0.0f64, 0.0f64, f64::INFINITY, 0.0f64);
-    let mut take = |p: &crate::response::ResponsePoint| {
-        worst.0 = worst
-            .0
-            .max(p.output(crate::model::isolator_outputs::TR_PEAK));
-        worst.1 = worst.1.max(r * p.y_max().abs().max(p.y_min().abs()));
-        let dead = p
-            .limits
-            .first()
-            .map(|l| l.0)
-            .unwrap_or(f64::INFINITY)
-            .min(p.limits.first().map(|l| l.1).unwrap_or(f64::INFINITY));
-        worst.2 = worst.2.min(r * dead);
-        worst.3 = worst
-            .3
-            .max(k * r * p.output(crate::model::isolator_outputs::INERTER_FORCE));
-    };
+    let mut worst = Worst::new(problem.isolator.k, d.r);
     let mut ranges = Vec::new();
     for b in &resp.branches {
         for p in b.points.iter().filter(|p| p.stable) {
-            take(p);
+            worst.take(p);
         }
         for ev in &b.events {
             let bounds_stable = matches!(
@@ -453,44 +435,114 @@ pub fn shooting_check(
             );
             if bounds_stable && !ev.point.state.is_empty() {
                 if let Ok(p) = problem_s.outputs(&ev.point.state, ev.omega) {
-                    take(&p);
+                    worst.take(&p);
                 }
             }
         }
         ranges.extend(b.stable_ranges());
     }
-    // Shooting solutions at the HB's interior critical frequencies (between continuation
-    // points the shooting branch is only sampled).
+    shoot_interior_critical_points(e, &model, req.dead_point_margin, &opts, &mut worst);
+    let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
+    let gap = uncovered(ranges, lo, hi);
+    let lim = &problem.limits;
+    let rel = |a: f64, b: f64| ((a - b) / b.abs().max(1e-300)).abs();
+    Ok(ShootingCheck {
+        peak_tr: worst.tr,
+        stroke: worst.stroke,
+        dead_point: worst.dead,
+        force: worst.force,
+        uncovered_hz: gap * hz,
+        satisfies_limits: worst.stroke <= lim.stroke_max
+            && worst.dead >= lim.dead_point_margin
+            && worst.force <= lim.force_max
+            && gap * hz < 1e-9,
+        max_relative_difference: [
+            rel(worst.tr, e.peak_tr),
+            rel(worst.stroke, e.stroke.value),
+            rel(worst.dead, e.dead_point.value),
+            rel(worst.force, e.force.value),
+        ]
+        .into_iter()
+        .fold(0.0, f64::max),
+    })
+}
+
+/// The worst of the stable responses seen, in SI: peak TR, stroke, smallest dead-point
+/// clearance and inerter force.
+struct Worst {
+    k: f64,
+    r: f64,
+    tr: f64,
+    stroke: f64,
+    dead: f64,
+    force: f64,
+}
+
+impl Worst {
+    fn new(k: f64, r: f64) -> Self {
+        Self {
+            k,
+            r,
+            tr: 0.0,
+            stroke: 0.0,
+            dead: f64::INFINITY,
+            force: 0.0,
+        }
+    }
+
+    fn take(&mut self, p: &crate::response::ResponsePoint) {
+        use crate::model::isolator_outputs::{INERTER_FORCE, TR_PEAK};
+        self.tr = self.tr.max(p.output(TR_PEAK));
+        self.stroke = self
+            .stroke
+            .max(self.r * p.y_max().abs().max(p.y_min().abs()));
+        let dead = p.limits.first().map_or(f64::INFINITY, |l| l.0.min(l.1));
+        self.dead = self.dead.min(self.r * dead);
+        self.force = self.force.max(self.k * self.r * p.output(INERTER_FORCE));
+    }
+}
+
+/// Shooting solutions at the HB's interior critical frequencies (between continuation points
+/// the shooting branch is only sampled), each started from the HB orbit's state at phase 0.
+fn shoot_interior_critical_points(
+    e: &Evaluation,
+    model: &crate::model::NondimIsolator,
+    margin: f64,
+    opts: &ShootingOptions,
+    worst: &mut Worst,
+) {
     let copts = continuation::ContinuationOptions {
         max_iterations: 20,
         ..Default::default()
     };
-    for c in e
+    let interior = e
         .candidates
         .iter()
-        .filter(|c| c.kind == CriticalKind::Interior)
-    {
+        .filter(|c| c.kind == CriticalKind::Interior);
+    for c in interior {
         let n = c.z.len() - 1;
         let x = &c.z[..n];
         let h = (n - 1) / 2;
         let y0 = x[0] + (1..=h).map(|q| x[2 * q - 1]).sum::<f64>();
         let v0 = (1..=h).map(|q| q as f64 * x[2 * q]).sum::<f64>();
         let mut s = vec![y0, v0];
-        let mut ps = ShootingProblem::new(&model, req.dead_point_margin, opts.clone());
+        let mut ps = ShootingProblem::new(model, margin, opts.clone());
         if continuation::newton(&mut ps, &mut s, c.omega, &copts).is_ok() {
             if let Ok(p) = ps.outputs(&s, c.omega) {
                 if p.stable {
-                    take(&p);
+                    worst.take(&p);
                 }
             }
         }
     }
-    let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
-    let mut sorted = ranges.clone();
-    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+}
+
+/// The total length of [lo, hi] that no range covers.
+fn uncovered(mut ranges: Vec<(f64, f64)>, lo: f64, hi: f64) -> f64 {
+    ranges.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut reach = lo;
     let mut gap = 0.0;
-    for (a, b) in sorted {
+    for (a, b) in ranges {
         if a > reach + 1e-9 {
             gap += a - reach;
         }
@@ -499,28 +551,7 @@ pub fn shooting_check(
     if reach < hi - 1e-9 {
         gap += hi - reach;
     }
-    let lim = &problem.limits;
-    let (tr, stroke, dead, force) = worst;
-    let rel = |a: f64, b: f64| ((a - b) / b.abs().max(1e-300)).abs();
-    Ok(ShootingCheck {
-        peak_tr: tr,
-        stroke,
-        dead_point: dead,
-        force,
-        uncovered_hz: gap * hz,
-        satisfies_limits: stroke <= lim.stroke_max
-            && dead >= lim.dead_point_margin
-            && force <= lim.force_max
-            && gap * hz < 1e-9,
-        max_relative_difference: [
-            rel(tr, e.peak_tr),
-            rel(stroke, e.stroke.value),
-            rel(dead, e.dead_point.value),
-            rel(force, e.force.value),
-        ]
-        .into_iter()
-        .fold(0.0, f64::max),
-    })
+    gap
 }
 
 /// Sweeps the design up and down through [f_peak / 2, 2 f_peak] within the band.
@@ -588,243 +619,6 @@ pub fn crank_angle_check(
     super::crank_check::check(&model, (lo, hi), (hi - lo) / 300.0, band, hz)
 }
 
-/// (frequency in Hz, TR, stable) along each branch of a response.
-fn tr_lines(resp: &FrequencyResponse, hz: f64) -> Vec<Vec<(f64, f64, bool)>> {
-    resp.branches
-        .iter()
-        .map(|b| {
-            b.points
-                .iter()
-                .map(|p| {
-                    (
-                        p.omega * hz,
-                        p.output(crate::model::isolator_outputs::TR_PEAK),
-                        p.stable,
-                    )
-                })
-                .collect()
-        })
-        .collect()
-}
-
-/// Adds a response's branches to a panel: stable solid, unstable dashed, events marked.
-fn add_response(panel: &mut Panel, resp: &FrequencyResponse, hz: f64, colour: usize, label: &str) {
-    let mut labelled = false;
-    for line in tr_lines(resp, hz) {
-        for (stable, run) in super::draw::runs(&line) {
-            let style = if stable {
-                LineStyle::Solid
-            } else {
-                LineStyle::Dashed
-            };
-            let l = (stable && !labelled).then(|| {
-                labelled = true;
-                label.to_owned()
-            });
-            panel.add_line(l.as_deref(), colour, style, run);
-        }
-    }
-    for b in &resp.branches {
-        for e in &b.events {
-            let kind = match e.kind {
-                EventKind::Fold => MarkerKind::Fold,
-                EventKind::PeriodDoubling => MarkerKind::PeriodDoubling,
-                EventKind::NeimarkSacker => MarkerKind::NeimarkSacker,
-                EventKind::DeadPoint => MarkerKind::DeadPoint,
-                _ => continue,
-            };
-            panel.markers.push(Marker {
-                at: (
-                    e.omega * hz,
-                    e.point.output(crate::model::isolator_outputs::TR_PEAK),
-                ),
-                kind,
-                colour,
-            });
-        }
-    }
-}
-
-fn frc_figure(
-    problem: &DesignProblem,
-    optimum: &Evaluation,
-    baseline: &Evaluation,
-    classic_mu: f64,
-    crank: &super::crank_check::CrankAngleCheck,
-) -> Figure {
-    let iso = &problem.isolator;
-    let hz = iso.omega0() / (2.0 * std::f64::consts::PI);
-    let [f_lo, f_hi] = iso.band_hz;
-    let tr_max = [optimum.peak_tr, baseline.peak_tr, 1.0 / (2.0 * iso.xi())]
-        .into_iter()
-        .fold(0.0, f64::max);
-    let mut panel = Panel::new(
-        "peak force transmissibility over the band   ● fold   ▲ period doubling   ■ dead point",
-        Axis::log("excitation frequency f (Hz)", f_lo, f_hi),
-        Axis::log("TR = max|f_T| / f_e", 0.1, 2.0 * tr_max),
-    );
-    panel.legend = LegendPosition::UpperRight;
-    add_response(
-        &mut panel,
-        &baseline.response,
-        hz,
-        1,
-        "paper's prototype (baseline)",
-    );
-    add_response(
-        &mut panel,
-        &optimum.response,
-        hz,
-        0,
-        "optimum crank inerter",
-    );
-    let n = 600;
-    let classic: Vec<(f64, f64)> = (0..=n)
-        .map(|i| {
-            let f = f_lo * (f_hi / f_lo).powf(i as f64 / n as f64);
-            (f, classic_transmissibility(classic_mu, iso.xi(), f / hz))
-        })
-        .collect();
-    let uncontrolled: Vec<(f64, f64)> = classic
-        .iter()
-        .map(|&(f, _)| (f, classic_transmissibility(0.0, iso.xi(), f / hz)))
-        .collect();
-    panel.add_line(
-        Some(&format!(
-            "classic inerter, b = {:.1} kg",
-            classic_mu * iso.m
-        )),
-        2,
-        LineStyle::Solid,
-        classic,
-    );
-    panel.add_line(Some("no inerter"), 7, LineStyle::Dotted, uncontrolled);
-    // The optimum's steady motions in the crank angle (census from several initial states).
-    use crate::response::CrankMotion;
-    let kinds = [
-        (
-            CrankMotion::Swinging,
-            MarkerKind::Point,
-            0,
-            "swinging (dots)",
-        ),
-        (
-            CrankMotion::OverDeadPoint,
-            MarkerKind::NeimarkSacker,
-            4,
-            "over a dead point (crosses)",
-        ),
-        (
-            CrankMotion::Turning,
-            MarkerKind::BranchPoint,
-            5,
-            "turning (circles)",
-        ),
-    ];
-    for (i, t) in crank.turning.iter().enumerate() {
-        for (stable, run) in super::draw::runs(&t.curve) {
-            let label = (i == 0 && stable).then_some("optimum, turning crank (HB in phi)");
-            let style = if stable {
-                LineStyle::Solid
-            } else {
-                LineStyle::Dashed
-            };
-            panel.add_line(label, 5, style, run);
-        }
-    }
-    for (motion, kind, colour, label) in kinds {
-        let mut any = false;
-        for c in &crank.census {
-            for a in c.attractors.iter().filter(|a| a.motion == Some(motion)) {
-                any = true;
-                panel.markers.push(Marker {
-                    at: (c.hz, a.tr),
-                    kind,
-                    colour,
-                });
-            }
-        }
-        if any {
-            panel.add_line(
-                Some(&format!("optimum, steady motions in phi: {label}")),
-                colour,
-                LineStyle::Solid,
-                Vec::new(),
-            );
-        }
-    }
-    Figure {
-        title: "Design: optimum crank inerter against the prototype and a classic inerter".into(),
-        panels: vec![panel],
-        grid: (1, 1),
-        size: (1100, 750),
-    }
-}
-
-fn convergence_figure(opt: &optimise::Optimum) -> Figure {
-    let mut tr = Panel::new(
-        "(a) peak TR at the current design",
-        Axis::linear("SQP iteration", 0.0, 1.0),
-        Axis::log("peak TR", 0.1, 100.0),
-    );
-    let mut viol = Panel::new(
-        "(b) largest normalised limit violation (0 = feasible)",
-        Axis::linear("SQP iteration", 0.0, 1.0),
-        Axis::log("max(violation, 1e-8)", 1e-8, 10.0),
-    );
-    let (mut it_max, mut t_lo, mut t_hi, mut v_hi) = (1.0f64, f64::INFINITY, 0.0f64, 1e-6f64);
-    for (i, o) in opt.outcomes.iter().enumerate() {
-        let Ok(run) = &o.run else { continue };
-        let pts: Vec<(f64, f64)> = run
-            .history
-            .iter()
-            .map(|h| (h.iteration as f64, h.peak_tr))
-            .collect();
-        let vs: Vec<(f64, f64)> = run
-            .history
-            .iter()
-            .map(|h| (h.iteration as f64, h.max_violation.max(1e-8)))
-            .collect();
-        for &(x, y) in &pts {
-            it_max = it_max.max(x);
-            t_lo = t_lo.min(y);
-            t_hi = t_hi.max(y);
-        }
-        for &(_, v) in &vs {
-            v_hi = v_hi.max(v);
-        }
-        let best = i == opt.best_start;
-        let label = format!("start {}{}", i + 1, if best { " (optimum)" } else { "" });
-        let style = if best {
-            LineStyle::Solid
-        } else {
-            LineStyle::Dashed
-        };
-        tr.add_line(Some(&label), i, style, pts);
-        viol.add_line(None, i, style, vs);
-    }
-    for p in [&mut tr, &mut viol] {
-        p.x = Axis::linear("SQP iteration", 0.0, it_max);
-    }
-    tr.y = Axis::log(
-        "peak TR",
-        10f64.powf(t_lo.max(1e-3).log10().floor()),
-        10f64.powf(t_hi.max(1e-3).log10().ceil()),
-    );
-    viol.y = Axis::log(
-        "max(violation, 1e-8)",
-        1e-8,
-        10f64.powf(v_hi.log10().ceil()),
-    );
-    tr.legend = LegendPosition::UpperRight;
-    Figure {
-        title: "Design: SQP convergence from every start".into(),
-        panels: vec![tr, viol],
-        grid: (1, 2),
-        size: (1400, 600),
-    }
-}
-
 /// One row of the optimum's history CSV.
 #[derive(Debug, Clone, Serialize)]
 struct HistoryRow {
@@ -836,6 +630,46 @@ struct HistoryRow {
     radius: f64,
     accepted: bool,
     evaluations: usize,
+}
+
+/// Where each start began and ended, and why it stopped.
+fn start_reports(problem: &DesignProblem, opt: &optimise::Optimum) -> Vec<StartReport> {
+    opt.outcomes
+        .iter()
+        .map(|o| StartReport {
+            start: problem.design(&o.start),
+            end: o.run.as_ref().ok().map(|r| r.best.design),
+            peak_tr: o.run.as_ref().ok().map(|r| r.best.peak_tr),
+            max_violation: o.run.as_ref().ok().map(|r| r.best.max_violation),
+            iterations: o.run.as_ref().map_or(0, |r| r.iterations),
+            evaluations: o.run.as_ref().map_or(0, |r| r.evaluations),
+            message: match &o.run {
+                Ok(r) => r.message.clone(),
+                Err(e) => e.to_string(),
+            },
+        })
+        .collect()
+}
+
+/// Every SQP iteration of every start that ran, as rows of the history CSV.
+fn history_rows(opt: &optimise::Optimum) -> Vec<HistoryRow> {
+    opt.outcomes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, o)| o.run.as_ref().ok().map(|r| (i, r)))
+        .flat_map(|(i, r)| {
+            r.history.iter().map(move |h| HistoryRow {
+                start: i + 1,
+                iteration: h.iteration,
+                peak_tr: h.peak_tr,
+                max_violation: h.max_violation,
+                merit: h.merit,
+                radius: h.radius,
+                accepted: h.accepted,
+                evaluations: h.evaluations,
+            })
+        })
+        .collect()
 }
 
 /// Runs the design study: optimum, baselines, shooting check, summary and figures in `out`.
@@ -900,49 +734,16 @@ pub fn run_design(
         shooting_check: check,
         sweep_check: sweeps,
         crank_angle_check: crank_check,
-        starts: opt
-            .outcomes
-            .iter()
-            .map(|o| StartReport {
-                start: problem.design(&o.start),
-                end: o.run.as_ref().ok().map(|r| r.best.design),
-                peak_tr: o.run.as_ref().ok().map(|r| r.best.peak_tr),
-                max_violation: o.run.as_ref().ok().map(|r| r.best.max_violation),
-                iterations: o.run.as_ref().map_or(0, |r| r.iterations),
-                evaluations: o.run.as_ref().map_or(0, |r| r.evaluations),
-                message: match &o.run {
-                    Ok(r) => r.message.clone(),
-                    Err(e) => e.clone(),
-                },
-            })
-            .collect(),
+        starts: start_reports(&problem, &opt),
         best_start: opt.best_start,
         seconds: t0.elapsed().as_secs_f64(),
     };
     let mut set = OutputSet::new(out);
     set.json("summary.json", &summary)?;
-    let rows: Vec<HistoryRow> = opt
-        .outcomes
-        .iter()
-        .enumerate()
-        .filter_map(|(i, o)| o.run.as_ref().ok().map(|r| (i, r)))
-        .flat_map(|(i, r)| {
-            r.history.iter().map(move |h| HistoryRow {
-                start: i + 1,
-                iteration: h.iteration,
-                peak_tr: h.peak_tr,
-                max_violation: h.max_violation,
-                merit: h.merit,
-                radius: h.radius,
-                accepted: h.accepted,
-                evaluations: h.evaluations,
-            })
-        })
-        .collect();
-    set.csv(format!("{}_history.csv", spec.name), &rows)?;
+    set.csv(format!("{}_history.csv", spec.name), &history_rows(&opt))?;
     set.figure(
         &format!("{}_frc", spec.name),
-        &frc_figure(
+        &super::design_figure::frc_figure(
             &problem,
             optimum,
             &baseline,
@@ -952,7 +753,7 @@ pub fn run_design(
     )?;
     set.figure(
         &format!("{}_convergence", spec.name),
-        &convergence_figure(&opt),
+        &super::design_figure::convergence_figure(&opt),
     )?;
     let written = set.commit()?;
     Ok((summary, written))

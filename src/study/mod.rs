@@ -14,6 +14,7 @@
 pub mod bifurcation;
 pub mod crank_check;
 pub mod design;
+pub mod design_figure;
 pub mod design_space;
 pub mod draw;
 pub mod frc;

@@ -1,0 +1,279 @@
+//! The design study's figures: the optimum's frequency response against the paper's prototype,
+//! a classic inerter and no inerter, with its steady motions in the crank angle; and the SQP
+//! convergence from every start.
+
+use super::crank_check::CrankAngleCheck;
+use super::draw::runs;
+use crate::model::classic_transmissibility;
+use crate::model::isolator_outputs::TR_PEAK;
+use crate::optimise::{self, DesignProblem, Evaluation};
+use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+use crate::response::{CrankMotion, EventKind, FrequencyResponse};
+
+/// One colour per family in the response figure (palette indices).
+mod colour {
+    /// The optimum, swinging: HB in Y and the census's swinging states.
+    pub const OPTIMUM: usize = 0;
+    /// The paper's prototype.
+    pub const BASELINE: usize = 1;
+    /// The classic inerter of the prototype's inertance.
+    pub const CLASSIC: usize = 2;
+    /// The optimum's turning crank: HB in phi and the census's turning states.
+    pub const TURNING: usize = 3;
+    /// The optimum's motions over a dead point (census).
+    pub const OVER_DEAD_POINT: usize = 4;
+    /// No inerter.
+    pub const NONE: usize = 7;
+}
+
+/// (frequency in Hz, TR, stable) along each branch of a response.
+fn tr_lines(resp: &FrequencyResponse, hz: f64) -> Vec<Vec<(f64, f64, bool)>> {
+    resp.branches
+        .iter()
+        .map(|b| {
+            b.points
+                .iter()
+                .map(|p| (p.omega * hz, p.output(TR_PEAK), p.stable))
+                .collect()
+        })
+        .collect()
+}
+
+/// Adds a response's branches to a panel: stable solid, unstable dashed, events marked.
+fn add_response(panel: &mut Panel, resp: &FrequencyResponse, hz: f64, colour: usize, label: &str) {
+    let mut labelled = false;
+    for line in tr_lines(resp, hz) {
+        for (stable, run) in runs(&line) {
+            let style = if stable {
+                LineStyle::Solid
+            } else {
+                LineStyle::Dashed
+            };
+            let l = (stable && !labelled).then(|| {
+                labelled = true;
+                label.to_owned()
+            });
+            panel.add_line(l.as_deref(), colour, style, run);
+        }
+    }
+    for b in &resp.branches {
+        for e in &b.events {
+            let kind = match e.kind {
+                EventKind::Fold => MarkerKind::Fold,
+                EventKind::PeriodDoubling => MarkerKind::PeriodDoubling,
+                EventKind::NeimarkSacker => MarkerKind::NeimarkSacker,
+                EventKind::DeadPoint => MarkerKind::DeadPoint,
+                _ => continue,
+            };
+            panel.markers.push(Marker {
+                at: (e.omega * hz, e.point.output(TR_PEAK)),
+                kind,
+                colour,
+            });
+        }
+    }
+}
+
+/// The optimum's response over the band against the prototype, the classic inerter of the
+/// prototype's inertance (`classic_mu`) and no inerter, with the optimum's steady motions in the
+/// crank angle; each family one colour, one legend entry.
+pub fn frc_figure(
+    problem: &DesignProblem,
+    optimum: &Evaluation,
+    baseline: &Evaluation,
+    classic_mu: f64,
+    crank: &CrankAngleCheck,
+) -> Figure {
+    let iso = &problem.isolator;
+    let hz = iso.omega0() / (2.0 * std::f64::consts::PI);
+    let [f_lo, f_hi] = iso.band_hz;
+    let turning_tr = crank
+        .turning
+        .iter()
+        .flat_map(|t| t.curve.iter().map(|p| p.1));
+    let tr_max = [optimum.peak_tr, baseline.peak_tr, 1.0 / (2.0 * iso.xi())]
+        .into_iter()
+        .chain(turning_tr)
+        .fold(0.0, f64::max);
+    let mut panel = Panel::new(
+        "peak force transmissibility over the band   ● fold   ▲ period doubling   ■ dead point",
+        Axis::log("excitation frequency f (Hz)", f_lo, f_hi),
+        Axis::log("TR = max|f_T| / f_e", 0.1, 1.3 * tr_max),
+    );
+    panel.legend = LegendPosition::Clear;
+    add_response(
+        &mut panel,
+        &baseline.response,
+        hz,
+        colour::BASELINE,
+        "paper's prototype",
+    );
+    add_response(
+        &mut panel,
+        &optimum.response,
+        hz,
+        colour::OPTIMUM,
+        "optimum, swinging (dots: census)",
+    );
+    add_references(&mut panel, problem, classic_mu, hz);
+    add_turning(&mut panel, crank);
+    add_census(&mut panel, crank);
+    Figure {
+        title: "Design: optimum crank inerter against the prototype and a classic inerter".into(),
+        panels: vec![panel],
+        grid: (1, 1),
+        size: (1100, 750),
+    }
+}
+
+/// The linear references in closed form: the classic inerter and no inerter.
+fn add_references(panel: &mut Panel, problem: &DesignProblem, classic_mu: f64, hz: f64) {
+    let iso = &problem.isolator;
+    let [f_lo, f_hi] = iso.band_hz;
+    let n = 600;
+    let line = |mu: f64| -> Vec<(f64, f64)> {
+        (0..=n)
+            .map(|i| {
+                let f = f_lo * (f_hi / f_lo).powf(i as f64 / n as f64);
+                (f, classic_transmissibility(mu, iso.xi(), f / hz))
+            })
+            .collect()
+    };
+    let label = format!("classic inerter, b = {:.1} kg", classic_mu * iso.m);
+    panel.add_line(
+        Some(&label),
+        colour::CLASSIC,
+        LineStyle::Solid,
+        line(classic_mu),
+    );
+    panel.add_line(
+        Some("no inerter"),
+        colour::NONE,
+        LineStyle::Dotted,
+        line(0.0),
+    );
+}
+
+/// The optimum's turning-crank branches (HB in phi), stable solid and unstable dashed.
+fn add_turning(panel: &mut Panel, crank: &CrankAngleCheck) {
+    let mut labelled = false;
+    for t in &crank.turning {
+        for (stable, run) in runs(&t.curve) {
+            let label = (stable && !labelled).then_some("optimum, turning (circles: census)");
+            labelled |= label.is_some();
+            let style = if stable {
+                LineStyle::Solid
+            } else {
+                LineStyle::Dashed
+            };
+            panel.add_line(label, colour::TURNING, style, run);
+        }
+    }
+}
+
+/// The steady motions the crank-angle census found from several initial states at each
+/// frequency, a marker each, coloured by family; the motions over a dead point get their own
+/// legend entry (the others share their family's).
+fn add_census(panel: &mut Panel, crank: &CrankAngleCheck) {
+    let kinds = [
+        (CrankMotion::Swinging, MarkerKind::Point, colour::OPTIMUM),
+        (
+            CrankMotion::OverDeadPoint,
+            MarkerKind::NeimarkSacker,
+            colour::OVER_DEAD_POINT,
+        ),
+        (
+            CrankMotion::Turning,
+            MarkerKind::BranchPoint,
+            colour::TURNING,
+        ),
+    ];
+    for (motion, kind, colour) in kinds {
+        for c in &crank.census {
+            for a in c.attractors.iter().filter(|a| a.motion == Some(motion)) {
+                panel.markers.push(Marker {
+                    at: (c.hz, a.tr),
+                    kind,
+                    colour,
+                });
+            }
+        }
+    }
+    let over = crank.census.iter().flat_map(|c| &c.attractors);
+    if over
+        .into_iter()
+        .any(|a| a.motion == Some(CrankMotion::OverDeadPoint))
+    {
+        panel.add_line(
+            Some("optimum, over a dead point (crosses: census)"),
+            colour::OVER_DEAD_POINT,
+            LineStyle::Solid,
+            Vec::new(),
+        );
+    }
+}
+
+/// Peak TR and the largest limit violation at every SQP iteration, a line per start.
+pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
+    let mut tr = Panel::new(
+        "(a) peak TR at the current design",
+        Axis::linear("SQP iteration", 0.0, 1.0),
+        Axis::log("peak TR", 0.1, 100.0),
+    );
+    let mut viol = Panel::new(
+        "(b) largest normalised limit violation (0 = feasible)",
+        Axis::linear("SQP iteration", 0.0, 1.0),
+        Axis::log("max(violation, 1e-8)", 1e-8, 10.0),
+    );
+    let (mut it_max, mut t_lo, mut t_hi, mut v_hi) = (1.0f64, f64::INFINITY, 0.0f64, 1e-6f64);
+    for (i, o) in opt.outcomes.iter().enumerate() {
+        let Ok(run) = &o.run else { continue };
+        let pts: Vec<(f64, f64)> = run
+            .history
+            .iter()
+            .map(|h| (h.iteration as f64, h.peak_tr))
+            .collect();
+        let vs: Vec<(f64, f64)> = run
+            .history
+            .iter()
+            .map(|h| (h.iteration as f64, h.max_violation.max(1e-8)))
+            .collect();
+        for &(x, y) in &pts {
+            it_max = it_max.max(x);
+            t_lo = t_lo.min(y);
+            t_hi = t_hi.max(y);
+        }
+        for &(_, v) in &vs {
+            v_hi = v_hi.max(v);
+        }
+        let best = i == opt.best_start;
+        let label = format!("start {}{}", i + 1, if best { " (optimum)" } else { "" });
+        let style = if best {
+            LineStyle::Solid
+        } else {
+            LineStyle::Dashed
+        };
+        tr.add_line(Some(&label), i, style, pts);
+        viol.add_line(None, i, style, vs);
+    }
+    for p in [&mut tr, &mut viol] {
+        p.x = Axis::linear("SQP iteration", 0.0, it_max);
+    }
+    tr.y = Axis::log(
+        "peak TR",
+        10f64.powf(t_lo.max(1e-3).log10().floor()),
+        10f64.powf(t_hi.max(1e-3).log10().ceil()),
+    );
+    viol.y = Axis::log(
+        "max(violation, 1e-8)",
+        1e-8,
+        10f64.powf(v_hi.log10().ceil()),
+    );
+    tr.legend = LegendPosition::UpperRight;
+    Figure {
+        title: "Design: SQP convergence from every start".into(),
+        panels: vec![tr, viol],
+        grid: (1, 2),
+        size: (1400, 600),
+    }
+}

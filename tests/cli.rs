@@ -428,6 +428,27 @@ fn optimise_rejects_bad_specs_naming_the_field() {
     }
 }
 
+/// A little-endian f64 `.npy` file (format 1.0, C order): its shape and values.
+fn read_npy_f64(path: &Path) -> (Vec<usize>, Vec<f64>) {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[..6], b"\x93NUMPY", "numpy's magic");
+    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
+    assert!(header.contains("'descr': '<f8'") && header.contains("'fortran_order': False"));
+    let inside = &header[header.find("'shape': (").unwrap() + 10..];
+    let shape: Vec<usize> = inside[..inside.find(')').unwrap()]
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.trim().parse().unwrap())
+        .collect();
+    let data = &bytes[10 + len..];
+    let values = data
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    (shape, values)
+}
+
 #[test]
 fn design_space_shards_merge_to_the_whole_grid() {
     let dir = scratch("space");
@@ -474,6 +495,23 @@ fn design_space_shards_merge_to_the_whole_grid() {
     ]));
     let read = |d: &Path| std::fs::read_to_string(d.join("design_space_cells.csv")).unwrap();
     assert_eq!(read(&whole), read(&sharded));
+    // The peak-TR grid as .npy (read here by hand from numpy's format): rows of y by columns
+    // of x, each value the CSV's cell (NaN where a cell has none).
+    let (shape, grid) = read_npy_f64(&whole.join("design_space_peak_tr.npy"));
+    assert_eq!(shape, [2, 2]);
+    let csv = read(&whole);
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let (i, j): (usize, usize) = (f[col("i")].parse().unwrap(), f[col("j")].parse().unwrap());
+        let v = grid[j * 2 + i];
+        match f[col("peak_tr")] {
+            "" => assert!(v.is_nan()),
+            t => assert_eq!(v, t.parse::<f64>().unwrap(), "cell ({i}, {j})"),
+        }
+    }
     assert!(sharded.join("design_space.png").exists());
     let bad = crank(&[
         "study",

@@ -614,11 +614,26 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
     }
 }
 
-/// Runs the study: `<out>/<name>.png|svg` and `<out>/data/<name>.json`.
+/// Runs the study: `<out>/<name>.png|svg`, `<out>/data/<name>.json` and the count grid as
+/// `.npy` files (`data/<name>_counts.npy`, rows of the parameter by columns of Omega, with the
+/// cell centres in `data/<name>_omega.npy` and `data/<name>_parameter.npy`).
 pub fn run(s: &BifurcationSpec, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
     let map = compute(s)?;
     let mut set = OutputSet::new(out);
     set.json(format!("data/{}.json", s.name), &map)?;
+    let (rows, cols) = (map.fe.len(), map.omega.len());
+    let counts = ndarray::Array2::from_shape_fn((rows, cols), |(j, i)| {
+        map.counts
+            .get(j)
+            .and_then(|r| r.get(i))
+            .copied()
+            .unwrap_or(0)
+    });
+    set.npy(format!("data/{}_counts.npy", s.name), &counts)?;
+    let omega = ndarray::Array1::from(map.omega.clone());
+    set.npy(format!("data/{}_omega.npy", s.name), &omega)?;
+    let parameter = ndarray::Array1::from(map.fe.clone());
+    set.npy(format!("data/{}_parameter.npy", s.name), &parameter)?;
     set.figure(&s.name, &figure(s, &map))?;
     set.commit()
 }

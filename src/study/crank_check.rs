@@ -180,8 +180,49 @@ pub fn check(
             "[lo, hi] with 0 < lo < hi",
         ));
     }
-    let (c_lo, c_hi) = census;
-    let solver = |e: sweep::SweepError| StudyError::solver("the crank-angle check", e);
+    let sweeps = phi_sweeps(model, (lo, hi), step, hz)?;
+    let census_points = take_census(model, census, hz)?;
+    let from_census = census_points
+        .iter()
+        .flat_map(|c| c.attractors.iter().map(move |a| (c.hz, a.clone())));
+    let from_sweeps = sweeps
+        .iter()
+        .flat_map(|(_, r)| r.points.iter().map(move |p| (p.omega * hz, attractor(p))));
+    let all: Vec<(f64, Attractor)> = from_census.chain(from_sweeps).collect();
+    let worst = all
+        .iter()
+        .filter(|(_, a)| a.period > 0)
+        .max_by(|a, b| a.1.tr.total_cmp(&b.1.tr))
+        .cloned();
+    let max_tr_swinging = all
+        .iter()
+        .filter(|(_, a)| a.period == 1 && a.motion == Some(CrankMotion::Swinging))
+        .map(|(_, a)| a.tr)
+        .fold(0.0, f64::max);
+    let turning = turning_families(model, &all, census, hz);
+    Ok(CrankAngleCheck {
+        turning,
+        range_hz: [lo * hz, hi * hz],
+        census_hz: [census.0 * hz, census.1 * hz],
+        sweeps: sweeps.into_iter().map(|(r, _)| r).collect(),
+        census: census_points,
+        worst,
+        max_tr_swinging,
+    })
+}
+
+fn solver(e: sweep::SweepError) -> StudyError {
+    StudyError::solver("the crank-angle check", e)
+}
+
+/// Sweeps in phi up and down over (lo, hi) by RK4 (200 steps per period) and by Dopri5 (rtol
+/// 1e-12), in parallel, each with its report.
+fn phi_sweeps(
+    model: &CrankAngleIsolator,
+    (lo, hi): (f64, f64),
+    step: f64,
+    hz: f64,
+) -> Result<Vec<(PhiSweepReport, SweepResult)>, StudyError> {
     let integrators = [
         (
             "rk4, 200 steps per period",
@@ -194,7 +235,7 @@ pub fn check(
     let cases: Vec<(usize, Direction)> = (0..2)
         .flat_map(|i| [(i, Direction::Up), (i, Direction::Down)])
         .collect();
-    let sweeps: Vec<(PhiSweepReport, SweepResult)> = cases
+    cases
         .par_iter()
         .map(|&(i, direction)| {
             let opts = SweepOptions {
@@ -219,9 +260,18 @@ pub fn check(
             };
             Ok((report, r))
         })
-        .collect::<Result<_, StudyError>>()?;
+        .collect()
+}
+
+/// The distinct steady motions that the initial states reach at each of
+/// [`CENSUS_FREQUENCIES`] log-spaced frequencies over `census`, in parallel.
+fn take_census(
+    model: &CrankAngleIsolator,
+    (c_lo, c_hi): (f64, f64),
+    hz: f64,
+) -> Result<Vec<CensusPoint>, StudyError> {
     let states = initial_states(model);
-    let census_points: Vec<CensusPoint> = (0..CENSUS_FREQUENCIES)
+    (0..CENSUS_FREQUENCIES)
         .into_par_iter()
         .map(|i| {
             let t = i as f64 / (CENSUS_FREQUENCIES - 1) as f64;
@@ -251,34 +301,7 @@ pub fn check(
                 attractors: found,
             })
         })
-        .collect::<Result<_, StudyError>>()?;
-    let from_census = census_points
-        .iter()
-        .flat_map(|c| c.attractors.iter().map(move |a| (c.hz, a.clone())));
-    let from_sweeps = sweeps
-        .iter()
-        .flat_map(|(_, r)| r.points.iter().map(move |p| (p.omega * hz, attractor(p))));
-    let all: Vec<(f64, Attractor)> = from_census.chain(from_sweeps).collect();
-    let worst = all
-        .iter()
-        .filter(|(_, a)| a.period > 0)
-        .max_by(|a, b| a.1.tr.total_cmp(&b.1.tr))
-        .cloned();
-    let max_tr_swinging = all
-        .iter()
-        .filter(|(_, a)| a.period == 1 && a.motion == Some(CrankMotion::Swinging))
-        .map(|(_, a)| a.tr)
-        .fold(0.0, f64::max);
-    let turning = turning_families(model, &all, census, hz);
-    Ok(CrankAngleCheck {
-        turning,
-        range_hz: [lo * hz, hi * hz],
-        census_hz: [c_lo * hz, c_hi * hz],
-        sweeps: sweeps.into_iter().map(|(r, _)| r).collect(),
-        census: census_points,
-        worst,
-        max_tr_swinging,
-    })
+        .collect()
 }
 
 /// Traces by HB in phi (automatic H) the family through each turning motion found (period one),

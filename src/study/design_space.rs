@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use ndarray::{Array1, Array2};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -689,27 +690,89 @@ fn finish(
     cells: Vec<Cell>,
     out: &Path,
 ) -> Result<Vec<PathBuf>, StudyError> {
-    let (nx, ny) = (spec.x.cells, spec.y.cells);
-    let (sx, ux) = unit(&spec.x.variable);
-    let (sy, uy) = unit(&spec.y.variable);
-    let xs: Vec<f64> = (0..nx).map(|i| centre(&spec.x, i, fixed) * sx).collect();
-    let ys: Vec<f64> = (0..ny).map(|j| centre(&spec.y, j, fixed) * sy).collect();
-    let edges = |c: &[f64]| -> Vec<f64> {
-        let h = 0.5 * (c[1] - c[0]);
-        let mut e: Vec<f64> = c.iter().map(|v| v - h).collect();
-        e.push(c[c.len() - 1] + h);
-        e
-    };
-    let mut tr = vec![vec![f64::NAN; nx]; ny];
-    for c in &cells {
-        tr[c.j][c.i] = c.peak_tr.unwrap_or(f64::NAN);
+    let grids = Grids::new(spec, fixed, &cells);
+    let summary = summarise(fixed, optimum_tr, &cells);
+    let figure = map_figure(spec, fixed, &summary, &grids);
+    let mut set = OutputSet::new(out);
+    let rows: Vec<CellRow> = cells.iter().map(CellRow::from).collect();
+    set.csv(format!("{}_cells.csv", spec.name), &rows)?;
+    set.json(format!("{}_summary.json", spec.name), &summary)?;
+    grids.write(&mut set, &spec.name)?;
+    set.figure(&spec.name, &figure)?;
+    set.commit()
+}
+
+/// The map as arrays indexed [j, i] (row j of the y variable, column i of the x variable):
+/// the cell centres in display units, peak TR (NaN where a cell has none), peak TR of the
+/// feasible cells only, and each limit's normalised violation (NaN where not evaluated).
+struct Grids {
+    xs: Array1<f64>,
+    ys: Array1<f64>,
+    tr: Array2<f64>,
+    feasible_tr: Array2<f64>,
+    violations: Vec<Array2<f64>>,
+}
+
+impl Grids {
+    fn new(spec: &DesignSpaceSpec, fixed: &Design, cells: &[Cell]) -> Self {
+        let (nx, ny) = (spec.x.cells, spec.y.cells);
+        let (sx, _) = unit(&spec.x.variable);
+        let (sy, _) = unit(&spec.y.variable);
+        let xs = Array1::from_shape_fn(nx, |i| centre(&spec.x, i, fixed) * sx);
+        let ys = Array1::from_shape_fn(ny, |j| centre(&spec.y, j, fixed) * sy);
+        let mut tr = Array2::from_elem((ny, nx), f64::NAN);
+        let mut feasible_tr = tr.clone();
+        let mut violations = vec![tr.clone(); LIMITS.len()];
+        for c in cells {
+            let t = c.peak_tr.unwrap_or(f64::NAN);
+            tr[[c.j, c.i]] = t;
+            if c.feasible {
+                feasible_tr[[c.j, c.i]] = t;
+            }
+            for (k, v) in violations.iter_mut().enumerate() {
+                v[[c.j, c.i]] = c.violations.get(k).copied().flatten().unwrap_or(f64::NAN);
+            }
+        }
+        Self {
+            xs,
+            ys,
+            tr,
+            feasible_tr,
+            violations,
+        }
     }
+
+    /// The grids as .npy files beside the CSV: `{name}_x.npy`, `{name}_y.npy` (cell centres,
+    /// display units), `{name}_peak_tr.npy` and `{name}_feasible_peak_tr.npy` (ny x nx).
+    fn write(&self, set: &mut OutputSet, name: &str) -> Result<(), StudyError> {
+        set.npy(format!("{name}_x.npy"), &self.xs)?;
+        set.npy(format!("{name}_y.npy"), &self.ys)?;
+        set.npy(format!("{name}_peak_tr.npy"), &self.tr)?;
+        set.npy(format!("{name}_feasible_peak_tr.npy"), &self.feasible_tr)
+    }
+}
+
+/// A grid as the rows a heat map draws.
+fn rows(a: &Array2<f64>) -> Vec<Vec<f64>> {
+    a.rows().into_iter().map(|r| r.to_vec()).collect()
+}
+
+/// Edges of cells centred at `c` (equally spaced).
+fn edges(c: &Array1<f64>) -> Vec<f64> {
+    let h = 0.5 * (c[1] - c[0]);
+    let mut e: Vec<f64> = c.iter().map(|v| v - h).collect();
+    e.push(c[c.len() - 1] + h);
+    e
+}
+
+/// The map's summary: the best feasible cell against the optimum.
+fn summarise(fixed: &Design, optimum_tr: Option<f64>, cells: &[Cell]) -> SpaceSummary {
     let best = cells
         .iter()
         .filter_map(|c| c.peak_tr.filter(|_| c.feasible).map(|t| (c, t)))
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(c, _)| c);
-    let summary = SpaceSummary {
+    SpaceSummary {
         fixed: *fixed,
         cells: cells.len(),
         feasible_cells: cells.iter().filter(|c| c.feasible).count(),
@@ -720,49 +783,56 @@ fn finish(
             .and_then(|c| c.peak_tr)
             .zip(optimum_tr)
             .map(|(t, o)| t / o - 1.0),
-    };
+    }
+}
+
+/// (a) every cell with the limits' boundaries, (b) the feasible cells only; the fixed design and
+/// the best feasible cell marked on both.
+fn map_figure(
+    spec: &DesignSpaceSpec,
+    fixed: &Design,
+    summary: &SpaceSummary,
+    grids: &Grids,
+) -> Figure {
+    let (sx, ux) = unit(&spec.x.variable);
+    let (sy, uy) = unit(&spec.y.variable);
+    let (xe, ye) = (edges(&grids.xs), edges(&grids.ys));
     let mut panel = Panel::new(
         format!(
-            "peak TR over {} and {}, others fixed; lines: limit boundaries",
+            "(a) peak TR over {} and {}, others fixed; lines: limit boundaries",
             spec.x.variable, spec.y.variable
         ),
         Axis::linear(
             format!("{} ({ux})", spec.x.variable),
-            xs[0] - 0.5 * (xs[1] - xs[0]),
-            xs[nx - 1] + 0.5 * (xs[1] - xs[0]),
+            xe[0],
+            xe[xe.len() - 1],
         ),
         Axis::linear(
             format!("{} ({uy})", spec.y.variable),
-            ys[0] - 0.5 * (ys[1] - ys[0]),
-            ys[ny - 1] + 0.5 * (ys[1] - ys[0]),
+            ye[0],
+            ye[ye.len() - 1],
         ),
     );
     panel.heat_map = Some(HeatMap {
-        x_edges: edges(&xs),
-        y_edges: edges(&ys),
-        values: tr,
+        x_edges: xe,
+        y_edges: ye,
+        values: rows(&grids.tr),
         label: "peak TR".into(),
     });
+    let (xs, ys) = (grids.xs.to_vec(), grids.ys.to_vec());
     for (k, name) in LIMITS.iter().enumerate() {
-        let mut field = vec![vec![f64::NAN; nx]; ny];
-        for c in &cells {
-            field[c.j][c.i] = c.violations.get(k).copied().flatten().unwrap_or(f64::NAN);
-        }
-        let segs = zero_contour(&xs, &ys, &field);
+        let segs = zero_contour(&xs, &ys, &rows(&grids.violations[k]));
         for (m, s) in segs.into_iter().enumerate() {
             let label = (m == 0).then(|| format!("{name} limit"));
             panel.add_line(label.as_deref(), k + 1, LineStyle::Solid, s.to_vec());
         }
     }
-    let fixed_xy = {
-        let p = fixed.to_array();
-        (
+    let p = fixed.to_array();
+    panel.markers.push(Marker {
+        at: (
             p[var_index(&spec.x.variable).unwrap_or(0)] * sx,
             p[var_index(&spec.y.variable).unwrap_or(1)] * sy,
-        )
-    };
-    panel.markers.push(Marker {
-        at: fixed_xy,
+        ),
         kind: MarkerKind::Fold,
         colour: 0,
     });
@@ -774,44 +844,31 @@ fn finish(
         });
     }
     panel.legend = LegendPosition::UpperRight;
-    // (b): the same map with the infeasible cells left blank.
     let mut feasible_only = Panel::new(
         "(b) feasible designs only",
         panel.x.clone(),
         panel.y.clone(),
     );
-    let mut masked = vec![vec![f64::NAN; nx]; ny];
-    for c in cells.iter().filter(|c| c.feasible) {
-        masked[c.j][c.i] = c.peak_tr.unwrap_or(f64::NAN);
-    }
     feasible_only.heat_map = panel.heat_map.clone().map(|h| HeatMap {
-        values: masked,
+        values: rows(&grids.feasible_tr),
         label: "peak TR (feasible)".into(),
         ..h
     });
     feasible_only.markers = panel.markers.clone();
-    panel.title = format!("(a) {}", panel.title);
-    let figure = Figure {
+    let marked = if summary.optimum_peak_tr.is_some() {
+        "optimum"
+    } else {
+        "fixed design"
+    };
+    Figure {
         title: format!(
-            "Design space ({} feasible of {} cells; ● {} ○ best feasible cell)",
-            summary.feasible_cells,
-            summary.cells,
-            if optimum_tr.is_some() {
-                "optimum"
-            } else {
-                "fixed design"
-            }
+            "Design space ({} feasible of {} cells; ● {marked} ○ best feasible cell)",
+            summary.feasible_cells, summary.cells,
         ),
         panels: vec![panel, feasible_only],
         grid: (1, 2),
         size: (2000, 850),
-    };
-    let mut set = OutputSet::new(out);
-    let rows: Vec<CellRow> = cells.iter().map(CellRow::from).collect();
-    set.csv(format!("{}_cells.csv", spec.name), &rows)?;
-    set.json(format!("{}_summary.json", spec.name), &summary)?;
-    set.figure(&spec.name, &figure)?;
-    set.commit()
+    }
 }
 
 /// A cell as a CSV row.

@@ -257,86 +257,19 @@ fn mm(v: f64) -> String {
 }
 
 fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
-    let force = "force [N]";
-    let disp = "displacement x [mm]";
-    let acc = "acceleration [m/s²]";
-    let time = "time [s]";
     match f {
         FigureSpec::Test {
             name,
             device,
             amplitude,
             frequency,
-        }
-        | FigureSpec::Composition {
+        } => test_figure(spec, name, device, (*amplitude, *frequency), &TEST_PARTS),
+        FigureSpec::Composition {
             name,
             device,
             amplitude,
             frequency,
-        } => {
-            let (d, rec) = test(spec, device, *amplitude, *frequency)?;
-            let parts: Vec<PartLine> = if matches!(f, FigureSpec::Test { .. }) {
-                vec![
-                    ("total F (eq 26)", 0, LineStyle::Solid, |p| p.total),
-                    ("inertia F_I (eq 16)", 1, LineStyle::Solid, |p| p.inertia),
-                    ("friction F_f (eq 24)", 2, LineStyle::Dashed, |p| p.friction),
-                ]
-            } else {
-                vec![
-                    ("inertia F_I", 0, LineStyle::Solid, |p| p.inertia),
-                    ("f_I1 = I_m a x''", 1, LineStyle::Dashed, |p| p.f_i1),
-                    ("f_I2 = I_m b x'²", 2, LineStyle::Dotted, |p| p.f_i2),
-                ]
-            };
-            let all = parts
-                .iter()
-                .flat_map(|(_, _, _, g)| rec.force.iter().map(g))
-                .collect::<Vec<_>>();
-            let faxis = Axis::fit(force, all);
-            let abscissae: [(&str, &str, Vec<f64>); 3] = [
-                ("(a) force against time", time, rec.t.clone()),
-                (
-                    "(b) force against displacement",
-                    disp,
-                    rec.x.iter().map(|x| x * 1e3).collect(),
-                ),
-                ("(c) force against acceleration", acc, rec.acc.clone()),
-            ];
-            let panels = abscissae
-                .into_iter()
-                .map(|(title, xl, xs)| {
-                    let mut p = Panel::new(title, Axis::fit(xl, xs.iter().copied()), faxis.clone());
-                    p.legend = LegendPosition::UpperLeft;
-                    for (label, c, style, g) in &parts {
-                        let pts = xs
-                            .iter()
-                            .zip(&rec.force)
-                            .map(|(&x, fp)| (x, g(fp)))
-                            .collect();
-                        p = p.line(Some(label), *c, *style, pts);
-                    }
-                    p
-                })
-                .collect();
-            let title = format!(
-                "Crank inerter, m0 = {} kg, x_B0 = {} mm, X = {} mm, {} Hz (I_m = {:.4e} kg m²)",
-                d.flywheel_mass,
-                mm(d.geometry.x_b0()),
-                mm(*amplitude),
-                frequency,
-                d.rotational_inertia()
-            );
-            Ok((
-                name.clone(),
-                Figure {
-                    title,
-                    panels,
-                    grid: (1, 3),
-                    size: (2100, 720),
-                },
-                vec![("record".into(), rec)],
-            ))
-        }
+        } => test_figure(spec, name, device, (*amplitude, *frequency), &INERTIA_PARTS),
         FigureSpec::Amplitudes {
             name,
             device,
@@ -345,11 +278,8 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
         } => {
             let mut recs = Vec::new();
             for &a in amplitudes {
-                recs.push((
-                    format!("X{}mm", mm(a)),
-                    a,
-                    test(spec, device, a, *frequency)?.1,
-                ));
+                let rec = test(spec, device, a, *frequency)?.1;
+                recs.push((format!("X{}mm", mm(a)), format!("X = {} mm", mm(a)), rec));
             }
             let d = self::device(spec, device)?;
             let title = format!(
@@ -357,12 +287,7 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
                 d.flywheel_mass,
                 mm(d.geometry.x_b0())
             );
-            loops_figure(
-                name,
-                title,
-                recs.into_iter()
-                    .map(|(l, a, r)| (l, format!("X = {} mm", mm(a)), r)),
-            )
+            loops_figure(name, title, recs)
         }
         FigureSpec::Devices {
             name,
@@ -394,11 +319,8 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
         } => {
             let mut recs = Vec::new();
             for &fr in frequencies {
-                recs.push((
-                    format!("{fr}Hz"),
-                    format!("{fr} Hz"),
-                    test(spec, device, *amplitude, fr)?.1,
-                ));
+                let rec = test(spec, device, *amplitude, fr)?.1;
+                recs.push((format!("{fr}Hz"), format!("{fr} Hz"), rec));
             }
             let d = self::device(spec, device)?;
             let title = format!(
@@ -416,6 +338,81 @@ fn build(spec: &LoopsSpec, f: &FigureSpec) -> Result<Built, StudyError> {
             cells,
         } => maps(spec, name, device, *max_acceleration, *max_velocity, *cells),
     }
+}
+
+/// The force parts of a device test (Figs 7 and 11).
+const TEST_PARTS: [PartLine; 3] = [
+    ("total F (eq 26)", 0, LineStyle::Solid, |p| p.total),
+    ("inertia F_I (eq 16)", 1, LineStyle::Solid, |p| p.inertia),
+    ("friction F_f (eq 24)", 2, LineStyle::Dashed, |p| p.friction),
+];
+
+/// The inertia force's composition (Figs 8 and 12).
+const INERTIA_PARTS: [PartLine; 3] = [
+    ("inertia F_I", 0, LineStyle::Solid, |p| p.inertia),
+    ("f_I1 = I_m a x''", 1, LineStyle::Dashed, |p| p.f_i1),
+    ("f_I2 = I_m b x'²", 2, LineStyle::Dotted, |p| p.f_i2),
+];
+
+/// One simulated test at (amplitude, frequency): the force `parts` against time, displacement
+/// and acceleration, three panels sharing one force axis.
+fn test_figure(
+    spec: &LoopsSpec,
+    name: &str,
+    device: &str,
+    (amplitude, frequency): (f64, f64),
+    parts: &[PartLine],
+) -> Result<Built, StudyError> {
+    let (d, rec) = test(spec, device, amplitude, frequency)?;
+    let all = parts
+        .iter()
+        .flat_map(|(_, _, _, g)| rec.force.iter().map(g))
+        .collect::<Vec<_>>();
+    let faxis = Axis::fit("force [N]", all);
+    let abscissae: [(&str, &str, Vec<f64>); 3] = [
+        ("(a) force against time", "time [s]", rec.t.clone()),
+        (
+            "(b) force against displacement",
+            "displacement x [mm]",
+            rec.x.iter().map(|x| x * 1e3).collect(),
+        ),
+        (
+            "(c) force against acceleration",
+            "acceleration [m/s²]",
+            rec.acc.clone(),
+        ),
+    ];
+    let panels = abscissae
+        .into_iter()
+        .map(|(title, xl, xs)| {
+            let mut p = Panel::new(title, Axis::fit(xl, xs.iter().copied()), faxis.clone());
+            p.legend = LegendPosition::UpperLeft;
+            for (label, c, style, g) in parts {
+                let pts = xs
+                    .iter()
+                    .zip(&rec.force)
+                    .map(|(&x, fp)| (x, g(fp)))
+                    .collect();
+                p = p.line(Some(label), *c, *style, pts);
+            }
+            p
+        })
+        .collect();
+    let title = format!(
+        "Crank inerter, m0 = {} kg, x_B0 = {} mm, X = {} mm, {} Hz (I_m = {:.4e} kg m²)",
+        d.flywheel_mass,
+        mm(d.geometry.x_b0()),
+        mm(amplitude),
+        frequency,
+        d.rotational_inertia()
+    );
+    let figure = Figure {
+        title,
+        panels,
+        grid: (1, 3),
+        size: (2100, 720),
+    };
+    Ok((name.to_owned(), figure, vec![("record".into(), rec)]))
 }
 
 /// Two panels, inertia force and total force against displacement, one line per record.

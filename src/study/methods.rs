@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::model::isolator_outputs::TR_PEAK;
 use serde::{Deserialize, Serialize};
 
 use super::frc::{FrcSpec, HarmonicsChoice, Method};
@@ -176,7 +177,7 @@ fn methods_figure(
         .iter()
         .flat_map(|b| b.points.iter())
         .filter(|p| in_window(p.omega))
-        .map(|p| p.output(crate::model::isolator_outputs::TR_PEAK))
+        .map(|p| p.output(TR_PEAK))
         .chain(up.points.iter().map(|p| p.tr))
         .chain(down.points.iter().map(|p| p.tr));
     let mut panel = Panel::new(
@@ -185,18 +186,43 @@ fn methods_figure(
         Axis::fit("TR = max|F_T| / F_e", trs.chain([0.0])),
     );
     panel.legend = LegendPosition::UpperRight;
+    add_hb(&mut panel, hb);
+    for b in &shooting.branches {
+        for p in b.points.iter().filter(|p| in_window(p.omega)) {
+            panel.markers.push(Marker {
+                at: (p.omega, p.output(TR_PEAK)),
+                kind: MarkerKind::BranchPoint,
+                colour: 5,
+            });
+        }
+    }
+    // A legend entry for the shooting markers: a line of zero length is not drawn.
+    panel.add_line(
+        Some("shooting (hollow circles)"),
+        5,
+        LineStyle::Dotted,
+        Vec::new(),
+    );
+    add_sweeps(&mut panel, up, down, (lo, hi));
+    Figure {
+        title: format!(
+            "Harmonic balance, shooting and RK4 sweeps (step {}): mu_in = {}, xi = {}, F_e = {}",
+            spec.sweep_step, spec.model.mu_in, spec.model.xi, spec.model.fe
+        ),
+        panels: vec![panel],
+        grid: (1, 1),
+        size: (1500, 900),
+    }
+}
+
+/// The HB branches in black, stable solid and unstable dashed, with their events marked.
+fn add_hb(panel: &mut Panel, hb: &FrequencyResponse) {
     let mut first = [true, true];
     for b in &hb.branches {
         let pts: Vec<(f64, f64, bool)> = b
             .points
             .iter()
-            .map(|p| {
-                (
-                    p.omega,
-                    p.output(crate::model::isolator_outputs::TR_PEAK),
-                    p.stable,
-                )
-            })
+            .map(|p| (p.omega, p.output(TR_PEAK), p.stable))
             .collect();
         for (stable, run) in super::draw::runs(&pts) {
             let i = usize::from(!stable);
@@ -218,31 +244,17 @@ fn methods_figure(
                 _ => MarkerKind::BranchPoint,
             };
             panel.markers.push(Marker {
-                at: (
-                    e.omega,
-                    e.point.output(crate::model::isolator_outputs::TR_PEAK),
-                ),
+                at: (e.omega, e.point.output(TR_PEAK)),
                 kind,
                 colour: 0,
             });
         }
     }
-    for b in &shooting.branches {
-        for p in b.points.iter().filter(|p| in_window(p.omega)) {
-            panel.markers.push(Marker {
-                at: (p.omega, p.output(crate::model::isolator_outputs::TR_PEAK)),
-                kind: MarkerKind::BranchPoint,
-                colour: 5,
-            });
-        }
-    }
-    // A legend entry for the shooting markers: a line of zero length is not drawn.
-    panel.add_line(
-        Some("shooting (hollow circles)"),
-        5,
-        LineStyle::Dotted,
-        Vec::new(),
-    );
+}
+
+/// The sweeps up and down as dotted lines, an arrow at each jump, and direction arrows along
+/// the bottom of the window (lo, hi).
+fn add_sweeps(panel: &mut Panel, up: &SweepResult, down: &SweepResult, (lo, hi): (f64, f64)) {
     for (s, colour, label) in [(up, 1, "sweep up (RK4)"), (down, 2, "sweep down (RK4)")] {
         panel.add_line(
             Some(label),
@@ -258,7 +270,6 @@ fn methods_figure(
             });
         }
     }
-    // Direction arrows above the sweeps.
     let (ymin, ymax) = (panel.y.min, panel.y.max);
     let y_at = |f: f64| ymin + f * (ymax - ymin);
     let span = hi - lo;
@@ -272,15 +283,6 @@ fn methods_figure(
         to: (lo + 0.05 * span, y_at(0.03)),
         colour: 2,
     });
-    Figure {
-        title: format!(
-            "Harmonic balance, shooting and RK4 sweeps (step {}): mu_in = {}, xi = {}, F_e = {}",
-            spec.sweep_step, spec.model.mu_in, spec.model.xi, spec.model.fe
-        ),
-        panels: vec![panel],
-        grid: (1, 1),
-        size: (1500, 900),
-    }
 }
 
 /// One row of the work-precision study.

@@ -232,6 +232,29 @@ impl OutputSet {
         self.add(rel, text.into_bytes())
     }
 
+    /// Adds an array as a `.npy` file (numpy's format, C order, little-endian): gridded
+    /// results for numpy and MATLAB. NaN marks a cell without a value, as numpy does.
+    pub fn npy<A, D>(
+        &mut self,
+        rel: impl AsRef<Path>,
+        array: &ndarray::Array<A, D>,
+    ) -> Result<(), StudyError>
+    where
+        A: ndarray_npy::WritableElement,
+        D: ndarray::Dimension,
+    {
+        use ndarray_npy::WriteNpyExt;
+        let rel = rel.as_ref();
+        let mut bytes = Vec::new();
+        array
+            .write_npy(&mut bytes)
+            .map_err(|e| StudyError::Encode {
+                path: rel.to_owned(),
+                source: Box::new(EncodeError::Npy(e)),
+            })?;
+        self.add(rel, bytes)
+    }
+
     /// Adds a figure as `<stem>.png` and `<stem>.svg`.
     pub fn figure(&mut self, stem: &str, figure: &Figure) -> Result<(), StudyError> {
         let drawn = render(figure, Path::new(stem))?;
@@ -364,6 +387,9 @@ pub enum EncodeError {
     /// Writing into memory failed.
     #[error(transparent)]
     Io(std::io::Error),
+    /// The .npy encoder failed.
+    #[error(transparent)]
+    Npy(ndarray_npy::WriteNpyError),
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@ fn methods(c: &mut Criterion) {
     let req = FrcRequest {
         omega_min: 0.1,
         omega_max: 10.0,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: Vec::new(),
     };
     let mut g = c.benchmark_group("fig15_methods");
@@ -72,13 +72,13 @@ fn crank_angle(c: &mut Criterion) {
     let swing = FrcRequest {
         omega_min: 0.55,
         omega_max: 1.25,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: Vec::new(),
     };
     let turn = FrcRequest {
         omega_min: 0.65,
         omega_max: 1.3,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: vec![StartPoint {
             omega: 0.7,
             amplitude: 2.6214,
@@ -115,7 +115,7 @@ fn crank_angle(c: &mut Criterion) {
     let two = FrcRequest {
         omega_min: 0.3,
         omega_max: 0.6,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: vec![StartPoint {
             omega: 0.5,
             amplitude: 2.9856936211087612,

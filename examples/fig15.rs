@@ -12,7 +12,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let request = FrcRequest {
         omega_min: 0.1,
         omega_max: 10.0,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         ..FrcRequest::default()
     };
     let response = harmonic_balance(&iso, &request, &HbOptions::default())?;

@@ -41,8 +41,9 @@ pub struct FrcRequest {
     pub omega_max: f64,
     /// A branch stops when the motion comes within this share of a model limit's half-width of
     /// an end: for a crank inerter, this fraction of the crank radius r from a dead point (0.01
-    /// stops at |Y| = 0.99 when X_B0 = L).
-    pub dead_point_margin: f64,
+    /// stops at |Y| = 0.99 when X_B0 = L). Serialised as `dead_point_margin`, the study key.
+    #[serde(rename = "dead_point_margin")]
+    pub limit_margin: f64,
     /// Further starting points (Omega, first-harmonic amplitude a_1 of the guess), each traced
     /// both ways; a branch already found is not repeated.
     pub starts: Vec<StartPoint>,
@@ -54,7 +55,7 @@ impl Default for FrcRequest {
         Self {
             omega_min: 0.1,
             omega_max: 10.0,
-            dead_point_margin: 0.01,
+            limit_margin: 0.01,
             starts: Vec::new(),
         }
     }
@@ -80,17 +81,14 @@ impl FrcRequest {
         BranchRequest {
             omega_min: self.omega_min,
             omega_max: self.omega_max,
-            margin: self.dead_point_margin,
+            margin: self.limit_margin,
         }
     }
 
     /// The usable interval of a model's first limit under this request's margin (for a crank
     /// isolator, the stroke between the dead points less the margin), if it has one.
     pub fn limits<S: ForcedSystem + ?Sized>(&self, model: &S) -> Option<(f64, f64)> {
-        model
-            .limits()
-            .first()
-            .map(|l| l.usable(self.dead_point_margin))
+        model.limits().first().map(|l| l.usable(self.limit_margin))
     }
 
     /// Checks the request, its starts included.
@@ -167,7 +165,7 @@ pub fn frequency_response<S: BranchSolver>(
         method: solver.method(),
         omega_min: req.omega_min,
         omega_max: req.omega_max,
-        dead_point_margin: req.dead_point_margin,
+        limit_margin: req.limit_margin,
         dofs: names.dofs,
         outputs: names.outputs,
         limits: names.limits,

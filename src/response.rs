@@ -375,8 +375,9 @@ pub struct FrequencyResponse {
     /// Upper end of the Omega range.
     pub omega_max: f64,
     /// Limit margin, as a share of each limit's half-width (for a crank inerter, of the crank
-    /// radius: the dead-point margin).
-    pub dead_point_margin: f64,
+    /// radius: the dead-point margin, the name it is serialised under).
+    #[serde(rename = "dead_point_margin")]
+    pub limit_margin: f64,
     /// Names of the degrees of freedom, in the order of the points' `q_max` and `q_min`.
     pub dofs: Vec<String>,
     /// Names of the declared outputs, in the order of the points' `outputs`.

@@ -14,7 +14,7 @@ fn request() -> FrcRequest {
     FrcRequest {
         omega_min: 0.1,
         omega_max: 10.0,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: vec![],
     }
 }

@@ -116,7 +116,7 @@ fn phi_and_y_formulations_agree_away_from_the_dead_points() {
     let req = FrcRequest {
         omega_min: 0.1,
         omega_max: 0.7,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: vec![],
     };
     let hb = frequency_response(
@@ -164,7 +164,7 @@ fn a_turning_crank_is_a_stable_periodic_response_of_fig15() {
     let req = FrcRequest {
         omega_min: 0.3,
         omega_max: 2.0,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: vec![StartPoint {
             omega: 0.7,
             amplitude: 2.6214,

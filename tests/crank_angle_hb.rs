@@ -24,7 +24,7 @@ fn request(lo: f64, hi: f64, starts: Vec<StartPoint>) -> FrcRequest {
     FrcRequest {
         omega_min: lo,
         omega_max: hi,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts,
     }
 }

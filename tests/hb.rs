@@ -14,7 +14,7 @@ fn fig15_request() -> FrcRequest {
     FrcRequest {
         omega_min: 0.1,
         omega_max: 10.0,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: Vec::new(),
     }
 }
@@ -176,7 +176,7 @@ fn duffing_single_harmonic_folds_match_closed_form() {
     let req = FrcRequest {
         omega_min: 0.5,
         omega_max: 2.5,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: Vec::new(),
     };
     let r = frequency_response(&d, &req, &fixed(1)).unwrap();
@@ -278,7 +278,7 @@ fn options_are_validated() {
     let bad = FrcRequest {
         omega_min: 2.0,
         omega_max: 1.0,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: Vec::new(),
     };
     let e = frequency_response(&iso, &bad, &fixed(8)).unwrap_err();

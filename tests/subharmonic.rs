@@ -111,7 +111,7 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
     let req = FrcRequest {
         omega_min: 0.3,
         omega_max: 0.6,
-        dead_point_margin: 0.01,
+        limit_margin: 0.01,
         starts: vec![StartPoint {
             omega: 0.5,
             amplitude: p.q0,

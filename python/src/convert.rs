@@ -90,7 +90,7 @@ pub fn response<'py>(py: Python<'py>, resp: &FrequencyResponse) -> PyResult<Boun
     d.set_item("method", &resp.method)?;
     d.set_item("omega_min", resp.omega_min)?;
     d.set_item("omega_max", resp.omega_max)?;
-    d.set_item("dead_point_margin", resp.dead_point_margin)?;
+    d.set_item("dead_point_margin", resp.limit_margin)?;
     d.set_item("dofs", &resp.dofs)?;
     d.set_item("outputs", &resp.outputs)?;
     d.set_item("limits", &resp.limits)?;

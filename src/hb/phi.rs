@@ -561,6 +561,6 @@ pub fn subharmonic_response(
 ) -> Result<FrequencyResponse, HbError> {
     let mut r =
         periodic::frequency_response(&PhiSolver::new(model, turns, cycle, opts.clone())?, req)?;
-    r.dead_point_margin = 0.0;
+    r.limit_margin = 0.0;
     Ok(r)
 }

@@ -1003,88 +1003,47 @@ impl<'s> Builder<'s> {
             StatisticChoice::Peak => Statistic::PeakAbs,
             StatisticChoice::FirstHarmonic => Statistic::FirstHarmonic,
         };
-        let (name, signal, statistic, scale) =
-            match r {
-                OutputRequest::Displacement {
-                    name,
-                    node,
-                    statistic,
-                } => {
-                    let i = self
-                        .node(&format!("{key}.node"), node)?
-                        .ok_or_else(|| bad_name(&format!("{key}.node"), node, "a moving node"))?;
-                    (name, net.absolute(i), stat(statistic), sc.length)
-                }
-                OutputRequest::RelativeDisplacement {
-                    name,
-                    nodes,
-                    statistic,
-                } => {
-                    let (inc, _) = self.incidence(key, nodes)?;
-                    (
-                        name,
-                        Signal {
-                            q: inc,
-                            ..Signal::default()
-                        },
-                        stat(statistic),
-                        sc.length,
-                    )
-                }
-                OutputRequest::ElementForce {
-                    name,
-                    element,
-                    statistic,
-                } => {
-                    let b = built.iter().find(|b| &b.name == element).ok_or_else(|| {
-                        bad_name(
-                            &format!("{key}.element"),
-                            element,
-                            &format!(
-                                "an element's name: {:?}",
-                                built.iter().map(|b| &b.name).collect::<Vec<_>>()
-                            ),
-                        )
-                    })?;
-                    (name, element_signal(b, 1.0), stat(statistic), sc.force())
-                }
-                OutputRequest::GroundForce { name, statistic } => {
-                    (name, net.ground_force(built), stat(statistic), sc.force())
-                }
-                OutputRequest::Transmissibility {
-                    name,
-                    node,
-                    statistic,
-                } => match (net.base, node) {
-                    (None, None) => {
-                        let f = net
-                            .force_cos
-                            .iter()
-                            .zip(&net.force_sin)
-                            .map(|(c, s)| c.hypot(*s))
-                            .fold(0.0, f64::max);
-                        (name, net.ground_force(built), stat(statistic), 1.0 / f)
-                    }
-                    (Some((c, s)), Some(node)) => {
-                        let i = self.node(&format!("{key}.node"), node)?.ok_or_else(|| {
-                            bad_name(&format!("{key}.node"), node, "a moving node")
-                        })?;
-                        (name, net.absolute(i), stat(statistic), 1.0 / c.hypot(s))
-                    }
-                    (Some(_), None) => {
-                        return Err(bad_name(
-                            &format!("{key}.node"),
-                            "(missing)",
-                            "a node whose displacement over the ground's is the transmissibility",
-                        ))
-                    }
-                    (None, Some(node)) => return Err(bad_name(
-                        &format!("{key}.node"),
-                        node,
-                        "none under force excitation (the force into the ground over the force)",
-                    )),
-                },
-            };
+        let (name, signal, statistic, scale) = match r {
+            OutputRequest::Displacement {
+                name,
+                node,
+                statistic,
+            } => {
+                let i = self.moving_node(key, node)?;
+                (name, net.absolute(i), stat(statistic), sc.length)
+            }
+            OutputRequest::RelativeDisplacement {
+                name,
+                nodes,
+                statistic,
+            } => {
+                let (inc, _) = self.incidence(key, nodes)?;
+                let signal = Signal {
+                    q: inc,
+                    ..Signal::default()
+                };
+                (name, signal, stat(statistic), sc.length)
+            }
+            OutputRequest::ElementForce {
+                name,
+                element,
+                statistic,
+            } => {
+                let signal = element_force(built, key, element)?;
+                (name, signal, stat(statistic), sc.force())
+            }
+            OutputRequest::GroundForce { name, statistic } => {
+                (name, net.ground_force(built), stat(statistic), sc.force())
+            }
+            OutputRequest::Transmissibility {
+                name,
+                node,
+                statistic,
+            } => {
+                let (signal, scale) = self.transmissibility(net, built, key, node.as_deref())?;
+                (name, signal, stat(statistic), scale)
+            }
+        };
         check_identifier(&format!("{key}.name"), name)?;
         Ok(OutputSpec {
             name: name.clone(),
@@ -1093,6 +1052,64 @@ impl<'s> Builder<'s> {
             scale,
         })
     }
+
+    /// The index of the moving node `node` named at `{key}.node`.
+    fn moving_node(&self, key: &str, node: &str) -> Result<usize, ModelError> {
+        self.node(&format!("{key}.node"), node)?
+            .ok_or_else(|| bad_name(&format!("{key}.node"), node, "a moving node"))
+    }
+
+    /// The transmissibility's signal and scale: under force excitation the force into the
+    /// ground over the largest force amplitude (no node); under base motion a node's absolute
+    /// displacement over the base amplitude.
+    fn transmissibility(
+        &self,
+        net: &Network,
+        built: &[Built],
+        key: &str,
+        node: Option<&str>,
+    ) -> Result<(Signal, f64), ModelError> {
+        match (net.base, node) {
+            (None, None) => {
+                let f = net
+                    .force_cos
+                    .iter()
+                    .zip(&net.force_sin)
+                    .map(|(c, s)| c.hypot(*s))
+                    .fold(0.0, f64::max);
+                Ok((net.ground_force(built), 1.0 / f))
+            }
+            (Some((c, s)), Some(node)) => {
+                let i = self.moving_node(key, node)?;
+                Ok((net.absolute(i), 1.0 / c.hypot(s)))
+            }
+            (Some(_), None) => Err(bad_name(
+                &format!("{key}.node"),
+                "(missing)",
+                "a node whose displacement over the ground's is the transmissibility",
+            )),
+            (None, Some(node)) => Err(bad_name(
+                &format!("{key}.node"),
+                node,
+                "none under force excitation (the force into the ground over the force)",
+            )),
+        }
+    }
+}
+
+/// The force through the element named `element` (at `{key}.element`).
+fn element_force(built: &[Built], key: &str, element: &str) -> Result<Signal, ModelError> {
+    let b = built.iter().find(|b| b.name == element).ok_or_else(|| {
+        bad_name(
+            &format!("{key}.element"),
+            element,
+            &format!(
+                "an element's name: {:?}",
+                built.iter().map(|b| &b.name).collect::<Vec<_>>()
+            ),
+        )
+    })?;
+    Ok(element_signal(b, 1.0))
 }
 
 /// The force an element exerts on the ground side (+f for u = x_a - x_b), times `sign`.

@@ -486,98 +486,27 @@ pub fn evaluate(
     opts: &EvalOptions,
 ) -> Result<Evaluation, OptimiseError> {
     let design = problem.design(z);
-    let model = problem.nondim(&design).map_err(|e| OptimiseError::Design {
+    let failed = |reason: super::DesignFailure| OptimiseError::Design {
         design,
-        reason: Box::new(e.into()),
-    })?;
+        reason: Box::new(reason),
+    };
+    let model = problem.nondim(&design).map_err(|e| failed(e.into()))?;
     let (w_lo, w_hi) = problem.isolator.band_omega();
     let margin_si = opts.request_margin_share * problem.limits.dead_point_margin;
-    let mut req = FrcRequest {
-        omega_min: w_lo,
-        omega_max: w_hi,
-        dead_point_margin: margin_si / design.r,
-        starts: Vec::new(),
-    };
-    let hb_opts = HbOptions {
-        harmonics: opts.harmonics,
-        stability_steps: 0,
-        // The IFT test functions det(M + I), det M - 1 are smooth functions of the monodromy.
-        stability: StabilityMethod::Monodromy,
-        continuation: opts.continuation.clone(),
-    };
-    let solver_error = |e: hb::HbError| OptimiseError::Design {
-        design,
-        reason: Box::new(e.into()),
-    };
-    let mut response =
-        crate::periodic::harmonic_balance(&model, &req, &hb_opts).map_err(solver_error)?;
-    let seeds = guard(&model, &req, &response, opts);
-    let guard_branches = if seeds.is_empty() {
-        0
-    } else {
-        let before = response.branches.len();
-        req.starts = seeds;
-        response =
-            crate::periodic::harmonic_balance(&model, &req, &hb_opts).map_err(solver_error)?;
-        response.branches.len().saturating_sub(before)
-    };
-
-    let mut candidates = Vec::new();
-    let mut stable_ranges = Vec::new();
-    let mut part_ends: Vec<(Critical, Critical)> = Vec::new();
-    for (bi, branch) in response.branches.iter().enumerate() {
-        for nodes in stable_parts(problem, &design, &model, branch, (w_lo, w_hi), margin_si) {
-            if let Some((a, b)) = part_end_points(&nodes, bi) {
-                stable_ranges.push((a.omega, b.omega));
-                part_ends.push((a, b));
-            }
-            for f in [
-                Functional::Tr,
-                Functional::Stroke,
-                Functional::DeadPoint,
-                Functional::Force,
-            ] {
-                candidates.extend(part_candidates(problem, &design, &model, &nodes, f, bi));
-            }
-        }
-    }
+    let (response, guard_branches) = trace_band(&model, (w_lo, w_hi), margin_si / design.r, opts)
+        .map_err(|e| failed(e.into()))?;
+    let parts = Parts::of(problem, &design, &model, &response, (w_lo, w_hi), margin_si);
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
-    let uncovered_hz: Vec<(f64, f64)> = uncovered(&stable_ranges, w_lo, w_hi)
+    let uncovered_hz: Vec<(f64, f64)> = uncovered(&parts.stable_ranges, w_lo, w_hi)
         .into_iter()
         .map(|(a, b)| (a * hz, b * hz))
         .collect();
-    let worst = |f: Functional| {
-        candidates
-            .iter()
-            .filter(|c| c.functional == f)
-            .max_by(|a, b| a.value.total_cmp(&b.value))
-    };
-    let Some(peak) = worst(Functional::Tr) else {
-        return Err(OptimiseError::Design {
-            design,
-            reason: Box::new(super::DesignFailure::NoStableResponse),
-        });
+    let Some(peak) = worst_of(&parts.candidates, Functional::Tr) else {
+        return Err(failed(super::DesignFailure::NoStableResponse));
     };
     let (peak_tr, peak_hz) = (peak.value, peak.omega * hz);
-    let lim = &problem.limits;
-    let value = |f| worst(f).map_or(0.0, |c| c.value);
-    let stroke = ConstraintValue {
-        value: value(Functional::Stroke),
-        limit: lim.stroke_max,
-        violation: value(Functional::Stroke) / lim.stroke_max - 1.0,
-    };
-    let dead_value = -value(Functional::DeadPoint);
-    let dead_point = ConstraintValue {
-        value: dead_value,
-        limit: lim.dead_point_margin,
-        violation: 1.0 - dead_value / lim.dead_point_margin,
-    };
-    let force = ConstraintValue {
-        value: value(Functional::Force),
-        limit: lim.force_max,
-        violation: value(Functional::Force) / lim.force_max - 1.0,
-    };
-    let coverage_gaps = gaps(part_ends, w_lo, w_hi, opts.candidate_share);
+    let (stroke, dead_point, force) = limit_values(&parts.candidates, &problem.limits);
+    let coverage_gaps = gaps(parts.ends, w_lo, w_hi, opts.candidate_share);
     let coverage = coverage_gaps
         .iter()
         .map(|g| g.value)
@@ -598,19 +527,7 @@ pub fn evaluate(
             (f64::NEG_INFINITY, ""),
             |a, v| if v.0 > a.0 { v } else { a },
         );
-    let share = opts.candidate_share;
-    let keep = |c: &Critical| {
-        let best = worst(c.functional).map_or(c.value, |b| b.value);
-        let scale = match c.functional {
-            Functional::Tr => best.abs(),
-            Functional::Stroke => lim.stroke_max,
-            Functional::DeadPoint => lim.dead_point_margin,
-            Functional::Force => lim.force_max,
-            Functional::Frequency => 1.0,
-        };
-        c.value >= best - share * scale
-    };
-    let candidates: Vec<Critical> = candidates.iter().filter(|c| keep(c)).cloned().collect();
+    let candidates = near_worst(&parts.candidates, &problem.limits, opts.candidate_share);
     Ok(Evaluation {
         design,
         z: *z,
@@ -627,6 +544,133 @@ pub fn evaluate(
         guard_branches,
         response,
     })
+}
+
+/// The HB frequency response over the band (monodromy stability, whose test functions are
+/// smooth for the IFT), re-traced with the guard's seeds when it finds solutions on no traced
+/// branch; with the number of branches the guard added.
+fn trace_band(
+    model: &crate::model::NondimIsolator,
+    (w_lo, w_hi): (f64, f64),
+    margin: f64,
+    opts: &EvalOptions,
+) -> Result<(FrequencyResponse, usize), hb::HbError> {
+    let mut req = FrcRequest {
+        omega_min: w_lo,
+        omega_max: w_hi,
+        limit_margin: margin,
+        starts: Vec::new(),
+    };
+    let hb_opts = HbOptions {
+        harmonics: opts.harmonics,
+        stability_steps: 0,
+        // The IFT test functions det(M + I), det M - 1 are smooth functions of the monodromy.
+        stability: StabilityMethod::Monodromy,
+        continuation: opts.continuation.clone(),
+    };
+    let response = crate::periodic::harmonic_balance(model, &req, &hb_opts)?;
+    let seeds = guard(model, &req, &response, opts);
+    if seeds.is_empty() {
+        return Ok((response, 0));
+    }
+    let before = response.branches.len();
+    req.starts = seeds;
+    let response = crate::periodic::harmonic_balance(model, &req, &hb_opts)?;
+    let added = response.branches.len().saturating_sub(before);
+    Ok((response, added))
+}
+
+/// What the stable parts of a response give: every refined critical point, the parts' Omega
+/// ranges and their end points.
+struct Parts {
+    candidates: Vec<Critical>,
+    stable_ranges: Vec<(f64, f64)>,
+    ends: Vec<(Critical, Critical)>,
+}
+
+impl Parts {
+    fn of(
+        problem: &DesignProblem,
+        design: &Design,
+        model: &crate::model::NondimIsolator,
+        response: &FrequencyResponse,
+        band: (f64, f64),
+        margin_si: f64,
+    ) -> Self {
+        let mut parts = Parts {
+            candidates: Vec::new(),
+            stable_ranges: Vec::new(),
+            ends: Vec::new(),
+        };
+        for (bi, branch) in response.branches.iter().enumerate() {
+            for nodes in stable_parts(problem, design, model, branch, band, margin_si) {
+                if let Some((a, b)) = part_end_points(&nodes, bi) {
+                    parts.stable_ranges.push((a.omega, b.omega));
+                    parts.ends.push((a, b));
+                }
+                for f in [
+                    Functional::Tr,
+                    Functional::Stroke,
+                    Functional::DeadPoint,
+                    Functional::Force,
+                ] {
+                    let found = part_candidates(problem, design, model, &nodes, f, bi);
+                    parts.candidates.extend(found);
+                }
+            }
+        }
+        parts
+    }
+}
+
+/// The critical point of functional `f` with the largest value.
+fn worst_of(candidates: &[Critical], f: Functional) -> Option<&Critical> {
+    candidates
+        .iter()
+        .filter(|c| c.functional == f)
+        .max_by(|a, b| a.value.total_cmp(&b.value))
+}
+
+/// The stroke, dead-point and force limits at their worst critical points.
+fn limit_values(
+    candidates: &[Critical],
+    lim: &super::Limits,
+) -> (ConstraintValue, ConstraintValue, ConstraintValue) {
+    let value = |f| worst_of(candidates, f).map_or(0.0, |c| c.value);
+    let stroke = ConstraintValue {
+        value: value(Functional::Stroke),
+        limit: lim.stroke_max,
+        violation: value(Functional::Stroke) / lim.stroke_max - 1.0,
+    };
+    let dead_value = -value(Functional::DeadPoint);
+    let dead_point = ConstraintValue {
+        value: dead_value,
+        limit: lim.dead_point_margin,
+        violation: 1.0 - dead_value / lim.dead_point_margin,
+    };
+    let force = ConstraintValue {
+        value: value(Functional::Force),
+        limit: lim.force_max,
+        violation: value(Functional::Force) / lim.force_max - 1.0,
+    };
+    (stroke, dead_point, force)
+}
+
+/// The critical points within `share` of their functional's worst (in the limit's units, or
+/// relative for TR): the ones the optimiser's epigraph form keeps.
+fn near_worst(candidates: &[Critical], lim: &super::Limits, share: f64) -> Vec<Critical> {
+    let keep = |c: &Critical| {
+        let best = worst_of(candidates, c.functional).map_or(c.value, |b| b.value);
+        let scale = match c.functional {
+            Functional::Tr => best.abs(),
+            Functional::Stroke => lim.stroke_max,
+            Functional::DeadPoint => lim.dead_point_margin,
+            Functional::Force => lim.force_max,
+            Functional::Frequency => 1.0,
+        };
+        c.value >= best - share * scale
+    };
+    candidates.iter().filter(|c| keep(c)).cloned().collect()
 }
 
 /// The two end points (lower Omega first) of a stable part, as frequency critical points.
@@ -725,12 +769,8 @@ fn guard(
     };
     let half = hi.min(-lo);
     let harmonics = 16;
-    let Ok(mut problem) = HbProblem::new(
-        model,
-        harmonics,
-        req.dead_point_margin,
-        StabilityMethod::None,
-    ) else {
+    let Ok(mut problem) = HbProblem::new(model, harmonics, req.limit_margin, StabilityMethod::None)
+    else {
         return Vec::new();
     };
     let mut seeds = Vec::new();
@@ -888,6 +928,16 @@ fn part_candidates(
 ) -> Vec<Critical> {
     let v: Vec<f64> = nodes.iter().map(|n| n.m.get(f)).collect();
     let len = nodes.len();
+    let chord = |a: usize, b: usize| -> Vec<f64> {
+        unit(
+            nodes[b]
+                .z
+                .iter()
+                .zip(&nodes[a].z)
+                .map(|(p, q)| p - q)
+                .collect(),
+        )
+    };
     let mut out = Vec::new();
     for m in 0..len {
         let left = m == 0 || v[m] >= v[m - 1];
@@ -896,35 +946,17 @@ fn part_candidates(
             continue;
         }
         let node = &nodes[m];
-        let omega = *node.z.last().unwrap_or(&f64::NAN);
-        let neighbour = if m + 1 < len {
-            m + 1
-        } else {
-            m.saturating_sub(1)
-        };
-        let chord = |a: usize, b: usize| -> Vec<f64> {
-            unit(
-                nodes[b]
-                    .z
-                    .iter()
-                    .zip(&nodes[a].z)
-                    .map(|(p, q)| p - q)
-                    .collect(),
-            )
-        };
         if let Some(kind) = node.kind {
             if len == 1 {
                 continue;
             }
-            let (a, b) = if neighbour > m {
-                (m, neighbour)
-            } else {
-                (neighbour, m)
-            };
+            // An end point (fold, period doubling, ...): its chord towards the part's inside.
+            let neighbour = if m + 1 < len { m + 1 } else { m - 1 };
+            let (a, b) = (m.min(neighbour), m.max(neighbour));
             out.push(Critical {
                 functional: f,
                 kind,
-                omega,
+                omega: *node.z.last().unwrap_or(&f64::NAN),
                 value: v[m],
                 branch,
                 gradient: None,
@@ -933,39 +965,16 @@ fn part_candidates(
             });
             continue;
         }
-        // An interior maximum: golden section along the chart through the neighbours.
         let t = chord(m - 1, m + 1);
-        let c = node.z.clone();
-        let sa = dot(&t, &nodes[m - 1].z) - dot(&t, &c);
-        let sb = dot(&t, &nodes[m + 1].z) - dot(&t, &c);
-        let h = (node.z.len() - 2) / 2;
-        let refined = Local::new(model, h).and_then(|mut local| {
-            let mut dense = dense_for(h);
-            let mut z = c.clone();
-            let mut g = |s: f64, z: &mut Vec<f64>| -> Option<f64> {
-                let ok = local.chart_solve(&c, &t, s, z);
-                ok.then(|| {
-                    measures(
-                        problem,
-                        d,
-                        model,
-                        &z[..z.len() - 1],
-                        z[z.len() - 1],
-                        &mut dense,
-                    )
-                    .get(f)
-                })
-            };
-            // Each trial point starts from the chord's point c + s t.
-            crate::numeric::golden_max(sa, sb, 1e-11, |s| {
-                z = c.iter().zip(&t).map(|(c, t)| c + s * t).collect();
-                g(s, &mut z).map(|v| (v, z.clone()))
-            })
-            .map(|(_, v, z)| (v, z))
-        });
-        let (value, z) = match refined {
+        let chart = (
+            &node.z[..],
+            &t[..],
+            &nodes[m - 1].z[..],
+            &nodes[m + 1].z[..],
+        );
+        let (value, z) = match refine_interior(problem, d, model, f, chart) {
             Some((val, z)) if val >= v[m] => (val, z),
-            _ => (v[m], c),
+            _ => (v[m], node.z.clone()),
         };
         out.push(Critical {
             functional: f,
@@ -979,6 +988,36 @@ fn part_candidates(
         });
     }
     out
+}
+
+/// An interior maximum of functional `f`: golden section along the chart through the node c
+/// in the direction t, between the neighbours' projections (prev, next), each trial point solved
+/// on the chart from the chord's point c + s t. The refined value and its solution.
+fn refine_interior(
+    problem: &DesignProblem,
+    d: &Design,
+    model: &NondimIsolator,
+    f: Functional,
+    (c, t, prev, next): (&[f64], &[f64], &[f64], &[f64]),
+) -> Option<(f64, Vec<f64>)> {
+    let sa = dot(t, prev) - dot(t, c);
+    let sb = dot(t, next) - dot(t, c);
+    let h = (c.len() - 2) / 2;
+    let mut local = Local::new(model, h)?;
+    let mut dense = dense_for(h);
+    let mut z = c.to_vec();
+    let mut g = |s: f64, z: &mut Vec<f64>| -> Option<f64> {
+        let ok = local.chart_solve(c, t, s, z);
+        ok.then(|| {
+            let n = z.len() - 1;
+            measures(problem, d, model, &z[..n], z[n], &mut dense).get(f)
+        })
+    };
+    crate::numeric::golden_max(sa, sb, 1e-11, |s| {
+        z = c.iter().zip(t).map(|(c, t)| c + s * t).collect();
+        g(s, &mut z).map(|v| (v, z.clone()))
+    })
+    .map(|(_, v, z)| (v, z))
 }
 
 /// Fills the gradients (with respect to the scaled variables) of the candidates.
@@ -1033,37 +1072,36 @@ fn candidate_gradient(
     let n = c.z.len() - 1;
     let h = (n - 1) / 2;
     let mut local0 = Local::new(model0, h)?;
-    let mut dense = dense_for(h);
     let edge = if (c.omega - band.0).abs() < (c.omega - band.1).abs() {
         band.0
     } else {
         band.1
     };
+    let ctx = GradientContext {
+        problem,
+        c,
+        edge,
+        margin_si,
+        h,
+    };
     if !local0.factor(&c.z, &c.t) {
         return None;
     }
-    // Factor once; the solves below reuse it.
+    // Factor once; the solves below reuse it. zs: the solution's derivative along the chart.
     let mut zs = vec![0.0; n + 1];
     zs[n] = 1.0;
     local0.lu.solve_in_place(&mut zs);
-    let shift = |z: &[f64], v: &[f64], a: f64| -> Vec<f64> {
-        z.iter().zip(v).map(|(p, q)| p + a * q).collect()
-    };
     let needs_tau = !matches!(c.kind, CriticalKind::Interior | CriticalKind::Unlocated);
+    let mut dense = dense_for(h);
     let tau_s = if needs_tau {
         let mut local = Local::new(model0, h)?;
         let mut at = |a: f64| {
-            tau(
-                c.kind,
-                problem,
+            ctx.tau_at(
                 design0,
                 model0,
                 &mut local,
                 &shift(&c.z, &zs, a),
-                &c.t,
                 &mut dense,
-                edge,
-                margin_si,
             )
         };
         (at(FD_STEP) - at(-FD_STEP)) / (2.0 * FD_STEP)
@@ -1071,10 +1109,71 @@ fn candidate_gradient(
         0.0
     };
     let mut grad = [0.0; 5];
-    for i in 0..5 {
-        let [(dp, mp), (dm, mm)] = shifted[i].as_ref()?;
-        let mut lp = Local::new(mp, h)?;
-        let mut lm = Local::new(mm, h)?;
+    for (g, pair) in grad.iter_mut().zip(shifted) {
+        let [plus, minus] = pair.as_ref()?;
+        let tau_s = needs_tau.then_some(tau_s);
+        *g = ctx.partial(&mut local0, &mut dense, (plus, minus), &zs, tau_s)?;
+    }
+    grad.iter().all(|g| g.is_finite()).then_some(grad)
+}
+
+/// z + a v.
+fn shift(z: &[f64], v: &[f64], a: f64) -> Vec<f64> {
+    z.iter().zip(v).map(|(p, q)| p + a * q).collect()
+}
+
+/// What every partial derivative of one critical point's value needs.
+struct GradientContext<'a> {
+    problem: &'a DesignProblem,
+    c: &'a Critical,
+    /// The band edge nearest the point (for end points at the band's ends).
+    edge: f64,
+    margin_si: f64,
+    h: usize,
+}
+
+impl GradientContext<'_> {
+    /// The end point's test function at solution z for one design.
+    fn tau_at(
+        &self,
+        design: &Design,
+        model: &NondimIsolator,
+        local: &mut Local,
+        z: &[f64],
+        dense: &mut hb::Samples,
+    ) -> f64 {
+        let c = self.c;
+        let (edge, margin) = (self.edge, self.margin_si);
+        tau(
+            c.kind,
+            self.problem,
+            design,
+            model,
+            local,
+            z,
+            &c.t,
+            dense,
+            edge,
+            margin,
+        )
+    }
+
+    /// The derivative of the point's value in one scaled variable, from the designs shifted
+    /// by -+ FD_STEP in it: the solution's derivative dz by the IFT on the chart (local0 at the
+    /// unshifted design), moved along the chart (zs) to keep an end point's test function at
+    /// zero (its slope tau_s along the chart given), then the value's central difference.
+    fn partial(
+        &self,
+        local0: &mut Local,
+        dense: &mut hb::Samples,
+        ((dp, mp), (dm, mm)): (&(Design, NondimIsolator), &(Design, NondimIsolator)),
+        zs: &[f64],
+        tau_s: Option<f64>,
+    ) -> Option<f64> {
+        let c = self.c;
+        let n = c.z.len() - 1;
+        let mut lp = Local::new(mp, self.h)?;
+        let mut lm = Local::new(mm, self.h)?;
         let rp = lp.residual(&c.z)?;
         let rm = lm.residual(&c.z)?;
         let mut zp: Vec<f64> = rp
@@ -1085,47 +1184,26 @@ fn candidate_gradient(
         zp.push(0.0);
         local0.factor(&c.z, &c.t).then_some(())?;
         local0.lu.solve_in_place(&mut zp);
-        let mut dz = zp.clone();
-        if needs_tau {
-            let tp = tau(
-                c.kind,
-                problem,
-                dp,
-                mp,
-                &mut lp,
-                &shift(&c.z, &zp, FD_STEP),
-                &c.t,
-                &mut dense,
-                edge,
-                margin_si,
-            );
-            let tm = tau(
-                c.kind,
-                problem,
-                dm,
-                mm,
-                &mut lm,
-                &shift(&c.z, &zp, -FD_STEP),
-                &c.t,
-                &mut dense,
-                edge,
-                margin_si,
-            );
-            let ds = -((tp - tm) / (2.0 * FD_STEP)) / tau_s;
-            if !ds.is_finite() {
-                return None;
+        let dz = match tau_s {
+            Some(tau_s) => {
+                let tp = self.tau_at(dp, mp, &mut lp, &shift(&c.z, &zp, FD_STEP), dense);
+                let tm = self.tau_at(dm, mm, &mut lm, &shift(&c.z, &zp, -FD_STEP), dense);
+                let ds = -((tp - tm) / (2.0 * FD_STEP)) / tau_s;
+                if !ds.is_finite() {
+                    return None;
+                }
+                shift(&zp, zs, ds)
             }
-            dz = shift(&zp, &zs, ds);
-        }
+            None => zp,
+        };
         if c.functional == Functional::Frequency {
-            grad[i] = dz[n];
-            continue;
+            return Some(dz[n]);
         }
         let zplus = shift(&c.z, &dz, FD_STEP);
         let zminus = shift(&c.z, &dz, -FD_STEP);
-        let gp = measures(problem, dp, mp, &zplus[..n], zplus[n], &mut dense).get(c.functional);
-        let gm = measures(problem, dm, mm, &zminus[..n], zminus[n], &mut dense).get(c.functional);
-        grad[i] = (gp - gm) / (2.0 * FD_STEP);
+        let problem = self.problem;
+        let gp = measures(problem, dp, mp, &zplus[..n], zplus[n], dense).get(c.functional);
+        let gm = measures(problem, dm, mm, &zminus[..n], zminus[n], dense).get(c.functional);
+        Some((gp - gm) / (2.0 * FD_STEP))
     }
-    grad.iter().all(|g| g.is_finite()).then_some(grad)
 }

@@ -118,6 +118,28 @@ pub struct Iteration {
     pub evaluations: usize,
 }
 
+impl Iteration {
+    /// The record of iteration `iteration` at the current design `e`.
+    fn at(
+        iteration: usize,
+        e: &Evaluation,
+        merit: f64,
+        radius: f64,
+        accepted: bool,
+        evaluations: usize,
+    ) -> Self {
+        Self {
+            iteration,
+            peak_tr: e.peak_tr,
+            max_violation: e.max_violation,
+            merit,
+            radius,
+            accepted,
+            evaluations,
+        }
+    }
+}
+
 /// The outcome of one SQP run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SqpRun {
@@ -441,53 +463,21 @@ pub fn sqp(
 ) -> Result<SqpRun, OptimiseError> {
     let mut evaluations = 1;
     let mut current = evaluate(problem, z0, eval_opts)?;
-    // Restoration: a start whose stable response runs into a dead point is moved off it by
-    // scaling the linkage (r, l, x_B0) up, which lowers F_e = f_e / (k r) and mu_in.
-    for factor in [1.05, 1.1, 1.2, 1.35, 1.5, 2.0, 3.0] {
-        if !reaches_dead_point(&current) {
-            break;
-        }
-        let d = problem.design(z0);
-        let scaled = super::design::Design {
-            r: d.r * factor,
-            l: d.l * factor,
-            x_b0: d.x_b0 * factor,
-            ..d
-        };
-        let z = problem.scaled(&scaled).map(|v| v.clamp(0.0, 1.0));
-        if problem.linear_violation(&z).0 > 0.0 {
-            continue;
-        }
-        evaluations += 1;
-        if let Ok(e) = evaluate(problem, &z, eval_opts) {
-            current = e;
-        }
-    }
+    restore(problem, z0, eval_opts, &mut current, &mut evaluations);
     gradients(problem, &mut current, eval_opts);
     let mut rho = opts.penalty * current.peak_tr.abs().max(1.0) / 10.0;
     let backoff = opts.backoff;
-    let mut b = [[0.0; 5]; 5];
-    for (i, row) in b.iter_mut().enumerate() {
-        row[i] = 1.0;
-    }
+    let mut hessian = Hessian::identity();
     let mut radius = opts.initial_radius;
     let mut phi = merit(problem, &current, rho, backoff);
-    let mut history = vec![Iteration {
-        iteration: 0,
-        peak_tr: current.peak_tr,
-        max_violation: current.max_violation,
-        merit: phi,
-        radius,
-        accepted: true,
-        evaluations,
-    }];
+    let mut history = vec![Iteration::at(0, &current, phi, radius, true, evaluations)];
     let mut converged = false;
-    let mut scaled = false;
     let mut message = format!("iteration limit ({}) reached", opts.max_iterations);
     let mut iterations = 0;
     for it in 1..=opts.max_iterations {
         iterations = it;
-        let Some(mut step) = solve_qp(problem, &current, &b, radius, rho, backoff) else {
+        let b = &hessian.b;
+        let Some(step) = solve_qp(problem, &current, b, radius, rho, backoff) else {
             radius *= 0.25;
             if radius < opts.min_radius {
                 message = "the QP subproblem could not be solved".into();
@@ -495,22 +485,9 @@ pub fn sqp(
             }
             continue;
         };
-        // The exact penalty needs rho above the multipliers; and if the linearised limits can
-        // be met in the trust region, a larger rho must meet them (Fletcher's Sl1QP update).
-        for _ in 0..6 {
-            let need_multiplier = step.group_multiplier > 0.5 * rho;
-            if !(need_multiplier || step.slack > 1e-9) || rho >= MAX_PENALTY {
-                break;
-            }
-            let bigger = (10.0 * rho).min(MAX_PENALTY);
-            let Some(trial) = solve_qp(problem, &current, &b, radius, bigger, backoff) else {
-                break;
-            };
-            if !need_multiplier && trial.slack > 0.5 * step.slack {
-                break;
-            }
-            rho = bigger;
-            step = trial;
+        let (new_rho, step) = raise_penalty(problem, &current, b, radius, rho, backoff, step);
+        if new_rho != rho {
+            rho = new_rho;
             phi = merit(problem, &current, rho, backoff);
         }
         let predicted = phi - step.model;
@@ -523,58 +500,36 @@ pub fn sqp(
         let trial_z: [f64; 5] = std::array::from_fn(|k| (current.z[k] + step.d[k]).clamp(0.0, 1.0));
         evaluations += 1;
         let trial = evaluate(problem, &trial_z, eval_opts).ok();
-        let (ratio, trial_phi) = match &trial {
-            // The stable response reaching a dead point is a barrier: the dead-point distance is
-            // then pinned at the continuation's margin and says nothing about how far beyond.
-            Some(t) if reaches_dead_point(t) && !reaches_dead_point(&current) => {
-                (f64::NEG_INFINITY, f64::INFINITY)
-            }
-            Some(t) => {
-                let p = merit(problem, t, rho, backoff);
-                ((phi - p) / predicted, p)
-            }
-            None => (f64::NEG_INFINITY, f64::INFINITY),
-        };
+        // The stable response reaching a dead point is a barrier: the dead-point distance is
+        // then pinned at the continuation's margin and says nothing about how far beyond.
+        let usable = trial.filter(|t| !reaches_dead_point(t) || reaches_dead_point(&current));
         let step_norm = step.d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        let accepted = ratio > 0.1;
-        if accepted {
-            let mut next = trial.expect("a finite ratio implies a trial evaluation");
-            gradients(problem, &mut next, eval_opts);
-            let g_old =
-                lagrangian_gradient(problem, &current, &step.multipliers, &current, backoff);
-            let g_new = lagrangian_gradient(problem, &current, &step.multipliers, &next, backoff);
-            let s: [f64; 5] = std::array::from_fn(|k| next.z[k] - current.z[k]);
-            let y: [f64; 5] = std::array::from_fn(|k| g_new[k] - g_old[k]);
-            if !scaled {
-                scaled = true;
-                // Scale the initial Hessian by y.y / s.y before the first update (Shanno-Phua).
-                let sy = dot5(&s, &y);
-                if sy > 1e-16 {
-                    let scale = dot5(&y, &y) / sy;
-                    for (i, row) in b.iter_mut().enumerate() {
-                        *row = [0.0; 5];
-                        row[i] = scale;
-                    }
+        let mut accepted = false;
+        if let Some(mut next) = usable {
+            let trial_phi = merit(problem, &next, rho, backoff);
+            let ratio = (phi - trial_phi) / predicted;
+            if ratio > 0.1 {
+                accepted = true;
+                gradients(problem, &mut next, eval_opts);
+                hessian.update(problem, &current, &next, &step.multipliers, backoff);
+                current = next;
+                phi = trial_phi;
+                if ratio > 0.75 && step_norm > 0.5 * radius {
+                    radius = (2.0 * radius).min(0.5);
                 }
             }
-            bfgs(&mut b, &s, &y);
-            current = next;
-            phi = trial_phi;
-            if ratio > 0.75 && step_norm > 0.5 * radius {
-                radius = (2.0 * radius).min(0.5);
-            }
-        } else {
+        }
+        if !accepted {
             radius = 0.25 * step_norm.min(radius);
         }
-        history.push(Iteration {
-            iteration: it,
-            peak_tr: current.peak_tr,
-            max_violation: current.max_violation,
-            merit: phi,
+        history.push(Iteration::at(
+            it,
+            &current,
+            phi,
             radius,
             accepted,
             evaluations,
-        });
+        ));
         tick();
         if radius < opts.min_radius {
             converged = true;
@@ -592,4 +547,110 @@ pub fn sqp(
         message,
         active,
     })
+}
+
+/// Restoration: a start whose stable response runs into a dead point is moved off it by
+/// scaling the linkage (r, l, x_B0) up, which lowers F_e = f_e / (k r) and mu_in.
+fn restore(
+    problem: &DesignProblem,
+    z0: &[f64; 5],
+    eval_opts: &EvalOptions,
+    current: &mut Evaluation,
+    evaluations: &mut usize,
+) {
+    for factor in [1.05, 1.1, 1.2, 1.35, 1.5, 2.0, 3.0] {
+        if !reaches_dead_point(current) {
+            break;
+        }
+        let d = problem.design(z0);
+        let scaled = super::design::Design {
+            r: d.r * factor,
+            l: d.l * factor,
+            x_b0: d.x_b0 * factor,
+            ..d
+        };
+        let z = problem.scaled(&scaled).map(|v| v.clamp(0.0, 1.0));
+        if problem.linear_violation(&z).0 > 0.0 {
+            continue;
+        }
+        *evaluations += 1;
+        if let Ok(e) = evaluate(problem, &z, eval_opts) {
+            *current = e;
+        }
+    }
+}
+
+/// The exact penalty needs rho above the multipliers; and if the linearised limits can be met
+/// in the trust region, a larger rho must meet them (Fletcher's Sl1QP update). Returns the
+/// penalty and the step solved with it.
+fn raise_penalty(
+    problem: &DesignProblem,
+    current: &Evaluation,
+    b: &[[f64; 5]; 5],
+    radius: f64,
+    mut rho: f64,
+    backoff: f64,
+    mut step: QpStep,
+) -> (f64, QpStep) {
+    for _ in 0..6 {
+        let need_multiplier = step.group_multiplier > 0.5 * rho;
+        if !(need_multiplier || step.slack > 1e-9) || rho >= MAX_PENALTY {
+            break;
+        }
+        let bigger = (10.0 * rho).min(MAX_PENALTY);
+        let Some(trial) = solve_qp(problem, current, b, radius, bigger, backoff) else {
+            break;
+        };
+        if !need_multiplier && trial.slack > 0.5 * step.slack {
+            break;
+        }
+        rho = bigger;
+        step = trial;
+    }
+    (rho, step)
+}
+
+/// The damped-BFGS approximation of the Lagrangian's Hessian in scaled variables.
+struct Hessian {
+    b: [[f64; 5]; 5],
+    /// True once the identity has been scaled by y.y / s.y (before the first update).
+    scaled: bool,
+}
+
+impl Hessian {
+    fn identity() -> Self {
+        let mut b = [[0.0; 5]; 5];
+        for (i, row) in b.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        Self { b, scaled: false }
+    }
+
+    /// The update for the step from `current` to `next` with the QP's multipliers.
+    fn update(
+        &mut self,
+        problem: &DesignProblem,
+        current: &Evaluation,
+        next: &Evaluation,
+        multipliers: &[f64],
+        backoff: f64,
+    ) {
+        let g_old = lagrangian_gradient(problem, current, multipliers, current, backoff);
+        let g_new = lagrangian_gradient(problem, current, multipliers, next, backoff);
+        let s: [f64; 5] = std::array::from_fn(|k| next.z[k] - current.z[k]);
+        let y: [f64; 5] = std::array::from_fn(|k| g_new[k] - g_old[k]);
+        if !self.scaled {
+            self.scaled = true;
+            // Scale the initial Hessian by y.y / s.y before the first update (Shanno-Phua).
+            let sy = dot5(&s, &y);
+            if sy > 1e-16 {
+                let scale = dot5(&y, &y) / sy;
+                for (i, row) in self.b.iter_mut().enumerate() {
+                    *row = [0.0; 5];
+                    row[i] = scale;
+                }
+            }
+        }
+        bfgs(&mut self.b, &s, &y);
+    }
 }

@@ -327,6 +327,6 @@ pub fn subharmonic_response(
 ) -> Result<FrequencyResponse, ShootingError> {
     let solver = PhiShootingSolver::new(model, turns, cycle, opts.clone())?;
     let mut r = periodic::frequency_response(&solver, req)?;
-    r.dead_point_margin = 0.0;
+    r.limit_margin = 0.0;
     Ok(r)
 }

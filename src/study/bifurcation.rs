@@ -288,7 +288,7 @@ fn setup(s: &BifurcationSpec) -> (HbOptions, FrcRequest, ContinuationOptions) {
     let req = FrcRequest {
         omega_min: 0.1,
         omega_max: 10.0,
-        dead_point_margin: s.dead_point_margin,
+        limit_margin: s.dead_point_margin,
         starts: Vec::new(),
     };
     let copts = ContinuationOptions {

@@ -339,7 +339,7 @@ fn turning_families(
         let req = crate::periodic::FrcRequest {
             omega_min: range.0,
             omega_max: range.1,
-            dead_point_margin: 0.0,
+            limit_margin: 0.0,
             starts: vec![crate::periodic::StartPoint {
                 omega,
                 amplitude: a.state[0],

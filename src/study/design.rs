@@ -415,13 +415,13 @@ pub fn shooting_check(
     let req = FrcRequest {
         omega_min: lo,
         omega_max: hi,
-        dead_point_margin: margin_si / d.r,
+        limit_margin: margin_si / d.r,
         starts: Vec::new(),
     };
     let opts = ShootingOptions::default();
     let resp = crate::periodic::shooting(&model, &req, &opts)
         .map_err(|er| solver("shooting check", er))?;
-    let problem_s = ShootingProblem::new(&model, req.dead_point_margin, opts.clone());
+    let problem_s = ShootingProblem::new(&model, req.limit_margin, opts.clone());
     let mut worst = Worst::new(problem.isolator.k, d.r);
     let mut ranges = Vec::new();
     for b in &resp.branches {
@@ -441,7 +441,7 @@ pub fn shooting_check(
         }
         ranges.extend(b.stable_ranges());
     }
-    shoot_interior_critical_points(e, &model, req.dead_point_margin, &opts, &mut worst);
+    shoot_interior_critical_points(e, &model, req.limit_margin, &opts, &mut worst);
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
     let gap = uncovered(ranges, lo, hi);
     let lim = &problem.limits;

@@ -581,7 +581,7 @@ impl FrcSpec {
         let req = FrcRequest {
             omega_min: self.omega_min,
             omega_max: self.omega_max,
-            dead_point_margin: self.dead_point_margin,
+            limit_margin: self.dead_point_margin,
             starts: self.starts.clone(),
         };
         let opts = self.hb_options()?;
@@ -631,7 +631,7 @@ impl FrcSpec {
         let req = FrcRequest {
             omega_min: self.omega_min,
             omega_max: self.omega_max,
-            dead_point_margin: self.dead_point_margin,
+            limit_margin: self.dead_point_margin,
             starts: self.starts.clone(),
         };
         req.validate()

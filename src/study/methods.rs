@@ -461,7 +461,7 @@ pub fn run_work_precision(
             let req = crate::hb::FrcRequest {
                 omega_min: s.omega_min,
                 omega_max: s.omega_max,
-                dead_point_margin: s.dead_point_margin,
+                limit_margin: s.dead_point_margin,
                 starts: Vec::new(),
             };
             let r = crate::periodic::shooting(&iso, &req, &shooting_options(rtol))

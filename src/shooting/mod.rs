@@ -30,6 +30,7 @@
 //! ```
 
 pub mod crank_angle;
+pub mod switch;
 
 use std::cell::{Cell, RefCell};
 use std::f64::consts::TAU;
@@ -84,6 +85,38 @@ pub enum ShootingError {
     /// The request is invalid.
     #[error(transparent)]
     Request(#[from] RequestError),
+    /// Branch switching at a period doubling failed.
+    #[error("branch switching at the period doubling at Omega = {}: {reason}", crate::numeric::Num(*.omega))]
+    Switch {
+        /// The period doubling's frequency.
+        omega: f64,
+        /// What failed.
+        reason: SwitchFailure,
+    },
+}
+
+/// Why branch switching at a period doubling failed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SwitchFailure {
+    /// The integration gave no end state, so no monodromy.
+    #[error("no monodromy (the integration gave no end state)")]
+    NoMonodromy,
+    /// M + I could not be factored even shifted: no multiplier near -1 to follow.
+    #[error("M + I cannot be factored")]
+    Singular,
+    /// Inverse iteration on M + I did not give a finite vector.
+    #[error("inverse iteration on M + I did not converge")]
+    NoFlipVector,
+    /// The bordered Newton solve for the first point of the doubled branch did not converge.
+    #[error(
+        "the bordered Newton solve for the period-{period} branch did not converge at ds = {ds}"
+    )]
+    NotConverged {
+        /// The doubled branch's period (forcing periods).
+        period: usize,
+        /// The distance along the flip vector.
+        ds: f64,
+    },
 }
 
 impl From<ContinuationError<ShootingError>> for ShootingError {
@@ -103,6 +136,14 @@ pub struct ShootingOptions {
     pub samples: usize,
     /// Continuation options (bounds are set from the Omega range).
     pub continuation: ContinuationOptions,
+    /// Forcing periods per response period: 1 (default), or 2 to 8 for subharmonic responses
+    /// (the branches that period doublings start; see [`switch`]).
+    #[serde(default = "one")]
+    pub cycle: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Default for ShootingOptions {
@@ -112,11 +153,17 @@ impl Default for ShootingOptions {
             atol: 1e-12,
             samples: 4096,
             continuation: ContinuationOptions::default(),
+            cycle: 1,
         }
     }
 }
 
 impl ShootingOptions {
+    /// The response period in the phase theta: 2 pi times `cycle`.
+    pub fn period(&self) -> f64 {
+        TAU * self.cycle as f64
+    }
+
     /// Checks the options.
     pub fn validate(&self) -> Result<(), ShootingError> {
         let bad = |field, value, allowed| {
@@ -134,6 +181,9 @@ impl ShootingOptions {
         }
         if self.samples < 64 {
             return bad("samples", self.samples as f64, ">= 64");
+        }
+        if !(1..=8).contains(&self.cycle) {
+            return bad("cycle", self.cycle as f64, "[1, 8]");
         }
         self.continuation.validate()?;
         Ok(())
@@ -531,20 +581,28 @@ impl<'m, S: ForcedSystem + ?Sized> ShootingProblem<'m, S> {
 
     /// Monodromy multipliers at a periodic solution (initial state x).
     pub fn multipliers(&self, x: &[f64], omega: f64) -> Result<Vec<(f64, f64)>, ShootingError> {
-        let (end, _, _) = integrate_to(self.model, x, omega, &self.opts, None, TAU)?;
+        let (end, _, _) = integrate_to(self.model, x, omega, &self.opts, None, self.opts.period())?;
         Ok(end
             .map(|e| end_multipliers(&e, x.len()))
             .unwrap_or_default())
     }
 
-    /// Phases and states at the m phases theta_i = 2 pi i / m of the trajectory from x.
+    /// Phases and states at the m phases theta_i = P i / m (P the response period) of the
+    /// trajectory from x.
     fn samples(
         &self,
         x: &[f64],
         omega: f64,
         m: usize,
     ) -> Result<(Vec<f64>, Vec<Full>), ShootingError> {
-        let (_, mut ts, mut zs) = integrate_to(self.model, x, omega, &self.opts, Some(m), TAU)?;
+        let (_, mut ts, mut zs) = integrate_to(
+            self.model,
+            x,
+            omega,
+            &self.opts,
+            Some(m),
+            self.opts.period(),
+        )?;
         if ts.len() < m {
             return Err(ShootingError::Integration {
                 omega,
@@ -629,7 +687,7 @@ impl<S: ForcedSystem + ?Sized> Problem for ShootingProblem<'_, S> {
     }
 
     fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), ShootingError> {
-        let (end, _, _) = integrate_to(self.model, x, p, &self.opts, None, TAU)?;
+        let (end, _, _) = integrate_to(self.model, x, p, &self.opts, None, self.opts.period())?;
         let e = end.unwrap_or_else(|| Full::zeros(Layout { n: x.len() / 2 }.len()));
         periodicity(&e, x, 0.0, r, None);
         Ok(())
@@ -643,7 +701,7 @@ impl<S: ForcedSystem + ?Sized> Problem for ShootingProblem<'_, S> {
         jx: &mut Mat<f64>,
         jp: &mut [f64],
     ) -> Result<(), ShootingError> {
-        let (end, _, _) = integrate_to(self.model, x, p, &self.opts, None, TAU)?;
+        let (end, _, _) = integrate_to(self.model, x, p, &self.opts, None, self.opts.period())?;
         let e = end.unwrap_or_else(|| Full::zeros(Layout { n: x.len() / 2 }.len()));
         periodicity(&e, x, 0.0, r, Some((jx, jp)));
         Ok(())

@@ -78,17 +78,45 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
     };
     let branch = solver.branch(&start, -1.0, &request).expect("traces");
     // It rejoins the period-1 orbit at the reverse period doubling: a branch point of the
-    // doubled problem.
-    let back = branch
+    // doubled problem, bracketed by continuation (the event is the first point past it)...
+    let rejoin = branch
         .events
         .iter()
         .filter(|e| e.kind == EventKind::BranchPoint)
+        .min_by(|a, b| {
+            (a.omega - REVERSE_PD)
+                .abs()
+                .total_cmp(&(b.omega - REVERSE_PD).abs())
+        })
+        .expect("a branch point where the period-2 branch rejoins");
+    let back = rejoin.omega;
+    assert!(
+        (back - REVERSE_PD).abs() < 1e-4,
+        "rejoins at {back} (reference {REVERSE_PD})"
+    );
+    // ... and located as the period doubling of the period-1 orbit it rejoins: a period-1
+    // branch from the rejoining state.
+    let period_one = ShootingSolver::new(&model, opts.clone()).expect("valid options");
+    let near_rejoin = BranchRequest {
+        omega_min: back - 0.02,
+        omega_max: back + 0.02,
+        margin: 0.01,
+    };
+    let rejoin_start = Start::State {
+        omega: back,
+        state: rejoin.point.state.clone(),
+    };
+    let located = [-1.0, 1.0]
+        .into_iter()
+        .filter_map(|dir| period_one.branch(&rejoin_start, dir, &near_rejoin).ok())
+        .flat_map(|b| b.events)
+        .filter(|e| e.kind == EventKind::PeriodDoubling)
         .map(|e| e.omega)
         .min_by(|a, b| (a - REVERSE_PD).abs().total_cmp(&(b - REVERSE_PD).abs()))
-        .expect("a branch point where the period-2 branch rejoins");
+        .expect("the period-1 orbit's period doubling near the rejoin");
     assert!(
-        (back - REVERSE_PD).abs() < 1e-6,
-        "rejoins at {back} (reference {REVERSE_PD})"
+        (located - REVERSE_PD).abs() < 1e-8,
+        "reverse period doubling at {located} (reference {REVERSE_PD})"
     );
     // Stable in between, as the reference finds (supercritical on both sides).
     let inside: Vec<_> = branch
@@ -115,8 +143,9 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
     let mirror = (-b, -a); // the mirror orbit has y_max <-> -y_min
     let close = |(u, v): (f64, f64)| (u - y_max).abs() < 1e-6 && (v - y_min).abs() < 1e-6;
     eprintln!(
-        "PD {:.12} (ref {PD}); switched to Omega {omega1:.9}; rejoins at {back:.12} (ref \
-         {REVERSE_PD}); {} points, {} inside the bubble; y in [{b:.10}, {a:.10}] at {omega}",
+        "PD {:.12} (ref {PD}); switched to Omega {omega1:.9}; rejoins at {back:.12}, located \
+         {located:.12} (ref {REVERSE_PD}); {} points, {} inside the bubble; y in [{b:.10}, \
+         {a:.10}] at {omega}",
         pd.omega,
         branch.points.len(),
         inside.len()

@@ -80,12 +80,21 @@ fn peak(response: &FrequencyResponse) -> (f64, f64) {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let linear = response(0.0)?;
-    let worst = linear
+    let errors: Vec<f64> = linear
         .branches
         .iter()
         .flat_map(|b| &b.points)
         .map(|p| (p.output(TR_PEAK) / linear_tr(p.omega) - 1.0).abs())
-        .fold(0.0, f64::max);
+        .collect();
+    assert!(errors.len() > 10, "a traced branch");
+    // A NaN anywhere makes the check fail.
+    let worst = errors.iter().fold(0.0, |m: f64, &e| {
+        if e.is_nan() || m.is_nan() {
+            f64::NAN
+        } else {
+            m.max(e)
+        }
+    });
     let (w0, tr0) = peak(&linear);
     println!("beta = 0: peak TR {tr0:.6} at Omega {w0:.4}; largest relative error against the closed form {worst:.1e}");
     assert!(

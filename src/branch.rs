@@ -319,6 +319,13 @@ pub fn convert<E: std::error::Error>(
                 ),
             )
         }
+        CEnd::BranchPoint => (
+            EndReason::Rejoins,
+            format!(
+                "came back onto the orbit it doubled: a branch point near Omega = {:.6}",
+                points.last().map_or(f64::NAN, |p| p.omega)
+            ),
+        ),
         CEnd::MaxPoints => (
             EndReason::Failure,
             "the maximum number of points was reached".to_owned(),
@@ -338,6 +345,7 @@ pub fn convert<E: std::error::Error>(
         harmonics,
         points,
         events,
+        cycle: 1,
     }
 }
 
@@ -361,7 +369,7 @@ pub fn append(mut a: ResponseBranch, next: ResponseBranch) -> ResponseBranch {
 /// forward half. Reports the more serious of the two ends.
 pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
     let rank = |e: EndReason| match e {
-        EndReason::Range => 0,
+        EndReason::Range | EndReason::Rejoins => 0,
         EndReason::DeadPoint => 1,
         EndReason::Failure => 2,
     };

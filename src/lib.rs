@@ -6,13 +6,19 @@
 //! ```
 //! use crank_inerter::prelude::*;
 //!
+//! use crank_inerter::model::isolator_outputs::TR_PEAK;
+//!
 //! // The isolator of eq 32 with Fig. 15's crank inerter: mu_in 0.5, xi 0.02, L = X_B0 = 10 r,
-//! // F_e 0.05, its response over Omega in [0.3, 0.5] by harmonic balance with stability.
+//! // F_e 0.05, its response over Omega in [0.3, 0.5] by harmonic balance and by shooting.
 //! let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
 //! let request = FrcRequest { omega_min: 0.3, omega_max: 0.5, ..FrcRequest::default() };
-//! let response = harmonic_balance(&iso, &request, &HbOptions::default()).unwrap();
-//! let branch = &response.branches[0];
-//! assert!(branch.points.iter().all(|p| p.stable && p.y_max() < 9.0));
+//! let hb = harmonic_balance(&iso, &request, &HbOptions::default()).unwrap();
+//! let sh = shooting(&iso, &request, &ShootingOptions::default()).unwrap();
+//! // One stable branch; both methods give the same TR at the range's end, Omega = 0.5.
+//! let end = |r: &FrequencyResponse| r.branches[0].points.iter()
+//!     .find(|p| (p.omega - 0.5).abs() < 1e-12).map(|p| p.output(TR_PEAK)).unwrap();
+//! assert!(hb.branches[0].points.iter().all(|p| p.stable));
+//! assert!((end(&hb) - end(&sh)).abs() < 1e-6 * end(&hb));
 //! ```
 #![warn(missing_docs)]
 // Index loops mirror the equations (harmonic k, sample i) and are kept as written.

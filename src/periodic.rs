@@ -21,7 +21,7 @@
 //!         .filter(|e| e.kind == EventKind::Fold).map(|e| e.omega).collect()
 //! };
 //! let (a, b) = (folds(&hb), folds(&sh));
-//! assert_eq!(a.len(), 2);
+//! assert_eq!((a.len(), b.len()), (2, 2));
 //! assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-8));
 //! ```
 

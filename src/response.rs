@@ -176,6 +176,9 @@ pub enum EndReason {
     DeadPoint,
     /// The solver failed (see the message); points before it are kept.
     Failure,
+    /// A branch started at a period doubling came back onto the orbit it doubled (a branch
+    /// point of the doubled problem).
+    Rejoins,
 }
 
 impl std::fmt::Display for EndReason {
@@ -184,6 +187,7 @@ impl std::fmt::Display for EndReason {
             EndReason::Range => "the end of the range",
             EndReason::DeadPoint => "the dead-point margin",
             EndReason::Failure => "a solver failure",
+            EndReason::Rejoins => "the orbit it doubled",
         })
     }
 }
@@ -210,6 +214,18 @@ pub struct ResponseBranch {
     pub points: Vec<ResponsePoint>,
     /// Events in arclength order.
     pub events: Vec<ResponseEvent>,
+    /// Forcing periods per response period: 1, or 2, 4, ... on a branch started at a period
+    /// doubling (written only when not 1).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub cycle: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(c: &usize) -> bool {
+    *c == 1
 }
 
 impl ResponseBranch {
@@ -406,6 +422,9 @@ pub struct BranchSummary {
     pub points: usize,
     /// Harmonics used; none for time-domain methods.
     pub harmonics: Option<usize>,
+    /// Forcing periods per response period (written only when not 1).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub cycle: usize,
     /// Largest |q| of the first degree of freedom over the branch (the points' `y_max` and
     /// `y_min` are signed).
     pub abs_y_max: f64,
@@ -469,6 +488,7 @@ impl FrequencyResponse {
                     end_message: b.end_message.clone(),
                     points: b.points.len(),
                     harmonics: b.harmonics,
+                    cycle: b.cycle,
                     abs_y_max: b.y_max(),
                     peak: b.peak(),
                     peak_all: b.peak_all_of(0),

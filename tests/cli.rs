@@ -688,3 +688,43 @@ fn every_study_file_parses() {
     }
     assert!(n >= 9, "{n} study files");
 }
+
+#[test]
+fn frc_switch_starts_the_period_two_branch_at_fig15s_period_doubling() {
+    // Against the independent Python shooting code (tests/reference/REFERENCES.md, section 1):
+    // the period-2 branch born at the period doubling 0.569723929385 is unstable all the way
+    // to the dead-point margin, which it reaches at 0.570407998744.
+    let out = crank(&[
+        "frc",
+        "--method",
+        "shooting",
+        "--switch",
+        "--omega-min",
+        "0.3",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let branches = v["branches"].as_array().unwrap();
+    let doubled: Vec<_> = branches.iter().filter(|b| b["cycle"] == 2).collect();
+    assert_eq!(doubled.len(), 1, "one period-2 branch");
+    let b = doubled[0];
+    assert_eq!(b["end_reason"], "dead_point");
+    let end = b["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["kind"] == "dead_point")
+        .expect("the dead-point margin")["omega"]
+        .as_f64()
+        .unwrap();
+    assert!((end - 0.570407998744).abs() < 1e-9, "margin at {end}");
+    assert!(b["peak"].is_null(), "no stable point on it");
+    // Switching is shooting's in Y, so far: HB refuses it, naming the key.
+    let hb = crank(&["frc", "--switch"]);
+    assert_fails_naming(&hb, &["switch", "shooting"]);
+}

@@ -52,7 +52,7 @@ fn period_doubling() -> ResponseEvent {
 fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting_code() {
     let pd = period_doubling();
     assert!(
-        (pd.omega - PD).abs() < 1e-8,
+        (pd.omega - PD).abs() < 1e-10,
         "period doubling at {} (reference {PD})",
         pd.omega
     );
@@ -115,7 +115,7 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
         .min_by(|a, b| (a - REVERSE_PD).abs().total_cmp(&(b - REVERSE_PD).abs()))
         .expect("the period-1 orbit's period doubling near the rejoin");
     assert!(
-        (located - REVERSE_PD).abs() < 1e-8,
+        (located - REVERSE_PD).abs() < 1e-10,
         "reverse period doubling at {located} (reference {REVERSE_PD})"
     );
     // Stable in between, as the reference finds (supercritical on both sides).
@@ -141,7 +141,7 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
     let p = problem.outputs(&x, omega).expect("outputs");
     let (a, b) = (p.y_max(), p.y_min());
     let mirror = (-b, -a); // the mirror orbit has y_max <-> -y_min
-    let close = |(u, v): (f64, f64)| (u - y_max).abs() < 1e-6 && (v - y_min).abs() < 1e-6;
+    let close = |(u, v): (f64, f64)| (u - y_max).abs() < 1e-8 && (v - y_min).abs() < 1e-8;
     eprintln!(
         "PD {:.12} (ref {PD}); switched to Omega {omega1:.9}; rejoins at {back:.12}, located \
          {located:.12} (ref {REVERSE_PD}); {} points, {} inside the bubble; y in [{b:.10}, \
@@ -164,4 +164,39 @@ fn a_doubled_cycle_outside_one_to_eight_is_refused_naming_the_option() {
     };
     let e = opts.validate().unwrap_err().to_string();
     assert!(e.contains("cycle") && e.contains("[1, 8]"), "{e}");
+}
+
+#[test]
+fn switching_where_there_is_no_period_doubling_is_refused_with_the_reason() {
+    use crank_inerter::shooting::switch::flip_vector;
+    use crank_inerter::shooting::{ShootingError, SwitchFailure};
+    // At rest the damped linearisation's multipliers are a complex pair inside the circle.
+    let model = duffing();
+    let opts = ShootingOptions::default();
+    let e = flip_vector(&model, &[0.0, 0.0], 1.0, &opts).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ShootingError::Switch {
+                reason: SwitchFailure::NoMultiplierAtMinusOne { .. },
+                ..
+            }
+        ),
+        "{e}"
+    );
+    // A state that is not the model's shooting state (q, dq/dtheta) is refused by its size.
+    let e = period_doubled_start(&model, 0.01, &opts, (&[0.0, 0.0, 0.0], 1.0), 1e-2).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ShootingError::Switch {
+                reason: SwitchFailure::StateSize {
+                    len: 3,
+                    expected: 2
+                },
+                ..
+            }
+        ),
+        "{e}"
+    );
 }

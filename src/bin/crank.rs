@@ -225,6 +225,10 @@ struct FrcArgs {
     /// response; needs --start, e.g. a sweep's q0:dq0), in [1, 8].
     #[arg(long, allow_negative_numbers = true)]
     cycle: Option<usize>,
+    /// Start the branch of twice the period at every period doubling, and at theirs (to
+    /// period 4), each traced until it comes back onto the orbit it doubled (shooting in y).
+    #[arg(long)]
+    switch: bool,
     /// Write frc.csv (every point) and frc_summary.json here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -391,6 +395,7 @@ impl FrcArgs {
             coordinate: self.coordinate.into(),
             turns: self.turns.unwrap_or(0),
             cycle: self.cycle.unwrap_or(1),
+            switch: self.switch,
             ..self.model.spec()?
         })
     }
@@ -494,7 +499,12 @@ fn frc_command(args: &FrcArgs, out: &Stdout) -> Result<()> {
     let mut text = String::new();
     for (i, b) in resp.branches.iter().enumerate() {
         text += &format!(
-            "branch {i}: {} points, {}, ends at {} ({})\n",
+            "branch {i}{}: {} points, {}, ends at {} ({})\n",
+            if b.cycle > 1 {
+                format!(" (period {})", b.cycle)
+            } else {
+                String::new()
+            },
             b.points.len(),
             b.harmonics
                 .map_or("shooting".to_owned(), |h| format!("H = {h}")),

@@ -182,6 +182,9 @@ pub enum EndReason<E: std::error::Error> {
     ParameterBound,
     /// The maximum number of points was reached.
     MaxPoints,
+    /// A branch point was passed with `stop_at_branch_point` set (the last point is the first
+    /// past it: branch points are bracketed, not located).
+    BranchPoint,
     /// A terminal monitor reached zero (the last point is the located zero).
     Terminal {
         /// Index of the monitor.
@@ -686,11 +689,13 @@ fn record_events<I: Clone, E: std::error::Error>(
     branch: &mut Branch<I, E>,
     found: Vec<Event<I>>,
     terminal: &[bool],
+    stop_at_branch_point: bool,
 ) -> Option<EndReason<E>> {
     for ev in found {
         let end = match ev.kind {
             EventKind::ParameterBound => Some(EndReason::ParameterBound),
             EventKind::Monitor(k) if terminal[k] => Some(EndReason::Terminal { monitor: k }),
+            EventKind::BranchPoint if stop_at_branch_point => Some(EndReason::BranchPoint),
             _ => None,
         };
         match end {
@@ -792,7 +797,7 @@ pub fn trace<P: Problem>(
             }
         };
         let found = tr.events(&last, &t, det_sign, &step, h, branch.points.len() - 1);
-        if let Some(end) = record_events(&mut branch, found, &terminal) {
+        if let Some(end) = record_events(&mut branch, found, &terminal, opts.stop_at_branch_point) {
             branch.end = end;
             return Ok(branch);
         }

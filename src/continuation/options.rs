@@ -34,6 +34,9 @@ pub struct ContinuationOptions {
     pub max_angle: f64,
     /// Tolerance on the parameter of a located event (default 1e-11).
     pub event_tol: f64,
+    /// End the branch at its first branch point (default false: go on through it). A branch
+    /// started at a period doubling ends so where it comes back onto the orbit it doubled.
+    pub stop_at_branch_point: bool,
 }
 
 impl Default for ContinuationOptions {
@@ -51,6 +54,7 @@ impl Default for ContinuationOptions {
             target_iterations: 6,
             max_angle: 0.15,
             event_tol: 1e-11,
+            stop_at_branch_point: false,
         }
     }
 }

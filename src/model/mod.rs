@@ -11,10 +11,10 @@
 //! let (x, h) = (0.3, 1e-6);
 //! let fd = (g.a(x + h) - g.a(x - h)) / (2.0 * h);
 //! assert!((g.b(x) - fd / 2.0).abs() < 1e-7);
-//! // The inerter force m(x) x'' + c(x) x'^2 with I_m = mu_in = 0.5.
+//! // The inerter's terms with I_m = mu_in = 0.5: m = I_m a and c = I_m b (eq 16).
 //! let inerter = CrankInerter::new(g, 0.5).unwrap();
 //! let t = inerter.terms(x);
-//! assert_eq!(inerter.force(x, 1.0, 2.0), t.inertance * 2.0 + t.velocity);
+//! assert!((t.inertance - 0.5 * g.a(x)).abs() < 1e-15 && (t.velocity - 0.5 * g.b(x)).abs() < 1e-15);
 //! ```
 
 pub mod backbone;

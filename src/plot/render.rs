@@ -566,6 +566,10 @@ fn resolve_legend(panel: &Panel, (w, h): (u32, u32)) -> (LegendPosition, bool) {
     if panel.legend != LegendPosition::Clear {
         return (panel.legend, false);
     }
+    // A heat map fills every corner: the legend goes upper right, over the map.
+    if panel.heat_map.is_some() {
+        return (LegendPosition::UpperRight, false);
+    }
     let labels: Vec<&String> = panel
         .series
         .iter()
@@ -574,9 +578,11 @@ fn resolve_legend(panel: &Panel, (w, h): (u32, u32)) -> (LegendPosition, bool) {
     let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
     let plot_w = f64::from(w.saturating_sub(96 + 28).max(100));
     let plot_h = f64::from(h.saturating_sub(40 + 64 + 28).max(100));
-    // Margin 12, swatch 30 and gap, about 10 px a character at the legend's size, border.
-    let box_w = (12.0 + 46.0 + 10.0 * chars as f64 + 12.0) / plot_w;
-    let box_h = (12.0 + f64::from(LEGEND_ROW) * labels.len() as f64 + 12.0) / plot_h;
+    // Margin 12, swatch 30 and gap, about 10 px a character at the legend's size, border; and
+    // the largest marker's half-size (9 px) with the line width around it.
+    let reach = 9.0 + f64::from(LINE_WIDTH);
+    let box_w = (12.0 + 46.0 + 10.0 * chars as f64 + 12.0 + reach) / plot_w;
+    let box_h = (12.0 + f64::from(LEGEND_ROW) * labels.len() as f64 + 12.0 + reach) / plot_h;
     let unit = |a: &super::figure::Axis, v: f64| {
         if a.log {
             (v.log10() - a.min.log10()) / (a.max.log10() - a.min.log10())
@@ -598,10 +604,17 @@ fn resolve_legend(panel: &Panel, (w, h): (u32, u32)) -> (LegendPosition, bool) {
     let covers = |(bx, by): ((f64, f64), (f64, f64))| {
         let inside = |(u, v): (f64, f64)| u >= bx.0 && u <= bx.1 && v >= by.0 && v <= by.1;
         let line_hits = panel.series.iter().any(|s| {
+            // The points drawn (finite, positive on a log axis), joined as they are drawn.
+            let shows = |p: &(f64, f64)| {
+                p.0.is_finite()
+                    && p.1.is_finite()
+                    && (!panel.x.log || p.0 > 0.0)
+                    && (!panel.y.log || p.1 > 0.0)
+            };
             let pts: Vec<(f64, f64)> = s
                 .points
                 .iter()
-                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .filter(|p| shows(p))
                 .map(|&p| to_unit(p))
                 .collect();
             pts.windows(2).any(|seg| {
@@ -831,7 +844,7 @@ mod tests {
         // A segment passing through the upper-left box between two far points is seen too.
         let p = panel_with(vec![
             vec![(0.0, 0.0), (1.0, 1.0)],
-            vec![(0.0, 0.9), (0.5, 0.9)],
+            vec![(-0.5, 0.9), (0.5, 0.9)],
         ]);
         assert_eq!(
             resolve_legend(&p, (900, 700)),

@@ -247,6 +247,14 @@ impl<'m> PhiShootingSolver<'m> {
             });
         }
         opts.validate()?;
+        if opts.cycle != 1 {
+            // The crank angle's response period is the `cycle` argument; one source only.
+            return Err(ShootingError::InvalidOption {
+                field: "options.cycle",
+                value: opts.cycle as f64,
+                allowed: "1 in the crank angle (give the cycle to PhiShootingSolver::new)",
+            });
+        }
         Ok(Self {
             model,
             turns,

@@ -23,6 +23,7 @@
 //! let req = FrcRequest { omega_min: 0.9, omega_max: 1.1, ..FrcRequest::default() };
 //! let resp = shooting(&model, &req, &ShootingOptions::default()).unwrap();
 //! let p = &resp.branches[0].points[0];
+//! assert_eq!(p.multipliers.len(), 2);
 //! let expected = (-2.0 * std::f64::consts::PI * 0.05 / p.omega).exp();
 //! for &(re, im) in &p.multipliers {
 //!     assert!((re.hypot(im) - expected).abs() < 1e-6);
@@ -98,15 +99,29 @@ pub enum ShootingError {
 /// Why branch switching at a period doubling failed.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SwitchFailure {
+    /// The state is not a shooting state (q, dq/dtheta) of the model.
+    #[error("the state has {len} entries, the model's shooting state {expected}")]
+    StateSize {
+        /// Entries given.
+        len: usize,
+        /// 2 N for N degrees of freedom.
+        expected: usize,
+    },
     /// The integration gave no end state, so no monodromy.
     #[error("no monodromy (the integration gave no end state)")]
     NoMonodromy,
-    /// M + I could not be factored even shifted: no multiplier near -1 to follow.
+    /// M + I, shifted by 1e-9, could not be factored: a multiplier sits exactly at the shift.
     #[error("M + I cannot be factored")]
     Singular,
-    /// Inverse iteration on M + I did not give a finite vector.
-    #[error("inverse iteration on M + I did not converge")]
+    /// Inverse iteration on M + I gave a vector that is not finite.
+    #[error("inverse iteration on M + I gave a vector that is not finite")]
     NoFlipVector,
+    /// The monodromy has no real multiplier at -1 here (not a period doubling).
+    #[error("no real multiplier at -1 here: |M v + v| = {defect:.1e} for the best vector")]
+    NoMultiplierAtMinusOne {
+        /// max |M v + v| of the inverse iteration's vector.
+        defect: f64,
+    },
     /// The bordered Newton solve for the first point of the doubled branch did not converge.
     #[error(
         "the bordered Newton solve for the period-{period} branch did not converge at ds = {ds}"
@@ -116,6 +131,14 @@ pub enum SwitchFailure {
         period: usize,
         /// The distance along the flip vector.
         ds: f64,
+    },
+    /// The solve converged onto the orbit being doubled, not onto the new branch.
+    #[error("the solve came back onto the period-{period} orbit (its residual {residual:.1e})")]
+    BackOnTheOrbit {
+        /// The period of the orbit being doubled.
+        period: usize,
+        /// Its period-P residual at the converged point.
+        residual: f64,
     },
 }
 
@@ -609,7 +632,7 @@ impl<'m, S: ForcedSystem + ?Sized> ShootingProblem<'m, S> {
                 message: format!("dense output has {} of {m} samples", ts.len()),
             });
         }
-        // The Dense output's last point (at 2 pi) is not used.
+        // The Dense output's last point (at the end of the response period) is not used.
         ts.truncate(m);
         zs.truncate(m);
         Ok((ts, zs))
@@ -624,7 +647,8 @@ impl<'m, S: ForcedSystem + ?Sized> ShootingProblem<'m, S> {
     /// stability.
     pub fn outputs(&self, x: &[f64], omega: f64) -> Result<ResponsePoint, ShootingError> {
         let n = x.len() / 2;
-        let m = self.opts.samples;
+        // The same sampling density per forcing period for any response period.
+        let m = self.opts.samples * self.opts.cycle;
         let (ts, zs) = self.samples(x, omega, m)?;
         let mut work = AccelerationWork::new(n);
         let (mut q, mut v, mut a) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
@@ -878,9 +902,26 @@ impl<S: ForcedSystem + ?Sized> BranchSolver for ShootingSolver<'_, S> {
             Start::Guess {
                 amplitude, sine, ..
             } => (x0[0], x0[n]) = (*amplitude, *sine),
-            Start::State { state, .. } => x0.copy_from_slice(&state[..2 * n]),
+            Start::State { state, .. } => {
+                if state.len() < 2 * n {
+                    return Err(ShootingError::Switch {
+                        omega: start.omega(),
+                        reason: SwitchFailure::StateSize {
+                            len: state.len(),
+                            expected: 2 * n,
+                        },
+                    });
+                }
+                x0.copy_from_slice(&state[..2 * n])
+            }
         }
         let b = continuation::trace(&mut problem, &x0, start.omega(), direction, &copts)?;
-        Ok(branch::convert(&b, None))
+        let mut out = branch::convert(&b, None);
+        // A response of P forcing periods: its multipliers are per P periods.
+        out.cycle = self.opts.cycle;
+        for e in &mut out.events {
+            e.frequency_ratio = e.frequency_ratio.map(|r| r / self.opts.cycle as f64);
+        }
+        Ok(out)
     }
 }

@@ -7,30 +7,68 @@
 //! changes sign after P periods and returns after 2P). One bordered Newton solve puts a point on
 //! the new branch a distance `ds` along v:
 //!   R_2P(x, Omega) = 0,   v . (x - x_pd) = ds,
-//! whose Jacobian [dR/dx, dR/dOmega; v^T, 0] is regular at a simple period doubling. From that
-//! point the doubled branch is an ordinary branch for continuation.
+//! whose Jacobian [dR/dx, dR/dOmega; v^T, 0] is singular at the period doubling itself (there
+//! [dR/dx, dR/dOmega] has two null directions, the old branch's tangent and (v, 0)) and regular
+//! on the new branch for ds != 0, its conditioning growing like 1/ds: ds of about 1e-2 of the
+//! state's size serves. A converged point is checked to be off the period-P orbit (a point of
+//! the old branch also meets the constraint). From that point the doubled branch is an ordinary
+//! branch for continuation.
 
 use faer::Mat;
 
-use super::{integrate_to, Layout, ShootingError, ShootingOptions, ShootingProblem, SwitchFailure};
+use super::{
+    integrate_to, Layout, ShootingError, ShootingOptions, ShootingProblem, ShootingSolver,
+    SwitchFailure,
+};
+use crate::branch::{BranchRequest, BranchSolver, Start};
 use crate::continuation::Problem;
 use crate::linalg::DenseLu;
 use crate::model::ForcedSystem;
+use crate::response::{EventKind, ResponseBranch, ResponseEvent};
 
-/// The unit eigenvector of the monodromy at the state `x` (period `opts.cycle`) for its
-/// multiplier nearest -1, by inverse iteration on M + I.
+/// How far from -1 the multiplier of the flip vector may be (a located period doubling has it
+/// within about 1e-9; a state far from one is refused).
+const FLIP_TOLERANCE: f64 = 1e-3;
+
+/// The state x and its period-`opts.cycle` monodromy, with the options checked.
+fn monodromy<S: ForcedSystem + ?Sized>(
+    model: &S,
+    x: &[f64],
+    omega: f64,
+    opts: &ShootingOptions,
+) -> Result<Mat<f64>, ShootingError> {
+    opts.validate()?;
+    let d = x.len();
+    if d != 2 * model.dofs() {
+        return Err(ShootingError::Switch {
+            omega,
+            reason: SwitchFailure::StateSize {
+                len: d,
+                expected: 2 * model.dofs(),
+            },
+        });
+    }
+    let (end, _, _) = integrate_to(model, x, omega, opts, None, opts.period())?;
+    let end = end.ok_or(ShootingError::Switch {
+        omega,
+        reason: SwitchFailure::NoMonodromy,
+    })?;
+    let l = Layout { n: d / 2 };
+    Ok(Mat::from_fn(d, d, |i, j| end[l.phi(i, j)]))
+}
+
+/// The unit eigenvector of the monodromy at the state `x` (period `opts.cycle`) for a real
+/// multiplier at -1, by inverse iteration on M + I until it settles; refused unless
+/// |M v + v| <= 1e-3 (no multiplier at -1 there).
 pub fn flip_vector<S: ForcedSystem + ?Sized>(
     model: &S,
     x: &[f64],
     omega: f64,
     opts: &ShootingOptions,
 ) -> Result<Vec<f64>, ShootingError> {
+    let mono = monodromy(model, x, omega, opts)?;
     let d = x.len();
-    let (end, _, _) = integrate_to(model, x, omega, opts, None, opts.period())?;
     let fail = |reason| ShootingError::Switch { omega, reason };
-    let end = end.ok_or(fail(SwitchFailure::NoMonodromy))?;
-    let l = Layout { n: d / 2 };
-    let mono = Mat::from_fn(d, d, |i, j| end[l.phi(i, j)]);
     let mut lu = DenseLu::new(d);
     // A shift just off -1 keeps M + I factorable when the period doubling is located exactly.
     let shift = 1.0 + 1e-9;
@@ -41,24 +79,48 @@ pub fn flip_vector<S: ForcedSystem + ?Sized>(
         }
     }
     if !lu.factor() {
+        // Only a multiplier at exactly -(1 + 1e-9) makes the shifted matrix singular.
         return Err(fail(SwitchFailure::Singular));
     }
     let mut v: Vec<f64> = (0..d).map(|i| 1.0 + 0.1 * i as f64).collect();
-    for _ in 0..4 {
+    let mut settled = false;
+    for _ in 0..50 {
+        let old = v.clone();
         lu.solve_in_place(&mut v);
         let norm = v.iter().map(|c| c * c).sum::<f64>().sqrt();
         if !(norm.is_finite() && norm > 0.0) {
             return Err(fail(SwitchFailure::NoFlipVector));
         }
         v.iter_mut().for_each(|c| *c /= norm);
+        let change = v
+            .iter()
+            .zip(&old)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        let flipped = v
+            .iter()
+            .zip(&old)
+            .map(|(p, q)| (p + q).abs())
+            .fold(0.0, f64::max);
+        if change.min(flipped) < 1e-13 {
+            settled = true;
+            break;
+        }
+    }
+    // |M v + v|: zero for the eigenvector of the multiplier -1.
+    let defect = (0..d)
+        .map(|i| ((0..d).map(|j| mono[(i, j)] * v[j]).sum::<f64>() + v[i]).abs())
+        .fold(0.0, f64::max);
+    if !settled || defect > FLIP_TOLERANCE {
+        return Err(fail(SwitchFailure::NoMultiplierAtMinusOne { defect }));
     }
     Ok(v)
 }
 
 /// A point (x, Omega) on the branch of period 2P that bifurcates at the period doubling
 /// (x_pd, omega_pd) of a branch of period P = `opts.cycle`, a distance `ds` along the flip
-/// vector; `margin` as in [`ShootingProblem::new`]. The options of the returned problem have
-/// `cycle` doubled.
+/// vector (about 1e-2 of the state's size); `margin` as in [`ShootingProblem::new`]. The
+/// options returned are `opts` with `cycle` doubled.
 pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
     model: &S,
     margin: f64,
@@ -72,15 +134,49 @@ pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
         ..opts.clone()
     };
     doubled.validate()?;
+    let fail = |reason| ShootingError::Switch {
+        omega: omega_pd,
+        reason,
+    };
+    let (x, omega) = bordered_newton(model, margin, &doubled, (x_pd, omega_pd), &v, ds)?.ok_or(
+        fail(SwitchFailure::NotConverged {
+            period: doubled.cycle,
+            ds,
+        }),
+    )?;
+    // A point of the old branch meets the constraint too: it must not be period-P.
+    let mut single = ShootingProblem::new(model, margin, opts.clone());
+    let mut r = vec![0.0; x.len()];
+    single.residual(&x, omega, &mut r)?;
+    let off = r.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+    if off < 1e-3 * ds.abs() {
+        return Err(fail(SwitchFailure::BackOnTheOrbit {
+            period: opts.cycle,
+            residual: off,
+        }));
+    }
+    Ok((x, omega, doubled))
+}
+
+/// Newton on [R_2P(x, Omega) = 0; v . (x - x_pd) = ds] from (x_pd + ds v, omega_pd); None if it
+/// does not converge within the continuation's iteration limit (at least 8).
+fn bordered_newton<S: ForcedSystem + ?Sized>(
+    model: &S,
+    margin: f64,
+    doubled: &ShootingOptions,
+    (x_pd, omega_pd): (&[f64], f64),
+    v: &[f64],
+    ds: f64,
+) -> Result<Option<(Vec<f64>, f64)>, ShootingError> {
     let mut problem = ShootingProblem::new(model, margin, doubled.clone());
     let d = x_pd.len();
-    let mut x: Vec<f64> = x_pd.iter().zip(&v).map(|(a, b)| a + ds * b).collect();
+    let mut x: Vec<f64> = x_pd.iter().zip(v).map(|(a, b)| a + ds * b).collect();
     let mut omega = omega_pd;
     let (mut r, mut jp) = (vec![0.0; d], vec![0.0; d]);
     let mut jx = Mat::zeros(d, d);
     let mut lu = DenseLu::new(d + 1);
     let tol = doubled.continuation.residual_tol;
-    for _ in 0..doubled.continuation.max_iterations.max(8) {
+    for _ in 0..=doubled.continuation.max_iterations.max(8) {
         problem.jacobian(&x, omega, &mut r, &mut jx, &mut jp)?;
         let along: f64 = v
             .iter()
@@ -91,7 +187,7 @@ pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
         rhs.push(ds - along);
         let size = rhs.iter().fold(0.0f64, |m, c| m.max(c.abs()));
         if size < tol {
-            return Ok((x, omega, doubled));
+            return Ok(Some((x, omega)));
         }
         let a = lu.matrix_mut();
         for i in 0..d {
@@ -103,7 +199,7 @@ pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
         }
         a[(d, d)] = 0.0;
         if !lu.factor() {
-            break;
+            return Ok(None);
         }
         lu.solve_in_place(&mut rhs);
         for (xi, dx) in x.iter_mut().zip(&rhs) {
@@ -111,11 +207,70 @@ pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
         }
         omega += rhs[d];
     }
-    Err(ShootingError::Switch {
-        omega: omega_pd,
-        reason: SwitchFailure::NotConverged {
-            period: 2 * opts.cycle,
-            ds,
-        },
-    })
+    Ok(None)
+}
+
+/// The branches that start at the located period doublings of `branches` (each of its own
+/// `cycle`), each traced away from its period doubling until it comes back onto the orbit it
+/// doubled (its first branch point), reaches the range's end or a limit, or fails; and theirs
+/// in turn, for `depth` doublings (a period of at most 8 forcing periods). A period doubling
+/// that cannot be switched is returned with its error and the period it was to double to,
+/// beside the branches found: nothing is dropped silently.
+pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
+    model: &S,
+    request: &BranchRequest,
+    opts: &ShootingOptions,
+    branches: &[ResponseBranch],
+    depth: usize,
+) -> (Vec<ResponseBranch>, Vec<(usize, ShootingError)>) {
+    let (mut found, mut failed) = (Vec::new(), Vec::new());
+    let mut parents: Vec<ResponseBranch> = branches.to_vec();
+    for _ in 0..depth {
+        let mut next = Vec::new();
+        for b in &parents {
+            for e in b.events.iter().filter(|e| doubles(e, b.cycle)) {
+                match doubled_branch(model, request, opts, b.cycle, e) {
+                    Ok(d) => next.push(d),
+                    Err(err) => failed.push((2 * b.cycle, err)),
+                }
+            }
+        }
+        found.extend(next.iter().cloned());
+        parents = next;
+    }
+    (found, failed)
+}
+
+/// True if the event is a located period doubling with a state, of a branch that can double.
+fn doubles(e: &ResponseEvent, cycle: usize) -> bool {
+    e.kind == EventKind::PeriodDoubling && e.located && !e.point.state.is_empty() && 2 * cycle <= 8
+}
+
+/// The doubled branch of one period doubling, traced away from it.
+fn doubled_branch<S: ForcedSystem + ?Sized>(
+    model: &S,
+    request: &BranchRequest,
+    opts: &ShootingOptions,
+    cycle: usize,
+    e: &ResponseEvent,
+) -> Result<ResponseBranch, ShootingError> {
+    let at = ShootingOptions {
+        cycle,
+        ..opts.clone()
+    };
+    let x = &e.point.state;
+    let size = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let ds = 1e-2 * size.max(1e-3);
+    let (x1, omega1, mut doubled) =
+        period_doubled_start(model, request.margin, &at, (x, e.omega), ds)?;
+    doubled.continuation.stop_at_branch_point = true;
+    let solver = ShootingSolver::new(model, doubled.clone())?;
+    let direction = if omega1 < e.omega { -1.0 } else { 1.0 };
+    let start = Start::State {
+        omega: omega1,
+        state: x1,
+    };
+    let mut branch = solver.branch(&start, direction, request)?;
+    branch.cycle = doubled.cycle;
+    Ok(branch)
 }

@@ -171,6 +171,10 @@ pub struct FrcSpec {
     pub max_step: f64,
     /// Extra starting points, e.g. `[{ omega = 0.7, amplitude = 1.0 }]` for an upper branch.
     pub starts: Vec<StartPoint>,
+    /// Start the branch of twice the period at every located period doubling, and at theirs
+    /// (to period 4), each traced until it comes back onto the orbit it doubled (default false;
+    /// shooting in Y only, so far).
+    pub switch: bool,
     /// A mechanical network instead of the isolator above: a system file's path (relative to
     /// the working directory) or an inline `[system]` table ([`crate::model::network`]). The
     /// isolator's own keys are then not used.
@@ -248,6 +252,7 @@ impl Default for FrcSpec {
             dead_point_margin: 0.01,
             max_step: 0.2,
             starts: Vec::new(),
+            switch: false,
             system: None,
             parameters: BTreeMap::new(),
             add: SystemAddition::default(),
@@ -368,6 +373,13 @@ impl FrcSpec {
         let d = Self::default();
         let refuse =
             |key: &str, value: String, why: &str| Err(StudyError::invalid(key, value, why));
+        if self.switch && (self.method != Method::Shooting || self.coordinate != Coordinate::Y) {
+            return refuse(
+                "switch",
+                "true".into(),
+                "only with method = \"shooting\" in coordinate = \"y\" (branch switching by HB and in the crank angle is not there yet)",
+            );
+        }
         if self.method == Method::Shooting {
             if let HarmonicsChoice::Fixed(h) = self.harmonics {
                 return refuse(
@@ -656,11 +668,43 @@ impl FrcSpec {
                     continuation: opts.continuation,
                     ..Default::default()
                 };
-                crate::periodic::shooting(model, req, &sopts)
-                    .map_err(|e| StudyError::solver(ctx, e))
+                let mut resp = crate::periodic::shooting(model, req, &sopts)
+                    .map_err(|e| StudyError::solver(ctx, e))?;
+                if self.switch {
+                    add_switched(model, req, &sopts, &mut resp);
+                }
+                Ok(resp)
             }
         }
     }
+}
+
+/// The branches started at the response's period doublings (to period 4), appended; a period
+/// doubling that could not be switched is kept as an empty branch that says why.
+fn add_switched<O: crate::model::ForcedSystem>(
+    model: &O,
+    req: &FrcRequest,
+    sopts: &crate::shooting::ShootingOptions,
+    resp: &mut FrequencyResponse,
+) {
+    use crate::response::{EndReason, ResponseBranch};
+    let (found, failed) = crate::shooting::switch::switch_period_doublings(
+        model,
+        &req.branch_request(),
+        sopts,
+        &resp.branches,
+        2,
+    );
+    resp.branches.extend(found);
+    resp.branches
+        .extend(failed.into_iter().map(|(cycle, e)| ResponseBranch {
+            end_reason: EndReason::Failure,
+            end_message: e.to_string(),
+            harmonics: None,
+            points: Vec::new(),
+            events: Vec::new(),
+            cycle,
+        }));
 }
 
 /// Adds `<dir>/<stem>.csv` (every point) and `<dir>/<stem>_summary.json` to a set.

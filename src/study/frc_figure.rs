@@ -14,14 +14,17 @@ use crate::sweep::{SweepEnd, SweepResult};
 /// The palette index of the grey reference lines (analytic curve, backbone).
 const REFERENCE: usize = 7;
 
-/// The study's figures by file stem: `{name}` (the paper's comparison) and, if the study has
-/// crank-angle curves or sweeps, `{name}_crank_angle`.
+/// The study's figures by file stem: `{name}` (the paper's comparison, if the study has curves
+/// in Y) and, if it has crank-angle curves or sweeps, `{name}_crank_angle`.
 pub fn figures(
     spec: &Fig15Spec,
     responses: &[FrequencyResponse],
     sweeps: &[SweepResult],
 ) -> Vec<(String, Figure)> {
-    let mut out = vec![(spec.name.clone(), paper_figure(spec, responses))];
+    let mut out = Vec::new();
+    if spec.curves.iter().any(|c| c.coordinate == Coordinate::Y) {
+        out.push((spec.name.clone(), paper_figure(spec, responses)));
+    }
     let beyond = spec.curves.iter().any(|c| c.coordinate == Coordinate::Phi) || !sweeps.is_empty();
     if beyond {
         out.push((

@@ -90,6 +90,7 @@ def frequency_response(
     dead_point_margin: float = 0.01,
     max_step: float = 0.2,
     starts: Sequence[Start] = [],
+    switch: bool = False,
     system: Union[PathLike, Mapping[str, Any], None] = None,
     parameters: Mapping[str, float] = {},
     add: Mapping[str, Any] = {"nodes": [], "elements": [], "outputs": []},

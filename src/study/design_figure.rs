@@ -3,7 +3,7 @@
 //! convergence from every start.
 
 use super::crank_check::CrankAngleCheck;
-use super::draw::runs;
+use super::draw::{marker_kind, runs};
 use crate::model::classic_transmissibility;
 use crate::model::isolator_outputs::TR_PEAK;
 use crate::optimise::{self, DesignProblem, Evaluation};
@@ -56,18 +56,13 @@ fn add_response(panel: &mut Panel, resp: &FrequencyResponse, hz: f64, colour: us
             panel.add_line(l.as_deref(), colour, style, run);
         }
     }
-    for b in &resp.branches {
-        for e in &b.events {
-            let kind = match e.kind {
-                EventKind::Fold => MarkerKind::Fold,
-                EventKind::PeriodDoubling => MarkerKind::PeriodDoubling,
-                EventKind::NeimarkSacker => MarkerKind::NeimarkSacker,
-                EventKind::DeadPoint => MarkerKind::DeadPoint,
-                _ => continue,
-            };
+    // The events that bound a stable part or end a branch.
+    let drawn = |k: EventKind| !matches!(k, EventKind::BranchPoint | EventKind::StabilityChange);
+    for e in resp.branches.iter().flat_map(|b| &b.events) {
+        if drawn(e.kind) {
             panel.markers.push(Marker {
                 at: (e.omega * hz, e.point.output(TR_PEAK)),
-                kind,
+                kind: marker_kind(e.kind),
                 colour,
             });
         }

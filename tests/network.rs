@@ -108,6 +108,19 @@ forces = [{ node = "a", amplitude = 0.1 }, { node = "b", amplitude = 0.05, phase
 "#;
 
 #[test]
+fn forces_that_all_vanish_are_refused_naming_the_key() {
+    let zero = TWO_DOF
+        .replace("amplitude = 0.1", "amplitude = 0.0")
+        .replace("amplitude = 0.05", "amplitude = 0.0");
+    let spec: SystemSpec = toml::from_str(&zero).expect("parses");
+    let e = spec.build().unwrap_err().to_string();
+    assert!(
+        e.contains("excitation.forces") && e.contains("non-zero"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_linear_two_dof_network_has_its_exact_complex_response() {
     let net = network(TWO_DOF);
     assert_eq!(net.dofs(), 2);

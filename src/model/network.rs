@@ -953,6 +953,20 @@ impl<'s> Builder<'s> {
                     net.force_cos[i] += a * ph.cos();
                     net.force_sin[i] -= a * ph.sin();
                 }
+                // The transmissibility is taken over the largest force: one must not vanish.
+                let largest = net
+                    .force_cos
+                    .iter()
+                    .zip(&net.force_sin)
+                    .map(|(c, s)| c.hypot(*s))
+                    .fold(0.0, f64::max);
+                if largest.is_nan() || largest <= 0.0 {
+                    return Err(bad(
+                        "excitation.forces",
+                        largest,
+                        "a non-zero amplitude on at least one node",
+                    ));
+                }
             }
             ExcitationSpec::Base {
                 amplitude,

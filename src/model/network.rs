@@ -954,12 +954,7 @@ impl<'s> Builder<'s> {
                     net.force_sin[i] -= a * ph.sin();
                 }
                 // The transmissibility is taken over the largest force: one must not vanish.
-                let largest = net
-                    .force_cos
-                    .iter()
-                    .zip(&net.force_sin)
-                    .map(|(c, s)| c.hypot(*s))
-                    .fold(0.0, f64::max);
+                let largest = net.largest_force();
                 if largest.is_nan() || largest <= 0.0 {
                     return Err(bad(
                         "excitation.forces",
@@ -1084,15 +1079,7 @@ impl<'s> Builder<'s> {
         node: Option<&str>,
     ) -> Result<(Signal, f64), ModelError> {
         match (net.base, node) {
-            (None, None) => {
-                let f = net
-                    .force_cos
-                    .iter()
-                    .zip(&net.force_sin)
-                    .map(|(c, s)| c.hypot(*s))
-                    .fold(0.0, f64::max);
-                Ok((net.ground_force(built), 1.0 / f))
-            }
+            (None, None) => Ok((net.ground_force(built), 1.0 / net.largest_force())),
             (Some((c, s)), Some(node)) => {
                 let i = self.moving_node(key, node)?;
                 Ok((net.absolute(i), 1.0 / c.hypot(s)))
@@ -1178,6 +1165,15 @@ fn couplings(nonlinear: &[Nonlinear], n: usize) -> Vec<(usize, usize)> {
 }
 
 impl Network {
+    /// The largest force amplitude on a node (0 under base motion).
+    fn largest_force(&self) -> f64 {
+        self.force_cos
+            .iter()
+            .zip(&self.force_sin)
+            .map(|(c, s)| c.hypot(*s))
+            .fold(0.0, f64::max)
+    }
+
     /// The names of the nodes.
     pub fn node_names(&self) -> &[String] {
         &self.node_names

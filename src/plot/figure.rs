@@ -134,6 +134,21 @@ pub enum LegendPosition {
     Clear,
 }
 
+/// The edges of equally spaced cells centred at `centres`: the heat map's `x_edges` or
+/// `y_edges` for a grid known by its cell centres. A single cell spans 5 % of its centre either
+/// side (0.5 at zero); no centres, no edges.
+pub fn cell_edges(centres: &[f64]) -> Vec<f64> {
+    let h = match centres {
+        [] => return Vec::new(),
+        [c] if *c == 0.0 => 0.5,
+        [c] => 0.05 * c.abs(),
+        [a, b, ..] => 0.5 * (b - a),
+    };
+    let mut e: Vec<f64> = centres.iter().map(|v| v - h).collect();
+    e.push(centres[centres.len() - 1] + h);
+    e
+}
+
 /// A gridded field drawn as colours, with a colour bar.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HeatMap {

@@ -871,6 +871,15 @@ mod tests {
     }
 
     #[test]
+    fn cell_edges_bound_every_centre_half_a_spacing_either_side() {
+        use crate::plot::cell_edges;
+        assert_eq!(cell_edges(&[1.0, 2.0, 3.0]), vec![0.5, 1.5, 2.5, 3.5]);
+        assert_eq!(cell_edges(&[2.0]), vec![1.9, 2.1]);
+        assert_eq!(cell_edges(&[0.0]), vec![-0.5, 0.5]);
+        assert!(cell_edges(&[]).is_empty());
+    }
+
+    #[test]
     fn tick_labels_are_compact() {
         assert_eq!(tick(0.1), "0.1");
         assert_eq!(tick(10.0), "10");

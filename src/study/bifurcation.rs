@@ -524,20 +524,14 @@ pub fn compute(s: &BifurcationSpec) -> Result<BifurcationMap, StudyError> {
 }
 
 fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
-    let edges = |c: &[f64]| -> Vec<f64> {
-        let h = 0.5 * (c[1] - c[0]);
-        let mut e: Vec<f64> = c.iter().map(|v| v - h).collect();
-        e.push(c[c.len() - 1] + h);
-        e
-    };
     let mut p = Panel::new(
         "stable periodic responses per cell: 1 = one, 2 = two coexist (jumps), 0 = none short of the stroke",
         Axis::linear("frequency ratio Omega", s.omega_range[0], s.omega_range[1]),
         Axis::linear(s.parameter.label(), s.range[0], s.range[1]),
     );
     p.heat_map = Some(HeatMap {
-        x_edges: edges(&m.omega),
-        y_edges: edges(&m.fe),
+        x_edges: crate::plot::cell_edges(&m.omega),
+        y_edges: crate::plot::cell_edges(&m.fe),
         values: m
             .counts
             .iter()

@@ -14,7 +14,9 @@ use super::output::{check_name, OutputSet};
 use super::{read_spec, StudyError};
 use crate::numeric::Num;
 use crate::optimise::{self, Design, DesignProblem};
-use crate::plot::{Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+use crate::plot::{
+    cell_edges, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
+};
 
 /// One axis of the grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -757,14 +759,6 @@ fn rows(a: &Array2<f64>) -> Vec<Vec<f64>> {
     a.rows().into_iter().map(|r| r.to_vec()).collect()
 }
 
-/// Edges of cells centred at `c` (equally spaced).
-fn edges(c: &Array1<f64>) -> Vec<f64> {
-    let h = 0.5 * (c[1] - c[0]);
-    let mut e: Vec<f64> = c.iter().map(|v| v - h).collect();
-    e.push(c[c.len() - 1] + h);
-    e
-}
-
 /// The map's summary: the best feasible cell against the optimum.
 fn summarise(fixed: &Design, optimum_tr: Option<f64>, cells: &[Cell]) -> SpaceSummary {
     let best = cells
@@ -796,7 +790,10 @@ fn map_figure(
 ) -> Figure {
     let (sx, ux) = unit(&spec.x.variable);
     let (sy, uy) = unit(&spec.y.variable);
-    let (xe, ye) = (edges(&grids.xs), edges(&grids.ys));
+    let (xe, ye) = (
+        cell_edges(&grids.xs.to_vec()),
+        cell_edges(&grids.ys.to_vec()),
+    );
     let mut panel = Panel::new(
         format!(
             "(a) peak TR over {} and {}, others fixed; lines: limit boundaries",

@@ -24,6 +24,7 @@
 // Index loops mirror the equations (harmonic k, sample i) and are kept as written.
 #![allow(clippy::needless_range_loop)]
 
+pub mod basins;
 pub mod branch;
 pub mod continuation;
 pub mod floquet;

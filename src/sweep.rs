@@ -1010,6 +1010,35 @@ pub fn settle<O: SweepModel>(
     Ok(settle_at(model, omega, &mut state, &o))
 }
 
+/// The samples (theta, state) of `cycle` forcing periods from z (q, dq/dtheta at phase 0) at
+/// frequency omega by classic RK4 with `steps_per_period` steps, theta running on over the
+/// cycle: the whole orbit of a settled motion, for measures a sweep point does not keep.
+pub fn record_cycle<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    z: &[f64],
+    cycle: usize,
+    steps_per_period: usize,
+) -> Result<Vec<(f64, Vec<f64>)>, SweepEnd> {
+    let integrator = Integrator::Rk4 {
+        steps_per_period: Some(steps_per_period),
+    };
+    let watch = Watch {
+        model,
+        margin: 0.0,
+        span: model.blow_up(),
+    };
+    let mut out = Vec::with_capacity(cycle * steps_per_period);
+    let mut zc = z.to_vec();
+    for k in 0..cycle {
+        let (next, t, _) = rk4_period(model, omega, &zc, steps_per_period, &watch, true)
+            .map_err(|e| e.ended(omega, integrator))?;
+        out.extend(t.into_iter().map(|(th, s)| (th + TAU * k as f64, s)));
+        zc = next;
+    }
+    Ok(out)
+}
+
 /// The state one forcing period after z (q, dq/dtheta at phase 0) at frequency omega, with the
 /// integrator and limits of `opts` (its range is not used): one step of the Poincare map, for
 /// following quasi-periodic or subharmonic motions period by period.

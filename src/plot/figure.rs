@@ -149,6 +149,19 @@ pub fn cell_edges(centres: &[f64]) -> Vec<f64> {
     e
 }
 
+/// A filled rectangle in data coordinates (a bar or one layer of a stacked bar).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Bar {
+    /// Legend text; `None` keeps the bar out of the legend (label one bar of each colour).
+    pub label: Option<String>,
+    /// Index into the house palette.
+    pub colour: usize,
+    /// Its extent along x (from, to).
+    pub x: (f64, f64),
+    /// Its extent along y (from, to).
+    pub y: (f64, f64),
+}
+
 /// A gridded field drawn as colours, with a colour bar.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HeatMap {
@@ -173,6 +186,9 @@ pub struct Panel {
     pub y: Axis,
     /// Lines, drawn in order.
     pub series: Vec<Series>,
+    /// Filled bars, drawn under the lines.
+    #[serde(default)]
+    pub bars: Vec<Bar>,
     /// Event markers.
     pub markers: Vec<Marker>,
     /// Arrows.
@@ -191,6 +207,7 @@ impl Panel {
             x,
             y,
             series: Vec::new(),
+            bars: Vec::new(),
             markers: Vec::new(),
             arrows: Vec::new(),
             heat_map: None,

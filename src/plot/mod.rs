@@ -16,7 +16,7 @@ pub mod figure;
 pub mod render;
 
 pub use figure::{
-    cell_edges, Arrow, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
-    Series,
+    cell_edges, Arrow, Axis, Bar, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind,
+    Panel, Series,
 };
 pub use render::{render, PlotError, Rendered, PALETTE};

@@ -125,6 +125,10 @@ fn printable(figure: &Figure) -> Figure {
             .iter_mut()
             .filter_map(|s| s.label.as_mut())
             .for_each(clean);
+        p.bars
+            .iter_mut()
+            .filter_map(|b| b.label.as_mut())
+            .for_each(clean);
         if let Some(h) = p.heat_map.as_mut() {
             clean(&mut h.label);
         }
@@ -289,7 +293,8 @@ fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) 
         scale.y(y.min),
         scale.y(y.max),
     );
-    let labelled = draw_series(&mut chart, panel, scale, bounds)?;
+    let bars_labelled = draw_bars(&mut chart, panel, scale)?;
+    let labelled = draw_series(&mut chart, panel, scale, bounds)? || bars_labelled;
     draw_markers(&mut chart, panel, scale)?;
     draw_arrows(&chart, panel, scale)?;
     if labelled {
@@ -369,6 +374,34 @@ fn draw_heat_map<DB: DrawingBackend>(
         }
     }
     Ok(())
+}
+
+/// Every bar, clipped to the axes, with its legend entry (a filled swatch); true if any bar has
+/// a label.
+fn draw_bars<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    panel: &Panel,
+    scale: Scale,
+) -> Result<bool, DrawingAreaErrorKind<DB::ErrorType>> {
+    let (x, y) = (&panel.x, &panel.y);
+    let clamp = |v: f64, a: &super::figure::Axis| v.clamp(a.min, a.max);
+    let mut labelled = false;
+    for b in &panel.bars {
+        let from = (clamp(b.x.0, x), clamp(b.y.0, y));
+        let to = (clamp(b.x.1, x), clamp(b.y.1, y));
+        if !(scale.shows(from) && scale.shows(to)) || from.0 == to.0 || from.1 == to.1 {
+            continue;
+        }
+        let fill = colour(b.colour).filled();
+        let rect = Rectangle::new([scale.point(from), scale.point(to)], fill);
+        let anno = chart.draw_series(std::iter::once(rect))?;
+        if let Some(label) = &b.label {
+            labelled = true;
+            anno.label(label)
+                .legend(move |(px, py)| Rectangle::new([(px, py - 8), (px + 30, py + 8)], fill));
+        }
+    }
+    Ok(labelled)
 }
 
 /// Every line, clipped to the axes, with its legend entry; true if any line has a label.
@@ -537,7 +570,8 @@ fn with_legend_headroom(
     legend: LegendPosition,
     area_height: u32,
 ) -> super::figure::Axis {
-    let rows = panel.series.iter().filter(|s| s.label.is_some()).count() as u32;
+    let rows = (panel.series.iter().filter(|s| s.label.is_some()).count()
+        + panel.bars.iter().filter(|b| b.label.is_some()).count()) as u32;
     let upper = matches!(
         legend,
         LegendPosition::UpperLeft | LegendPosition::UpperRight
@@ -566,8 +600,9 @@ fn resolve_legend(panel: &Panel, (w, h): (u32, u32)) -> (LegendPosition, bool) {
     if panel.legend != LegendPosition::Clear {
         return (panel.legend, false);
     }
-    // A heat map fills every corner: the legend goes upper right, over the map.
-    if panel.heat_map.is_some() {
+    // A heat map fills every corner: the legend goes upper right, over the map; bars are not
+    // tested, so a panel with bars takes the upper right with headroom above them.
+    if panel.heat_map.is_some() || !panel.bars.is_empty() {
         return (LegendPosition::UpperRight, false);
     }
     let labels: Vec<&String> = panel

@@ -42,6 +42,9 @@ pub struct DesignSpec {
     /// Optimiser options.
     #[serde(default)]
     pub optimiser: OptimiseOptions,
+    /// The Monte Carlo rig test of the optimum (the `[rig]` table; defaults if absent).
+    #[serde(default)]
+    pub rig: super::rig::RigSpec,
 }
 
 fn default_name() -> String {
@@ -95,6 +98,8 @@ impl DesignSpec {
                 ),
             ));
         }
+        let band = (self.isolator.band_hz[0], self.isolator.band_hz[1]);
+        self.rig.validate(band)?;
         problem
             .check_design(&self.baseline)
             .map_err(|source| StudyError::model("the baseline design (`baseline`)", source))?;
@@ -306,6 +311,8 @@ pub struct Summary {
     /// The optimum in the crank angle over the same range: sweeps that go over the dead points
     /// and the census of the steady motions (what the Y evaluation cannot see).
     pub crank_angle_check: super::crank_check::CrankAngleCheck,
+    /// The Monte Carlo rig test of the optimum: every attractor reached from random states.
+    pub rig_test: super::rig::RigTest,
     /// Every start.
     pub starts: Vec<StartReport>,
     /// Index of the start that won.
@@ -619,6 +626,29 @@ pub fn crank_angle_check(
     super::crank_check::check(&model, (lo, hi), (hi - lo) / 300.0, band, hz)
 }
 
+/// The rig test of the design against its limits and its reported peak TR.
+pub fn rig_test(
+    problem: &DesignProblem,
+    e: &Evaluation,
+    spec: &super::rig::RigSpec,
+) -> Result<super::rig::RigTest, StudyError> {
+    let model = problem
+        .nondim(&e.design)
+        .and_then(|m| crate::model::CrankAngleIsolator::new(&m))
+        .map_err(|er| solver("rig test", er))?;
+    let (iso, lim) = (&problem.isolator, &problem.limits);
+    let limits = super::rig::RigLimits {
+        r: e.design.r,
+        k: iso.k,
+        f0_hz: iso.omega0() / std::f64::consts::TAU,
+        stroke_max: lim.stroke_max,
+        dead_point_margin: lim.dead_point_margin,
+        force_max: lim.force_max,
+        peak_tr: e.peak_tr,
+    };
+    super::rig::rig_test(&model, limits, spec, (iso.band_hz[0], iso.band_hz[1]))
+}
+
 /// One row of the optimum's history CSV.
 #[derive(Debug, Clone, Serialize)]
 struct HistoryRow {
@@ -707,6 +737,7 @@ pub fn run_design(
     let check = shooting_check(&problem, optimum)?;
     let sweeps = sweep_check(&problem, optimum)?;
     let crank_check = crank_angle_check(&problem, optimum, &sweeps)?;
+    let rig = rig_test(&problem, optimum, &spec.rig)?;
     let opt_report = report(&problem, optimum);
     let summary = Summary {
         units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
@@ -734,6 +765,7 @@ pub fn run_design(
         shooting_check: check,
         sweep_check: sweeps,
         crank_angle_check: crank_check,
+        rig_test: rig,
         starts: start_reports(&problem, &opt),
         best_start: opt.best_start,
         seconds: t0.elapsed().as_secs_f64(),
@@ -750,6 +782,10 @@ pub fn run_design(
             classic_mu,
             &summary.crank_angle_check,
         ),
+    )?;
+    set.figure(
+        &format!("{}_basins", spec.name),
+        &super::design_figure::basins_figure(&summary.rig_test),
     )?;
     set.figure(
         &format!("{}_convergence", spec.name),

@@ -4,10 +4,11 @@
 
 use super::crank_check::CrankAngleCheck;
 use super::draw::{marker_kind, runs};
+use super::rig::{RigAttractor, RigTest};
 use crate::model::classic_transmissibility;
 use crate::model::isolator_outputs::TR_PEAK;
 use crate::optimise::{self, DesignProblem, Evaluation};
-use crate::plot::{Axis, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
+use crate::plot::{Axis, Bar, Figure, LegendPosition, LineStyle, Marker, MarkerKind, Panel};
 use crate::response::{CrankMotion, EventKind, FrequencyResponse};
 
 /// One colour per family in the response figure (palette indices).
@@ -22,8 +23,10 @@ mod colour {
     pub const TURNING: usize = 3;
     /// The optimum's motions over a dead point (census).
     pub const OVER_DEAD_POINT: usize = 4;
-    /// No inerter.
+    /// No inerter; in the basins figure, states that did not settle.
     pub const NONE: usize = 7;
+    /// The optimum's swinging motions of two or more periods (rig test).
+    pub const SUBHARMONIC: usize = 5;
 }
 
 /// (frequency in Hz, TR, stable) along each branch of a response.
@@ -270,5 +273,118 @@ pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
         panels: vec![tr, viol],
         grid: (1, 2),
         size: (1400, 600),
+    }
+}
+
+/// The rig test's kinds of attractor, each one colour: (colour, legend text).
+fn rig_kind(a: &RigAttractor) -> (usize, &'static str) {
+    match (a.motion, a.period) {
+        (Some(CrankMotion::Swinging), 1) => (colour::OPTIMUM, "swinging, period 1"),
+        (Some(CrankMotion::Swinging), _) => (colour::SUBHARMONIC, "swinging, period 2 or more"),
+        (Some(CrankMotion::OverDeadPoint), _) => (colour::OVER_DEAD_POINT, "over a dead point"),
+        _ => (colour::TURNING, "turning"),
+    }
+}
+
+/// The rig test: (a) the basin share of each kind of attractor at each frequency tested, as
+/// stacked bars (states that did not settle in grey on top); (b) the TR of every attractor
+/// found against the peak TR the design reports.
+pub fn basins_figure(rig: &RigTest) -> Figure {
+    let hz: Vec<f64> = rig.points.iter().map(|p| p.hz).collect();
+    let (lo, hi) = hz
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &f| (a.min(f), b.max(f)));
+    // Bars 0.7 of the closest spacing wide (on the log axis).
+    let mut sorted = hz.clone();
+    sorted.sort_by(f64::total_cmp);
+    let closest = sorted
+        .windows(2)
+        .map(|w| w[1] / w[0])
+        .filter(|r| *r > 1.0)
+        .fold(f64::INFINITY, f64::min);
+    let half = if closest.is_finite() {
+        closest.powf(0.35)
+    } else {
+        1.05
+    };
+    let x_axis = || Axis::log("forcing frequency [Hz]", lo / half, hi * half);
+    let mut shares = Panel::new(
+        "(a) basin shares of the attractors",
+        x_axis(),
+        Axis::linear("share of the initial states", 0.0, 1.0),
+    );
+    let mut labelled: Vec<usize> = Vec::new();
+    let mut label_once = |c: usize, text: &str| {
+        (!labelled.contains(&c)).then(|| {
+            labelled.push(c);
+            text.to_owned()
+        })
+    };
+    for p in &rig.points {
+        let x = (p.hz / half, p.hz * half);
+        let mut y0 = 0.0;
+        let mut stack = |c: usize, text: &str, share: f64, bars: &mut Vec<Bar>| {
+            if share > 0.0 {
+                bars.push(Bar {
+                    label: label_once(c, text),
+                    colour: c,
+                    x,
+                    y: (y0, y0 + share),
+                });
+                y0 += share;
+            }
+        };
+        for a in &p.attractors {
+            let (c, text) = rig_kind(a);
+            stack(c, text, a.share, &mut shares.bars);
+        }
+        let n: usize = p.attractors.iter().map(|a| a.count).sum::<usize>() + p.unsettled + p.failed;
+        let rest = (p.unsettled + p.failed) as f64 / n.max(1) as f64;
+        stack(colour::NONE, "not settled", rest, &mut shares.bars);
+    }
+    shares.legend = LegendPosition::UpperRight;
+    let mut trs = Panel::new(
+        "(b) TR of every attractor found",
+        x_axis(),
+        Axis::fit(
+            "TR",
+            rig.points
+                .iter()
+                .flat_map(|p| p.attractors.iter().map(|a| a.tr))
+                .chain([0.0, rig.limits.peak_tr]),
+        ),
+    );
+    for p in &rig.points {
+        for a in &p.attractors {
+            trs.markers.push(Marker {
+                at: (p.hz, a.tr),
+                kind: if a.breaks.is_empty() {
+                    MarkerKind::Point
+                } else {
+                    MarkerKind::DeadPoint
+                },
+                colour: rig_kind(a).0,
+            });
+        }
+    }
+    trs.add_line(
+        Some("peak TR reported (square: breaks a limit)"),
+        colour::NONE,
+        LineStyle::Dotted,
+        vec![
+            (lo / half, rig.limits.peak_tr),
+            (hi * half, rig.limits.peak_tr),
+        ],
+    );
+    trs.legend = LegendPosition::Clear;
+    Figure {
+        title: format!(
+            "Rig test: {} random initial states at each of {} frequencies",
+            rig.spec.states,
+            rig.points.len()
+        ),
+        panels: vec![shares, trs],
+        grid: (1, 2),
+        size: (1600, 700),
     }
 }

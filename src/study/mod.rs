@@ -23,6 +23,7 @@ pub mod loops;
 pub mod methods;
 pub mod output;
 pub mod peers;
+pub mod rig;
 pub mod sweep;
 pub mod systems;
 pub mod table;

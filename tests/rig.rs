@@ -1,0 +1,161 @@
+//! The Monte Carlo rig test against independent truth: the attractors it reaches by time
+//! integration in the crank angle are the stable harmonic-balance solutions in Y at the same
+//! frequency, a turning motion and its mirror image have the same TR, and the same seed gives
+//! the same census on any number of threads.
+
+use crank_inerter::basins::{census, BasinOptions};
+use crank_inerter::model::isolator_outputs::TR_PEAK;
+use crank_inerter::model::{CrankAngleIsolator, NondimIsolator};
+use crank_inerter::prelude::*;
+use crank_inerter::response::CrankMotion;
+use crank_inerter::study::rig::{cycle_measures, rig_test, RigLimits, RigSpec, RigTest};
+
+/// Fig. 15's crank isolator (mu_in 0.5, xi 0.02, L = X_B0 = 10, F_e 0.05).
+fn fig15() -> NondimIsolator {
+    NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap()
+}
+
+/// Unit scale (f0 = 1 Hz, so Hz read as Omega) and limits nothing breaks.
+fn unit_limits() -> RigLimits {
+    RigLimits {
+        r: 1.0,
+        k: 1.0,
+        f0_hz: 1.0,
+        stroke_max: 1e9,
+        dead_point_margin: 0.0,
+        force_max: 1e9,
+        peak_tr: 1e9,
+    }
+}
+
+fn run(frequencies: Vec<f64>, states: usize, speed_max: f64) -> RigTest {
+    let model = CrankAngleIsolator::new(&fig15()).unwrap();
+    let spec = RigSpec {
+        frequencies_hz: frequencies,
+        states,
+        speed_max,
+        ..RigSpec::default()
+    };
+    rig_test(&model, unit_limits(), &spec, (0.2, 20.0)).unwrap()
+}
+
+/// The stable HB points (TR, max |y|) at exactly omega: the ends of the responses traced over
+/// [0.2, omega] and [omega, 3].
+fn hb_stable_at(omega: f64) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    for (lo, hi) in [(0.2, omega), (omega, 3.0)] {
+        let req = FrcRequest {
+            omega_min: lo,
+            omega_max: hi,
+            ..FrcRequest::default()
+        };
+        let r = harmonic_balance(&fig15(), &req, &HbOptions::default()).unwrap();
+        for p in r.branches.iter().flat_map(|b| &b.points) {
+            let at = (p.omega - omega).abs() < 1e-12;
+            let known = |v: f64| out.iter().any(|o: &(f64, f64)| (o.0 - v).abs() < 1e-6 * v);
+            if at && p.stable && !known(p.output(TR_PEAK)) {
+                out.push((p.output(TR_PEAK), p.y_max().abs().max(p.y_min().abs())));
+            }
+        }
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
+#[test]
+fn the_swinging_attractors_reached_are_the_stable_hb_solutions_at_the_same_frequency() {
+    // Omega 0.65 lies between the period doubling at 0.5697 and the fold at 0.7585: a small
+    // and a large stable swing coexist.
+    let rig = run(vec![0.65], 32, 1.0);
+    let p = &rig.points[0];
+    assert_eq!((p.unsettled, p.failed), (0, 0));
+    let swings: Vec<_> = p
+        .attractors
+        .iter()
+        .filter(|a| a.motion == Some(CrankMotion::Swinging) && a.period == 1)
+        .collect();
+    let hb = hb_stable_at(0.65);
+    assert_eq!(hb.len(), 2, "HB: {hb:?}");
+    assert_eq!(swings.len(), 2, "rig: {:?}", p.attractors);
+    for (a, (tr, stroke)) in swings.iter().zip(&hb) {
+        assert!((a.tr - tr).abs() < 1e-6 * tr, "TR {} vs HB {tr}", a.tr);
+        assert!(
+            (a.stroke - stroke).abs() < 1e-6 * stroke,
+            "stroke {} vs HB {stroke}",
+            a.stroke
+        );
+        // Swinging inside the dead points Y = -1 and 1 (L = X_B0): the clearance is what the
+        // stroke leaves on the nearer side.
+        assert!(a.clearance > 0.0 && a.clearance < 1.0 - a.stroke + 1e-9);
+    }
+    let counted: usize = p.attractors.iter().map(|a| a.count).sum();
+    assert_eq!(counted, 32);
+    assert!(rig.passed);
+}
+
+#[test]
+fn a_turning_motion_and_its_mirror_image_transmit_the_same_force() {
+    // Y(phi) is even, so phi -> -phi maps a turning motion onto one turning the other way:
+    // settled from the mirrored state, the census finds it, with the same TR.
+    let rig = run(vec![0.75], 32, 6.0);
+    let turning = rig.points[0]
+        .attractors
+        .iter()
+        .find(|a| a.motion == Some(CrankMotion::Turning))
+        .expect("a turning motion at Omega 0.75 from spinning starts");
+    let model = CrankAngleIsolator::new(&fig15()).unwrap();
+    let mirrored = vec![-turning.state[0], -turning.state[1]];
+    let c = census(&model, 0.75, &[mirrored], &BasinOptions::default()).unwrap();
+    let m = &c.basins[0].point;
+    assert_eq!(m.motion, Some(CrankMotion::Turning));
+    assert_eq!(m.turns, -turning.turns);
+    let (_, _, _, tr) = cycle_measures(&model, 0.75, &m.state(), 1).unwrap();
+    assert!(
+        (tr - turning.tr).abs() < 1e-8 * tr,
+        "{tr} vs {}",
+        turning.tr
+    );
+    // A turning crank passes both dead points: its stroke is the whole crank, its clearance 0.
+    assert!(turning.clearance == 0.0 && (turning.stroke - 1.0).abs() < 1e-6);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_census_and_another_seed_other_states() {
+    let a = run(vec![0.75, 1.2], 12, 1.0);
+    let b = run(vec![0.75, 1.2], 12, 1.0);
+    assert_eq!(a, b);
+    let model = CrankAngleIsolator::new(&fig15()).unwrap();
+    let spec = RigSpec {
+        frequencies_hz: vec![0.75],
+        states: 12,
+        speed_max: 1.0,
+        seed: 2,
+        ..RigSpec::default()
+    };
+    let c = rig_test(&model, unit_limits(), &spec, (0.2, 20.0)).unwrap();
+    assert_ne!(c.points[0].attractors, a.points[0].attractors);
+}
+
+#[test]
+fn an_attractor_above_the_reported_peak_fails_the_rig_test_and_says_which_limit() {
+    let model = CrankAngleIsolator::new(&fig15()).unwrap();
+    let limits = RigLimits {
+        peak_tr: 5.0,
+        stroke_max: 0.9,
+        ..unit_limits()
+    };
+    let spec = RigSpec {
+        frequencies_hz: vec![0.65],
+        states: 16,
+        speed_max: 1.0,
+        ..RigSpec::default()
+    };
+    let rig = rig_test(&model, limits, &spec, (0.2, 20.0)).unwrap();
+    use crank_inerter::study::rig::RigLimit;
+    let big = rig.points[0].attractors.last().unwrap();
+    assert!(big.tr > 10.0);
+    assert_eq!(big.breaks, vec![RigLimit::Stroke, RigLimit::PeakTr]);
+    assert!(rig.points[0].attractors[0].breaks.is_empty());
+    assert_eq!(rig.breaking, 1);
+    assert!(!rig.passed);
+}

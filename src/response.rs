@@ -353,7 +353,12 @@ impl ResponseBranch {
             } else {
                 pts[j].omega
             };
-            ranges.push((a.min(c), a.max(c)));
+            // A run is monotonic in Omega between its events; the extent of its points keeps
+            // it whole if it is not.
+            let run = pts[i..=j].iter().map(|p| p.omega);
+            let lo = run.clone().fold(a.min(c), f64::min);
+            let hi = run.fold(a.max(c), f64::max);
+            ranges.push((lo, hi));
             i = j + 1;
         }
         ranges

@@ -321,8 +321,8 @@ fn sweep_json_has_points_and_jumps() {
     }
 }
 
-/// studies/design.toml with a short optimiser run: from near the optimum and one space-filling
-/// start, two iterations each.
+/// studies/design.toml with a short optimiser run (from near the optimum, two iterations) and a
+/// small rig test.
 fn short_design_spec(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string("studies/design.toml").unwrap();
     // Everything from the [optimiser] table on is replaced (it is the file's last table).
@@ -330,8 +330,9 @@ fn short_design_spec(dir: &Path) -> PathBuf {
         .split("[optimiser]")
         .next()
         .expect("studies/design.toml has an [optimiser] table");
+    // A small rig test: four frequencies, eight states each.
     let text = format!(
-        "{head}[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
+        "{head}[rig]\ncount = 4\nstates = 8\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
          initial = [{{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }}]\n"
     );
     let path = dir.join("design.toml");
@@ -381,9 +382,29 @@ fn optimise_writes_the_documented_summary() {
         .all(|p| !p["attractors"].as_array().unwrap().is_empty()));
     // The classic inerter of the prototype's inertance (mu_in = 0.5): 1 / (2 xi sqrt(1.5)).
     assert!((s["classic_peak_tr"].as_f64().unwrap() - 20.4477).abs() < 1e-3);
+    // The rig test: four frequencies of eight states, every state accounted for; the families
+    // start with the period-one swing; the verdict over all of them.
+    let rig = s["rig_test"]["points"].as_array().unwrap();
+    assert_eq!(rig.len(), 4);
+    for p in rig {
+        let counted: u64 = p["attractors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["count"].as_u64().unwrap())
+            .sum::<u64>()
+            + p["unsettled"].as_u64().unwrap()
+            + p["failed"].as_u64().unwrap();
+        assert_eq!(counted, 8);
+    }
+    assert_eq!(s["families"][0]["motion"], "swinging");
+    assert_eq!(s["families"][0]["period"], 1);
+    assert!(s["all_motions"]["broken"].is_array() && s["rig_unlisted"].is_array());
     for f in [
         "design_frc.png",
         "design_frc.svg",
+        "design_basins.png",
+        "design_basins.svg",
         "design_convergence.png",
         "design_history.csv",
     ] {
@@ -411,6 +432,17 @@ fn optimise_rejects_bad_specs_naming_the_field() {
         (
             good.replace("rod_crank_ratio_min = 3.0", "rod_crank_ratio_min = 40.0"),
             vec!["rod_crank_ratio"],
+        ),
+        (
+            good.replace("[optimiser]", "[rig]\nstates = 0\n\n[optimiser]"),
+            vec!["rig.states", "1 to 100000"],
+        ),
+        (
+            good.replace(
+                "[optimiser]",
+                "[rig]\nfrequencies_hz = [1e9]\n\n[optimiser]",
+            ),
+            vec!["rig.frequencies_hz[0]", "2000"],
         ),
     ];
     for (i, (text, words)) in cases.iter().enumerate() {

@@ -453,6 +453,135 @@ pub fn active_limits(problem: &DesignProblem, e: &Evaluation, tol: f64) -> Vec<S
     out
 }
 
+/// The SQP's state between iterations.
+struct Iterate<'p> {
+    problem: &'p DesignProblem,
+    eval_opts: &'p EvalOptions,
+    current: Evaluation,
+    hessian: Hessian,
+    rho: f64,
+    phi: f64,
+    radius: f64,
+    evaluations: usize,
+    history: Vec<Iteration>,
+}
+
+/// What one iteration did: it went on (the step accepted or not), or the run stops converged
+/// or not, and why.
+enum Outcome {
+    Continue,
+    Stop { converged: bool, message: String },
+}
+
+impl Iterate<'_> {
+    /// Records iteration `it` in the history.
+    fn record(&mut self, it: usize, accepted: bool) {
+        self.history.push(Iteration::at(
+            it,
+            &self.current,
+            self.phi,
+            self.radius,
+            accepted,
+            self.evaluations,
+        ));
+    }
+
+    /// One trust-region SQP iteration.
+    fn step(&mut self, it: usize, opts: &SqpOptions) -> Outcome {
+        let (problem, backoff) = (self.problem, opts.backoff);
+        let b = self.hessian.b;
+        let Some(step) = solve_qp(problem, &self.current, &b, self.radius, self.rho, backoff)
+        else {
+            self.radius *= 0.25;
+            return match self.radius < opts.min_radius {
+                true => stop(false, "the QP subproblem could not be solved".into()),
+                false => Outcome::Continue,
+            };
+        };
+        let (rho, step) = raise_penalty(
+            problem,
+            &self.current,
+            &b,
+            self.radius,
+            self.rho,
+            backoff,
+            step,
+        );
+        if rho != self.rho {
+            self.rho = rho;
+            self.phi = merit(problem, &self.current, rho, backoff);
+        }
+        let predicted = self.phi - step.model;
+        if predicted < 0.0 {
+            // The model rises from d = 0, which an exact QP solution cannot: the solve was
+            // inaccurate. A failed step, not convergence.
+            self.radius *= 0.25;
+            self.record(it, false);
+            return self.radius_floor(opts, || {
+                format!(
+                    "the QP model predicts no decrease ({predicted:.2e}) down to a trust region of {:.1e}",
+                    opts.min_radius
+                )
+            });
+        }
+        if predicted < opts.tolerance * self.current.peak_tr.abs().max(1.0) {
+            return stop(
+                true,
+                format!("predicted decrease {predicted:.2e} below tolerance"),
+            );
+        }
+        let accepted = self.try_step(&step, predicted, backoff);
+        self.record(it, accepted);
+        self.radius_floor(opts, || {
+            format!("trust region below {:.1e}", opts.min_radius)
+        })
+    }
+
+    /// Evaluates the step and accepts it if the merit falls by at least a tenth of the
+    /// prediction; grows or shrinks the trust region.
+    fn try_step(&mut self, step: &QpStep, predicted: f64, backoff: f64) -> bool {
+        let problem = self.problem;
+        let trial_z: [f64; 5] =
+            std::array::from_fn(|k| (self.current.z[k] + step.d[k]).clamp(0.0, 1.0));
+        self.evaluations += 1;
+        let trial = evaluate(problem, &trial_z, self.eval_opts).ok();
+        // The stable response reaching a dead point is a barrier: the dead-point distance is
+        // then pinned at the continuation's margin and says nothing about how far beyond.
+        let usable = trial.filter(|t| !reaches_dead_point(t) || reaches_dead_point(&self.current));
+        let step_norm = step.d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if let Some(mut next) = usable {
+            let trial_phi = merit(problem, &next, self.rho, backoff);
+            let ratio = (self.phi - trial_phi) / predicted;
+            if ratio > 0.1 {
+                gradients(problem, &mut next, self.eval_opts);
+                let (current, multipliers) = (&self.current, &step.multipliers);
+                self.hessian
+                    .update(problem, current, &next, multipliers, backoff);
+                self.current = next;
+                self.phi = trial_phi;
+                if ratio > 0.75 && step_norm > 0.5 * self.radius {
+                    self.radius = (2.0 * self.radius).min(0.5);
+                }
+                return true;
+            }
+        }
+        self.radius = 0.25 * step_norm.min(self.radius);
+        false
+    }
+
+    /// Stops, converged, once the trust region is below its floor.
+    fn radius_floor(&self, opts: &SqpOptions, message: impl FnOnce() -> String) -> Outcome {
+        match self.radius < opts.min_radius {
+            true => stop(true, message()),
+            false => Outcome::Continue,
+        }
+    }
+}
+
+fn stop(converged: bool, message: String) -> Outcome {
+    Outcome::Stop { converged, message }
+}
+
 /// Runs the SQP from scaled variables z0; `tick` is called after each iteration.
 pub fn sqp(
     problem: &DesignProblem,
@@ -465,84 +594,45 @@ pub fn sqp(
     let mut current = evaluate(problem, z0, eval_opts)?;
     restore(problem, z0, eval_opts, &mut current, &mut evaluations);
     gradients(problem, &mut current, eval_opts);
-    let mut rho = opts.penalty * current.peak_tr.abs().max(1.0) / 10.0;
-    let backoff = opts.backoff;
-    let mut hessian = Hessian::identity();
-    let mut radius = opts.initial_radius;
-    let mut phi = merit(problem, &current, rho, backoff);
-    let mut history = vec![Iteration::at(0, &current, phi, radius, true, evaluations)];
-    let mut converged = false;
+    let rho = opts.penalty * current.peak_tr.abs().max(1.0) / 10.0;
+    let radius = opts.initial_radius;
+    let phi = merit(problem, &current, rho, opts.backoff);
+    let history = vec![Iteration::at(0, &current, phi, radius, true, evaluations)];
+    let mut state = Iterate {
+        problem,
+        eval_opts,
+        current,
+        hessian: Hessian::identity(),
+        rho,
+        phi,
+        radius,
+        evaluations,
+        history,
+    };
+    let (mut converged, mut iterations) = (false, 0);
     let mut message = format!("iteration limit ({}) reached", opts.max_iterations);
-    let mut iterations = 0;
     for it in 1..=opts.max_iterations {
         iterations = it;
-        let b = &hessian.b;
-        let Some(step) = solve_qp(problem, &current, b, radius, rho, backoff) else {
-            radius *= 0.25;
-            if radius < opts.min_radius {
-                message = "the QP subproblem could not be solved".into();
-                break;
-            }
-            continue;
-        };
-        let (new_rho, step) = raise_penalty(problem, &current, b, radius, rho, backoff, step);
-        if new_rho != rho {
-            rho = new_rho;
-            phi = merit(problem, &current, rho, backoff);
-        }
-        let predicted = phi - step.model;
-        if predicted < opts.tolerance * current.peak_tr.abs().max(1.0) {
-            converged = true;
-            message = format!("predicted decrease {predicted:.2e} below tolerance");
+        let recorded = state.history.len();
+        let outcome = state.step(it, opts);
+        if state.history.len() > recorded || matches!(outcome, Outcome::Stop { .. }) {
             tick();
-            break;
         }
-        let trial_z: [f64; 5] = std::array::from_fn(|k| (current.z[k] + step.d[k]).clamp(0.0, 1.0));
-        evaluations += 1;
-        let trial = evaluate(problem, &trial_z, eval_opts).ok();
-        // The stable response reaching a dead point is a barrier: the dead-point distance is
-        // then pinned at the continuation's margin and says nothing about how far beyond.
-        let usable = trial.filter(|t| !reaches_dead_point(t) || reaches_dead_point(&current));
-        let step_norm = step.d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        let mut accepted = false;
-        if let Some(mut next) = usable {
-            let trial_phi = merit(problem, &next, rho, backoff);
-            let ratio = (phi - trial_phi) / predicted;
-            if ratio > 0.1 {
-                accepted = true;
-                gradients(problem, &mut next, eval_opts);
-                hessian.update(problem, &current, &next, &step.multipliers, backoff);
-                current = next;
-                phi = trial_phi;
-                if ratio > 0.75 && step_norm > 0.5 * radius {
-                    radius = (2.0 * radius).min(0.5);
-                }
-            }
-        }
-        if !accepted {
-            radius = 0.25 * step_norm.min(radius);
-        }
-        history.push(Iteration::at(
-            it,
-            &current,
-            phi,
-            radius,
-            accepted,
-            evaluations,
-        ));
-        tick();
-        if radius < opts.min_radius {
-            converged = true;
-            message = format!("trust region below {:.1e}", opts.min_radius);
+        if let Outcome::Stop {
+            converged: c,
+            message: m,
+        } = outcome
+        {
+            (converged, message) = (c, m);
             break;
         }
     }
-    let active = active_limits(problem, &current, 1e-4);
+    let active = active_limits(problem, &state.current, 1e-4);
     Ok(SqpRun {
-        best: current,
-        history,
+        best: state.current,
+        history: state.history,
         iterations,
-        evaluations,
+        evaluations: state.evaluations,
         converged,
         message,
         active,

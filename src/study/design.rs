@@ -100,6 +100,15 @@ impl DesignSpec {
         }
         let band = (self.isolator.band_hz[0], self.isolator.band_hz[1]);
         self.rig.validate(band)?;
+        for (i, f) in self.rig.frequencies_hz.iter().enumerate() {
+            if !(*f >= a * f0 && *f <= b * f0) {
+                return Err(StudyError::invalid(
+                    format!("rig.frequencies_hz[{i}]"),
+                    Num(*f),
+                    format!("within [{}, {}] Hz", Num(a * f0), Num(b * f0)),
+                ));
+            }
+        }
         problem
             .check_design(&self.baseline)
             .map_err(|source| StudyError::model("the baseline design (`baseline`)", source))?;
@@ -313,6 +322,17 @@ pub struct Summary {
     pub crank_angle_check: super::crank_check::CrankAngleCheck,
     /// The Monte Carlo rig test of the optimum: every attractor reached from random states.
     pub rig_test: super::rig::RigTest,
+    /// The optimum's families of steady motions: swinging of period 1, 2 and 4 (shooting in Y
+    /// with branch switching at every period doubling) and turning (HB in the crank angle).
+    pub families: Vec<super::families::Family>,
+    /// Period doublings that could not be switched.
+    pub switch_failures: Vec<super::families::TraceFailure>,
+    /// Seeds whose family could not be traced.
+    pub seed_failures: Vec<super::families::TraceFailure>,
+    /// Every family counted: the worst TR, stroke, clearance and force, and the limits broken.
+    pub all_motions: super::families::Verdict,
+    /// The rig test's attractors that no family lists (the evaluation's blind spots).
+    pub rig_unlisted: Vec<super::families::Unlisted>,
     /// Every start.
     pub starts: Vec<StartReport>,
     /// Index of the start that won.
@@ -626,6 +646,123 @@ pub fn crank_angle_check(
     super::crank_check::check(&model, (lo, hi), (hi - lo) / 300.0, band, hz)
 }
 
+fn family_scale(problem: &DesignProblem, e: &Evaluation) -> super::families::Scale {
+    super::families::Scale {
+        r: e.design.r,
+        k: problem.isolator.k,
+        hz: problem.isolator.omega0() / std::f64::consts::TAU,
+    }
+}
+
+/// The design's swinging families by shooting in Y over the band (to the evaluation's
+/// dead-point margin), with the period-2 and period-4 branches switched onto at every located
+/// period doubling; and the period doublings that could not be switched.
+pub fn swinging_families(
+    problem: &DesignProblem,
+    e: &Evaluation,
+) -> Result<super::families::Traced, StudyError> {
+    let d = e.design;
+    let model = problem
+        .nondim(&d)
+        .map_err(|er| solver("the families", er))?;
+    let (lo, hi) = problem.isolator.band_omega();
+    let margin_si =
+        optimise::EvalOptions::default().request_margin_share * problem.limits.dead_point_margin;
+    let req = FrcRequest {
+        omega_min: lo,
+        omega_max: hi,
+        limit_margin: margin_si / d.r,
+        starts: Vec::new(),
+    };
+    let opts = ShootingOptions::default();
+    let resp = crate::periodic::shooting(&model, &req, &opts)
+        .map_err(|er| solver("the families (shooting)", er))?;
+    let (found, failed) = crate::shooting::switch::switch_period_doublings(
+        &model,
+        &req.branch_request(),
+        &opts,
+        &resp.branches,
+        2,
+    );
+    let mut branches = resp.branches;
+    branches.extend(found);
+    let families = super::families::swinging(
+        &branches,
+        family_scale(problem, e),
+        "shooting in Y, switched at period doublings",
+    );
+    let failures = failed
+        .into_iter()
+        .map(|(period, er)| super::families::TraceFailure {
+            hz: None,
+            period,
+            reason: er.to_string(),
+        })
+        .collect();
+    Ok(super::families::Traced { families, failures })
+}
+
+/// Most families traced from seeds.
+const MAX_SEEDED_FAMILIES: usize = 12;
+
+/// The families (by shooting in the crank angle) through the steady motions the census and
+/// the rig test reached that no family of `known` lists, over the band.
+fn seeded_families(
+    problem: &DesignProblem,
+    e: &Evaluation,
+    crank: &super::crank_check::CrankAngleCheck,
+    rig: &super::rig::RigTest,
+    known: &[super::families::Family],
+) -> Result<super::families::Traced, StudyError> {
+    use super::families::Seed;
+    let model = problem
+        .nondim(&e.design)
+        .and_then(|m| crate::model::CrankAngleIsolator::new(&m))
+        .map_err(|er| solver("the seeded families", er))?;
+    let from_rig = rig.points.iter().flat_map(|p| {
+        p.attractors.iter().filter_map(move |a| {
+            a.motion.map(|motion| Seed {
+                hz: p.hz,
+                motion,
+                period: a.period,
+                turns: a.turns,
+                tr: a.tr,
+                state: a.state.clone(),
+            })
+        })
+    });
+    let from_census = crank.census.iter().flat_map(|c| {
+        c.attractors.iter().filter_map(move |a| {
+            let steady = a.period > 0;
+            a.motion.filter(|_| steady).map(|motion| Seed {
+                hz: c.hz,
+                motion,
+                period: a.period,
+                turns: a.turns,
+                tr: a.tr,
+                state: a.state.clone(),
+            })
+        })
+    });
+    let seeds: Vec<Seed> = from_rig.chain(from_census).collect();
+    let band = problem.isolator.band_omega();
+    let scale = family_scale(problem, e);
+    let (found, failed) =
+        super::families::seeded(&model, &seeds, known, band, scale, MAX_SEEDED_FAMILIES);
+    let failures = failed
+        .into_iter()
+        .map(|(s, reason)| super::families::TraceFailure {
+            hz: Some(s.hz),
+            period: s.period,
+            reason,
+        })
+        .collect();
+    Ok(super::families::Traced {
+        families: found,
+        failures,
+    })
+}
+
 /// The rig test of the design against its limits and its reported peak TR.
 pub fn rig_test(
     problem: &DesignProblem,
@@ -734,10 +871,7 @@ pub fn run_design(
     let classic_mu = problem.nominal_inertance(&spec.baseline) / iso.m;
     let (lo, hi) = iso.band_omega();
     let (classic_peak_tr, _) = classic_peak(classic_mu, iso.xi(), lo, hi);
-    let check = shooting_check(&problem, optimum)?;
-    let sweeps = sweep_check(&problem, optimum)?;
-    let crank_check = crank_angle_check(&problem, optimum, &sweeps)?;
-    let rig = rig_test(&problem, optimum, &spec.rig)?;
+    let checks = checks(&problem, optimum, &spec.rig)?;
     let opt_report = report(&problem, optimum);
     let summary = Summary {
         units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
@@ -762,25 +896,44 @@ pub fn run_design(
         },
         optimum: opt_report,
         baseline: report(&problem, &baseline),
-        shooting_check: check,
-        sweep_check: sweeps,
-        crank_angle_check: crank_check,
-        rig_test: rig,
+        shooting_check: checks.shooting,
+        sweep_check: checks.sweeps,
+        crank_angle_check: checks.crank,
+        rig_test: checks.rig,
+        families: checks.families,
+        switch_failures: checks.switch_failures,
+        seed_failures: checks.seed_failures,
+        all_motions: checks.all_motions,
+        rig_unlisted: checks.rig_unlisted,
         starts: start_reports(&problem, &opt),
         best_start: opt.best_start,
         seconds: t0.elapsed().as_secs_f64(),
     };
+    let written = write_design(spec, out, &summary, &opt, (&problem, &baseline, classic_mu))?;
+    Ok((summary, written))
+}
+
+/// The design study's files: the summary, the history and the three figures, as one set.
+fn write_design(
+    spec: &DesignSpec,
+    out: &Path,
+    summary: &Summary,
+    opt: &optimise::Optimum,
+    (problem, baseline, classic_mu): (&DesignProblem, &Evaluation, f64),
+) -> Result<Vec<PathBuf>, StudyError> {
+    let optimum = &opt.best.best;
     let mut set = OutputSet::new(out);
-    set.json("summary.json", &summary)?;
-    set.csv(format!("{}_history.csv", spec.name), &history_rows(&opt))?;
+    set.json("summary.json", summary)?;
+    set.csv(format!("{}_history.csv", spec.name), &history_rows(opt))?;
     set.figure(
         &format!("{}_frc", spec.name),
         &super::design_figure::frc_figure(
-            &problem,
+            problem,
             optimum,
-            &baseline,
+            baseline,
             classic_mu,
             &summary.crank_angle_check,
+            &summary.families,
         ),
     )?;
     set.figure(
@@ -789,8 +942,48 @@ pub fn run_design(
     )?;
     set.figure(
         &format!("{}_convergence", spec.name),
-        &super::design_figure::convergence_figure(&opt),
+        &super::design_figure::convergence_figure(opt),
     )?;
-    let written = set.commit()?;
-    Ok((summary, written))
+    set.commit()
+}
+
+/// What the study checks of the optimum beyond its evaluation.
+struct Checks {
+    shooting: ShootingCheck,
+    sweeps: SweepCheck,
+    crank: super::crank_check::CrankAngleCheck,
+    rig: super::rig::RigTest,
+    families: Vec<super::families::Family>,
+    switch_failures: Vec<super::families::TraceFailure>,
+    seed_failures: Vec<super::families::TraceFailure>,
+    all_motions: super::families::Verdict,
+    rig_unlisted: Vec<super::families::Unlisted>,
+}
+
+/// The optimum re-evaluated by shooting, swept in Y and in the crank angle, rig-tested, and
+/// its families traced and matched against the rig's attractors.
+fn checks(
+    problem: &DesignProblem,
+    optimum: &Evaluation,
+    rig_spec: &super::rig::RigSpec,
+) -> Result<Checks, StudyError> {
+    let shooting = shooting_check(problem, optimum)?;
+    let sweeps = sweep_check(problem, optimum)?;
+    let crank = crank_angle_check(problem, optimum, &sweeps)?;
+    let rig = rig_test(problem, optimum, rig_spec)?;
+    let swinging = swinging_families(problem, optimum)?;
+    let seeded = seeded_families(problem, optimum, &crank, &rig, &swinging.families)?;
+    let mut families = swinging.families;
+    families.extend(seeded.families);
+    Ok(Checks {
+        rig_unlisted: super::families::unlisted(&families, &rig),
+        all_motions: super::families::verdict(&families, &rig.limits),
+        shooting,
+        sweeps,
+        crank,
+        rig,
+        families,
+        switch_failures: swinging.failures,
+        seed_failures: seeded.failures,
+    })
 }

@@ -4,6 +4,7 @@
 
 use super::crank_check::CrankAngleCheck;
 use super::draw::{marker_kind, runs};
+use super::families::Family;
 use super::rig::{RigAttractor, RigTest};
 use crate::model::classic_transmissibility;
 use crate::model::isolator_outputs::TR_PEAK;
@@ -81,14 +82,14 @@ pub fn frc_figure(
     baseline: &Evaluation,
     classic_mu: f64,
     crank: &CrankAngleCheck,
+    families: &[Family],
 ) -> Figure {
     let iso = &problem.isolator;
     let hz = iso.omega0() / (2.0 * std::f64::consts::PI);
     let [f_lo, f_hi] = iso.band_hz;
-    let turning_tr = crank
-        .turning
+    let turning_tr = families
         .iter()
-        .flat_map(|t| t.curve.iter().map(|p| p.1));
+        .flat_map(|f| f.curve.iter().flatten().map(|p| p.1));
     let tr_max = [optimum.peak_tr, baseline.peak_tr, 1.0 / (2.0 * iso.xi())]
         .into_iter()
         .chain(turning_tr)
@@ -114,7 +115,7 @@ pub fn frc_figure(
         "optimum, swinging (dots: census)",
     );
     add_references(&mut panel, problem, classic_mu, hz);
-    add_turning(&mut panel, crank);
+    add_families(&mut panel, families);
     add_census(&mut panel, crank);
     Figure {
         title: "Design: optimum crank inerter against the prototype and a classic inerter".into(),
@@ -152,19 +153,38 @@ fn add_references(panel: &mut Panel, problem: &DesignProblem, classic_mu: f64, h
     );
 }
 
-/// The optimum's turning-crank branches (HB in phi), stable solid and unstable dashed.
-fn add_turning(panel: &mut Panel, crank: &CrankAngleCheck) {
-    let mut labelled = false;
-    for t in &crank.turning {
-        for (stable, run) in runs(&t.curve) {
-            let label = (stable && !labelled).then_some("optimum, turning (circles: census)");
-            labelled |= label.is_some();
-            let style = if stable {
-                LineStyle::Solid
-            } else {
-                LineStyle::Dashed
-            };
-            panel.add_line(label, colour::TURNING, style, run);
+/// The optimum's families beyond its period-one swing (period-2 and -4 swings from branch
+/// switching; over a dead point and turning, traced in the crank angle from the steady motions
+/// found), one colour per kind, stable solid and unstable dashed.
+fn add_families(panel: &mut Panel, families: &[Family]) {
+    let mut labelled: Vec<usize> = Vec::new();
+    for f in families {
+        let (colour, label) = match (f.motion, f.period) {
+            (CrankMotion::Swinging, 1) => continue,
+            (CrankMotion::Swinging, _) => {
+                (colour::SUBHARMONIC, "optimum, swinging, period 2 or more")
+            }
+            (CrankMotion::OverDeadPoint, _) => (
+                colour::OVER_DEAD_POINT,
+                "optimum, over a dead point (crosses: census)",
+            ),
+            (CrankMotion::Turning, _) => (colour::TURNING, "optimum, turning (circles: census)"),
+        };
+        // The legend shows a stable run (solid) where the kind has one.
+        let any_stable = f.curve.iter().flatten().any(|p| p.2);
+        for curve in &f.curve {
+            for (stable, run) in runs(curve) {
+                let first = !labelled.contains(&colour) && (stable || !any_stable);
+                if first {
+                    labelled.push(colour);
+                }
+                let style = if stable {
+                    LineStyle::Solid
+                } else {
+                    LineStyle::Dashed
+                };
+                panel.add_line(first.then_some(label), colour, style, run);
+            }
         }
     }
 }
@@ -198,9 +218,14 @@ fn add_census(panel: &mut Panel, crank: &CrankAngleCheck) {
         }
     }
     let over = crank.census.iter().flat_map(|c| &c.attractors);
-    if over
-        .into_iter()
-        .any(|a| a.motion == Some(CrankMotion::OverDeadPoint))
+    let labelled = panel
+        .series
+        .iter()
+        .any(|s| s.colour == colour::OVER_DEAD_POINT && s.label.is_some());
+    if !labelled
+        && over
+            .into_iter()
+            .any(|a| a.motion == Some(CrankMotion::OverDeadPoint))
     {
         panel.add_line(
             Some("optimum, over a dead point (crosses: census)"),
@@ -290,69 +315,101 @@ fn rig_kind(a: &RigAttractor) -> (usize, &'static str) {
 /// stacked bars (states that did not settle in grey on top); (b) the TR of every attractor
 /// found against the peak TR the design reports.
 pub fn basins_figure(rig: &RigTest) -> Figure {
-    let hz: Vec<f64> = rig.points.iter().map(|p| p.hz).collect();
-    let (lo, hi) = hz
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(a, b), &f| (a.min(f), b.max(f)));
-    // Bars 0.7 of the closest spacing wide (on the log axis).
-    let mut sorted = hz.clone();
-    sorted.sort_by(f64::total_cmp);
-    let closest = sorted
-        .windows(2)
-        .map(|w| w[1] / w[0])
-        .filter(|r| *r > 1.0)
-        .fold(f64::INFINITY, f64::min);
-    let half = if closest.is_finite() {
-        closest.powf(0.35)
-    } else {
-        1.05
-    };
-    let x_axis = || Axis::log("forcing frequency [Hz]", lo / half, hi * half);
+    let x = FrequencyBars::of(rig);
+    Figure {
+        title: format!(
+            "Rig test: {} random initial states at each of {} frequencies",
+            rig.spec.states,
+            rig.points.len()
+        ),
+        panels: vec![shares_panel(rig, &x), attractor_tr_panel(rig, &x)],
+        grid: (1, 2),
+        size: (1600, 700),
+    }
+}
+
+/// The frequencies' range and the bars' half-width (a factor, on the log axis).
+struct FrequencyBars {
+    lo: f64,
+    hi: f64,
+    half: f64,
+}
+
+impl FrequencyBars {
+    /// Bars 0.7 of the closest spacing wide.
+    fn of(rig: &RigTest) -> Self {
+        let mut hz: Vec<f64> = rig.points.iter().map(|p| p.hz).collect();
+        hz.sort_by(f64::total_cmp);
+        let closest = hz
+            .windows(2)
+            .map(|w| w[1] / w[0])
+            .filter(|r| *r > 1.0)
+            .fold(f64::INFINITY, f64::min);
+        Self {
+            lo: hz.first().copied().unwrap_or(1.0),
+            hi: hz.last().copied().unwrap_or(1.0),
+            half: if closest.is_finite() {
+                closest.powf(0.35)
+            } else {
+                1.05
+            },
+        }
+    }
+
+    fn axis(&self) -> Axis {
+        Axis::log(
+            "forcing frequency [Hz]",
+            self.lo / self.half,
+            self.hi * self.half,
+        )
+    }
+}
+
+/// Panel (a): the basin shares as stacked bars, one colour per kind of attractor.
+fn shares_panel(rig: &RigTest, x: &FrequencyBars) -> Panel {
     let mut shares = Panel::new(
         "(a) basin shares of the attractors",
-        x_axis(),
+        x.axis(),
         Axis::linear("share of the initial states", 0.0, 1.0),
     );
     let mut labelled: Vec<usize> = Vec::new();
-    let mut label_once = |c: usize, text: &str| {
-        (!labelled.contains(&c)).then(|| {
-            labelled.push(c);
-            text.to_owned()
-        })
-    };
     for p in &rig.points {
-        let x = (p.hz / half, p.hz * half);
-        let mut y0 = 0.0;
-        let mut stack = |c: usize, text: &str, share: f64, bars: &mut Vec<Bar>| {
-            if share > 0.0 {
-                bars.push(Bar {
-                    label: label_once(c, text),
-                    colour: c,
-                    x,
-                    y: (y0, y0 + share),
-                });
-                y0 += share;
-            }
-        };
-        for a in &p.attractors {
-            let (c, text) = rig_kind(a);
-            stack(c, text, a.share, &mut shares.bars);
-        }
+        let span = (p.hz / x.half, p.hz * x.half);
         let n: usize = p.attractors.iter().map(|a| a.count).sum::<usize>() + p.unsettled + p.failed;
         let rest = (p.unsettled + p.failed) as f64 / n.max(1) as f64;
-        stack(colour::NONE, "not settled", rest, &mut shares.bars);
+        let layers = p
+            .attractors
+            .iter()
+            .map(|a| (rig_kind(a), a.share))
+            .chain([((colour::NONE, "not settled"), rest)]);
+        let mut y0 = 0.0;
+        for ((c, text), share) in layers.filter(|l| l.1 > 0.0) {
+            let label = (!labelled.contains(&c)).then(|| text.to_owned());
+            labelled.push(c);
+            shares.bars.push(Bar {
+                label,
+                colour: c,
+                x: span,
+                y: (y0, y0 + share),
+            });
+            y0 += share;
+        }
     }
     shares.legend = LegendPosition::UpperRight;
+    shares
+}
+
+/// Panel (b): every attractor's TR (a square where it breaks a limit) and the reported peak.
+fn attractor_tr_panel(rig: &RigTest, x: &FrequencyBars) -> Panel {
+    let trs_of = || {
+        rig.points
+            .iter()
+            .flat_map(|p| p.attractors.iter().map(|a| a.tr))
+    };
     let mut trs = Panel::new(
         "(b) TR of every attractor found",
-        x_axis(),
-        Axis::fit(
-            "TR",
-            rig.points
-                .iter()
-                .flat_map(|p| p.attractors.iter().map(|a| a.tr))
-                .chain([0.0, rig.limits.peak_tr]),
-        ),
+        x.axis(),
+        tr_axis(trs_of().chain([rig.limits.peak_tr]).collect()),
     );
     for p in &rig.points {
         for a in &p.attractors {
@@ -367,24 +424,26 @@ pub fn basins_figure(rig: &RigTest) -> Figure {
             });
         }
     }
+    let peak = rig.limits.peak_tr;
     trs.add_line(
         Some("peak TR reported (square: breaks a limit)"),
         colour::NONE,
         LineStyle::Dotted,
-        vec![
-            (lo / half, rig.limits.peak_tr),
-            (hi * half, rig.limits.peak_tr),
-        ],
+        vec![(x.lo / x.half, peak), (x.hi * x.half, peak)],
     );
     trs.legend = LegendPosition::Clear;
-    Figure {
-        title: format!(
-            "Rig test: {} random initial states at each of {} frequencies",
-            rig.spec.states,
-            rig.points.len()
-        ),
-        panels: vec![shares, trs],
-        grid: (1, 2),
-        size: (1600, 700),
+    trs
+}
+
+/// A TR axis fitted to the values: logarithmic when they span more than a decade and a half
+/// (turning motions beside swinging ones), linear from 0 otherwise.
+fn tr_axis(values: Vec<f64>) -> Axis {
+    let finite = || values.iter().copied().filter(|v| v.is_finite() && *v > 0.0);
+    let lo = finite().fold(f64::INFINITY, f64::min);
+    let hi = finite().fold(0.0, f64::max);
+    if lo.is_finite() && hi / lo > 30.0 {
+        Axis::log("TR", lo / 1.5, hi * 1.5)
+    } else {
+        Axis::fit("TR", finite().chain([0.0]))
     }
 }

@@ -17,6 +17,7 @@ pub mod design;
 pub mod design_figure;
 pub mod design_space;
 pub mod draw;
+pub mod families;
 pub mod frc;
 pub mod frc_figure;
 pub mod loops;

@@ -129,7 +129,7 @@ def frequency_response(
 
     ``model``: an ``Oscillator``, ``System``, ``Duffing`` or ``Linear`` instead of the
     isolator; only the solver's keys then apply (range, method, harmonics, stability,
-    harmonics_tol, dead_point_margin, max_step, starts, label).
+    harmonics_tol, dead_point_margin, max_step, starts, switch, label).
 
     Returns ``crank frc --json``'s summary, a dict with ``branches`` (each with
     ``end_reason``, ``end_message``, ``points`` (the count), ``harmonics``, ``abs_y_max``,

@@ -18,7 +18,7 @@ use crate::runner::{self, Control, Stops};
 
 /// The keys that apply to a model given from Python (the others describe the isolator or
 /// system the core builds).
-const MODEL_KEYS: [&str; 10] = [
+const MODEL_KEYS: [&str; 11] = [
     "label",
     "omega_min",
     "omega_max",
@@ -29,6 +29,7 @@ const MODEL_KEYS: [&str; 10] = [
     "stability",
     "max_step",
     "starts",
+    "switch",
 ];
 
 /// The frequency response of the spec's isolator or system, or of `model`.

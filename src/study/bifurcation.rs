@@ -178,8 +178,21 @@ pub struct BifurcationMap {
     pub fe: Vec<f64>,
     /// Columns of Omega (cell centres).
     pub omega: Vec<f64>,
-    /// Number of stable periodic responses, counts[row][column].
-    pub counts: Vec<Vec<u32>>,
+    /// Number of stable periodic responses, counts[row][column]; null in a row whose
+    /// frequency response could not be computed (see `failed_rows`).
+    pub counts: Vec<Vec<Option<u32>>>,
+    /// The rows whose frequency response could not be computed, and why.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failed_rows: Vec<FailedRow>,
+}
+
+/// A row of the count grid without counts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailedRow {
+    /// The parameter's value (the row's centre).
+    pub parameter: f64,
+    /// Why its frequency response could not be computed.
+    pub reason: String,
 }
 
 fn model(s: &BifurcationSpec, q: f64) -> Result<NondimIsolator, HbError> {
@@ -453,8 +466,13 @@ pub fn stroke_threshold(s: &BifurcationSpec) -> Result<Option<Threshold>, StudyE
 }
 
 /// Stable periodic responses per cell of the (Omega, parameter) grid: rows of the parameter
-/// (cell centres), columns of Omega, counts.
-type Counts = (Vec<f64>, Vec<f64>, Vec<Vec<u32>>);
+/// (cell centres), columns of Omega, counts (None in a row that failed), the failed rows.
+struct Counts {
+    fe: Vec<f64>,
+    omega: Vec<f64>,
+    counts: Vec<Vec<Option<u32>>>,
+    failed: Vec<FailedRow>,
+}
 
 fn region_counts(s: &BifurcationSpec) -> Counts {
     let (opts, req, _) = setup(s);
@@ -463,24 +481,39 @@ fn region_counts(s: &BifurcationSpec) -> Counts {
     let omega: Vec<f64> = (0..s.omega_cells)
         .map(|i| cell(s.omega_range, s.omega_cells, i))
         .collect();
-    let counts: Vec<Vec<u32>> = fe
+    let rows: Vec<Result<Vec<Option<u32>>, FailedRow>> = fe
         .par_iter()
         .map(|&f| {
-            let Ok(m) = model(s, f) else {
-                return vec![0; omega.len()];
+            let failed = |reason: String| FailedRow {
+                parameter: f,
+                reason,
             };
-            let Ok(r) = frequency_response(&m, &req, &opts) else {
-                return vec![0; omega.len()];
-            };
+            let m = model(s, f).map_err(|e| failed(e.to_string()))?;
+            let r = frequency_response(&m, &req, &opts).map_err(|e| failed(e.to_string()))?;
             let ranges: Vec<(f64, f64)> =
                 r.branches.iter().flat_map(|b| b.stable_ranges()).collect();
-            omega
+            Ok(omega
                 .iter()
-                .map(|w| ranges.iter().filter(|(a, b)| w >= a && w <= b).count() as u32)
-                .collect()
+                .map(|w| Some(ranges.iter().filter(|(a, b)| w >= a && w <= b).count() as u32))
+                .collect())
         })
         .collect();
-    (fe, omega, counts)
+    let mut out = Counts {
+        fe,
+        omega,
+        counts: Vec::new(),
+        failed: Vec::new(),
+    };
+    for row in rows {
+        match row {
+            Ok(c) => out.counts.push(c),
+            Err(f) => {
+                out.counts.push(vec![None; out.omega.len()]);
+                out.failed.push(f);
+            }
+        }
+    }
+    out
 }
 
 /// Computes the map.
@@ -507,7 +540,12 @@ pub fn compute(s: &BifurcationSpec) -> Result<BifurcationMap, StudyError> {
         .0
     });
     let ([upper, lower], stroke_reached) = level_curves(s, &r0, limits);
-    let (fe, omega, counts) = region_counts(s);
+    let Counts {
+        fe,
+        omega,
+        counts,
+        failed,
+    } = region_counts(s);
     Ok(BifurcationMap {
         fold_curve: curve,
         period_doubling_curve,
@@ -520,6 +558,7 @@ pub fn compute(s: &BifurcationSpec) -> Result<BifurcationMap, StudyError> {
         fe,
         omega,
         counts,
+        failed_rows: failed,
     })
 }
 
@@ -535,7 +574,7 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
         values: m
             .counts
             .iter()
-            .map(|r| r.iter().map(|&c| c as f64).collect())
+            .map(|r| r.iter().map(|c| c.map_or(f64::NAN, f64::from)).collect())
             .collect(),
         label: "stable responses".into(),
     });
@@ -610,19 +649,22 @@ fn figure(s: &BifurcationSpec, m: &BifurcationMap) -> Figure {
 }
 
 /// Runs the study: `<out>/<name>.png|svg`, `<out>/data/<name>.json` and the count grid as
-/// `.npy` files (`data/<name>_counts.npy`, rows of the parameter by columns of Omega, with the
+/// `.npy` files (`data/<name>_counts.npy`, f64, NaN in a failed row; rows of the parameter by
+/// columns of Omega, with the
 /// cell centres in `data/<name>_omega.npy` and `data/<name>_parameter.npy`).
 pub fn run(s: &BifurcationSpec, out: &Path) -> Result<Vec<PathBuf>, StudyError> {
     let map = compute(s)?;
     let mut set = OutputSet::new(out);
     set.json(format!("data/{}.json", s.name), &map)?;
     let (rows, cols) = (map.fe.len(), map.omega.len());
+    // Counts as f64 so that a failed row reads NaN, not 0 stable responses.
     let counts = ndarray::Array2::from_shape_fn((rows, cols), |(j, i)| {
         map.counts
             .get(j)
             .and_then(|r| r.get(i))
             .copied()
-            .unwrap_or(0)
+            .flatten()
+            .map_or(f64::NAN, f64::from)
     });
     set.npy(format!("data/{}_counts.npy", s.name), &counts)?;
     let omega = ndarray::Array1::from(map.omega.clone());

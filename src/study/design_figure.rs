@@ -271,10 +271,12 @@ pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
         }
         let best = i == opt.best_start;
         let label = format!("start {}{}", i + 1, if best { " (optimum)" } else { "" });
-        let style = if best {
-            LineStyle::Solid
-        } else {
-            LineStyle::Dashed
+        // Colour and stroke together name a start: dashed for the palette's first round,
+        // dotted for the second.
+        let style = match (best, i / crate::plot::PALETTE.len()) {
+            (true, _) => LineStyle::Solid,
+            (false, 0) => LineStyle::Dashed,
+            (false, _) => LineStyle::Dotted,
         };
         tr.add_line(Some(&label), i, style, pts);
         viol.add_line(None, i, style, vs);
@@ -292,7 +294,7 @@ pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
         1e-8,
         10f64.powf(v_hi.log10().ceil()),
     );
-    tr.legend = LegendPosition::UpperRight;
+    tr.legend = LegendPosition::Clear;
     Figure {
         title: "Design: SQP convergence from every start".into(),
         panels: vec![tr, viol],

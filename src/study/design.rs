@@ -432,23 +432,56 @@ pub fn shooting_check(
     problem: &DesignProblem,
     e: &Evaluation,
 ) -> Result<ShootingCheck, StudyError> {
+    shooting_check_of(problem, e, &BandShooting::run(problem, e)?)
+}
+
+/// A design's frequency response by shooting over the band, to the evaluation's dead-point
+/// margin: what the shooting check and the swinging families both start from.
+pub struct BandShooting {
+    model: crate::model::NondimIsolator,
+    req: FrcRequest,
+    opts: ShootingOptions,
+    resp: crate::response::FrequencyResponse,
+}
+
+impl BandShooting {
+    /// Shoots the design's response over the band.
+    pub fn run(problem: &DesignProblem, e: &Evaluation) -> Result<Self, StudyError> {
+        let d = e.design;
+        let model = problem
+            .nondim(&d)
+            .map_err(|er| solver("shooting over the band", er))?;
+        let (lo, hi) = problem.isolator.band_omega();
+        let margin_si = optimise::EvalOptions::default().request_margin_share
+            * problem.limits.dead_point_margin;
+        let req = FrcRequest {
+            omega_min: lo,
+            omega_max: hi,
+            limit_margin: margin_si / d.r,
+            starts: Vec::new(),
+        };
+        let opts = ShootingOptions::default();
+        let resp = crate::periodic::shooting(&model, &req, &opts)
+            .map_err(|er| solver("shooting over the band", er))?;
+        Ok(Self {
+            model,
+            req,
+            opts,
+            resp,
+        })
+    }
+}
+
+/// The shooting check of a design from its response by shooting.
+fn shooting_check_of(
+    problem: &DesignProblem,
+    e: &Evaluation,
+    band: &BandShooting,
+) -> Result<ShootingCheck, StudyError> {
     let d = e.design;
-    let model = problem
-        .nondim(&d)
-        .map_err(|er| solver("shooting check", er))?;
     let (lo, hi) = problem.isolator.band_omega();
-    let margin_si =
-        optimise::EvalOptions::default().request_margin_share * problem.limits.dead_point_margin;
-    let req = FrcRequest {
-        omega_min: lo,
-        omega_max: hi,
-        limit_margin: margin_si / d.r,
-        starts: Vec::new(),
-    };
-    let opts = ShootingOptions::default();
-    let resp = crate::periodic::shooting(&model, &req, &opts)
-        .map_err(|er| solver("shooting check", er))?;
-    let problem_s = ShootingProblem::new(&model, req.limit_margin, opts.clone());
+    let (model, req, opts, resp) = (&band.model, &band.req, &band.opts, &band.resp);
+    let problem_s = ShootingProblem::new(model, req.limit_margin, opts.clone());
     let mut worst = Worst::new(problem.isolator.k, d.r);
     let mut ranges = Vec::new();
     for b in &resp.branches {
@@ -468,7 +501,7 @@ pub fn shooting_check(
         }
         ranges.extend(b.stable_ranges());
     }
-    shoot_interior_critical_points(e, &model, req.limit_margin, &opts, &mut worst);
+    shoot_interior_critical_points(e, model, req.limit_margin, opts, &mut worst);
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
     let gap = uncovered(ranges, lo, hi);
     let lim = &problem.limits;
@@ -660,31 +693,16 @@ fn family_scale(problem: &DesignProblem, e: &Evaluation) -> super::families::Sca
 pub fn swinging_families(
     problem: &DesignProblem,
     e: &Evaluation,
-) -> Result<super::families::Traced, StudyError> {
-    let d = e.design;
-    let model = problem
-        .nondim(&d)
-        .map_err(|er| solver("the families", er))?;
-    let (lo, hi) = problem.isolator.band_omega();
-    let margin_si =
-        optimise::EvalOptions::default().request_margin_share * problem.limits.dead_point_margin;
-    let req = FrcRequest {
-        omega_min: lo,
-        omega_max: hi,
-        limit_margin: margin_si / d.r,
-        starts: Vec::new(),
-    };
-    let opts = ShootingOptions::default();
-    let resp = crate::periodic::shooting(&model, &req, &opts)
-        .map_err(|er| solver("the families (shooting)", er))?;
+    band: &BandShooting,
+) -> super::families::Traced {
     let (found, failed) = crate::shooting::switch::switch_period_doublings(
-        &model,
-        &req.branch_request(),
-        &opts,
-        &resp.branches,
+        &band.model,
+        &band.req.branch_request(),
+        &band.opts,
+        &band.resp.branches,
         2,
     );
-    let mut branches = resp.branches;
+    let mut branches = band.resp.branches.clone();
     branches.extend(found);
     let families = super::families::swinging(
         &branches,
@@ -699,7 +717,7 @@ pub fn swinging_families(
             reason: er.to_string(),
         })
         .collect();
-    Ok(super::families::Traced { families, failures })
+    super::families::Traced { families, failures }
 }
 
 /// Most families traced from seeds.
@@ -967,11 +985,12 @@ fn checks(
     optimum: &Evaluation,
     rig_spec: &super::rig::RigSpec,
 ) -> Result<Checks, StudyError> {
-    let shooting = shooting_check(problem, optimum)?;
+    let band = BandShooting::run(problem, optimum)?;
+    let shooting = shooting_check_of(problem, optimum, &band)?;
     let sweeps = sweep_check(problem, optimum)?;
     let crank = crank_angle_check(problem, optimum, &sweeps)?;
     let rig = rig_test(problem, optimum, rig_spec)?;
-    let swinging = swinging_families(problem, optimum)?;
+    let swinging = swinging_families(problem, optimum, &band);
     let seeded = seeded_families(problem, optimum, &crank, &rig, &swinging.families)?;
     let mut families = swinging.families;
     families.extend(seeded.families);

@@ -7,6 +7,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 from typing import Any, List
@@ -16,6 +17,16 @@ import pytest
 PYTHON_DIR = Path(__file__).resolve().parents[1]
 REPO = PYTHON_DIR.parent
 DATA = Path(__file__).resolve().parent / "data"
+
+
+@pytest.fixture(autouse=True)
+def sigint_raises_keyboard_interrupt():
+    """Python's own SIGINT handler during each test: a process started in the background by a
+    non-interactive shell inherits SIGINT ignored, and then `_thread.interrupt_main` (what the
+    Ctrl-C tests send) raises nothing. Restored afterwards."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
 
 
 def _build_cli() -> Path:

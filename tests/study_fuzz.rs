@@ -150,7 +150,11 @@ fn read(dir: &Path, name: &str, doc: &Value) -> Option<Result<(), String>> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+    // 300 cases in CI; PROPTEST_CASES asks for a longer hunt.
+    #![proptest_config(ProptestConfig {
+        cases: std::env::var("PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(300),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn a_mutated_study_is_read_or_refused_naming_a_key(

@@ -240,7 +240,15 @@ impl BifurcationSpec {
                 format!("[lo, hi] with 0 < lo < hi and {why}"),
             ));
         }
-        // The fixed values too, whichever is the parameter.
+        // The fixed values too, whichever is the parameter; `f_e` under this file's key (the
+        // model names its own field `fe`).
+        if !(self.f_e > 0.0 && self.f_e.is_finite()) {
+            return Err(StudyError::invalid(
+                "f_e",
+                Num(self.f_e),
+                "a finite F_e > 0",
+            ));
+        }
         NondimIsolator::crank(self.mu_in, self.xi, self.l_ratio, self.xb0_ratio, self.f_e)
             .map_err(|e| StudyError::model("the isolator's fixed values", e))?;
         if !(self.start >= a && self.start <= b) {

@@ -394,3 +394,77 @@ pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
     b.end_message = end_message;
     b
 }
+
+/// True if one of `found` (branches of period `cycle`) ended where it rejoins the orbit at the
+/// period doubling `e`: its last point within `omega_tol` of e's Omega and `distance(its
+/// state)` (relative to e's orbit) below 2e-2. That family was traced from its other end, and
+/// switching at `e` would trace it again.
+pub fn rejoined_at(
+    found: &[ResponseBranch],
+    cycle: usize,
+    e: &ResponseEvent,
+    omega_tol: f64,
+    distance: impl Fn(&[f64]) -> f64,
+) -> bool {
+    found.iter().any(|b| {
+        b.cycle == cycle
+            && b.end_reason == EndReason::Rejoins
+            && b.points.last().is_some_and(|p| {
+                (p.omega - e.omega).abs() <= omega_tol && distance(&p.state) < 2e-2
+            })
+    })
+}
+
+/// Why branch switching at a period doubling failed (by shooting or by harmonic balance).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SwitchFailure {
+    /// The state is not one of the solver's states of the model (a shooting state
+    /// (q, dq/dtheta), or the HB coefficients of N degrees of freedom).
+    #[error("the state has {len} entries, the solver's state of the model {expected}")]
+    StateSize {
+        /// Entries given.
+        len: usize,
+        /// 2 N for N degrees of freedom.
+        expected: usize,
+    },
+    /// The integration gave no end state, so no monodromy.
+    #[error("no monodromy (the integration gave no end state)")]
+    NoMonodromy,
+    /// M + I, shifted by 1e-9, could not be factored: a multiplier sits exactly at the shift.
+    #[error("M + I cannot be factored")]
+    Singular,
+    /// Inverse iteration on M + I gave a vector that is not finite.
+    #[error("inverse iteration on M + I gave a vector that is not finite")]
+    NoFlipVector,
+    /// The monodromy has no real multiplier at -1 here (not a period doubling).
+    #[error("no real multiplier at -1 here: |M v + v| = {defect:.1e} for the best vector")]
+    NoMultiplierAtMinusOne {
+        /// max |M v + v| of the inverse iteration's vector.
+        defect: f64,
+    },
+    /// The doubled harmonic balance's Jacobian has no null vector in the odd harmonics here
+    /// (not a period doubling of the balance).
+    #[error("the doubled balance's Jacobian has no null vector here: |J v| / |J| = {defect:.1e}")]
+    NoNullVector {
+        /// |J v| / max |J_ij| for the inverse iteration's unit vector.
+        defect: f64,
+    },
+    /// The bordered Newton solve for the first point of the doubled branch did not converge.
+    #[error(
+        "the bordered Newton solve for the period-{period} branch did not converge at ds = {ds}"
+    )]
+    NotConverged {
+        /// The doubled branch's period (forcing periods).
+        period: usize,
+        /// The distance along the flip vector.
+        ds: f64,
+    },
+    /// The solve converged onto the orbit being doubled, not onto the new branch.
+    #[error("the solve came back onto the period-{period} orbit (its residual {residual:.1e})")]
+    BackOnTheOrbit {
+        /// The period of the orbit being doubled.
+        period: usize,
+        /// Its period-P residual at the converged point.
+        residual: f64,
+    },
+}

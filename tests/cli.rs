@@ -756,7 +756,34 @@ fn frc_switch_starts_the_period_two_branch_at_fig15s_period_doubling() {
         .unwrap();
     assert!((end - 0.570407998744).abs() < 1e-9, "margin at {end}");
     assert!(b["peak"].is_null(), "no stable point on it");
-    // Switching is shooting's in Y, so far: HB refuses it, naming the key.
-    let hb = crank(&["frc", "--switch"]);
-    assert_fails_naming(&hb, &["switch", "shooting"]);
+    // By HB, the same branch to the same margin.
+    let hb = crank(&["frc", "--switch", "--omega-min", "0.3", "--json"]);
+    assert!(
+        hb.status.success(),
+        "{}",
+        String::from_utf8_lossy(&hb.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&hb.stdout).unwrap();
+    let doubled: Vec<_> = v["branches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|b| b["cycle"] == 2)
+        .collect();
+    assert_eq!(doubled.len(), 1, "one period-2 branch by HB");
+    let margin = doubled[0]["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["kind"] == "dead_point")
+        .expect("the dead-point margin")["omega"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (margin - 0.570407998744).abs() < 1e-9,
+        "HB margin at {margin}"
+    );
+    // Switching is in Y, so far: the crank angle refuses it, naming the key.
+    let phi = crank(&["frc", "--switch", "--coordinate", "phi"]);
+    assert_fails_naming(&phi, &["switch", "coordinate"]);
 }

@@ -146,16 +146,12 @@ def test_progress_that_raises_stops_the_run():
 
 
 def test_switch_applies_to_a_model_and_adds_nothing_without_a_period_doubling():
-    # The weakly hardening Duffing of this module has folds but no period doubling: switching
-    # by shooting adds no branch; by HB it is refused, naming the key.
-    kw = dict(SOLVER, method="shooting", harmonics="auto")
-    plain = ci.frequency_response(model=ci.Duffing(xi=XI, alpha=ALPHA, forcing=F), **kw)
-    switched = ci.frequency_response(
-        model=ci.Duffing(xi=XI, alpha=ALPHA, forcing=F), switch=True, **kw
-    )
-    assert len(switched["branches"]) == len(plain["branches"])
-    assert all(b.get("cycle", 1) == 1 for b in switched["branches"])
-    with pytest.raises(ValueError, match="switch"):
-        ci.frequency_response(
-            model=ci.Duffing(xi=XI, alpha=ALPHA, forcing=F), switch=True, **SOLVER
+    # The weakly hardening Duffing of this module has folds but no period doubling: switching,
+    # by shooting or by HB, adds no branch.
+    for kw in (dict(SOLVER, method="shooting", harmonics="auto"), SOLVER):
+        plain = ci.frequency_response(model=ci.Duffing(xi=XI, alpha=ALPHA, forcing=F), **kw)
+        switched = ci.frequency_response(
+            model=ci.Duffing(xi=XI, alpha=ALPHA, forcing=F), switch=True, **kw
         )
+        assert len(switched["branches"]) == len(plain["branches"])
+        assert all(b.get("cycle", 1) == 1 for b in switched["branches"])

@@ -226,7 +226,8 @@ struct FrcArgs {
     #[arg(long, allow_negative_numbers = true)]
     cycle: Option<usize>,
     /// Start the branch of twice the period at every period doubling, and at theirs (to
-    /// period 4), each traced until it comes back onto the orbit it doubled (shooting in y).
+    /// period 4), each traced until it comes back onto the orbit it doubled (HB or shooting, in
+    /// y).
     #[arg(long)]
     switch: bool,
     /// Write frc.csv (every point) and frc_summary.json here.

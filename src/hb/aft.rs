@@ -42,6 +42,9 @@ pub struct HarmonicBalance<'m, S: ForcedSystem + ?Sized> {
     pub model: &'m S,
     dofs: usize,
     h: usize,
+    /// Forcing periods per response period P: the series is in psi = theta / P, its
+    /// fundamental Omega / P, the forcing its harmonic P.
+    cycle: usize,
     n: usize,
     fft: Transform,
     linear: LinearPart,
@@ -109,6 +112,7 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
             model,
             dofs,
             h: harmonics,
+            cycle: 1,
             n: samples,
             fft: Transform::new(samples),
             linear: model.linear(),
@@ -136,6 +140,30 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
             ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
             block: Mat::zeros(2 * harmonics + 1, 2 * harmonics + 1),
         })
+    }
+
+    /// Responses that repeat after `cycle` forcing periods P (1 to H: the forcing is the
+    /// series' harmonic P); every `omega` taken is still the forcing frequency.
+    pub fn with_cycle(mut self, cycle: usize) -> Result<Self, HbError> {
+        if cycle == 0 || cycle > self.h {
+            return Err(HbError::InvalidOption {
+                field: "cycle",
+                value: cycle as f64,
+                allowed: "[1, H]: the forcing must be one of the harmonics",
+            });
+        }
+        self.cycle = cycle;
+        Ok(self)
+    }
+
+    /// Forcing periods per response period.
+    pub fn cycle(&self) -> usize {
+        self.cycle
+    }
+
+    /// The series' fundamental Omega / P at the forcing frequency omega.
+    pub fn fundamental(&self, omega: f64) -> f64 {
+        omega / self.cycle as f64
     }
 
     /// Number of harmonics H.
@@ -182,12 +210,13 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
         Ok(())
     }
 
-    /// Evaluates the model at sample i (q, v = Omega q_theta, a = Omega^2 q_thetatheta).
+    /// Evaluates the model at sample i (q, v = w q_psi, a = w^2 q_psipsi, w = Omega / P).
     fn evaluate(&mut self, i: usize, omega: f64) {
-        let w2 = omega * omega;
+        let w = self.fundamental(omega);
+        let w2 = w * w;
         for j in 0..self.dofs {
             self.at[0][j] = self.q[j][i];
-            self.at[1][j] = omega * self.qt[j][i];
+            self.at[1][j] = w * self.qt[j][i];
             self.at[2][j] = w2 * self.qtt[j][i];
         }
         let [q, v, a] = &self.at;
@@ -195,10 +224,11 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
     }
 
     /// Writes the linear part, the projection of the sampled g (in `g_spec`) and the forcing
-    /// into r.
+    /// (at harmonic P) into r.
     fn assemble_residual(&mut self, x: &[f64], omega: f64, r: &mut [f64]) {
-        let (nd, h) = (self.dofs, self.h);
+        let (nd, h, p) = (self.dofs, self.h, self.cycle);
         let m = 2 * h + 1;
+        let w = self.fundamental(omega);
         let lin = &self.linear;
         self.model.forcing(omega, &mut self.forcing);
         for i in 0..nd {
@@ -222,14 +252,14 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
                 ri[0] += kk * xj[0];
                 for k in 1..=h {
                     let (a, b) = (xj[2 * k - 1], xj[2 * k]);
-                    let kw = k as f64 * omega;
+                    let kw = k as f64 * w;
                     let d = kk - kw * kw * mm;
                     ri[2 * k - 1] += d * a + cc * kw * b;
                     ri[2 * k] += d * b - cc * kw * a;
                 }
             }
-            ri[1] -= self.forcing.cos[i];
-            ri[2] -= self.forcing.sin[i];
+            ri[2 * p - 1] -= self.forcing.cos[i];
+            ri[2 * p] -= self.forcing.sin[i];
         }
     }
 
@@ -252,18 +282,19 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
     /// Samples g, its partials for every coupling and dg/dOmega, then one FFT each.
     fn sample_partials(&mut self, omega: f64) {
         let nd = self.dofs;
+        let (w, p) = (self.fundamental(omega), self.cycle as f64);
         for i in 0..self.n {
             self.evaluate(i, omega);
             let t = &self.terms;
             for r in 0..nd {
                 self.g_time[r][i] = t.g[r];
-                // dg_r/dOmega, since v = Omega q_theta and a = Omega^2 q_thetatheta.
+                // dg_r/dOmega, since v = (Omega / P) q_psi and a = (Omega / P)^2 q_psipsi.
                 let mut go = 0.0;
                 for j in 0..nd {
                     go += t.dv[r * nd + j] * self.qt[j][i]
-                        + 2.0 * omega * t.da[r * nd + j] * self.qtt[j][i];
+                        + 2.0 * w * t.da[r * nd + j] * self.qtt[j][i];
                 }
-                self.go_time[r][i] = go;
+                self.go_time[r][i] = go / p;
             }
             for (c, &(r, j)) in self.couplings.iter().enumerate() {
                 let p = &mut self.p_time[c];
@@ -299,30 +330,24 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
         check_finite(r, omega)?;
         let (_nd, h) = (self.dofs, self.h);
         let m = 2 * h + 1;
+        let w = self.fundamental(omega);
         jx.fill(0.0);
         // Nonlinear blocks, only where the model couples.
         for c in 0..self.couplings.len() {
             let (i, j) = self.couplings[c];
             let [sy, sa, sv] = &self.p_spec[c];
-            convolution_jacobian(
-                [sy, sa, sv],
-                self.n,
-                h,
-                omega,
-                &mut self.ext,
-                &mut self.block,
-            );
+            convolution_jacobian([sy, sa, sv], self.n, h, w, &mut self.ext, &mut self.block);
             jx.as_mut()
                 .submatrix_mut(i * m, j * m, m, m)
                 .copy_from(&self.block);
         }
-        self.add_linear_jacobian(omega, jx);
+        self.add_linear_jacobian(w, jx);
         self.omega_derivative(x, omega, jw);
         Ok(())
     }
 
-    /// Adds the linear part's blocks (K - (k Omega)^2 M, +-k Omega C) to jx.
-    fn add_linear_jacobian(&self, omega: f64, jx: &mut Mat<f64>) {
+    /// Adds the linear part's blocks (K - (k w)^2 M, +-k w C) to jx, w the fundamental.
+    fn add_linear_jacobian(&self, w: f64, jx: &mut Mat<f64>) {
         let (nd, h) = (self.dofs, self.h);
         let m = 2 * h + 1;
         let lin = &self.linear;
@@ -336,7 +361,7 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
                 let (ri, cj) = (i * m, j * m);
                 jx[(ri, cj)] += kk;
                 for k in 1..=h {
-                    let kw = k as f64 * omega;
+                    let kw = k as f64 * w;
                     let d = kk - kw * kw * mm;
                     jx[(ri + 2 * k - 1, cj + 2 * k - 1)] += d;
                     jx[(ri + 2 * k - 1, cj + 2 * k)] += cc * kw;
@@ -349,8 +374,9 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
 
     /// dr/dOmega: the linear part's, the sampled g's (in `go_spec`) and the forcing's slope.
     fn omega_derivative(&mut self, x: &[f64], omega: f64, jw: &mut [f64]) {
-        let (nd, h) = (self.dofs, self.h);
+        let (nd, h, p) = (self.dofs, self.h, self.cycle);
         let m = 2 * h + 1;
+        let (w, pf) = (self.fundamental(omega), self.cycle as f64);
         self.model.forcing_slope(omega, &mut self.slope);
         let lin = &self.linear;
         for i in 0..nd {
@@ -366,13 +392,14 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
                 let xj = &x[j * m..(j + 1) * m];
                 for k in 1..=h {
                     let (a, b) = (xj[2 * k - 1], xj[2 * k]);
+                    // d/dOmega = (1 / P) d/dw.
                     let kf = k as f64;
-                    wi[2 * k - 1] += -2.0 * kf * kf * omega * mm * a + cc * kf * b;
-                    wi[2 * k] += -2.0 * kf * kf * omega * mm * b - cc * kf * a;
+                    wi[2 * k - 1] += (-2.0 * kf * kf * w * mm * a + cc * kf * b) / pf;
+                    wi[2 * k] += (-2.0 * kf * kf * w * mm * b - cc * kf * a) / pf;
                 }
             }
-            wi[1] -= self.slope.cos[i];
-            wi[2] -= self.slope.sin[i];
+            wi[2 * p - 1] -= self.slope.cos[i];
+            wi[2 * p] -= self.slope.sin[i];
         }
     }
 }
@@ -383,6 +410,7 @@ impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
     pub fn hill(&mut self, x: &[f64], omega: f64) -> Result<super::hill::HillMatrices, HbError> {
         let (nd, h, dim) = (self.dofs, self.h, self.dim());
         let m = 2 * h + 1;
+        let w = self.fundamental(omega);
         let mut j0 = Mat::zeros(dim, dim);
         let (mut r, mut jw) = (vec![0.0; dim], vec![0.0; dim]);
         self.jacobian(x, omega, &mut r, &mut j0, &mut jw)?;
@@ -396,7 +424,7 @@ impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
                     [f, &zero, &zero],
                     self.n,
                     h,
-                    omega,
+                    w,
                     &mut self.ext,
                     &mut self.block,
                 );
@@ -417,14 +445,14 @@ impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
                 }
             }
         }
-        super::hill::add_inertia_derivative(&mut j1, &j2, nd, h, omega);
+        super::hill::add_inertia_derivative(&mut j1, &j2, nd, h, w);
         Ok(super::hill::HillMatrices {
             j0,
             j1,
             j2,
             dofs: nd,
             harmonics: h,
-            omega,
+            omega: w,
         })
     }
 }

@@ -37,7 +37,7 @@ pub struct HillMatrices {
     pub dofs: usize,
     /// Harmonics H.
     pub harmonics: usize,
-    /// Frequency Omega.
+    /// The series' fundamental: Omega, or Omega / P for a response of P forcing periods.
     pub omega: f64,
 }
 

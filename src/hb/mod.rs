@@ -28,6 +28,7 @@ pub mod free;
 pub mod hill;
 pub mod outputs;
 pub mod phi;
+pub mod switch;
 
 use faer::Mat;
 use serde::{Deserialize, Serialize};
@@ -77,6 +78,14 @@ pub enum HbError {
     /// A model built for the computation is invalid.
     #[error(transparent)]
     Model(#[from] crate::model::ModelError),
+    /// Branch switching at a period doubling failed.
+    #[error("branch switching at the period doubling at Omega = {}: {reason}", crate::numeric::Num(*.omega))]
+    Switch {
+        /// The period doubling's frequency.
+        omega: f64,
+        /// What failed.
+        reason: crate::branch::SwitchFailure,
+    },
 }
 
 impl From<ContinuationError<HbError>> for HbError {
@@ -131,6 +140,14 @@ pub struct HbOptions {
     pub stability: StabilityMethod,
     /// Continuation options (bounds are set from the Omega range).
     pub continuation: ContinuationOptions,
+    /// Forcing periods per response period P, 1 to 8 (default 1): the series is in
+    /// psi = Omega tau / P and the forcing its harmonic P, so every H is at least P.
+    #[serde(default = "one")]
+    pub cycle: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Default for HbOptions {
@@ -144,6 +161,7 @@ impl Default for HbOptions {
             stability_steps: 0,
             stability: StabilityMethod::Hill,
             continuation: ContinuationOptions::default(),
+            cycle: 1,
         }
     }
 }
@@ -152,6 +170,17 @@ impl HbOptions {
     /// Checks the options.
     pub fn validate(&self) -> Result<(), HbError> {
         self.continuation.validate()?;
+        let smallest = match self.harmonics {
+            Harmonics::Fixed(h) => h,
+            Harmonics::Auto { start, .. } => start,
+        };
+        if !(1..=8).contains(&self.cycle) || self.cycle > smallest {
+            return Err(HbError::InvalidOption {
+                field: "cycle",
+                value: self.cycle as f64,
+                allowed: "[1, 8] and at most the (starting) harmonics H",
+            });
+        }
         match self.harmonics {
             Harmonics::Fixed(h) if !(1..=1024).contains(&h) => Err(HbError::InvalidOption {
                 field: "harmonics",
@@ -217,7 +246,17 @@ pub struct SystemBalance<'m, S: ForcedSystem + ?Sized> {
 impl<'m, S: ForcedSystem + ?Sized> SystemBalance<'m, S> {
     /// H harmonics; `steps` RK4 steps per period for a monodromy (0: max(2 N_s, 1024)).
     pub fn new(model: &'m S, harmonics: usize, steps: usize) -> Result<Self, HbError> {
-        let hb = HarmonicBalance::new(model, harmonics)?;
+        Self::with_cycle(model, harmonics, steps, 1)
+    }
+
+    /// As [`SystemBalance::new`] for responses of `cycle` forcing periods (1 to H).
+    pub fn with_cycle(
+        model: &'m S,
+        harmonics: usize,
+        steps: usize,
+        cycle: usize,
+    ) -> Result<Self, HbError> {
+        let hb = HarmonicBalance::new(model, harmonics)?.with_cycle(cycle)?;
         let steps = if steps == 0 {
             (2 * hb.samples()).max(1024)
         } else {
@@ -557,10 +596,12 @@ impl<'m, S: ForcedSystem + ?Sized> HbSolver<'m, S> {
         Ok(Self { model, opts })
     }
 
-    /// The first guess with H harmonics for a start.
+    /// The first guess with H harmonics for a start (the forcing frequency's terms at the
+    /// series' harmonic P).
     fn guess(&self, start: &Start, h: usize) -> Vec<f64> {
         let n = self.model.dofs();
         let m = 2 * h + 1;
+        let p = self.opts.cycle;
         match start {
             Start::Linear { omega } => {
                 let mut x = vec![0.0; n * m];
@@ -568,7 +609,7 @@ impl<'m, S: ForcedSystem + ?Sized> HbSolver<'m, S> {
                     .into_iter()
                     .enumerate()
                 {
-                    (x[j * m + 1], x[j * m + 2]) = (a, b);
+                    (x[j * m + 2 * p - 1], x[j * m + 2 * p]) = (a, b);
                 }
                 x
             }
@@ -576,7 +617,7 @@ impl<'m, S: ForcedSystem + ?Sized> HbSolver<'m, S> {
                 amplitude, sine, ..
             } => {
                 let mut x = vec![0.0; n * m];
-                (x[1], x[2]) = (*amplitude, *sine);
+                (x[2 * p - 1], x[2 * p]) = (*amplitude, *sine);
                 x
             }
             Start::State { state, .. } => resize(state, n, h),
@@ -606,9 +647,9 @@ impl<S: ForcedSystem + ?Sized> BranchSolver for HbSolver<'_, S> {
         request: &BranchRequest,
     ) -> Result<ResponseBranch, HbError> {
         request.validate()?;
-        let steps = self.opts.stability_steps;
+        let (steps, cycle) = (self.opts.stability_steps, self.opts.cycle);
         trace_segments(
-            &|h| SystemBalance::new(self.model, h, steps),
+            &|h| SystemBalance::with_cycle(self.model, h, steps, cycle),
             &|h| self.guess(start, h),
             start.omega(),
             direction,

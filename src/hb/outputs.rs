@@ -122,13 +122,21 @@ fn block(x: &[f64], dofs: usize, j: usize) -> &[f64] {
     &x[j * m..(j + 1) * m]
 }
 
-/// A linear signal's value and two theta-derivatives at theta, from the series.
-fn linear_signal(s: &Signal, x: &[f64], dofs: usize, omega: f64, theta: f64) -> [f64; 3] {
+/// The series' fundamental w (Omega / P) and the forcing's harmonic P in it.
+#[derive(Debug, Clone, Copy)]
+struct Rate {
+    w: f64,
+    p: f64,
+}
+
+/// A linear signal's value and two psi-derivatives at the series' phase psi (the forcing's
+/// phase P psi), from the series.
+fn linear_signal(s: &Signal, x: &[f64], dofs: usize, rate: Rate, psi: f64) -> [f64; 3] {
     let mut out = [0.0; 3];
-    let (w, w2) = (omega, omega * omega);
+    let (w, w2) = (rate.w, rate.w * rate.w);
     let mut add = |terms: &[(usize, f64)], scale: f64, order: usize| {
         for (j, c) in terms {
-            let d = series(block(x, dofs, *j), theta);
+            let d = series(block(x, dofs, *j), psi);
             for (k, o) in out.iter_mut().enumerate() {
                 *o += c * scale * d[order + k];
             }
@@ -137,20 +145,22 @@ fn linear_signal(s: &Signal, x: &[f64], dofs: usize, omega: f64, theta: f64) -> 
     add(&s.q, 1.0, 0);
     add(&s.v, w, 1);
     add(&s.a, w2, 2);
-    let (sn, cs) = theta.sin_cos();
+    let p = rate.p;
+    let (sn, cs) = (p * psi).sin_cos();
     out[0] += s.cos * cs + s.sin * sn;
-    out[1] += -s.cos * sn + s.sin * cs;
-    out[2] += -s.cos * cs - s.sin * sn;
+    out[1] += p * (-s.cos * sn + s.sin * cs);
+    out[2] += p * p * (-s.cos * cs - s.sin * sn);
     out
 }
 
-/// The state (q, q', q'') of every degree of freedom at theta, from the series.
-fn state_at(x: &[f64], dofs: usize, omega: f64, theta: f64, out: &mut [Vec<f64>; 3]) {
+/// The state (q, q', q'') of every degree of freedom at the series' phase psi, w its
+/// fundamental.
+fn state_at(x: &[f64], dofs: usize, w: f64, psi: f64, out: &mut [Vec<f64>; 3]) {
     for j in 0..dofs {
-        let d = series(block(x, dofs, j), theta);
+        let d = series(block(x, dofs, j), psi);
         out[0][j] = d[0];
-        out[1][j] = omega * d[1];
-        out[2][j] = omega * omega * d[2];
+        out[1][j] = w * d[1];
+        out[2][j] = w * w * d[2];
     }
 }
 
@@ -193,27 +203,28 @@ fn output_value<S: ForcedSystem + ?Sized>(
     spec: &OutputSpec,
     x: &[f64],
     dofs: usize,
-    omega: f64,
+    rate: Rate,
     grid_values: &[f64],
 ) -> f64 {
     let m = grid_values.len();
     let dt = std::f64::consts::TAU / m as f64;
     match spec.statistic {
         Statistic::FirstHarmonic if spec.signal.is_linear() => {
-            // Exact first harmonic: q -> (a1, b1), q' -> Omega (b1, -a1), q'' -> -Omega^2 (a1, b1).
+            // Exact harmonic at the forcing frequency Omega = P w (the series' harmonic P):
+            // q -> (a, b), q' -> Omega (b, -a), q'' -> -Omega^2 (a, b).
             let (mut c, mut s) = (spec.signal.cos, spec.signal.sin);
-            let w = omega;
+            let (w, i) = (rate.w * rate.p, 2 * rate.p as usize);
             for (j, k) in &spec.signal.q {
                 let b = block(x, dofs, *j);
-                (c, s) = (c + k * b[1], s + k * b[2]);
+                (c, s) = (c + k * b[i - 1], s + k * b[i]);
             }
             for (j, k) in &spec.signal.v {
                 let b = block(x, dofs, *j);
-                (c, s) = (c + k * w * b[2], s - k * w * b[1]);
+                (c, s) = (c + k * w * b[i], s - k * w * b[i - 1]);
             }
             for (j, k) in &spec.signal.a {
                 let b = block(x, dofs, *j);
-                (c, s) = (c - k * w * w * b[1], s - k * w * w * b[2]);
+                (c, s) = (c - k * w * w * b[i - 1], s - k * w * w * b[i]);
             }
             c.hypot(s) * spec.scale.abs()
         }
@@ -222,7 +233,7 @@ fn output_value<S: ForcedSystem + ?Sized>(
                 .iter()
                 .enumerate()
                 .fold((0.0, 0.0), |(r, i), (k, v)| {
-                    let t = k as f64 * dt;
+                    let t = rate.p * k as f64 * dt;
                     (r + v * t.cos(), i + v * t.sin())
                 });
             2.0 * re.hypot(im) / m as f64 * spec.scale.abs()
@@ -233,14 +244,14 @@ fn output_value<S: ForcedSystem + ?Sized>(
             let theta = imax as f64 * dt;
             let peak = if spec.signal.is_linear() {
                 refine_max(theta, dt, vmax, |t| {
-                    let d = linear_signal(&spec.signal, x, dofs, omega, t);
+                    let d = linear_signal(&spec.signal, x, dofs, rate, t);
                     (sg * d[0], sg * d[1], sg * d[2])
                 })
             } else {
                 let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
                 crate::numeric::golden_max(theta - dt, theta + dt, 1e-10, |t| {
-                    state_at(x, dofs, omega, t, &mut st);
-                    let v = spec.signal.value(model, &st[0], &st[1], &st[2], t);
+                    state_at(x, dofs, rate.w, t, &mut st);
+                    let v = spec.signal.value(model, &st[0], &st[1], &st[2], rate.p * t);
                     Some((sg * v, ()))
                 })
                 .map_or(vmax, |(_, v, _)| v.max(vmax))
@@ -251,7 +262,7 @@ fn output_value<S: ForcedSystem + ?Sized>(
 }
 
 /// Max and min over the period of a linear signal of q, refined on the series.
-fn extremes(s: &Signal, x: &[f64], dofs: usize, omega: f64, samples: &Samples) -> (f64, f64) {
+fn extremes(s: &Signal, x: &[f64], dofs: usize, rate: Rate, samples: &Samples) -> (f64, f64) {
     let m = samples.len();
     let dt = std::f64::consts::TAU / m as f64;
     let value = |i: usize| -> f64 { s.q.iter().map(|(j, c)| c * samples.grids[*j].y[i]).sum() };
@@ -259,7 +270,7 @@ fn extremes(s: &Signal, x: &[f64], dofs: usize, omega: f64, samples: &Samples) -
     let refine = |sign: f64| {
         let (i, v) = argmax(vals.iter().map(|v| sign * v));
         sign * refine_max(i as f64 * dt, dt, v, |t| {
-            let d = linear_signal(s, x, dofs, omega, t);
+            let d = linear_signal(s, x, dofs, rate, t);
             (sign * d[0], sign * d[1], sign * d[2])
         })
     };
@@ -278,13 +289,18 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
 ) -> ResponsePoint {
     let model = hb.model;
     let dofs = view.dofs;
+    let rate = Rate {
+        w: hb.fundamental(omega),
+        p: hb.cycle() as f64,
+    };
+    let w = rate.w;
     samples.eval(x);
     let m = samples.len();
     let dt = std::f64::consts::TAU / m as f64;
     // Each degree of freedom's extremes.
     let (mut q_max, mut q_min) = (vec![0.0; dofs], vec![0.0; dofs]);
     for j in 0..dofs {
-        (q_max[j], q_min[j]) = extremes(&Signal::displacement(j), x, dofs, omega, samples);
+        (q_max[j], q_min[j]) = extremes(&Signal::displacement(j), x, dofs, rate, samples);
     }
     // One pass over the grid: the state, the outputs' samples, the variational coefficients.
     let mut terms = NonlinearTerms::new(dofs);
@@ -296,10 +312,12 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         let theta = i as f64 * dt;
         for j in 0..dofs {
             let g = &samples.grids[j];
-            (st[0][j], st[1][j], st[2][j]) = (g.y[i], omega * g.yt[i], omega * omega * g.ytt[i]);
+            (st[0][j], st[1][j], st[2][j]) = (g.y[i], w * g.yt[i], w * w * g.ytt[i]);
         }
         for (k, spec) in view.outputs.iter().enumerate() {
-            out_samples[k][i] = spec.signal.value(model, &st[0], &st[1], &st[2], theta);
+            out_samples[k][i] = spec
+                .signal
+                .value(model, &st[0], &st[1], &st[2], rate.p * theta);
         }
         if monodromy {
             model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
@@ -312,19 +330,19 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         .outputs
         .iter()
         .zip(&out_samples)
-        .map(|(spec, vals)| output_value(model, spec, x, dofs, omega, vals))
+        .map(|(spec, vals)| output_value(model, spec, x, dofs, rate, vals))
         .collect();
     let limits: Vec<(f64, f64)> = view
         .limits
         .iter()
         .map(|l| {
-            let (hi, lo) = extremes(&l.signal, x, dofs, omega, samples);
+            let (hi, lo) = extremes(&l.signal, x, dofs, rate, samples);
             (l.upper - hi, lo - l.lower)
         })
         .collect();
     let multipliers = match stability {
         StabilityMethod::Monodromy => {
-            monodromy_floquet(model, view, x, omega, kk, cc).map(|f| f.multipliers)
+            monodromy_floquet(model, view, x, w, kk, cc).map(|f| f.multipliers)
         }
         StabilityMethod::Hill => hb
             .hill(x, omega)
@@ -397,13 +415,13 @@ fn monodromy_floquet<S: ForcedSystem + ?Sized>(
     model: &S,
     view: &ModelView,
     x: &[f64],
-    omega: f64,
+    w: f64,
     kk: Vec<Vec<f64>>,
     cc: Vec<Vec<f64>>,
 ) -> Option<floquet::Floquet> {
     let n = view.dofs;
     let rate = floquet::fastest_rate(n, &kk, &cc);
-    let period = std::f64::consts::TAU / omega;
+    let period = std::f64::consts::TAU / w;
     let needed = (period * rate / 0.5).ceil();
     if needed.is_nan() || needed > MAX_MONODROMY_STEPS as f64 {
         // Stiffer than any grid we would integrate on: the stability is left unknown.
@@ -411,7 +429,7 @@ fn monodromy_floquet<S: ForcedSystem + ?Sized>(
     }
     let needed = needed as usize;
     if needed <= kk.len() / 2 {
-        return floquet::monodromy(n, &kk, &cc, omega);
+        return floquet::monodromy(n, &kk, &cc, w);
     }
     // The coefficients from the series itself (no FFT plan for an odd size of grid).
     let m = 2 * needed;
@@ -420,13 +438,13 @@ fn monodromy_floquet<S: ForcedSystem + ?Sized>(
     let (mut k2, mut c2) = (Vec::with_capacity(m), Vec::with_capacity(m));
     for i in 0..m {
         let theta = std::f64::consts::TAU * i as f64 / m as f64;
-        state_at(x, n, omega, theta, &mut st);
+        state_at(x, n, w, theta, &mut st);
         model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
         let (k, c) = variational(&view.linear, &terms);
         k2.push(k);
         c2.push(c);
     }
-    floquet::monodromy(n, &k2, &c2, omega)
+    floquet::monodromy(n, &k2, &c2, w)
 }
 
 /// Floquet exponents of the HB solution x by Hill's method (for tests and studies that want

@@ -567,6 +567,7 @@ fn trace_band(
         // The IFT test functions det(M + I), det M - 1 are smooth functions of the monodromy.
         stability: StabilityMethod::Monodromy,
         continuation: opts.continuation.clone(),
+        ..HbOptions::default()
     };
     let response = crate::periodic::harmonic_balance(model, &req, &hb_opts)?;
     let seeds = guard(model, &req, &response, opts);

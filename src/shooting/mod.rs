@@ -41,6 +41,7 @@ use ode_solvers::{DVector, Dopri5, OutputType, System};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+pub use crate::branch::SwitchFailure;
 use crate::branch::{self, BranchRequest, BranchSolver, Names, RequestError, Start};
 use crate::continuation::{self, ContinuationError, ContinuationOptions, MonitorSpec, Problem};
 use crate::floquet;
@@ -93,52 +94,6 @@ pub enum ShootingError {
         omega: f64,
         /// What failed.
         reason: SwitchFailure,
-    },
-}
-
-/// Why branch switching at a period doubling failed.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum SwitchFailure {
-    /// The state is not a shooting state (q, dq/dtheta) of the model.
-    #[error("the state has {len} entries, the model's shooting state {expected}")]
-    StateSize {
-        /// Entries given.
-        len: usize,
-        /// 2 N for N degrees of freedom.
-        expected: usize,
-    },
-    /// The integration gave no end state, so no monodromy.
-    #[error("no monodromy (the integration gave no end state)")]
-    NoMonodromy,
-    /// M + I, shifted by 1e-9, could not be factored: a multiplier sits exactly at the shift.
-    #[error("M + I cannot be factored")]
-    Singular,
-    /// Inverse iteration on M + I gave a vector that is not finite.
-    #[error("inverse iteration on M + I gave a vector that is not finite")]
-    NoFlipVector,
-    /// The monodromy has no real multiplier at -1 here (not a period doubling).
-    #[error("no real multiplier at -1 here: |M v + v| = {defect:.1e} for the best vector")]
-    NoMultiplierAtMinusOne {
-        /// max |M v + v| of the inverse iteration's vector.
-        defect: f64,
-    },
-    /// The bordered Newton solve for the first point of the doubled branch did not converge.
-    #[error(
-        "the bordered Newton solve for the period-{period} branch did not converge at ds = {ds}"
-    )]
-    NotConverged {
-        /// The doubled branch's period (forcing periods).
-        period: usize,
-        /// The distance along the flip vector.
-        ds: f64,
-    },
-    /// The solve converged onto the orbit being doubled, not onto the new branch.
-    #[error("the solve came back onto the period-{period} orbit (its residual {residual:.1e})")]
-    BackOnTheOrbit {
-        /// The period of the orbit being doubled.
-        period: usize,
-        /// Its period-P residual at the converged point.
-        residual: f64,
     },
 }
 

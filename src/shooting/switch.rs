@@ -20,7 +20,7 @@ use super::{
     integrate_to, Layout, ShootingError, ShootingOptions, ShootingProblem, ShootingSolver,
     SwitchFailure,
 };
-use crate::branch::{BranchRequest, BranchSolver, Start};
+use crate::branch::{rejoined_at, BranchRequest, BranchSolver, Start};
 use crate::continuation::Problem;
 use crate::linalg::DenseLu;
 use crate::model::ForcedSystem;
@@ -216,6 +216,8 @@ fn bordered_newton<S: ForcedSystem + ?Sized>(
 /// in turn, for `depth` doublings (a period of at most 8 forcing periods). A period doubling
 /// that cannot be switched is returned with its error and the period it was to double to,
 /// beside the branches found: nothing is dropped silently.
+/// A period doubling where a family already traced ends by rejoining (the same family from its
+/// other end) is not switched again.
 pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
     model: &S,
     request: &BranchRequest,
@@ -229,6 +231,13 @@ pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
         let mut next = Vec::new();
         for b in &parents {
             for e in b.events.iter().filter(|e| doubles(e, b.cycle)) {
+                let seen = |x: &[f64]| relative_distance(x, &e.point.state);
+                let tol = opts.continuation.max_step;
+                if rejoined_at(&found, 2 * b.cycle, e, tol, seen)
+                    || rejoined_at(&next, 2 * b.cycle, e, tol, seen)
+                {
+                    continue;
+                }
                 match doubled_branch(model, request, opts, b.cycle, e) {
                     Ok(d) => next.push(d),
                     Err(err) => failed.push((2 * b.cycle, err)),
@@ -239,6 +248,13 @@ pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
         parents = next;
     }
     (found, failed)
+}
+
+/// |x - y| / |y|.
+fn relative_distance(x: &[f64], y: &[f64]) -> f64 {
+    let d: f64 = x.iter().zip(y).map(|(a, b)| (a - b).powi(2)).sum();
+    let n: f64 = y.iter().map(|b| b * b).sum();
+    (d / n.max(f64::MIN_POSITIVE)).sqrt()
 }
 
 /// True if the event is a located period doubling with a state, of a branch that can double.

@@ -173,7 +173,7 @@ pub struct FrcSpec {
     pub starts: Vec<StartPoint>,
     /// Start the branch of twice the period at every located period doubling, and at theirs
     /// (to period 4), each traced until it comes back onto the orbit it doubled (default false;
-    /// shooting in Y only, so far).
+    /// by HB or shooting, in Y only so far).
     pub switch: bool,
     /// A mechanical network instead of the isolator above: a system file's path (relative to
     /// the working directory) or an inline `[system]` table ([`crate::model::network`]). The
@@ -373,11 +373,11 @@ impl FrcSpec {
         let d = Self::default();
         let refuse =
             |key: &str, value: String, why: &str| Err(StudyError::invalid(key, value, why));
-        if self.switch && (self.method != Method::Shooting || self.coordinate != Coordinate::Y) {
+        if self.switch && self.coordinate != Coordinate::Y {
             return refuse(
                 "switch",
                 "true".into(),
-                "only with method = \"shooting\" in coordinate = \"y\" (branch switching by HB and in the crank angle is not there yet)",
+                "only in coordinate = \"y\" (branch switching in the crank angle is not there yet)",
             );
         }
         if self.method == Method::Shooting {
@@ -661,8 +661,21 @@ impl FrcSpec {
     ) -> Result<FrequencyResponse, StudyError> {
         let ctx = self.context();
         match self.method {
-            Method::Hb => crate::periodic::harmonic_balance(model, req, &opts)
-                .map_err(|e| StudyError::solver(ctx, e)),
+            Method::Hb => {
+                let mut resp = crate::periodic::harmonic_balance(model, req, &opts)
+                    .map_err(|e| StudyError::solver(ctx, e))?;
+                if self.switch {
+                    let switched = crate::hb::switch::switch_period_doublings(
+                        model,
+                        &req.branch_request(),
+                        &opts,
+                        &resp.branches,
+                        2,
+                    );
+                    add_switched(switched, &mut resp);
+                }
+                Ok(resp)
+            }
             Method::Shooting => {
                 let sopts = crate::shooting::ShootingOptions {
                     continuation: opts.continuation,
@@ -671,7 +684,14 @@ impl FrcSpec {
                 let mut resp = crate::periodic::shooting(model, req, &sopts)
                     .map_err(|e| StudyError::solver(ctx, e))?;
                 if self.switch {
-                    add_switched(model, req, &sopts, &mut resp);
+                    let switched = crate::shooting::switch::switch_period_doublings(
+                        model,
+                        &req.branch_request(),
+                        &sopts,
+                        &resp.branches,
+                        2,
+                    );
+                    add_switched(switched, &mut resp);
                 }
                 Ok(resp)
             }
@@ -681,20 +701,11 @@ impl FrcSpec {
 
 /// The branches started at the response's period doublings (to period 4), appended; a period
 /// doubling that could not be switched is kept as an empty branch that says why.
-fn add_switched<O: crate::model::ForcedSystem>(
-    model: &O,
-    req: &FrcRequest,
-    sopts: &crate::shooting::ShootingOptions,
+fn add_switched<E: std::fmt::Display>(
+    (found, failed): (Vec<crate::response::ResponseBranch>, Vec<(usize, E)>),
     resp: &mut FrequencyResponse,
 ) {
     use crate::response::{EndReason, ResponseBranch};
-    let (found, failed) = crate::shooting::switch::switch_period_doublings(
-        model,
-        &req.branch_request(),
-        sopts,
-        &resp.branches,
-        2,
-    );
     resp.branches.extend(found);
     resp.branches
         .extend(failed.into_iter().map(|(cycle, e)| ResponseBranch {

@@ -92,6 +92,29 @@ pub fn exact_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D:
     d.deserialize_any(Pair)
 }
 
+/// The maximum of a periodic sampled signal, refined by a parabola through the largest sample
+/// and its two neighbours (which wrap round); the plain maximum of fewer than three samples
+/// (NaN for none).
+pub fn periodic_max(v: &[f64]) -> f64 {
+    let m = v.len();
+    if m < 3 {
+        return v.iter().copied().reduce(f64::max).unwrap_or(f64::NAN);
+    }
+    let (i, &top) = v
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .unwrap_or((0, &f64::NAN));
+    let (a, b) = (v[(i + m - 1) % m], v[(i + 1) % m]);
+    let den = a - 2.0 * top + b;
+    if den < 0.0 {
+        let d = 0.5 * (a - b) / den;
+        top - 0.25 * (a - b) * d
+    } else {
+        top
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::{golden_max, Num};

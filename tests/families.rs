@@ -92,15 +92,7 @@ fn an_attractor_is_listed_only_by_a_stable_family_of_its_kind_with_its_tr() {
 fn the_family_traced_from_a_reached_turning_motion_passes_through_it() {
     let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
     let model = CrankAngleIsolator::new(&iso).unwrap();
-    let limits = RigLimits {
-        r: 1.0,
-        k: 1.0,
-        f0_hz: 1.0,
-        stroke_max: 1e9,
-        dead_point_margin: 0.0,
-        force_max: 1e9,
-        peak_tr: 1e9,
-    };
+    let limits = RigLimits::unbounded();
     let spec = RigSpec {
         frequencies_hz: vec![0.75],
         states: 32,

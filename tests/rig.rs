@@ -15,19 +15,6 @@ fn fig15() -> NondimIsolator {
     NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap()
 }
 
-/// Unit scale (f0 = 1 Hz, so Hz read as Omega) and limits nothing breaks.
-fn unit_limits() -> RigLimits {
-    RigLimits {
-        r: 1.0,
-        k: 1.0,
-        f0_hz: 1.0,
-        stroke_max: 1e9,
-        dead_point_margin: 0.0,
-        force_max: 1e9,
-        peak_tr: 1e9,
-    }
-}
-
 fn run(frequencies: Vec<f64>, states: usize, speed_max: f64) -> RigTest {
     let model = CrankAngleIsolator::new(&fig15()).unwrap();
     let spec = RigSpec {
@@ -36,7 +23,7 @@ fn run(frequencies: Vec<f64>, states: usize, speed_max: f64) -> RigTest {
         speed_max,
         ..RigSpec::default()
     };
-    rig_test(&model, unit_limits(), &spec, (0.2, 20.0)).unwrap()
+    rig_test(&model, RigLimits::unbounded(), &spec, (0.2, 20.0)).unwrap()
 }
 
 /// The stable HB points (TR, max |y|) at exactly omega: the ends of the responses traced over
@@ -132,7 +119,7 @@ fn the_same_seed_gives_the_same_census_and_another_seed_other_states() {
         seed: 2,
         ..RigSpec::default()
     };
-    let c = rig_test(&model, unit_limits(), &spec, (0.2, 20.0)).unwrap();
+    let c = rig_test(&model, RigLimits::unbounded(), &spec, (0.2, 20.0)).unwrap();
     assert_ne!(c.points[0].attractors, a.points[0].attractors);
 }
 
@@ -142,7 +129,7 @@ fn an_attractor_above_the_reported_peak_fails_the_rig_test_and_says_which_limit(
     let limits = RigLimits {
         peak_tr: 5.0,
         stroke_max: 0.9,
-        ..unit_limits()
+        ..RigLimits::unbounded()
     };
     let spec = RigSpec {
         frequencies_hz: vec![0.65],

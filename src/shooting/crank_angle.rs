@@ -12,14 +12,12 @@ use std::f64::consts::TAU;
 use faer::Mat;
 use ode_solvers::System;
 
-use super::{
-    end_multipliers, periodic_max, periodicity, run_flow, Full, Layout, ShootingError,
-    ShootingOptions,
-};
+use super::{end_multipliers, periodicity, run_flow, Full, Layout, ShootingError, ShootingOptions};
 use crate::branch::{self, BranchRequest, BranchSolver, Names, Start};
 use crate::continuation::{self, MonitorSpec, Problem};
 use crate::floquet;
 use crate::model::{isolator_outputs, CrankAngleIsolator};
+use crate::numeric::periodic_max;
 use crate::periodic::{self, FrcRequest};
 use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
 

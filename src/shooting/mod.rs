@@ -50,6 +50,7 @@ use crate::model::{
     AccelerationWork, ForcedSystem, Forcing, LimitSpec, LinearPart, NonlinearTerms, OutputSpec,
     Statistic,
 };
+use crate::numeric::periodic_max;
 use crate::response::{ResponseBranch, ResponsePoint};
 
 /// Errors of the shooting layer.
@@ -478,24 +479,6 @@ fn integrate_to<S: ForcedSystem + ?Sized>(
             None => Ok(()),
         }
     })
-}
-
-/// The maximum of a periodic sampled signal, refined by a parabola through the top three samples.
-pub(crate) fn periodic_max(v: &[f64]) -> f64 {
-    let m = v.len();
-    let (i, &top) = v
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .unwrap_or((0, &f64::NAN));
-    let (a, b) = (v[(i + m - 1) % m], v[(i + 1) % m]);
-    let den = a - 2.0 * top + b;
-    if den < 0.0 {
-        let d = 0.5 * (a - b) / den;
-        top - 0.25 * (a - b) * d
-    } else {
-        top
-    }
 }
 
 /// The monodromy (the variational matrix at the end) and its multipliers.

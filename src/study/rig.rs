@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::StudyError;
 use crate::basins::{self, BasinCensus, BasinOptions};
 use crate::model::CrankAngleIsolator;
+use crate::numeric::periodic_max;
 use crate::response::CrankMotion;
 use crate::sweep::{self, SweepEnd};
 
@@ -146,6 +147,22 @@ pub struct RigLimits {
     pub force_max: f64,
     /// The peak TR the summary reports.
     pub peak_tr: f64,
+}
+
+impl RigLimits {
+    /// The non-dimensional rig with no limits: unit scale (r = k = 1, f0 = 1 Hz, so the
+    /// frequencies are Omega) and nothing to break, for a census of what the model settles on.
+    pub fn unbounded() -> Self {
+        Self {
+            r: 1.0,
+            k: 1.0,
+            f0_hz: 1.0,
+            stroke_max: f64::INFINITY,
+            dead_point_margin: 0.0,
+            force_max: f64::INFINITY,
+            peak_tr: f64::INFINITY,
+        }
+    }
 }
 
 /// A limit an attractor breaks.
@@ -355,8 +372,8 @@ pub fn cycle_measures(
         model.position(std::f64::consts::PI).y,
     );
     let (bottom, top) = (a.min(b), a.max(b));
-    let y_max = periodic_peak(&y, 1.0);
-    let y_min = -periodic_peak(&y, -1.0);
+    let y_max = periodic_max(&y);
+    let y_min = -periodic_max(&neg(&y));
     let clearance = if over {
         0.0
     } else {
@@ -365,31 +382,14 @@ pub fn cycle_measures(
     Ok((
         y_max.abs().max(y_min.abs()),
         clearance,
-        periodic_peak(&force, 1.0).max(periodic_peak(&force, -1.0)),
-        periodic_peak(&tr, 1.0).max(periodic_peak(&tr, -1.0)),
+        periodic_max(&force).max(periodic_max(&neg(&force))),
+        periodic_max(&tr).max(periodic_max(&neg(&tr))),
     ))
 }
 
-/// The largest value of sign * v over a periodic sequence, refined by the parabola through the
-/// largest sample and its neighbours (which wrap round).
-fn periodic_peak(v: &[f64], sign: f64) -> f64 {
-    let n = v.len();
-    if n < 3 {
-        return v.iter().map(|x| sign * x).fold(f64::NEG_INFINITY, f64::max);
-    }
-    let at = |i: usize| sign * v[i % n];
-    let (i, _) = v
-        .iter()
-        .enumerate()
-        .max_by(|a, b| (sign * a.1).total_cmp(&(sign * b.1)))
-        .unwrap_or((0, &0.0));
-    let (l, c, r) = (at(i + n - 1), at(i), at(i + 1));
-    let curve = l - 2.0 * c + r;
-    if curve < 0.0 {
-        c - 0.125 * (r - l) * (r - l) / curve
-    } else {
-        c
-    }
+/// -v.
+fn neg(v: &[f64]) -> Vec<f64> {
+    v.iter().map(|x| -x).collect()
 }
 
 #[cfg(test)]

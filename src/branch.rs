@@ -395,6 +395,18 @@ pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
     b
 }
 
+/// A period doubling at which branch switching failed: the period it was to double to, where,
+/// and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unswitched<E> {
+    /// The period (forcing periods) of the branch that was not traced.
+    pub period: usize,
+    /// The period doubling's Omega.
+    pub omega: f64,
+    /// Why.
+    pub error: E,
+}
+
 /// True if one of `found` (branches of period `cycle`) ended where it rejoins the orbit at the
 /// period doubling `e`: its last point within `omega_tol` of e's Omega and `distance(its
 /// state)` (relative to e's orbit) below 2e-2. That family was traced from its other end, and

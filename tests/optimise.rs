@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use crank_inerter::optimise::evaluate::{CriticalKind, Functional};
+use crank_inerter::optimise::evaluate::{CriticalKind, Functional, Motions};
 use crank_inerter::optimise::{
     self, evaluate, gradients, Design, DesignProblem, EvalOptions, OptimiseError, OptimiseOptions,
     SqpOptions,
@@ -28,12 +28,22 @@ fn fd(
     h: f64,
     f: impl Fn(&optimise::Evaluation) -> f64,
 ) -> f64 {
-    let opts = EvalOptions::default();
+    fd_with(p, z, (i, h), &EvalOptions::default(), f)
+}
+
+/// As [`fd`] with given evaluation options.
+fn fd_with(
+    p: &DesignProblem,
+    z: &[f64; 5],
+    (i, h): (usize, f64),
+    opts: &EvalOptions,
+    f: impl Fn(&optimise::Evaluation) -> f64,
+) -> f64 {
     let (mut zp, mut zm) = (*z, *z);
     zp[i] += h;
     zm[i] -= h;
-    let ep = evaluate(p, &zp, &opts).expect("evaluates");
-    let em = evaluate(p, &zm, &opts).expect("evaluates");
+    let ep = evaluate(p, &zp, opts).expect("evaluates");
+    let em = evaluate(p, &zm, opts).expect("evaluates");
     (f(&ep) - f(&em)) / (2.0 * h)
 }
 
@@ -109,6 +119,70 @@ fn gradient_agrees_with_finite_differences_at_a_fold_and_an_interior_peak() {
         },
         &[CriticalKind::Interior],
     );
+}
+
+#[test]
+fn gradients_of_the_period_two_and_four_critical_points_agree_with_finite_differences() {
+    // The design optimum of the period-one evaluation: its stable upper branch ends at a
+    // supercritical period doubling, whose period-2 swing (and its period 4) come closer to
+    // the dead point and carry more force than any period-one response.
+    let p = problem();
+    let d = Design {
+        r: 0.00800000001669533,
+        l: 0.1476872981337656,
+        flywheel_radius: 0.13999999950293895,
+        m0: 2.4999999975493163,
+        x_b0: 0.14516332384027456,
+    };
+    let z = p.scaled(&d);
+    let opts = EvalOptions {
+        motions: Motions::Swinging,
+        ..EvalOptions::default()
+    };
+    let mut e = evaluate(&p, &z, &opts).expect("evaluates");
+    gradients(&p, &mut e, &opts);
+    let of = |e: &optimise::Evaluation, f: Functional, cycle: usize| {
+        e.candidates
+            .iter()
+            .filter(|c| c.functional == f && c.cycle == cycle)
+            .max_by(|a, b| a.value.total_cmp(&b.value))
+            .cloned()
+    };
+    // The worst clearance is the period-4 swing's, at its own period doubling.
+    let worst = e
+        .candidates
+        .iter()
+        .filter(|c| c.functional == Functional::DeadPoint)
+        .max_by(|a, b| a.value.total_cmp(&b.value))
+        .expect("a dead-point critical point");
+    assert_eq!((worst.cycle, worst.kind), (4, CriticalKind::PeriodDoubling));
+    assert!(
+        e.dead_point.violation > 0.0,
+        "the period-4 swing breaks the margin"
+    );
+    // Shooting, switched at the same period doublings, finds the same worst values.
+    let check = shooting_check(&p, &e).expect("shooting runs");
+    assert!(check.max_relative_difference < 1e-6, "{check:?}");
+    assert!(!check.satisfies_limits, "{check:?}");
+    for (f, cycle) in [
+        (Functional::DeadPoint, 2),
+        (Functional::DeadPoint, 4),
+        (Functional::Force, 2),
+        (Functional::Stroke, 4),
+    ] {
+        let c = of(&e, f, cycle).expect("a critical point of the doubled branch");
+        let g = c.gradient.expect("gradient computed");
+        let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (i, gi) in g.iter().enumerate() {
+            let value = |e: &optimise::Evaluation| of(e, f, cycle).map_or(f64::NAN, |c| c.value);
+            let num = fd_with(&p, &z, (i, 1e-5), &opts, value);
+            assert!(
+                (gi - num).abs() <= 5e-4 * scale,
+                "{f:?} of period {cycle} ({:?}) d/dz{i}: IFT {gi} vs FD {num}",
+                c.kind
+            );
+        }
+    }
 }
 
 #[test]
@@ -198,14 +272,11 @@ fn converged_design_meets_every_limit_by_shooting() {
         m0: 1.357,
         x_b0: 0.0788,
     });
-    let run = optimise::sqp(
-        &p,
-        &z0,
-        &EvalOptions::default(),
-        &SqpOptions::default(),
-        &|| {},
-    )
-    .expect("runs");
+    // The period-one evaluation (counting the period-2 swings too, this start ends at an
+    // infeasible point: l at its bound, a period-2 swing 0.28 mm from the dead point).
+    let opts = EvalOptions::default();
+    assert_eq!(opts.motions, Motions::PeriodOne);
+    let run = optimise::sqp(&p, &z0, &opts, &SqpOptions::default(), &|| {}).expect("runs");
     assert!(run.converged, "{}", run.message);
     assert!(
         run.best.max_violation <= 1e-6,

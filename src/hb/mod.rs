@@ -465,8 +465,20 @@ pub fn point_outputs<S: ForcedSystem + ?Sized>(
     samples: &mut Samples,
     stability: StabilityMethod,
 ) -> Result<ResponsePoint, HbError> {
+    cycle_point_outputs(model, x, omega, 1, samples, stability)
+}
+
+/// As [`point_outputs`] for a solution of `cycle` forcing periods ([`HbOptions::cycle`]).
+pub fn cycle_point_outputs<S: ForcedSystem + ?Sized>(
+    model: &S,
+    x: &[f64],
+    omega: f64,
+    cycle: usize,
+    samples: &mut Samples,
+    stability: StabilityMethod,
+) -> Result<ResponsePoint, HbError> {
     let h = (x.len() / model.dofs().max(1) - 1) / 2;
-    let mut hb = HarmonicBalance::new(model, h)?;
+    let mut hb = HarmonicBalance::new(model, h)?.with_cycle(cycle)?;
     Ok(outputs::outputs(
         &mut hb,
         &ModelView::of(model),

@@ -16,7 +16,7 @@
 use faer::Mat;
 
 use super::{Balance, Harmonics, HbError, HbOptions, HbSolver, SystemBalance};
-use crate::branch::{rejoined_at, BranchRequest, BranchSolver, Start, SwitchFailure};
+use crate::branch::{rejoined_at, BranchRequest, BranchSolver, Start, SwitchFailure, Unswitched};
 use crate::linalg::DenseLu;
 use crate::model::ForcedSystem;
 use crate::response::{EventKind, ResponseBranch, ResponseEvent};
@@ -262,7 +262,7 @@ pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
     opts: &HbOptions,
     branches: &[ResponseBranch],
     depth: usize,
-) -> (Vec<ResponseBranch>, Vec<(usize, HbError)>) {
+) -> (Vec<ResponseBranch>, Vec<Unswitched<HbError>>) {
     let (mut found, mut failed) = (Vec::new(), Vec::new());
     let mut parents: Vec<ResponseBranch> = branches.to_vec();
     for _ in 0..depth {
@@ -278,7 +278,11 @@ pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
                 }
                 match doubled_branch(model, request, opts, b.cycle, e) {
                     Ok(d) => next.push(d),
-                    Err(err) => failed.push((2 * b.cycle, err)),
+                    Err(error) => failed.push(Unswitched {
+                        period: 2 * b.cycle,
+                        omega: e.omega,
+                        error,
+                    }),
                 }
             }
         }

@@ -57,6 +57,24 @@ pub struct EvalOptions {
     /// Critical points within this share of the worst value (of the limit for limits) are
     /// linearised by the optimiser, so a switch between coexisting peaks is seen (default 0.2).
     pub candidate_share: f64,
+    /// Which steady motions count (default the period-one ones).
+    pub motions: Motions,
+}
+
+/// The steady motions a design evaluation counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Motions {
+    /// The period-one swinging responses only (the default, for now: with `swinging` the
+    /// multi-start SQP of studies/design.toml finds no feasible design, see docs/design.md).
+    #[default]
+    PeriodOne,
+    /// Every swinging response of period 1, 2 and 4: the branches of twice the period are
+    /// switched by HB at every located period doubling (to period 4) and count as the period-one
+    /// ones do, critical points, limits and gradients alike. Motions over a dead point and a
+    /// turning crank are outside a Y evaluation (the design study's families and rig test
+    /// report them).
+    Swinging,
 }
 
 impl Default for EvalOptions {
@@ -74,6 +92,7 @@ impl Default for EvalOptions {
             guard_amplitudes: vec![0.3, 0.6, 0.9],
             request_margin_share: 0.5,
             candidate_share: 0.2,
+            motions: Motions::default(),
         }
     }
 }
@@ -145,6 +164,10 @@ pub enum CriticalKind {
     DeadPointEnd,
     /// A stable end with no located cause (a solver failure): value only, envelope gradient.
     Unlocated,
+    /// An end of a doubled branch beside the period doubling where it meets the branch it
+    /// doubled (its start, or where it rejoins): the parent's period-doubling point stands for
+    /// it (the doubled chart is singular there).
+    Junction,
 }
 
 /// A critical point of one functional: its value, where it is, and its gradient.
@@ -160,6 +183,9 @@ pub struct Critical {
     pub value: f64,
     /// Index of the branch in the response.
     pub branch: usize,
+    /// Forcing periods per period of the branch's motion (1, 2 or 4).
+    #[serde(default = "one")]
+    pub cycle: usize,
     /// Gradient with respect to the scaled variables z (None until computed or if it failed).
     pub gradient: Option<[f64; 5]>,
     /// (HB coefficients, Omega) of the point.
@@ -168,6 +194,10 @@ pub struct Critical {
     /// Chart direction (unit vector in (coefficients, Omega)).
     #[serde(skip)]
     pub t: Vec<f64>,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// A limit's value at a design.
@@ -261,6 +291,13 @@ pub struct Evaluation {
     pub candidates: Vec<Critical>,
     /// Branches the guard added (isolas or missed branches).
     pub guard_branches: usize,
+    /// The motions counted.
+    #[serde(default)]
+    pub motions: Motions,
+    /// The period doublings (Omega) whose doubled branch could not be traced (with
+    /// `motions = "swinging"`; the design study's families say why).
+    #[serde(default)]
+    pub unswitched: Vec<f64>,
     /// The frequency response (non-dimensional).
     pub response: FrequencyResponse,
 }
@@ -268,16 +305,16 @@ pub struct Evaluation {
 /// Finite-difference step in the scaled variables and along the solution manifold.
 const FD_STEP: f64 = 1e-6;
 
-/// The measures of the HB solution x at omega for the model of design `d`.
+/// The measures of the HB solution x (of `cycle` forcing periods) at omega for the model of
+/// design `d`.
 pub fn measures(
     problem: &DesignProblem,
     d: &Design,
     model: &NondimIsolator,
-    x: &[f64],
-    omega: f64,
+    (x, omega, cycle): (&[f64], f64, usize),
     samples: &mut hb::Samples,
 ) -> Measures {
-    let pt = match hb::point_outputs(model, x, omega, samples, StabilityMethod::None) {
+    let pt = match hb::cycle_point_outputs(model, x, omega, cycle, samples, StabilityMethod::None) {
         Ok(pt) => pt,
         Err(_) => {
             return Measures {
@@ -290,22 +327,24 @@ pub fn measures(
     };
     let dense = &samples.grids[0];
     // F_I = F cos(theta) - Omega^2 y'' - 2 xi Omega y' - y (eq 32 read for the inerter force):
-    // band-limited, so its peak is refined by Newton on the series like TR's.
+    // band-limited, so its peak is refined by Newton on the series like TR's. The series is in
+    // psi = theta / P: derivatives carry w = Omega / P, the forcing is cos(P psi).
     let fe = model.f_e;
-    let (w, xi) = (omega, model.xi);
+    let (p, xi) = (cycle.max(1) as f64, model.xi);
+    let w = omega / p;
     let fi = |t: f64, s: &[f64; 5]| {
-        let (sn, cs) = t.sin_cos();
+        let (sn, cs) = (p * t).sin_cos();
         (
             fe * cs - w * w * s[2] - 2.0 * xi * w * s[1] - s[0],
-            -fe * sn - w * w * s[3] - 2.0 * xi * w * s[2] - s[1],
-            -fe * cs - w * w * s[4] - 2.0 * xi * w * s[3] - s[2],
+            -p * fe * sn - w * w * s[3] - 2.0 * xi * w * s[2] - s[1],
+            -p * p * fe * cs - w * w * s[4] - 2.0 * xi * w * s[3] - s[2],
         )
     };
     let m = dense.len();
     let dt = 2.0 * std::f64::consts::PI / m as f64;
     let val = |i: usize| {
         let t = i as f64 * dt;
-        fe * t.cos() - w * w * dense.ytt[i] - 2.0 * xi * w * dense.yt[i] - dense.y[i]
+        fe * (p * t).cos() - w * w * dense.ytt[i] - 2.0 * xi * w * dense.yt[i] - dense.y[i]
     };
     let (imax, vmax) = hb::argmax((0..m).map(|i| val(i).abs()));
     let sg = val(imax).signum();
@@ -339,8 +378,10 @@ struct Local<'m> {
 }
 
 impl<'m> Local<'m> {
-    fn new(model: &'m NondimIsolator, harmonics: usize) -> Option<Self> {
-        let hb = aft::HarmonicBalance::new(model, harmonics).ok()?;
+    fn new(model: &'m NondimIsolator, harmonics: usize, cycle: usize) -> Option<Self> {
+        let hb = aft::HarmonicBalance::new(model, harmonics)
+            .and_then(|hb| hb.with_cycle(cycle))
+            .ok()?;
         let n = hb.dim();
         Some(Self {
             hb,
@@ -448,8 +489,9 @@ fn tau(
         // meet): det(M + I) = (1 + mu_1)(1 + mu_2) for period doubling, det M - 1 for
         // Neimark-Sacker (a complex pair has |mu|^2 = det M).
         CriticalKind::PeriodDoubling | CriticalKind::NeimarkSacker => {
-            let Ok(pt) = hb::point_outputs(model, &z[..n], z[n], dense, StabilityMethod::Monodromy)
-            else {
+            let cycle = local.hb.cycle();
+            let mono = StabilityMethod::Monodromy;
+            let Ok(pt) = hb::cycle_point_outputs(model, &z[..n], z[n], cycle, dense, mono) else {
                 return f64::NAN;
             };
             let mu = &pt.multipliers;
@@ -465,9 +507,10 @@ fn tau(
             }
         }
         CriticalKind::DeadPointEnd => {
-            measures(problem, d, model, &z[..n], z[n], dense).dead - margin_si
+            let cycle = local.hb.cycle();
+            measures(problem, d, model, (&z[..n], z[n], cycle), dense).dead - margin_si
         }
-        CriticalKind::Interior | CriticalKind::Unlocated => 0.0,
+        CriticalKind::Interior | CriticalKind::Unlocated | CriticalKind::Junction => 0.0,
     }
 }
 
@@ -493,7 +536,11 @@ pub fn evaluate(
     let model = problem.nondim(&design).map_err(|e| failed(e.into()))?;
     let (w_lo, w_hi) = problem.isolator.band_omega();
     let margin_si = opts.request_margin_share * problem.limits.dead_point_margin;
-    let (response, guard_branches) = trace_band(&model, (w_lo, w_hi), margin_si / design.r, opts)
+    let Traced {
+        response,
+        guard_branches,
+        unswitched,
+    } = trace_band(&model, (w_lo, w_hi), margin_si / design.r, opts)
         .map_err(|e| failed(e.into()))?;
     let parts = Parts::of(problem, &design, &model, &response, (w_lo, w_hi), margin_si);
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
@@ -542,6 +589,8 @@ pub fn evaluate(
         worst_limit: worst_limit.to_owned(),
         candidates,
         guard_branches,
+        motions: opts.motions,
+        unswitched,
         response,
     })
 }
@@ -554,7 +603,7 @@ fn trace_band(
     (w_lo, w_hi): (f64, f64),
     margin: f64,
     opts: &EvalOptions,
-) -> Result<(FrequencyResponse, usize), hb::HbError> {
+) -> Result<Traced, hb::HbError> {
     let mut req = FrcRequest {
         omega_min: w_lo,
         omega_max: w_hi,
@@ -569,16 +618,40 @@ fn trace_band(
         continuation: opts.continuation.clone(),
         ..HbOptions::default()
     };
-    let response = crate::periodic::harmonic_balance(model, &req, &hb_opts)?;
+    let mut response = crate::periodic::harmonic_balance(model, &req, &hb_opts)?;
     let seeds = guard(model, &req, &response, opts);
-    if seeds.is_empty() {
-        return Ok((response, 0));
+    let mut added = 0;
+    if !seeds.is_empty() {
+        let before = response.branches.len();
+        req.starts = seeds;
+        response = crate::periodic::harmonic_balance(model, &req, &hb_opts)?;
+        added = response.branches.len().saturating_sub(before);
     }
-    let before = response.branches.len();
-    req.starts = seeds;
-    let response = crate::periodic::harmonic_balance(model, &req, &hb_opts)?;
-    let added = response.branches.len().saturating_sub(before);
-    Ok((response, added))
+    let mut unswitched = Vec::new();
+    if opts.motions == Motions::Swinging {
+        let (found, failed) = hb::switch::switch_period_doublings(
+            model,
+            &req.branch_request(),
+            &hb_opts,
+            &response.branches,
+            2,
+        );
+        response.branches.extend(found);
+        unswitched = failed.iter().map(|u| u.omega).collect();
+    }
+    Ok(Traced {
+        response,
+        guard_branches: added,
+        unswitched,
+    })
+}
+
+/// The band's response (with the doubled branches if they count), the branches the guard added
+/// and the period doublings that could not be switched.
+struct Traced {
+    response: FrequencyResponse,
+    guard_branches: usize,
+    unswitched: Vec<f64>,
 }
 
 /// What the stable parts of a response give: every refined critical point, the parts' Omega
@@ -604,8 +677,9 @@ impl Parts {
             ends: Vec::new(),
         };
         for (bi, branch) in response.branches.iter().enumerate() {
+            let at = (bi, branch.cycle.max(1));
             for nodes in stable_parts(problem, design, model, branch, band, margin_si) {
-                if let Some((a, b)) = part_end_points(&nodes, bi) {
+                if let Some((a, b)) = part_end_points(&nodes, at) {
                     parts.stable_ranges.push((a.omega, b.omega));
                     parts.ends.push((a, b));
                 }
@@ -615,12 +689,50 @@ impl Parts {
                     Functional::DeadPoint,
                     Functional::Force,
                 ] {
-                    let found = part_candidates(problem, design, model, &nodes, f, bi);
+                    let found = part_candidates(problem, design, model, &nodes, f, at);
                     parts.candidates.extend(found);
                 }
             }
         }
+        parts.join_junctions();
         parts
+    }
+
+    /// A stable part of a doubled branch that ends at a junction ends where its parent's stable
+    /// part ends, at the period doubling: that end (and its gradient) stands for the junction,
+    /// so the two parts meet with no gap. A junction with no such parent end stays.
+    fn join_junctions(&mut self) {
+        let parents: Vec<Critical> = self
+            .ends
+            .iter()
+            .flat_map(|(a, b)| [a, b])
+            .filter(|c| c.kind == CriticalKind::PeriodDoubling)
+            .cloned()
+            .collect();
+        let parent_of = |c: &Critical| {
+            parents
+                .iter()
+                .filter(|p| 2 * p.cycle == c.cycle)
+                .min_by(|p, q| {
+                    (p.omega - c.omega)
+                        .abs()
+                        .total_cmp(&(q.omega - c.omega).abs())
+                })
+                .filter(|p| (p.omega - c.omega).abs() < 1e-2 * (1.0 + c.omega))
+                .cloned()
+        };
+        for (a, b) in self.ends.iter_mut() {
+            for end in [a, b] {
+                if end.kind == CriticalKind::Junction {
+                    if let Some(p) = parent_of(end) {
+                        *end = p;
+                    }
+                }
+            }
+        }
+        for (range, (a, b)) in self.stable_ranges.iter_mut().zip(&self.ends) {
+            *range = (a.omega.min(b.omega), a.omega.max(b.omega));
+        }
     }
 }
 
@@ -675,7 +787,10 @@ fn near_worst(candidates: &[Critical], lim: &super::Limits, share: f64) -> Vec<C
 }
 
 /// The two end points (lower Omega first) of a stable part, as frequency critical points.
-fn part_end_points(nodes: &[Node], branch: usize) -> Option<(Critical, Critical)> {
+fn part_end_points(
+    nodes: &[Node],
+    (branch, cycle): (usize, usize),
+) -> Option<(Critical, Critical)> {
     if nodes.len() < 2 {
         return None;
     }
@@ -695,6 +810,7 @@ fn part_end_points(nodes: &[Node], branch: usize) -> Option<(Critical, Critical)
             omega,
             value: omega,
             branch,
+            cycle,
             gradient: None,
             z: nodes[m].z.clone(),
             t,
@@ -832,12 +948,13 @@ fn stable_parts(
     // Every node at the branch's largest H (segments with fewer harmonics padded with zeros,
     // which the tolerance allows), so that charts between nodes are of one size.
     let h = branch.harmonics.unwrap_or(1).max(1);
+    let cycle = branch.cycle.max(1);
     let mut dense = dense_for(h);
     let mut node = |state: &[f64], omega: f64, kind| {
         let state = &hb::resize(state, 1, h);
         let mut z = state.to_vec();
         z.push(omega);
-        let m = measures(problem, d, model, state, omega, &mut dense);
+        let m = measures(problem, d, model, (state, omega, cycle), &mut dense);
         Node { z, m, kind }
     };
     let end_kind = |i: usize, m: &Measures| {
@@ -891,12 +1008,21 @@ fn stable_parts(
             nodes.push(node(&e.point.state, e.omega, Some(kind_of(e.kind))));
         }
         if start_event.is_none() {
-            let k = end_kind(i, &nodes[0].m);
+            let k = match end_kind(i, &nodes[0].m) {
+                // A doubled branch starts beside the period doubling it was switched at.
+                CriticalKind::Unlocated if cycle > 1 => CriticalKind::Junction,
+                k => k,
+            };
             nodes[0].kind = Some(if i == 0 { k } else { CriticalKind::Unlocated });
         }
         if end_event.is_none() {
             let last = nodes.len() - 1;
-            let k = end_kind(j, &nodes[last].m);
+            let k = match end_kind(j, &nodes[last].m) {
+                CriticalKind::Unlocated if cycle > 1 && branch.end_reason == EndReason::Rejoins => {
+                    CriticalKind::Junction
+                }
+                k => k,
+            };
             nodes[last].kind = Some(if j + 1 == n {
                 k
             } else {
@@ -925,7 +1051,7 @@ fn part_candidates(
     model: &NondimIsolator,
     nodes: &[Node],
     f: Functional,
-    branch: usize,
+    (branch, cycle): (usize, usize),
 ) -> Vec<Critical> {
     let v: Vec<f64> = nodes.iter().map(|n| n.m.get(f)).collect();
     let len = nodes.len();
@@ -948,7 +1074,8 @@ fn part_candidates(
         }
         let node = &nodes[m];
         if let Some(kind) = node.kind {
-            if len == 1 {
+            // A junction's values are its parent's at the period doubling, counted there.
+            if len == 1 || kind == CriticalKind::Junction {
                 continue;
             }
             // An end point (fold, period doubling, ...): its chord towards the part's inside.
@@ -960,6 +1087,7 @@ fn part_candidates(
                 omega: *node.z.last().unwrap_or(&f64::NAN),
                 value: v[m],
                 branch,
+                cycle,
                 gradient: None,
                 z: node.z.clone(),
                 t: chord(a, b),
@@ -973,7 +1101,7 @@ fn part_candidates(
             &nodes[m - 1].z[..],
             &nodes[m + 1].z[..],
         );
-        let (value, z) = match refine_interior(problem, d, model, f, chart) {
+        let (value, z) = match refine_interior(problem, d, model, (f, cycle), chart) {
             Some((val, z)) if val >= v[m] => (val, z),
             _ => (v[m], node.z.clone()),
         };
@@ -983,6 +1111,7 @@ fn part_candidates(
             omega: z[z.len() - 1],
             value,
             branch,
+            cycle,
             gradient: None,
             z,
             t,
@@ -998,20 +1127,20 @@ fn refine_interior(
     problem: &DesignProblem,
     d: &Design,
     model: &NondimIsolator,
-    f: Functional,
+    (f, cycle): (Functional, usize),
     (c, t, prev, next): (&[f64], &[f64], &[f64], &[f64]),
 ) -> Option<(f64, Vec<f64>)> {
     let sa = dot(t, prev) - dot(t, c);
     let sb = dot(t, next) - dot(t, c);
     let h = (c.len() - 2) / 2;
-    let mut local = Local::new(model, h)?;
+    let mut local = Local::new(model, h, cycle)?;
     let mut dense = dense_for(h);
     let mut z = c.to_vec();
     let mut g = |s: f64, z: &mut Vec<f64>| -> Option<f64> {
         let ok = local.chart_solve(c, t, s, z);
         ok.then(|| {
             let n = z.len() - 1;
-            measures(problem, d, model, &z[..n], z[n], &mut dense).get(f)
+            measures(problem, d, model, (&z[..n], z[n], cycle), &mut dense).get(f)
         })
     };
     crate::numeric::golden_max(sa, sb, 1e-11, |s| {
@@ -1072,7 +1201,7 @@ fn candidate_gradient(
 ) -> Option<[f64; 5]> {
     let n = c.z.len() - 1;
     let h = (n - 1) / 2;
-    let mut local0 = Local::new(model0, h)?;
+    let mut local0 = Local::new(model0, h, c.cycle)?;
     let edge = if (c.omega - band.0).abs() < (c.omega - band.1).abs() {
         band.0
     } else {
@@ -1092,10 +1221,13 @@ fn candidate_gradient(
     let mut zs = vec![0.0; n + 1];
     zs[n] = 1.0;
     local0.lu.solve_in_place(&mut zs);
-    let needs_tau = !matches!(c.kind, CriticalKind::Interior | CriticalKind::Unlocated);
+    let needs_tau = !matches!(
+        c.kind,
+        CriticalKind::Interior | CriticalKind::Unlocated | CriticalKind::Junction
+    );
     let mut dense = dense_for(h);
     let tau_s = if needs_tau {
-        let mut local = Local::new(model0, h)?;
+        let mut local = Local::new(model0, h, c.cycle)?;
         let mut at = |a: f64| {
             ctx.tau_at(
                 design0,
@@ -1173,8 +1305,8 @@ impl GradientContext<'_> {
     ) -> Option<f64> {
         let c = self.c;
         let n = c.z.len() - 1;
-        let mut lp = Local::new(mp, self.h)?;
-        let mut lm = Local::new(mm, self.h)?;
+        let mut lp = Local::new(mp, self.h, c.cycle)?;
+        let mut lm = Local::new(mm, self.h, c.cycle)?;
         let rp = lp.residual(&c.z)?;
         let rm = lm.residual(&c.z)?;
         let mut zp: Vec<f64> = rp
@@ -1203,8 +1335,9 @@ impl GradientContext<'_> {
         let zplus = shift(&c.z, &dz, FD_STEP);
         let zminus = shift(&c.z, &dz, -FD_STEP);
         let problem = self.problem;
-        let gp = measures(problem, dp, mp, &zplus[..n], zplus[n], dense).get(c.functional);
-        let gm = measures(problem, dm, mm, &zminus[..n], zminus[n], dense).get(c.functional);
+        let cy = c.cycle;
+        let gp = measures(problem, dp, mp, (&zplus[..n], zplus[n], cy), dense).get(c.functional);
+        let gm = measures(problem, dm, mm, (&zminus[..n], zminus[n], cy), dense).get(c.functional);
         Some((gp - gm) / (2.0 * FD_STEP))
     }
 }

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 pub use design::{Bounds, Design, DesignIsolator, DesignProblem, IsolatorSpec, Limits};
-pub use evaluate::{evaluate, gradients, EvalOptions, Evaluation};
+pub use evaluate::{evaluate, gradients, EvalOptions, Evaluation, Motions};
 pub use sqp::{sqp, SqpOptions, SqpRun};
 
 /// Errors of the optimisation layer.

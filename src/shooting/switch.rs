@@ -20,7 +20,7 @@ use super::{
     integrate_to, Layout, ShootingError, ShootingOptions, ShootingProblem, ShootingSolver,
     SwitchFailure,
 };
-use crate::branch::{rejoined_at, BranchRequest, BranchSolver, Start};
+use crate::branch::{rejoined_at, BranchRequest, BranchSolver, Start, Unswitched};
 use crate::continuation::Problem;
 use crate::linalg::DenseLu;
 use crate::model::ForcedSystem;
@@ -224,7 +224,7 @@ pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
     opts: &ShootingOptions,
     branches: &[ResponseBranch],
     depth: usize,
-) -> (Vec<ResponseBranch>, Vec<(usize, ShootingError)>) {
+) -> (Vec<ResponseBranch>, Vec<Unswitched<ShootingError>>) {
     let (mut found, mut failed) = (Vec::new(), Vec::new());
     let mut parents: Vec<ResponseBranch> = branches.to_vec();
     for _ in 0..depth {
@@ -240,7 +240,11 @@ pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
                 }
                 match doubled_branch(model, request, opts, b.cycle, e) {
                     Ok(d) => next.push(d),
-                    Err(err) => failed.push((2 * b.cycle, err)),
+                    Err(error) => failed.push(Unswitched {
+                        period: 2 * b.cycle,
+                        omega: e.omega,
+                        error,
+                    }),
                 }
             }
         }

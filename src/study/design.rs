@@ -436,12 +436,15 @@ pub fn shooting_check(
 }
 
 /// A design's frequency response by shooting over the band, to the evaluation's dead-point
-/// margin: what the shooting check and the swinging families both start from.
+/// margin, with the period-2 and period-4 branches switched onto at every located period
+/// doubling: what the shooting check and the swinging families both start from.
 pub struct BandShooting {
     model: crate::model::NondimIsolator,
     req: FrcRequest,
     opts: ShootingOptions,
-    resp: crate::response::FrequencyResponse,
+    /// Every branch, the doubled ones after the period-one ones.
+    branches: Vec<crate::response::ResponseBranch>,
+    unswitched: Vec<crate::branch::Unswitched<crate::shooting::ShootingError>>,
 }
 
 impl BandShooting {
@@ -463,11 +466,21 @@ impl BandShooting {
         let opts = ShootingOptions::default();
         let resp = crate::periodic::shooting(&model, &req, &opts)
             .map_err(|er| solver("shooting over the band", er))?;
+        let (found, unswitched) = crate::shooting::switch::switch_period_doublings(
+            &model,
+            &req.branch_request(),
+            &opts,
+            &resp.branches,
+            2,
+        );
+        let mut branches = resp.branches;
+        branches.extend(found);
         Ok(Self {
             model,
             req,
             opts,
-            resp,
+            branches,
+            unswitched,
         })
     }
 }
@@ -480,11 +493,17 @@ fn shooting_check_of(
 ) -> Result<ShootingCheck, StudyError> {
     let d = e.design;
     let (lo, hi) = problem.isolator.band_omega();
-    let (model, req, opts, resp) = (&band.model, &band.req, &band.opts, &band.resp);
-    let problem_s = ShootingProblem::new(model, req.limit_margin, opts.clone());
+    let (model, req, opts) = (&band.model, &band.req, &band.opts);
     let mut worst = Worst::new(problem.isolator.k, d.r);
     let mut ranges = Vec::new();
-    for b in &resp.branches {
+    // The motions the evaluation counted.
+    let swinging = e.motions == optimise::evaluate::Motions::Swinging;
+    for b in band.branches.iter().filter(|b| swinging || b.cycle == 1) {
+        let cycled = ShootingOptions {
+            cycle: b.cycle.max(1),
+            ..opts.clone()
+        };
+        let problem_s = ShootingProblem::new(model, req.limit_margin, cycled);
         for p in b.points.iter().filter(|p| p.stable) {
             worst.take(p);
         }
@@ -583,10 +602,16 @@ fn shoot_interior_critical_points(
         let n = c.z.len() - 1;
         let x = &c.z[..n];
         let h = (n - 1) / 2;
+        // The series is in psi = theta / P: y(0) and dy/dtheta(0) = (dy/dpsi)(0) / P.
+        let p = c.cycle.max(1);
         let y0 = x[0] + (1..=h).map(|q| x[2 * q - 1]).sum::<f64>();
-        let v0 = (1..=h).map(|q| q as f64 * x[2 * q]).sum::<f64>();
+        let v0 = (1..=h).map(|q| q as f64 * x[2 * q]).sum::<f64>() / p as f64;
         let mut s = vec![y0, v0];
-        let mut ps = ShootingProblem::new(model, margin, opts.clone());
+        let cycled = ShootingOptions {
+            cycle: p,
+            ..opts.clone()
+        };
+        let mut ps = ShootingProblem::new(model, margin, cycled);
         if continuation::newton(&mut ps, &mut s, c.omega, &copts).is_ok() {
             if let Ok(p) = ps.outputs(&s, c.omega) {
                 if p.stable {
@@ -695,26 +720,19 @@ pub fn swinging_families(
     e: &Evaluation,
     band: &BandShooting,
 ) -> super::families::Traced {
-    let (found, failed) = crate::shooting::switch::switch_period_doublings(
-        &band.model,
-        &band.req.branch_request(),
-        &band.opts,
-        &band.resp.branches,
-        2,
-    );
-    let mut branches = band.resp.branches.clone();
-    branches.extend(found);
     let families = super::families::swinging(
-        &branches,
+        &band.branches,
         family_scale(problem, e),
         "shooting in Y, switched at period doublings",
     );
-    let failures = failed
-        .into_iter()
-        .map(|(period, er)| super::families::TraceFailure {
-            hz: None,
-            period,
-            reason: er.to_string(),
+    let hz = problem.isolator.omega0() / std::f64::consts::TAU;
+    let failures = band
+        .unswitched
+        .iter()
+        .map(|u| super::families::TraceFailure {
+            hz: Some(u.omega * hz),
+            period: u.period,
+            reason: u.error.to_string(),
         })
         .collect();
     super::families::Traced { families, failures }

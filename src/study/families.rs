@@ -186,7 +186,7 @@ pub fn unlisted(families: &[Family], rig: &RigTest) -> Vec<Unlisted> {
 /// A family that could not be traced: from where, to what period, and why.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TraceFailure {
-    /// The seed's frequency (Hz), if it came from a seed.
+    /// Where it was to start (Hz): the seed's or the period doubling's frequency.
     pub hz: Option<f64>,
     /// The period it was to have.
     pub period: usize,

@@ -702,19 +702,27 @@ impl FrcSpec {
 /// The branches started at the response's period doublings (to period 4), appended; a period
 /// doubling that could not be switched is kept as an empty branch that says why.
 fn add_switched<E: std::fmt::Display>(
-    (found, failed): (Vec<crate::response::ResponseBranch>, Vec<(usize, E)>),
+    (found, failed): (
+        Vec<crate::response::ResponseBranch>,
+        Vec<crate::branch::Unswitched<E>>,
+    ),
     resp: &mut FrequencyResponse,
 ) {
     use crate::response::{EndReason, ResponseBranch};
     resp.branches.extend(found);
     resp.branches
-        .extend(failed.into_iter().map(|(cycle, e)| ResponseBranch {
+        .extend(failed.into_iter().map(|u| ResponseBranch {
             end_reason: EndReason::Failure,
-            end_message: e.to_string(),
+            end_message: format!(
+                "the period-{} branch from the period doubling at Omega = {}: {}",
+                u.period,
+                crate::numeric::Num(u.omega),
+                u.error
+            ),
             harmonics: None,
             points: Vec::new(),
             events: Vec::new(),
-            cycle,
+            cycle: u.period,
         }));
 }
 

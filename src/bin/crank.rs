@@ -57,7 +57,7 @@ enum Command {
         merge: bool,
     },
     /// Identifies x_B0, the crankshaft inertia I_m0 and the friction f_c from a device test
-    /// (CSV with columns t [s], x [m], f [N] and optionally a [m/s^2]).
+    /// (CSV with columns t in s, x in m, f in N and optionally a in m/s^2).
     Identify(IdentifyArgs),
     /// Optimises a crank inerter for an isolator (studies/design.toml): summary.json, figures.
     Optimise {

@@ -6,8 +6,8 @@ use std::path::Path;
 
 use crank_inerter::optimise::evaluate::{CriticalKind, Functional, Motions};
 use crank_inerter::optimise::{
-    self, evaluate, gradients, Design, DesignProblem, EvalOptions, OptimiseError, OptimiseOptions,
-    SqpOptions,
+    self, evaluate, gradients, Design, DesignProblem, EvalOptions, Limit, OptimiseError,
+    OptimiseOptions, SqpOptions,
 };
 use crank_inerter::study::design::{shooting_check, DesignSpec};
 use crank_inerter::study::read_spec;
@@ -324,9 +324,16 @@ fn bad_problems_name_the_field_or_the_tightest_limit() {
     let p = tight.problem().expect("each field is valid");
     let e = optimise::optimise(&p, &short_opts(1, 1), &|| {}).unwrap_err();
     assert!(
-        matches!(&e, OptimiseError::LinearInfeasible { limit, .. } if limit == "rod_crank_ratio"),
+        matches!(
+            &e,
+            OptimiseError::LinearInfeasible {
+                limit: Limit::RodCrankRatio,
+                ..
+            }
+        ),
         "{e}"
     );
+    assert!(e.to_string().contains("rod_crank_ratio"), "{e}");
 
     // A stroke limit no design can meet: the message names it.
     let mut stroke = s.clone();
@@ -334,11 +341,7 @@ fn bad_problems_name_the_field_or_the_tightest_limit() {
     let p = stroke.problem().expect("each field is valid");
     let o = optimise::optimise(&p, &short_opts(2, 2), &|| {}).expect("runs");
     assert!(!o.feasible);
-    assert!(
-        o.best.best.worst_limit.contains("stroke"),
-        "{}",
-        o.best.best.worst_limit
-    );
+    assert_eq!(o.best.best.worst_limit, Limit::Stroke);
 }
 
 #[test]

@@ -160,11 +160,61 @@ pub struct Limits {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LinearConstraint {
     /// The limit it expresses.
-    pub name: &'static str,
+    pub name: Limit,
     /// Coefficients on (r, l, R, m0, x_b0).
     pub coefficients: [f64; 5],
     /// Right-hand side.
     pub bound: f64,
+}
+
+/// A limit of the design problem: the nonlinear ones the evaluation measures and the linear
+/// ones on the variables. Named in files and messages by [`Limit::name`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Limit {
+    /// Largest |y| of any counted response against `stroke_max`.
+    Stroke,
+    /// Smallest distance to a dead point against `dead_point_margin`.
+    DeadPoint,
+    /// Peak inerter force against `force_max`.
+    Force,
+    /// Some frequency of the band has no counted stable response.
+    Coverage,
+    /// The flywheel mass budget.
+    FlywheelMass,
+    /// The flywheel radius budget.
+    FlywheelRadius,
+    /// l / r at least `rod_crank_ratio_min`.
+    RodCrankRatio,
+    /// x_B0 at least the margin below the upper dead point l + r.
+    #[serde(rename = "x_b0_below_upper_dead_point")]
+    XB0BelowUpperDeadPoint,
+    /// x_B0 at least the margin above the lower dead point l - r.
+    #[serde(rename = "x_b0_above_lower_dead_point")]
+    XB0AboveLowerDeadPoint,
+}
+
+impl Limit {
+    /// The limit's name in files and messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Limit::Stroke => "stroke",
+            Limit::DeadPoint => "dead_point",
+            Limit::Force => "force",
+            Limit::Coverage => "coverage",
+            Limit::FlywheelMass => "flywheel_mass",
+            Limit::FlywheelRadius => "flywheel_radius",
+            Limit::RodCrankRatio => "rod_crank_ratio",
+            Limit::XB0BelowUpperDeadPoint => "x_b0_below_upper_dead_point",
+            Limit::XB0AboveLowerDeadPoint => "x_b0_above_lower_dead_point",
+        }
+    }
+}
+
+impl std::fmt::Display for Limit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// The whole design problem.
@@ -353,27 +403,27 @@ impl DesignProblem {
         let d = l.dead_point_margin;
         vec![
             LinearConstraint {
-                name: "flywheel_mass",
+                name: Limit::FlywheelMass,
                 coefficients: [0.0, 0.0, 0.0, 1.0, 0.0],
                 bound: l.flywheel_mass_max,
             },
             LinearConstraint {
-                name: "flywheel_radius",
+                name: Limit::FlywheelRadius,
                 coefficients: [0.0, 0.0, 1.0, 0.0, 0.0],
                 bound: l.flywheel_radius_max,
             },
             LinearConstraint {
-                name: "rod_crank_ratio",
+                name: Limit::RodCrankRatio,
                 coefficients: [l.rod_crank_ratio_min, -1.0, 0.0, 0.0, 0.0],
                 bound: 0.0,
             },
             LinearConstraint {
-                name: "x_b0_below_upper_dead_point",
+                name: Limit::XB0BelowUpperDeadPoint,
                 coefficients: [-1.0, -1.0, 0.0, 0.0, 1.0],
                 bound: -d,
             },
             LinearConstraint {
-                name: "x_b0_above_lower_dead_point",
+                name: Limit::XB0AboveLowerDeadPoint,
                 coefficients: [-1.0, 1.0, 0.0, 0.0, -1.0],
                 bound: -d,
             },
@@ -381,7 +431,7 @@ impl DesignProblem {
     }
 
     /// The linear constraints in scaled variables, each row normalised: (a, b) with a . z <= b.
-    pub fn scaled_linear_constraints(&self) -> Vec<([f64; 5], f64, &'static str)> {
+    pub fn scaled_linear_constraints(&self) -> Vec<([f64; 5], f64, Limit)> {
         let b = self.bounds.to_array();
         self.linear_constraints()
             .into_iter()
@@ -394,14 +444,17 @@ impl DesignProblem {
             .collect()
     }
 
-    /// The largest normalised violation of the linear constraints at z, with its name.
-    pub fn linear_violation(&self, z: &[f64; 5]) -> (f64, &'static str) {
+    /// The largest normalised violation of the linear constraints at z, with its limit.
+    pub fn linear_violation(&self, z: &[f64; 5]) -> (f64, Limit) {
         self.scaled_linear_constraints()
             .into_iter()
             .map(|(a, b, name)| ((0..5).map(|i| a[i] * z[i]).sum::<f64>() - b, name))
-            .fold(
-                (f64::NEG_INFINITY, ""),
-                |acc, v| if v.0 > acc.0 { v } else { acc },
-            )
+            .fold((f64::NEG_INFINITY, Limit::FlywheelMass), |acc, v| {
+                if v.0 > acc.0 {
+                    v
+                } else {
+                    acc
+                }
+            })
     }
 }

@@ -31,7 +31,7 @@
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
-use super::design::{Design, DesignProblem};
+use super::design::{Design, DesignProblem, Limit};
 use super::OptimiseError;
 use crate::continuation::{self, ContinuationOptions};
 use crate::hb::{self, aft, Harmonics, HbOptions, HbProblem, StabilityMethod};
@@ -286,7 +286,7 @@ pub struct Evaluation {
     /// The largest violation of any limit (normalised; <= 0 when feasible).
     pub max_violation: f64,
     /// The limit with that violation.
-    pub worst_limit: String,
+    pub worst_limit: Limit,
     /// Critical points of every functional.
     pub candidates: Vec<Critical>,
     /// Branches the guard added (isolas or missed branches).
@@ -561,19 +561,23 @@ pub fn evaluate(
         / (w_hi - w_lo);
     let (lin, lin_name) = problem.linear_violation(z);
     let mut all = vec![
-        (stroke.violation, "stroke"),
-        (dead_point.violation, "dead_point"),
-        (force.violation, "force"),
+        (stroke.violation, Limit::Stroke),
+        (dead_point.violation, Limit::DeadPoint),
+        (force.violation, Limit::Force),
         (lin, lin_name),
     ];
     if coverage > 0.0 {
-        all.push((coverage, "coverage"));
+        all.push((coverage, Limit::Coverage));
     }
     let (max_violation, worst_limit) =
-        all.into_iter().fold(
-            (f64::NEG_INFINITY, ""),
-            |a, v| if v.0 > a.0 { v } else { a },
-        );
+        all.into_iter()
+            .fold((f64::NEG_INFINITY, Limit::Stroke), |a, v| {
+                if v.0 > a.0 {
+                    v
+                } else {
+                    a
+                }
+            });
     let candidates = near_worst(&parts.candidates, &problem.limits, opts.candidate_share);
     Ok(Evaluation {
         design,
@@ -586,7 +590,7 @@ pub fn evaluate(
         uncovered_hz,
         coverage: coverage_gaps,
         max_violation,
-        worst_limit: worst_limit.to_owned(),
+        worst_limit,
         candidates,
         guard_branches,
         motions: opts.motions,

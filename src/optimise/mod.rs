@@ -30,7 +30,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-pub use design::{Bounds, Design, DesignIsolator, DesignProblem, IsolatorSpec, Limits};
+pub use design::{Bounds, Design, DesignIsolator, DesignProblem, IsolatorSpec, Limit, Limits};
 pub use evaluate::{evaluate, gradients, EvalOptions, Evaluation, Motions};
 pub use sqp::{sqp, SqpOptions, SqpRun};
 
@@ -68,15 +68,21 @@ pub enum OptimiseError {
     #[error("no design within the bounds meets the limit `{limit}` together with the others (short by {shortfall:.3e} in scaled units): relax it or widen the bounds")]
     LinearInfeasible {
         /// The tightest limit.
-        limit: String,
+        limit: Limit,
         /// How far from feasible the best design is.
         shortfall: f64,
+    },
+    /// The linear program that centres the starts within the linear limits failed (clarabel).
+    #[error("the linear program for the starts within the linear limits failed at its {stage}")]
+    LinearProgram {
+        /// Which stage: settings, setup or solution.
+        stage: &'static str,
     },
     /// No start reached a design meeting every limit.
     #[error("no feasible design found from {starts} starts: the tightest limit is `{limit}` (best normalised violation {violation:.3e})")]
     NoFeasibleDesign {
         /// The tightest limit at the least-violating design found.
-        limit: String,
+        limit: Limit,
         /// Its normalised violation.
         violation: f64,
         /// Starts run.
@@ -209,22 +215,19 @@ pub fn interior_point(problem: &DesignProblem) -> Result<[f64; 5], OptimiseError
     let a = CscMatrix::from(&rows);
     let q = [0.0, 0.0, 0.0, 0.0, 0.0, -1.0];
     let cones = [NonnegativeConeT(rows.len())];
-    let fail = |why: &str| OptimiseError::LinearInfeasible {
-        limit: why.to_owned(),
-        shortfall: f64::NAN,
-    };
+    let fail = |stage| OptimiseError::LinearProgram { stage };
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .build()
-        .map_err(|_| fail("(LP settings)"))?;
+        .map_err(|_| fail("settings"))?;
     let mut solver =
-        DefaultSolver::new(&p, &q, &a, &rhs, &cones, settings).map_err(|_| fail("(LP setup)"))?;
+        DefaultSolver::new(&p, &q, &a, &rhs, &cones, settings).map_err(|_| fail("setup"))?;
     solver.solve();
     if !matches!(
         solver.solution.status,
         SolverStatus::Solved | SolverStatus::AlmostSolved
     ) {
-        return Err(fail("(LP failed)"));
+        return Err(fail("solution"));
     }
     let x = &solver.solution.x;
     let z: [f64; 5] = std::array::from_fn(|i| x[i]);
@@ -241,7 +244,7 @@ pub fn interior_point(problem: &DesignProblem) -> Result<[f64; 5], OptimiseError
                     |a, (i, v)| if *v > a.1 { (i, *v) } else { a },
                 );
         return Err(OptimiseError::LinearInfeasible {
-            limit: lin[k].2.to_owned(),
+            limit: lin[k].2,
             shortfall: -s,
         });
     }
@@ -367,10 +370,11 @@ pub fn optimise(
                 starts: outcomes.len(),
                 first: Box::new(first.clone()),
             },
-            _ => OptimiseError::NoFeasibleDesign {
-                limit: String::new(),
-                violation: f64::INFINITY,
-                starts: outcomes.len(),
+            // No outcome at all: there were no starts.
+            _ => OptimiseError::InvalidInput {
+                field: "optimiser.starts".into(),
+                value: 0.0,
+                allowed: ">= 1".into(),
             },
         }),
     }

@@ -20,7 +20,7 @@ use clarabel::solver::{
 };
 use serde::{Deserialize, Serialize};
 
-use super::design::DesignProblem;
+use super::design::{DesignProblem, Limit};
 use super::evaluate::{evaluate, gradients, CriticalKind, EvalOptions, Evaluation, Functional};
 use super::OptimiseError;
 
@@ -427,20 +427,20 @@ pub fn active_limits(problem: &DesignProblem, e: &Evaluation, tol: f64) -> Vec<S
         .map(|g| g.value)
         .fold(f64::NEG_INFINITY, f64::max);
     let (lo, hi) = problem.isolator.band_omega();
-    for (v, name) in [
-        (e.stroke.violation, "stroke"),
-        (e.dead_point.violation, "dead_point"),
-        (e.force.violation, "force"),
-        (coverage / (hi - lo), "coverage"),
+    for (v, limit) in [
+        (e.stroke.violation, Limit::Stroke),
+        (e.dead_point.violation, Limit::DeadPoint),
+        (e.force.violation, Limit::Force),
+        (coverage / (hi - lo), Limit::Coverage),
     ] {
         if v > -tol {
-            out.push(name.to_owned());
+            out.push(limit.name().to_owned());
         }
     }
-    for (a, b, name) in problem.scaled_linear_constraints() {
+    for (a, b, limit) in problem.scaled_linear_constraints() {
         let v: f64 = (0..5).map(|i| a[i] * e.z[i]).sum::<f64>() - b;
         if v > -tol {
-            out.push(name.to_owned());
+            out.push(limit.name().to_owned());
         }
     }
     for (i, name) in super::design::NAMES.iter().enumerate() {

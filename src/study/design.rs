@@ -203,7 +203,7 @@ pub struct DesignReport {
     /// Whether every limit holds.
     pub feasible: bool,
     /// The most violated limit (or the nearest to its bound).
-    pub worst_limit: String,
+    pub worst_limit: optimise::Limit,
     /// Its normalised violation (<= 0 feasible).
     pub max_violation: f64,
     /// The limits.
@@ -367,7 +367,7 @@ pub fn report(problem: &DesignProblem, e: &Evaluation) -> DesignReport {
                 .unwrap_or_default()
         }),
         feasible: e.max_violation <= 1e-6,
-        worst_limit: e.worst_limit.clone(),
+        worst_limit: e.worst_limit,
         max_violation: e.max_violation,
         constraints: Constraints {
             stroke: LimitReport {
@@ -893,7 +893,7 @@ pub fn run_design(
         return Err(solver(
             "the optimisation",
             optimise::OptimiseError::NoFeasibleDesign {
-                limit: r.worst_limit.clone(),
+                limit: r.worst_limit,
                 violation: r.max_violation,
                 starts: opt.outcomes.len(),
             },

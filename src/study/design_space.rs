@@ -13,7 +13,7 @@ use super::design::DesignSpec;
 use super::output::{check_name, OutputSet};
 use super::{read_spec, StudyError};
 use crate::numeric::Num;
-use crate::optimise::{self, Design, DesignProblem};
+use crate::optimise::{self, Design, DesignProblem, Limit};
 use crate::plot::{
     cell_edges, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
 };
@@ -86,14 +86,14 @@ pub struct Cell {
 }
 
 /// The limits drawn, in the order of [`Cell::violations`].
-pub const LIMITS: [&str; 7] = [
-    "stroke",
-    "dead_point",
-    "force",
-    "coverage",
-    "rod_crank_ratio",
-    "x_b0_below_upper_dead_point",
-    "x_b0_above_lower_dead_point",
+pub const LIMITS: [Limit; 7] = [
+    Limit::Stroke,
+    Limit::DeadPoint,
+    Limit::Force,
+    Limit::Coverage,
+    Limit::RodCrankRatio,
+    Limit::XB0BelowUpperDeadPoint,
+    Limit::XB0AboveLowerDeadPoint,
 ];
 
 /// A shard file: the spec it belongs to and its cells.

@@ -110,36 +110,54 @@ impl FrcRequest {
 
 /// Every branch over the request's range by `solver`: traced from both ends (if the solver has
 /// small-amplitude starts there) and both ways from each start point, keeping one copy of each
-/// branch.
+/// branch. The first start that fails is the error ([`frequency_response_of_each`] keeps the
+/// others' branches instead).
 pub fn frequency_response<S: BranchSolver>(
     solver: &S,
     req: &FrcRequest,
 ) -> Result<FrequencyResponse, S::Error> {
+    let (resp, failed) = frequency_response_of_each(solver, req)?;
+    match failed.into_iter().next() {
+        Some(f) => Err(f.error),
+        None => Ok(resp),
+    }
+}
+
+/// A start from which no branch could be traced, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedStart<E> {
+    /// The start's Omega (a range end, or a start point's).
+    pub omega: f64,
+    /// Why.
+    pub error: E,
+}
+
+/// The branches traced and the starts that failed.
+pub type EachResponse<E> = (FrequencyResponse, Vec<FailedStart<E>>);
+
+/// As [`frequency_response`], but a start that fails does not stop the others: the branches of
+/// the starts that traced, and each failed start with its error. An error only if the request
+/// is invalid or no start traced anything.
+pub fn frequency_response_of_each<S: BranchSolver>(
+    solver: &S,
+    req: &FrcRequest,
+) -> Result<EachResponse<S::Error>, S::Error> {
     req.validate()?;
     let br = req.branch_request();
-    let mut branches: Vec<ResponseBranch> = Vec::new();
-    let keep = |b: ResponseBranch, branches: &mut Vec<ResponseBranch>| {
-        if !branches.iter().any(|x| x.shares_end_with(&b)) {
-            branches.push(b);
-        }
-    };
+    let mut starts: Vec<(Start, &[f64])> = Vec::new();
     if solver.starts_at_range_ends() {
-        let up = solver.branch(
-            &Start::Linear {
+        starts.push((
+            Start::Linear {
                 omega: req.omega_min,
             },
-            1.0,
-            &br,
-        )?;
-        keep(up, &mut branches);
-        let down = solver.branch(
-            &Start::Linear {
+            &[1.0],
+        ));
+        starts.push((
+            Start::Linear {
                 omega: req.omega_max,
             },
-            -1.0,
-            &br,
-        )?;
-        keep(down, &mut branches);
+            &[-1.0],
+        ));
     } else if req.starts.is_empty() {
         return Err(RequestError::InvalidOption {
             field: "starts",
@@ -154,14 +172,51 @@ pub fn frequency_response<S: BranchSolver>(
             amplitude: s.amplitude,
             sine: s.sine,
         };
-        let b = join(
-            solver.branch(&start, -1.0, &br)?,
-            solver.branch(&start, 1.0, &br)?,
-        );
-        keep(b, &mut branches);
+        starts.push((start, &[-1.0, 1.0]));
     }
+    let mut branches: Vec<ResponseBranch> = Vec::new();
+    let mut failed = Vec::new();
+    for (start, directions) in &starts {
+        let traced: Result<Vec<ResponseBranch>, S::Error> = directions
+            .iter()
+            .map(|d| solver.branch(start, *d, &br))
+            .collect();
+        match traced {
+            Ok(mut parts) => {
+                let b = match parts.len() {
+                    2 => {
+                        let up = parts.pop().expect("two parts");
+                        join(parts.pop().expect("two parts"), up)
+                    }
+                    _ => parts.pop().expect("one part"),
+                };
+                if !branches.iter().any(|x| x.shares_end_with(&b)) {
+                    branches.push(b);
+                }
+            }
+            Err(error) => failed.push(FailedStart {
+                omega: start.omega(),
+                error,
+            }),
+        }
+    }
+    if branches.is_empty() {
+        if let Some(f) = failed.into_iter().next() {
+            return Err(f.error);
+        }
+        return Ok((response(solver, req, branches), Vec::new()));
+    }
+    Ok((response(solver, req, branches), failed))
+}
+
+/// The response of the branches found, with the solver's names.
+fn response<S: BranchSolver>(
+    solver: &S,
+    req: &FrcRequest,
+    branches: Vec<ResponseBranch>,
+) -> FrequencyResponse {
     let names = solver.names();
-    Ok(FrequencyResponse {
+    FrequencyResponse {
         method: solver.method(),
         omega_min: req.omega_min,
         omega_max: req.omega_max,
@@ -170,7 +225,7 @@ pub fn frequency_response<S: BranchSolver>(
         outputs: names.outputs,
         limits: names.limits,
         branches,
-    })
+    }
 }
 
 /// The frequency response of a system by harmonic balance ([`crate::hb::HbSolver`]).

@@ -1018,3 +1018,62 @@ fn a_loops_error_names_its_file_once() {
         stderr(&o)
     );
 }
+
+#[test]
+fn a_start_that_fails_keeps_the_other_starts_branches_and_says_where() {
+    use crank_inerter::model::Duffing;
+    use crank_inerter::periodic::StartPoint;
+    use crank_inerter::response::EndReason;
+    use crank_inerter::study::frc::FrcSpec;
+    // The strongly forced Duffing oscillator: at the range's lower end the small-amplitude
+    // start finds no HB solution, while the given start (the orbit reached from rest at 1.5)
+    // traces its branch.
+    let duffing = Duffing {
+        xi: 0.1,
+        alpha: 1.0,
+        forcing: 20.0,
+    };
+    let spec = FrcSpec {
+        omega_min: 1.3,
+        omega_max: 1.6,
+        starts: vec![StartPoint {
+            omega: 1.5,
+            amplitude: 2.9945780624,
+            sine: -0.7592049939 / 1.5,
+        }],
+        ..FrcSpec::default()
+    };
+    let resp = spec.run_on(&duffing).expect("the given start traces");
+    let failed: Vec<_> = resp
+        .branches
+        .iter()
+        .filter(|b| b.points.is_empty())
+        .collect();
+    assert!(!failed.is_empty(), "the lower end's start fails");
+    for b in &failed {
+        assert_eq!(b.end_reason, EndReason::Failure);
+        assert!(
+            b.end_message
+                .starts_with("no branch from the start at Omega = "),
+            "{}",
+            b.end_message
+        );
+    }
+    assert!(
+        resp.branches.iter().any(|b| b.points.len() > 10),
+        "the given start's branch is kept"
+    );
+    // The library's strict driver still refuses the whole response.
+    let req = crank_inerter::periodic::FrcRequest {
+        omega_min: 1.3,
+        omega_max: 1.6,
+        limit_margin: 0.01,
+        starts: spec.starts.clone(),
+    };
+    let strict = crank_inerter::periodic::harmonic_balance(
+        &duffing,
+        &req,
+        &crank_inerter::hb::HbOptions::default(),
+    );
+    assert!(strict.is_err());
+}

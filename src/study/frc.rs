@@ -662,8 +662,11 @@ impl FrcSpec {
         let ctx = self.context();
         match self.method {
             Method::Hb => {
-                let mut resp = crate::periodic::harmonic_balance(model, req, &opts)
+                let solver = crate::hb::HbSolver::new(model, opts.clone())
+                    .map_err(|e| StudyError::solver(ctx.clone(), e))?;
+                let (mut resp, failed) = crate::periodic::frequency_response_of_each(&solver, req)
                     .map_err(|e| StudyError::solver(ctx, e))?;
+                add_failed_starts(failed, &mut resp);
                 if self.switch {
                     let switched = crate::hb::switch::switch_period_doublings(
                         model,
@@ -681,8 +684,11 @@ impl FrcSpec {
                     continuation: opts.continuation,
                     ..Default::default()
                 };
-                let mut resp = crate::periodic::shooting(model, req, &sopts)
+                let solver = crate::shooting::ShootingSolver::new(model, sopts.clone())
+                    .map_err(|e| StudyError::solver(ctx.clone(), e))?;
+                let (mut resp, failed) = crate::periodic::frequency_response_of_each(&solver, req)
                     .map_err(|e| StudyError::solver(ctx, e))?;
+                add_failed_starts(failed, &mut resp);
                 if self.switch {
                     let switched = crate::shooting::switch::switch_period_doublings(
                         model,
@@ -723,6 +729,28 @@ fn add_switched<E: std::fmt::Display>(
             points: Vec::new(),
             events: Vec::new(),
             cycle: u.period,
+        }));
+}
+
+/// Each start that traced nothing, kept as an empty branch that says where and why (the other
+/// starts' branches are kept).
+fn add_failed_starts<E: std::fmt::Display>(
+    failed: Vec<crate::periodic::FailedStart<E>>,
+    resp: &mut FrequencyResponse,
+) {
+    use crate::response::{EndReason, ResponseBranch};
+    resp.branches
+        .extend(failed.into_iter().map(|f| ResponseBranch {
+            end_reason: EndReason::Failure,
+            end_message: format!(
+                "no branch from the start at Omega = {}: {}",
+                crate::numeric::Num(f.omega),
+                f.error
+            ),
+            harmonics: None,
+            points: Vec::new(),
+            events: Vec::new(),
+            cycle: 1,
         }));
 }
 

@@ -4,9 +4,10 @@
 //! Then HB and shooting in the crank angle on the same branches.
 
 use crank_inerter::continuation::ContinuationOptions;
-use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions, StartPoint};
+use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions, StartPoint};
 use crank_inerter::model::{CrankAngleIsolator, NondimIsolator};
-use crank_inerter::shooting::{self, ShootingOptions};
+use crank_inerter::periodic;
+use crank_inerter::shooting::ShootingOptions;
 use crank_inerter::sweep::{sweep, SweepOptions};
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
@@ -90,13 +91,13 @@ fn crank_angle(c: &mut Criterion) {
     for (name, req, turns) in [("swinging", &swing, 0), ("turning", &turn, 1)] {
         g.bench_function(format!("hb_phi_{name}"), |b| {
             b.iter(|| {
-                hb::phi::frequency_response(black_box(&ca), req, &hopts, turns)
+                periodic::phi_harmonic_balance(black_box(&ca), req, &hopts, turns, 1)
                     .map(|r| r.branches.len())
             })
         });
         g.bench_function(format!("shooting_phi_{name}"), |b| {
             b.iter(|| {
-                shooting::crank_angle::frequency_response(black_box(&ca), req, &sopts, turns)
+                periodic::phi_shooting(black_box(&ca), req, &sopts, turns, 1)
                     .map(|r| r.branches.len())
             })
         });
@@ -124,14 +125,13 @@ fn crank_angle(c: &mut Criterion) {
     };
     g.bench_function("hb_phi_period_two", |b| {
         b.iter(|| {
-            hb::phi::subharmonic_response(black_box(&opt), &two, &hopts, 0, 2)
+            periodic::phi_harmonic_balance(black_box(&opt), &two, &hopts, 0, 2)
                 .map(|r| r.branches.len())
         })
     });
     g.bench_function("shooting_phi_period_two", |b| {
         b.iter(|| {
-            shooting::crank_angle::subharmonic_response(black_box(&opt), &two, &sopts, 0, 2)
-                .map(|r| r.branches.len())
+            periodic::phi_shooting(black_box(&opt), &two, &sopts, 0, 2).map(|r| r.branches.len())
         })
     });
     g.finish();

@@ -22,7 +22,7 @@ use thiserror::Error;
 
 use crate::continuation::{self, EndReason as CEnd, EventKind as CEvent, MonitorSpec};
 use crate::floquet;
-use crate::model::LimitSpec;
+use crate::model::{ForcedSystem, LimitSpec};
 use crate::response::{EndReason, EventKind, ResponseBranch, ResponseEvent, ResponsePoint};
 
 /// An invalid frequency-response request.
@@ -393,6 +393,82 @@ pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
     b.end_reason = end_reason;
     b.end_message = end_message;
     b
+}
+
+/// What frequency response to compute.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrcRequest {
+    /// Lower end of the Omega range (> 0).
+    pub omega_min: f64,
+    /// Upper end of the Omega range (> omega_min).
+    pub omega_max: f64,
+    /// A branch stops when the motion comes within this share of a model limit's half-width of
+    /// an end: for a crank inerter, this fraction of the crank radius r from a dead point (0.01
+    /// stops at |Y| = 0.99 when X_B0 = L). Serialised as `dead_point_margin`, the study key.
+    #[serde(rename = "dead_point_margin")]
+    pub limit_margin: f64,
+    /// Further starting points (Omega, first-harmonic amplitude a_1 of the guess), each traced
+    /// both ways; a branch already found is not repeated.
+    pub starts: Vec<StartPoint>,
+}
+
+impl Default for FrcRequest {
+    /// Fig. 15's range [0.1, 10] with the 1 % dead-point margin and no extra starts.
+    fn default() -> Self {
+        Self {
+            omega_min: 0.1,
+            omega_max: 10.0,
+            limit_margin: 0.01,
+            starts: Vec::new(),
+        }
+    }
+}
+
+/// A starting guess for continuation: y = amplitude cos(Omega tau) + sine sin(Omega tau) (for
+/// crank-angle solvers, phi(0) = amplitude and dphi/dtheta(0) = sine).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartPoint {
+    /// Frequency.
+    pub omega: f64,
+    /// Amplitude of the cos term of the first guess.
+    pub amplitude: f64,
+    /// Amplitude of the sin term of the first guess (default 0).
+    #[serde(default)]
+    pub sine: f64,
+}
+
+impl FrcRequest {
+    /// The range and margin each branch is traced over.
+    pub fn branch_request(&self) -> BranchRequest {
+        BranchRequest {
+            omega_min: self.omega_min,
+            omega_max: self.omega_max,
+            margin: self.limit_margin,
+        }
+    }
+
+    /// The usable interval of a model's first limit under this request's margin (for a crank
+    /// isolator, the stroke between the dead points less the margin), if it has one.
+    pub fn limits<S: ForcedSystem + ?Sized>(&self, model: &S) -> Option<(f64, f64)> {
+        model.limits().first().map(|l| l.usable(self.limit_margin))
+    }
+
+    /// Checks the request, its starts included.
+    pub fn validate(&self) -> Result<(), RequestError> {
+        self.branch_request().validate()?;
+        for s in &self.starts {
+            let inside = s.omega > self.omega_min && s.omega < self.omega_max;
+            if !(inside && s.amplitude.is_finite() && s.sine.is_finite()) {
+                return Err(RequestError::InvalidOption {
+                    field: "start",
+                    value: s.omega,
+                    allowed: "Omega inside (omega_min, omega_max) and a finite amplitude and sine",
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A period doubling at which branch switching failed: the period it was to double to, where,

@@ -25,88 +25,10 @@
 //! assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-8));
 //! ```
 
-use serde::{Deserialize, Serialize};
-
 use crate::branch::join;
-pub use crate::branch::{BranchRequest, BranchSolver, RequestError, Start};
-use crate::model::ForcedSystem;
+pub use crate::branch::{BranchRequest, BranchSolver, FrcRequest, RequestError, Start, StartPoint};
+use crate::model::{CrankAngleIsolator, ForcedSystem};
 use crate::response::{FrequencyResponse, ResponseBranch};
-
-/// What frequency response to compute.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FrcRequest {
-    /// Lower end of the Omega range (> 0).
-    pub omega_min: f64,
-    /// Upper end of the Omega range (> omega_min).
-    pub omega_max: f64,
-    /// A branch stops when the motion comes within this share of a model limit's half-width of
-    /// an end: for a crank inerter, this fraction of the crank radius r from a dead point (0.01
-    /// stops at |Y| = 0.99 when X_B0 = L). Serialised as `dead_point_margin`, the study key.
-    #[serde(rename = "dead_point_margin")]
-    pub limit_margin: f64,
-    /// Further starting points (Omega, first-harmonic amplitude a_1 of the guess), each traced
-    /// both ways; a branch already found is not repeated.
-    pub starts: Vec<StartPoint>,
-}
-
-impl Default for FrcRequest {
-    /// Fig. 15's range [0.1, 10] with the 1 % dead-point margin and no extra starts.
-    fn default() -> Self {
-        Self {
-            omega_min: 0.1,
-            omega_max: 10.0,
-            limit_margin: 0.01,
-            starts: Vec::new(),
-        }
-    }
-}
-
-/// A starting guess for continuation: y = amplitude cos(Omega tau) + sine sin(Omega tau) (for
-/// crank-angle solvers, phi(0) = amplitude and dphi/dtheta(0) = sine).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StartPoint {
-    /// Frequency.
-    pub omega: f64,
-    /// Amplitude of the cos term of the first guess.
-    pub amplitude: f64,
-    /// Amplitude of the sin term of the first guess (default 0).
-    #[serde(default)]
-    pub sine: f64,
-}
-
-impl FrcRequest {
-    /// The range and margin each branch is traced over.
-    pub fn branch_request(&self) -> BranchRequest {
-        BranchRequest {
-            omega_min: self.omega_min,
-            omega_max: self.omega_max,
-            margin: self.limit_margin,
-        }
-    }
-
-    /// The usable interval of a model's first limit under this request's margin (for a crank
-    /// isolator, the stroke between the dead points less the margin), if it has one.
-    pub fn limits<S: ForcedSystem + ?Sized>(&self, model: &S) -> Option<(f64, f64)> {
-        model.limits().first().map(|l| l.usable(self.limit_margin))
-    }
-
-    /// Checks the request, its starts included.
-    pub fn validate(&self) -> Result<(), RequestError> {
-        self.branch_request().validate()?;
-        for s in &self.starts {
-            let inside = s.omega > self.omega_min && s.omega < self.omega_max;
-            if !(inside && s.amplitude.is_finite() && s.sine.is_finite()) {
-                return Err(RequestError::InvalidOption {
-                    field: "start",
-                    value: s.omega,
-                    allowed: "Omega inside (omega_min, omega_max) and a finite amplitude and sine",
-                });
-            }
-        }
-        Ok(())
-    }
-}
 
 /// Every branch over the request's range by `solver`: traced from both ends (if the solver has
 /// small-amplitude starts there) and both ways from each start point, keeping one copy of each
@@ -226,6 +148,44 @@ fn response<S: BranchSolver>(
         limits: names.limits,
         branches,
     }
+}
+
+/// Every branch over the request's range of the isolator in the crank angle by harmonic balance
+/// ([`crate::hb::phi::PhiSolver`]), with `turns` whole turns per response period of `cycle`
+/// forcing periods. Starts are (omega, amplitude = phi(0), sine = dphi/dtheta(0)), as for
+/// shooting in phi; a turning crank or a subharmonic response (cycle > 1) is traced from the
+/// request's starts only (states on the response, e.g. a sweep's q0, dq0, from which the first
+/// guess is integrated). The request's dead-point margin is not used: the crank angle goes over
+/// the dead points.
+pub fn phi_harmonic_balance(
+    model: &CrankAngleIsolator,
+    req: &FrcRequest,
+    opts: &crate::hb::HbOptions,
+    turns: i32,
+    cycle: usize,
+) -> Result<FrequencyResponse, crate::hb::HbError> {
+    let solver = crate::hb::phi::PhiSolver::new(model, turns, cycle, opts.clone())?;
+    let mut r = frequency_response(&solver, req)?;
+    r.limit_margin = 0.0;
+    Ok(r)
+}
+
+/// As [`phi_harmonic_balance`] by shooting in the crank angle
+/// ([`crate::shooting::crank_angle::PhiShootingSolver`]). Starts without a guess (cycle 1): a
+/// crank swinging about its rest angle with the linear response's amplitude (turns = 0), or
+/// turning at the forcing frequency from phi = 0 (turns != 0).
+pub fn phi_shooting(
+    model: &CrankAngleIsolator,
+    req: &FrcRequest,
+    opts: &crate::shooting::ShootingOptions,
+    turns: i32,
+    cycle: usize,
+) -> Result<FrequencyResponse, crate::shooting::ShootingError> {
+    let solver =
+        crate::shooting::crank_angle::PhiShootingSolver::new(model, turns, cycle, opts.clone())?;
+    let mut r = frequency_response(&solver, req)?;
+    r.limit_margin = 0.0;
+    Ok(r)
 }
 
 /// The frequency response of a system by harmonic balance ([`crate::hb::HbSolver`]).

@@ -100,7 +100,7 @@ use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions};
 use crank_inerter::periodic::harmonic_balance as frequency_response;
 use crank_inerter::periodic::StartPoint;
 use crank_inerter::response::EventKind;
-use crank_inerter::shooting::crank_angle::{self, PhiShooting};
+use crank_inerter::shooting::crank_angle::PhiShooting;
 use crank_inerter::shooting::ShootingOptions;
 
 fn fig15() -> (NondimIsolator, CrankAngleIsolator) {
@@ -175,7 +175,7 @@ fn a_turning_crank_is_a_stable_periodic_response_of_fig15() {
         samples: 1024,
         ..ShootingOptions::default()
     };
-    let r = crank_angle::frequency_response(&ca, &req, &opts, 1).unwrap();
+    let r = crank_inerter::periodic::phi_shooting(&ca, &req, &opts, 1, 1).unwrap();
     let b = &r.branches[0];
     let fold = b
         .events
@@ -200,7 +200,7 @@ fn a_turning_crank_is_a_stable_periodic_response_of_fig15() {
     // A turning crank without a start is refused with a message.
     let mut none = req.clone();
     none.starts.clear();
-    let e = crank_angle::frequency_response(&ca, &none, &opts, 1)
+    let e = crank_inerter::periodic::phi_shooting(&ca, &none, &opts, 1, 1)
         .unwrap_err()
         .to_string();
     assert!(e.contains("starts"), "{e}");

@@ -30,7 +30,7 @@ fn request(lo: f64, hi: f64, starts: Vec<StartPoint>) -> FrcRequest {
 }
 
 fn hb_phi(ca: &CrankAngleIsolator, req: &FrcRequest, turns: i32) -> FrequencyResponse {
-    phi::frequency_response(ca, req, &HbOptions::default(), turns).unwrap()
+    crank_inerter::periodic::phi_harmonic_balance(ca, req, &HbOptions::default(), turns, 1).unwrap()
 }
 
 #[test]

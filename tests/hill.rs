@@ -3,7 +3,7 @@
 //! Floquet exponents of the linear oscillator, and the monodromy at converged H on Fig. 15 in
 //! both coordinates.
 
-use crank_inerter::hb::{self, phi, FrcRequest, Harmonics, HbOptions, StabilityMethod};
+use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions, StabilityMethod};
 use crank_inerter::model::{CrankAngleIsolator, Duffing, Linear, NondimIsolator};
 use crank_inerter::periodic::{harmonic_balance, StartPoint};
 use crank_inerter::response::{EventKind, FrequencyResponse};
@@ -256,7 +256,15 @@ fn hill_and_monodromy_agree_on_the_turning_crank() {
         starts: vec![start],
         ..request(0.3, 2.0)
     };
-    let run = |s| phi::frequency_response(&ca, &req, &options(Harmonics::Fixed(40), s), 1);
+    let run = |s| {
+        crank_inerter::periodic::phi_harmonic_balance(
+            &ca,
+            &req,
+            &options(Harmonics::Fixed(40), s),
+            1,
+            1,
+        )
+    };
     let hill = run(StabilityMethod::Hill).unwrap();
     let mono = run(StabilityMethod::Monodromy).unwrap();
     let (ph, pm) = compare(&hill, &mono);

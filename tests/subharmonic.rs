@@ -9,9 +9,10 @@ use std::f64::consts::PI;
 use crank_inerter::continuation::{newton, ContinuationOptions, Problem};
 use crank_inerter::hb::{phi, FrcRequest, HbOptions};
 use crank_inerter::model::{CrankAngleIsolator, NondimIsolator};
+use crank_inerter::periodic::phi_shooting;
 use crank_inerter::periodic::StartPoint;
 use crank_inerter::response::{CrankMotion, EventKind, ResponseBranch};
-use crank_inerter::shooting::crank_angle::{subharmonic_response, PhiShooting};
+use crank_inerter::shooting::crank_angle::PhiShooting;
 use crank_inerter::shooting::ShootingOptions;
 use crank_inerter::study::crank_check;
 use crank_inerter::sweep::{self, Direction, Integrator, SweepOptions, SweepPoint};
@@ -120,13 +121,13 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
     };
     let mut hopts = HbOptions::default();
     hopts.continuation.max_step = 0.01;
-    let hb = phi::subharmonic_response(&ca, &req, &hopts, 0, 2).unwrap();
+    let hb = crank_inerter::periodic::phi_harmonic_balance(&ca, &req, &hopts, 0, 2).unwrap();
     let mut sopts = ShootingOptions {
         samples: 1024,
         ..ShootingOptions::default()
     };
     sopts.continuation.max_step = 0.05;
-    let sh = subharmonic_response(&ca, &req, &sopts, 0, 2).unwrap();
+    let sh = phi_shooting(&ca, &req, &sopts, 0, 2).unwrap();
     let (hb, sh) = (&hb.branches[0], &sh.branches[0]);
     // The fold that ends the stable part, located by both to 1e-8 in Omega; TR to 1e-7 (shooting
     // takes it from 1024 samples per forcing period, as everywhere in these tests).
@@ -183,7 +184,7 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
         starts: vec![],
         ..req
     };
-    let e = subharmonic_response(&ca, &none, &sopts, 0, 2)
+    let e = phi_shooting(&ca, &none, &sopts, 0, 2)
         .unwrap_err()
         .to_string();
     assert!(e.contains("starts"), "{e}");

@@ -35,9 +35,9 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::branch::{self, BranchRequest, BranchSolver, Names, RequestError, Start};
+pub use crate::branch::{FrcRequest, StartPoint};
 use crate::continuation::{self, ContinuationError, ContinuationOptions, MonitorSpec, Problem};
 use crate::model::{ForcedSystem, LimitSpec};
-pub use crate::periodic::{FrcRequest, StartPoint};
 use crate::response::{ResponseBranch, ResponsePoint};
 use aft::HarmonicBalance;
 pub use outputs::{argmax, refine_max, series, tail_share_blocks, ModelView, Samples};

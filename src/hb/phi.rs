@@ -19,8 +19,7 @@ use super::{hill, trace_segments, Balance, HbError, HbOptions, StabilityMethod};
 use crate::branch::{BranchRequest, BranchSolver, Names, Start};
 use crate::floquet;
 use crate::model::{isolator_outputs, CrankAngleIsolator, LimitSpec};
-use crate::periodic::{self, FrcRequest};
-use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
+use crate::response::{ResponseBranch, ResponsePoint};
 
 type C = Complex<f64>;
 
@@ -534,33 +533,4 @@ impl BranchSolver for PhiSolver<'_> {
             &self.opts,
         )
     }
-}
-
-/// Every branch over the request's range in the crank angle with `turns` turns per period, by
-/// harmonic balance. Starts are (omega, amplitude = phi(0), sine = dphi/dtheta(0)), as for
-/// shooting in phi; a turning crank is traced from its starts only. The request's dead-point
-/// margin is not used.
-pub fn frequency_response(
-    model: &CrankAngleIsolator,
-    req: &FrcRequest,
-    opts: &HbOptions,
-    turns: i32,
-) -> Result<FrequencyResponse, HbError> {
-    subharmonic_response(model, req, opts, turns, 1)
-}
-
-/// As [`frequency_response`] for responses that repeat after `cycle` forcing periods, with
-/// `turns` whole turns per response period, traced from the request's starts (states on the
-/// response, e.g. a sweep's q0, dq0, from which the first guess is integrated) when cycle > 1.
-pub fn subharmonic_response(
-    model: &CrankAngleIsolator,
-    req: &FrcRequest,
-    opts: &HbOptions,
-    turns: i32,
-    cycle: usize,
-) -> Result<FrequencyResponse, HbError> {
-    let mut r =
-        periodic::frequency_response(&PhiSolver::new(model, turns, cycle, opts.clone())?, req)?;
-    r.limit_margin = 0.0;
-    Ok(r)
 }

@@ -18,8 +18,7 @@ use crate::continuation::{self, MonitorSpec, Problem};
 use crate::floquet;
 use crate::model::{isolator_outputs, CrankAngleIsolator};
 use crate::numeric::periodic_max;
-use crate::periodic::{self, FrcRequest};
-use crate::response::{FrequencyResponse, ResponseBranch, ResponsePoint};
+use crate::response::{ResponseBranch, ResponsePoint};
 
 struct PhiFlow<'m> {
     model: &'m CrankAngleIsolator,
@@ -205,19 +204,6 @@ impl Problem for PhiShooting<'_> {
     }
 }
 
-/// Every branch over the request's range in the crank angle with `turns` turns per period.
-/// The request's dead-point margin is not used. Starts without a guess: a crank swinging
-/// about its rest angle with the linear response's amplitude (turns = 0), or turning at the
-/// forcing frequency from phi = 0 (turns != 0).
-pub fn frequency_response(
-    model: &CrankAngleIsolator,
-    req: &FrcRequest,
-    opts: &ShootingOptions,
-    turns: i32,
-) -> Result<FrequencyResponse, ShootingError> {
-    subharmonic_response(model, req, opts, turns, 1)
-}
-
 /// Shooting in the crank angle as the driver calls it: `turns` whole turns per response period
 /// of `cycle` forcing periods. Starts without a guess: a crank swinging about its rest angle
 /// with the linear response's amplitude (turns = 0), or turning at the forcing frequency from
@@ -318,21 +304,4 @@ impl BranchSolver for PhiShootingSolver<'_> {
         let b = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
         Ok(branch::convert(&b, None))
     }
-}
-
-/// As [`frequency_response`] for responses that repeat after `cycle` forcing periods, with
-/// `turns` whole turns per response period; a subharmonic (cycle > 1) or turning response is
-/// traced from the request's starts only (its amplitude = phi(0), sine = dphi/dtheta(0), e.g. a
-/// sweep's [`crate::sweep::SweepPoint::state`]).
-pub fn subharmonic_response(
-    model: &CrankAngleIsolator,
-    req: &FrcRequest,
-    opts: &ShootingOptions,
-    turns: i32,
-    cycle: usize,
-) -> Result<FrequencyResponse, ShootingError> {
-    let solver = PhiShootingSolver::new(model, turns, cycle, opts.clone())?;
-    let mut r = periodic::frequency_response(&solver, req)?;
-    r.limit_margin = 0.0;
-    Ok(r)
 }

@@ -346,11 +346,12 @@ fn turning_families(
                 sine: a.state[1],
             }],
         };
-        let Ok(r) = crate::hb::phi::frequency_response(
+        let Ok(r) = crate::periodic::phi_harmonic_balance(
             model,
             &req,
             &crate::hb::HbOptions::default(),
             a.turns,
+            1,
         ) else {
             continue;
         };

@@ -14,9 +14,9 @@ use super::rig::{RigAttractor, RigLimit, RigLimits, RigTest};
 use crate::model::isolator_outputs::{INERTER_FORCE, TR_PEAK};
 use crate::model::CrankAngleIsolator;
 use crate::numeric::Num;
+use crate::periodic::phi_shooting;
 use crate::periodic::{FrcRequest, StartPoint};
 use crate::response::{CrankMotion, ResponseBranch};
-use crate::shooting::crank_angle::subharmonic_response;
 use crate::shooting::ShootingOptions;
 
 /// One family of steady motions.
@@ -302,7 +302,7 @@ fn trace_seed(
             sine: seed.state[1],
         }],
     };
-    let r = subharmonic_response(model, &req, &seeded_options(), seed.turns, seed.period)
+    let r = phi_shooting(model, &req, &seeded_options(), seed.turns, seed.period)
         .map_err(|e| e.to_string())?;
     if r.branches.is_empty() {
         return Err("no branch through the seed".into());

@@ -607,7 +607,7 @@ impl FrcSpec {
                 .map_err(|source| StudyError::model(ctx.clone(), source))?;
             return match self.method {
                 Method::Hb => {
-                    hb::phi::subharmonic_response(&ca, &req, &opts, self.turns, self.cycle)
+                    crate::periodic::phi_harmonic_balance(&ca, &req, &opts, self.turns, self.cycle)
                         .map_err(|e| StudyError::solver(ctx, e))
                 }
                 Method::Shooting => {
@@ -616,10 +616,8 @@ impl FrcSpec {
                         samples: 1024,
                         ..Default::default()
                     };
-                    crate::shooting::crank_angle::subharmonic_response(
-                        &ca, &req, &sopts, self.turns, self.cycle,
-                    )
-                    .map_err(|e| StudyError::solver(ctx, e))
+                    crate::periodic::phi_shooting(&ca, &req, &sopts, self.turns, self.cycle)
+                        .map_err(|e| StudyError::solver(ctx, e))
                 }
             };
         }

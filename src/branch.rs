@@ -487,7 +487,7 @@ pub struct Unswitched<E> {
 /// period doubling `e`: its last point within `omega_tol` of e's Omega and `distance(its
 /// state)` (relative to e's orbit) below 2e-2. That family was traced from its other end, and
 /// switching at `e` would trace it again.
-pub fn rejoined_at(
+fn rejoined_at(
     found: &[ResponseBranch],
     cycle: usize,
     e: &ResponseEvent,
@@ -501,6 +501,105 @@ pub fn rejoined_at(
                 (p.omega - e.omega).abs() <= omega_tol && distance(&p.state) < 2e-2
             })
     })
+}
+
+/// True if the event is a located period doubling with its state, of a branch of period
+/// `cycle` that can double (to at most 8 forcing periods).
+fn doubles(e: &ResponseEvent, cycle: usize) -> bool {
+    e.kind == EventKind::PeriodDoubling && e.located && !e.point.state.is_empty() && 2 * cycle <= 8
+}
+
+/// The branches switched onto at the located period doublings of `branches` (each of its own
+/// `cycle`), and at theirs in turn, for `depth` doublings (a period of at most 8 forcing
+/// periods), by any solver: `trace(cycle, e)` traces the doubled branch from the period
+/// doubling `e` of a branch of period `cycle`, and `distance(state, e)` says how far a state of
+/// a doubled branch is from e's orbit (relative), so that a period doubling where a family
+/// already traced ends by rejoining (within `omega_tol` in Omega) is not switched again. A
+/// period doubling that cannot be switched is returned with its error beside the branches.
+pub fn switch_cascade<E>(
+    branches: &[ResponseBranch],
+    depth: usize,
+    omega_tol: f64,
+    distance: &dyn Fn(&[f64], &ResponseEvent) -> f64,
+    trace: &mut dyn FnMut(usize, &ResponseEvent) -> Result<ResponseBranch, E>,
+) -> (Vec<ResponseBranch>, Vec<Unswitched<E>>) {
+    let (mut found, mut failed) = (Vec::new(), Vec::new());
+    let mut parents: Vec<ResponseBranch> = branches.to_vec();
+    for _ in 0..depth {
+        let mut next: Vec<ResponseBranch> = Vec::new();
+        for b in &parents {
+            for e in b.events.iter().filter(|e| doubles(e, b.cycle)) {
+                let seen = |x: &[f64]| distance(x, e);
+                let period = 2 * b.cycle;
+                if rejoined_at(&found, period, e, omega_tol, seen)
+                    || rejoined_at(&next, period, e, omega_tol, seen)
+                {
+                    continue;
+                }
+                match trace(b.cycle, e) {
+                    Ok(d) => next.push(d),
+                    Err(error) => failed.push(Unswitched {
+                        period,
+                        omega: e.omega,
+                        error,
+                    }),
+                }
+            }
+        }
+        found.extend(next.iter().cloned());
+        parents = next;
+    }
+    (found, failed)
+}
+
+/// Newton on [R(x, Omega) = 0; v . (x - x0) = ds] from (x0 + ds v, omega0): the first point of
+/// the branch that leaves (x0, omega0) along v (branch switching). The bordered matrix
+/// [R_x, R_Omega; v^T, 0] is singular at the branch point itself and regular on the new branch
+/// for ds != 0. None if it does not converge below `tol` within `iterations` (at least 8).
+pub fn bordered_newton<P: continuation::Problem>(
+    problem: &mut P,
+    (x0, omega0): (&[f64], f64),
+    v: &[f64],
+    ds: f64,
+    (tol, iterations): (f64, usize),
+) -> Result<Option<(Vec<f64>, f64)>, P::Error> {
+    let d = x0.len();
+    let mut x: Vec<f64> = x0.iter().zip(v).map(|(a, b)| a + ds * b).collect();
+    let mut omega = omega0;
+    let (mut r, mut jp) = (vec![0.0; d], vec![0.0; d]);
+    let mut jx = faer::Mat::zeros(d, d);
+    let mut lu = crate::linalg::DenseLu::new(d + 1);
+    for _ in 0..=iterations.max(8) {
+        problem.jacobian(&x, omega, &mut r, &mut jx, &mut jp)?;
+        let along: f64 = v
+            .iter()
+            .zip(x.iter().zip(x0))
+            .map(|(v, (a, b))| v * (a - b))
+            .sum();
+        let mut rhs: Vec<f64> = r.iter().map(|c| -c).collect();
+        rhs.push(ds - along);
+        if rhs.iter().fold(0.0f64, |m, c| m.max(c.abs())) < tol {
+            return Ok(Some((x, omega)));
+        }
+        let a = lu.matrix_mut();
+        for i in 0..d {
+            for j in 0..d {
+                a[(i, j)] = jx[(i, j)];
+            }
+            a[(i, d)] = jp[i];
+            a[(d, i)] = v[i];
+        }
+        a[(d, d)] = 0.0;
+        if !lu.factor() {
+            return Ok(None);
+        }
+        lu.solve_in_place(&mut rhs);
+        for (xi, dx) in x.iter_mut().zip(&rhs) {
+            *xi += dx;
+        }
+        omega += rhs[d];
+    }
+    Ok(None)
 }
 
 /// Why branch switching at a period doubling failed (by shooting or by harmonic balance).

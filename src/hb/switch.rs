@@ -15,11 +15,16 @@
 
 use faer::Mat;
 
-use super::{Balance, Harmonics, HbError, HbOptions, HbSolver, SystemBalance};
-use crate::branch::{rejoined_at, BranchRequest, BranchSolver, Start, SwitchFailure, Unswitched};
+use super::{
+    Balance, BalanceProblem, Harmonics, HbError, HbOptions, HbSolver, StabilityMethod,
+    SystemBalance,
+};
+use crate::branch::{
+    bordered_newton, switch_cascade, BranchRequest, BranchSolver, Start, SwitchFailure, Unswitched,
+};
 use crate::linalg::DenseLu;
 use crate::model::ForcedSystem;
-use crate::response::{EventKind, ResponseBranch, ResponseEvent};
+use crate::response::{ResponseBranch, ResponseEvent};
 
 /// Largest |J v| / max |J_ij| accepted for the null vector (a located period doubling has it
 /// near 1e-10; a point far from one is refused).
@@ -181,14 +186,17 @@ pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
     }
     let x2 = doubled_series(x_pd, dofs);
     let h2 = (x2.len() / dofs - 1) / 2;
-    let mut balance = SystemBalance::with_cycle(model, h2, opts.stability_steps, 2 * cycle)?;
-    let v = null_vector(&mut balance, &x2, omega_pd)?;
-    let (x, omega) = bordered_newton(&mut balance, (&x2, omega_pd), &v, ds, opts)?.ok_or(fail(
-        SwitchFailure::NotConverged {
+    let balance = SystemBalance::with_cycle(model, h2, opts.stability_steps, 2 * cycle)?;
+    let mut problem = BalanceProblem::from_balance(balance, 0.0, StabilityMethod::None);
+    let v = null_vector(problem.hb(), &x2, omega_pd)?;
+    let c = &opts.continuation;
+    let limits = (c.residual_tol, c.max_iterations);
+    let (x, omega) = bordered_newton(&mut problem, (&x2, omega_pd), &v, ds, limits)?.ok_or(
+        fail(SwitchFailure::NotConverged {
             period: 2 * cycle,
             ds,
-        },
-    ))?;
+        }),
+    )?;
     let share = odd_share(&x, dofs);
     let size = x.iter().map(|c| c * c).sum::<f64>().sqrt();
     if share * size < 1e-3 * ds.abs() {
@@ -198,55 +206,6 @@ pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
         }));
     }
     Ok((x, omega))
-}
-
-/// Newton on [R_2P(x, Omega) = 0; v . (x - x_pd) = ds] from (x_pd + ds v, omega_pd); None if it
-/// does not converge within the continuation's iteration limit (at least 8).
-fn bordered_newton<B: Balance>(
-    balance: &mut B,
-    (x_pd, omega_pd): (&[f64], f64),
-    v: &[f64],
-    ds: f64,
-    opts: &HbOptions,
-) -> Result<Option<(Vec<f64>, f64)>, HbError> {
-    let d = x_pd.len();
-    let mut x: Vec<f64> = x_pd.iter().zip(v).map(|(a, b)| a + ds * b).collect();
-    let mut omega = omega_pd;
-    let (mut r, mut jp) = (vec![0.0; d], vec![0.0; d]);
-    let mut jx = Mat::zeros(d, d);
-    let mut lu = DenseLu::new(d + 1);
-    let tol = opts.continuation.residual_tol;
-    for _ in 0..=opts.continuation.max_iterations.max(8) {
-        balance.jacobian(&x, omega, &mut r, &mut jx, &mut jp)?;
-        let along: f64 = v
-            .iter()
-            .zip(x.iter().zip(x_pd))
-            .map(|(v, (a, b))| v * (a - b))
-            .sum();
-        let mut rhs: Vec<f64> = r.iter().map(|c| -c).collect();
-        rhs.push(ds - along);
-        if rhs.iter().fold(0.0f64, |m, c| m.max(c.abs())) < tol {
-            return Ok(Some((x, omega)));
-        }
-        let a = lu.matrix_mut();
-        for i in 0..d {
-            for j in 0..d {
-                a[(i, j)] = jx[(i, j)];
-            }
-            a[(i, d)] = jp[i];
-            a[(d, i)] = v[i];
-        }
-        a[(d, d)] = 0.0;
-        if !lu.factor() {
-            return Ok(None);
-        }
-        lu.solve_in_place(&mut rhs);
-        for (xi, dx) in x.iter_mut().zip(&rhs) {
-            *xi += dx;
-        }
-        omega += rhs[d];
-    }
-    Ok(None)
 }
 
 /// The branches that start at the located period doublings of HB `branches` (each of its own
@@ -263,39 +222,14 @@ pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
     branches: &[ResponseBranch],
     depth: usize,
 ) -> (Vec<ResponseBranch>, Vec<Unswitched<HbError>>) {
-    let (mut found, mut failed) = (Vec::new(), Vec::new());
-    let mut parents: Vec<ResponseBranch> = branches.to_vec();
-    for _ in 0..depth {
-        let mut next = Vec::new();
-        for b in &parents {
-            for e in b.events.iter().filter(|e| doubles(e, b.cycle)) {
-                let seen = |x: &[f64]| even_distance(x, &e.point.state, model.dofs());
-                let tol = opts.continuation.max_step;
-                if rejoined_at(&found, 2 * b.cycle, e, tol, seen)
-                    || rejoined_at(&next, 2 * b.cycle, e, tol, seen)
-                {
-                    continue;
-                }
-                match doubled_branch(model, request, opts, b.cycle, e) {
-                    Ok(d) => next.push(d),
-                    Err(error) => failed.push(Unswitched {
-                        period: 2 * b.cycle,
-                        omega: e.omega,
-                        error,
-                    }),
-                }
-            }
-        }
-        found.extend(next.iter().cloned());
-        parents = next;
-    }
-    (found, failed)
-}
-
-/// True if the event is a located period doubling with its coefficients, of a branch that can
-/// double.
-fn doubles(e: &ResponseEvent, cycle: usize) -> bool {
-    e.kind == EventKind::PeriodDoubling && e.located && !e.point.state.is_empty() && 2 * cycle <= 8
+    let dofs = model.dofs();
+    switch_cascade(
+        branches,
+        depth,
+        opts.continuation.max_step,
+        &|x, e| even_distance(x, &e.point.state, dofs),
+        &mut |cycle, e| doubled_branch(model, request, opts, cycle, e),
+    )
 }
 
 /// The options of the doubled branch: cycle 2P and twice the period doubling's harmonics

@@ -20,11 +20,13 @@ use super::{
     integrate_to, Layout, ShootingError, ShootingOptions, ShootingProblem, ShootingSolver,
     SwitchFailure,
 };
-use crate::branch::{rejoined_at, BranchRequest, BranchSolver, Start, Unswitched};
+use crate::branch::{
+    bordered_newton, switch_cascade, BranchRequest, BranchSolver, Start, Unswitched,
+};
 use crate::continuation::Problem;
 use crate::linalg::DenseLu;
 use crate::model::ForcedSystem;
-use crate::response::{EventKind, ResponseBranch, ResponseEvent};
+use crate::response::{ResponseBranch, ResponseEvent};
 
 /// How far from -1 the multiplier of the flip vector may be (a located period doubling has it
 /// within about 1e-9; a state far from one is refused).
@@ -138,7 +140,10 @@ pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
         omega: omega_pd,
         reason,
     };
-    let (x, omega) = bordered_newton(model, margin, &doubled, (x_pd, omega_pd), &v, ds)?.ok_or(
+    let mut problem = ShootingProblem::new(model, margin, doubled.clone());
+    let c = &doubled.continuation;
+    let limits = (c.residual_tol, c.max_iterations);
+    let (x, omega) = bordered_newton(&mut problem, (x_pd, omega_pd), &v, ds, limits)?.ok_or(
         fail(SwitchFailure::NotConverged {
             period: doubled.cycle,
             ds,
@@ -158,58 +163,6 @@ pub fn period_doubled_start<S: ForcedSystem + ?Sized>(
     Ok((x, omega, doubled))
 }
 
-/// Newton on [R_2P(x, Omega) = 0; v . (x - x_pd) = ds] from (x_pd + ds v, omega_pd); None if it
-/// does not converge within the continuation's iteration limit (at least 8).
-fn bordered_newton<S: ForcedSystem + ?Sized>(
-    model: &S,
-    margin: f64,
-    doubled: &ShootingOptions,
-    (x_pd, omega_pd): (&[f64], f64),
-    v: &[f64],
-    ds: f64,
-) -> Result<Option<(Vec<f64>, f64)>, ShootingError> {
-    let mut problem = ShootingProblem::new(model, margin, doubled.clone());
-    let d = x_pd.len();
-    let mut x: Vec<f64> = x_pd.iter().zip(v).map(|(a, b)| a + ds * b).collect();
-    let mut omega = omega_pd;
-    let (mut r, mut jp) = (vec![0.0; d], vec![0.0; d]);
-    let mut jx = Mat::zeros(d, d);
-    let mut lu = DenseLu::new(d + 1);
-    let tol = doubled.continuation.residual_tol;
-    for _ in 0..=doubled.continuation.max_iterations.max(8) {
-        problem.jacobian(&x, omega, &mut r, &mut jx, &mut jp)?;
-        let along: f64 = v
-            .iter()
-            .zip(x.iter().zip(x_pd))
-            .map(|(v, (a, b))| v * (a - b))
-            .sum();
-        let mut rhs: Vec<f64> = r.iter().map(|c| -c).collect();
-        rhs.push(ds - along);
-        let size = rhs.iter().fold(0.0f64, |m, c| m.max(c.abs()));
-        if size < tol {
-            return Ok(Some((x, omega)));
-        }
-        let a = lu.matrix_mut();
-        for i in 0..d {
-            for j in 0..d {
-                a[(i, j)] = jx[(i, j)];
-            }
-            a[(i, d)] = jp[i];
-            a[(d, i)] = v[i];
-        }
-        a[(d, d)] = 0.0;
-        if !lu.factor() {
-            return Ok(None);
-        }
-        lu.solve_in_place(&mut rhs);
-        for (xi, dx) in x.iter_mut().zip(&rhs) {
-            *xi += dx;
-        }
-        omega += rhs[d];
-    }
-    Ok(None)
-}
-
 /// The branches that start at the located period doublings of `branches` (each of its own
 /// `cycle`), each traced away from its period doubling until it comes back onto the orbit it
 /// doubled (its first branch point), reaches the range's end or a limit, or fails; and theirs
@@ -225,33 +178,13 @@ pub fn switch_period_doublings<S: ForcedSystem + ?Sized>(
     branches: &[ResponseBranch],
     depth: usize,
 ) -> (Vec<ResponseBranch>, Vec<Unswitched<ShootingError>>) {
-    let (mut found, mut failed) = (Vec::new(), Vec::new());
-    let mut parents: Vec<ResponseBranch> = branches.to_vec();
-    for _ in 0..depth {
-        let mut next = Vec::new();
-        for b in &parents {
-            for e in b.events.iter().filter(|e| doubles(e, b.cycle)) {
-                let seen = |x: &[f64]| relative_distance(x, &e.point.state);
-                let tol = opts.continuation.max_step;
-                if rejoined_at(&found, 2 * b.cycle, e, tol, seen)
-                    || rejoined_at(&next, 2 * b.cycle, e, tol, seen)
-                {
-                    continue;
-                }
-                match doubled_branch(model, request, opts, b.cycle, e) {
-                    Ok(d) => next.push(d),
-                    Err(error) => failed.push(Unswitched {
-                        period: 2 * b.cycle,
-                        omega: e.omega,
-                        error,
-                    }),
-                }
-            }
-        }
-        found.extend(next.iter().cloned());
-        parents = next;
-    }
-    (found, failed)
+    switch_cascade(
+        branches,
+        depth,
+        opts.continuation.max_step,
+        &|x, e| relative_distance(x, &e.point.state),
+        &mut |cycle, e| doubled_branch(model, request, opts, cycle, e),
+    )
 }
 
 /// |x - y| / |y|.
@@ -259,11 +192,6 @@ fn relative_distance(x: &[f64], y: &[f64]) -> f64 {
     let d: f64 = x.iter().zip(y).map(|(a, b)| (a - b).powi(2)).sum();
     let n: f64 = y.iter().map(|b| b * b).sum();
     (d / n.max(f64::MIN_POSITIVE)).sqrt()
-}
-
-/// True if the event is a located period doubling with a state, of a branch that can double.
-fn doubles(e: &ResponseEvent, cycle: usize) -> bool {
-    e.kind == EventKind::PeriodDoubling && e.located && !e.point.state.is_empty() && 2 * cycle <= 8
 }
 
 /// The doubled branch of one period doubling, traced away from it.

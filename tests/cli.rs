@@ -721,68 +721,50 @@ fn every_study_file_parses() {
     assert!(n >= 9, "{n} study files");
 }
 
-#[test]
-fn frc_switch_starts_the_period_two_branch_at_fig15s_period_doubling() {
-    // Against the independent Python shooting code (tests/reference/REFERENCES.md, section 1):
-    // the period-2 branch born at the period doubling 0.569723929385 is unstable all the way
-    // to the dead-point margin, which it reaches at 0.570407998744.
-    let out = crank(&[
-        "frc",
-        "--method",
-        "shooting",
-        "--switch",
-        "--omega-min",
-        "0.3",
-        "--json",
-    ]);
+/// The one period-2 branch of a `crank frc --switch --json` run: it ends at the dead-point
+/// margin with no stable point; its margin's Omega.
+fn period_two_margin(out: &Output) -> f64 {
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let branches = v["branches"].as_array().unwrap();
-    let doubled: Vec<_> = branches.iter().filter(|b| b["cycle"] == 2).collect();
-    assert_eq!(doubled.len(), 1, "one period-2 branch");
-    let b = doubled[0];
-    assert_eq!(b["end_reason"], "dead_point");
-    let end = b["events"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|e| e["kind"] == "dead_point")
-        .expect("the dead-point margin")["omega"]
-        .as_f64()
-        .unwrap();
-    assert!((end - 0.570407998744).abs() < 1e-9, "margin at {end}");
-    assert!(b["peak"].is_null(), "no stable point on it");
-    // By HB, the same branch to the same margin.
-    let hb = crank(&["frc", "--switch", "--omega-min", "0.3", "--json"]);
-    assert!(
-        hb.status.success(),
-        "{}",
-        String::from_utf8_lossy(&hb.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&hb.stdout).unwrap();
     let doubled: Vec<_> = v["branches"]
         .as_array()
         .unwrap()
         .iter()
         .filter(|b| b["cycle"] == 2)
         .collect();
-    assert_eq!(doubled.len(), 1, "one period-2 branch by HB");
-    let margin = doubled[0]["events"]
+    assert_eq!(doubled.len(), 1, "one period-2 branch");
+    let b = doubled[0];
+    assert_eq!(b["end_reason"], "dead_point");
+    assert!(b["peak"].is_null(), "no stable point on it");
+    b["events"]
         .as_array()
         .unwrap()
         .iter()
         .find(|e| e["kind"] == "dead_point")
         .expect("the dead-point margin")["omega"]
         .as_f64()
-        .unwrap();
-    assert!(
-        (margin - 0.570407998744).abs() < 1e-9,
-        "HB margin at {margin}"
-    );
+        .unwrap()
+}
+
+#[test]
+fn frc_switch_starts_the_period_two_branch_at_fig15s_period_doubling() {
+    // Against the independent Python shooting code (tests/reference/REFERENCES.md, section 1):
+    // the period-2 branch born at the period doubling 0.569723929385 is unstable all the way
+    // to the dead-point margin, which it reaches at 0.570407998744; by shooting and by HB.
+    let args = ["frc", "--switch", "--omega-min", "0.3", "--json"];
+    let shooting = crank(&[&args[..], &["--method", "shooting"]].concat());
+    let hb = crank(&args);
+    for (name, out) in [("shooting", &shooting), ("hb", &hb)] {
+        let end = period_two_margin(out);
+        assert!(
+            (end - 0.570407998744).abs() < 1e-9,
+            "{name}: margin at {end}"
+        );
+    }
     // Switching is in Y, so far: the crank angle refuses it, naming the key.
     let phi = crank(&["frc", "--switch", "--coordinate", "phi"]);
     assert_fails_naming(&phi, &["switch", "coordinate"]);

@@ -39,7 +39,7 @@ use crate::linalg::DenseLu;
 use crate::model::backbone::backbone_frequency;
 use crate::model::NondimIsolator;
 use crate::periodic::{FrcRequest, StartPoint};
-use crate::response::{EndReason, EventKind, FrequencyResponse, ResponseBranch};
+use crate::response::{EndReason, EventKind, FrequencyResponse, ResponseBranch, ResponseEvent};
 
 /// Options of a design evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -948,7 +948,6 @@ fn stable_parts(
     margin_si: f64,
 ) -> Vec<Vec<Node>> {
     let pts = &branch.points;
-    let n = pts.len();
     // Every node at the branch's largest H (segments with fewer harmonics padded with zeros,
     // which the tolerance allows), so that charts between nodes are of one size.
     let h = branch.harmonics.unwrap_or(1).max(1);
@@ -961,82 +960,123 @@ fn stable_parts(
         let m = measures(problem, d, model, (state, omega, cycle), &mut dense);
         Node { z, m, kind }
     };
-    let end_kind = |i: usize, m: &Measures| {
-        let w = pts[i].omega;
-        if (w - band.0).abs() < 1e-9 * (1.0 + w) || (w - band.1).abs() < 1e-9 * (1.0 + w) {
-            CriticalKind::BandEdge
-        } else if branch.end_reason != EndReason::Failure
-            && (m.dead - margin_si).abs() < 1e-6 * problem.limits.dead_point_margin
-        {
-            CriticalKind::DeadPointEnd
-        } else {
-            CriticalKind::Unlocated
-        }
-    };
-    let bound = |after: usize| {
-        branch.events.iter().find(|e| {
-            e.after == after
-                && !e.point.state.is_empty()
-                && matches!(
-                    e.kind,
-                    EventKind::Fold | EventKind::PeriodDoubling | EventKind::NeimarkSacker
-                )
-        })
-    };
-    let kind_of = |k: EventKind| match k {
-        EventKind::Fold => CriticalKind::Fold,
-        EventKind::PeriodDoubling => CriticalKind::PeriodDoubling,
-        _ => CriticalKind::NeimarkSacker,
+    let ends = OpenEnds {
+        problem,
+        branch,
+        band,
+        margin_si,
     };
     let mut parts = Vec::new();
+    for (i, j) in stable_runs(pts) {
+        let mut nodes = Vec::new();
+        let start_event = if i > 0 {
+            bounding_event(branch, i - 1)
+        } else {
+            None
+        };
+        if let Some(e) = start_event {
+            nodes.push(node(&e.point.state, e.omega, Some(event_kind(e.kind))));
+        }
+        for p in &pts[i..=j] {
+            nodes.push(node(&p.state, p.omega, None));
+        }
+        let end_event = if j + 1 < pts.len() {
+            bounding_event(branch, j)
+        } else {
+            None
+        };
+        if let Some(e) = end_event {
+            nodes.push(node(&e.point.state, e.omega, Some(event_kind(e.kind))));
+        }
+        if start_event.is_none() {
+            nodes[0].kind = Some(ends.kind(i, &nodes[0].m, true));
+        }
+        if end_event.is_none() {
+            let last = nodes.len() - 1;
+            nodes[last].kind = Some(ends.kind(j, &nodes[last].m, false));
+        }
+        parts.push(nodes);
+    }
+    parts
+}
+
+/// The (first, last) point indices of each run of stable points.
+fn stable_runs(pts: &[crate::response::ResponsePoint]) -> Vec<(usize, usize)> {
+    let mut runs = Vec::new();
     let mut i = 0;
-    while i < n {
+    while i < pts.len() {
         if !pts[i].stable {
             i += 1;
             continue;
         }
         let mut j = i;
-        while j + 1 < n && pts[j + 1].stable {
+        while j + 1 < pts.len() && pts[j + 1].stable {
             j += 1;
         }
-        let mut nodes = Vec::new();
-        let start_event = if i > 0 { bound(i - 1) } else { None };
-        if let Some(e) = start_event {
-            nodes.push(node(&e.point.state, e.omega, Some(kind_of(e.kind))));
-        }
-        for k in i..=j {
-            nodes.push(node(&pts[k].state, pts[k].omega, None));
-        }
-        let end_event = if j + 1 < n { bound(j) } else { None };
-        if let Some(e) = end_event {
-            nodes.push(node(&e.point.state, e.omega, Some(kind_of(e.kind))));
-        }
-        if start_event.is_none() {
-            let k = match end_kind(i, &nodes[0].m) {
-                // A doubled branch starts beside the period doubling it was switched at.
-                CriticalKind::Unlocated if cycle > 1 => CriticalKind::Junction,
-                k => k,
-            };
-            nodes[0].kind = Some(if i == 0 { k } else { CriticalKind::Unlocated });
-        }
-        if end_event.is_none() {
-            let last = nodes.len() - 1;
-            let k = match end_kind(j, &nodes[last].m) {
-                CriticalKind::Unlocated if cycle > 1 && branch.end_reason == EndReason::Rejoins => {
-                    CriticalKind::Junction
-                }
-                k => k,
-            };
-            nodes[last].kind = Some(if j + 1 == n {
-                k
-            } else {
-                CriticalKind::Unlocated
-            });
-        }
-        parts.push(nodes);
+        runs.push((i, j));
         i = j + 1;
     }
-    parts
+    runs
+}
+
+/// The located bifurcation (fold, period doubling, Neimark-Sacker) right after point `after`.
+fn bounding_event(branch: &ResponseBranch, after: usize) -> Option<&ResponseEvent> {
+    branch.events.iter().find(|e| {
+        e.after == after
+            && !e.point.state.is_empty()
+            && matches!(
+                e.kind,
+                EventKind::Fold | EventKind::PeriodDoubling | EventKind::NeimarkSacker
+            )
+    })
+}
+
+/// The critical kind of a bounding event.
+fn event_kind(k: EventKind) -> CriticalKind {
+    match k {
+        EventKind::Fold => CriticalKind::Fold,
+        EventKind::PeriodDoubling => CriticalKind::PeriodDoubling,
+        _ => CriticalKind::NeimarkSacker,
+    }
+}
+
+/// What classifies the ends of a branch's stable parts that no event bounds.
+struct OpenEnds<'a> {
+    problem: &'a DesignProblem,
+    branch: &'a ResponseBranch,
+    band: (f64, f64),
+    margin_si: f64,
+}
+
+impl OpenEnds<'_> {
+    /// The kind of the end at point i (the part's first if `first`): the band's edge, the
+    /// dead-point margin, a doubled branch's junction with its parent (its start, or where it
+    /// rejoins), or unlocated (also any end inside the branch).
+    fn kind(&self, i: usize, m: &Measures, first: bool) -> CriticalKind {
+        let b = self.branch;
+        let branch_end = if first {
+            i == 0
+        } else {
+            i + 1 == b.points.len()
+        };
+        if !branch_end {
+            return CriticalKind::Unlocated;
+        }
+        let w = b.points[i].omega;
+        let (lo, hi) = self.band;
+        let margin = self.problem.limits.dead_point_margin;
+        if (w - lo).abs() < 1e-9 * (1.0 + w) || (w - hi).abs() < 1e-9 * (1.0 + w) {
+            CriticalKind::BandEdge
+        } else if b.end_reason != EndReason::Failure
+            && (m.dead - self.margin_si).abs() < 1e-6 * margin
+        {
+            CriticalKind::DeadPointEnd
+        } else if b.cycle > 1 && (first || b.end_reason == EndReason::Rejoins) {
+            CriticalKind::Junction
+        } else {
+            CriticalKind::Unlocated
+        }
+    }
 }
 
 fn unit(v: Vec<f64>) -> Vec<f64> {

@@ -552,6 +552,25 @@ pub fn switch_cascade<E>(
     (found, failed)
 }
 
+/// The doubled branch of period `cycle` traced by `solver` from its first point (x1, omega1),
+/// away from the period doubling at `omega_pd` it was switched at.
+pub fn trace_away<S: BranchSolver>(
+    solver: &S,
+    (x1, omega1): (Vec<f64>, f64),
+    omega_pd: f64,
+    cycle: usize,
+    request: &BranchRequest,
+) -> Result<ResponseBranch, S::Error> {
+    let direction = if omega1 < omega_pd { -1.0 } else { 1.0 };
+    let start = Start::State {
+        omega: omega1,
+        state: x1,
+    };
+    let mut branch = solver.branch(&start, direction, request)?;
+    branch.cycle = cycle;
+    Ok(branch)
+}
+
 /// Newton on [R(x, Omega) = 0; v . (x - x0) = ds] from (x0 + ds v, omega0): the first point of
 /// the branch that leaves (x0, omega0) along v (branch switching). The bordered matrix
 /// [R_x, R_Omega; v^T, 0] is singular at the branch point itself and regular on the new branch

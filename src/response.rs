@@ -322,6 +322,26 @@ impl ResponseBranch {
         })
     }
 
+    /// The (first, last) point indices of each run of stable points.
+    pub fn stable_runs(&self) -> Vec<(usize, usize)> {
+        let pts = &self.points;
+        let mut runs = Vec::new();
+        let mut i = 0;
+        while i < pts.len() {
+            if !pts[i].stable {
+                i += 1;
+                continue;
+            }
+            let mut j = i;
+            while j + 1 < pts.len() && pts[j + 1].stable {
+                j += 1;
+            }
+            runs.push((i, j));
+            i = j + 1;
+        }
+        runs
+    }
+
     /// The Omega intervals (lo, hi) of the stable parts, each bounded by the located event
     /// where its stability changes (or by its end point).
     pub fn stable_ranges(&self) -> Vec<(f64, f64)> {
@@ -333,16 +353,7 @@ impl ResponseBranch {
                 .map(|e| e.omega)
         };
         let mut ranges = Vec::new();
-        let mut i = 0;
-        while i < pts.len() {
-            if !pts[i].stable {
-                i += 1;
-                continue;
-            }
-            let mut j = i;
-            while j + 1 < pts.len() && pts[j + 1].stable {
-                j += 1;
-            }
+        for (i, j) in self.stable_runs() {
             let a = if i > 0 {
                 ev_at(i - 1).unwrap_or(pts[i].omega)
             } else {
@@ -359,7 +370,6 @@ impl ResponseBranch {
             let lo = run.clone().fold(a.min(c), f64::min);
             let hi = run.fold(a.max(c), f64::max);
             ranges.push((lo, hi));
-            i = j + 1;
         }
         ranges
     }

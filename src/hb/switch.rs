@@ -20,7 +20,7 @@ use super::{
     SystemBalance,
 };
 use crate::branch::{
-    bordered_newton, switch_cascade, BranchRequest, BranchSolver, Start, SwitchFailure, Unswitched,
+    bordered_newton, switch_cascade, trace_away, BranchRequest, SwitchFailure, Unswitched,
 };
 use crate::linalg::DenseLu;
 use crate::model::ForcedSystem;
@@ -271,12 +271,5 @@ fn doubled_branch<S: ForcedSystem + ?Sized>(
     let ds = 1e-2 * size.max(1e-3);
     let (x1, omega1) = period_doubled_start(model, cycle, (x, e.omega), ds, &doubled)?;
     let solver = HbSolver::new(model, doubled.clone())?;
-    let direction = if omega1 < e.omega { -1.0 } else { 1.0 };
-    let start = Start::State {
-        omega: omega1,
-        state: x1,
-    };
-    let mut branch = solver.branch(&start, direction, request)?;
-    branch.cycle = doubled.cycle;
-    Ok(branch)
+    trace_away(&solver, (x1, omega1), e.omega, doubled.cycle, request)
 }

@@ -967,7 +967,7 @@ fn stable_parts(
         margin_si,
     };
     let mut parts = Vec::new();
-    for (i, j) in stable_runs(pts) {
+    for (i, j) in branch.stable_runs() {
         let mut nodes = Vec::new();
         let start_event = if i > 0 {
             bounding_event(branch, i - 1)
@@ -998,25 +998,6 @@ fn stable_parts(
         parts.push(nodes);
     }
     parts
-}
-
-/// The (first, last) point indices of each run of stable points.
-fn stable_runs(pts: &[crate::response::ResponsePoint]) -> Vec<(usize, usize)> {
-    let mut runs = Vec::new();
-    let mut i = 0;
-    while i < pts.len() {
-        if !pts[i].stable {
-            i += 1;
-            continue;
-        }
-        let mut j = i;
-        while j + 1 < pts.len() && pts[j + 1].stable {
-            j += 1;
-        }
-        runs.push((i, j));
-        i = j + 1;
-    }
-    runs
 }
 
 /// The located bifurcation (fold, period doubling, Neimark-Sacker) right after point `after`.

@@ -20,9 +20,7 @@ use super::{
     integrate_to, Layout, ShootingError, ShootingOptions, ShootingProblem, ShootingSolver,
     SwitchFailure,
 };
-use crate::branch::{
-    bordered_newton, switch_cascade, BranchRequest, BranchSolver, Start, Unswitched,
-};
+use crate::branch::{bordered_newton, switch_cascade, trace_away, BranchRequest, Unswitched};
 use crate::continuation::Problem;
 use crate::linalg::DenseLu;
 use crate::model::ForcedSystem;
@@ -213,12 +211,5 @@ fn doubled_branch<S: ForcedSystem + ?Sized>(
         period_doubled_start(model, request.margin, &at, (x, e.omega), ds)?;
     doubled.continuation.stop_at_branch_point = true;
     let solver = ShootingSolver::new(model, doubled.clone())?;
-    let direction = if omega1 < e.omega { -1.0 } else { 1.0 };
-    let start = Start::State {
-        omega: omega1,
-        state: x1,
-    };
-    let mut branch = solver.branch(&start, direction, request)?;
-    branch.cycle = doubled.cycle;
-    Ok(branch)
+    trace_away(&solver, (x1, omega1), e.omega, doubled.cycle, request)
 }

@@ -3,6 +3,10 @@
 //! Every subcommand turns its flags into a study spec, which validates them before any work,
 //! runs it and prints or writes the result; the logic lives in the library's `study` room.
 
+// The doc comments below are clap's --help text, written for a terminal: <OUT> and [:DPHI0]
+// are placeholders there, not HTML or intra-doc links.
+#![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

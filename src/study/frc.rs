@@ -712,22 +712,16 @@ fn add_switched<E: std::fmt::Display>(
     ),
     resp: &mut FrequencyResponse,
 ) {
-    use crate::response::{EndReason, ResponseBranch};
     resp.branches.extend(found);
-    resp.branches
-        .extend(failed.into_iter().map(|u| ResponseBranch {
-            end_reason: EndReason::Failure,
-            end_message: format!(
-                "the period-{} branch from the period doubling at Omega = {}: {}",
-                u.period,
-                crate::numeric::Num(u.omega),
-                u.error
-            ),
-            harmonics: None,
-            points: Vec::new(),
-            events: Vec::new(),
-            cycle: u.period,
-        }));
+    resp.branches.extend(failed.into_iter().map(|u| {
+        let why = format!(
+            "the period-{} branch from the period doubling at Omega = {}: {}",
+            u.period,
+            crate::numeric::Num(u.omega),
+            u.error
+        );
+        failure_branch(u.period, why)
+    }));
 }
 
 /// Each start that traced nothing, kept as an empty branch that says where and why (the other
@@ -736,20 +730,26 @@ fn add_failed_starts<E: std::fmt::Display>(
     failed: Vec<crate::periodic::FailedStart<E>>,
     resp: &mut FrequencyResponse,
 ) {
-    use crate::response::{EndReason, ResponseBranch};
-    resp.branches
-        .extend(failed.into_iter().map(|f| ResponseBranch {
-            end_reason: EndReason::Failure,
-            end_message: format!(
-                "no branch from the start at Omega = {}: {}",
-                crate::numeric::Num(f.omega),
-                f.error
-            ),
-            harmonics: None,
-            points: Vec::new(),
-            events: Vec::new(),
-            cycle: 1,
-        }));
+    resp.branches.extend(failed.into_iter().map(|f| {
+        let why = format!(
+            "no branch from the start at Omega = {}: {}",
+            crate::numeric::Num(f.omega),
+            f.error
+        );
+        failure_branch(1, why)
+    }));
+}
+
+/// An empty branch of period `cycle` that ended in failure, saying why.
+fn failure_branch(cycle: usize, why: String) -> crate::response::ResponseBranch {
+    crate::response::ResponseBranch {
+        end_reason: crate::response::EndReason::Failure,
+        end_message: why,
+        harmonics: None,
+        points: Vec::new(),
+        events: Vec::new(),
+        cycle,
+    }
 }
 
 /// Adds `<dir>/<stem>.csv` (every point) and `<dir>/<stem>_summary.json` to a set.

@@ -11,13 +11,14 @@
 //!   (Y_phi^2 + mu_in) phi'' + Y_phi Y_phiphi phi'^2 + 2 xi Y_phi^2 phi' + Y Y_phi
 //!     = F Y_phi cos(theta),
 //! which is Y_phi times eq 32 wherever Y_phi != 0 (tested), and goes on through the dead points:
-//! the slider reverses while the crank turns on.
+//! the slider reverses while the crank turns on. The device's friction F_f(Y') (eq 24, smoothed)
+//! adds its generalised force Y_phi F_f(Y_phi phi') to the left-hand side.
 
 use serde::{Deserialize, Serialize};
 
 use super::error::{positive, ModelError};
 use super::inerter::AnyInerter;
-use super::isolator::NondimIsolator;
+use super::isolator::{Friction, NondimIsolator};
 use crate::response::CrankMotion;
 
 /// The crank isolator in the crank angle.
@@ -33,6 +34,9 @@ pub struct CrankAngleIsolator {
     pub xi: f64,
     /// Forcing F_e.
     pub f_e: f64,
+    /// The device's friction (non-dimensional; none by default).
+    #[serde(default)]
+    pub friction: Friction,
 }
 
 /// Y, dY/dphi and d2Y/dphi2 at one angle.
@@ -88,6 +92,7 @@ impl CrankAngleIsolator {
             mu_in: c.inertia,
             xi: iso.xi,
             f_e: iso.f_e,
+            friction: iso.friction,
         })
     }
 
@@ -116,15 +121,19 @@ impl CrankAngleIsolator {
         let (y1, y2, y3) = (p.y_phi, p.y_phiphi, p.y_phiphiphi);
         let (v, a, f) = (phi_t, phi_tt, self.f_e * theta.cos());
         let xi2 = 2.0 * self.xi;
+        let (ff, dff) = self.friction.force_and_slope(y1 * v);
         PhiPartials {
-            r: (y1 * y1 + self.mu_in) * a + y1 * y2 * v * v + xi2 * y1 * y1 * v + p.y * y1 - f * y1,
+            r: (y1 * y1 + self.mu_in) * a + y1 * y2 * v * v + xi2 * y1 * y1 * v + p.y * y1 - f * y1
+                + y1 * ff,
             d_phi: 2.0 * y1 * y2 * a
                 + (y2 * y2 + y1 * y3) * v * v
                 + 2.0 * xi2 * y1 * y2 * v
                 + y1 * y1
                 + p.y * y2
-                - f * y2,
-            d_v: 2.0 * y1 * y2 * v + xi2 * y1 * y1,
+                - f * y2
+                + y2 * ff
+                + y1 * dff * y2 * v,
+            d_v: 2.0 * y1 * y2 * v + xi2 * y1 * y1 + y1 * y1 * dff,
             d_a: y1 * y1 + self.mu_in,
         }
     }
@@ -175,6 +184,7 @@ impl CrankAngleIsolator {
         (self.f_e * p.y_phi * theta.cos()
             - p.y_phi * p.y_phiphi * phi_t * phi_t
             - 2.0 * self.xi * p.y_phi * p.y_phi * phi_t
+            - p.y_phi * self.friction.force_and_slope(p.y_phi * phi_t).0
             - p.y * p.y_phi)
             / (p.y_phi * p.y_phi + self.mu_in)
     }
@@ -185,6 +195,7 @@ impl CrankAngleIsolator {
         (p.y_phi * p.y_phi + self.mu_in) * phi_tt
             + p.y_phi * p.y_phiphi * phi_t * phi_t
             + 2.0 * self.xi * p.y_phi * p.y_phi * phi_t
+            + p.y_phi * self.friction.force_and_slope(p.y_phi * phi_t).0
             + p.y * p.y_phi
             - self.f_e * p.y_phi * theta.cos()
     }

@@ -50,8 +50,43 @@ pub struct Scales {
     pub force: f64,
 }
 
+/// The device's Coulomb friction f_c sgn(Y') (eq 24) as the smooth solvers take it,
+/// f_c tanh(Y' / eps): HB, Newton and the variational equations need a differentiable law, and
+/// eps, a velocity well below the motion's, says how sharp it is. Zero by default: section 6
+/// ignores the friction.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Friction {
+    /// f_c (N in SI; over k r in the non-dimensional model).
+    pub force: f64,
+    /// eps, the velocity at which the friction reaches tanh(1) = 76 % of f_c (m/s in SI; over
+    /// r omega_0 in the non-dimensional model).
+    pub smoothing: f64,
+}
+
+impl Friction {
+    /// Friction f_c >= 0 with smoothing eps > 0 (eps is not used when f_c = 0).
+    pub fn new(force: f64, smoothing: f64) -> Result<Self, ModelError> {
+        non_negative("friction", force)?;
+        if force > 0.0 {
+            positive("friction_smoothing", smoothing)?;
+        }
+        Ok(Self { force, smoothing })
+    }
+
+    /// The friction force f_c tanh(v / eps) and its slope in v.
+    pub fn force_and_slope(&self, v: f64) -> (f64, f64) {
+        if self.force == 0.0 {
+            return (0.0, 0.0);
+        }
+        let t = (v / self.smoothing).tanh();
+        (self.force * t, self.force * (1.0 - t * t) / self.smoothing)
+    }
+}
+
 /// The non-dimensional isolator of eq 32, with any inerter `I` (the built-in ones by default,
-/// or one implemented outside this crate).
+/// or one implemented outside this crate), and optionally the device's friction (eq 24) beside
+/// the inerter force:
+///   (1 + mu_in A(Y)) Y'' + mu_in B(Y) Y'^2 + F_c tanh(Y' / eps) + 2 xi Y' + Y = F_e cos(Omega tau).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct NondimIsolator<I = AnyInerter> {
     /// Damping ratio xi = c / (2 sqrt(m k)).
@@ -60,6 +95,9 @@ pub struct NondimIsolator<I = AnyInerter> {
     pub f_e: f64,
     /// The inerter in non-dimensional units (geometry in units of r, inertia mu_in).
     pub inerter: I,
+    /// The device's friction in non-dimensional units (none by default).
+    #[serde(default)]
+    pub friction: Friction,
 }
 
 impl<I: Inerter> NondimIsolator<I> {
@@ -67,7 +105,23 @@ impl<I: Inerter> NondimIsolator<I> {
     pub fn with_inerter(xi: f64, f_e: f64, inerter: I) -> Result<Self, ModelError> {
         damping_ratio("xi", xi)?;
         positive("fe", f_e)?;
-        Ok(Self { xi, f_e, inerter })
+        Ok(Self {
+            xi,
+            f_e,
+            inerter,
+            friction: Friction::default(),
+        })
+    }
+
+    /// The same isolator with the device's friction (non-dimensional: f_c / (k r), eps / (r
+    /// omega_0)).
+    pub fn with_friction(self, friction: Friction) -> Self {
+        Self { friction, ..self }
+    }
+
+    /// The device's force, inertia and friction, F_I + F_f (eq 26, non-dimensional).
+    pub fn device_force(&self, y: f64, v: f64, acc: f64) -> f64 {
+        self.inerter.force(y, v, acc) + self.friction.force_and_slope(v).0
     }
 
     /// The residual of eq 32 at phase theta = Omega tau: zero on a solution.
@@ -75,9 +129,10 @@ impl<I: Inerter> NondimIsolator<I> {
         acc + self.transmitted_force(y, v, acc) - self.f_e * theta.cos()
     }
 
-    /// Non-dimensional transmitted force F_T = mu_in (A Y'' + B Y'^2) + 2 xi Y' + Y (eq 33).
+    /// Non-dimensional transmitted force F_T = mu_in (A Y'' + B Y'^2) + F_f + 2 xi Y' + Y
+    /// (eq 33, with the friction when there is any).
     pub fn transmitted_force(&self, y: f64, v: f64, acc: f64) -> f64 {
-        self.inerter.force(y, v, acc) + 2.0 * self.xi * v + y
+        self.device_force(y, v, acc) + 2.0 * self.xi * v + y
     }
 
     /// The open interval of Y between the dead points (None without a stroke limit).
@@ -149,6 +204,7 @@ impl Isolator {
             xi,
             f_e: self.force_amplitude / s.force,
             inerter,
+            friction: Friction::default(),
         };
         (nd, s)
     }

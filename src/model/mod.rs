@@ -33,7 +33,7 @@ pub use device::{CrankDevice, ForceParts, FrictionLaw, HarmonicMotion, TestRecor
 pub use error::ModelError;
 pub use geometry::{Coefficients, CrankGeometry};
 pub use inerter::{AnyInerter, ClassicInerter, CrankInerter, Inerter, InertiaTerms, NoInerter};
-pub use isolator::{Isolator, NondimIsolator, Scales, SiInerter};
+pub use isolator::{Friction, Isolator, NondimIsolator, Scales, SiInerter};
 pub use oscillator::{
     classic_transmissibility, isolator_outputs, BaseExcited, Duffing, ForcedOscillator, Linear,
     Partials,

@@ -8,7 +8,7 @@
 //! and the Duffing oscillator (g = alpha y^3, single-harmonic folds in closed form).
 
 use super::inerter::Inerter;
-use super::isolator::NondimIsolator;
+use super::isolator::{Friction, NondimIsolator};
 use super::system::{
     ForcedSystem, Forcing, LimitSpec, LinearPart, NonlinearTerms, OutputSpec, Signal, Statistic,
 };
@@ -222,7 +222,7 @@ impl<I: Inerter + Clone> ForcedOscillator for NondimIsolator<I> {
     }
 
     fn nonlinear(&self, y: f64, v: f64, a: f64) -> Partials {
-        inerter_partials(&self.inerter, y, v, a)
+        with_friction(inerter_partials(&self.inerter, y, v, a), &self.friction, v)
     }
 
     fn outputs(&self) -> Vec<OutputSpec> {
@@ -240,8 +240,16 @@ impl<I: Inerter + Clone> ForcedOscillator for NondimIsolator<I> {
     }
 
     fn nonlinear_signal(&self, _k: usize, y: f64, v: f64, a: f64) -> f64 {
-        self.inerter.force(y, v, a)
+        self.device_force(y, v, a)
     }
+}
+
+/// The inerter's partials with the device's friction F_f(v) added (eq 26).
+fn with_friction(mut p: Partials, friction: &Friction, v: f64) -> Partials {
+    let (f, df) = friction.force_and_slope(v);
+    p.g += f;
+    p.dv += df;
+    p
 }
 
 /// The isolator under harmonic ground motion x_g = U cos(Omega tau) (U in units of r), in the
@@ -257,6 +265,8 @@ pub struct BaseExcited {
     pub amplitude: f64,
     /// The inerter (non-dimensional).
     pub inerter: crate::model::AnyInerter,
+    /// The device's friction (non-dimensional).
+    pub friction: Friction,
 }
 
 impl BaseExcited {
@@ -267,6 +277,7 @@ impl BaseExcited {
             xi: iso.xi,
             amplitude,
             inerter: iso.inerter,
+            friction: iso.friction,
         })
     }
 }
@@ -287,7 +298,7 @@ impl ForcedOscillator for BaseExcited {
     }
 
     fn nonlinear_signal(&self, _k: usize, y: f64, v: f64, a: f64) -> f64 {
-        self.inerter.force(y, v, a)
+        self.inerter.force(y, v, a) + self.friction.force_and_slope(v).0
     }
 
     fn xi(&self) -> f64 {
@@ -307,7 +318,7 @@ impl ForcedOscillator for BaseExcited {
     }
 
     fn nonlinear(&self, y: f64, v: f64, a: f64) -> Partials {
-        inerter_partials(&self.inerter, y, v, a)
+        with_friction(inerter_partials(&self.inerter, y, v, a), &self.friction, v)
     }
 }
 

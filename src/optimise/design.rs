@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::OptimiseError;
-use crate::model::{ModelError, NondimIsolator};
+use crate::model::{Friction, ModelError, NondimIsolator};
 
 /// Names of the design variables, in the order of [`Design::to_array`].
 pub const NAMES: [&str; 5] = ["r", "l", "R", "m0", "x_b0"];
@@ -70,6 +70,17 @@ pub struct IsolatorSpec {
     /// default 0).
     #[serde(default)]
     pub crankshaft_inertia: f64,
+    /// The device's Coulomb friction f_c (N, eq 24; default 0, as section 6 assumes).
+    #[serde(default)]
+    pub friction: f64,
+    /// The velocity eps of the friction's smoothing f_c tanh(y' / eps) (m/s, default 1 mm/s;
+    /// used only with friction).
+    #[serde(default = "default_friction_smoothing")]
+    pub friction_smoothing: f64,
+}
+
+fn default_friction_smoothing() -> f64 {
+    1e-3
 }
 
 /// The isolator with its damping resolved (SI units).
@@ -88,6 +99,9 @@ pub struct DesignIsolator {
     pub band_hz: [f64; 2],
     /// Crankshaft inertia (kg m^2).
     pub crankshaft_inertia: f64,
+    /// The device's friction (N, m/s; none by default).
+    #[serde(default)]
+    pub friction: Friction,
 }
 
 impl DesignIsolator {
@@ -255,6 +269,18 @@ impl IsolatorSpec {
             self.crankshaft_inertia >= 0.0,
             ">= 0 kg m^2",
         )?;
+        check(
+            "isolator.friction",
+            self.friction,
+            self.friction >= 0.0,
+            ">= 0 N",
+        )?;
+        check(
+            "isolator.friction_smoothing",
+            self.friction_smoothing,
+            self.friction_smoothing > 0.0,
+            "> 0 m/s",
+        )?;
         let c = match (self.c, self.xi) {
             (Some(c), None) => {
                 check("isolator.c", c, c >= 0.0, ">= 0 N s/m")?;
@@ -279,6 +305,10 @@ impl IsolatorSpec {
             f_e: self.f_e,
             band_hz: self.band_hz,
             crankshaft_inertia: self.crankshaft_inertia,
+            friction: Friction {
+                force: self.friction,
+                smoothing: self.friction_smoothing,
+            },
         })
     }
 }
@@ -384,16 +414,22 @@ impl DesignProblem {
     }
 
     /// The non-dimensional isolator of a design (eqs 28-32): mu_in = I_m / (m r^2),
-    /// L = l / r, X_B0 = x_B0 / r, F_e = f_e / (k r).
+    /// L = l / r, X_B0 = x_B0 / r, F_e = f_e / (k r), and the friction f_c / (k r) with its
+    /// smoothing eps / (r omega_0).
     pub fn nondim(&self, d: &Design) -> Result<NondimIsolator, ModelError> {
         let iso = &self.isolator;
-        NondimIsolator::crank(
+        let friction = Friction::new(
+            iso.friction.force / (iso.k * d.r),
+            iso.friction.smoothing / (d.r * iso.omega0()),
+        )?;
+        Ok(NondimIsolator::crank(
             self.inertia(d) / (iso.m * d.r * d.r),
             iso.xi(),
             d.l / d.r,
             d.x_b0 / d.r,
             iso.f_e / (iso.k * d.r),
-        )
+        )?
+        .with_friction(friction))
     }
 
     /// The constraints that are linear in the variables: flywheel budgets, rod-to-crank ratio,

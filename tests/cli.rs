@@ -332,7 +332,7 @@ fn short_design_spec(dir: &Path) -> PathBuf {
         .expect("studies/design.toml has an [optimiser] table");
     // A small rig test: four frequencies, eight states each.
     let text = format!(
-        "{head}[rig]\ncount = 4\nstates = 8\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
+        "{head}[rig]\ncount = 4\nstates = 8\n\n[tolerance]\nfriction = [0.0]\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
          initial = [{{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }}]\n"
     );
     let path = dir.join("design.toml");
@@ -400,6 +400,16 @@ fn optimise_writes_the_documented_summary() {
     assert_eq!(s["families"][0]["motion"], "swinging");
     assert_eq!(s["families"][0]["period"], 1);
     assert!(s["all_motions"]["broken"].is_array() && s["rig_unlisted"].is_array());
+    // The tolerance study: the nominal design without friction (the optimum itself, evaluated
+    // again to the same number), then the 16 corners; the worst re-evaluated by shooting.
+    let t = &s["tolerance"];
+    let scenarios = t["scenarios"].as_array().unwrap();
+    assert_eq!(scenarios.len(), 17);
+    assert_eq!(scenarios[0]["report"]["peak_tr"], s["peak_tr"]);
+    assert!(scenarios
+        .iter()
+        .all(|c| c["report"].is_object() != c["failure"].is_string()));
+    assert!(t["friction_by_shooting"].is_null());
     for f in [
         "design_frc.png",
         "design_frc.svg",
@@ -443,6 +453,44 @@ fn optimise_rejects_bad_specs_naming_the_field() {
                 "[rig]\nfrequencies_hz = [1e9]\n\n[optimiser]",
             ),
             vec!["rig.frequencies_hz[0]", "2000"],
+        ),
+        (
+            good.replace("m = 0.10\n", "m = 1.5\n"),
+            vec!["tolerance.m", "[0, 1)"],
+        ),
+        (
+            good.replace("friction = [0.0, 1.0, 2.0, 4.0]", "friction = [1.0, -2.0]"),
+            vec!["tolerance.friction[1]", ">= 0 N"],
+        ),
+        (
+            good.replace("friction = [0.0, 1.0, 2.0, 4.0]", "friction = []"),
+            vec!["tolerance.friction", "1 to 16"],
+        ),
+        (
+            good.replace("x_b0 = 0.0005\n", "x_b0 = nan\n"),
+            vec!["tolerance.x_b0", ">= 0 m"],
+        ),
+        (
+            good.replace(
+                "band_hz = [0.2, 20.0]",
+                "band_hz = [0.2, 20.0]\nfriction = -1.0",
+            ),
+            vec!["isolator.friction", ">= 0 N"],
+        ),
+        (
+            good.replace(
+                "friction_smoothing = 0.001",
+                "friction = 1.0\nfriction_smoothing = 0.0",
+            ),
+            vec!["isolator.friction_smoothing", "> 0 m/s"],
+        ),
+        (
+            good.replace("starts = 10", "starts = 10\nrobust = { k = -0.05 }"),
+            vec!["optimiser.robust.k", "[0, 1)"],
+        ),
+        (
+            good.replace("starts = 10", "starts = 10\nrobust = { mass = 0.1 }"),
+            vec!["mass"],
         ),
     ];
     for (i, (text, words)) in cases.iter().enumerate() {

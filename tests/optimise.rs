@@ -6,8 +6,8 @@ use std::path::Path;
 
 use crank_inerter::optimise::evaluate::{CriticalKind, Functional, Motions};
 use crank_inerter::optimise::{
-    self, evaluate, gradients, Design, DesignProblem, EvalOptions, Limit, OptimiseError,
-    OptimiseOptions, SqpOptions,
+    self, evaluate, gradients, Design, DesignProblem, EvalOptions, Evaluator, Limit, OptimiseError,
+    OptimiseOptions, Scenario, SqpOptions, Tolerances,
 };
 use crank_inerter::study::design::{shooting_check, DesignSpec};
 use crank_inerter::study::read_spec;
@@ -366,5 +366,128 @@ fn when_no_start_can_be_evaluated_the_error_says_so_with_the_first_cause_typed()
             );
         }
         other => panic!("expected NoStartRan, got {other}"),
+    }
+}
+
+#[test]
+fn robust_evaluation_is_the_worst_case_of_its_scenarios_with_their_gradients() {
+    let p = problem();
+    // An offset crank whose worst stable response is a fold.
+    let d = Design {
+        r: 0.009,
+        l: 0.19,
+        flywheel_radius: 0.135,
+        m0: 2.4,
+        x_b0: 0.1875,
+    };
+    let z = p.scaled(&d);
+    let opts = EvalOptions::default();
+    let tol = Tolerances {
+        x_b0: 5e-4,
+        m: 0.1,
+        ..Tolerances::default()
+    };
+    let ev = Evaluator::robust(&p, &opts, &tol);
+    // The nominal design and the four corners of two tolerances, each once.
+    assert_eq!(ev.scenarios().len(), 5);
+    assert_eq!(ev.scenarios()[0], Scenario::NOMINAL);
+    let e = ev.evaluate(&z).expect("evaluates");
+    let alone: Vec<(f64, optimise::Evaluation)> = ev
+        .scenarios()
+        .iter()
+        .map(|s| {
+            let (ps, ds) = s.apply(&p, &d);
+            let ratio = ps.isolator.omega0() / p.isolator.omega0();
+            (
+                ratio,
+                evaluate(&ps, &ps.scaled(&ds), &opts).expect("evaluates"),
+            )
+        })
+        .collect();
+    let most = |f: fn(&optimise::Evaluation) -> f64| {
+        alone
+            .iter()
+            .map(|(_, a)| f(a))
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    assert_eq!(e.peak_tr, most(|a| a.peak_tr));
+    assert_eq!(e.max_violation, most(|a| a.max_violation));
+    assert_eq!(e.design, d);
+    assert_eq!(
+        e.response, alone[0].1.response,
+        "the nominal design's response"
+    );
+    let count: usize = alone.iter().map(|(_, a)| a.candidates.len()).sum();
+    assert_eq!(e.candidates.len(), count);
+    // Every scenario's coverage gaps, in the nominal Omega.
+    for (ratio, a) in &alone {
+        for g in &a.coverage {
+            assert!(
+                e.coverage.iter().any(|m| m.value == g.value * ratio),
+                "gap {} (x {ratio}) missing",
+                g.value
+            );
+        }
+    }
+    // The worst TR critical point's gradient is its scenario's, and that is the gradient of the
+    // robust peak: the scenarios move with the design one for one.
+    let worst = e
+        .candidates
+        .iter()
+        .filter(|c| c.functional == Functional::Tr)
+        .max_by(|a, b| a.value.total_cmp(&b.value))
+        .expect("a TR peak");
+    let g = worst.gradient.expect("gradient computed");
+    let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    for i in 0..5 {
+        let h = 1e-5;
+        let (mut zp, mut zm) = (z, z);
+        zp[i] += h;
+        zm[i] -= h;
+        let num = (ev.evaluate(&zp).expect("evaluates").peak_tr
+            - ev.evaluate(&zm).expect("evaluates").peak_tr)
+            / (2.0 * h);
+        assert!(
+            (g[i] - num).abs() <= 5e-4 * scale,
+            "robust peak TR d/dz{i}: IFT {} vs FD {num}",
+            g[i]
+        );
+    }
+}
+
+#[test]
+fn robust_tolerances_are_checked_naming_the_key() {
+    let p = problem();
+    for (t, key) in [
+        (
+            Tolerances {
+                m: 1.5,
+                ..Tolerances::default()
+            },
+            "optimiser.robust.m",
+        ),
+        (
+            Tolerances {
+                friction: vec![],
+                ..Tolerances::default()
+            },
+            "optimiser.robust.friction",
+        ),
+        (
+            Tolerances {
+                r: f64::NAN,
+                ..Tolerances::default()
+            },
+            "optimiser.robust.r",
+        ),
+    ] {
+        let opts = OptimiseOptions {
+            robust: Some(t),
+            ..short_opts(1, 1)
+        };
+        match optimise::optimise(&p, &opts, &|| {}) {
+            Err(OptimiseError::InvalidInput { field, .. }) => assert_eq!(field, key),
+            other => panic!("{key}: {other:?}"),
+        }
     }
 }

@@ -647,6 +647,18 @@ fn optimise_command(spec: &Path, out_dir: &Path, out: &Stdout) -> Result<()> {
         summary.evaluations,
         summary.seconds
     );
+    if let Some(r) = &summary.robust {
+        text += &format!(
+            "worst case over the {} robust scenarios: peak TR {:.4}, {}\n",
+            r.scenarios.len(),
+            r.worst.peak_tr,
+            if r.worst.feasible {
+                "limits met"
+            } else {
+                "limits NOT met"
+            }
+        );
+    }
     text += &format!(
         "shooting re-evaluation: peak TR {:.6}, limits {}\n",
         summary.shooting_check.peak_tr,

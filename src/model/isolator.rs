@@ -16,7 +16,8 @@ use super::inerter::{AnyInerter, ClassicInerter, CrankInerter, Inerter};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SiInerter {
-    /// A crank inerter device (its friction is ignored in the isolator, as in section 6).
+    /// A crank inerter device (its friction is not read here: `NondimIsolator::friction` and
+    /// the design problem's isolator carry it, zero by default as in section 6).
     Crank(CrankDevice),
     /// A classic inerter of constant inertance (kg).
     Classic(ClassicInerter),

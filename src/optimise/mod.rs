@@ -20,6 +20,7 @@
 
 pub mod design;
 pub mod evaluate;
+pub mod robust;
 pub mod sqp;
 
 use clarabel::algebra::CscMatrix;
@@ -32,7 +33,8 @@ use thiserror::Error;
 
 pub use design::{Bounds, Design, DesignIsolator, DesignProblem, IsolatorSpec, Limit, Limits};
 pub use evaluate::{evaluate, gradients, EvalOptions, Evaluation, Motions};
-pub use sqp::{sqp, SqpOptions, SqpRun};
+pub use robust::{Evaluator, Scenario, Tolerances};
+pub use sqp::{sqp, sqp_with, SqpOptions, SqpRun};
 
 /// Errors of the optimisation layer.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -116,6 +118,10 @@ pub struct OptimiseOptions {
     pub evaluation: EvalOptions,
     /// Options of each SQP run.
     pub sqp: SqpOptions,
+    /// Optimise the worst case over the scenarios of these tolerances (the nominal design
+    /// among them) instead of the design as specified (default absent). Each evaluation then
+    /// costs one per scenario.
+    pub robust: Option<Tolerances>,
 }
 
 impl Default for OptimiseOptions {
@@ -125,6 +131,7 @@ impl Default for OptimiseOptions {
             initial: Vec::new(),
             evaluation: EvalOptions::default(),
             sqp: SqpOptions::default(),
+            robust: None,
         }
     }
 }
@@ -304,6 +311,9 @@ pub fn optimise(
 ) -> Result<Optimum, OptimiseError> {
     opts.evaluation.validate()?;
     opts.sqp.validate()?;
+    if let Some(t) = &opts.robust {
+        t.validate("optimiser.robust")?;
+    }
     if opts.starts == 0 {
         return Err(OptimiseError::InvalidInput {
             field: "optimiser.starts".into(),
@@ -325,11 +335,15 @@ pub fn optimise(
         starts.push(z);
     }
     starts.extend(start_points(problem, opts.starts)?);
+    let evaluator = match &opts.robust {
+        Some(t) => Evaluator::robust(problem, &opts.evaluation, t),
+        None => Evaluator::nominal(problem, &opts.evaluation),
+    };
     let outcomes: Vec<StartOutcome> = starts
         .par_iter()
         .map(|z0| StartOutcome {
             start: *z0,
-            run: sqp(problem, z0, &opts.evaluation, &opts.sqp, tick),
+            run: sqp_with(&evaluator, z0, &opts.sqp, tick),
         })
         .collect();
     let tol = opts.sqp.feasibility_tolerance;

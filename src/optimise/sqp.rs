@@ -21,7 +21,8 @@ use clarabel::solver::{
 use serde::{Deserialize, Serialize};
 
 use super::design::{DesignProblem, Limit};
-use super::evaluate::{evaluate, gradients, CriticalKind, EvalOptions, Evaluation, Functional};
+use super::evaluate::{CriticalKind, EvalOptions, Evaluation, Functional};
+use super::robust::Evaluator;
 use super::OptimiseError;
 
 /// Options of the SQP.
@@ -456,7 +457,7 @@ pub fn active_limits(problem: &DesignProblem, e: &Evaluation, tol: f64) -> Vec<S
 /// The SQP's state between iterations.
 struct Iterate<'p> {
     problem: &'p DesignProblem,
-    eval_opts: &'p EvalOptions,
+    evaluator: &'p Evaluator<'p>,
     current: Evaluation,
     hessian: Hessian,
     rho: f64,
@@ -544,7 +545,7 @@ impl Iterate<'_> {
         let trial_z: [f64; 5] =
             std::array::from_fn(|k| (self.current.z[k] + step.d[k]).clamp(0.0, 1.0));
         self.evaluations += 1;
-        let trial = evaluate(problem, &trial_z, self.eval_opts).ok();
+        let trial = self.evaluator.evaluate(&trial_z).ok();
         // The stable response reaching a dead point is a barrier: the dead-point distance is
         // then pinned at the continuation's margin and says nothing about how far beyond.
         let usable = trial.filter(|t| !reaches_dead_point(t) || reaches_dead_point(&self.current));
@@ -553,7 +554,7 @@ impl Iterate<'_> {
             let trial_phi = merit(problem, &next, self.rho, backoff);
             let ratio = (self.phi - trial_phi) / predicted;
             if ratio > 0.1 {
-                gradients(problem, &mut next, self.eval_opts);
+                self.evaluator.gradients(&mut next);
                 let (current, multipliers) = (&self.current, &step.multipliers);
                 self.hessian
                     .update(problem, current, &next, multipliers, backoff);
@@ -582,7 +583,8 @@ fn stop(converged: bool, message: String) -> Outcome {
     Outcome::Stop { converged, message }
 }
 
-/// Runs the SQP from scaled variables z0; `tick` is called after each iteration.
+/// Runs the SQP on the design itself from scaled variables z0; `tick` is called after each
+/// iteration.
 pub fn sqp(
     problem: &DesignProblem,
     z0: &[f64; 5],
@@ -590,17 +592,29 @@ pub fn sqp(
     opts: &SqpOptions,
     tick: &(dyn Fn() + Sync),
 ) -> Result<SqpRun, OptimiseError> {
+    sqp_with(&Evaluator::nominal(problem, eval_opts), z0, opts, tick)
+}
+
+/// Runs the SQP on what `evaluator` evaluates (the design, or its worst case over scenarios)
+/// from scaled variables z0; `tick` is called after each iteration.
+pub fn sqp_with(
+    evaluator: &Evaluator,
+    z0: &[f64; 5],
+    opts: &SqpOptions,
+    tick: &(dyn Fn() + Sync),
+) -> Result<SqpRun, OptimiseError> {
+    let problem = evaluator.problem();
     let mut evaluations = 1;
-    let mut current = evaluate(problem, z0, eval_opts)?;
-    restore(problem, z0, eval_opts, &mut current, &mut evaluations);
-    gradients(problem, &mut current, eval_opts);
+    let mut current = evaluator.evaluate(z0)?;
+    restore(evaluator, z0, &mut current, &mut evaluations);
+    evaluator.gradients(&mut current);
     let rho = opts.penalty * current.peak_tr.abs().max(1.0) / 10.0;
     let radius = opts.initial_radius;
     let phi = merit(problem, &current, rho, opts.backoff);
     let history = vec![Iteration::at(0, &current, phi, radius, true, evaluations)];
     let mut state = Iterate {
         problem,
-        eval_opts,
+        evaluator,
         current,
         hessian: Hessian::identity(),
         rho,
@@ -642,12 +656,12 @@ pub fn sqp(
 /// Restoration: a start whose stable response runs into a dead point is moved off it by
 /// scaling the linkage (r, l, x_B0) up, which lowers F_e = f_e / (k r) and mu_in.
 fn restore(
-    problem: &DesignProblem,
+    evaluator: &Evaluator,
     z0: &[f64; 5],
-    eval_opts: &EvalOptions,
     current: &mut Evaluation,
     evaluations: &mut usize,
 ) {
+    let problem = evaluator.problem();
     for factor in [1.05, 1.1, 1.2, 1.35, 1.5, 2.0, 3.0] {
         if !reaches_dead_point(current) {
             break;
@@ -664,7 +678,7 @@ fn restore(
             continue;
         }
         *evaluations += 1;
-        if let Ok(e) = evaluate(problem, &z, eval_opts) {
+        if let Ok(e) = evaluator.evaluate(&z) {
             *current = e;
         }
     }

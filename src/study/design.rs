@@ -45,6 +45,9 @@ pub struct DesignSpec {
     /// The Monte Carlo rig test of the optimum (the `[rig]` table; defaults if absent).
     #[serde(default)]
     pub rig: super::rig::RigSpec,
+    /// The tolerance study of the optimum (the `[tolerance]` table; defaults if absent).
+    #[serde(default)]
+    pub tolerance: super::tolerance::ToleranceSpec,
 }
 
 fn default_name() -> String {
@@ -100,6 +103,7 @@ impl DesignSpec {
         }
         let band = (self.isolator.band_hz[0], self.isolator.band_hz[1]);
         self.rig.validate(band)?;
+        self.tolerance.validate()?;
         for (i, f) in self.rig.frequencies_hz.iter().enumerate() {
             if !(*f >= a * f0 && *f <= b * f0) {
                 return Err(StudyError::invalid(
@@ -134,6 +138,10 @@ impl DesignSpec {
                 o.sqp.max_iterations,
                 "[1, 10000]",
             ));
+        }
+        if let Some(t) = &o.robust {
+            t.validate("optimiser.robust")
+                .map_err(|e| StudyError::solver("the robust design's tolerances", e))?;
         }
         o.evaluation
             .validate()
@@ -291,7 +299,7 @@ pub struct Summary {
     pub units: String,
     /// The optimum.
     pub design: Design,
-    /// Its peak TR.
+    /// Its peak TR (the design as specified, also under `robust`).
     pub peak_tr: f64,
     /// The baseline's peak TR.
     pub baseline_peak_tr: f64,
@@ -333,6 +341,11 @@ pub struct Summary {
     pub all_motions: super::families::Verdict,
     /// The rig test's attractors that no family lists (the evaluation's blind spots).
     pub rig_unlisted: Vec<super::families::Unlisted>,
+    /// The optimum as built: at the corners of its tolerances and with the device's friction.
+    pub tolerance: super::tolerance::ToleranceReport,
+    /// Under `optimiser.robust`: the worst case the optimiser minimised, over its scenarios
+    /// (absent otherwise). Everything else in the summary is the design as specified.
+    pub robust: Option<RobustReport>,
     /// Every start.
     pub starts: Vec<StartReport>,
     /// Index of the start that won.
@@ -343,6 +356,15 @@ pub struct Summary {
 
 fn solver(context: &str, e: impl Into<super::SolverError>) -> StudyError {
     StudyError::solver(context, e)
+}
+
+/// The worst case a robust optimisation minimised.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RobustReport {
+    /// The scenarios of `optimiser.robust` (the nominal design first).
+    pub scenarios: Vec<optimise::Scenario>,
+    /// Their worst case at the optimum: the largest peak TR and, per limit, the worst value.
+    pub worst: DesignReport,
 }
 
 /// The report of an evaluated design.
@@ -899,7 +921,8 @@ pub fn run_design(
             },
         ));
     }
-    let optimum = &opt.best.best;
+    let (optimum, robust) = nominal_and_worst(&problem, spec, &opt.best.best)?;
+    let optimum = &optimum;
     let z_base = problem.scaled(&spec.baseline);
     let baseline = evaluate(&problem, &z_base, &spec.optimiser.evaluation)
         .map_err(|e| solver("baseline", e))?;
@@ -908,6 +931,12 @@ pub fn run_design(
     let (lo, hi) = iso.band_omega();
     let (classic_peak_tr, _) = classic_peak(classic_mu, iso.xi(), lo, hi);
     let checks = checks(&problem, optimum, &spec.rig)?;
+    let tolerance = super::tolerance::tolerance_study(
+        &problem,
+        &optimum.design,
+        &spec.tolerance,
+        &spec.optimiser.evaluation,
+    )?;
     let opt_report = report(&problem, optimum);
     let summary = Summary {
         units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
@@ -941,12 +970,35 @@ pub fn run_design(
         seed_failures: checks.seed_failures,
         all_motions: checks.all_motions,
         rig_unlisted: checks.rig_unlisted,
+        tolerance,
+        robust,
         starts: start_reports(&problem, &opt),
         best_start: opt.best_start,
         seconds: t0.elapsed().as_secs_f64(),
     };
     let written = write_design(spec, out, &summary, &opt, (&problem, &baseline, classic_mu))?;
     Ok((summary, written))
+}
+
+/// The optimum as specified and, under `optimiser.robust`, the worst case the optimiser
+/// minimised (the optimiser's evaluation is then the worst case, not the design's own).
+fn nominal_and_worst(
+    problem: &DesignProblem,
+    spec: &DesignSpec,
+    best: &Evaluation,
+) -> Result<(Evaluation, Option<RobustReport>), StudyError> {
+    let Some(tolerances) = &spec.optimiser.robust else {
+        return Ok((best.clone(), None));
+    };
+    let nominal = evaluate(problem, &best.z, &spec.optimiser.evaluation)
+        .map_err(|e| solver("the robust optimum as specified", e))?;
+    let robust = RobustReport {
+        scenarios: optimise::Evaluator::robust(problem, &spec.optimiser.evaluation, tolerances)
+            .scenarios()
+            .to_vec(),
+        worst: report(problem, best),
+    };
+    Ok((nominal, Some(robust)))
 }
 
 /// The design study's files: the summary, the history and the three figures, as one set.

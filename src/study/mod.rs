@@ -29,6 +29,7 @@ pub mod sweep;
 pub mod systems;
 pub mod table;
 pub mod table2;
+pub mod tolerance;
 
 use std::path::{Path, PathBuf};
 

@@ -332,7 +332,8 @@ fn short_design_spec(dir: &Path) -> PathBuf {
         .expect("studies/design.toml has an [optimiser] table");
     // A small rig test: four frequencies, eight states each.
     let text = format!(
-        "{head}[rig]\ncount = 4\nstates = 8\n\n[tolerance]\nfriction = [0.0]\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
+        "{head}[rig]\ncount = 4\nstates = 8\n\n[tolerance]\nfriction = [0.0]\n\n\
+         [reachability]\nangle_max = 0.1\nspeed_max = 1.0\ncount = 3\nstates = 8\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
          initial = [{{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }}]\n"
     );
     let path = dir.join("design.toml");
@@ -410,6 +411,21 @@ fn optimise_writes_the_documented_summary() {
         .iter()
         .all(|c| c["report"].is_object() != c["failure"].is_string()));
     assert!(t["friction_by_shooting"].is_null());
+    // Reachability from rest within 0.1 rad and 1 rad/s: three frequencies of eight states;
+    // at 0.2 Hz, far below resonance, every state settles on the period-one swing (family 0);
+    // a family no state reached has a share below the Wilson bound of 0 in 8 (0.324).
+    let r = &s["reachability"];
+    let points = r["rig"]["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    let reach = r["families"].as_array().unwrap();
+    assert_eq!(reach.len(), s["families"].as_array().unwrap().len());
+    let first = &reach[0]["shares"][0];
+    assert!((first[0].as_f64().unwrap() - 0.2).abs() < 1e-12 && first[1] == 1.0);
+    assert!((r["unreached_share_bound"].as_f64().unwrap() - 0.3244).abs() < 1e-4);
+    assert!(r["velocity_max"].as_f64().unwrap() > 0.0);
+    for f in reach {
+        assert_eq!(f["reached"], !f["shares"].as_array().unwrap().is_empty());
+    }
     for f in [
         "design_frc.png",
         "design_frc.svg",
@@ -491,6 +507,15 @@ fn optimise_rejects_bad_specs_naming_the_field() {
         (
             good.replace("starts = 10", "starts = 10\nrobust = { mass = 0.1 }"),
             vec!["mass"],
+        ),
+        (good.replace("speed_max = 5.0\n", ""), vec!["speed_max"]),
+        (
+            good.replace("angle_max = 0.3", "angle_max = 4.0"),
+            vec!["reachability.angle_max", "[0, pi]"],
+        ),
+        (
+            good.replace("speed_max = 5.0", "speed_max = 5.0\nfrequencies_hz = [1e9]"),
+            vec!["reachability.frequencies_hz[0]", "2000"],
         ),
     ];
     for (i, (text, words)) in cases.iter().enumerate() {

@@ -647,6 +647,18 @@ fn optimise_command(spec: &Path, out_dir: &Path, out: &Stdout) -> Result<()> {
         summary.evaluations,
         summary.seconds
     );
+    if let Some(r) = &summary.reachability {
+        let reached = r.families.iter().filter(|f| f.reached).count();
+        text += &format!(
+            "reachability from rest within {} rad and {} rad/s ({:.3} m/s): {} of {} families reached; limits broken by those: {:?}\n",
+            r.spec.angle_max,
+            r.spec.speed_max,
+            r.velocity_max,
+            reached,
+            r.families.len(),
+            r.verdict.broken
+        );
+    }
     if let Some(r) = &summary.robust {
         text += &format!(
             "worst case over the {} robust scenarios: peak TR {:.4}, {}\n",

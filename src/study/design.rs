@@ -48,6 +48,24 @@ pub struct DesignSpec {
     /// The tolerance study of the optimum (the `[tolerance]` table; defaults if absent).
     #[serde(default)]
     pub tolerance: super::tolerance::ToleranceSpec,
+    /// Which families a stated disturbance from rest reaches (the `[reachability]` table;
+    /// not run if absent).
+    #[serde(default)]
+    pub reachability: Option<super::reachability::ReachabilitySpec>,
+}
+
+/// Refuses a listed frequency outside `(lo, hi)` Hz, naming `{table}.frequencies_hz[i]`.
+fn in_band(table: &str, frequencies_hz: &[f64], (lo, hi): (f64, f64)) -> Result<(), StudyError> {
+    for (i, f) in frequencies_hz.iter().enumerate() {
+        if !(*f >= lo && *f <= hi) {
+            return Err(StudyError::invalid(
+                format!("{table}.frequencies_hz[{i}]"),
+                Num(*f),
+                format!("within [{}, {}] Hz", Num(lo), Num(hi)),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn default_name() -> String {
@@ -104,14 +122,10 @@ impl DesignSpec {
         let band = (self.isolator.band_hz[0], self.isolator.band_hz[1]);
         self.rig.validate(band)?;
         self.tolerance.validate()?;
-        for (i, f) in self.rig.frequencies_hz.iter().enumerate() {
-            if !(*f >= a * f0 && *f <= b * f0) {
-                return Err(StudyError::invalid(
-                    format!("rig.frequencies_hz[{i}]"),
-                    Num(*f),
-                    format!("within [{}, {}] Hz", Num(a * f0), Num(b * f0)),
-                ));
-            }
+        in_band("rig", &self.rig.frequencies_hz, (a * f0, b * f0))?;
+        if let Some(r) = &self.reachability {
+            r.validate(band)?;
+            in_band("reachability", &r.frequencies_hz, (a * f0, b * f0))?;
         }
         problem
             .check_design(&self.baseline)
@@ -343,6 +357,9 @@ pub struct Summary {
     pub rig_unlisted: Vec<super::families::Unlisted>,
     /// The optimum as built: at the corners of its tolerances and with the device's friction.
     pub tolerance: super::tolerance::ToleranceReport,
+    /// Which families the `[reachability]` disturbance reaches, and the limits over those
+    /// (absent without the table).
+    pub reachability: Option<super::reachability::Reachability>,
     /// Under `optimiser.robust`: the worst case the optimiser minimised, over its scenarios
     /// (absent otherwise). Everything else in the summary is the design as specified.
     pub robust: Option<RobustReport>,
@@ -844,6 +861,32 @@ pub fn rig_test(
     super::rig::rig_test(&model, limits, spec, (iso.band_hz[0], iso.band_hz[1]))
 }
 
+/// Which of the design's `families` the disturbance of `spec` reaches from rest.
+fn reach(
+    problem: &DesignProblem,
+    e: &Evaluation,
+    spec: &super::reachability::ReachabilitySpec,
+    families: &[super::families::Family],
+) -> Result<super::reachability::Reachability, StudyError> {
+    let model = problem
+        .nondim(&e.design)
+        .and_then(|m| crate::model::CrankAngleIsolator::new(&m))
+        .map_err(|er| solver("reachability", er))?;
+    // The mass's velocity at rest (m/s) of a flywheel speed (rad/s): r Y_phi dphi/dt.
+    let velocity_max = e.design.r
+        * model
+            .slider(model.rest_angle(), spec.speed_max, 0.0)
+            .1
+            .abs();
+    let rig = rig_test(problem, e, &spec.rig())?;
+    Ok(super::reachability::reachability(
+        spec,
+        velocity_max,
+        rig,
+        families,
+    ))
+}
+
 /// One row of the optimum's history CSV.
 #[derive(Debug, Clone, Serialize)]
 struct HistoryRow {
@@ -937,6 +980,10 @@ pub fn run_design(
         &spec.tolerance,
         &spec.optimiser.evaluation,
     )?;
+    let reachability = match &spec.reachability {
+        Some(r) => Some(reach(&problem, optimum, r, &checks.families)?),
+        None => None,
+    };
     let opt_report = report(&problem, optimum);
     let summary = Summary {
         units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
@@ -971,6 +1018,7 @@ pub fn run_design(
         all_motions: checks.all_motions,
         rig_unlisted: checks.rig_unlisted,
         tolerance,
+        reachability,
         robust,
         starts: start_reports(&problem, &opt),
         best_start: opt.best_start,

@@ -24,6 +24,7 @@ pub mod loops;
 pub mod methods;
 pub mod output;
 pub mod peers;
+pub mod reachability;
 pub mod rig;
 pub mod sweep;
 pub mod systems;

@@ -54,20 +54,29 @@ impl Default for RigSpec {
 impl RigSpec {
     /// Refuses a spec that cannot give an answer, naming the key.
     pub fn validate(&self, band_hz: (f64, f64)) -> Result<(), StudyError> {
+        self.validate_as("rig", band_hz)
+    }
+
+    /// Refuses a spec that cannot give an answer, naming the key within `table`.
+    pub fn validate_as(&self, table: &str, band_hz: (f64, f64)) -> Result<(), StudyError> {
         if !(1..=100_000).contains(&self.states) {
             return Err(StudyError::invalid(
-                "rig.states",
+                format!("{table}.states"),
                 self.states,
                 "1 to 100000",
             ));
         }
         if self.frequencies_hz.is_empty() && !(1..=1000).contains(&self.count) {
-            return Err(StudyError::invalid("rig.count", self.count, "1 to 1000"));
+            return Err(StudyError::invalid(
+                format!("{table}.count"),
+                self.count,
+                "1 to 1000",
+            ));
         }
         for (i, f) in self.frequencies_hz.iter().enumerate() {
             if !(f.is_finite() && *f > 0.0) {
                 return Err(StudyError::invalid(
-                    format!("rig.frequencies_hz[{i}]"),
+                    format!("{table}.frequencies_hz[{i}]"),
                     f,
                     "a positive frequency (Hz)",
                 ));
@@ -75,14 +84,14 @@ impl RigSpec {
         }
         if !(self.angle_max >= 0.0 && self.angle_max <= std::f64::consts::PI) {
             return Err(StudyError::invalid(
-                "rig.angle_max",
+                format!("{table}.angle_max"),
                 self.angle_max,
                 "[0, pi] rad",
             ));
         }
         if !(self.speed_max >= 0.0 && self.speed_max <= 1e4) {
             return Err(StudyError::invalid(
-                "rig.speed_max",
+                format!("{table}.speed_max"),
                 self.speed_max,
                 "[0, 1e4] rad/s",
             ));

@@ -1,0 +1,172 @@
+//! Reachability of a design's families: which steady motions the device settles on when it is
+//! disturbed from rest by at most a stated crank angle and flywheel speed. A Monte Carlo of
+//! crank-angle integrations (the rig test's, with states drawn about rest within the stated
+//! disturbance, deterministic seeds, in parallel); a family counts only if some drawn state
+//! reaches it, and the limits are judged over the families that count. A family reached by none
+//! of n states at a frequency has a basin share there below the upper end of the Wilson
+//! interval of 0 in n, which the report states: absence is bounded, never assumed.
+
+use serde::{Deserialize, Serialize};
+
+use super::families::{lists, verdict, Family, Verdict};
+use super::rig::{RigSpec, RigTest};
+use super::StudyError;
+use crate::basins::wilson;
+
+/// The 95 % normal quantile of the shares' intervals (as the rig test's).
+const Z95: f64 = 1.96;
+
+/// The stated disturbance (the `[reachability]` table of a design study). The angle and the
+/// speed have no defaults: the disturbance a device must survive is the user's to state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReachabilitySpec {
+    /// Largest initial crank angle away from rest (rad, in [0, pi]).
+    pub angle_max: f64,
+    /// Largest initial flywheel speed (rad/s, in [0, 1e4]): a velocity impulse of the mass at
+    /// rest, reported also as the mass's velocity.
+    pub speed_max: f64,
+    /// Frequencies (Hz); empty (the default) for `count` log-spaced over the design's band.
+    #[serde(default)]
+    pub frequencies_hz: Vec<f64>,
+    /// Log-spaced frequencies when none are listed (default 24).
+    #[serde(default = "default_count")]
+    pub count: usize,
+    /// Drawn states per frequency (default 48).
+    #[serde(default = "default_states")]
+    pub states: usize,
+    /// Seed of the draws (default 2, not the rig test's 1: independent draws).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_count() -> usize {
+    24
+}
+fn default_states() -> usize {
+    48
+}
+fn default_seed() -> u64 {
+    2
+}
+
+impl ReachabilitySpec {
+    /// The rig test that draws the disturbed states.
+    pub fn rig(&self) -> RigSpec {
+        RigSpec {
+            frequencies_hz: self.frequencies_hz.clone(),
+            count: self.count,
+            states: self.states,
+            angle_max: self.angle_max,
+            speed_max: self.speed_max,
+            seed: self.seed,
+        }
+    }
+
+    /// Refuses a spec that cannot give an answer, naming the key.
+    pub fn validate(&self, band_hz: (f64, f64)) -> Result<(), StudyError> {
+        self.rig().validate_as("reachability", band_hz)
+    }
+}
+
+/// One family and whether the disturbed states reach it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FamilyReach {
+    /// Index into the summary's `families`.
+    pub family: usize,
+    /// True if some drawn state settles on it at some tested frequency.
+    pub reached: bool,
+    /// Where it is reached: (Hz, share of the states, its 95 % Wilson interval).
+    pub shares: Vec<(f64, f64, (f64, f64))>,
+}
+
+/// The reachability of a design's families from the stated disturbance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reachability {
+    /// The disturbance and the draws.
+    pub spec: ReachabilitySpec,
+    /// The mass's velocity (m/s) at rest that `speed_max` corresponds to.
+    pub velocity_max: f64,
+    /// The Monte Carlo of the disturbed states (every attractor, its share and interval).
+    pub rig: RigTest,
+    /// Each family, reached or not.
+    pub families: Vec<FamilyReach>,
+    /// The upper end of the 95 % interval of the share of a family no state reached (the same
+    /// at every frequency: 0 of `states`).
+    pub unreached_share_bound: f64,
+    /// The limits over the reached families only.
+    pub verdict: Verdict,
+    /// Attractors reached that no family lists (each one's frequency and TR); the verdict does
+    /// not count them, so this must be empty for it to be the whole answer.
+    pub unlisted: Vec<(f64, f64)>,
+}
+
+/// Which of `families` the states of `rig` reach, and the limits over those.
+pub fn reachability(
+    spec: &ReachabilitySpec,
+    velocity_max: f64,
+    rig: RigTest,
+    families: &[Family],
+) -> Reachability {
+    let reach: Vec<FamilyReach> = families
+        .iter()
+        .enumerate()
+        .map(|(i, f)| family_reach(i, f, &rig))
+        .collect();
+    let reached: Vec<usize> = reach
+        .iter()
+        .filter(|r| r.reached)
+        .map(|r| r.family)
+        .collect();
+    let counted: Vec<Family> = reached.iter().map(|&i| families[i].clone()).collect();
+    let unlisted = rig
+        .points
+        .iter()
+        .flat_map(|p| {
+            p.attractors
+                .iter()
+                .filter(|a| !lists(families, p.hz, a))
+                .map(|a| (p.hz, a.tr))
+        })
+        .collect();
+    Reachability {
+        spec: spec.clone(),
+        velocity_max,
+        verdict: renumbered(verdict(&counted, &rig.limits), &reached),
+        unreached_share_bound: wilson(0, spec.states, Z95).1,
+        rig,
+        families: reach,
+        unlisted,
+    }
+}
+
+/// Where the attractors of `rig` lie on family `f`.
+fn family_reach(index: usize, f: &Family, rig: &RigTest) -> FamilyReach {
+    let one = std::slice::from_ref(f);
+    let shares: Vec<(f64, f64, (f64, f64))> = rig
+        .points
+        .iter()
+        .flat_map(|p| {
+            p.attractors
+                .iter()
+                .filter(|a| lists(one, p.hz, a))
+                .map(|a| (p.hz, a.share, a.interval))
+        })
+        .collect();
+    FamilyReach {
+        family: index,
+        reached: !shares.is_empty(),
+        shares,
+    }
+}
+
+/// A verdict over a subset of the families, its family indices mapped back through `index`.
+fn renumbered(v: Verdict, index: &[usize]) -> Verdict {
+    Verdict {
+        peak_tr: v.peak_tr.map(|(t, hz, i)| (t, hz, index[i])),
+        stroke: v.stroke.map(|(x, i)| (x, index[i])),
+        clearance: v.clearance.map(|(x, i)| (x, index[i])),
+        force: v.force.map(|(x, i)| (x, index[i])),
+        broken: v.broken,
+    }
+}

@@ -411,14 +411,29 @@ fn optimise_writes_the_documented_summary() {
         .iter()
         .all(|c| c["report"].is_object() != c["failure"].is_string()));
     assert!(t["friction_by_shooting"].is_null());
-    // Reachability from rest within 0.1 rad and 1 rad/s: three frequencies of eight states;
-    // at 0.2 Hz, far below resonance, every state settles on the period-one swing (family 0);
-    // a family no state reached has a share below the Wilson bound of 0 in 8 (0.324).
+    // Reachability from rest within 0.1 rad and 1 rad/s, eight states at three log-spaced
+    // frequencies and inside every family's stable range; at 0.2 Hz, far below resonance,
+    // every state settles on the period-one swing (family 0); a family no state reached has a
+    // share below the Wilson bound of 0 in 8 (0.324).
     let r = &s["reachability"];
-    let points = r["rig"]["points"].as_array().unwrap();
-    assert_eq!(points.len(), 3);
+    let hz: Vec<f64> = r["rig"]["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["hz"].as_f64().unwrap())
+        .collect();
+    for f in [0.2, 2.0, 20.0] {
+        assert!(hz.iter().any(|h| (h - f).abs() < 1e-9 * f), "{f} Hz tested");
+    }
+    let families = s["families"].as_array().unwrap();
+    for f in families {
+        for range in f["stable_hz"].as_array().unwrap() {
+            let (a, b) = (range[0].as_f64().unwrap(), range[1].as_f64().unwrap());
+            assert!(hz.iter().any(|h| (a..=b).contains(h)), "{a}-{b} Hz tried");
+        }
+    }
     let reach = r["families"].as_array().unwrap();
-    assert_eq!(reach.len(), s["families"].as_array().unwrap().len());
+    assert_eq!(reach.len(), families.len());
     let first = &reach[0]["shares"][0];
     assert!((first[0].as_f64().unwrap() - 0.2).abs() < 1e-12 && first[1] == 1.0);
     assert!((r["unreached_share_bound"].as_f64().unwrap() - 0.3244).abs() < 1e-4);

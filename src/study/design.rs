@@ -878,7 +878,11 @@ fn reach(
             .slider(model.rest_angle(), spec.speed_max, 0.0)
             .1
             .abs();
-    let rig = rig_test(problem, e, &spec.rig())?;
+    let rig = rig_test(
+        problem,
+        e,
+        &spec.rig_for(families, problem.isolator.band_hz),
+    )?;
     Ok(super::reachability::reachability(
         spec,
         velocity_max,

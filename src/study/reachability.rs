@@ -26,7 +26,9 @@ pub struct ReachabilitySpec {
     /// Largest initial flywheel speed (rad/s, in [0, 1e4]): a velocity impulse of the mass at
     /// rest, reported also as the mass's velocity.
     pub speed_max: f64,
-    /// Frequencies (Hz); empty (the default) for `count` log-spaced over the design's band.
+    /// Frequencies (Hz); empty (the default) for `count` log-spaced over the design's band and
+    /// the geometric middle of every stable range of every family (so that each family is
+    /// tried where it exists, however narrow its range).
     #[serde(default)]
     pub frequencies_hz: Vec<f64>,
     /// Log-spaced frequencies when none are listed (default 24).
@@ -61,6 +63,25 @@ impl ReachabilitySpec {
             speed_max: self.speed_max,
             seed: self.seed,
         }
+    }
+
+    /// The rig test of the disturbed states at the listed frequencies, or at `count` over the
+    /// band and the middle of each stable range of `families`.
+    pub fn rig_for(&self, families: &[Family], band_hz: [f64; 2]) -> RigSpec {
+        let mut rig = self.rig();
+        if rig.frequencies_hz.is_empty() {
+            let mut hz = rig.frequencies((band_hz[0], band_hz[1]));
+            hz.extend(
+                families
+                    .iter()
+                    .flat_map(|f| f.stable_hz.iter().map(|(a, b)| (a * b).sqrt()))
+                    .filter(|f| (band_hz[0]..=band_hz[1]).contains(f)),
+            );
+            hz.sort_by(f64::total_cmp);
+            hz.dedup_by(|a, b| (*a - *b).abs() <= 1e-9 * b.abs());
+            rig.frequencies_hz = hz;
+        }
+        rig
     }
 
     /// Refuses a spec that cannot give an answer, naming the key.

@@ -790,22 +790,6 @@ fn seeded_families(
     known: &[super::families::Family],
 ) -> Result<super::families::Traced, StudyError> {
     use super::families::Seed;
-    let model = problem
-        .nondim(&e.design)
-        .and_then(|m| crate::model::CrankAngleIsolator::new(&m))
-        .map_err(|er| solver("the seeded families", er))?;
-    let from_rig = rig.points.iter().flat_map(|p| {
-        p.attractors.iter().filter_map(move |a| {
-            a.motion.map(|motion| Seed {
-                hz: p.hz,
-                motion,
-                period: a.period,
-                turns: a.turns,
-                tr: a.tr,
-                state: a.state.clone(),
-            })
-        })
-    });
     let from_census = crank.census.iter().flat_map(|c| {
         c.attractors.iter().filter_map(move |a| {
             let steady = a.period > 0;
@@ -819,11 +803,41 @@ fn seeded_families(
             })
         })
     });
-    let seeds: Vec<Seed> = from_rig.chain(from_census).collect();
+    let seeds: Vec<Seed> = rig_seeds(rig).chain(from_census).collect();
+    trace_seeds(problem, e, &seeds, known)
+}
+
+/// Every attractor of a rig test as a seed.
+fn rig_seeds(rig: &super::rig::RigTest) -> impl Iterator<Item = super::families::Seed> + '_ {
+    rig.points.iter().flat_map(|p| {
+        p.attractors.iter().filter_map(move |a| {
+            a.motion.map(|motion| super::families::Seed {
+                hz: p.hz,
+                motion,
+                period: a.period,
+                turns: a.turns,
+                tr: a.tr,
+                state: a.state.clone(),
+            })
+        })
+    })
+}
+
+/// The families through those of `seeds` that no family of `known` lists.
+fn trace_seeds(
+    problem: &DesignProblem,
+    e: &Evaluation,
+    seeds: &[super::families::Seed],
+    known: &[super::families::Family],
+) -> Result<super::families::Traced, StudyError> {
+    let model = problem
+        .nondim(&e.design)
+        .and_then(|m| crate::model::CrankAngleIsolator::new(&m))
+        .map_err(|er| solver("the seeded families", er))?;
     let band = problem.isolator.band_omega();
     let scale = family_scale(problem, e);
     let (found, failed) =
-        super::families::seeded(&model, &seeds, known, band, scale, MAX_SEEDED_FAMILIES);
+        super::families::seeded(&model, seeds, known, band, scale, MAX_SEEDED_FAMILIES);
     let failures = failed
         .into_iter()
         .map(|(s, reason)| super::families::TraceFailure {
@@ -861,12 +875,14 @@ pub fn rig_test(
     super::rig::rig_test(&model, limits, spec, (iso.band_hz[0], iso.band_hz[1]))
 }
 
-/// Which of the design's `families` the disturbance of `spec` reaches from rest.
+/// Which of the design's families the disturbance of `spec` reaches from rest. The attractors
+/// it reaches that no family lists seed new families (added to `checks`, whose verdicts are
+/// then taken again), so that the reachability is judged over families, not bare attractors.
 fn reach(
     problem: &DesignProblem,
     e: &Evaluation,
     spec: &super::reachability::ReachabilitySpec,
-    families: &[super::families::Family],
+    checks: &mut Checks,
 ) -> Result<super::reachability::Reachability, StudyError> {
     let model = problem
         .nondim(&e.design)
@@ -881,13 +897,21 @@ fn reach(
     let rig = rig_test(
         problem,
         e,
-        &spec.rig_for(families, problem.isolator.band_hz),
+        &spec.rig_for(&checks.families, problem.isolator.band_hz),
     )?;
+    let seeds: Vec<super::families::Seed> = rig_seeds(&rig).collect();
+    let more = trace_seeds(problem, e, &seeds, &checks.families)?;
+    if !more.families.is_empty() {
+        checks.families.extend(more.families);
+        checks.all_motions = super::families::verdict(&checks.families, &checks.rig.limits);
+        checks.rig_unlisted = super::families::unlisted(&checks.families, &checks.rig);
+    }
+    checks.seed_failures.extend(more.failures);
     Ok(super::reachability::reachability(
         spec,
         velocity_max,
         rig,
-        families,
+        &checks.families,
     ))
 }
 
@@ -977,7 +1001,7 @@ pub fn run_design(
     let classic_mu = problem.nominal_inertance(&spec.baseline) / iso.m;
     let (lo, hi) = iso.band_omega();
     let (classic_peak_tr, _) = classic_peak(classic_mu, iso.xi(), lo, hi);
-    let checks = checks(&problem, optimum, &spec.rig)?;
+    let mut checks = checks(&problem, optimum, &spec.rig)?;
     let tolerance = super::tolerance::tolerance_study(
         &problem,
         &optimum.design,
@@ -985,7 +1009,7 @@ pub fn run_design(
         &spec.optimiser.evaluation,
     )?;
     let reachability = match &spec.reachability {
-        Some(r) => Some(reach(&problem, optimum, r, &checks.families)?),
+        Some(r) => Some(reach(&problem, optimum, r, &mut checks)?),
         None => None,
     };
     let opt_report = report(&problem, optimum);

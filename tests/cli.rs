@@ -332,8 +332,8 @@ fn short_design_spec(dir: &Path) -> PathBuf {
         .expect("studies/design.toml has an [optimiser] table");
     // A small rig test: four frequencies, eight states each.
     let text = format!(
-        "{head}[rig]\ncount = 4\nstates = 8\n\n[tolerance]\nfriction = [0.0]\n\n\
-         [reachability]\nangle_max = 0.1\nspeed_max = 1.0\ncount = 3\nstates = 8\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
+        "{head}[rig]\ncount = 4\nstates = 8\n\n[tolerance]\nm = 0.0\nk = 0.0\nfriction = [0.0]\n\n\
+         [reachability]\nangle_max = 0.1\nspeed_max = 1.0\nfrequencies_hz = [0.2, 2.0]\nstates = 8\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
          initial = [{{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }}]\n"
     );
     let path = dir.join("design.toml");
@@ -401,20 +401,21 @@ fn optimise_writes_the_documented_summary() {
     assert_eq!(s["families"][0]["motion"], "swinging");
     assert_eq!(s["families"][0]["period"], 1);
     assert!(s["all_motions"]["broken"].is_array() && s["rig_unlisted"].is_array());
-    // The tolerance study: the nominal design without friction (the optimum itself, evaluated
-    // again to the same number), then the 16 corners; the worst re-evaluated by shooting.
+    // The tolerance study (x_B0 and r only): the nominal design without friction (the optimum
+    // itself, evaluated again to the same number), then the 4 corners; the worst re-evaluated
+    // by shooting.
     let t = &s["tolerance"];
     let scenarios = t["scenarios"].as_array().unwrap();
-    assert_eq!(scenarios.len(), 17);
+    assert_eq!(scenarios.len(), 5);
     assert_eq!(scenarios[0]["report"]["peak_tr"], s["peak_tr"]);
     assert!(scenarios
         .iter()
         .all(|c| c["report"].is_object() != c["failure"].is_string()));
     assert!(t["friction_by_shooting"].is_null());
-    // Reachability from rest within 0.1 rad and 1 rad/s, eight states at three log-spaced
-    // frequencies and inside every family's stable range; at 0.2 Hz, far below resonance,
-    // every state settles on the period-one swing (family 0); a family no state reached has a
-    // share below the Wilson bound of 0 in 8 (0.324).
+    // Reachability from rest within 0.1 rad and 1 rad/s, eight states at 0.2 and 2 Hz (the
+    // default frequencies, with every family's stable range, are checked in the library's
+    // tests); at 0.2 Hz, far below resonance, every state settles on the period-one swing
+    // (family 0); a family no state reached has a share below the Wilson bound of 0 in 8.
     let r = &s["reachability"];
     let hz: Vec<f64> = r["rig"]["points"]
         .as_array()
@@ -422,16 +423,8 @@ fn optimise_writes_the_documented_summary() {
         .iter()
         .map(|p| p["hz"].as_f64().unwrap())
         .collect();
-    for f in [0.2, 2.0, 20.0] {
-        assert!(hz.iter().any(|h| (h - f).abs() < 1e-9 * f), "{f} Hz tested");
-    }
+    assert_eq!(hz, [0.2, 2.0]);
     let families = s["families"].as_array().unwrap();
-    for f in families {
-        for range in f["stable_hz"].as_array().unwrap() {
-            let (a, b) = (range[0].as_f64().unwrap(), range[1].as_f64().unwrap());
-            assert!(hz.iter().any(|h| (a..=b).contains(h)), "{a}-{b} Hz tried");
-        }
-    }
     let reach = r["families"].as_array().unwrap();
     assert_eq!(reach.len(), families.len());
     let first = &reach[0]["shares"][0];

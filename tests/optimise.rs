@@ -16,6 +16,17 @@ fn spec() -> DesignSpec {
     read_spec(Path::new("studies/design.toml")).expect("studies/design.toml parses")
 }
 
+/// An offset crank whose worst stable response is a fold.
+fn fold_design() -> Design {
+    Design {
+        r: 0.009,
+        l: 0.19,
+        flywheel_radius: 0.135,
+        m0: 2.4,
+        x_b0: 0.1875,
+    }
+}
+
 fn problem() -> DesignProblem {
     spec().problem().expect("the study's problem is valid")
 }
@@ -99,16 +110,7 @@ fn gradient_agrees_with_finite_differences_at_a_period_doubling_peak() {
 fn gradient_agrees_with_finite_differences_at_a_fold_and_an_interior_peak() {
     // An offset crank whose worst stable response is a fold; and a mildly nonlinear design
     // whose peak is a smooth maximum.
-    check_gradients(
-        Design {
-            r: 0.009,
-            l: 0.19,
-            flywheel_radius: 0.135,
-            m0: 2.4,
-            x_b0: 0.1875,
-        },
-        &[CriticalKind::Fold],
-    );
+    check_gradients(fold_design(), &[CriticalKind::Fold]);
     check_gradients(
         Design {
             r: 0.028,
@@ -188,13 +190,7 @@ fn gradients_of_the_period_two_and_four_critical_points_agree_with_finite_differ
 #[test]
 fn coverage_gap_gradient_agrees_with_finite_differences() {
     let p = problem();
-    let d = Design {
-        r: 0.009,
-        l: 0.19,
-        flywheel_radius: 0.135,
-        m0: 2.4,
-        x_b0: 0.1875,
-    };
+    let d = fold_design();
     let z = p.scaled(&d);
     let opts = EvalOptions::default();
     let mut e = evaluate(&p, &z, &opts).expect("evaluates");
@@ -372,14 +368,7 @@ fn when_no_start_can_be_evaluated_the_error_says_so_with_the_first_cause_typed()
 #[test]
 fn robust_evaluation_is_the_worst_case_of_its_scenarios_with_their_gradients() {
     let p = problem();
-    // An offset crank whose worst stable response is a fold.
-    let d = Design {
-        r: 0.009,
-        l: 0.19,
-        flywheel_radius: 0.135,
-        m0: 2.4,
-        x_b0: 0.1875,
-    };
+    let d = fold_design();
     let z = p.scaled(&d);
     let opts = EvalOptions::default();
     let tol = Tolerances {

@@ -191,3 +191,118 @@ fn renumbered(v: Verdict, index: &[usize]) -> Verdict {
         broken: v.broken,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::response::CrankMotion;
+    use crate::study::rig::{RigAttractor, RigLimit, RigLimits, RigPoint};
+
+    fn family(motion: CrankMotion, period: usize, tr: f64, clearance: f64) -> Family {
+        Family {
+            motion,
+            period,
+            turns: 0,
+            method: "synthetic".into(),
+            stable_hz: vec![(1.0, 2.0)],
+            peak_tr: Some((tr, 1.5)),
+            stroke: Some(0.005),
+            clearance: Some(clearance),
+            force: Some(100.0 * tr),
+            ends: Vec::new(),
+            curve: vec![vec![(1.0, tr, true), (2.0, tr, true)]],
+        }
+    }
+
+    fn attractor(motion: CrankMotion, period: usize, tr: f64, count: usize) -> RigAttractor {
+        RigAttractor {
+            motion: Some(motion),
+            period,
+            turns: 0,
+            tr,
+            stroke: 0.005,
+            clearance: 0.0,
+            force: 100.0 * tr,
+            count,
+            share: count as f64 / 10.0,
+            interval: wilson(count, 10, Z95),
+            breaks: Vec::new(),
+            state: vec![0.0, 0.0],
+        }
+    }
+
+    fn spec() -> ReachabilitySpec {
+        ReachabilitySpec {
+            angle_max: 0.1,
+            speed_max: 1.0,
+            frequencies_hz: vec![1.5],
+            count: 1,
+            states: 10,
+            seed: 2,
+        }
+    }
+
+    /// Families 0 (period-one swing, TR 1.2) and 2 (over a dead point, TR 3) are reached and
+    /// family 1 (a period-2 swing, TR 5, closest to its dead point) is not: the verdict is over
+    /// 0 and 2 and names them by their index among all families, not among the reached.
+    #[test]
+    fn verdict_counts_only_reached_families_and_keeps_their_indices() {
+        let families = [
+            family(CrankMotion::Swinging, 1, 1.2, 4e-4),
+            family(CrankMotion::Swinging, 2, 5.0, 1e-4),
+            family(CrankMotion::OverDeadPoint, 2, 3.0, 0.0),
+        ];
+        let limits = RigLimits {
+            peak_tr: 1.2,
+            dead_point_margin: 3e-4,
+            ..RigLimits::unbounded()
+        };
+        let point = RigPoint {
+            hz: 1.5,
+            attractors: vec![
+                attractor(CrankMotion::Swinging, 1, 1.2, 7),
+                attractor(CrankMotion::OverDeadPoint, 2, 3.0, 2),
+                // On no family: a TR 50 % off the period-one swing's.
+                attractor(CrankMotion::Swinging, 1, 1.8, 1),
+            ],
+            unsettled: 0,
+            unsettled_interval: (0.0, 0.3),
+            failed: 0,
+            first_failure: None,
+        };
+        let rig = RigTest {
+            spec: spec().rig(),
+            limits,
+            points: vec![point],
+            breaking: 0,
+            unresolved: 0,
+            passed: true,
+        };
+        let r = reachability(&spec(), 0.01, rig, &families);
+        let reached: Vec<bool> = r.families.iter().map(|f| f.reached).collect();
+        assert_eq!(reached, [true, false, true]);
+        assert_eq!(r.families[0].shares, [(1.5, 0.7, wilson(7, 10, Z95))]);
+        assert_eq!(r.verdict.peak_tr, Some((3.0, 1.5, 2)));
+        assert_eq!(r.verdict.clearance, Some((0.0, 2)));
+        assert_eq!(r.verdict.broken, [RigLimit::DeadPoint, RigLimit::PeakTr]);
+        assert_eq!(r.unlisted, [(1.5, 1.8)]);
+        assert_eq!(r.unreached_share_bound, wilson(0, 10, Z95).1);
+    }
+
+    /// Without listed frequencies the draws cover the log-spaced grid and the middle of every
+    /// stable range, each once.
+    #[test]
+    fn default_frequencies_include_every_stable_range() {
+        let mut s = spec();
+        s.frequencies_hz.clear();
+        s.count = 3;
+        let mut narrow = family(CrankMotion::Swinging, 2, 1.0, 1e-3);
+        narrow.stable_hz = vec![(0.798, 0.799), (4.0, 9.0)];
+        let hz = s.rig_for(&[narrow], [0.2, 20.0]).frequencies_hz;
+        let expected = [0.2, (0.798f64 * 0.799).sqrt(), 2.0, 6.0, 20.0];
+        assert_eq!(hz.len(), expected.len());
+        for (a, b) in hz.iter().zip(expected) {
+            assert!((a - b).abs() < 1e-12, "{hz:?}");
+        }
+    }
+}

@@ -484,7 +484,7 @@ fn optimise_rejects_bad_specs_naming_the_field() {
         ),
         (
             good.replace("friction = [0.0, 1.0, 2.0, 4.0]", "friction = [1.0, -2.0]"),
-            vec!["tolerance.friction[1]", ">= 0 N"],
+            vec!["tolerance.friction[1]", "[0, f_e = "],
         ),
         (
             good.replace("friction = [0.0, 1.0, 2.0, 4.0]", "friction = []"),
@@ -499,7 +499,15 @@ fn optimise_rejects_bad_specs_naming_the_field() {
                 "band_hz = [0.2, 20.0]",
                 "band_hz = [0.2, 20.0]\nfriction = -1.0",
             ),
-            vec!["isolator.friction", ">= 0 N"],
+            vec!["isolator.friction", "[0, f_e = "],
+        ),
+        // Above the forcing the device sticks; a huge value is printed as a number is read.
+        (
+            good.replace(
+                "band_hz = [0.2, 20.0]",
+                "band_hz = [0.2, 20.0]\nfriction = 1e300",
+            ),
+            vec!["isolator.friction", "= 1e300 ", "sticks"],
         ),
         (
             good.replace(
@@ -520,6 +528,10 @@ fn optimise_rejects_bad_specs_naming_the_field() {
         (
             good.replace("angle_max = 0.3", "angle_max = 4.0"),
             vec!["reachability.angle_max", "[0, pi]"],
+        ),
+        (
+            good.replace("speed_max = 5.0", "speed_max = 1e300"),
+            vec!["reachability.speed_max", "= 1e300 "],
         ),
         (
             good.replace("speed_max = 5.0", "speed_max = 5.0\nfrequencies_hz = [1e9]"),

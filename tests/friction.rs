@@ -4,6 +4,8 @@
 //! viscous + friction dissipation; the inerter does no net work), and HB against shooting point
 //! by point.
 
+mod common;
+
 use crank_inerter::continuation::{self, ContinuationOptions};
 use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions};
 use crank_inerter::model::isolator_outputs::TR_PEAK;
@@ -194,12 +196,7 @@ fn hb_and_shooting_agree_point_by_point_with_friction() {
             p.omega
         );
         worst = worst.max((ts - th).abs() / th);
-        let margin = q
-            .multipliers
-            .iter()
-            .map(|m| (m.0.hypot(m.1) - 1.0).abs())
-            .fold(1.0, f64::min);
-        if margin > 1e-6 {
+        if common::unit_circle_margin(&q.multipliers) > 1e-6 {
             assert_eq!(q.stable, p.stable, "stability at Omega {}", p.omega);
         }
         compared += 1;

@@ -406,6 +406,9 @@ fn robust_evaluation_is_the_worst_case_of_its_scenarios_with_their_gradients() {
         e.response, alone[0].1.response,
         "the nominal design's response"
     );
+    // The uncovered intervals are the widest scenario's, not a sum over scenarios.
+    let width = |a: &optimise::Evaluation| a.uncovered_hz.iter().map(|(lo, hi)| hi - lo).sum();
+    assert_eq!(width(&e), most(width));
     let count: usize = alone.iter().map(|(_, a)| a.candidates.len()).sum();
     assert_eq!(e.candidates.len(), count);
     // Every scenario's coverage gaps, in the nominal Omega.
@@ -468,6 +471,14 @@ fn robust_tolerances_are_checked_naming_the_key() {
                 ..Tolerances::default()
             },
             "optimiser.robust.r",
+        ),
+        // From f_c = f_e on the friction holds the mass still.
+        (
+            Tolerances {
+                friction: vec![0.0, 1.01 * p.isolator.f_e],
+                ..Tolerances::default()
+            },
+            "optimiser.robust.friction[1]",
         ),
     ] {
         let opts = OptimiseOptions {

@@ -2,6 +2,8 @@
 //! (which catches a wrong integrator for non-autonomous systems or a wrong end point), and
 //! harmonic balance on Fig. 15's parameters, point by point and event by event.
 
+mod common;
+
 use crank_inerter::continuation::{self, ContinuationOptions, Problem};
 use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions, HbProblem};
 use crank_inerter::model::{Linear, NondimIsolator};
@@ -154,12 +156,7 @@ fn shooting_and_hb_agree_on_fig15() {
                 .abs()
                     < 1e-6 * p.output(crank_inerter::model::isolator_outputs::TR_H1)
             );
-            let margin = p
-                .multipliers
-                .iter()
-                .map(|m| (m.0.hypot(m.1) - 1.0).abs())
-                .fold(1.0, f64::min);
-            if margin > 1e-6 {
+            if common::unit_circle_margin(&p.multipliers) > 1e-6 {
                 assert_eq!(q.stable, p.stable, "stability at Omega {}", p.omega);
             }
             compared += 1;

@@ -254,6 +254,15 @@ fn check(field: &str, value: f64, ok: bool, allowed: &str) -> Result<(), Optimis
     }
 }
 
+/// The range of a device friction f_c against the forcing amplitude f_e: from f_c = f_e on, the
+/// friction holds the mass still (it sticks), which the smoothed model is not meant to describe.
+pub(crate) fn friction_allowed(f_e: f64) -> String {
+    format!(
+        "[0, f_e = {} N] (from f_c = f_e on the device sticks)",
+        crate::numeric::Num(f_e)
+    )
+}
+
 impl IsolatorSpec {
     /// Checks the spec and resolves the damping.
     pub fn resolve(&self) -> Result<DesignIsolator, OptimiseError> {
@@ -272,8 +281,8 @@ impl IsolatorSpec {
         check(
             "isolator.friction",
             self.friction,
-            self.friction >= 0.0,
-            ">= 0 N",
+            (0.0..=self.f_e).contains(&self.friction),
+            &friction_allowed(self.f_e),
         )?;
         check(
             "isolator.friction_smoothing",

@@ -40,7 +40,7 @@ pub use sqp::{sqp, sqp_with, SqpOptions, SqpRun};
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum OptimiseError {
     /// An input is out of range.
-    #[error("`{field}` = {value} is outside the allowed range: {allowed}")]
+    #[error("`{field}` = {} is outside the allowed range: {allowed}", crate::numeric::Num(*.value))]
     InvalidInput {
         /// The field.
         field: String,
@@ -312,7 +312,7 @@ pub fn optimise(
     opts.evaluation.validate()?;
     opts.sqp.validate()?;
     if let Some(t) = &opts.robust {
-        t.validate("optimiser.robust")?;
+        t.validate("optimiser.robust", problem.isolator.f_e)?;
     }
     if opts.starts == 0 {
         return Err(OptimiseError::InvalidInput {

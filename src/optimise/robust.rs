@@ -95,8 +95,9 @@ fn invalid(field: String, value: f64, allowed: &str) -> OptimiseError {
 }
 
 impl Tolerances {
-    /// Refuses tolerances that cannot describe a device, naming the key under `table`.
-    pub fn validate(&self, table: &str) -> Result<(), OptimiseError> {
+    /// Refuses tolerances that cannot describe a device driven by the force amplitude `f_e`
+    /// (N), naming the key under `table`.
+    pub fn validate(&self, table: &str, f_e: f64) -> Result<(), OptimiseError> {
         for (key, v) in [("x_b0", self.x_b0), ("r", self.r)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(invalid(
@@ -118,8 +119,9 @@ impl Tolerances {
             return Err(invalid(format!("{table}.friction"), n as f64, &allowed));
         }
         for (i, f) in self.friction.iter().enumerate() {
-            if !(f.is_finite() && *f >= 0.0) {
-                return Err(invalid(format!("{table}.friction[{i}]"), *f, ">= 0 N"));
+            if !(0.0..=f_e).contains(f) {
+                let allowed = super::design::friction_allowed(f_e);
+                return Err(invalid(format!("{table}.friction[{i}]"), *f, &allowed));
             }
         }
         Ok(())
@@ -241,7 +243,8 @@ impl<'a> Evaluator<'a> {
 
 /// The worst case of the scenarios' evaluations (the nominal design's response and design
 /// kept): every critical point and coverage gap of every scenario (gaps
-/// in the nominal Omega, scaled by each scenario's omega_0 ratio), each limit at its worst.
+/// in the nominal Omega, scaled by each scenario's omega_0 ratio), each limit at its worst, and
+/// the uncovered intervals of the scenario with the widest.
 fn worst_case(z: &[f64; 5], nominal: Evaluation, others: Vec<(f64, Evaluation)>) -> Evaluation {
     let mut worst = nominal;
     worst.z = *z;
@@ -261,7 +264,9 @@ fn worst_case(z: &[f64; 5], nominal: Evaluation, others: Vec<(f64, Evaluation)>)
         if e.max_violation > worst.max_violation {
             (worst.max_violation, worst.worst_limit) = (e.max_violation, e.worst_limit);
         }
-        worst.uncovered_hz.extend(e.uncovered_hz);
+        if width(&e.uncovered_hz) > width(&worst.uncovered_hz) {
+            worst.uncovered_hz = e.uncovered_hz;
+        }
         worst.candidates.extend(e.candidates);
         worst
             .coverage
@@ -270,6 +275,11 @@ fn worst_case(z: &[f64; 5], nominal: Evaluation, others: Vec<(f64, Evaluation)>)
         worst.unswitched.extend(e.unswitched);
     }
     worst
+}
+
+/// The total width of frequency intervals (Hz).
+fn width(intervals: &[(f64, f64)]) -> f64 {
+    intervals.iter().map(|(a, b)| b - a).sum()
 }
 
 /// A scenario's coverage gap in the nominal Omega (its Omega times omega_0 / omega_0,nominal).

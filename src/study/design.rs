@@ -121,7 +121,7 @@ impl DesignSpec {
         }
         let band = (self.isolator.band_hz[0], self.isolator.band_hz[1]);
         self.rig.validate(band)?;
-        self.tolerance.validate()?;
+        self.tolerance.validate(problem.isolator.f_e)?;
         in_band("rig", &self.rig.frequencies_hz, (a * f0, b * f0))?;
         if let Some(r) = &self.reachability {
             r.validate(band)?;
@@ -154,7 +154,7 @@ impl DesignSpec {
             ));
         }
         if let Some(t) = &o.robust {
-            t.validate("optimiser.robust")
+            t.validate("optimiser.robust", problem.isolator.f_e)
                 .map_err(|e| StudyError::solver("the robust design's tolerances", e))?;
         }
         o.evaluation
@@ -858,10 +858,28 @@ pub fn rig_test(
     e: &Evaluation,
     spec: &super::rig::RigSpec,
 ) -> Result<super::rig::RigTest, StudyError> {
-    let model = problem
+    rig_test_on(&crank_model(problem, e, "rig test")?, problem, e, spec)
+}
+
+/// The design's isolator in the crank angle (`what` names the check in an error).
+fn crank_model(
+    problem: &DesignProblem,
+    e: &Evaluation,
+    what: &str,
+) -> Result<crate::model::CrankAngleIsolator, StudyError> {
+    problem
         .nondim(&e.design)
         .and_then(|m| crate::model::CrankAngleIsolator::new(&m))
-        .map_err(|er| solver("rig test", er))?;
+        .map_err(|er| solver(what, er))
+}
+
+/// [`rig_test`] on the design's crank-angle model, built once by the caller.
+fn rig_test_on(
+    model: &crate::model::CrankAngleIsolator,
+    problem: &DesignProblem,
+    e: &Evaluation,
+    spec: &super::rig::RigSpec,
+) -> Result<super::rig::RigTest, StudyError> {
     let (iso, lim) = (&problem.isolator, &problem.limits);
     let limits = super::rig::RigLimits {
         r: e.design.r,
@@ -872,7 +890,7 @@ pub fn rig_test(
         force_max: lim.force_max,
         peak_tr: e.peak_tr,
     };
-    super::rig::rig_test(&model, limits, spec, (iso.band_hz[0], iso.band_hz[1]))
+    super::rig::rig_test(model, limits, spec, (iso.band_hz[0], iso.band_hz[1]))
 }
 
 /// Which of the design's families the disturbance of `spec` reaches from rest. The attractors
@@ -884,17 +902,15 @@ fn reach(
     spec: &super::reachability::ReachabilitySpec,
     checks: &mut Checks,
 ) -> Result<super::reachability::Reachability, StudyError> {
-    let model = problem
-        .nondim(&e.design)
-        .and_then(|m| crate::model::CrankAngleIsolator::new(&m))
-        .map_err(|er| solver("reachability", er))?;
+    let model = crank_model(problem, e, "reachability")?;
     // The mass's velocity at rest (m/s) of a flywheel speed (rad/s): r Y_phi dphi/dt.
     let velocity_max = e.design.r
         * model
             .slider(model.rest_angle(), spec.speed_max, 0.0)
             .1
             .abs();
-    let rig = rig_test(
+    let rig = rig_test_on(
+        &model,
         problem,
         e,
         &spec.rig_for(&checks.families, problem.isolator.band_hz),

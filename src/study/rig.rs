@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::StudyError;
 use crate::basins::{self, BasinCensus, BasinOptions};
 use crate::model::CrankAngleIsolator;
-use crate::numeric::periodic_max;
+use crate::numeric::{periodic_max, Num};
 use crate::response::CrankMotion;
 use crate::sweep::{self, SweepEnd};
 
@@ -77,7 +77,7 @@ impl RigSpec {
             if !(f.is_finite() && *f > 0.0) {
                 return Err(StudyError::invalid(
                     format!("{table}.frequencies_hz[{i}]"),
-                    f,
+                    Num(*f),
                     "a positive frequency (Hz)",
                 ));
             }
@@ -85,21 +85,21 @@ impl RigSpec {
         if !(self.angle_max >= 0.0 && self.angle_max <= std::f64::consts::PI) {
             return Err(StudyError::invalid(
                 format!("{table}.angle_max"),
-                self.angle_max,
+                Num(self.angle_max),
                 "[0, pi] rad",
             ));
         }
         if !(self.speed_max >= 0.0 && self.speed_max <= 1e4) {
             return Err(StudyError::invalid(
                 format!("{table}.speed_max"),
-                self.speed_max,
+                Num(self.speed_max),
                 "[0, 1e4] rad/s",
             ));
         }
         if !(band_hz.0 > 0.0 && band_hz.1 >= band_hz.0) {
             return Err(StudyError::invalid(
                 "band_hz",
-                format!("[{}, {}]", band_hz.0, band_hz.1),
+                format!("[{}, {}]", Num(band_hz.0), Num(band_hz.1)),
                 "0 < lo <= hi",
             ));
         }

@@ -56,10 +56,11 @@ impl ToleranceSpec {
         }
     }
 
-    /// Refuses a tolerance that cannot describe a device, naming the key.
-    pub fn validate(&self) -> Result<(), StudyError> {
+    /// Refuses a tolerance that cannot describe a device driven by the force amplitude `f_e`
+    /// (N), naming the key.
+    pub fn validate(&self, f_e: f64) -> Result<(), StudyError> {
         self.tolerances()
-            .validate("tolerance")
+            .validate("tolerance", f_e)
             .map_err(|e| StudyError::solver("the tolerance study", e))
     }
 }
@@ -110,7 +111,7 @@ pub fn tolerance_study(
     spec: &ToleranceSpec,
     opts: &EvalOptions,
 ) -> Result<ToleranceReport, StudyError> {
-    spec.validate()?;
+    spec.validate(problem.isolator.f_e)?;
     let runs: Vec<(ScenarioResult, Option<(DesignProblem, Evaluation)>)> = spec
         .tolerances()
         .scenarios()

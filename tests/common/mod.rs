@@ -1,0 +1,11 @@
+//! Helpers shared by the integration tests (each test file that needs them says `mod common;`).
+
+/// The distance of the Floquet multiplier nearest the unit circle from it: two methods' stability
+/// verdicts are compared only where this exceeds their accuracy (a multiplier within 1e-6 of the
+/// circle is a bifurcation, where either verdict is right).
+pub fn unit_circle_margin(multipliers: &[(f64, f64)]) -> f64 {
+    multipliers
+        .iter()
+        .map(|m| (m.0.hypot(m.1) - 1.0).abs())
+        .fold(1.0, f64::min)
+}

@@ -252,6 +252,29 @@ fn fig15_events_do_not_depend_on_harmonics() {
 }
 
 #[test]
+fn fig15_default_harmonics_place_every_event_as_h64_does() {
+    // The default tail tolerance (1e-6 of the amplitude in the top half) against a fixed H = 64:
+    // every event agrees to 1e-10 (we see 5e-11, at the dead-point ends) and its TR to 1e-8,
+    // with H = 32 at most.
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let auto = frequency_response(&iso, &fig15_request(), &HbOptions::default()).unwrap();
+    let reference = frequency_response(&iso, &fig15_request(), &fixed(64)).unwrap();
+    let (ea, eb) = (events(&auto), events(&reference));
+    assert_eq!(ea.len(), eb.len());
+    for ((ka, wa, ta), (kb, wb, tb)) in ea.iter().zip(&eb) {
+        assert_eq!(ka, kb);
+        assert!((wa - wb).abs() < 1e-10, "{ka:?}: {wa} vs {wb}");
+        assert!((ta - tb).abs() < 1e-8 * tb, "{ka:?}: TR {ta} vs {tb}");
+    }
+    let most = auto
+        .branches
+        .iter()
+        .flat_map(|b| b.points.iter().filter_map(|p| p.harmonics))
+        .max();
+    assert!(most <= Some(32), "largest H chosen: {most:?}");
+}
+
+#[test]
 fn fig15_matches_independent_shooting_reference() {
     // Reference: single shooting with DOP853 (rtol 1e-11) and Newton on the periodicity and
     // bifurcation conditions, in both the Y and the crank-angle form (tests/reference/README.md).

@@ -207,7 +207,7 @@ struct FrcArgs {
     #[arg(long)]
     harmonics: Option<String>,
     /// HB with automatic harmonics only: tolerance (share of the top half of the harmonics;
-    /// default 1e-7).
+    /// default 1e-6).
     #[arg(long, allow_negative_numbers = true)]
     harmonics_tol: Option<f64>,
     /// HB only: stability by Hill's method (hill, the default) or by the monodromy along the
@@ -391,7 +391,9 @@ impl FrcArgs {
                 Some(StabilityArg::Monodromy) => crank_inerter::hb::StabilityMethod::Monodromy,
                 _ => crank_inerter::hb::StabilityMethod::Hill,
             },
-            harmonics_tol: self.harmonics_tol.unwrap_or(1e-7),
+            harmonics_tol: self
+                .harmonics_tol
+                .unwrap_or(crank_inerter::hb::DEFAULT_TAIL_TOL),
             starts: self
                 .start
                 .iter()

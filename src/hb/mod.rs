@@ -129,10 +129,19 @@ pub enum StabilityMethod {
     None,
 }
 
+/// The default tolerance of the automatic harmonics: the share of the response's amplitude the
+/// upper half of the harmonics may carry ([`Harmonics::Auto`]). The harmonics decay about
+/// geometrically, so those beyond H carry about the square of the top half's share, and a peak
+/// of the acceleration (the transmitted force) weighs harmonic k by k^2: its error is about
+/// (H share)^2, 1e-9 at H = 32. Fig. 15's events then agree with H = 64 to 1e-10 and their TR to
+/// 1e-8 (`tests/hb.rs`); HB in the crank angle agrees with shooting to 1e-7 in TR
+/// (`tests/crank_angle_hb.rs`).
+pub const DEFAULT_TAIL_TOL: f64 = 1e-6;
+
 /// Options of the harmonic-balance frequency response.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HbOptions {
-    /// Harmonics (default: automatic per segment, tol 1e-7, from 8 up to 256).
+    /// Harmonics (default: automatic per segment, tol [`DEFAULT_TAIL_TOL`], from 8 up to 256).
     pub harmonics: Harmonics,
     /// RK4 steps per period for the monodromy (default 0: max(2 N_s, 1024), N_s the AFT samples).
     pub stability_steps: usize,
@@ -154,7 +163,7 @@ impl Default for HbOptions {
     fn default() -> Self {
         Self {
             harmonics: Harmonics::Auto {
-                tol: 1e-7,
+                tol: DEFAULT_TAIL_TOL,
                 start: 8,
                 max: 256,
             },

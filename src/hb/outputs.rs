@@ -169,6 +169,10 @@ fn state_at(x: &[f64], dofs: usize, w: f64, psi: f64, out: &mut [Vec<f64>; 3]) {
 pub struct Samples {
     /// Per degree of freedom.
     pub grids: Vec<Dense>,
+    /// (sin, cos) of the forcing's phase P theta_i at each phase, for the P of `phases_p`: the
+    /// outputs' forcing terms and first harmonics at every point, computed once per grid.
+    phases: Vec<(f64, f64)>,
+    phases_p: f64,
 }
 
 impl Samples {
@@ -176,6 +180,18 @@ impl Samples {
     pub fn new(dofs: usize, m: usize) -> Self {
         Self {
             grids: (0..dofs).map(|_| Dense::new(m)).collect(),
+            phases: Vec::new(),
+            phases_p: f64::NAN,
+        }
+    }
+
+    /// Fills the table of the forcing's phase P theta_i for the cycle P, if not filled for it.
+    fn ensure_phases(&mut self, p: f64) {
+        let m = self.len();
+        if self.phases_p != p || self.phases.len() != m {
+            let dt = std::f64::consts::TAU / m as f64;
+            self.phases = (0..m).map(|i| (p * (i as f64 * dt)).sin_cos()).collect();
+            self.phases_p = p;
         }
     }
 
@@ -205,6 +221,7 @@ fn output_value<S: ForcedSystem + ?Sized>(
     dofs: usize,
     rate: Rate,
     grid_values: &[f64],
+    phases: &[(f64, f64)],
 ) -> f64 {
     let m = grid_values.len();
     let dt = std::f64::consts::TAU / m as f64;
@@ -231,11 +248,8 @@ fn output_value<S: ForcedSystem + ?Sized>(
         Statistic::FirstHarmonic => {
             let (re, im) = grid_values
                 .iter()
-                .enumerate()
-                .fold((0.0, 0.0), |(r, i), (k, v)| {
-                    let t = rate.p * k as f64 * dt;
-                    (r + v * t.cos(), i + v * t.sin())
-                });
+                .zip(phases)
+                .fold((0.0, 0.0), |(r, i), (v, (sn, cs))| (r + v * cs, i + v * sn));
             2.0 * re.hypot(im) / m as f64 * spec.scale.abs()
         }
         Statistic::PeakAbs => {
@@ -295,8 +309,8 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     };
     let w = rate.w;
     samples.eval(x);
+    samples.ensure_phases(rate.p);
     let m = samples.len();
-    let dt = std::f64::consts::TAU / m as f64;
     // Each degree of freedom's extremes.
     let (mut q_max, mut q_min) = (vec![0.0; dofs], vec![0.0; dofs]);
     for j in 0..dofs {
@@ -306,18 +320,35 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     let mut terms = NonlinearTerms::new(dofs);
     let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
     let mut out_samples = vec![vec![0.0; m]; view.outputs.len()];
+    // The model's nonlinear signals the outputs use, each evaluated once per phase.
+    let mut nonlinear: Vec<usize> = view
+        .outputs
+        .iter()
+        .flat_map(|o| o.signal.nonlinear.iter().map(|(k, _)| *k))
+        .collect();
+    nonlinear.sort_unstable();
+    nonlinear.dedup();
+    let mut nl = vec![0.0; nonlinear.len()];
     let monodromy = stability == StabilityMethod::Monodromy;
     let (mut kk, mut cc) = (Vec::new(), Vec::new());
     for i in 0..m {
-        let theta = i as f64 * dt;
         for j in 0..dofs {
             let g = &samples.grids[j];
             (st[0][j], st[1][j], st[2][j]) = (g.y[i], w * g.yt[i], w * w * g.ytt[i]);
         }
+        for (slot, k) in nonlinear.iter().enumerate() {
+            nl[slot] = model.nonlinear_signal(*k, &st[0], &st[1], &st[2]);
+        }
+        let cached = |k: usize| {
+            nonlinear
+                .iter()
+                .position(|j| *j == k)
+                .map_or(f64::NAN, |s| nl[s])
+        };
         for (k, spec) in view.outputs.iter().enumerate() {
-            out_samples[k][i] = spec
-                .signal
-                .value(model, &st[0], &st[1], &st[2], rate.p * theta);
+            out_samples[k][i] =
+                spec.signal
+                    .value_with(&st[0], &st[1], &st[2], samples.phases[i], cached);
         }
         if monodromy {
             model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
@@ -330,7 +361,7 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         .outputs
         .iter()
         .zip(&out_samples)
-        .map(|(spec, vals)| output_value(model, spec, x, dofs, rate, vals))
+        .map(|(spec, vals)| output_value(model, spec, x, dofs, rate, vals, &samples.phases))
         .collect();
     let limits: Vec<(f64, f64)> = view
         .limits

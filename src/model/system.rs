@@ -136,14 +136,29 @@ impl Signal {
         a: &[f64],
         theta: f64,
     ) -> f64 {
+        self.value_with(q, v, a, theta.sin_cos(), |k| {
+            model.nonlinear_signal(k, q, v, a)
+        })
+    }
+
+    /// As [`Signal::value`] with the phase given as (sin theta, cos theta) and the model's
+    /// nonlinear signals by `nonlinear(k)`: for callers that tabulate the phases over a grid and
+    /// evaluate each nonlinear signal once for all the outputs that share it.
+    pub fn value_with(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        a: &[f64],
+        (s, c): (f64, f64),
+        nonlinear: impl Fn(usize) -> f64,
+    ) -> f64 {
         let lin = |terms: &[(usize, f64)], x: &[f64]| -> f64 {
             terms.iter().map(|(i, c)| c * x[*i]).sum()
         };
-        let (s, c) = theta.sin_cos();
         let mut out = lin(&self.q, q) + lin(&self.v, v) + lin(&self.a, a);
         out += self.cos * c + self.sin * s;
         for (k, coef) in &self.nonlinear {
-            out += coef * model.nonlinear_signal(*k, q, v, a);
+            out += coef * nonlinear(*k);
         }
         out
     }

@@ -248,7 +248,7 @@ impl Default for FrcSpec {
             method: Method::Hb,
             harmonics: HarmonicsChoice::default(),
             stability: hb::StabilityMethod::Hill,
-            harmonics_tol: 1e-7,
+            harmonics_tol: crate::hb::DEFAULT_TAIL_TOL,
             dead_point_margin: 0.01,
             max_step: 0.2,
             starts: Vec::new(),

@@ -135,7 +135,8 @@ pub enum StabilityMethod {
 /// of the acceleration (the transmitted force) weighs harmonic k by k^2: its error is about
 /// (H share)^2, 1e-9 at H = 32. Fig. 15's events then agree with H = 64 to 1e-10 and their TR to
 /// 1e-8 (`tests/hb.rs`); HB in the crank angle agrees with shooting to 1e-7 in TR
-/// (`tests/crank_angle_hb.rs`).
+/// (`tests/crank_angle_hb.rs`). A turning crank's harmonics decay more slowly: its TR moves by
+/// up to 3e-7 between this and 1e-7 (the design optimum's turning family).
 pub const DEFAULT_TAIL_TOL: f64 = 1e-6;
 
 /// Options of the harmonic-balance frequency response.
@@ -486,15 +487,30 @@ pub fn cycle_point_outputs<S: ForcedSystem + ?Sized>(
     samples: &mut Samples,
     stability: StabilityMethod,
 ) -> Result<ResponsePoint, HbError> {
+    view_point_outputs(
+        model,
+        &ModelView::of(model),
+        x,
+        (omega, cycle),
+        samples,
+        stability,
+    )
+}
+
+/// As [`cycle_point_outputs`] for the outputs and limits of `view` only (a caller that needs
+/// some of a model's outputs leaves the others out of its view, and their cost with them).
+pub fn view_point_outputs<S: ForcedSystem + ?Sized>(
+    model: &S,
+    view: &ModelView,
+    x: &[f64],
+    (omega, cycle): (f64, usize),
+    samples: &mut Samples,
+    stability: StabilityMethod,
+) -> Result<ResponsePoint, HbError> {
     let h = (x.len() / model.dofs().max(1) - 1) / 2;
     let mut hb = HarmonicBalance::new(model, h)?.with_cycle(cycle)?;
     Ok(outputs::outputs(
-        &mut hb,
-        &ModelView::of(model),
-        x,
-        omega,
-        samples,
-        stability,
+        &mut hb, view, x, omega, samples, stability,
     ))
 }
 

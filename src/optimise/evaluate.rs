@@ -314,7 +314,14 @@ pub fn measures(
     (x, omega, cycle): (&[f64], f64, usize),
     samples: &mut hb::Samples,
 ) -> Measures {
-    let pt = match hb::cycle_point_outputs(model, x, omega, cycle, samples, StabilityMethod::None) {
+    // TR and the limits from the model's outputs; the inerter force below from the series
+    // itself (eq 32 read for it is band-limited), so the view leaves the model's nonlinear
+    // inerter-force output out.
+    let mut view = hb::ModelView::of(model);
+    view.outputs
+        .truncate(crate::model::isolator_outputs::TR_PEAK + 1);
+    let none = StabilityMethod::None;
+    let pt = match hb::view_point_outputs(model, &view, x, (omega, cycle), samples, none) {
         Ok(pt) => pt,
         Err(_) => {
             return Measures {

@@ -153,7 +153,14 @@ fn crank_angle_figure(
         .map(|(i, (c, r))| (i, c, r))
         .collect();
     let drawn: Vec<&FrequencyResponse> = crank.iter().map(|&(_, _, r)| r).collect();
-    let sweep_tr = sweeps.iter().flat_map(|s| s.points.iter().map(|p| p.tr));
+    // The sweeps' TR within the zoom only: the axis fits what is drawn.
+    let zoom = spec.zoom[0]..=spec.zoom[1];
+    let sweep_tr = sweeps.iter().flat_map(|s| {
+        s.points
+            .iter()
+            .filter(|p| zoom.contains(&p.omega))
+            .map(|p| p.tr)
+    });
     let mut trp = Panel::new(
         "(a) TR; ● fold ▲ period doubling ■ dead-point margin",
         Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),

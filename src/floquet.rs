@@ -98,17 +98,19 @@ impl Floquet {
 }
 
 /// The monodromy of d'' + C(theta) d' + K(theta) d = 0 (N degrees of freedom) over one period
-/// 2 pi / omega, from K and C (each N x N, row-major) at m equally spaced phases: m / 2 RK4
-/// steps, the midpoints on the odd phases. For N = 1 the arithmetic is that of the scalar
-/// equation d'' + c d' + k d = 0.
-pub fn monodromy(n: usize, k: &[Vec<f64>], c: &[Vec<f64>], omega: f64) -> Option<Floquet> {
-    let m = k.len();
+/// 2 pi / omega, from K and C (each N x N, row-major, one after another) at m equally spaced
+/// phases: m / 2 RK4 steps, the midpoints on the odd phases. For N = 1 the arithmetic is that
+/// of the scalar equation d'' + c d' + k d = 0.
+pub fn monodromy(n: usize, k: &[f64], c: &[f64], omega: f64) -> Option<Floquet> {
+    let nn = n * n;
+    let m = k.len() / nn.max(1);
     let period = std::f64::consts::TAU / omega;
     let h = period / (m / 2) as f64;
     let dim = 2 * n;
     // z = (d, d'); z' = (d', -K d - C d').
     let f = |i: usize, z: &[f64], out: &mut [f64]| {
-        let (kk, cc) = (&k[i % m], &c[i % m]);
+        let at = (i % m) * nn;
+        let (kk, cc) = (&k[at..at + nn], &c[at..at + nn]);
         for r in 0..n {
             out[r] = z[n + r];
             let mut acc = 0.0;
@@ -166,14 +168,15 @@ fn axpy(z: &[f64], a: f64, d: &[f64], out: &mut [f64]) {
 
 /// The local rate |c| + sqrt|k| bound of d'' + C d' + K d = 0 from its coefficients: the RK4
 /// step over this rate must stay small for the monodromy to be accurate.
-pub fn fastest_rate(n: usize, k: &[Vec<f64>], c: &[Vec<f64>]) -> f64 {
+pub fn fastest_rate(n: usize, k: &[f64], c: &[f64]) -> f64 {
     let norm = |a: &[f64]| -> f64 {
         (0..n)
             .map(|r| (0..n).map(|j| a[r * n + j].abs()).sum::<f64>())
             .fold(0.0, f64::max)
     };
-    k.iter()
-        .zip(c)
+    let nn = (n * n).max(1);
+    k.chunks_exact(nn)
+        .zip(c.chunks_exact(nn))
         .map(|(kk, cc)| norm(cc) + norm(kk).sqrt())
         .fold(0.0, f64::max)
 }
@@ -186,8 +189,8 @@ mod tests {
     fn the_damped_linear_oscillator_has_multipliers_exp_of_its_exponents() {
         // d'' + 2 xi d' + d = 0: exponents -xi +- i sqrt(1 - xi^2).
         let (xi, omega, m) = (0.05, 0.7, 4096);
-        let k = vec![vec![1.0]; m];
-        let c = vec![vec![2.0 * xi]; m];
+        let k = vec![1.0; m];
+        let c = vec![2.0 * xi; m];
         let f = monodromy(1, &k, &c, omega).unwrap();
         let t = std::f64::consts::TAU / omega;
         let modulus = (-xi * t).exp();

@@ -330,7 +330,8 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     nonlinear.dedup();
     let mut nl = vec![0.0; nonlinear.len()];
     let monodromy = stability == StabilityMethod::Monodromy;
-    let (mut kk, mut cc) = (Vec::new(), Vec::new());
+    let cap = if monodromy { m * dofs * dofs } else { 0 };
+    let (mut kk, mut cc) = (Vec::with_capacity(cap), Vec::with_capacity(cap));
     for i in 0..m {
         for j in 0..dofs {
             let g = &samples.grids[j];
@@ -352,9 +353,7 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         }
         if monodromy {
             model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
-            let (k, c) = variational(&view.linear, &terms);
-            kk.push(k);
-            cc.push(c);
+            variational(&view.linear, &terms, &mut kk, &mut cc);
         }
     }
     let outputs: Vec<f64> = view
@@ -398,18 +397,30 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     }
 }
 
-/// The coefficients of the variational equation d'' + C d' + K d = 0 at one instant:
-/// K = M_e^-1 (K + dg/dq), C = M_e^-1 (C + dg/dq'), M_e = M + dg/dq''. For one degree of
-/// freedom, k = (1 + g_y) / (1 + g_a) and c = (2 xi + g_v) / (1 + g_a).
-pub fn variational(lin: &LinearPart, t: &NonlinearTerms) -> (Vec<f64>, Vec<f64>) {
-    let n = lin.n;
-    if n == 1 {
+/// The coefficients of the variational equation d'' + C d' + K d = 0 at one instant, appended
+/// to `k_out` and `c_out` (N x N each, row-major): K = M_e^-1 (K + dg/dq),
+/// C = M_e^-1 (C + dg/dq'), M_e = M + dg/dq''. For one degree of freedom,
+/// k = (1 + g_y) / (1 + g_a) and c = (2 xi + g_v) / (1 + g_a).
+pub fn variational(
+    lin: &LinearPart,
+    t: &NonlinearTerms,
+    k_out: &mut Vec<f64>,
+    c_out: &mut Vec<f64>,
+) {
+    if lin.n == 1 {
         let mass = lin.mass[0] + t.da[0];
-        return (
-            vec![(lin.stiffness[0] + t.dq[0]) / mass],
-            vec![(lin.damping[0] + t.dv[0]) / mass],
-        );
+        k_out.push((lin.stiffness[0] + t.dq[0]) / mass);
+        c_out.push((lin.damping[0] + t.dv[0]) / mass);
+        return;
     }
+    let (k, c) = variational_n(lin, t);
+    k_out.extend(k);
+    c_out.extend(c);
+}
+
+/// [`variational`] for N > 1, by N solves with M_e.
+fn variational_n(lin: &LinearPart, t: &NonlinearTerms) -> (Vec<f64>, Vec<f64>) {
+    let n = lin.n;
     let me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
     let (mut k, mut c) = (vec![f64::NAN; n * n], vec![f64::NAN; n * n]);
     let mut col = vec![0.0; n];
@@ -447,8 +458,8 @@ fn monodromy_floquet<S: ForcedSystem + ?Sized>(
     view: &ModelView,
     x: &[f64],
     w: f64,
-    kk: Vec<Vec<f64>>,
-    cc: Vec<Vec<f64>>,
+    kk: Vec<f64>,
+    cc: Vec<f64>,
 ) -> Option<floquet::Floquet> {
     let n = view.dofs;
     let rate = floquet::fastest_rate(n, &kk, &cc);
@@ -459,21 +470,19 @@ fn monodromy_floquet<S: ForcedSystem + ?Sized>(
         return None;
     }
     let needed = needed as usize;
-    if needed <= kk.len() / 2 {
+    if needed <= kk.len() / (n * n).max(1) / 2 {
         return floquet::monodromy(n, &kk, &cc, w);
     }
     // The coefficients from the series itself (no FFT plan for an odd size of grid).
     let m = 2 * needed;
     let mut terms = NonlinearTerms::new(n);
     let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; n]);
-    let (mut k2, mut c2) = (Vec::with_capacity(m), Vec::with_capacity(m));
+    let (mut k2, mut c2) = (Vec::with_capacity(m * n * n), Vec::with_capacity(m * n * n));
     for i in 0..m {
         let theta = std::f64::consts::TAU * i as f64 / m as f64;
         state_at(x, n, w, theta, &mut st);
         model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
-        let (k, c) = variational(&view.linear, &terms);
-        k2.push(k);
-        c2.push(c);
+        variational(&view.linear, &terms, &mut k2, &mut c2);
     }
     floquet::monodromy(n, &k2, &c2, w)
 }

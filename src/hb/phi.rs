@@ -250,8 +250,8 @@ pub fn outputs(
         (phis[i], ft[i], ys[i]) = (phi, t, y);
         if monodromy {
             let d = model.partials(phi, v, a, theta);
-            kk.push(vec![d.d_phi / d.d_a]);
-            cc.push(vec![d.d_v / d.d_a]);
+            kk.push(d.d_phi / d.d_a);
+            cc.push(d.d_v / d.d_a);
         }
     }
     let at = |t: f64| slider_at(model, k, x, w, t);

@@ -395,3 +395,30 @@ fn hb_backbone_agrees_with_energy_quadrature() {
     }
     assert!(checked > 20, "checked {checked}");
 }
+
+#[test]
+fn a_view_of_some_outputs_gives_those_outputs_and_the_limits_unchanged() {
+    // Fig. 15's resonant response at H = 32: the view with TR alone (as the design evaluation's
+    // refinement uses it) reports TR, the extremes and the dead-point distances bit for bit as
+    // the full outputs do, and nothing of the inerter force.
+    use crank_inerter::hb::{self, ModelView, StabilityMethod};
+    use crank_inerter::model::isolator_outputs::TR_PEAK;
+    let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let r = frequency_response(&iso, &fig15_request(), &fixed(32)).unwrap();
+    let none = StabilityMethod::None;
+    let mut compared = 0;
+    for p in r.branches.iter().flat_map(|b| b.points.iter().step_by(7)) {
+        let mut samples = hb::samples_for(1, 32);
+        let full = hb::cycle_point_outputs(&iso, &p.state, p.omega, 1, &mut samples, none).unwrap();
+        let mut view = ModelView::of(&iso);
+        view.outputs.truncate(TR_PEAK + 1);
+        let part = hb::view_point_outputs(&iso, &view, &p.state, (p.omega, 1), &mut samples, none)
+            .unwrap();
+        assert_eq!(part.outputs, vec![full.output(TR_PEAK)]);
+        assert_eq!((&part.q_max, &part.q_min), (&full.q_max, &full.q_min));
+        assert_eq!(part.limits, full.limits);
+        assert_eq!(full.output(TR_PEAK), p.output(TR_PEAK));
+        compared += 1;
+    }
+    assert!(compared > 10, "compared {compared} points");
+}

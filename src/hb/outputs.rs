@@ -291,36 +291,20 @@ fn extremes(s: &Signal, x: &[f64], dofs: usize, rate: Rate, samples: &Samples) -
     (refine(1.0), refine(-1.0))
 }
 
-/// Everything reported of the HB solution x at omega; `samples` is the dense grid of the
-/// extrema and the monodromy. With Hill's method `hb` (the same H) gives the Hill matrices.
-pub fn outputs<S: ForcedSystem + ?Sized>(
-    hb: &mut HarmonicBalance<'_, S>,
+/// One pass over the grid: each output's signal at every phase (each nonlinear signal evaluated
+/// once per phase for all the outputs that use it) and, for the monodromy, the variational
+/// coefficients K and C at every phase (flat, row-major, phase after phase).
+fn grid_pass<S: ForcedSystem + ?Sized>(
+    model: &S,
     view: &ModelView,
-    x: &[f64],
-    omega: f64,
-    samples: &mut Samples,
-    stability: StabilityMethod,
-) -> ResponsePoint {
-    let model = hb.model;
-    let dofs = view.dofs;
-    let rate = Rate {
-        w: hb.fundamental(omega),
-        p: hb.cycle() as f64,
-    };
-    let w = rate.w;
-    samples.eval(x);
-    samples.ensure_phases(rate.p);
-    let m = samples.len();
-    // Each degree of freedom's extremes.
-    let (mut q_max, mut q_min) = (vec![0.0; dofs], vec![0.0; dofs]);
-    for j in 0..dofs {
-        (q_max[j], q_min[j]) = extremes(&Signal::displacement(j), x, dofs, rate, samples);
-    }
-    // One pass over the grid: the state, the outputs' samples, the variational coefficients.
+    w: f64,
+    samples: &Samples,
+    monodromy: bool,
+) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
+    let (dofs, m) = (view.dofs, samples.len());
     let mut terms = NonlinearTerms::new(dofs);
     let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
     let mut out_samples = vec![vec![0.0; m]; view.outputs.len()];
-    // The model's nonlinear signals the outputs use, each evaluated once per phase.
     let mut nonlinear: Vec<usize> = view
         .outputs
         .iter()
@@ -329,7 +313,6 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     nonlinear.sort_unstable();
     nonlinear.dedup();
     let mut nl = vec![0.0; nonlinear.len()];
-    let monodromy = stability == StabilityMethod::Monodromy;
     let cap = if monodromy { m * dofs * dofs } else { 0 };
     let (mut kk, mut cc) = (Vec::with_capacity(cap), Vec::with_capacity(cap));
     for i in 0..m {
@@ -356,6 +339,35 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
             variational(&view.linear, &terms, &mut kk, &mut cc);
         }
     }
+    (out_samples, kk, cc)
+}
+
+/// Everything reported of the HB solution x at omega; `samples` is the dense grid of the
+/// extrema and the monodromy. With Hill's method `hb` (the same H) gives the Hill matrices.
+pub fn outputs<S: ForcedSystem + ?Sized>(
+    hb: &mut HarmonicBalance<'_, S>,
+    view: &ModelView,
+    x: &[f64],
+    omega: f64,
+    samples: &mut Samples,
+    stability: StabilityMethod,
+) -> ResponsePoint {
+    let model = hb.model;
+    let dofs = view.dofs;
+    let rate = Rate {
+        w: hb.fundamental(omega),
+        p: hb.cycle() as f64,
+    };
+    let w = rate.w;
+    samples.eval(x);
+    samples.ensure_phases(rate.p);
+    // Each degree of freedom's extremes.
+    let (mut q_max, mut q_min) = (vec![0.0; dofs], vec![0.0; dofs]);
+    for j in 0..dofs {
+        (q_max[j], q_min[j]) = extremes(&Signal::displacement(j), x, dofs, rate, samples);
+    }
+    let monodromy = stability == StabilityMethod::Monodromy;
+    let (out_samples, kk, cc) = grid_pass(model, view, rate.w, samples, monodromy);
     let outputs: Vec<f64> = view
         .outputs
         .iter()

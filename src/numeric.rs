@@ -71,89 +71,6 @@ pub fn golden_max<T>(
     })
 }
 
-/// Brent's method for a maximum of f on [a, b] (Forsythe, Malcolm and Moler's `fmin`: golden
-/// sections where parabolic interpolation through the last three points does not make
-/// progress), until the point is known to about `tol`; at most 200 evaluations. For a smooth
-/// f it needs a fraction of [`golden_max`]'s evaluations. f returns the value at a point and a
-/// payload, or None to give the search up. Returns (point, value, payload) of the best point.
-pub fn brent_max<T>(
-    a: f64,
-    b: f64,
-    tol: f64,
-    mut f: impl FnMut(f64) -> Option<(f64, T)>,
-) -> Option<(f64, f64, T)> {
-    let c = 0.5 * (3.0 - 5f64.sqrt());
-    let (mut a, mut b) = (a.min(b), a.max(b));
-    let mut x = a + c * (b - a);
-    let (fx0, mut best) = f(x)?;
-    // Minimise g = -f.
-    let mut fx = -fx0;
-    let (mut w, mut v, mut fw, mut fv) = (x, x, fx, fx);
-    let (mut d, mut e) = (0.0f64, 0.0f64);
-    for _ in 0..200 {
-        let xm = 0.5 * (a + b);
-        let tol1 = f64::EPSILON.sqrt() * 1e-4 * x.abs() + tol / 3.0;
-        let tol2 = 2.0 * tol1;
-        if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
-            break;
-        }
-        let golden_step = |x: f64| if x >= xm { a - x } else { b - x };
-        if e.abs() > tol1 {
-            let r = (x - w) * (fx - fv);
-            let q = (x - v) * (fx - fw);
-            let mut p = (x - v) * q - (x - w) * r;
-            let mut q = 2.0 * (q - r);
-            if q > 0.0 {
-                p = -p;
-            }
-            q = q.abs();
-            let last = e;
-            e = d;
-            if p.abs() < (0.5 * q * last).abs() && p > q * (a - x) && p < q * (b - x) {
-                d = p / q;
-                let u = x + d;
-                if u - a < tol2 || b - u < tol2 {
-                    d = tol1.copysign(xm - x);
-                }
-            } else {
-                e = golden_step(x);
-                d = c * e;
-            }
-        } else {
-            e = golden_step(x);
-            d = c * e;
-        }
-        let u = if d.abs() >= tol1 {
-            x + d
-        } else {
-            x + tol1.copysign(d)
-        };
-        let (fu0, payload) = f(u)?;
-        let fu = -fu0;
-        if fu <= fx {
-            if u >= x {
-                a = x;
-            } else {
-                b = x;
-            }
-            (v, fv, w, fw) = (w, fw, x, fx);
-            (x, fx, best) = (u, fu, payload);
-        } else {
-            if u < x {
-                a = u;
-            } else {
-                b = u;
-            }
-            if fu <= fw || w == x {
-                (v, fv, w, fw) = (w, fw, u, fu);
-            } else if fu <= fv || v == x || v == w {
-                (v, fv) = (u, fu);
-            }
-        }
-    }
-    Some((x, -fx, best))
-}
-
 /// Deserializes `[lo, hi]` from exactly two numbers: TOML's reader fills a fixed-size array
 /// from a longer one and drops the rest, which would hide a mistyped range.
 pub fn exact_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
@@ -200,44 +117,7 @@ pub fn periodic_max(v: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::{brent_max, golden_max, Num};
-
-    #[test]
-    fn brent_max_finds_maxima_in_fewer_evaluations_than_golden_sections() {
-        for (f, at) in [
-            ((|x: f64| 3.0 - (x - 0.3).powi(2)) as fn(f64) -> f64, 0.3),
-            (|x: f64| x.sin(), std::f64::consts::FRAC_PI_2),
-            (|x: f64| -(x - 1.2).powi(4) - 0.1 * (x - 1.2).powi(2), 1.2),
-        ] {
-            let (mut nb, mut ng) = (0, 0);
-            let (xb, vb, _) = brent_max(-1.0, 2.0, 1e-11, |x| {
-                nb += 1;
-                Some((f(x), ()))
-            })
-            .unwrap();
-            let (xg, _, _) = golden_max(-1.0, 2.0, 1e-11, |x| {
-                ng += 1;
-                Some((f(x), ()))
-            })
-            .unwrap();
-            assert!((xb - at).abs() < 1e-7, "max at {xb}, not {at}");
-            assert!((xb - xg).abs() < 1e-7 && (vb - f(at)).abs() < 1e-13);
-            assert!(nb < ng, "Brent {nb} evaluations, golden sections {ng}");
-        }
-        // At an end of the interval (a monotone f) it closes in on that end.
-        let (x, _, _) = brent_max(0.0, 1.0, 1e-10, |x| Some((x, ()))).unwrap();
-        assert!(x > 1.0 - 1e-8, "{x}");
-    }
-
-    #[test]
-    fn brent_max_gives_up_when_asked() {
-        let mut calls = 0;
-        let r = brent_max(0.0, 1.0, 1e-12, |_| {
-            calls += 1;
-            (calls < 3).then_some((1.0, ()))
-        });
-        assert!(r.is_none());
-    }
+    use super::{golden_max, Num};
 
     #[test]
     fn num_prints_extreme_values_in_scientific_notation() {

@@ -1175,7 +1175,7 @@ fn refine_interior(
             measures(problem, d, model, (&z[..n], z[n], cycle), &mut dense).get(f)
         })
     };
-    crate::numeric::brent_max(sa, sb, 1e-11, |s| {
+    crate::numeric::golden_max(sa, sb, 1e-11, |s| {
         z = c.iter().zip(t).map(|(c, t)| c + s * t).collect();
         g(s, &mut z).map(|v| (v, z.clone()))
     })

@@ -6,11 +6,12 @@
 //! ```
 //! use crank_inerter::floquet::{monodromy, stable};
 //!
-//! // q'' + 2 xi q' + q = 0 (one DOF, constant coefficients on a 400-phase grid): its multipliers
-//! // are exp(lambda 2 pi / omega) with lambda = -xi +- i sqrt(1 - xi^2), so |mu| = exp(-2 pi xi).
+//! // q'' + 2 xi q' + q = 0 (one DOF, constant coefficients on a 400-phase grid, K and C one
+//! // 1 x 1 matrix per phase): its multipliers are exp(lambda 2 pi / omega) with
+//! // lambda = -xi +- i sqrt(1 - xi^2), so |mu| = exp(-2 pi xi).
 //! let (xi, omega) = (0.05, 1.0);
-//! let k = vec![vec![1.0]; 400];
-//! let c = vec![vec![2.0 * xi]; 400];
+//! let k = vec![1.0; 400];
+//! let c = vec![2.0 * xi; 400];
 //! let f = monodromy(1, &k, &c, omega).unwrap();
 //! assert!(f.stable() && stable(&f.multipliers));
 //! let modulus = f.multipliers[0].0.hypot(f.multipliers[0].1);

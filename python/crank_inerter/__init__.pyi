@@ -86,7 +86,7 @@ def frequency_response(
     method: Literal["hb", "shooting"] = "hb",
     harmonics: Union[int, Literal["auto"]] = "auto",
     stability: Literal["hill", "monodromy", "none"] = "hill",
-    harmonics_tol: float = 1e-7,
+    harmonics_tol: float = 1e-6,
     dead_point_margin: float = 0.01,
     max_step: float = 0.2,
     starts: Sequence[Start] = [],

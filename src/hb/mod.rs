@@ -135,8 +135,9 @@ pub enum StabilityMethod {
 /// of the acceleration (the transmitted force) weighs harmonic k by k^2: its error is about
 /// (H share)^2, 1e-9 at H = 32. Fig. 15's events then agree with H = 64 to 1e-10 and their TR to
 /// 1e-8 (`tests/hb.rs`); HB in the crank angle agrees with shooting to 1e-7 in TR
-/// (`tests/crank_angle_hb.rs`). A turning crank's harmonics decay more slowly: its TR moves by
-/// up to 3e-7 between this and 1e-7 (the design optimum's turning family).
+/// (`tests/crank_angle_hb.rs`). A turning crank's harmonics decay more slowly: at the first
+/// points of the design optimum's turning family its TR moved by about 3e-7 between this and
+/// 1e-7 (not measured along the whole family).
 pub const DEFAULT_TAIL_TOL: f64 = 1e-6;
 
 /// Options of the harmonic-balance frequency response.

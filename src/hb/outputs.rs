@@ -169,10 +169,11 @@ fn state_at(x: &[f64], dofs: usize, w: f64, psi: f64, out: &mut [Vec<f64>; 3]) {
 pub struct Samples {
     /// Per degree of freedom.
     pub grids: Vec<Dense>,
-    /// (sin, cos) of the forcing's phase P theta_i at each phase, for the P of `phases_p`: the
-    /// outputs' forcing terms and first harmonics at every point, computed once per grid.
+    /// (sin, cos) of the forcing's phase P theta_i at each phase, for the P of `phases_p` (None
+    /// until first filled): the outputs' forcing terms and first harmonics at every point,
+    /// computed once per grid.
     phases: Vec<(f64, f64)>,
-    phases_p: f64,
+    phases_p: Option<f64>,
 }
 
 impl Samples {
@@ -181,17 +182,17 @@ impl Samples {
         Self {
             grids: (0..dofs).map(|_| Dense::new(m)).collect(),
             phases: Vec::new(),
-            phases_p: f64::NAN,
+            phases_p: None,
         }
     }
 
     /// Fills the table of the forcing's phase P theta_i for the cycle P, if not filled for it.
     fn ensure_phases(&mut self, p: f64) {
         let m = self.len();
-        if self.phases_p != p || self.phases.len() != m {
+        if self.phases_p != Some(p) || self.phases.len() != m {
             let dt = std::f64::consts::TAU / m as f64;
             self.phases = (0..m).map(|i| (p * (i as f64 * dt)).sin_cos()).collect();
-            self.phases_p = p;
+            self.phases_p = Some(p);
         }
     }
 
@@ -312,6 +313,18 @@ fn grid_pass<S: ForcedSystem + ?Sized>(
         .collect();
     nonlinear.sort_unstable();
     nonlinear.dedup();
+    // Per output, the slot in `nl` of each of its nonlinear terms.
+    let slots: Vec<Vec<usize>> = view
+        .outputs
+        .iter()
+        .map(|o| {
+            let terms = &o.signal.nonlinear;
+            terms
+                .iter()
+                .map(|(k, _)| nonlinear.partition_point(|j| j < k))
+                .collect()
+        })
+        .collect();
     let mut nl = vec![0.0; nonlinear.len()];
     let cap = if monodromy { m * dofs * dofs } else { 0 };
     let (mut kk, mut cc) = (Vec::with_capacity(cap), Vec::with_capacity(cap));
@@ -323,13 +336,9 @@ fn grid_pass<S: ForcedSystem + ?Sized>(
         for (slot, k) in nonlinear.iter().enumerate() {
             nl[slot] = model.nonlinear_signal(*k, &st[0], &st[1], &st[2]);
         }
-        let cached = |k: usize| {
-            nonlinear
-                .iter()
-                .position(|j| *j == k)
-                .map_or(f64::NAN, |s| nl[s])
-        };
         for (k, spec) in view.outputs.iter().enumerate() {
+            let slot = &slots[k];
+            let cached = |j: usize| nl[slot[j]];
             out_samples[k][i] =
                 spec.signal
                     .value_with(&st[0], &st[1], &st[2], samples.phases[i], cached);

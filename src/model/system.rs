@@ -136,14 +136,16 @@ impl Signal {
         a: &[f64],
         theta: f64,
     ) -> f64 {
-        self.value_with(q, v, a, theta.sin_cos(), |k| {
-            model.nonlinear_signal(k, q, v, a)
+        let terms = &self.nonlinear;
+        self.value_with(q, v, a, theta.sin_cos(), |j| {
+            model.nonlinear_signal(terms[j].0, q, v, a)
         })
     }
 
-    /// As [`Signal::value`] with the phase given as (sin theta, cos theta) and the model's
-    /// nonlinear signals by `nonlinear(k)`: for callers that tabulate the phases over a grid and
-    /// evaluate each nonlinear signal once for all the outputs that share it.
+    /// As [`Signal::value`] with the phase given as (sin theta, cos theta) and the value of the
+    /// model's nonlinear signal of this signal's j-th nonlinear term as `nonlinear(j)`: for
+    /// callers that tabulate the phases over a grid and evaluate each nonlinear signal once for
+    /// all the outputs that share it.
     pub fn value_with(
         &self,
         q: &[f64],
@@ -157,8 +159,8 @@ impl Signal {
         };
         let mut out = lin(&self.q, q) + lin(&self.v, v) + lin(&self.a, a);
         out += self.cos * c + self.sin * s;
-        for (k, coef) in &self.nonlinear {
-            out += coef * nonlinear(*k);
+        for (j, (_, coef)) in self.nonlinear.iter().enumerate() {
+            out += coef * nonlinear(j);
         }
         out
     }

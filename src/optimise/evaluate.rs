@@ -305,33 +305,31 @@ pub struct Evaluation {
 /// Finite-difference step in the scaled variables and along the solution manifold.
 const FD_STEP: f64 = 1e-6;
 
-/// The measures of the HB solution x (of `cycle` forcing periods) at omega for the model of
-/// design `d`.
-pub fn measures(
-    problem: &DesignProblem,
-    d: &Design,
-    model: &NondimIsolator,
-    (x, omega, cycle): (&[f64], f64, usize),
-    samples: &mut hb::Samples,
-) -> Measures {
-    // TR and the limits from the model's outputs; the inerter force below from the series
-    // itself (eq 32 read for it is band-limited), so the view leaves the model's nonlinear
-    // inerter-force output out.
+/// The view of the isolator's outputs the measures take: TR and the limits. The inerter force
+/// comes from the series itself (eq 32 read for it is band-limited), so the view leaves the
+/// model's nonlinear inerter-force output out.
+fn measure_view(model: &NondimIsolator) -> hb::ModelView {
     let mut view = hb::ModelView::of(model);
     view.outputs
         .truncate(crate::model::isolator_outputs::TR_PEAK + 1);
+    view
+}
+
+/// The measures of the HB solution x at omega for the model of design `d` (`hb` the model's
+/// HB of x's harmonics and cycle, `view` its [`measure_view`]).
+fn measures(
+    problem: &DesignProblem,
+    d: &Design,
+    (hb, view): (
+        &mut aft::HarmonicBalance<'_, NondimIsolator>,
+        &hb::ModelView,
+    ),
+    (x, omega): (&[f64], f64),
+    samples: &mut hb::Samples,
+) -> Measures {
+    let (model, cycle) = (hb.model, hb.cycle());
     let none = StabilityMethod::None;
-    let pt = match hb::view_point_outputs(model, &view, x, (omega, cycle), samples, none) {
-        Ok(pt) => pt,
-        Err(_) => {
-            return Measures {
-                tr: f64::NAN,
-                stroke: f64::NAN,
-                dead: f64::NAN,
-                force: f64::NAN,
-            }
-        }
-    };
+    let pt = hb::outputs::outputs(hb, view, x, omega, samples, none);
     let dense = &samples.grids[0];
     // F_I = F cos(theta) - Omega^2 y'' - 2 xi Omega y' - y (eq 32 read for the inerter force):
     // band-limited, so its peak is refined by Newton on the series like TR's. The series is in
@@ -377,6 +375,8 @@ pub fn measures(
 /// HB workspace at one design for local (chart) solves.
 struct Local<'m> {
     hb: aft::HarmonicBalance<'m, NondimIsolator>,
+    /// The outputs [`Local::measures`] takes.
+    view: hb::ModelView,
     n: usize,
     r: Vec<f64>,
     jx: Mat<f64>,
@@ -385,19 +385,35 @@ struct Local<'m> {
 }
 
 impl<'m> Local<'m> {
-    fn new(model: &'m NondimIsolator, harmonics: usize, cycle: usize) -> Option<Self> {
-        let hb = aft::HarmonicBalance::new(model, harmonics)
-            .and_then(|hb| hb.with_cycle(cycle))
-            .ok()?;
+    fn new(
+        model: &'m NondimIsolator,
+        harmonics: usize,
+        cycle: usize,
+    ) -> Result<Self, crate::hb::HbError> {
+        let hb = aft::HarmonicBalance::new(model, harmonics)?.with_cycle(cycle)?;
         let n = hb.dim();
-        Some(Self {
+        Ok(Self {
             hb,
+            view: measure_view(model),
             n,
             r: vec![0.0; n],
             jx: Mat::zeros(n, n),
             jp: vec![0.0; n],
             lu: DenseLu::new(n + 1),
         })
+    }
+
+    /// The measures of the solution z = (x, Omega) for the model of design `d`.
+    fn measures(
+        &mut self,
+        problem: &DesignProblem,
+        d: &Design,
+        z: &[f64],
+        dense: &mut hb::Samples,
+    ) -> Measures {
+        let n = self.n;
+        let at = (&mut self.hb, &self.view);
+        measures(problem, d, at, (&z[..n], z[n]), dense)
     }
 
     /// Residual R(z) at z = (x, Omega).
@@ -513,10 +529,7 @@ fn tau(
                 prod((a.0 + 1.0, a.1), (b.0 + 1.0, b.1))
             }
         }
-        CriticalKind::DeadPointEnd => {
-            let cycle = local.hb.cycle();
-            measures(problem, d, model, (&z[..n], z[n], cycle), dense).dead - margin_si
-        }
+        CriticalKind::DeadPointEnd => local.measures(problem, d, z, dense).dead - margin_si,
         CriticalKind::Interior | CriticalKind::Unlocated | CriticalKind::Junction => 0.0,
     }
 }
@@ -549,7 +562,8 @@ pub fn evaluate(
         unswitched,
     } = trace_band(&model, (w_lo, w_hi), margin_si / design.r, opts)
         .map_err(|e| failed(e.into()))?;
-    let parts = Parts::of(problem, &design, &model, &response, (w_lo, w_hi), margin_si);
+    let parts = Parts::of(problem, &design, &model, &response, (w_lo, w_hi), margin_si)
+        .map_err(|e| failed(e.into()))?;
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
     let uncovered_hz: Vec<(f64, f64)> = uncovered(&parts.stable_ranges, w_lo, w_hi)
         .into_iter()
@@ -681,7 +695,7 @@ impl Parts {
         response: &FrequencyResponse,
         band: (f64, f64),
         margin_si: f64,
-    ) -> Self {
+    ) -> Result<Self, crate::hb::HbError> {
         let mut parts = Parts {
             candidates: Vec::new(),
             stable_ranges: Vec::new(),
@@ -689,7 +703,7 @@ impl Parts {
         };
         for (bi, branch) in response.branches.iter().enumerate() {
             let at = (bi, branch.cycle.max(1));
-            for nodes in stable_parts(problem, design, model, branch, band, margin_si) {
+            for nodes in stable_parts(problem, design, model, branch, band, margin_si)? {
                 if let Some((a, b)) = part_end_points(&nodes, at) {
                     parts.stable_ranges.push((a.omega, b.omega));
                     parts.ends.push((a, b));
@@ -706,7 +720,7 @@ impl Parts {
             }
         }
         parts.join_junctions();
-        parts
+        Ok(parts)
     }
 
     /// A stable part of a doubled branch that ends at a junction ends where its parent's stable
@@ -953,18 +967,18 @@ fn stable_parts(
     branch: &ResponseBranch,
     band: (f64, f64),
     margin_si: f64,
-) -> Vec<Vec<Node>> {
+) -> Result<Vec<Vec<Node>>, crate::hb::HbError> {
     let pts = &branch.points;
     // Every node at the branch's largest H (segments with fewer harmonics padded with zeros,
     // which the tolerance allows), so that charts between nodes are of one size.
     let h = branch.harmonics.unwrap_or(1).max(1);
     let cycle = branch.cycle.max(1);
     let mut dense = dense_for(h);
+    let mut local = Local::new(model, h, cycle)?;
     let mut node = |state: &[f64], omega: f64, kind| {
-        let state = &hb::resize(state, 1, h);
-        let mut z = state.to_vec();
+        let mut z = hb::resize(state, 1, h);
         z.push(omega);
-        let m = measures(problem, d, model, (state, omega, cycle), &mut dense);
+        let m = local.measures(problem, d, &z, &mut dense);
         Node { z, m, kind }
     };
     let ends = OpenEnds {
@@ -1004,7 +1018,7 @@ fn stable_parts(
         }
         parts.push(nodes);
     }
-    parts
+    Ok(parts)
 }
 
 /// The located bifurcation (fold, period doubling, Neimark-Sacker) right after point `after`.
@@ -1165,15 +1179,12 @@ fn refine_interior(
     let sa = dot(t, prev) - dot(t, c);
     let sb = dot(t, next) - dot(t, c);
     let h = (c.len() - 2) / 2;
-    let mut local = Local::new(model, h, cycle)?;
+    let mut local = Local::new(model, h, cycle).ok()?;
     let mut dense = dense_for(h);
     let mut z = c.to_vec();
     let mut g = |s: f64, z: &mut Vec<f64>| -> Option<f64> {
         let ok = local.chart_solve(c, t, s, z);
-        ok.then(|| {
-            let n = z.len() - 1;
-            measures(problem, d, model, (&z[..n], z[n], cycle), &mut dense).get(f)
-        })
+        ok.then(|| local.measures(problem, d, z, &mut dense).get(f))
     };
     crate::numeric::golden_max(sa, sb, 1e-11, |s| {
         z = c.iter().zip(t).map(|(c, t)| c + s * t).collect();
@@ -1233,7 +1244,7 @@ fn candidate_gradient(
 ) -> Option<[f64; 5]> {
     let n = c.z.len() - 1;
     let h = (n - 1) / 2;
-    let mut local0 = Local::new(model0, h, c.cycle)?;
+    let mut local0 = Local::new(model0, h, c.cycle).ok()?;
     let edge = if (c.omega - band.0).abs() < (c.omega - band.1).abs() {
         band.0
     } else {
@@ -1259,7 +1270,7 @@ fn candidate_gradient(
     );
     let mut dense = dense_for(h);
     let tau_s = if needs_tau {
-        let mut local = Local::new(model0, h, c.cycle)?;
+        let mut local = Local::new(model0, h, c.cycle).ok()?;
         let mut at = |a: f64| {
             ctx.tau_at(
                 design0,
@@ -1337,8 +1348,8 @@ impl GradientContext<'_> {
     ) -> Option<f64> {
         let c = self.c;
         let n = c.z.len() - 1;
-        let mut lp = Local::new(mp, self.h, c.cycle)?;
-        let mut lm = Local::new(mm, self.h, c.cycle)?;
+        let mut lp = Local::new(mp, self.h, c.cycle).ok()?;
+        let mut lm = Local::new(mm, self.h, c.cycle).ok()?;
         let rp = lp.residual(&c.z)?;
         let rm = lm.residual(&c.z)?;
         let mut zp: Vec<f64> = rp
@@ -1367,9 +1378,8 @@ impl GradientContext<'_> {
         let zplus = shift(&c.z, &dz, FD_STEP);
         let zminus = shift(&c.z, &dz, -FD_STEP);
         let problem = self.problem;
-        let cy = c.cycle;
-        let gp = measures(problem, dp, mp, (&zplus[..n], zplus[n], cy), dense).get(c.functional);
-        let gm = measures(problem, dm, mm, (&zminus[..n], zminus[n], cy), dense).get(c.functional);
+        let gp = lp.measures(problem, dp, &zplus, dense).get(c.functional);
+        let gm = lm.measures(problem, dm, &zminus, dense).get(c.functional);
         Some((gp - gm) / (2.0 * FD_STEP))
     }
 }

@@ -90,6 +90,10 @@ pub struct BranchRequest {
     /// half-width of either end (a crank inerter: this fraction of the crank radius from a
     /// dead point).
     pub margin: f64,
+    /// At most this many points (None: as many as the solver's continuation options allow);
+    /// the driver traces one point to see whether a start lies on a branch already traced.
+    #[serde(default)]
+    pub max_points: Option<usize>,
 }
 
 impl BranchRequest {
@@ -111,7 +115,29 @@ impl BranchRequest {
         if !(self.margin >= 0.0 && self.margin < 1.0) {
             return bad("dead_point_margin", self.margin, "[0, 1)");
         }
+        if let Some(m) = self.max_points.filter(|m| *m < 2) {
+            return bad(
+                "max_points",
+                m as f64,
+                "at least 2 (the start and one step)",
+            );
+        }
         Ok(())
+    }
+
+    /// A solver's continuation options `base` for this request: its range, and its point limit
+    /// if it sets one.
+    pub fn continuation_options(
+        &self,
+        base: &continuation::ContinuationOptions,
+    ) -> continuation::ContinuationOptions {
+        let mut c = base.clone();
+        c.p_min = self.omega_min;
+        c.p_max = self.omega_max;
+        if let Some(m) = self.max_points {
+            c.max_points = m;
+        }
+        c
     }
 
     /// Each limit's margin in its own units (a share of its half-width).
@@ -445,6 +471,7 @@ impl FrcRequest {
             omega_min: self.omega_min,
             omega_max: self.omega_max,
             margin: self.limit_margin,
+            max_points: None,
         }
     }
 

@@ -99,6 +99,9 @@ pub fn frequency_response_of_each<S: BranchSolver>(
     let mut branches: Vec<ResponseBranch> = Vec::new();
     let mut failed = Vec::new();
     for (start, directions) in &starts {
+        if already_traced(solver, start, directions, &br, &branches) {
+            continue;
+        }
         let traced: Result<Vec<ResponseBranch>, S::Error> = directions
             .iter()
             .map(|d| solver.branch(start, *d, &br))
@@ -129,6 +132,36 @@ pub fn frequency_response_of_each<S: BranchSolver>(
         return Ok((response(solver, req, branches), Vec::new()));
     }
     Ok((response(solver, req, branches), failed))
+}
+
+/// True if the branch from a one-way start would begin at an end of a branch already traced:
+/// continuation is deterministic, so it would be that branch again (the start at the upper end
+/// of a response whose branch from the lower end reached it). Its first point tells.
+fn already_traced<S: BranchSolver>(
+    solver: &S,
+    start: &Start,
+    directions: &[f64],
+    br: &BranchRequest,
+    branches: &[ResponseBranch],
+) -> bool {
+    let [direction] = directions else {
+        return false;
+    };
+    if branches.is_empty() {
+        return false;
+    }
+    // The shortest branch the continuation traces: the start and one step.
+    let first = BranchRequest {
+        max_points: Some(2),
+        ..*br
+    };
+    let Ok(probe) = solver.branch(start, *direction, &first) else {
+        return false;
+    };
+    probe
+        .points
+        .first()
+        .is_some_and(|p| branches.iter().any(|b| b.has_end(p)))
 }
 
 /// The response of the branches found, with the solver's names.

@@ -257,20 +257,23 @@ impl ResponseBranch {
     /// extremes): continuation is deterministic, so they are the same branch traced from
     /// different starts.
     pub fn shares_end_with(&self, other: &ResponseBranch) -> bool {
-        let same = |a: &ResponsePoint, b: &ResponsePoint| {
-            let close = |x: &[f64], y: &[f64]| {
-                x.len() == y.len()
-                    && x.iter()
-                        .zip(y)
-                        .all(|(p, q)| (p - q).abs() < 1e-6 * (1.0 + p.abs()))
-            };
+        other.end_points().iter().any(|b| self.has_end(b))
+    }
+
+    /// True if one of the branch's ends is the point `b` (the same frequency and displacement
+    /// extremes).
+    pub fn has_end(&self, b: &ResponsePoint) -> bool {
+        let close = |x: &[f64], y: &[f64]| {
+            x.len() == y.len()
+                && x.iter()
+                    .zip(y)
+                    .all(|(p, q)| (p - q).abs() < 1e-6 * (1.0 + p.abs()))
+        };
+        self.end_points().iter().any(|a| {
             (a.omega - b.omega).abs() < 1e-9
                 && close(&a.q_max, &b.q_max)
                 && close(&a.q_min, &b.q_min)
-        };
-        self.end_points()
-            .iter()
-            .any(|a| other.end_points().iter().any(|b| same(a, b)))
+        })
     }
 
     /// The highest output k among stable responses: stable points, and the bifurcations that

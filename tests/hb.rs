@@ -422,3 +422,64 @@ fn a_view_of_some_outputs_gives_those_outputs_and_the_limits_unchanged() {
     }
     assert!(compared > 10, "compared {compared} points");
 }
+
+/// Counts the full branches a solver traces (not the one-step probes of a start).
+struct CountingSolver<'m> {
+    inner: crank_inerter::hb::HbSolver<'m, NondimIsolator>,
+    full: std::sync::atomic::AtomicUsize,
+}
+
+impl crank_inerter::periodic::BranchSolver for CountingSolver<'_> {
+    type Error = crank_inerter::hb::HbError;
+    fn method(&self) -> String {
+        self.inner.method()
+    }
+    fn names(&self) -> crank_inerter::branch::Names {
+        self.inner.names()
+    }
+    fn branch(
+        &self,
+        start: &crank_inerter::periodic::Start,
+        direction: f64,
+        request: &crank_inerter::periodic::BranchRequest,
+    ) -> Result<crank_inerter::response::ResponseBranch, Self::Error> {
+        if request.max_points.is_none() {
+            self.full.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        self.inner.branch(start, direction, request)
+    }
+}
+
+#[test]
+fn a_branch_that_joins_both_range_ends_is_traced_once_and_the_skipped_start_retraces_it() {
+    use crank_inerter::periodic::{frequency_response, BranchSolver, Start};
+    // Classic inerter (linear): one branch from Omega_min to Omega_max.
+    let iso = NondimIsolator::classic(0.5, 0.02, 0.05).unwrap();
+    let req = FrcRequest::default();
+    let counting = CountingSolver {
+        inner: crank_inerter::hb::HbSolver::new(&iso, fixed(8)).unwrap(),
+        full: 0.into(),
+    };
+    let r = frequency_response(&counting, &req).unwrap();
+    assert_eq!(r.branches.len(), 1);
+    assert_eq!(counting.full.load(std::sync::atomic::Ordering::Relaxed), 1);
+    // The start that was skipped, traced in full, is the same branch.
+    let upper = Start::Linear {
+        omega: req.omega_max,
+    };
+    let again = counting
+        .inner
+        .branch(&upper, -1.0, &req.branch_request())
+        .unwrap();
+    assert!(r.branches[0].shares_end_with(&again));
+    // Fig. 15's crank isolator: the branches from the two ends stop at dead points, and both
+    // are traced.
+    let crank = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let counting = CountingSolver {
+        inner: crank_inerter::hb::HbSolver::new(&crank, fixed(16)).unwrap(),
+        full: 0.into(),
+    };
+    let r = frequency_response(&counting, &fig15_request()).unwrap();
+    assert_eq!(r.branches.len(), 2);
+    assert_eq!(counting.full.load(std::sync::atomic::Ordering::Relaxed), 2);
+}

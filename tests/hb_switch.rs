@@ -265,6 +265,7 @@ fn the_duffing_period_doubling_route_by_hb_agrees_with_the_reference_and_a_sweep
         omega_min: 1.15,
         omega_max: 1.6,
         margin: 0.01,
+        max_points: None,
     };
     let start = Start::State {
         omega: 1.5,

@@ -38,6 +38,7 @@ fn period_doubling() -> ResponseEvent {
         omega_min: 1.3,
         omega_max: 1.6,
         margin: 0.01,
+        max_points: None,
     };
     let branch = solver.branch(&start, -1.0, &request).expect("traces");
     branch
@@ -71,6 +72,7 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
         omega_min: 1.15,
         omega_max: 1.5,
         margin: 0.01,
+        max_points: None,
     };
     let start = Start::State {
         omega: omega1,
@@ -101,6 +103,7 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
         omega_min: back - 0.02,
         omega_max: back + 0.02,
         margin: 0.01,
+        max_points: None,
     };
     let rejoin_start = Start::State {
         omega: back,

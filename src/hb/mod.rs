@@ -372,6 +372,7 @@ impl<B: Balance> BalanceProblem<B> {
             omega_min: 1.0,
             omega_max: 2.0,
             margin,
+            max_points: None,
         };
         Self {
             margins: req.margins(&hb.limits()),
@@ -556,9 +557,7 @@ pub fn trace_segments<B: Balance>(
         Harmonics::Fixed(h) => (h, None),
         Harmonics::Auto { tol, start, max } => (start, Some((tol, start, max))),
     };
-    let mut copts = opts.continuation.clone();
-    copts.p_min = req.omega_min;
-    copts.p_max = req.omega_max;
+    let copts = req.continuation_options(&opts.continuation);
     let mut x = guess(h);
     let (mut omega, mut dir) = (omega0, direction);
     // At the start, enough harmonics for the tolerance.

@@ -283,9 +283,7 @@ impl BranchSolver for PhiShootingSolver<'_> {
     ) -> Result<ResponseBranch, ShootingError> {
         let (model, turns) = (self.model, self.turns);
         let mut problem = PhiShooting::new(model, turns, self.opts.clone()).with_cycle(self.cycle);
-        let mut copts = self.opts.continuation.clone();
-        copts.p_min = req.omega_min;
-        copts.p_max = req.omega_max;
+        let copts = req.continuation_options(&self.opts.continuation);
         let omega0 = start.omega();
         let x0 = match (start, turns) {
             (

@@ -530,6 +530,7 @@ impl<'m, S: ForcedSystem + ?Sized> ShootingProblem<'m, S> {
             omega_min: 1.0,
             omega_max: 2.0,
             margin,
+            max_points: None,
         };
         Self {
             model,
@@ -823,9 +824,7 @@ impl<S: ForcedSystem + ?Sized> BranchSolver for ShootingSolver<'_, S> {
         req.validate()?;
         let n = self.model.dofs();
         let mut problem = ShootingProblem::new(self.model, req.margin, self.opts.clone());
-        let mut copts = self.opts.continuation.clone();
-        copts.p_min = req.omega_min;
-        copts.p_max = req.omega_max;
+        let copts = req.continuation_options(&self.opts.continuation);
         // x = (q(0), dq/dtheta(0)) of the first guess q = a cos(theta) + b sin(theta).
         let mut x0 = vec![0.0; 2 * n];
         match start {

@@ -243,35 +243,16 @@ fn arnoldi_nearest(m: &HillMatrices, k: usize) -> Option<Vec<Candidate>> {
     if !lu.factor() {
         return None;
     }
-    // Row-major copies for fast products.
-    let rows = |a: &Mat<f64>| -> Vec<f64> {
-        let mut v = vec![0.0; n * n];
-        for j in 0..n {
-            for i in 0..n {
-                v[i * n + j] = a[(i, j)];
-            }
-        }
-        v
-    };
-    let j2 = rows(&m.j2);
+    let j2 = Product::of(n, |i, j| m.j2[(i, j)]);
     // J1 + sigma J2, so that an application costs two products and one solve.
-    let j1s: Vec<f64> = rows(&m.j1)
-        .iter()
-        .zip(&j2)
-        .map(|(a, b)| a + sigma * b)
-        .collect();
-    let matvec = |a: &[f64], x: &[f64], out: &mut [f64]| {
-        for (o, row) in out.iter_mut().zip(a.chunks_exact(n)) {
-            *o = dot(row, x);
-        }
-    };
+    let j1s = Product::of(n, |i, j| m.j1[(i, j)] + sigma * m.j2[(i, j)]);
     // w = (A - sigma B)^-1 B v, v = [v1; v2], B v = [v1; J2 v2]:
     // w1 = -Q^-1 (J2 v2 + (J1 + sigma J2) v1), w2 = v1 + sigma w1.
     let (mut r2, mut t1) = (vec![0.0; n], vec![0.0; n]);
     let mut apply = |v: &[f64], w: &mut [f64]| {
         let (v1, v2) = v.split_at(n);
-        matvec(&j2, v2, &mut r2);
-        matvec(&j1s, v1, &mut t1);
+        j2.apply(v2, &mut r2);
+        j1s.apply(v1, &mut t1);
         let (w1, w2) = w.split_at_mut(n);
         for i in 0..n {
             w1[i] = -(r2[i] + t1[i]);
@@ -311,6 +292,66 @@ fn arnoldi_nearest(m: &HillMatrices, k: usize) -> Option<Vec<Candidate>> {
         });
     }
     Some(out)
+}
+
+/// An n x n matrix kept for products with vectors: row-major, or in compressed rows where at
+/// most a quarter of its entries are non-zero (a network's mass and damping matrices couple few
+/// degrees of freedom, and a linear element's harmonics not at all).
+enum Product {
+    Dense {
+        n: usize,
+        rows: Vec<f64>,
+    },
+    Sparse {
+        start: Vec<usize>,
+        col: Vec<usize>,
+        val: Vec<f64>,
+    },
+}
+
+impl Product {
+    fn of(n: usize, a: impl Fn(usize, usize) -> f64) -> Self {
+        let mut rows = vec![0.0; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                rows[i * n + j] = a(i, j);
+            }
+        }
+        let nonzero = rows.iter().filter(|v| **v != 0.0).count();
+        if 4 * nonzero > n * n {
+            return Product::Dense { n, rows };
+        }
+        let (mut start, mut col, mut val) = (vec![0], Vec::new(), Vec::new());
+        for row in rows.chunks_exact(n.max(1)) {
+            for (j, v) in row.iter().enumerate().filter(|(_, v)| **v != 0.0) {
+                col.push(j);
+                val.push(*v);
+            }
+            start.push(col.len());
+        }
+        Product::Sparse { start, col, val }
+    }
+
+    /// out = A x.
+    fn apply(&self, x: &[f64], out: &mut [f64]) {
+        match self {
+            Product::Dense { n, rows } => {
+                for (o, row) in out.iter_mut().zip(rows.chunks_exact(*n)) {
+                    *o = dot(row, x);
+                }
+            }
+            Product::Sparse { start, col, val } => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    let r = start[i]..start[i + 1];
+                    *o = col[r.clone()]
+                        .iter()
+                        .zip(&val[r])
+                        .map(|(j, v)| v * x[*j])
+                        .sum();
+                }
+            }
+        }
+    }
 }
 
 /// A unit eigenvector of the upper Hessenberg matrix h for its eigenvalue theta, by one step of
@@ -433,4 +474,37 @@ fn arnoldi(
         h.as_ref().submatrix(0, 0, steps, steps).to_owned(),
         beta,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Product;
+
+    /// A x summed directly, for the products to be checked against.
+    fn direct(n: usize, a: &dyn Fn(usize, usize) -> f64, x: &[f64]) -> Vec<f64> {
+        (0..n).map(|i| (0..n).map(|j| a(i, j) * x[j]).sum()).collect()
+    }
+
+    #[test]
+    fn sparse_and_dense_products_agree_with_the_direct_sum() {
+        let n = 13;
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        let banded = |i: usize, j: usize| {
+            if i.abs_diff(j) <= 1 {
+                1.0 + (i + 2 * j) as f64
+            } else {
+                0.0
+            }
+        };
+        let full = |i: usize, j: usize| 1.0 / (1.0 + (i + j) as f64);
+        for (a, sparse) in [(&banded as &dyn Fn(usize, usize) -> f64, true), (&full, false)] {
+            let p = Product::of(n, a);
+            assert_eq!(matches!(p, Product::Sparse { .. }), sparse);
+            let mut out = vec![0.0; n];
+            p.apply(&x, &mut out);
+            for (o, d) in out.iter().zip(direct(n, a, &x)) {
+                assert!((o - d).abs() <= 1e-14 * (1.0 + d.abs()), "{o} against {d}");
+            }
+        }
+    }
 }

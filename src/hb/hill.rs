@@ -262,7 +262,8 @@ fn arnoldi_nearest(m: &HillMatrices, k: usize) -> Option<Vec<Candidate>> {
             w2[i] = v1[i] + sigma * w1[i];
         }
     };
-    let steps = (2 * k + 10).max(24).min(dim);
+    // 2k steps for k Ritz values (ARPACK's advice), at least 24.
+    let steps = (2 * k).max(24).min(dim);
     let (basis, hess, beta) = arnoldi(&mut apply, dim, steps)?;
     let p = hess.ncols();
     let mut theta = hess.eigenvalues().ok()?;
@@ -482,7 +483,9 @@ mod tests {
 
     /// A x summed directly, for the products to be checked against.
     fn direct(n: usize, a: &dyn Fn(usize, usize) -> f64, x: &[f64]) -> Vec<f64> {
-        (0..n).map(|i| (0..n).map(|j| a(i, j) * x[j]).sum()).collect()
+        (0..n)
+            .map(|i| (0..n).map(|j| a(i, j) * x[j]).sum())
+            .collect()
     }
 
     #[test]
@@ -497,7 +500,10 @@ mod tests {
             }
         };
         let full = |i: usize, j: usize| 1.0 / (1.0 + (i + j) as f64);
-        for (a, sparse) in [(&banded as &dyn Fn(usize, usize) -> f64, true), (&full, false)] {
+        for (a, sparse) in [
+            (&banded as &dyn Fn(usize, usize) -> f64, true),
+            (&full, false),
+        ] {
             let p = Product::of(n, a);
             assert_eq!(matches!(p, Product::Sparse { .. }), sparse);
             let mut out = vec![0.0; n];

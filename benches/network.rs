@@ -1,9 +1,10 @@
 //! Networks: the five-storey building's whole frequency response over its first three modes
-//! (H = 16, Hill stability at every point, 5 degrees of freedom, 165 unknowns) and Fig. 15's
+//! (H = 16, Hill stability at every point, 5 degrees of freedom, 165 unknowns), linear and with
+//! studies/building.toml's crank-inerter brace, and Fig. 15's
 //! isolator through the network path against the dedicated model (H = 32, Hill).
 
 use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions};
-use crank_inerter::model::network::SystemSpec;
+use crank_inerter::model::network::{SystemAddition, SystemSpec};
 use crank_inerter::model::NondimIsolator;
 use crank_inerter::periodic::harmonic_balance;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -12,6 +13,27 @@ use std::hint::black_box;
 fn system(path: &str) -> crank_inerter::model::network::Network {
     let text = std::fs::read_to_string(path).expect("system file");
     let spec: SystemSpec = toml::from_str(&text).expect("valid system");
+    spec.build().expect("builds")
+}
+
+/// studies/systems/building.toml with the addition of studies/building.toml's curve "crank
+/// inerter brace".
+fn braced_building() -> crank_inerter::model::network::Network {
+    let text = std::fs::read_to_string("studies/systems/building.toml").expect("system file");
+    let mut spec: SystemSpec = toml::from_str(&text).expect("valid system");
+    let study: toml::Table = std::fs::read_to_string("studies/building.toml")
+        .expect("building study")
+        .parse()
+        .expect("valid study");
+    let curve = study["curves"]
+        .as_array()
+        .and_then(|c| {
+            c.iter()
+                .find(|c| c.get("label").and_then(|l| l.as_str()) == Some("crank inerter brace"))
+        })
+        .expect("the crank brace's curve");
+    let add: SystemAddition = curve["add"].clone().try_into().expect("valid addition");
+    spec.extend(&add);
     spec.build().expect("builds")
 }
 
@@ -37,6 +59,14 @@ fn building(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("building_h16_hill", |b| {
         b.iter(|| harmonic_balance(black_box(&net), &req, &opts).map(|r| r.branches.len()))
+    });
+    // The same building with studies/building.toml's crank-inerter brace (ground - floor 1).
+    let braced = braced_building();
+    let r = harmonic_balance(&braced, &req, &opts).expect("braced building response");
+    let points: usize = r.branches.iter().map(|b| b.points.len()).sum();
+    eprintln!("braced building: {points} points");
+    g.bench_function("building_crank_brace_h16_hill", |b| {
+        b.iter(|| harmonic_balance(black_box(&braced), &req, &opts).map(|r| r.branches.len()))
     });
     let one_node = system("studies/systems/isolator.toml");
     let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).expect("Fig. 15");

@@ -472,16 +472,17 @@ impl<'m> Local<'m> {
         false
     }
 
-    /// The Omega component of the unit tangent at z (zero at a fold), with border row t.
-    fn tangent_omega(&mut self, z: &[f64], t: &[f64]) -> f64 {
+    /// The Omega component of the unit tangent at z (zero at a fold), with border row t; None
+    /// if the bordered matrix cannot be factored there.
+    fn tangent_omega(&mut self, z: &[f64], t: &[f64]) -> Option<f64> {
         if !self.factor(z, t) {
-            return f64::NAN;
+            return None;
         }
         let mut v = vec![0.0; self.n + 1];
         v[self.n] = 1.0;
         self.lu.solve_in_place(&mut v);
         let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
-        v[self.n] / norm
+        Some(v[self.n] / norm).filter(|w| w.is_finite())
     }
 }
 
@@ -490,7 +491,8 @@ fn dense_for(harmonics: usize) -> hb::Samples {
     hb::samples_for(1, harmonics)
 }
 
-/// The test function that vanishes at an end point of the given kind.
+/// The test function that vanishes at an end point of the given kind; None where it cannot be
+/// evaluated (the chart's matrix singular, the monodromy not computed).
 #[allow(clippy::too_many_arguments)]
 fn tau(
     kind: CriticalKind,
@@ -503,23 +505,21 @@ fn tau(
     dense: &mut hb::Samples,
     edge: f64,
     margin_si: f64,
-) -> f64 {
+) -> Option<f64> {
     let n = z.len() - 1;
-    match kind {
+    let value = match kind {
         CriticalKind::BandEdge => z[n] - edge,
-        CriticalKind::Fold => local.tangent_omega(z, t),
+        CriticalKind::Fold => local.tangent_omega(z, t)?,
         // Smooth functions of the monodromy M (eigenvalues are not, where two real multipliers
         // meet): det(M + I) = (1 + mu_1)(1 + mu_2) for period doubling, det M - 1 for
         // Neimark-Sacker (a complex pair has |mu|^2 = det M).
         CriticalKind::PeriodDoubling | CriticalKind::NeimarkSacker => {
             let cycle = local.hb.cycle();
             let mono = StabilityMethod::Monodromy;
-            let Ok(pt) = hb::cycle_point_outputs(model, &z[..n], z[n], cycle, dense, mono) else {
-                return f64::NAN;
-            };
+            let pt = hb::cycle_point_outputs(model, &z[..n], z[n], cycle, dense, mono).ok()?;
             let mu = &pt.multipliers;
             if mu.len() != 2 {
-                return f64::NAN;
+                return None;
             }
             let (a, b) = (mu[0], mu[1]);
             let prod = |p: (f64, f64), q: (f64, f64)| p.0 * q.0 - p.1 * q.1;
@@ -531,7 +531,8 @@ fn tau(
         }
         CriticalKind::DeadPointEnd => local.measures(problem, d, z, dense).dead - margin_si,
         CriticalKind::Interior | CriticalKind::Unlocated | CriticalKind::Junction => 0.0,
-    }
+    };
+    Some(value)
 }
 
 /// A node of a stable part: a point or an end of it.
@@ -1280,7 +1281,7 @@ fn candidate_gradient(
                 &mut dense,
             )
         };
-        (at(FD_STEP) - at(-FD_STEP)) / (2.0 * FD_STEP)
+        (at(FD_STEP)? - at(-FD_STEP)?) / (2.0 * FD_STEP)
     } else {
         0.0
     };
@@ -1317,7 +1318,7 @@ impl GradientContext<'_> {
         local: &mut Local,
         z: &[f64],
         dense: &mut hb::Samples,
-    ) -> f64 {
+    ) -> Option<f64> {
         let c = self.c;
         let (edge, margin) = (self.edge, self.margin_si);
         tau(
@@ -1362,8 +1363,8 @@ impl GradientContext<'_> {
         local0.lu.solve_in_place(&mut zp);
         let dz = match tau_s {
             Some(tau_s) => {
-                let tp = self.tau_at(dp, mp, &mut lp, &shift(&c.z, &zp, FD_STEP), dense);
-                let tm = self.tau_at(dm, mm, &mut lm, &shift(&c.z, &zp, -FD_STEP), dense);
+                let tp = self.tau_at(dp, mp, &mut lp, &shift(&c.z, &zp, FD_STEP), dense)?;
+                let tm = self.tau_at(dm, mm, &mut lm, &shift(&c.z, &zp, -FD_STEP), dense)?;
                 let ds = -((tp - tm) / (2.0 * FD_STEP)) / tau_s;
                 if !ds.is_finite() {
                     return None;

@@ -491,3 +491,17 @@ fn robust_tolerances_are_checked_naming_the_key() {
         }
     }
 }
+
+#[test]
+fn a_bad_continuation_option_of_the_evaluation_is_refused_naming_its_key_and_value() {
+    let p = problem();
+    let mut opts = short_opts(2, 1);
+    opts.evaluation.continuation.max_step = -0.5;
+    match optimise::optimise(&p, &opts, &|| {}).unwrap_err() {
+        OptimiseError::InvalidInput { field, value, .. } => {
+            assert_eq!(field, "evaluation.continuation.max_step");
+            assert_eq!(value, -0.5);
+        }
+        other => panic!("expected InvalidInput, got {other}"),
+    }
+}

@@ -120,13 +120,20 @@ impl EvalOptions {
         {
             return bad("guard_amplitudes", *a, "each in (0, 1)");
         }
-        self.continuation
-            .validate::<crate::hb::HbError>()
-            .map_err(|e| OptimiseError::InvalidInput {
-                field: "evaluation.continuation".into(),
-                value: f64::NAN,
-                allowed: e.to_string(),
-            })
+        use crate::continuation::ContinuationError as C;
+        match self.continuation.validate::<crate::hb::HbError>() {
+            Err(C::InvalidOption {
+                field,
+                value,
+                allowed,
+            }) => Err(OptimiseError::InvalidInput {
+                field: format!("evaluation.continuation.{field}"),
+                value,
+                allowed: allowed.into(),
+            }),
+            // Validation reports nothing but invalid options.
+            _ => Ok(()),
+        }
     }
 }
 

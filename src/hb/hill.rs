@@ -262,8 +262,10 @@ fn arnoldi_nearest(m: &HillMatrices, k: usize) -> Option<Vec<Candidate>> {
             w2[i] = v1[i] + sigma * w1[i];
         }
     };
-    // 2k steps for k Ritz values (ARPACK's advice), at least 24.
-    let steps = (2 * k).max(24).min(dim);
+    // 2k steps for k Ritz values (ARPACK's advice), at least 24; a retry with more Ritz values
+    // (the first k did not give the 2N exponents) 10 more.
+    let retry = k > 4 * m.dofs + 2;
+    let steps = (2 * k + if retry { 10 } else { 0 }).max(24).min(dim);
     let (basis, hess, beta) = arnoldi(&mut apply, dim, steps)?;
     let p = hess.ncols();
     let mut theta = hess.eigenvalues().ok()?;

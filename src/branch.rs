@@ -126,7 +126,7 @@ impl BranchRequest {
     }
 
     /// A solver's continuation options `base` for this request: its range, and its point limit
-    /// if it sets one.
+    /// if it sets a lower one.
     pub fn continuation_options(
         &self,
         base: &continuation::ContinuationOptions,
@@ -135,7 +135,7 @@ impl BranchRequest {
         c.p_min = self.omega_min;
         c.p_max = self.omega_max;
         if let Some(m) = self.max_points {
-            c.max_points = m;
+            c.max_points = c.max_points.min(m);
         }
         c
     }

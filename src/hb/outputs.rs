@@ -318,11 +318,10 @@ fn grid_pass<S: ForcedSystem + ?Sized>(
         .outputs
         .iter()
         .map(|o| {
+            let slot = |k: &usize| nonlinear.partition_point(|j| j < k);
             let terms = &o.signal.nonlinear;
-            terms
-                .iter()
-                .map(|(k, _)| nonlinear.partition_point(|j| j < k))
-                .collect()
+            debug_assert!(terms.iter().all(|(k, _)| nonlinear[slot(k)] == *k));
+            terms.iter().map(|(k, _)| slot(k)).collect()
         })
         .collect();
     let mut nl = vec![0.0; nonlinear.len()];
@@ -341,7 +340,7 @@ fn grid_pass<S: ForcedSystem + ?Sized>(
             let cached = |j: usize| nl[slot[j]];
             out_samples[k][i] =
                 spec.signal
-                    .value_with(&st[0], &st[1], &st[2], samples.phases[i], cached);
+                    .value_with_terms(&st[0], &st[1], &st[2], samples.phases[i], cached);
         }
         if monodromy {
             model.nonlinear(&st[0], &st[1], &st[2], &mut terms);

@@ -512,6 +512,7 @@ impl BranchSolver for PhiSolver<'_> {
         direction: f64,
         request: &BranchRequest,
     ) -> Result<ResponseBranch, HbError> {
+        request.validate()?;
         let (model, turns, cycle) = (self.model, self.turns, self.cycle);
         let omega0 = start.omega();
         let guess = |h: usize| match start {

@@ -137,7 +137,7 @@ impl Signal {
         theta: f64,
     ) -> f64 {
         let terms = &self.nonlinear;
-        self.value_with(q, v, a, theta.sin_cos(), |j| {
+        self.value_with_terms(q, v, a, theta.sin_cos(), |j| {
             model.nonlinear_signal(terms[j].0, q, v, a)
         })
     }
@@ -146,7 +146,7 @@ impl Signal {
     /// model's nonlinear signal of this signal's j-th nonlinear term as `nonlinear(j)`: for
     /// callers that tabulate the phases over a grid and evaluate each nonlinear signal once for
     /// all the outputs that share it.
-    pub fn value_with(
+    pub fn value_with_terms(
         &self,
         q: &[f64],
         v: &[f64],

@@ -281,6 +281,7 @@ impl BranchSolver for PhiShootingSolver<'_> {
         direction: f64,
         req: &BranchRequest,
     ) -> Result<ResponseBranch, ShootingError> {
+        req.validate()?;
         let (model, turns) = (self.model, self.turns);
         let mut problem = PhiShooting::new(model, turns, self.opts.clone()).with_cycle(self.cycle);
         let copts = req.continuation_options(&self.opts.continuation);

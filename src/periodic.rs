@@ -147,7 +147,14 @@ fn already_traced<S: BranchSolver>(
     let [direction] = directions else {
         return false;
     };
-    if branches.is_empty() {
+    // Only a branch that ends at the start's frequency can end at its first point.
+    let omega = start.omega();
+    let ends_there = |b: &ResponseBranch| {
+        b.end_points()
+            .iter()
+            .any(|p| (p.omega - omega).abs() < crate::response::SAME_OMEGA)
+    };
+    if !branches.iter().any(ends_there) {
         return false;
     }
     // The shortest branch the continuation traces: the start and one step.

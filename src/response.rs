@@ -228,6 +228,10 @@ fn is_one(c: &usize) -> bool {
     *c == 1
 }
 
+/// Two points within this in Omega are at the same frequency (for recognising a branch traced
+/// twice).
+pub const SAME_OMEGA: f64 = 1e-9;
+
 impl ResponseBranch {
     /// The same branch in the opposite order (events re-indexed, stability after re-read).
     pub fn reversed(mut self) -> Self {
@@ -246,7 +250,7 @@ impl ResponseBranch {
     }
 
     /// The first and last points.
-    fn end_points(&self) -> Vec<&ResponsePoint> {
+    pub(crate) fn end_points(&self) -> Vec<&ResponsePoint> {
         [self.points.first(), self.points.last()]
             .into_iter()
             .flatten()
@@ -270,7 +274,7 @@ impl ResponseBranch {
                     .all(|(p, q)| (p - q).abs() < 1e-6 * (1.0 + p.abs()))
         };
         self.end_points().iter().any(|a| {
-            (a.omega - b.omega).abs() < 1e-9
+            (a.omega - b.omega).abs() < SAME_OMEGA
                 && close(&a.q_max, &b.q_max)
                 && close(&a.q_min, &b.q_min)
         })

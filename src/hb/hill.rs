@@ -77,14 +77,19 @@ pub fn stability(m: &HillMatrices) -> Option<HillStability> {
         full_eigen(m)?
     } else {
         let mut k = (4 * m.dofs + 2).min(2 * n);
+        // 2k steps for k Ritz values (ARPACK's advice), at least 24; a retry with more Ritz
+        // values (the first k did not give the 2N exponents) 10 more.
+        let mut extra = 0;
         loop {
-            let c = arnoldi_nearest(m, k)?;
+            let steps = (2 * k + extra).max(24).min(2 * n);
+            let c = arnoldi_nearest(m, k, steps)?;
             let chosen = select(m, &c, want);
 
             if chosen.len() == want || k >= 2 * n {
                 break c;
             }
             k = (2 * k).min(2 * n);
+            extra = 10;
             if k == 2 * n {
                 break full_eigen(m)?;
             }
@@ -225,9 +230,9 @@ fn full_eigen(m: &HillMatrices) -> Option<Vec<Candidate>> {
 }
 
 /// The k eigenvalues of the pencil nearest the shift sigma = -Omega / 4, by Arnoldi on
-/// (A - sigma B)^-1 B with full reorthogonalisation. Each application costs one solve with
-/// Q(sigma) = J0 + sigma J1 + sigma^2 J2 (factored once).
-fn arnoldi_nearest(m: &HillMatrices, k: usize) -> Option<Vec<Candidate>> {
+/// (A - sigma B)^-1 B with full reorthogonalisation, `steps` steps. Each application costs one
+/// solve with Q(sigma) = J0 + sigma J1 + sigma^2 J2 (factored once).
+fn arnoldi_nearest(m: &HillMatrices, k: usize, steps: usize) -> Option<Vec<Candidate>> {
     let n = m.j0.nrows();
     let dim = 2 * n;
     let sigma = -0.25 * m.omega;
@@ -262,10 +267,6 @@ fn arnoldi_nearest(m: &HillMatrices, k: usize) -> Option<Vec<Candidate>> {
             w2[i] = v1[i] + sigma * w1[i];
         }
     };
-    // 2k steps for k Ritz values (ARPACK's advice), at least 24; a retry with more Ritz values
-    // (the first k did not give the 2N exponents) 10 more.
-    let retry = k > 4 * m.dofs + 2;
-    let steps = (2 * k + if retry { 10 } else { 0 }).max(24).min(dim);
     let (basis, hess, beta) = arnoldi(&mut apply, dim, steps)?;
     let p = hess.ncols();
     let mut theta = hess.eigenvalues().ok()?;

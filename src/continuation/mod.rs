@@ -96,6 +96,24 @@ pub trait Problem {
         p: f64,
         monitors: &mut [f64],
     ) -> Result<Self::Info, Self::Error>;
+    /// Monitor k alone at a converged point: what locating a zero of it evaluates at each
+    /// iterate (only the located point is inspected in full). The same value as
+    /// [`Problem::inspect`] gives; by default that inspection. A problem whose monitor costs
+    /// less than the whole description (a limit without the stability) overrides it.
+    fn monitor(&mut self, x: &[f64], p: f64, k: usize) -> Result<f64, Self::Error> {
+        let mut values = vec![0.0; self.monitors().len()];
+        self.inspect(x, p, &mut values)?;
+        Ok(values[k])
+    }
+}
+
+/// The test function whose zero `locate` finds: the tangent's parameter component (a fold), a
+/// monitor, or the distance to a parameter bound.
+#[derive(Debug, Clone, Copy)]
+enum Test {
+    Fold,
+    Monitor(usize),
+    Bound(f64),
 }
 
 /// A converged point of a branch, with the problem's info `I`.
@@ -579,14 +597,16 @@ impl<P: Problem> Tracer<'_, P> {
         ta: &[f64],
         s_b: f64,
         (f_a, f_b): (f64, f64),
-        f: &dyn Fn(&Point<P::Info>) -> f64,
+        test: Test,
     ) -> StepResult<(Point<P::Info>, bool), P> {
         let n = self.w.n;
         let mut ua = a.x.clone();
         ua.push(a.p);
         let (mut s0, mut f0, mut s1, mut f1) = (0.0, f_a, s_b, f_b);
         let mut side = 0i32;
-        let mut best: Option<Point<P::Info>> = None;
+        // The last iterate (its corrector's outcome, state and tangent component), inspected
+        // in full only once it is the answer.
+        let mut best: Option<(Corrected, Vec<f64>, f64)> = None;
         let (mut last_p, mut last_s) = (f64::NAN, f64::NAN);
         let scale = f_a.abs().max(f_b.abs());
         for _ in 0..60 {
@@ -598,18 +618,27 @@ impl<P: Problem> Tracer<'_, P> {
             let pred: Vec<f64> = (0..=n).map(|i| ua[i] + s * ta[i]).collect();
             let c = self.correct(&pred, ta)?;
             let (t, _) = self.tangent(ta)?;
-            let pt = self.point(&c, t[n])?;
-            let fs = f(&pt);
+            let p = self.w.u[n];
+            let fs = match test {
+                Test::Fold => t[n],
+                Test::Bound(bound) => p - bound,
+                Test::Monitor(k) => {
+                    let (x, p) = self.w.u.split_at(n);
+                    self.problem
+                        .monitor(x, p[0], k)
+                        .map_err(StepFailure::Problem)?
+                }
+            };
             // Converged when the arclength has settled (not only the parameter, which is
             // insensitive to the arclength at a fold) and the parameter meets its tolerance.
             let settled =
-                (s - last_s).abs() < 1e-10 && (pt.p - last_p).abs() < 0.1 * self.opts.event_tol;
+                (s - last_s).abs() < 1e-10 && (p - last_p).abs() < 0.1 * self.opts.event_tol;
             let done = settled || (s1 - s0).abs() < 1e-14 || fs.abs() <= 1e-14 * scale;
-            (last_p, last_s) = (pt.p, s);
+            (last_p, last_s) = (p, s);
             if done {
-                return Ok((pt, true));
+                return Ok((self.point(&c, t[n])?, true));
             }
-            best = Some(pt);
+            best = Some((c, self.w.u.clone(), t[n]));
             if (fs > 0.0) == (f1 > 0.0) {
                 (s1, f1) = (s, fs);
                 if side == 1 {
@@ -624,7 +653,14 @@ impl<P: Problem> Tracer<'_, P> {
                 side = -1;
             }
         }
-        Ok((best.unwrap_or_else(|| a.clone()), false))
+        match best {
+            Some((c, u, tangent_p)) => {
+                self.w.u.copy_from_slice(&u);
+                self.w.fresh = false;
+                Ok((self.point(&c, tangent_p)?, false))
+            }
+            None => Ok((a.clone(), false)),
+        }
     }
 
     /// Every event between `last` (tangent `t`) and the step's new point at arclength `s_b`,
@@ -651,9 +687,7 @@ impl<P: Problem> Tracer<'_, P> {
             }
         };
         if last.tangent_p * pt.tangent_p < 0.0 {
-            let r = self.locate(last, t, s_b, (last.tangent_p, pt.tangent_p), &|q| {
-                q.tangent_p
-            });
+            let r = self.locate(last, t, s_b, (last.tangent_p, pt.tangent_p), Test::Fold);
             push(EventKind::Fold, r);
         }
         if step.det_sign * det_sign < 0.0 {
@@ -662,15 +696,19 @@ impl<P: Problem> Tracer<'_, P> {
         for k in 0..last.monitors.len() {
             let (fa, fb) = (last.monitors[k], pt.monitors[k]);
             if fa * fb < 0.0 {
-                let r = self.locate(last, t, s_b, (fa, fb), &|q| q.monitors[k]);
+                let r = self.locate(last, t, s_b, (fa, fb), Test::Monitor(k));
                 push(EventKind::Monitor(k), r);
             }
         }
         for bound in [self.opts.p_min, self.opts.p_max] {
             if (last.p - bound) * (pt.p - bound) < 0.0 || pt.p == bound {
-                let r = self.locate(last, t, s_b, (last.p - bound, pt.p - bound), &|q| {
-                    q.p - bound
-                });
+                let r = self.locate(
+                    last,
+                    t,
+                    s_b,
+                    (last.p - bound, pt.p - bound),
+                    Test::Bound(bound),
+                );
                 // The bound is met exactly enough by construction of the location.
                 push(EventKind::ParameterBound, r.map(|(q, _)| (q, true)));
             }

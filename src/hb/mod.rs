@@ -445,8 +445,33 @@ impl<B: Balance> Problem for BalanceProblem<B> {
     }
 
     fn inspect(&mut self, x: &[f64], p: f64, out: &mut [f64]) -> Result<ResponsePoint, HbError> {
-        let pt = self.outputs(x, p);
-        let stability = self.stability != StabilityMethod::None;
+        self.describe(x, p, self.stability, out)
+    }
+
+    /// A limit or a tail monitor without the stability, which only the bifurcation monitors
+    /// need.
+    fn monitor(&mut self, x: &[f64], p: f64, k: usize) -> Result<f64, HbError> {
+        let stability = match k {
+            branch::PERIOD_DOUBLING | branch::NEIMARK_SACKER => self.stability,
+            _ => StabilityMethod::None,
+        };
+        let mut out = vec![0.0; self.monitors().len()];
+        self.describe(x, p, stability, &mut out)?;
+        Ok(out[k])
+    }
+}
+
+impl<B: Balance> BalanceProblem<B> {
+    /// The point's outputs with the stability by `method`, and every monitor.
+    fn describe(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        method: StabilityMethod,
+        out: &mut [f64],
+    ) -> Result<ResponsePoint, HbError> {
+        let pt = self.hb.outputs(x, p, method);
+        let stability = method != StabilityMethod::None;
         if stability && pt.multipliers.is_empty() {
             return Err(HbError::NotFinite { omega: p });
         }

@@ -22,7 +22,7 @@
 
 use faer::{c64, Mat};
 
-use crate::linalg::DenseLu;
+use crate::linalg::{hessenberg_eigenvalues, DenseLu};
 
 /// The quadratic eigenvalue problem of one HB solution.
 #[derive(Debug, Clone)]
@@ -269,7 +269,7 @@ fn arnoldi_nearest(m: &HillMatrices, k: usize, steps: usize) -> Option<Vec<Candi
     };
     let (basis, hess, beta) = arnoldi(&mut apply, dim, steps)?;
     let p = hess.ncols();
-    let mut theta = hess.eigenvalues().ok()?;
+    let mut theta = hessenberg_eigenvalues(&hess)?;
     theta.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
     let mut out = Vec::new();
     for t in theta.into_iter().filter(|t| t.norm() > 0.0) {
@@ -414,9 +414,6 @@ fn hessenberg_vector(h: &Mat<f64>, theta: c64) -> Option<Vec<c64>> {
     Some(y)
 }
 
-/// `steps` Arnoldi steps of the operator from a fixed start vector: the orthonormal basis, the
-/// square Hessenberg matrix and the last subdiagonal entry beta (fewer steps, beta = 0, if the
-/// Krylov space closes).
 /// x . y with four partial sums, so that the compiler can vectorise it.
 fn dot(x: &[f64], y: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
@@ -435,6 +432,9 @@ fn dot(x: &[f64], y: &[f64]) -> f64 {
     acc.iter().sum::<f64>() + tail
 }
 
+/// `steps` Arnoldi steps of the operator from a fixed start vector: the orthonormal basis, the
+/// square Hessenberg matrix and the last subdiagonal entry beta (fewer steps, beta = 0, if the
+/// Krylov space closes).
 fn arnoldi(
     apply: &mut impl FnMut(&[f64], &mut [f64]),
     dim: usize,

@@ -1,5 +1,6 @@
 //! Dense linear algebra on faer with preallocated workspace: an in-place partial-pivot LU that
-//! Newton iterations reuse without allocating, and Floquet multipliers from faer's eigenvalues.
+//! Newton iterations reuse without allocating, Floquet multipliers from faer's eigenvalues, and
+//! the eigenvalues of a matrix already in Hessenberg form (an Arnoldi projection's).
 //!
 //! ```
 //! use crank_inerter::linalg::DenseLu;
@@ -14,11 +15,14 @@
 //! assert!((b[0] - 1.0).abs() < 1e-14 && (b[1] - 1.0).abs() < 1e-14);
 //! ```
 
+mod hessenberg;
+
+pub use hessenberg::hessenberg_eigenvalues;
+
 use std::mem::MaybeUninit;
 
 use dyn_stack::MemStack;
-use faer::linalg::lu::partial_pivoting::{factor, solve};
-use faer::perm::PermRef;
+use faer::linalg::lu::partial_pivoting::factor;
 use faer::{c64, Mat, Par};
 
 /// A reusable LU factorisation with partial pivoting of an n x n matrix.
@@ -29,19 +33,21 @@ pub struct DenseLu {
     bwd: Vec<usize>,
     transpositions: usize,
     work: Vec<MaybeUninit<u8>>,
+    /// The permuted right-hand side, then the solution.
+    y: Vec<f64>,
 }
 
 impl DenseLu {
     /// Workspace for n x n systems with one right-hand side.
     pub fn new(n: usize) -> Self {
-        let req = factor::lu_in_place_scratch::<usize, f64>(n, n, Par::Seq, Default::default())
-            .or(solve::solve_in_place_scratch::<usize, f64>(n, 1, Par::Seq));
+        let req = factor::lu_in_place_scratch::<usize, f64>(n, n, Par::Seq, Default::default());
         Self {
             lu: Mat::zeros(n, n),
             fwd: vec![0; n],
             bwd: vec![0; n],
             transpositions: 0,
             work: vec![MaybeUninit::uninit(); req.unaligned_bytes_required()],
+            y: vec![0.0; n],
         }
     }
 
@@ -71,20 +77,36 @@ impl DenseLu {
         })
     }
 
-    /// Solves A x = b in place (b becomes x), with the last factorisation.
+    /// Solves A x = b in place (b becomes x), with the last factorisation: P b, then the unit
+    /// lower and the upper triangle column by column (with one right-hand side of a few dozen
+    /// to a few hundred unknowns, faer's blocked triangular solves spend more on their set-up
+    /// than on the O(n^2) arithmetic).
     pub fn solve_in_place(&mut self, b: &mut [f64]) {
         let n = self.lu.nrows();
-        let perm = PermRef::new_checked(&self.fwd, &self.bwd, n);
-        let rhs = faer::MatMut::from_column_major_slice_mut(b, n, 1);
-        let stack = MemStack::new(&mut self.work);
-        solve::solve_in_place(
-            self.lu.as_ref(),
-            self.lu.as_ref(),
-            perm,
-            rhs,
-            Par::Seq,
-            stack,
-        );
+        let y = &mut self.y;
+        for (yi, &f) in y.iter_mut().zip(&self.fwd) {
+            *yi = b[f];
+        }
+        for j in 0..n {
+            let yj = y[j];
+            if yj != 0.0 {
+                let col = &self.lu.col_as_slice(j)[j + 1..];
+                for (yi, l) in y[j + 1..].iter_mut().zip(col) {
+                    *yi -= l * yj;
+                }
+            }
+        }
+        for j in (0..n).rev() {
+            let col = self.lu.col_as_slice(j);
+            let xj = y[j] / col[j];
+            y[j] = xj;
+            if xj != 0.0 {
+                for (yi, u) in y[..j].iter_mut().zip(&col[..j]) {
+                    *yi -= u * xj;
+                }
+            }
+        }
+        b[..n].copy_from_slice(y);
     }
 
     /// Sign of the determinant of the last factored matrix (+1 or -1; 0 if singular).
@@ -118,6 +140,7 @@ pub fn multipliers(m: &Mat<f64>) -> Option<Vec<c64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use faer::prelude::Solve;
 
     #[test]
     fn lu_solves_and_reports_determinant_sign() {
@@ -139,6 +162,39 @@ mod tests {
         }
         // det = 0*(1-0) - 2*(1-0) + 1*(0-3) = -5
         assert_eq!(lu.determinant_sign(), -1.0);
+    }
+
+    #[test]
+    fn lu_solves_agree_with_faers_own_solver_at_every_size() {
+        let mut state = 11u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for n in [1, 2, 5, 33, 67, 166] {
+            let a = Mat::from_fn(n, n, |_, _| next());
+            let x: Vec<f64> = (0..n).map(|_| next()).collect();
+            let b: Vec<f64> = (0..n)
+                .map(|i| (0..n).map(|j| a[(i, j)] * x[j]).sum())
+                .collect();
+            let mut lu = DenseLu::new(n);
+            lu.matrix_mut().copy_from(&a);
+            assert!(lu.factor());
+            let mut ours = b.clone();
+            lu.solve_in_place(&mut ours);
+            let rhs = Mat::from_fn(n, 1, |i, _| b[i]);
+            let theirs = a.partial_piv_lu().solve(&rhs);
+            let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for i in 0..n {
+                assert!(
+                    (ours[i] - theirs[(i, 0)]).abs() < 1e-10 * scale,
+                    "n {n}, row {i}"
+                );
+                assert!((ours[i] - x[i]).abs() < 1e-9 * scale, "n {n}, row {i}");
+            }
+        }
     }
 
     #[test]

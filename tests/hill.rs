@@ -1,7 +1,8 @@
 //! Stability by Hill's method against independent truth: the closed-form single-harmonic Duffing
 //! folds (at H = 1 the approximation changes stability there and nowhere else), the exact
-//! Floquet exponents of the linear oscillator, and the monodromy at converged H on Fig. 15 in
-//! both coordinates.
+//! Floquet exponents of the linear oscillator, the monodromy at converged H on Fig. 15 in
+//! both coordinates, and Liouville's formula (the exponents' real parts sum to minus the period
+//! mean of tr(M_e^-1 C_e)), which also rules out a Neimark-Sacker point in one degree of freedom.
 
 use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions, StabilityMethod};
 use crank_inerter::model::{CrankAngleIsolator, Duffing, Linear, NondimIsolator};
@@ -188,6 +189,12 @@ fn linear_oscillator_exponents_are_exact() {
             for m in &s.multipliers {
                 assert!((m.0.hypot(m.1) - (-xi * t).exp()).abs() < 1e-12);
             }
+            // Liouville: tr(M_e^-1 C_e) = 2 xi, the exponents' real parts sum to -2 xi.
+            assert!(
+                s.liouville_defect.unwrap() < 1e-12,
+                "{:?}",
+                s.liouville_defect
+            );
         }
     }
 }
@@ -273,4 +280,76 @@ fn hill_and_monodromy_agree_on_the_turning_crank() {
     for (a, b) in ph.iter().zip(&pm) {
         assert!((a - b).abs() < 1e-7, "PD {a} vs {b}");
     }
+}
+
+#[test]
+fn hill_exponents_meet_liouvilles_formula_along_fig15() {
+    // det(monodromy) = exp(-integral of tr(M_e^-1 C_e)) over a period: the exponents come from
+    // the Hill eigenproblem, the trace from the orbit, so the two are independent.
+    let iso = fig15();
+    for h in [16, 32] {
+        let r = harmonic_balance(
+            &iso,
+            &request(0.1, 10.0),
+            &options(Harmonics::Fixed(h), StabilityMethod::Hill),
+        )
+        .unwrap();
+        let mut worst = 0.0f64;
+        for p in r.branches.iter().flat_map(|b| &b.points) {
+            let s = hb::outputs::hill_exponents(&iso, h, &p.state, p.omega)
+                .unwrap()
+                .expect("Hill exponents");
+            let defect = s
+                .liouville_defect
+                .expect("the trace is defined off the dead points");
+            worst = worst.max(defect);
+            assert!(s.consistent());
+        }
+        // Measured: 3.9e-8 at H = 16, 4.3e-9 at H = 32.
+        assert!(worst < 1e-6, "H {h}: largest defect {worst:e}");
+    }
+}
+
+#[test]
+fn one_dof_crank_angle_response_has_no_neimark_sacker_point() {
+    // One degree of freedom: |mu_1 mu_2| = exp(-integral of R_v / R_a) < 1 with damping, so a
+    // complex pair lies inside the unit circle and no Neimark-Sacker point exists. Over the
+    // dead points, where the orbits below Omega 0.3 are saddles with multipliers up to 1e30,
+    // Hill's exponents are checked against that formula and re-computed (or replaced by the
+    // monodromy) where they contradict it; the events are then those of shooting in phi
+    // (fold 0.758519, period doubling 0.569724 over [0.1, 0.47], crank frc --method shooting).
+    let ca = CrankAngleIsolator::new(&fig15()).unwrap();
+    let r = crank_inerter::periodic::phi_harmonic_balance(
+        &ca,
+        &request(0.1, 10.0),
+        &HbOptions::default(),
+        0,
+        1,
+    )
+    .unwrap();
+    let events: Vec<_> = r
+        .branches
+        .iter()
+        .flat_map(|b| &b.events)
+        .map(|e| (e.kind, e.omega))
+        .collect();
+    assert!(
+        events.iter().all(|e| e.0 != EventKind::NeimarkSacker),
+        "{events:?}"
+    );
+    let near = |kind, w: f64| events.iter().any(|e| e.0 == kind && (e.1 - w).abs() < 1e-8);
+    assert!(near(EventKind::Fold, 0.758_518_656_4), "{events:?}");
+    assert!(
+        near(EventKind::PeriodDoubling, 0.569_723_929_4),
+        "{events:?}"
+    );
+    assert_eq!(events.len(), 2, "{events:?}");
+    // The stable peaks are those of Fig. 15 in Y (docs/fig15.md): 6.4668 below the fold on the
+    // low branch, 10.8534 at the period doubling.
+    let mut peaks: Vec<f64> = r.branches.iter().map(|b| b.peak().unwrap().tr).collect();
+    peaks.sort_by(f64::total_cmp);
+    assert!(
+        (peaks[0] - 6.466_797_5).abs() < 1e-6 && (peaks[1] - 10.853_436).abs() < 1e-5,
+        "{peaks:?}"
+    );
 }

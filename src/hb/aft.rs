@@ -71,6 +71,10 @@ pub struct HarmonicBalance<'m, S: ForcedSystem + ?Sized> {
     ext: [Vec<C>; 3],
     /// A (2H + 1)-square block of the Jacobian.
     block: Mat<f64>,
+    /// Whether `sample_partials` also takes the mean of tr(M_e^-1 C_e) (for Hill's method).
+    want_trace: bool,
+    /// That mean, from the last sampling that took it.
+    damping_trace: Option<f64>,
 }
 
 impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
@@ -139,6 +143,8 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
             couplings,
             ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
             block: Mat::zeros(2 * harmonics + 1, 2 * harmonics + 1),
+            want_trace: false,
+            damping_trace: None,
         })
     }
 
@@ -283,9 +289,13 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
     fn sample_partials(&mut self, omega: f64) {
         let nd = self.dofs;
         let (w, p) = (self.fundamental(omega), self.cycle as f64);
+        let mut trace = self.want_trace.then_some(0.0);
         for i in 0..self.n {
             self.evaluate(i, omega);
             let t = &self.terms;
+            if let Some(sum) = trace {
+                trace = damping_trace(&self.linear, t).map(|d| sum + d);
+            }
             for r in 0..nd {
                 self.g_time[r][i] = t.g[r];
                 // dg_r/dOmega, since v = (Omega / P) q_psi and a = (Omega / P)^2 q_psipsi.
@@ -303,6 +313,7 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
                 p[2][i] = t.dv[r * nd + j];
             }
         }
+        self.damping_trace = trace.map(|s| s / self.n as f64).filter(|m| m.is_finite());
         for r in 0..nd {
             self.fft.analyse(&mut self.g_time[r], &mut self.g_spec[r]);
             self.fft.analyse(&mut self.go_time[r], &mut self.go_spec[r]);
@@ -413,7 +424,10 @@ impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
         let w = self.fundamental(omega);
         let mut j0 = Mat::zeros(dim, dim);
         let (mut r, mut jw) = (vec![0.0; dim], vec![0.0; dim]);
-        self.jacobian(x, omega, &mut r, &mut j0, &mut jw)?;
+        self.want_trace = true;
+        let sampled = self.jacobian(x, omega, &mut r, &mut j0, &mut jw);
+        self.want_trace = false;
+        sampled?;
         let (mut j1, mut j2) = (Mat::zeros(dim, dim), Mat::zeros(dim, dim));
         let zero = vec![C::default(); self.n / 2 + 1];
         for c in 0..self.couplings.len() {
@@ -453,8 +467,31 @@ impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
             dofs: nd,
             harmonics: h,
             omega: w,
+            damping_trace: self.damping_trace,
         })
     }
+}
+
+/// tr(M_e^-1 C_e) at one instant, M_e = M + dg/dq'', C_e = C + dg/dq' (Liouville's formula
+/// for Hill's exponents); None if M_e is singular there.
+fn damping_trace(lin: &LinearPart, t: &NonlinearTerms) -> Option<f64> {
+    let n = lin.n;
+    if n == 1 {
+        return Some((lin.damping[0] + t.dv[0]) / (lin.mass[0] + t.da[0]));
+    }
+    let mut trace = 0.0;
+    let mut col = vec![0.0; n];
+    for j in 0..n {
+        for (r, c) in col.iter_mut().enumerate() {
+            *c = lin.damping[r * n + j] + t.dv[r * n + j];
+        }
+        let mut me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
+        if !crate::model::system::solve_dense(n, &mut me, &mut col) {
+            return None;
+        }
+        trace += col[j];
+    }
+    Some(trace)
 }
 
 /// The limits as bounds on linear combinations of q.

@@ -39,6 +39,10 @@ pub struct HillMatrices {
     pub harmonics: usize,
     /// The series' fundamental: Omega, or Omega / P for a response of P forcing periods.
     pub omega: f64,
+    /// The period's mean of tr(M_e^-1 C_e) along the solution (per unit tau), on the AFT
+    /// grid: by Liouville's formula, det(monodromy) = exp(-T times it), so the 2N exponents'
+    /// real parts sum to minus it. None where M_e is singular at a sample.
+    pub damping_trace: Option<f64>,
 }
 
 /// Adds 2 J2 D to J1, D the derivative d/dtau on the coefficients (one block of 2H + 1 per
@@ -66,6 +70,23 @@ pub struct HillStability {
     pub exponents: Vec<(f64, f64)>,
     /// exp(lambda T), by decreasing modulus.
     pub multipliers: Vec<(f64, f64)>,
+    /// |ln det(monodromy)| between the exponents and Liouville's formula: T |sum Re lambda +
+    /// mean tr(M_e^-1 C_e)| (None without [`HillMatrices::damping_trace`]). Hill's exponents of a
+    /// resolved solution meet the formula to truncation error; a defect above
+    /// [`LIOUVILLE_TOL`] means they are not the solution's (a truncation too coarse for its
+    /// stability, or copies chosen wrongly).
+    pub liouville_defect: Option<f64>,
+}
+
+/// The largest [`HillStability::liouville_defect`] accepted: 1e-3 in ln det, a thousandth of
+/// the monodromy's determinant.
+pub const LIOUVILLE_TOL: f64 = 1e-3;
+
+impl HillStability {
+    /// True unless the exponents contradict Liouville's formula by more than [`LIOUVILLE_TOL`].
+    pub fn consistent(&self) -> bool {
+        self.liouville_defect.is_none_or(|d| d <= LIOUVILLE_TOL)
+    }
 }
 
 /// The 2N Floquet exponents of the Hill problem `m` and their multipliers; None if the
@@ -73,19 +94,25 @@ pub struct HillStability {
 pub fn stability(m: &HillMatrices) -> Option<HillStability> {
     let n = m.j0.nrows();
     let want = 2 * m.dofs;
+    let t = std::f64::consts::TAU / m.omega;
+    let defect = |chosen: &[c64]| {
+        m.damping_trace
+            .map(|tr| t * (chosen.iter().map(|l| l.re).sum::<f64>() + tr).abs())
+    };
+    // Enough exponents, and none that contradicts Liouville's formula.
+    let found =
+        |chosen: &[c64]| chosen.len() == want && defect(chosen).is_none_or(|d| d <= LIOUVILLE_TOL);
     let candidates = if 2 * n <= 24 {
         full_eigen(m)?
     } else {
         let mut k = (4 * m.dofs + 2).min(2 * n);
         // 2k steps for k Ritz values (ARPACK's advice), at least 24; a retry with more Ritz
-        // values (the first k did not give the 2N exponents) 10 more.
+        // values (the first k did not give the 2N exponents, or not the solution's) 10 more.
         let mut extra = 0;
         loop {
             let steps = (2 * k + extra).max(24).min(2 * n);
             let c = arnoldi_nearest(m, k, steps)?;
-            let chosen = select(m, &c, want);
-
-            if chosen.len() == want || k >= 2 * n {
+            if found(&select(m, &c, want)) || k >= 2 * n {
                 break c;
             }
             k = (2 * k).min(2 * n);
@@ -99,7 +126,6 @@ pub fn stability(m: &HillMatrices) -> Option<HillStability> {
     if chosen.len() != want {
         return None;
     }
-    let t = std::f64::consts::TAU / m.omega;
     let mut multipliers: Vec<(f64, f64)> = chosen
         .iter()
         .map(|l| {
@@ -112,9 +138,11 @@ pub fn stability(m: &HillMatrices) -> Option<HillStability> {
             .total_cmp(&a.0.hypot(a.1))
             .then(b.0.total_cmp(&a.0))
     });
+    let liouville_defect = defect(&chosen);
     Some(HillStability {
         exponents: chosen.iter().map(|l| (l.re, l.im)).collect(),
         multipliers,
+        liouville_defect,
     })
 }
 

@@ -374,7 +374,12 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     for j in 0..dofs {
         (q_max[j], q_min[j]) = extremes(&Signal::displacement(j), x, dofs, rate, samples);
     }
-    let monodromy = stability == StabilityMethod::Monodromy;
+    let hill = match stability {
+        StabilityMethod::Hill => hill_or_fallback(hb, x, omega),
+        _ => None,
+    };
+    let monodromy = stability == StabilityMethod::Monodromy
+        || (stability == StabilityMethod::Hill && hill.is_none());
     let (out_samples, kk, cc) = grid_pass(model, view, rate.w, samples, monodromy);
     let outputs: Vec<f64> = view
         .outputs
@@ -390,16 +395,10 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
             (l.upper - hi, lo - l.lower)
         })
         .collect();
-    let multipliers = match stability {
-        StabilityMethod::Monodromy => {
-            monodromy_floquet(model, view, x, w, kk, cc).map(|f| f.multipliers)
-        }
-        StabilityMethod::Hill => hb
-            .hill(x, omega)
-            .ok()
-            .and_then(|h| hill::stability(&h))
-            .map(|s| s.multipliers),
-        StabilityMethod::None => None,
+    let multipliers = match hill {
+        Some(s) => Some(s.multipliers),
+        None if monodromy => monodromy_floquet(model, view, x, w, kk, cc).map(|f| f.multipliers),
+        None => None,
     };
     let multipliers = multipliers.unwrap_or_default();
     ResponsePoint {
@@ -415,6 +414,18 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         motion: None,
         state: x.to_vec(),
     }
+}
+
+/// Hill's stability of x at omega, unless it fails or its exponents contradict Liouville's
+/// formula ([`hill::HillStability::consistent`]): then None, and the caller takes the
+/// monodromy along the orbit instead.
+fn hill_or_fallback<S: ForcedSystem + ?Sized>(
+    hb: &mut HarmonicBalance<'_, S>,
+    x: &[f64],
+    omega: f64,
+) -> Option<hill::HillStability> {
+    let h = hb.hill(x, omega).ok()?;
+    hill::stability(&h).filter(hill::HillStability::consistent)
 }
 
 /// The coefficients of the variational equation d'' + C d' + K d = 0 at one instant, appended

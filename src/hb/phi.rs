@@ -40,6 +40,8 @@ pub struct PhiBalance<'m> {
     ext: [Vec<C>; 3],
     /// The output grid (and the monodromy's).
     dense: Dense,
+    /// The mean of R_v / R_a over the last sampling with partials (Liouville's formula).
+    damping_trace: Option<f64>,
 }
 
 impl<'m> PhiBalance<'m> {
@@ -69,6 +71,7 @@ impl<'m> PhiBalance<'m> {
             spec: std::array::from_fn(|_| vec![C::default(); n / 2 + 1]),
             ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
             dense: Dense::new(2 * (2 * n).max(1024)),
+            damping_trace: None,
         })
     }
 
@@ -95,6 +98,7 @@ impl<'m> PhiBalance<'m> {
         let dt = std::f64::consts::TAU / self.n as f64;
         let k = self.turns;
         let (cycle, w) = (self.cycle as f64, omega / self.cycle as f64);
+        let mut trace = 0.0;
         for i in 0..self.n {
             let psi = i as f64 * dt;
             let (q, qt, qtt) = (self.q[0][i], self.q[1][i], self.q[2][i]);
@@ -103,12 +107,17 @@ impl<'m> PhiBalance<'m> {
                 .partials(k * psi + q, w * (k + qt), w * w * qtt, cycle * psi);
             self.time[0][i] = p.r;
             if partials {
+                trace += p.d_v / p.d_a;
                 self.time[1][i] = p.d_phi;
                 self.time[2][i] = p.d_a;
                 self.time[3][i] = p.d_v;
                 // phi' = w (K + q_psi), phi'' = w^2 q_psipsi with w = Omega / P.
                 self.time[4][i] = (p.d_v * (k + qt) + 2.0 * w * p.d_a * qtt) / cycle;
             }
+        }
+        if partials {
+            let mean = trace / self.n as f64;
+            self.damping_trace = mean.is_finite().then_some(mean);
         }
         let passes = if partials { 5 } else { 1 };
         for j in 0..passes {
@@ -177,6 +186,7 @@ impl<'m> PhiBalance<'m> {
             dofs: 1,
             harmonics: self.h,
             omega: w,
+            damping_trace: self.damping_trace,
         })
     }
 }
@@ -321,7 +331,18 @@ impl Balance for PhiBalance<'_> {
         PhiBalance::jacobian(self, x, omega, r, jx, jw)
     }
     fn outputs(&mut self, x: &[f64], omega: f64, stability: StabilityMethod) -> ResponsePoint {
-        let monodromy = stability == StabilityMethod::Monodromy;
+        // Hill's exponents unless they fail or contradict Liouville's formula; the monodromy
+        // along the orbit then.
+        let hill = match stability {
+            StabilityMethod::Hill => self
+                .hill(x, omega)
+                .ok()
+                .and_then(|h| hill::stability(&h))
+                .filter(hill::HillStability::consistent),
+            _ => None,
+        };
+        let monodromy = stability == StabilityMethod::Monodromy
+            || (stability == StabilityMethod::Hill && hill.is_none());
         let mut pt = outputs(
             self.model,
             self.turns as i32,
@@ -331,9 +352,8 @@ impl Balance for PhiBalance<'_> {
             &mut self.dense,
             monodromy,
         );
-        if stability == StabilityMethod::Hill {
-            let s = self.hill(x, omega).ok().and_then(|h| hill::stability(&h));
-            pt.multipliers = s.map(|s| s.multipliers).unwrap_or_default();
+        if let Some(s) = hill {
+            pt.multipliers = s.multipliers;
             pt.stable = floquet::stable(&pt.multipliers);
         }
         pt

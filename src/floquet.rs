@@ -153,11 +153,40 @@ pub fn monodromy(n: usize, k: &[f64], c: &[f64], omega: f64) -> Option<Floquet> 
         return None;
     }
     let mat = Mat::from_fn(dim, dim, |i, j| mono[i * dim + j]);
-    let mu: Vec<c64> = multipliers(&mat)?;
+    let mut mu: Vec<c64> = multipliers(&mat)?;
+    if n == 1 {
+        let mean_c = c.iter().sum::<f64>() / m as f64;
+        liouville_pair(&mut mu, (-mean_c * period).exp());
+    }
     Some(Floquet {
         monodromy: mono,
         multipliers: mu.iter().map(|z| (z.re, z.im)).collect(),
     })
+}
+
+/// Makes a pair of multipliers (by decreasing modulus) meet Liouville's formula mu_1 mu_2 = det,
+/// det = exp(-integral of c) computed from the coefficients: a real pair keeps the dominant
+/// multiplier and takes det / mu_1 for the other, which the integrated monodromy loses to
+/// rounding when |mu_1| is large (1e20 on the orbits over a dead point, where the sign of
+/// mu_2 + 1 decides a period doubling); a complex pair keeps its angle and takes modulus
+/// sqrt(det).
+fn liouville_pair(mu: &mut [c64], det: f64) {
+    if mu.len() != 2 || !(det.is_finite() && det > 0.0) {
+        return;
+    }
+    let real = |z: &c64| z.im.abs() <= 1e-12 * z.norm();
+    if real(&mu[0]) && real(&mu[1]) {
+        if mu[0].re != 0.0 {
+            mu[1] = c64::new(det / mu[0].re, 0.0);
+        }
+    } else {
+        for z in mu.iter_mut() {
+            let r = z.norm();
+            if r > 0.0 {
+                *z *= det.sqrt() / r;
+            }
+        }
+    }
 }
 
 /// out = z + a * d.
@@ -185,6 +214,26 @@ pub fn fastest_rate(n: usize, k: &[f64], c: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_saddles_small_multiplier_comes_from_liouvilles_formula() {
+        // d'' + c d' - k d = 0: real exponents (-c +- sqrt(c^2 + 4k)) / 2, here 0.951 and
+        // -1.051, over T = 48.3, so mu_1 = exp(46) ~ 1e20 and mu_2 ~ 1e-22: the integrated
+        // monodromy alone carries mu_2 at a rounding error of 1e20 * 1e-16.
+        let (c0, k0, omega, m) = (0.1, 1.0, 0.13, 8192);
+        let k = vec![-k0; m];
+        let c = vec![c0; m];
+        let f = monodromy(1, &k, &c, omega).unwrap();
+        let t = std::f64::consts::TAU / omega;
+        let root = (c0 * c0 + 4.0 * k0).sqrt();
+        let (l1, l2) = ((-c0 + root) / 2.0, (-c0 - root) / 2.0);
+        let (mu1, mu2) = (f.multipliers[0], f.multipliers[1]);
+        assert!(mu1.1 == 0.0 && mu2.1 == 0.0);
+        assert!((mu1.0 / (l1 * t).exp() - 1.0).abs() < 1e-6, "{mu1:?}");
+        assert!((mu2.0 / (l2 * t).exp() - 1.0).abs() < 1e-6, "{mu2:?}");
+        // The period-doubling test keeps its sign: (mu_1 + 1)(mu_2 + 1) > 0.
+        assert!(period_doubling_test(&f.multipliers) > 0.0);
+    }
 
     #[test]
     fn the_damped_linear_oscillator_has_multipliers_exp_of_its_exponents() {

@@ -311,45 +311,46 @@ fn hill_exponents_meet_liouvilles_formula_along_fig15() {
 }
 
 #[test]
-fn one_dof_crank_angle_response_has_no_neimark_sacker_point() {
-    // One degree of freedom: |mu_1 mu_2| = exp(-integral of R_v / R_a) < 1 with damping, so a
+fn one_dof_crank_angle_response_has_no_neimark_sacker_point_by_either_method() {
+    // One degree of freedom: mu_1 mu_2 = exp(-integral of R_v / R_a) < 1 with damping, so a
     // complex pair lies inside the unit circle and no Neimark-Sacker point exists. Over the
     // dead points, where the orbits below Omega 0.3 are saddles with multipliers up to 1e30,
-    // Hill's exponents are checked against that formula and re-computed (or replaced by the
-    // monodromy) where they contradict it; the events are then those of shooting in phi
-    // (fold 0.758519, period doubling 0.569724 over [0.1, 0.47], crank frc --method shooting).
+    // both methods use that formula: Hill's exponents are checked against it (and re-computed,
+    // or replaced by the monodromy, where they contradict it), the monodromy's small
+    // multiplier is det / mu_1. The events are then those of shooting in phi (fold 0.758519,
+    // period doubling 0.569724 over [0.1, 0.47], crank frc --coordinate phi --method shooting).
     let ca = CrankAngleIsolator::new(&fig15()).unwrap();
-    let r = crank_inerter::periodic::phi_harmonic_balance(
-        &ca,
-        &request(0.1, 10.0),
-        &HbOptions::default(),
-        0,
-        1,
-    )
-    .unwrap();
-    let events: Vec<_> = r
-        .branches
-        .iter()
-        .flat_map(|b| &b.events)
-        .map(|e| (e.kind, e.omega))
-        .collect();
-    assert!(
-        events.iter().all(|e| e.0 != EventKind::NeimarkSacker),
-        "{events:?}"
-    );
-    let near = |kind, w: f64| events.iter().any(|e| e.0 == kind && (e.1 - w).abs() < 1e-8);
-    assert!(near(EventKind::Fold, 0.758_518_656_4), "{events:?}");
-    assert!(
-        near(EventKind::PeriodDoubling, 0.569_723_929_4),
-        "{events:?}"
-    );
-    assert_eq!(events.len(), 2, "{events:?}");
-    // The stable peaks are those of Fig. 15 in Y (docs/fig15.md): 6.4668 below the fold on the
-    // low branch, 10.8534 at the period doubling.
-    let mut peaks: Vec<f64> = r.branches.iter().map(|b| b.peak().unwrap().tr).collect();
-    peaks.sort_by(f64::total_cmp);
-    assert!(
-        (peaks[0] - 6.466_797_5).abs() < 1e-6 && (peaks[1] - 10.853_436).abs() < 1e-5,
-        "{peaks:?}"
-    );
+    for stability in [StabilityMethod::Hill, StabilityMethod::Monodromy] {
+        let opts = HbOptions {
+            stability,
+            ..HbOptions::default()
+        };
+        let r =
+            crank_inerter::periodic::phi_harmonic_balance(&ca, &request(0.1, 10.0), &opts, 0, 1)
+                .unwrap();
+        let events: Vec<_> = r
+            .branches
+            .iter()
+            .flat_map(|b| &b.events)
+            .map(|e| (e.kind, e.omega))
+            .collect();
+        let near = |kind, w: f64| events.iter().any(|e| e.0 == kind && (e.1 - w).abs() < 1e-8);
+        assert!(
+            near(EventKind::Fold, 0.758_518_656_4),
+            "{stability:?}: {events:?}"
+        );
+        assert!(
+            near(EventKind::PeriodDoubling, 0.569_723_929_4),
+            "{stability:?}: {events:?}"
+        );
+        assert_eq!(events.len(), 2, "{stability:?}: {events:?}");
+        // The stable peaks are those of Fig. 15 in Y (docs/fig15.md): 6.4668 below the fold on
+        // the low branch, 10.8534 at the period doubling.
+        let mut peaks: Vec<f64> = r.branches.iter().map(|b| b.peak().unwrap().tr).collect();
+        peaks.sort_by(f64::total_cmp);
+        assert!(
+            (peaks[0] - 6.466_797_5).abs() < 1e-6 && (peaks[1] - 10.853_436).abs() < 1e-5,
+            "{stability:?}: {peaks:?}"
+        );
+    }
 }

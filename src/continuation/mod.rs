@@ -45,7 +45,7 @@
 
 mod options;
 
-pub use options::ContinuationOptions;
+pub use options::{ContinuationOptions, InvalidOption};
 
 use faer::Mat;
 use serde::{Deserialize, Serialize};

@@ -59,11 +59,31 @@ impl Default for ContinuationOptions {
     }
 }
 
+/// An option outside its allowed range: what [`ContinuationOptions::check`] finds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InvalidOption {
+    /// The option.
+    pub field: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// The allowed range.
+    pub allowed: &'static str,
+}
+
 impl ContinuationOptions {
-    /// Checks every option against its allowed range.
+    /// Checks every option against its allowed range, as the error of a continuation run.
     pub fn validate<E: std::error::Error>(&self) -> Result<(), ContinuationError<E>> {
+        self.check().map_err(|o| ContinuationError::InvalidOption {
+            field: o.field,
+            value: o.value,
+            allowed: o.allowed,
+        })
+    }
+
+    /// Checks every option against its allowed range: the first one outside it.
+    pub fn check(&self) -> Result<(), InvalidOption> {
         let bad = |field, value, allowed| {
-            Err(ContinuationError::InvalidOption {
+            Err(InvalidOption {
                 field,
                 value,
                 allowed,

@@ -120,20 +120,13 @@ impl EvalOptions {
         {
             return bad("guard_amplitudes", *a, "each in (0, 1)");
         }
-        use crate::continuation::ContinuationError as C;
-        match self.continuation.validate::<crate::hb::HbError>() {
-            Err(C::InvalidOption {
-                field,
-                value,
-                allowed,
-            }) => Err(OptimiseError::InvalidInput {
-                field: format!("evaluation.continuation.{field}"),
-                value,
-                allowed: allowed.into(),
-            }),
-            // Validation reports nothing but invalid options.
-            _ => Ok(()),
-        }
+        self.continuation
+            .check()
+            .map_err(|o| OptimiseError::InvalidInput {
+                field: format!("evaluation.continuation.{}", o.field),
+                value: o.value,
+                allowed: o.allowed.into(),
+            })
     }
 }
 
@@ -232,14 +225,15 @@ pub struct Measures {
 }
 
 impl Measures {
-    /// The value of a functional.
-    pub fn get(&self, f: Functional) -> f64 {
+    /// The value of a functional; None for [`Functional::Frequency`], which is where a response
+    /// is, not a measure of it.
+    pub fn get(&self, f: Functional) -> Option<f64> {
         match f {
-            Functional::Tr => self.tr,
-            Functional::Stroke => self.stroke,
-            Functional::DeadPoint => -self.dead,
-            Functional::Force => self.force,
-            Functional::Frequency => f64::NAN,
+            Functional::Tr => Some(self.tr),
+            Functional::Stroke => Some(self.stroke),
+            Functional::DeadPoint => Some(-self.dead),
+            Functional::Force => Some(self.force),
+            Functional::Frequency => None,
         }
     }
 }
@@ -1107,7 +1101,13 @@ fn part_candidates(
     f: Functional,
     (branch, cycle): (usize, usize),
 ) -> Vec<Critical> {
-    let v: Vec<f64> = nodes.iter().map(|n| n.m.get(f)).collect();
+    let Some(v) = nodes
+        .iter()
+        .map(|n| n.m.get(f))
+        .collect::<Option<Vec<f64>>>()
+    else {
+        return Vec::new();
+    };
     let len = nodes.len();
     let chord = |a: usize, b: usize| -> Vec<f64> {
         unit(
@@ -1192,7 +1192,10 @@ fn refine_interior(
     let mut z = c.to_vec();
     let mut g = |s: f64, z: &mut Vec<f64>| -> Option<f64> {
         let ok = local.chart_solve(c, t, s, z);
-        ok.then(|| local.measures(problem, d, z, &mut dense).get(f))
+        if !ok {
+            return None;
+        }
+        local.measures(problem, d, z, &mut dense).get(f)
     };
     crate::numeric::golden_max(sa, sb, 1e-11, |s| {
         z = c.iter().zip(t).map(|(c, t)| c + s * t).collect();
@@ -1386,8 +1389,8 @@ impl GradientContext<'_> {
         let zplus = shift(&c.z, &dz, FD_STEP);
         let zminus = shift(&c.z, &dz, -FD_STEP);
         let problem = self.problem;
-        let gp = lp.measures(problem, dp, &zplus, dense).get(c.functional);
-        let gm = lm.measures(problem, dm, &zminus, dense).get(c.functional);
+        let gp = lp.measures(problem, dp, &zplus, dense).get(c.functional)?;
+        let gm = lm.measures(problem, dm, &zminus, dense).get(c.functional)?;
         Some((gp - gm) / (2.0 * FD_STEP))
     }
 }

@@ -333,6 +333,17 @@ fn a_neimark_sacker_point_is_located_by_hb_and_confirmed_by_shooting_and_a_sweep
         let got = e.frequency_ratio.expect("a frequency ratio");
         assert!((got.abs() - ratio).abs() < 1e-5, "{got} vs {ratio}");
     }
+    // Two degrees of freedom: Hill's four exponents meet Liouville's formula (their real parts
+    // sum to minus the period mean of tr(M_e^-1 C_e), the N-DOF trace by dense solves) at
+    // every point, so the located pair is the orbit's (measured: 1.0e-10 at most).
+    let mut worst = 0.0f64;
+    for p in hb.branches.iter().flat_map(|b| &b.points) {
+        let s = crank_inerter::hb::outputs::hill_exponents(&net, 9, &p.state, p.omega)
+            .unwrap()
+            .expect("Hill exponents");
+        worst = worst.max(s.liouville_defect.expect("a regular mass matrix"));
+    }
+    assert!(worst < 1e-6, "largest Liouville defect {worst:e}");
     // Shooting locates the same points: a complex pair crosses |mu| = 1 at the same Omega.
     let sh = shooting(&net, &req, &ShootingOptions::default()).unwrap();
     let ns_sh = events(&sh, EventKind::NeimarkSacker);

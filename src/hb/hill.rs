@@ -90,7 +90,9 @@ impl HillStability {
 }
 
 /// The 2N Floquet exponents of the Hill problem `m` and their multipliers; None if the
-/// eigenvalue solver fails.
+/// eigenvalue solver fails. Where the first Ritz values' exponents contradict Liouville's
+/// formula, more are asked for (up to the full spectrum) and the set that meets it best is
+/// kept.
 pub fn stability(m: &HillMatrices) -> Option<HillStability> {
     let n = m.j0.nrows();
     let want = 2 * m.dofs;
@@ -99,33 +101,47 @@ pub fn stability(m: &HillMatrices) -> Option<HillStability> {
         m.damping_trace
             .map(|tr| t * (chosen.iter().map(|l| l.re).sum::<f64>() + tr).abs())
     };
-    // Enough exponents, and none that contradicts Liouville's formula.
-    let found =
-        |chosen: &[c64]| chosen.len() == want && defect(chosen).is_none_or(|d| d <= LIOUVILLE_TOL);
-    let candidates = if 2 * n <= 24 {
-        full_eigen(m)?
+    // Each attempt's 2N exponents; the one that meets Liouville's formula best is kept, and
+    // the search stops at the first that meets it.
+    let mut best: Option<(f64, Vec<c64>)> = None;
+    let mut consider = |candidates: &[Candidate]| -> bool {
+        let chosen = select(m, candidates, want);
+        if chosen.len() != want {
+            return false;
+        }
+        let d = defect(&chosen).unwrap_or(0.0);
+        if best.as_ref().is_none_or(|(b, _)| d < *b) {
+            best = Some((d, chosen));
+        }
+        d <= LIOUVILLE_TOL
+    };
+    if 2 * n <= 24 {
+        consider(&full_eigen(m)?);
     } else {
         let mut k = (4 * m.dofs + 2).min(2 * n);
         // 2k steps for k Ritz values (ARPACK's advice), at least 24; a retry with more Ritz
-        // values (the first k did not give the 2N exponents, or not the solution's) 10 more.
+        // values (the first k did not give the 2N exponents, or not the solution's) 10 more,
+        // and the full spectrum last.
         let mut extra = 0;
         loop {
             let steps = (2 * k + extra).max(24).min(2 * n);
-            let c = arnoldi_nearest(m, k, steps)?;
-            if found(&select(m, &c, want)) || k >= 2 * n {
-                break c;
+            let Some(c) = arnoldi_nearest(m, k, steps) else {
+                break;
+            };
+            if consider(&c) || k >= 2 * n {
+                break;
             }
             k = (2 * k).min(2 * n);
             extra = 10;
             if k == 2 * n {
-                break full_eigen(m)?;
+                if let Some(c) = full_eigen(m) {
+                    consider(&c);
+                }
+                break;
             }
         }
-    };
-    let chosen = select(m, &candidates, want);
-    if chosen.len() != want {
-        return None;
     }
+    let (_, chosen) = best?;
     let mut multipliers: Vec<(f64, f64)> = chosen
         .iter()
         .map(|l| {

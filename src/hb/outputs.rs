@@ -416,16 +416,17 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     }
 }
 
-/// Hill's stability of x at omega, unless it fails or its exponents contradict Liouville's
-/// formula ([`hill::HillStability::consistent`]): then None, and the caller takes the
-/// monodromy along the orbit instead.
+/// Hill's stability of x at omega (the exponents that meet Liouville's formula best, see
+/// [`hill::stability`]); None if it fails, and the caller takes the monodromy along the orbit
+/// instead. Exponents that miss the formula by truncation error are kept: they are the
+/// truncated solution's, as at every other point of its branch.
 fn hill_or_fallback<S: ForcedSystem + ?Sized>(
     hb: &mut HarmonicBalance<'_, S>,
     x: &[f64],
     omega: f64,
 ) -> Option<hill::HillStability> {
     let h = hb.hill(x, omega).ok()?;
-    hill::stability(&h).filter(hill::HillStability::consistent)
+    hill::stability(&h)
 }
 
 /// The coefficients of the variational equation d'' + C d' + K d = 0 at one instant, appended

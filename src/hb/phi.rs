@@ -331,14 +331,10 @@ impl Balance for PhiBalance<'_> {
         PhiBalance::jacobian(self, x, omega, r, jx, jw)
     }
     fn outputs(&mut self, x: &[f64], omega: f64, stability: StabilityMethod) -> ResponsePoint {
-        // Hill's exponents unless they fail or contradict Liouville's formula; the monodromy
-        // along the orbit then.
+        // Hill's exponents (those that meet Liouville's formula best) unless Hill fails; the
+        // monodromy along the orbit then.
         let hill = match stability {
-            StabilityMethod::Hill => self
-                .hill(x, omega)
-                .ok()
-                .and_then(|h| hill::stability(&h))
-                .filter(hill::HillStability::consistent),
+            StabilityMethod::Hill => self.hill(x, omega).ok().and_then(|h| hill::stability(&h)),
             _ => None,
         };
         let monodromy = stability == StabilityMethod::Monodromy

@@ -293,8 +293,8 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
         for i in 0..self.n {
             self.evaluate(i, omega);
             let t = &self.terms;
-            if let Some(sum) = trace {
-                trace = damping_trace(&self.linear, t).map(|d| sum + d);
+            if let Some(sum) = trace.as_mut() {
+                *sum += damping_trace(&self.linear, t);
             }
             for r in 0..nd {
                 self.g_time[r][i] = t.g[r];
@@ -473,25 +473,12 @@ impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
 }
 
 /// tr(M_e^-1 C_e) at one instant, M_e = M + dg/dq'', C_e = C + dg/dq' (Liouville's formula
-/// for Hill's exponents); None if M_e is singular there.
-fn damping_trace(lin: &LinearPart, t: &NonlinearTerms) -> Option<f64> {
-    let n = lin.n;
-    if n == 1 {
-        return Some((lin.damping[0] + t.dv[0]) / (lin.mass[0] + t.da[0]));
-    }
-    let mut trace = 0.0;
-    let mut col = vec![0.0; n];
-    for j in 0..n {
-        for (r, c) in col.iter_mut().enumerate() {
-            *c = lin.damping[r * n + j] + t.dv[r * n + j];
-        }
-        let mut me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
-        if !crate::model::system::solve_dense(n, &mut me, &mut col) {
-            return None;
-        }
-        trace += col[j];
-    }
-    Some(trace)
+/// for Hill's exponents), from the variational coefficients the monodromy uses; NaN if M_e is
+/// singular there.
+fn damping_trace(lin: &LinearPart, t: &NonlinearTerms) -> f64 {
+    let (mut k, mut c) = (Vec::new(), Vec::new());
+    super::outputs::variational(lin, t, &mut k, &mut c);
+    (0..lin.n).map(|j| c[j * lin.n + j]).sum()
 }
 
 /// The limits as bounds on linear combinations of q.

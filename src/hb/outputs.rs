@@ -375,7 +375,7 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         (q_max[j], q_min[j]) = extremes(&Signal::displacement(j), x, dofs, rate, samples);
     }
     let hill = match stability {
-        StabilityMethod::Hill => hill_or_fallback(hb, x, omega),
+        StabilityMethod::Hill => hill_stability(hb, x, omega),
         _ => None,
     };
     let monodromy = stability == StabilityMethod::Monodromy
@@ -420,7 +420,7 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
 /// [`hill::stability`]); None if it fails, and the caller takes the monodromy along the orbit
 /// instead. Exponents that miss the formula by truncation error are kept: they are the
 /// truncated solution's, as at every other point of its branch.
-fn hill_or_fallback<S: ForcedSystem + ?Sized>(
+fn hill_stability<S: ForcedSystem + ?Sized>(
     hb: &mut HarmonicBalance<'_, S>,
     x: &[f64],
     omega: f64,

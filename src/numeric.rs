@@ -34,41 +34,90 @@ impl fmt::Display for Num {
     }
 }
 
-/// Golden-section search for a maximum of f on [a, b], at most 80 steps, until the bracket is
-/// narrower than `tol`. f returns the value at a point and a payload (e.g. the solution found
-/// there), or None to give the search up. Returns (point, value, payload) of the better of the
-/// last two points.
-pub fn golden_max<T>(
+/// Brent's method for a maximum of f on [a, b] (parabolic steps through the three best points,
+/// golden-section steps where a parabola would not shrink the bracket fast enough; Brent 1973,
+/// ch. 5), at most 100 steps, until the maximiser is known to `tol` plus sqrt(eps) of its size.
+/// A smooth maximum takes about a quarter of the evaluations of golden section. f returns the
+/// value at a point and a payload (e.g. the solution found there), or None to give the search
+/// up (then the search returns None). Returns (point, value, payload) of the best point found.
+pub fn brent_max<T>(
     a: f64,
     b: f64,
     tol: f64,
     mut f: impl FnMut(f64) -> Option<(f64, T)>,
 ) -> Option<(f64, f64, T)> {
-    let ratio = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut a, mut b) = (a, b);
-    let mut x1 = b - ratio * (b - a);
-    let mut x2 = a + ratio * (b - a);
-    let mut f1 = f(x1)?;
-    let mut f2 = f(x2)?;
-    for _ in 0..80 {
-        if (b - a).abs() < tol {
+    const SHRINK: f64 = 0.381_966_011_250_105_1; // (3 - sqrt 5) / 2
+    let rel = f64::EPSILON.sqrt();
+    let (mut a, mut b) = if a <= b { (a, b) } else { (b, a) };
+    let mut x = a + SHRINK * (b - a);
+    let (mut fx, mut payload) = f(x)?;
+    let (mut w, mut fw, mut v, mut fv) = (x, fx, x, fx);
+    // The last step and the one before it (Brent's d and e).
+    let (mut step, mut before) = (0.0f64, 0.0f64);
+    for _ in 0..100 {
+        let mid = 0.5 * (a + b);
+        let tol1 = rel * x.abs() + tol / 3.0;
+        if (x - mid).abs() <= 2.0 * tol1 - 0.5 * (b - a) {
             break;
         }
-        if f1.0 > f2.0 {
-            (b, x2, f2) = (x2, x1, f1);
-            x1 = b - ratio * (b - a);
-            f1 = f(x1)?;
+        let parabola = (before.abs() > tol1)
+            .then(|| {
+                let r = (x - w) * (fx - fv);
+                let q = (x - v) * (fx - fw);
+                let p = (x - v) * q - (x - w) * r;
+                let q = 2.0 * (q - r);
+                let (p, q) = if q > 0.0 { (-p, q) } else { (p, -q) };
+                // Accept the vertex if it lies inside the bracket and the step is less than
+                // half the step before last.
+                (p.abs() < (0.5 * q * before).abs() && p > q * (a - x) && p < q * (b - x))
+                    .then(|| p / q)
+            })
+            .flatten();
+        match parabola {
+            Some(d) => {
+                before = step;
+                step = d;
+                let u = x + d;
+                // Not too close to the bracket's ends.
+                if u - a < 2.0 * tol1 || b - u < 2.0 * tol1 {
+                    step = if mid >= x { tol1 } else { -tol1 };
+                }
+            }
+            None => {
+                before = if x >= mid { a - x } else { b - x };
+                step = SHRINK * before;
+            }
+        }
+        let u = if step.abs() >= tol1 {
+            x + step
         } else {
-            (a, x1, f1) = (x1, x2, f2);
-            x2 = a + ratio * (b - a);
-            f2 = f(x2)?;
+            x + tol1.copysign(step)
+        };
+        let (fu, pu) = f(u)?;
+        // A tie keeps x (the maximum lies between the two): on a flat top, moving x to the
+        // trial point would walk it away from the maximum.
+        if fu > fx {
+            if u >= x {
+                a = x;
+            } else {
+                b = x;
+            }
+            (v, fv, w, fw) = (w, fw, x, fx);
+            (x, fx, payload) = (u, fu, pu);
+        } else {
+            if u < x {
+                a = u;
+            } else {
+                b = u;
+            }
+            if fu >= fw || w == x {
+                (v, fv, w, fw) = (w, fw, u, fu);
+            } else if fu >= fv || v == x || v == w {
+                (v, fv) = (u, fu);
+            }
         }
     }
-    Some(if f1.0 > f2.0 {
-        (x1, f1.0, f1.1)
-    } else {
-        (x2, f2.0, f2.1)
-    })
+    Some((x, fx, payload))
 }
 
 /// Deserializes `[lo, hi]` from exactly two numbers: TOML's reader fills a fixed-size array
@@ -117,7 +166,7 @@ pub fn periodic_max(v: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::{golden_max, Num};
+    use super::{brent_max, Num};
 
     #[test]
     fn num_prints_extreme_values_in_scientific_notation() {
@@ -130,20 +179,63 @@ mod tests {
         assert_eq!(Num(0.0015 - 0.001).to_string(), "0.0005");
     }
 
-    #[test]
-    fn golden_max_finds_the_maximum_of_a_parabola() {
-        let (x, v, n) =
-            golden_max(-1.0, 2.0, 1e-12, |x| Some((3.0 - (x - 0.3).powi(2), x))).unwrap();
-        assert!((x - 0.3).abs() < 1e-6 && (v - 3.0).abs() < 1e-12 && n == x);
+    /// Golden section to the same bracket: the reference Brent's method must beat.
+    fn golden_evaluations(a: f64, b: f64, tol: f64) -> usize {
+        let steps = ((b - a) / tol).ln() / (0.5 * (1.0 + 5f64.sqrt())).ln();
+        2 + steps.ceil() as usize
     }
 
     #[test]
-    fn golden_max_gives_up_when_asked() {
+    fn brent_max_finds_the_vertex_of_a_parabola_in_a_few_steps() {
         let mut calls = 0;
-        let r = golden_max(0.0, 1.0, 1e-12, |_| {
+        let (x, v, n) = brent_max(-1.0, 2.0, 1e-12, |x| {
             calls += 1;
-            (calls < 5).then_some((1.0, ()))
+            Some((3.0 - (x - 0.3).powi(2), x))
+        })
+        .unwrap();
+        assert!((x - 0.3).abs() < 1e-8 && (v - 3.0).abs() < 1e-15 && n == x);
+        assert!(calls <= 10, "{calls} evaluations for a parabola");
+    }
+
+    #[test]
+    fn brent_max_finds_a_smooth_maximum_with_fewer_evaluations_than_golden_section() {
+        // cos peaks at 0 with value 1; the bracket is lopsided; the tolerance is the callers'
+        // (1e-8 of the bracket: finer than that, the values near the top are equal to
+        // rounding and any search only walks in the noise).
+        for (a, b) in [(-1.0, 0.5), (-0.01, 0.03), (-2.0, 3.0)] {
+            let mut calls = 0;
+            let tol = 1e-8 * (b - a);
+            let (x, v, _) = brent_max(a, b, tol, |x: f64| {
+                calls += 1;
+                Some(((x * 1.3).cos() + 0.1 * x.powi(3), ()))
+            })
+            .unwrap();
+            assert!(
+                x.abs() < 1e-8 && (v - 1.0).abs() < 1e-15,
+                "{a} {b}: {x} {v}"
+            );
+            let golden = golden_evaluations(a, b, tol);
+            assert!(
+                3 * calls < golden,
+                "{calls} evaluations against golden's {golden}"
+            );
+        }
+    }
+
+    #[test]
+    fn brent_max_returns_an_end_for_a_monotone_function() {
+        // To sqrt(eps) of the point's size: 1.5e-8 from the end at 1.
+        let (x, v, _) = brent_max(0.0, 1.0, 1e-10, |x| Some((x, ()))).unwrap();
+        assert!((1.0 - x) < 3e-8 && (1.0 - v) < 3e-8, "{x}");
+    }
+
+    #[test]
+    fn brent_max_gives_up_when_asked() {
+        let mut calls = 0;
+        let r = brent_max(0.0, 1.0, 1e-12, |x| {
+            calls += 1;
+            (calls < 5).then_some((-(x - 0.7f64).abs(), ()))
         });
-        assert!(r.is_none());
+        assert!(r.is_none() && calls == 5);
     }
 }

@@ -4,7 +4,7 @@
 //!
 //! Extremes and peaks of signals linear in the motion are refined by Newton on the Fourier
 //! series from the largest grid sample (exact in the HB sense); peaks of signals with a
-//! nonlinear part by golden-section search on the exactly evaluated signal.
+//! nonlinear part by Brent's method on the exactly evaluated signal.
 
 use super::aft::{Dense, HarmonicBalance};
 use super::{hill, HbError, StabilityMethod};
@@ -264,7 +264,7 @@ fn output_value<S: ForcedSystem + ?Sized>(
                 })
             } else {
                 let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
-                crate::numeric::golden_max(theta - dt, theta + dt, 1e-10, |t| {
+                crate::numeric::brent_max(theta - dt, theta + dt, 1e-10, |t| {
                     state_at(x, dofs, rate.w, t, &mut st);
                     let v = spec.signal.value(model, &st[0], &st[1], &st[2], rate.p * t);
                     Some((sg * v, ()))

@@ -200,10 +200,10 @@ fn project(s: &[C], h: usize, r: &mut [f64]) {
     }
 }
 
-/// The largest value of f near theta (a grid maximum, spacing dt), by golden-section search on
+/// The largest value of f near theta (a grid maximum, spacing dt), by Brent's method on
 /// [theta - dt, theta + dt]; keeps the grid value if the search finds nothing larger.
 fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> f64) -> f64 {
-    crate::numeric::golden_max(theta - dt, theta + dt, 1e-10, |t| Some((f(t), ())))
+    crate::numeric::brent_max(theta - dt, theta + dt, 1e-10, |t| Some((f(t), ())))
         .map_or(grid_value, |(_, v, _)| v.max(grid_value))
 }
 

@@ -15,7 +15,7 @@
 //! uncovered (the design is then infeasible: a sweep there does not settle).
 //!
 //! **Critical points** are refined, not read off the continuation points: interior maxima by
-//! golden section along the branch (a local chart: the HB residual bordered by
+//! Brent's method along the branch (a local chart: the HB residual bordered by
 //! t . (z - z*) = s), end points at the located bifurcations.
 //!
 //! **Gradients** (implicit function theorem). In the chart, R(z, p) = 0 gives
@@ -1174,7 +1174,7 @@ fn part_candidates(
     out
 }
 
-/// An interior maximum of functional `f`: golden section along the chart through the node c
+/// An interior maximum of functional `f`: Brent's method along the chart through the node c
 /// in the direction t, between the neighbours' projections (prev, next), each trial point solved
 /// on the chart from the chord's point c + s t. The refined value and its solution.
 fn refine_interior(
@@ -1197,7 +1197,9 @@ fn refine_interior(
         }
         local.measures(problem, d, z, &mut dense).get(f)
     };
-    crate::numeric::golden_max(sa, sb, 1e-11, |s| {
+    // To 1e-8 of the bracket: the value is then exact to rounding unless the peak is far
+    // narrower than the continuation step (a finer tolerance only walks in the noise).
+    crate::numeric::brent_max(sa, sb, 1e-8 * (sb - sa).abs(), |s| {
         z = c.iter().zip(t).map(|(c, t)| c + s * t).collect();
         g(s, &mut z).map(|v| (v, z.clone()))
     })

@@ -447,8 +447,8 @@ pub fn report(problem: &DesignProblem, e: &Evaluation) -> DesignReport {
     }
 }
 
-/// Peak TR of a classic inerter of inertance-to-mass ratio mu over the band (exact: golden
-/// section from the best of 2000 log-spaced samples).
+/// Peak TR of a classic inerter of inertance-to-mass ratio mu over the band (exact: Brent's
+/// method from the best of 2000 log-spaced samples).
 pub fn classic_peak(mu: f64, xi: f64, lo: f64, hi: f64) -> (f64, f64) {
     let tr = |w: f64| classic_transmissibility(mu, xi, w);
     let n = 2000;
@@ -457,7 +457,7 @@ pub fn classic_peak(mu: f64, xi: f64, lo: f64, hi: f64) -> (f64, f64) {
         .max_by(|a, b| tr(at(*a)).total_cmp(&tr(at(*b))))
         .unwrap_or(0);
     let (a, b) = (at(best.saturating_sub(1)), at((best + 1).min(n)));
-    let (w, v, _) = crate::numeric::golden_max(a, b, 1e-14 * b, |w| Some((tr(w), ()))).unwrap_or((
+    let (w, v, _) = crate::numeric::brent_max(a, b, 1e-14 * b, |w| Some((tr(w), ()))).unwrap_or((
         at(best),
         tr(at(best)),
         (),

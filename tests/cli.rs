@@ -330,9 +330,10 @@ fn short_design_spec(dir: &Path) -> PathBuf {
         .split("[optimiser]")
         .next()
         .expect("studies/design.toml has an [optimiser] table");
-    // A small rig test: four frequencies, eight states each.
+    // A small rig test: four frequencies, eight states each; a coarse crank-angle check (the
+    // default's 300 sweep steps and 33 census frequencies are most of this test's time).
     let text = format!(
-        "{head}[rig]\ncount = 4\nstates = 8\n\n[tolerance]\nm = 0.0\nk = 0.0\nfriction = [0.0]\n\n\
+        "{head}[rig]\ncount = 4\nstates = 8\n\n[crank_angle_check]\nsweep_steps = 60\ncensus_frequencies = 9\n\n[tolerance]\nm = 0.0\nk = 0.0\nfriction = [0.0]\n\n\
          [reachability]\nangle_max = 0.1\nspeed_max = 1.0\nfrequencies_hz = [0.2, 2.0]\nstates = 8\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
          initial = [{{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }}]\n"
     );
@@ -373,11 +374,11 @@ fn optimise_writes_the_documented_summary() {
         assert!(s["isolator"][k].is_f64(), "isolator.{k}");
     }
     assert_eq!(s["isolator"]["band_hz"], serde_json::json!([0.2, 20.0]));
-    // The crank-angle check: four sweeps and a census of 33 frequencies, each with a motion.
+    // The crank-angle check: four sweeps and a census of 9 frequencies, each with a motion.
     let c = &s["crank_angle_check"];
     assert_eq!(c["sweeps"].as_array().unwrap().len(), 4);
     let census = c["census"].as_array().unwrap();
-    assert_eq!(census.len(), 33);
+    assert_eq!(census.len(), 9);
     assert!(census
         .iter()
         .all(|p| !p["attractors"].as_array().unwrap().is_empty()));
@@ -477,6 +478,14 @@ fn optimise_rejects_bad_specs_naming_the_field() {
                 "[rig]\nfrequencies_hz = [1e9]\n\n[optimiser]",
             ),
             vec!["rig.frequencies_hz[0]", "2000"],
+        ),
+        (
+            good.replace("census_frequencies = 33", "census_frequencies = 1"),
+            vec!["crank_angle_check.census_frequencies", "2 to 10000"],
+        ),
+        (
+            good.replace("sweep_steps = 300", "sweep_steps = 0"),
+            vec!["crank_angle_check.sweep_steps", "10 to 100000"],
         ),
         (
             good.replace("m = 0.10\n", "m = 1.5\n"),

@@ -194,7 +194,7 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
 fn the_crank_angle_check_finds_what_the_y_evaluation_cannot() {
     // Around the optimum's resonance (its peak TR 1.928 is a fold at Omega = 0.40547).
     let ca = optimum();
-    let c = crank_check::check(&ca, (0.38, 0.55), 0.005, (0.38, 0.55), 1.0).unwrap();
+    let c = crank_check::check(&ca, (0.38, 0.55), 0.005, ((0.38, 0.55), 33), 1.0).unwrap();
     // Sweeping up, after the jump at the fold the crank goes over the dead point (both
     // integrators), with more than twice the optimiser's peak TR.
     for s in c.sweeps.iter().filter(|s| s.direction == Direction::Up) {

@@ -12,8 +12,45 @@ use crate::model::CrankAngleIsolator;
 use crate::response::CrankMotion;
 use crate::sweep::{self, Direction, Integrator, SweepOptions, SweepPoint, SweepResult};
 
-/// Frequencies of the census grid (log-spaced).
-const CENSUS_FREQUENCIES: usize = 33;
+/// How finely the crank-angle check looks (the `[crank_angle_check]` table of a design study).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CrankCheckSpec {
+    /// Frequency steps of each sweep over the sweep check's range (default 300).
+    pub sweep_steps: usize,
+    /// Log-spaced frequencies of the census over the band (default 33).
+    pub census_frequencies: usize,
+}
+
+impl Default for CrankCheckSpec {
+    fn default() -> Self {
+        Self {
+            sweep_steps: 300,
+            census_frequencies: 33,
+        }
+    }
+}
+
+impl CrankCheckSpec {
+    /// Refuses counts that give no answer or no end, naming the key.
+    pub fn validate(&self) -> Result<(), StudyError> {
+        if !(10..=100_000).contains(&self.sweep_steps) {
+            return Err(StudyError::invalid(
+                "crank_angle_check.sweep_steps",
+                self.sweep_steps,
+                "10 to 100000",
+            ));
+        }
+        if !(2..=10_000).contains(&self.census_frequencies) {
+            return Err(StudyError::invalid(
+                "crank_angle_check.census_frequencies",
+                self.census_frequencies,
+                "2 to 10000",
+            ));
+        }
+        Ok(())
+    }
+}
 
 /// A run of neighbouring sweep frequencies with the same kind of motion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -164,13 +201,13 @@ fn motion_ranges(r: &SweepResult, hz: f64) -> Vec<MotionRange> {
 }
 
 /// Checks the crank-angle model: sweeps over [lo, hi] with `step` and the census on a log grid
-/// over `census` (non-dimensional frequencies; `hz` converts to Hz). Runs the sweeps and the
-/// census frequencies in parallel.
+/// of `census_frequencies` over `census` (non-dimensional frequencies; `hz` converts to Hz).
+/// Runs the sweeps and the census frequencies in parallel.
 pub fn check(
     model: &CrankAngleIsolator,
     (lo, hi): (f64, f64),
     step: f64,
-    census: (f64, f64),
+    (census, census_frequencies): ((f64, f64), usize),
     hz: f64,
 ) -> Result<CrankAngleCheck, StudyError> {
     if !(census.0 > 0.0 && census.1 > census.0 && census.1.is_finite()) {
@@ -181,7 +218,7 @@ pub fn check(
         ));
     }
     let sweeps = phi_sweeps(model, (lo, hi), step, hz)?;
-    let census_points = take_census(model, census, hz)?;
+    let census_points = take_census(model, (census, census_frequencies), hz)?;
     let from_census = census_points
         .iter()
         .flat_map(|c| c.attractors.iter().map(move |a| (c.hz, a.clone())));
@@ -263,18 +300,18 @@ fn phi_sweeps(
         .collect()
 }
 
-/// The distinct steady motions that the initial states reach at each of
-/// [`CENSUS_FREQUENCIES`] log-spaced frequencies over `census`, in parallel.
+/// The distinct steady motions that the initial states reach at each of `count` (at least 2)
+/// log-spaced frequencies over `census`, in parallel.
 fn take_census(
     model: &CrankAngleIsolator,
-    (c_lo, c_hi): (f64, f64),
+    ((c_lo, c_hi), count): ((f64, f64), usize),
     hz: f64,
 ) -> Result<Vec<CensusPoint>, StudyError> {
     let states = initial_states(model);
-    (0..CENSUS_FREQUENCIES)
+    (0..count)
         .into_par_iter()
         .map(|i| {
-            let t = i as f64 / (CENSUS_FREQUENCIES - 1) as f64;
+            let t = i as f64 / (count.max(2) - 1) as f64;
             let omega = c_lo * (c_hi / c_lo).powf(t);
             let mut found: Vec<Attractor> = Vec::new();
             // High frequencies settle slowly (little damping per forcing period).

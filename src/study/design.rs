@@ -52,6 +52,10 @@ pub struct DesignSpec {
     /// not run if absent).
     #[serde(default)]
     pub reachability: Option<super::reachability::ReachabilitySpec>,
+    /// How finely the crank-angle check sweeps and takes its census (the
+    /// `[crank_angle_check]` table; defaults if absent).
+    #[serde(default)]
+    pub crank_angle_check: super::crank_check::CrankCheckSpec,
 }
 
 /// Refuses a listed frequency outside `(lo, hi)` Hz, naming `{table}.frequencies_hz[i]`.
@@ -121,6 +125,7 @@ impl DesignSpec {
         }
         let band = (self.isolator.band_hz[0], self.isolator.band_hz[1]);
         self.rig.validate(band)?;
+        self.crank_angle_check.validate()?;
         self.tolerance.validate(problem.isolator.f_e)?;
         in_band("rig", &self.rig.frequencies_hz, (a * f0, b * f0))?;
         if let Some(r) = &self.reachability {
@@ -725,12 +730,13 @@ pub fn sweep_check(problem: &DesignProblem, e: &Evaluation) -> Result<SweepCheck
     })
 }
 
-/// The crank-angle check of the design: sweeps over the sweep check's range (same step), the
-/// census over the whole band.
+/// The crank-angle check of the design: `spec.sweep_steps` steps over the sweep check's range,
+/// the census over the whole band.
 pub fn crank_angle_check(
     problem: &DesignProblem,
     e: &Evaluation,
     sweeps: &SweepCheck,
+    spec: &super::crank_check::CrankCheckSpec,
 ) -> Result<super::crank_check::CrankAngleCheck, StudyError> {
     let model = problem
         .nondim(&e.design)
@@ -740,7 +746,8 @@ pub fn crank_angle_check(
     let [a, b] = sweeps.range_hz;
     let (lo, hi) = (a / hz, b / hz);
     let band = problem.isolator.band_omega();
-    super::crank_check::check(&model, (lo, hi), (hi - lo) / 300.0, band, hz)
+    let step = (hi - lo) / spec.sweep_steps as f64;
+    super::crank_check::check(&model, (lo, hi), step, (band, spec.census_frequencies), hz)
 }
 
 fn family_scale(problem: &DesignProblem, e: &Evaluation) -> super::families::Scale {
@@ -1017,7 +1024,7 @@ pub fn run_design(
     let classic_mu = problem.nominal_inertance(&spec.baseline) / iso.m;
     let (lo, hi) = iso.band_omega();
     let (classic_peak_tr, _) = classic_peak(classic_mu, iso.xi(), lo, hi);
-    let mut checks = checks(&problem, optimum, &spec.rig)?;
+    let mut checks = checks(&problem, optimum, (&spec.rig, &spec.crank_angle_check))?;
     let tolerance = super::tolerance::tolerance_study(
         &problem,
         &optimum.design,
@@ -1145,12 +1152,12 @@ struct Checks {
 fn checks(
     problem: &DesignProblem,
     optimum: &Evaluation,
-    rig_spec: &super::rig::RigSpec,
+    (rig_spec, crank_spec): (&super::rig::RigSpec, &super::crank_check::CrankCheckSpec),
 ) -> Result<Checks, StudyError> {
     let band = BandShooting::run(problem, optimum)?;
     let shooting = shooting_check_of(problem, optimum, &band)?;
     let sweeps = sweep_check(problem, optimum)?;
-    let crank = crank_angle_check(problem, optimum, &sweeps)?;
+    let crank = crank_angle_check(problem, optimum, &sweeps, crank_spec)?;
     let rig = rig_test(problem, optimum, rig_spec)?;
     let swinging = swinging_families(problem, optimum, &band);
     let seeded = seeded_families(problem, optimum, &crank, &rig, &swinging.families)?;

@@ -4,16 +4,24 @@
 #
 #   bash python/ci.sh            (from anywhere; .ci/run calls it after `cargo test`)
 #
+# The extension is built in the dev profile (python/Cargo.toml repeats the root's: optimised,
+# with debug assertions) into the root's target directory, so that after `cargo test` only the
+# bindings, PyO3 and the few dependencies whose features differ are compiled; a user's
+# `pip install ./python` builds in release.
+#
 # Environment: CRANK_BIN, a `crank` binary to compare with (default: the repository's
 # target/debug/crank, which `cargo test` builds; built here if missing); CRANK_PY_TARGET_DIR,
-# the Cargo target directory of the extension's build (default python/target); CRANK_PY_VENV,
-# the venv (default python/.venv-ci, recreated each run). CARGO_BUILD_JOBS is passed on.
+# the Cargo target directory of the extension's build (default: CARGO_TARGET_DIR, else the
+# repository's target/); CRANK_PY_PROFILE, the Cargo profile of the extension (default dev);
+# CRANK_PY_VENV, the venv (default python/.venv-ci, recreated each run). CARGO_BUILD_JOBS is
+# passed on.
 set -euo pipefail
 
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(dirname "$here")"
 venv="${CRANK_PY_VENV:-$here/.venv-ci}"
-py_target="${CRANK_PY_TARGET_DIR:-$here/target}"
+py_target="${CRANK_PY_TARGET_DIR:-${CARGO_TARGET_DIR:-$root/target}}"
+py_profile="${CRANK_PY_PROFILE:-dev}"
 start=$SECONDS
 
 step() { printf '\n== python/ci.sh: %s (%ds)\n' "$1" "$((SECONDS - start))"; }
@@ -24,8 +32,9 @@ step "venv $venv"
 python3 -m venv --clear "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip
 
-step "pip install ./python pytest numpy dask[distributed] (builds the extension, release)"
-CARGO_TARGET_DIR="$py_target" "$venv/bin/python" -m pip install --quiet \
+step "pip install ./python pytest numpy dask[distributed] (builds the extension, profile $py_profile)"
+# MATURIN_PEP517_ARGS: maturin's arguments for a build through pip, over pyproject.toml's.
+CARGO_TARGET_DIR="$py_target" MATURIN_PEP517_ARGS="--profile $py_profile" "$venv/bin/python" -m pip install --quiet \
   "$here" pytest numpy "dask[distributed]"
 
 if [[ -z "${CRANK_BIN:-}" ]]; then

@@ -31,31 +31,34 @@ fn problem() -> DesignProblem {
     spec().problem().expect("the study's problem is valid")
 }
 
-/// Central differences of the whole evaluation (frequency response, refinement and all).
-fn fd(
-    p: &DesignProblem,
-    z: &[f64; 5],
-    i: usize,
+/// The whole evaluation (frequency response, refinement and all) at z +- h e_i for every design
+/// variable i, evaluated once so that every functional's central difference reads the same ten
+/// evaluations.
+struct CentralDifferences {
     h: f64,
-    f: impl Fn(&optimise::Evaluation) -> f64,
-) -> f64 {
-    fd_with(p, z, (i, h), &EvalOptions::default(), f)
+    pairs: Vec<(optimise::Evaluation, optimise::Evaluation)>,
 }
 
-/// As [`fd`] with given evaluation options.
-fn fd_with(
-    p: &DesignProblem,
-    z: &[f64; 5],
-    (i, h): (usize, f64),
-    opts: &EvalOptions,
-    f: impl Fn(&optimise::Evaluation) -> f64,
-) -> f64 {
-    let (mut zp, mut zm) = (*z, *z);
-    zp[i] += h;
-    zm[i] -= h;
-    let ep = evaluate(p, &zp, opts).expect("evaluates");
-    let em = evaluate(p, &zm, opts).expect("evaluates");
-    (f(&ep) - f(&em)) / (2.0 * h)
+impl CentralDifferences {
+    fn new(p: &DesignProblem, z: &[f64; 5], h: f64, opts: &EvalOptions) -> Self {
+        let pairs = (0..5)
+            .map(|i| {
+                let (mut zp, mut zm) = (*z, *z);
+                zp[i] += h;
+                zm[i] -= h;
+                let ep = evaluate(p, &zp, opts).expect("evaluates");
+                let em = evaluate(p, &zm, opts).expect("evaluates");
+                (ep, em)
+            })
+            .collect();
+        Self { h, pairs }
+    }
+
+    /// d f / d z_i by central differences.
+    fn derivative(&self, i: usize, f: impl Fn(&optimise::Evaluation) -> f64) -> f64 {
+        let (ep, em) = &self.pairs[i];
+        (f(ep) - f(em)) / (2.0 * self.h)
+    }
 }
 
 fn check_gradients(d: Design, kinds: &[CriticalKind]) {
@@ -73,13 +76,12 @@ fn check_gradients(d: Design, kinds: &[CriticalKind]) {
     };
     let tr = worst(&e, Functional::Tr).expect("a TR peak");
     assert!(kinds.contains(&tr.kind), "peak kind {:?}", tr.kind);
+    let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
     for f in [Functional::Tr, Functional::Stroke, Functional::Force] {
         let c = worst(&e, f).expect("a critical point");
         let g = c.gradient.expect("gradient computed");
         for i in 0..5 {
-            let num = fd(&p, &z, i, 1e-5, |e| {
-                worst(e, f).map_or(f64::NAN, |c| c.value)
-            });
+            let num = fd.derivative(i, |e| worst(e, f).map_or(f64::NAN, |c| c.value));
             let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             assert!(
                 (g[i] - num).abs() <= 5e-4 * scale,
@@ -166,6 +168,7 @@ fn gradients_of_the_period_two_and_four_critical_points_agree_with_finite_differ
     let check = shooting_check(&p, &e).expect("shooting runs");
     assert!(check.max_relative_difference < 1e-6, "{check:?}");
     assert!(!check.satisfies_limits, "{check:?}");
+    let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
     for (f, cycle) in [
         (Functional::DeadPoint, 2),
         (Functional::DeadPoint, 4),
@@ -177,7 +180,7 @@ fn gradients_of_the_period_two_and_four_critical_points_agree_with_finite_differ
         let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         for (i, gi) in g.iter().enumerate() {
             let value = |e: &optimise::Evaluation| of(e, f, cycle).map_or(f64::NAN, |c| c.value);
-            let num = fd_with(&p, &z, (i, 1e-5), &opts, value);
+            let num = fd.derivative(i, value);
             assert!(
                 (gi - num).abs() <= 5e-4 * scale,
                 "{f:?} of period {cycle} ({:?}) d/dz{i}: IFT {gi} vs FD {num}",
@@ -205,8 +208,9 @@ fn coverage_gap_gradient_agrees_with_finite_differences() {
     };
     let g0 = gap(&e).expect("two stable parts meet");
     let grad = g0.gradient().expect("gradient computed");
+    let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
     for i in 0..5 {
-        let num = fd(&p, &z, i, 1e-5, |e| gap(e).map_or(f64::NAN, |g| g.value));
+        let num = fd.derivative(i, |e| gap(e).map_or(f64::NAN, |g| g.value));
         let scale = grad.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         assert!(
             (grad[i] - num).abs() <= 5e-4 * scale,

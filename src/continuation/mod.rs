@@ -196,7 +196,8 @@ pub enum StepFailure<E: std::error::Error> {
 /// Why a branch ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum EndReason<E: std::error::Error> {
-    /// The parameter reached a bound (the last point sits on it).
+    /// The parameter reached a bound (the last point sits on it, or just past it where the
+    /// corrector could not solve on the bound).
     ParameterBound,
     /// The maximum number of points was reached.
     MaxPoints,
@@ -676,15 +677,18 @@ impl<P: Problem> Tracer<'_, P> {
     ) -> Vec<Event<P::Info>> {
         let pt = &step.point;
         let mut found: Vec<Event<P::Info>> = Vec::new();
+        // An event whose location fails is kept at the step's new point, marked not converged:
+        // a fold or a parameter bound is never lost because the corrector cannot refine it
+        // (single shooting near strongly unstable orbits, whose residual stalls at the
+        // integration error, ran on past the range's end when its bound was dropped).
         let mut push = |kind, r: StepResult<(Point<P::Info>, bool), P>| {
-            if let Ok((point, converged)) = r {
-                found.push(Event {
-                    kind,
-                    after,
-                    point,
-                    converged,
-                });
-            }
+            let (point, converged) = r.unwrap_or_else(|_| (pt.clone(), false));
+            found.push(Event {
+                kind,
+                after,
+                point,
+                converged,
+            });
         };
         if last.tangent_p * pt.tangent_p < 0.0 {
             let r = self.locate(last, t, s_b, (last.tangent_p, pt.tangent_p), Test::Fold);

@@ -228,3 +228,62 @@ fn a_start_without_a_solution_is_a_typed_start_error() {
         }
     ));
 }
+
+/// x = p, with no solution for p in `blind` (a corrector that cannot solve there, as single
+/// shooting whose residual stalls at the integration error).
+struct BlindLine {
+    blind: (f64, f64),
+}
+
+impl Problem for BlindLine {
+    type Error = OutOfDomain;
+    type Info = ();
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), OutOfDomain> {
+        if p > self.blind.0 && p < self.blind.1 {
+            return Err(OutOfDomain { x: x[0] });
+        }
+        r[0] = x[0] - p;
+        Ok(())
+    }
+
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), OutOfDomain> {
+        self.residual(x, p, r)?;
+        jx[(0, 0)] = 1.0;
+        jp[0] = -1.0;
+        Ok(())
+    }
+
+    fn monitors(&self) -> &[MonitorSpec] {
+        &[]
+    }
+
+    fn inspect(&mut self, _: &[f64], _: f64, _: &mut [f64]) -> Result<(), OutOfDomain> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_bound_the_corrector_cannot_solve_on_still_ends_the_branch_just_past_it() {
+    // No solution within 1e-3 of the bound p = 1: the bound cannot be located, and the branch
+    // ends at the first point past it instead of running on out of the range.
+    let mut problem = BlindLine {
+        blind: (1.0 - 1e-3, 1.0 + 1e-3),
+    };
+    let b = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap();
+    assert_eq!(b.end, EndReason::ParameterBound);
+    let last = b.points.last().unwrap().p;
+    assert!(last > 1.0 + 1e-3 && last < 1.1, "ends at {last}");
+    assert!(b.points.iter().rev().skip(1).all(|pt| pt.p < 1.0));
+}

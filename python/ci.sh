@@ -4,10 +4,11 @@
 #
 #   bash python/ci.sh            (from anywhere; .ci/run calls it after `cargo test`)
 #
-# The extension is built in the dev profile (python/Cargo.toml repeats the root's: optimised,
-# with debug assertions) into the root's target directory, so that after `cargo test` only the
-# bindings, PyO3 and the few dependencies whose features differ are compiled; a user's
-# `pip install ./python` builds in release.
+# The extension is built in the dev profile (python/Cargo.toml repeats the root's) into the root's
+# target directory, so that after `cargo test` the dependencies whose features the root's
+# dev-dependencies do not widen are reused; a user's `pip install ./python` builds in release.
+# (Not Cargo's test profile, the one `cargo test` uses: maturin runs `cargo rustc`, which builds
+# a test harness in that profile.)
 #
 # Environment: CRANK_BIN, a `crank` binary to compare with (default: the repository's
 # target/debug/crank, which `cargo test` builds; built here if missing); CRANK_PY_TARGET_DIR,

@@ -4,7 +4,7 @@
 //! viscous + friction dissipation; the inerter does no net work), and HB against shooting point
 //! by point.
 
-mod common;
+use crate::common;
 
 use crank_inerter::continuation::{self, ContinuationOptions};
 use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions};

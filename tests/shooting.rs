@@ -2,7 +2,7 @@
 //! (which catches a wrong integrator for non-autonomous systems or a wrong end point), and
 //! harmonic balance on Fig. 15's parameters, point by point and event by event.
 
-mod common;
+use crate::common;
 
 use crank_inerter::continuation::{self, ContinuationOptions, Problem};
 use crank_inerter::hb::{self, FrcRequest, Harmonics, HbOptions, HbProblem};

@@ -127,7 +127,17 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
         ..ShootingOptions::default()
     };
     sopts.continuation.max_step = 0.05;
-    let sh = phi_shooting(&ca, &req, &sopts, 0, 2).unwrap();
+    // Shooting from 0.37, just below the branch point, and 40 points a direction: enough for the
+    // fold and the stable part. Below 0.333, and on the unstable leg back from the fold near
+    // 0.436, the multipliers grow so large that single shooting's residual stalls at the
+    // integration error (4.7e-12 against the tolerance 1e-12) and the steps shrink to nothing
+    // over some 200 points (a minute), where HB goes on.
+    sopts.continuation.max_points = 40;
+    let sh_req = FrcRequest {
+        omega_min: 0.37,
+        ..req.clone()
+    };
+    let sh = phi_shooting(&ca, &sh_req, &sopts, 0, 2).unwrap();
     let (hb, sh) = (&hb.branches[0], &sh.branches[0]);
     // The fold that ends the stable part, located by both to 1e-8 in Omega; TR to 1e-7 (shooting
     // takes it from 1024 samples per forcing period, as everywhere in these tests).
@@ -194,7 +204,8 @@ fn hb_and_shooting_trace_the_same_period_two_family() {
 fn the_crank_angle_check_finds_what_the_y_evaluation_cannot() {
     // Around the optimum's resonance (its peak TR 1.928 is a fold at Omega = 0.40547).
     let ca = optimum();
-    let c = crank_check::check(&ca, (0.38, 0.55), 0.005, ((0.38, 0.55), 33), 1.0).unwrap();
+    // Nine census frequencies (a third of the time of 33; both motions are found at six).
+    let c = crank_check::check(&ca, (0.38, 0.55), 0.005, ((0.38, 0.55), 9), 1.0).unwrap();
     // Sweeping up, after the jump at the fold the crank goes over the dead point (both
     // integrators), with more than twice the optimiser's peak TR.
     for s in c.sweeps.iter().filter(|s| s.direction == Direction::Up) {

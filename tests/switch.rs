@@ -65,8 +65,12 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
     assert_eq!(doubled.cycle, 2);
     // Supercritical: the period-2 branch leaves towards lower Omega.
     assert!(omega1 < pd.omega, "start at {omega1}");
+    // 60 points: past the rejoin. The bubble is a closed curve (the period-2 orbit, then its
+    // copy shifted by one forcing period), and the continuation, which sees no sign change of
+    // its determinant at a pitchfork, would go round it until the point limit (four times in 400
+    // points, 40 s).
     let mut traced = doubled.clone();
-    traced.continuation.max_points = 400;
+    traced.continuation.max_points = 60;
     let solver = ShootingSolver::new(&model, traced).expect("valid options");
     let request = BranchRequest {
         omega_min: 1.15,

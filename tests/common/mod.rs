@@ -1,4 +1,4 @@
-//! Helpers shared by the integration tests (each test file that needs them says `mod common;`).
+//! Helpers shared by the integration tests (`use crate::common;`).
 
 /// The distance of the Floquet multiplier nearest the unit circle from it: two methods' stability
 /// verdicts are compared only where this exceeds their accuracy (a multiplier within 1e-6 of the

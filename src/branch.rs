@@ -236,6 +236,10 @@ fn advice<E: std::error::Error>(cause: &continuation::StepFailure<E>) -> &'stati
         F::Diverged { .. } | F::TurnedTooSharply | F::Singular | F::NoTangent => {
             "try a smaller `max_step` (or `min_step`), or more harmonics for HB"
         }
+        F::NoiseFloor { .. } => {
+            "the residual cannot be made smaller here (for shooting, a strongly unstable orbit \
+             amplifies the integration error): trace this part by HB"
+        }
         F::NotFinite => "try a smaller `max_step`; the response may have left the model's range",
         F::Problem(_) => "the model's range ends here; a start beyond it may trace the rest",
     }
@@ -356,14 +360,21 @@ pub fn convert<E: std::error::Error>(
             EndReason::Failure,
             "the maximum number of points was reached".to_owned(),
         ),
-        CEnd::Failure { p, step, cause } => (
-            EndReason::Failure,
-            format!(
-                "the solver stopped at Omega = {}: {cause}, with the step down to {step:.1e}; {}",
-                crate::numeric::Num(*p),
-                advice(cause)
-            ),
-        ),
+        CEnd::Failure { p, step, cause } => {
+            // A noise floor ends the branch at the step it was met at, not a shrunk one.
+            let shrunk = match cause {
+                continuation::StepFailure::NoiseFloor { .. } => String::new(),
+                _ => format!(", with the step down to {step:.1e}"),
+            };
+            (
+                EndReason::Failure,
+                format!(
+                    "the solver stopped at Omega = {}: {cause}{shrunk}; {}",
+                    crate::numeric::Num(*p),
+                    advice(cause)
+                ),
+            )
+        }
     };
     ResponseBranch {
         end_reason,

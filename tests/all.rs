@@ -24,3 +24,35 @@ mod study_fuzz;
 mod subharmonic;
 mod sweep;
 mod switch;
+
+/// A file in tests/ that no `mod` line above declares is compiled into no binary and never
+/// runs (`autotests = false`): every test file and folder with a `mod.rs` must be declared.
+#[test]
+fn every_test_file_in_the_folder_is_declared_a_module_here() {
+    use std::collections::BTreeSet;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests");
+    let declared: BTreeSet<String> = include_str!("all.rs")
+        .lines()
+        .filter_map(|line| line.strip_prefix("mod "))
+        .map(|name| name.trim_end_matches(';').to_owned())
+        .collect();
+    let mut files = BTreeSet::new();
+    for entry in std::fs::read_dir(&dir).expect("tests/ is readable") {
+        let path = entry.expect("an entry of tests/").path();
+        let name = path.file_stem().and_then(|s| s.to_str()).map(str::to_owned);
+        let module = if path.is_dir() {
+            path.join("mod.rs").is_file()
+        } else {
+            path.extension().is_some_and(|e| e == "rs")
+        };
+        if let (true, Some(name)) = (module, name) {
+            if name != "all" {
+                files.insert(name);
+            }
+        }
+    }
+    assert_eq!(
+        files, declared,
+        "tests/*.rs against the mod lines of tests/all.rs"
+    );
+}

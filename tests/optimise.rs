@@ -346,12 +346,14 @@ fn bad_problems_name_the_field_or_the_tightest_limit() {
 
 #[test]
 fn when_no_start_can_be_evaluated_the_error_says_so_with_the_first_cause_typed() {
-    // A corrector allowed one iteration to a residual no arithmetic reaches: no design's
-    // response can start, so no start runs at all (not "no feasible design").
+    // A corrector allowed one iteration to a residual no arithmetic reaches (nor accepted at
+    // its noise floor): no design's response can start, so no start runs at all (not "no
+    // feasible design").
     let p = problem();
     let mut opts = short_opts(2, 1);
     opts.evaluation.continuation.max_iterations = 1;
     opts.evaluation.continuation.residual_tol = 1e-300;
+    opts.evaluation.continuation.noise_residual_tol = 1e-300;
     let e = optimise::optimise(&p, &opts, &|| {}).unwrap_err();
     match &e {
         OptimiseError::NoStartRan { starts, first } => {

@@ -176,6 +176,19 @@ pub enum StepFailure<E: std::error::Error> {
         /// Iterations taken.
         iterations: usize,
     },
+    /// Newton's full step is below `step_tol` but the residual, no longer falling, is above
+    /// `noise_residual_tol`: the problem cannot be solved more accurately here, at any step
+    /// (an integrated residual, amplified by a strongly unstable orbit's multipliers). Ends
+    /// the branch at once.
+    #[error(
+        "the residual stalled at {residual:.3e}, above `noise_residual_tol`, with Newton's step down to {step:.1e}"
+    )]
+    NoiseFloor {
+        /// The residual 2-norm it stalled at.
+        residual: f64,
+        /// The last Newton step's 2-norm.
+        step: f64,
+    },
     /// The residual is not a finite number.
     #[error("the residual is not finite")]
     NotFinite,
@@ -289,6 +302,9 @@ impl<E: std::error::Error> StepFailure<E> {
                 residual,
                 iterations,
             },
+            StepFailure::NoiseFloor { residual, step } => {
+                StepFailure::NoiseFloor { residual, step }
+            }
             StepFailure::NotFinite => StepFailure::NotFinite,
             StepFailure::Singular => StepFailure::Singular,
             StepFailure::NoTangent => StepFailure::NoTangent,
@@ -376,6 +392,7 @@ pub fn newton<P: Problem>(
         problem
             .jacobian(x, p, &mut w.r, &mut w.jx, &mut w.jp)
             .map_err(|err| start(StepFailure::Problem(err)))?;
+        let previous = res;
         res = norm(&w.r);
         if !res.is_finite() {
             return Err(start(StepFailure::NotFinite));
@@ -390,11 +407,17 @@ pub fn newton<P: Problem>(
         w.rhs[n] = 0.0;
         w.lu.solve_in_place(&mut w.rhs);
         let step = norm(&w.rhs[..n]);
-        if res < opts.residual_tol && step < opts.step_tol {
+        if opts.converged(res, previous, step, true) {
             for i in 0..n {
                 x[i] += w.rhs[i];
             }
             return Ok((it, res));
+        }
+        if opts.stalled(res, previous, step, true) {
+            return Err(start(StepFailure::NoiseFloor {
+                residual: res,
+                step,
+            }));
         }
         backtrack(problem, x, p, &w.rhs[..n], res, &mut w.r);
     }
@@ -507,13 +530,19 @@ impl<P: Problem> Tracer<'_, P> {
             for i in 0..=n {
                 self.w.u[i] += self.w.rhs[i];
             }
-            if res < self.opts.residual_tol && step < self.opts.step_tol {
+            if self.opts.converged(res, previous, step, jacobian_here) {
                 // The Jacobian, evaluated within step_tol of the result, still serves the
                 // tangent.
                 self.w.fresh = jacobian_here;
                 return Ok(Corrected {
                     iterations: it,
                     residual: res,
+                });
+            }
+            if self.opts.stalled(res, previous, step, jacobian_here) {
+                return Err(StepFailure::NoiseFloor {
+                    residual: res,
+                    step,
                 });
             }
         }
@@ -805,7 +834,9 @@ pub fn trace<P: Problem>(
             Ok(v) => v,
             Err(cause) => {
                 h *= 0.5;
-                if h < opts.min_step {
+                // A shorter step does not lower a noise floor.
+                let noise = matches!(cause, StepFailure::NoiseFloor { .. });
+                if h < opts.min_step || noise {
                     branch.end = EndReason::Failure {
                         p: last.p,
                         step: h,

@@ -25,6 +25,12 @@ pub struct ContinuationOptions {
     pub residual_tol: f64,
     /// ...and the Newton step 2-norm below this (default 1e-10).
     pub step_tol: f64,
+    /// Newton also converges, with a residual above `residual_tol`, when a full Newton step
+    /// (the Jacobian evaluated there) is below `step_tol` and the residual is below this and no
+    /// longer falls (not halved by the last iteration): the residual is at the problem's noise
+    /// floor, as an integrated one is, where the integration error amplified by the orbit's
+    /// multipliers exceeds `residual_tol` (default 1e-9).
+    pub noise_residual_tol: f64,
     /// Most Newton iterations per correction (default 12).
     pub max_iterations: usize,
     /// Newton-chord iterations the step control aims for: fewer grow the step, more shrink it
@@ -50,6 +56,7 @@ impl Default for ContinuationOptions {
             max_points: 5000,
             residual_tol: 1e-12,
             step_tol: 1e-10,
+            noise_residual_tol: 1e-9,
             max_iterations: 12,
             target_iterations: 6,
             max_angle: 0.15,
@@ -71,6 +78,32 @@ pub struct InvalidOption {
 }
 
 impl ContinuationOptions {
+    /// Whether Newton has converged: the step below `step_tol` and the residual below
+    /// `residual_tol`, or, for a full Newton step (`full_step`: the Jacobian evaluated at this
+    /// iterate), below `noise_residual_tol` and no longer falling from `previous`.
+    pub(super) fn converged(
+        &self,
+        residual: f64,
+        previous: f64,
+        step: f64,
+        full_step: bool,
+    ) -> bool {
+        let at_noise_floor = self.stagnant(residual, previous, step, full_step)
+            && residual < self.noise_residual_tol;
+        step < self.step_tol && (residual < self.residual_tol || at_noise_floor)
+    }
+
+    /// Whether Newton has stalled at a noise floor above `noise_residual_tol`: a full step
+    /// below `step_tol` and a residual that no longer falls, but too large to accept.
+    pub(super) fn stalled(&self, residual: f64, previous: f64, step: f64, full_step: bool) -> bool {
+        self.stagnant(residual, previous, step, full_step) && residual >= self.noise_residual_tol
+    }
+
+    /// A full Newton step below `step_tol` that left the residual above half its last value.
+    fn stagnant(&self, residual: f64, previous: f64, step: f64, full_step: bool) -> bool {
+        full_step && step < self.step_tol && residual > 0.5 * previous
+    }
+
     /// Checks every option against its allowed range, as the error of a continuation run.
     pub fn validate<E: std::error::Error>(&self) -> Result<(), ContinuationError<E>> {
         self.check().map_err(|o| ContinuationError::InvalidOption {
@@ -110,6 +143,13 @@ impl ContinuationOptions {
         }
         if !pos(self.step_tol) {
             return bad("step_tol", self.step_tol, "> 0");
+        }
+        if !(pos(self.noise_residual_tol) && self.noise_residual_tol >= self.residual_tol) {
+            return bad(
+                "noise_residual_tol",
+                self.noise_residual_tol,
+                ">= residual_tol",
+            );
         }
         if self.max_iterations == 0 {
             return bad("max_iterations", 0.0, ">= 1");

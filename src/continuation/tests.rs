@@ -287,3 +287,78 @@ fn a_bound_the_corrector_cannot_solve_on_still_ends_the_branch_just_past_it() {
     assert!(last > 1.0 + 1e-3 && last < 1.1, "ends at {last}");
     assert!(b.points.iter().rev().skip(1).all(|pt| pt.p < 1.0));
 }
+
+/// x = p, with a residual that carries noise of size between 0.75 `noise` and `noise` (as an
+/// integrated residual carries the integration error), alternating in sign.
+struct NoisyLine {
+    noise: f64,
+    calls: u32,
+}
+
+impl Problem for NoisyLine {
+    type Error = OutOfDomain;
+    type Info = ();
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), OutOfDomain> {
+        self.calls += 1;
+        let size = 0.75 + 0.25 * (f64::from(self.calls) * 0.618_034).fract();
+        let sign = if self.calls.is_multiple_of(2) { 1.0 } else { -1.0 };
+        r[0] = x[0] - p + sign * size * self.noise;
+        Ok(())
+    }
+
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), OutOfDomain> {
+        self.residual(x, p, r)?;
+        jx[(0, 0)] = 1.0;
+        jp[0] = -1.0;
+        Ok(())
+    }
+
+    fn monitors(&self) -> &[MonitorSpec] {
+        &[]
+    }
+
+    fn inspect(&mut self, _: &[f64], _: f64, _: &mut [f64]) -> Result<(), OutOfDomain> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_residual_at_its_noise_floor_above_residual_tol_is_accepted_and_the_branch_is_right() {
+    // Noise of 5e-12 against residual_tol 1e-12: no iterate meets residual_tol, but Newton's
+    // step is down to the noise (5e-12 < step_tol) and the residual no longer falls.
+    let mut problem = NoisyLine {
+        noise: 5e-12,
+        calls: 0,
+    };
+    let b = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap();
+    assert_eq!(b.end, EndReason::ParameterBound);
+    let last = b.points.last().unwrap().p;
+    assert!((last - 1.0).abs() < 1e-10, "ends at {last}");
+    for pt in &b.points {
+        assert!((pt.x[0] - pt.p).abs() < 2e-11, "{} at {}", pt.x[0], pt.p);
+    }
+}
+
+#[test]
+fn a_residual_stalled_above_noise_residual_tol_is_not_accepted() {
+    // Noise of 1e-7: the Newton step is down to the noise but the residual is above
+    // noise_residual_tol (1e-9), so the start does not converge.
+    let mut problem = NoisyLine {
+        noise: 1e-7,
+        calls: 0,
+    };
+    let err = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap_err();
+    assert!(matches!(err, ContinuationError::Start { .. }), "{err:?}");
+}

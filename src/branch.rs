@@ -247,8 +247,8 @@ fn advice<E: std::error::Error>(cause: &continuation::StepFailure<E>) -> &'stati
 
 /// The response event of a continuation event, or None if it is no bifurcation (a
 /// parameter bound, a solver's own monitor, a neutral saddle of real multipliers).
-fn classify(
-    e: &continuation::Event<ResponsePoint>,
+fn classify<E: std::error::Error>(
+    e: &continuation::Event<ResponsePoint, E>,
     points: &[ResponsePoint],
 ) -> Option<ResponseEvent> {
     let kind = match e.kind {
@@ -275,6 +275,7 @@ fn classify(
             next.stable
         },
         located: e.converged,
+        location_failure: e.failure.as_ref().map(|f| format!("{f}")),
         after: e.after,
         frequency_ratio: (kind == EventKind::NeimarkSacker)
             .then(|| floquet::frequency_ratio(&out.multipliers))
@@ -309,6 +310,7 @@ fn unexplained_changes<E: std::error::Error>(
                 omega: points[i].omega,
                 stable_after: points[i].stable,
                 located: false,
+                location_failure: None,
                 after: i - 1,
                 frequency_ratio: None,
                 point: points[i].clone(),
@@ -354,6 +356,13 @@ pub fn convert<E: std::error::Error>(
             format!(
                 "came back onto the orbit it doubled: a branch point near Omega = {:.6}",
                 points.last().map_or(f64::NAN, |p| p.omega)
+            ),
+        ),
+        CEnd::Closed => (
+            EndReason::Closed,
+            format!(
+                "came back through its first point (Omega = {:.6}): a closed curve, traced once round",
+                points.first().map_or(f64::NAN, |p| p.omega)
             ),
         ),
         CEnd::MaxPoints => (
@@ -406,7 +415,7 @@ pub fn append(mut a: ResponseBranch, next: ResponseBranch) -> ResponseBranch {
 /// forward half. Reports the more serious of the two ends.
 pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
     let rank = |e: EndReason| match e {
-        EndReason::Range | EndReason::Rejoins => 0,
+        EndReason::Range | EndReason::Rejoins | EndReason::Closed => 0,
         EndReason::DeadPoint => 1,
         EndReason::Failure => 2,
     };

@@ -28,7 +28,7 @@
 use crate::branch::join;
 pub use crate::branch::{BranchRequest, BranchSolver, FrcRequest, RequestError, Start, StartPoint};
 use crate::model::{CrankAngleIsolator, ForcedSystem};
-use crate::response::{FrequencyResponse, ResponseBranch};
+use crate::response::{EndReason, FrequencyResponse, ResponseBranch};
 
 /// Every branch over the request's range by `solver`: traced from both ends (if the solver has
 /// small-amplitude starts there) and both ways from each start point, keeping one copy of each
@@ -102,11 +102,7 @@ pub fn frequency_response_of_each<S: BranchSolver>(
         if already_traced(solver, start, directions, &br, &branches) {
             continue;
         }
-        let traced: Result<Vec<ResponseBranch>, S::Error> = directions
-            .iter()
-            .map(|d| solver.branch(start, *d, &br))
-            .collect();
-        match traced {
+        match trace_both_ways(solver, start, directions, &br) {
             Ok(mut parts) => {
                 let b = match parts.len() {
                     2 => {
@@ -132,6 +128,26 @@ pub fn frequency_response_of_each<S: BranchSolver>(
         return Ok((response(solver, req, branches), Vec::new()));
     }
     Ok((response(solver, req, branches), failed))
+}
+
+/// The branch from `start` in each of `directions`, but not the second where the first came
+/// back through the start (a closed curve, traced whole).
+fn trace_both_ways<S: BranchSolver>(
+    solver: &S,
+    start: &Start,
+    directions: &[f64],
+    br: &BranchRequest,
+) -> Result<Vec<ResponseBranch>, S::Error> {
+    let mut parts = Vec::with_capacity(directions.len());
+    for d in directions {
+        let b = solver.branch(start, *d, br)?;
+        let closed = b.end_reason == EndReason::Closed;
+        parts.push(b);
+        if closed {
+            break;
+        }
+    }
+    Ok(parts)
 }
 
 /// True if the branch from a one-way start would begin at an end of a branch already traced:

@@ -156,6 +156,9 @@ pub struct ResponseEvent {
     pub stable_after: bool,
     /// False if the location did not reach its tolerance.
     pub located: bool,
+    /// Why the location failed, if it did (the event then sits at the first point past it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub location_failure: Option<String>,
     /// Index of the branch point just before the event.
     pub after: usize,
     /// Neimark-Sacker points: arg(mu) / (2 pi) of the critical complex pair, the ratio of the
@@ -179,6 +182,8 @@ pub enum EndReason {
     /// A branch started at a period doubling came back onto the orbit it doubled (a branch
     /// point of the doubled problem).
     Rejoins,
+    /// The branch came back through its first point: a closed curve, traced once round.
+    Closed,
 }
 
 impl std::fmt::Display for EndReason {
@@ -188,6 +193,7 @@ impl std::fmt::Display for EndReason {
             EndReason::DeadPoint => "the dead-point margin",
             EndReason::Failure => "a solver failure",
             EndReason::Rejoins => "the orbit it doubled",
+            EndReason::Closed => "its own start (a closed curve)",
         })
     }
 }
@@ -471,6 +477,9 @@ pub struct EventSummary {
     pub stable_after: bool,
     /// False if the location did not reach its tolerance.
     pub located: bool,
+    /// Why the location failed, if it did (the event then sits at the first point past it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub location_failure: Option<String>,
     /// Index of the branch point just before it.
     pub after: usize,
     /// Neimark-Sacker points: the frequency ratio arg(mu) / (2 pi).
@@ -522,6 +531,7 @@ impl FrequencyResponse {
                             omega: e.omega,
                             stable_after: e.stable_after,
                             located: e.located,
+                            location_failure: e.location_failure.clone(),
                             after: e.after,
                             frequency_ratio: e.frequency_ratio,
                             values: self.named_values(&e.point),

@@ -8,7 +8,7 @@
 use crank_inerter::branch::{BranchRequest, BranchSolver, Start};
 use crank_inerter::continuation;
 use crank_inerter::model::Duffing;
-use crank_inerter::response::{EventKind, ResponseEvent};
+use crank_inerter::response::{EndReason, EventKind, ResponseEvent};
 use crank_inerter::shooting::switch::period_doubled_start;
 use crank_inerter::shooting::{ShootingOptions, ShootingProblem, ShootingSolver};
 
@@ -65,12 +65,12 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
     assert_eq!(doubled.cycle, 2);
     // Supercritical: the period-2 branch leaves towards lower Omega.
     assert!(omega1 < pd.omega, "start at {omega1}");
-    // 60 points: past the rejoin. The bubble is a closed curve (the period-2 orbit, then its
-    // copy shifted by one forcing period), and the continuation, which sees no sign change of
-    // its determinant at a pitchfork, would go round it until the point limit (four times in 400
-    // points, 40 s).
+    // The bubble is a closed curve (the period-2 orbit, then its copy shifted by one forcing
+    // period) whose pitchfork changes no determinant's sign: the branch must end by coming back
+    // through its start (it went round four times in 400 points, 40 s, before it did), well
+    // within this point limit.
     let mut traced = doubled.clone();
-    traced.continuation.max_points = 60;
+    traced.continuation.max_points = 300;
     let solver = ShootingSolver::new(&model, traced).expect("valid options");
     let request = BranchRequest {
         omega_min: 1.15,
@@ -83,6 +83,12 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
         state: x1,
     };
     let branch = solver.branch(&start, -1.0, &request).expect("traces");
+    assert_eq!(
+        branch.end_reason,
+        EndReason::Closed,
+        "{}",
+        branch.end_message
+    );
     // It rejoins the period-1 orbit at the reverse period doubling: a branch point of the
     // doubled problem, bracketed by continuation (the event is the first point past it)...
     let rejoin = branch

@@ -151,7 +151,7 @@ pub enum EventKind {
 
 /// A located event.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Event<I> {
+pub struct Event<I, E: std::error::Error> {
     /// The kind.
     pub kind: EventKind,
     /// Index of the branch point just before the event.
@@ -160,6 +160,9 @@ pub struct Event<I> {
     pub point: Point<I>,
     /// False if the location search did not meet its tolerance (the point is the best found).
     pub converged: bool,
+    /// Why the location search failed, if it did: the point is then the step's end, past the
+    /// event (as a branch point's always is).
+    pub failure: Option<StepFailure<E>>,
 }
 
 /// Why a corrector run, a tangent or a problem evaluation failed: the numerical cause, or the
@@ -222,6 +225,10 @@ pub enum EndReason<E: std::error::Error> {
         /// Index of the monitor.
         monitor: usize,
     },
+    /// The branch came back through its first point along its first tangent: a closed curve
+    /// (an isola, or a period-2 bubble with its copy shifted by one period), traced once round;
+    /// the last point is the first past the start.
+    Closed,
     /// The step fell below `min_step` without a converged point; the points before are kept.
     Failure {
         /// The parameter of the last converged point.
@@ -239,7 +246,7 @@ pub struct Branch<I, E: std::error::Error> {
     /// Points in arclength order.
     pub points: Vec<Point<I>>,
     /// Events in arclength order.
-    pub events: Vec<Event<I>>,
+    pub events: Vec<Event<I, E>>,
     /// How the branch ended.
     pub end: EndReason<E>,
 }
@@ -703,20 +710,24 @@ impl<P: Problem> Tracer<'_, P> {
         step: &Step<P::Info>,
         s_b: f64,
         after: usize,
-    ) -> Vec<Event<P::Info>> {
+    ) -> Vec<Event<P::Info, P::Error>> {
         let pt = &step.point;
-        let mut found: Vec<Event<P::Info>> = Vec::new();
+        let mut found: Vec<Event<P::Info, P::Error>> = Vec::new();
         // An event whose location fails is kept at the step's new point, marked not converged:
         // a fold or a parameter bound is never lost because the corrector cannot refine it
         // (single shooting near strongly unstable orbits, whose residual stalls at the
         // integration error, ran on past the range's end when its bound was dropped).
         let mut push = |kind, r: StepResult<(Point<P::Info>, bool), P>| {
-            let (point, converged) = r.unwrap_or_else(|_| (pt.clone(), false));
+            let (point, converged, failure) = match r {
+                Ok((point, converged)) => (point, converged, None),
+                Err(cause) => (pt.clone(), false, Some(cause)),
+            };
             found.push(Event {
                 kind,
                 after,
                 point,
                 converged,
+                failure,
             });
         };
         if last.tangent_p * pt.tangent_p < 0.0 {
@@ -747,7 +758,7 @@ impl<P: Problem> Tracer<'_, P> {
             }
         }
         found.sort_by(|a, b| {
-            let d = |e: &Event<P::Info>| dot_point(&e.point, last, t);
+            let d = |e: &Event<P::Info, P::Error>| dot_point(&e.point, last, t);
             d(a).total_cmp(&d(b))
         });
         found
@@ -758,7 +769,7 @@ impl<P: Problem> Tracer<'_, P> {
 /// parameter bound), the branch ends on that event's point and the end reason is returned.
 fn record_events<I: Clone, E: std::error::Error>(
     branch: &mut Branch<I, E>,
-    found: Vec<Event<I>>,
+    found: Vec<Event<I, E>>,
     terminal: &[bool],
     stop_at_branch_point: bool,
 ) -> Option<EndReason<E>> {
@@ -771,10 +782,10 @@ fn record_events<I: Clone, E: std::error::Error>(
         };
         match end {
             Some(end) => {
+                branch.points.push(ev.point.clone());
                 if ev.kind != EventKind::ParameterBound {
-                    branch.events.push(ev.clone());
+                    branch.events.push(ev);
                 }
-                branch.points.push(ev.point);
                 return Some(end);
             }
             None => branch.events.push(ev),
@@ -825,6 +836,7 @@ pub fn trace<P: Problem>(
         end: EndReason::MaxPoints,
     };
     let terminal: Vec<bool> = tr.problem.monitors().iter().map(|m| m.terminal).collect();
+    let mut closure = Closure::new(&branch.points[0], &t, opts.max_angle);
     let mut h = opts.initial_step;
     while branch.points.len() < opts.max_points {
         let Some(last) = branch.points.last().cloned() else {
@@ -874,8 +886,13 @@ pub fn trace<P: Problem>(
             branch.end = end;
             return Ok(branch);
         }
+        let closes = closure.passes(&last, &step.point);
         let iterations = step.point.iterations;
         branch.points.push(step.point);
+        if closes {
+            branch.end = EndReason::Closed;
+            return Ok(branch);
+        }
         (t, det_sign) = (step.tangent, step.det_sign);
         // Step control from the corrector's effort.
         if iterations < opts.target_iterations {
@@ -886,6 +903,59 @@ pub fn trace<P: Problem>(
     }
     branch.end = EndReason::MaxPoints;
     Ok(branch)
+}
+
+/// Watches for a branch that comes back through its first point: the start's (x, p), its
+/// tangent, and how far the branch has been from it.
+struct Closure {
+    origin: Vec<f64>,
+    tangent: Vec<f64>,
+    farthest: f64,
+    min_cos: f64,
+}
+
+impl Closure {
+    fn new<I>(first: &Point<I>, tangent: &[f64], max_angle: f64) -> Self {
+        Self {
+            origin: joint(first),
+            tangent: tangent.to_vec(),
+            farthest: 0.0,
+            min_cos: (2.0 * max_angle).cos(),
+        }
+    }
+
+    /// True if the step from `a` to `b` passes the start in its direction, having been more
+    /// than two such steps away from it: the start lies between a and b along the chord, within
+    /// a tenth of its length of it (a chord's sagitta is below max_angle / 8 of it), and the
+    /// chord is within twice max_angle of the first tangent.
+    fn passes<I>(&mut self, a: &Point<I>, b: &Point<I>) -> bool {
+        let (ua, ub) = (joint(a), joint(b));
+        let chord: Vec<f64> = ub.iter().zip(&ua).map(|(b, a)| b - a).collect();
+        let length = norm(&chord);
+        let to_origin: Vec<f64> = self.origin.iter().zip(&ua).map(|(o, a)| o - a).collect();
+        let been_away = self.farthest > 2.0 * length;
+        let from_b: Vec<f64> = self.origin.iter().zip(&ub).map(|(o, b)| o - b).collect();
+        self.farthest = self.farthest.max(norm(&from_b));
+        if !(been_away && length > 0.0) {
+            return false;
+        }
+        let s = dot(&to_origin, &chord) / (length * length);
+        let off: Vec<f64> = to_origin
+            .iter()
+            .zip(&chord)
+            .map(|(o, c)| o - s * c)
+            .collect();
+        (0.0..=1.0).contains(&s)
+            && norm(&off) < 0.1 * length
+            && dot(&chord, &self.tangent) > self.min_cos * length
+    }
+}
+
+/// A point's (x, p).
+fn joint<I>(pt: &Point<I>) -> Vec<f64> {
+    let mut u = pt.x.clone();
+    u.push(pt.p);
+    u
 }
 
 /// If a step of arclength h from parameter `from` to `to` goes beyond a bound by more than half

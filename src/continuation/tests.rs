@@ -90,7 +90,7 @@ fn opts(p_min: f64, p_max: f64) -> ContinuationOptions {
     }
 }
 
-fn folds<I>(b: &Branch<I, OutOfDomain>) -> Vec<&Event<I>> {
+fn folds<I>(b: &Branch<I, OutOfDomain>) -> Vec<&Event<I, OutOfDomain>> {
     b.events
         .iter()
         .filter(|e| e.kind == EventKind::Fold)
@@ -118,6 +118,40 @@ fn every_point_of_the_circle_solves_it_and_the_fold_sits_at_p_equal_one() {
     assert!((f[0].point.p - 1.0).abs() < 1e-10 && f[0].point.x[0].abs() < 1e-5);
     assert!((f[1].point.p + 1.0).abs() < 1e-10);
     assert!(f.iter().all(|e| e.converged));
+}
+
+#[test]
+fn the_circle_is_traced_once_round_and_ends_closed() {
+    let mut problem = Scalar {
+        r: circle,
+        monitor: None,
+        domain: None,
+    };
+    let o = ContinuationOptions {
+        max_points: 5000,
+        ..opts(-2.0, 2.0)
+    };
+    let b = trace(&mut problem, &[0.9], 0.0, 1.0, &o).unwrap();
+    assert_eq!(b.end, EndReason::Closed);
+    // Once round: two folds, and the chords add up to the circumference (plus the last step,
+    // which passes the start).
+    assert_eq!(folds(&b).len(), 2);
+    let length: f64 = b
+        .points
+        .windows(2)
+        .map(|w| (w[1].x[0] - w[0].x[0]).hypot(w[1].p - w[0].p))
+        .sum();
+    let two_pi = std::f64::consts::TAU;
+    assert!(
+        length > two_pi - 1e-3 && length < two_pi + 0.05,
+        "length {length}"
+    );
+    let (first, last) = (&b.points[0], b.points.last().unwrap());
+    assert!(
+        last.p > first.p && last.p - first.p < 0.05,
+        "ends at p = {}",
+        last.p
+    );
 }
 
 #[test]
@@ -306,7 +340,11 @@ impl Problem for NoisyLine {
     fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), OutOfDomain> {
         self.calls += 1;
         let size = 0.75 + 0.25 * (f64::from(self.calls) * 0.618_034).fract();
-        let sign = if self.calls.is_multiple_of(2) { 1.0 } else { -1.0 };
+        let sign = if self.calls.is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        };
         r[0] = x[0] - p + sign * size * self.noise;
         Ok(())
     }
@@ -361,4 +399,69 @@ fn a_residual_stalled_above_noise_residual_tol_is_not_accepted() {
     };
     let err = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap_err();
     assert!(matches!(err, ContinuationError::Start { .. }), "{err:?}");
+}
+
+/// x = p with the monitor p - 1/2, and no solution within 1e-3 of p = 1/2: the monitor's zero
+/// cannot be located.
+struct BlindMonitor;
+
+impl Problem for BlindMonitor {
+    type Error = OutOfDomain;
+    type Info = ();
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), OutOfDomain> {
+        if (p - 0.5).abs() < 1e-3 {
+            return Err(OutOfDomain { x: x[0] });
+        }
+        r[0] = x[0] - p;
+        Ok(())
+    }
+
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        p: f64,
+        r: &mut [f64],
+        jx: &mut Mat<f64>,
+        jp: &mut [f64],
+    ) -> Result<(), OutOfDomain> {
+        self.residual(x, p, r)?;
+        jx[(0, 0)] = 1.0;
+        jp[0] = -1.0;
+        Ok(())
+    }
+
+    fn monitors(&self) -> &[MonitorSpec] {
+        &MONITOR
+    }
+
+    fn inspect(&mut self, _: &[f64], p: f64, out: &mut [f64]) -> Result<(), OutOfDomain> {
+        out[0] = p - 0.5;
+        Ok(())
+    }
+}
+
+#[test]
+fn an_event_that_cannot_be_located_is_kept_with_why() {
+    let b = trace(&mut BlindMonitor, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap();
+    assert_eq!(b.end, EndReason::ParameterBound);
+    let zeros: Vec<_> = b
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::Monitor(0))
+        .collect();
+    assert_eq!(zeros.len(), 1);
+    let e = zeros[0];
+    assert!(!e.converged);
+    assert!(
+        matches!(e.failure, Some(StepFailure::Problem(OutOfDomain { .. }))),
+        "{:?}",
+        e.failure
+    );
+    // At the step's end, past the zero.
+    assert!(e.point.p > 0.5 + 1e-3, "at {}", e.point.p);
 }

@@ -382,6 +382,7 @@ fn fold_curve_both_ways(
         EndReason::Terminal { .. } => "dead-point margin".to_owned(),
         EndReason::MaxPoints => "point limit".to_owned(),
         EndReason::BranchPoint => "branch point".to_owned(),
+        EndReason::Closed => "closed curve".to_owned(),
         EndReason::Failure { p, cause, .. } => format!("failed at {p}: {cause}"),
     };
     let end = format!("down: {}; up: {}", describe(&down.end), describe(&up.end));

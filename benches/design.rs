@@ -15,7 +15,8 @@ use std::hint::black_box;
 fn design(c: &mut Criterion) {
     let spec: DesignSpec = read_spec(Path::new("studies/design.toml")).expect("design study");
     let p = spec.problem().expect("valid problem");
-    // The committed optimum (figures/design/summary.json).
+    // The optimum as committed on 2026-12-18 (figures/design/summary.json then; today's, 7 um
+    // away in l and x_B0, evaluates the same way): BENCHMARKS.md's rows are at this design.
     let optimum = Design {
         r: 0.00800000001669533,
         l: 0.1476872981337656,

@@ -237,8 +237,8 @@ fn advice<E: std::error::Error>(cause: &continuation::StepFailure<E>) -> &'stati
             "try a smaller `max_step` (or `min_step`), or more harmonics for HB"
         }
         F::NoiseFloor { .. } => {
-            "the residual cannot be made smaller here (for shooting, a strongly unstable orbit \
-             amplifies the integration error): trace this part by HB"
+            "the residual cannot be made smaller here (single shooting of a strongly unstable \
+             orbit amplifies the integration error: HB solves it; or raise `noise_residual_tol`)"
         }
         F::NotFinite => "try a smaller `max_step`; the response may have left the model's range",
         F::Problem(_) => "the model's range ends here; a start beyond it may trace the rest",

@@ -65,10 +65,10 @@ fn the_period_two_branch_from_a_period_doubling_matches_the_independent_shooting
     assert_eq!(doubled.cycle, 2);
     // Supercritical: the period-2 branch leaves towards lower Omega.
     assert!(omega1 < pd.omega, "start at {omega1}");
-    // The bubble is a closed curve (the period-2 orbit, then its copy shifted by one forcing
-    // period) whose pitchfork changes no determinant's sign: the branch must end by coming back
-    // through its start (it went round four times in 400 points, 40 s, before it did), well
-    // within this point limit.
+    // Traced on through the rejoin (stop_at_branch_point off, as period_doubled_start leaves
+    // it), the bubble is a closed curve (the period-2 orbit, then its copy shifted by one
+    // forcing period): the branch must end by coming back through its start (it went round
+    // four times in 400 points, 40 s, before it did), well within this point limit.
     let mut traced = doubled.clone();
     traced.continuation.max_points = 300;
     let solver = ShootingSolver::new(&model, traced).expect("valid options");

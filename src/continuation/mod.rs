@@ -227,13 +227,14 @@ pub enum EndReason<E: std::error::Error> {
     },
     /// The branch came back through its first point along its first tangent: a closed curve
     /// (an isola, or a period-2 bubble with its copy shifted by one period), traced once round;
-    /// the last point is the first past the start.
+    /// the last point is the first point again.
     Closed,
-    /// The step fell below `min_step` without a converged point; the points before are kept.
+    /// No converged point: the step would fall below `min_step`, the corrector met a noise
+    /// floor, or the problem could not describe the point; the points before are kept.
     Failure {
         /// The parameter of the last converged point.
         p: f64,
-        /// The step that last failed.
+        /// The step that last failed (tried).
         step: f64,
         /// Why the last attempt failed.
         cause: StepFailure<E>,
@@ -483,6 +484,10 @@ struct Tracer<'a, P: Problem> {
 
 type StepResult<T, P> = Result<T, StepFailure<<P as Problem>::Error>>;
 
+/// A converged start: its point, unit tangent and bordered determinant's sign.
+type Started<P> =
+    Result<(Point<<P as Problem>::Info>, Vec<f64>, f64), ContinuationError<<P as Problem>::Error>>;
+
 impl<P: Problem> Tracer<'_, P> {
     /// Evaluates r (and, with `jacobian`, jx and jp) at w.u.
     fn evaluate(&mut self, jacobian: bool) -> StepResult<(), P> {
@@ -495,6 +500,27 @@ impl<P: Problem> Tracer<'_, P> {
             self.problem.residual(x, p[0], &mut self.w.r)
         };
         outcome.map_err(StepFailure::Problem)
+    }
+
+    /// Converges the start (x0, p0) and describes it: the first point, its unit tangent in
+    /// the direction of p given by the sign of `direction`, and the bordered determinant's sign.
+    fn start(&mut self, x0: &[f64], p0: f64, direction: f64) -> Started<P> {
+        let n = self.w.n;
+        let mut x = x0.to_vec();
+        let name = self.problem.parameter_name();
+        let (iterations, residual) = newton(self.problem, &mut x, p0, self.opts)?;
+        self.w.u[..n].copy_from_slice(&x);
+        self.w.u[n] = p0;
+        let mut e = vec![0.0; n + 1];
+        e[n] = direction.signum();
+        let start = |cause| ContinuationError::Start { name, p: p0, cause };
+        let (t, det_sign) = self.tangent(&e).map_err(start)?;
+        let first = Corrected {
+            iterations,
+            residual,
+        };
+        let first = self.point(&first, t[n]).map_err(start)?;
+        Ok((first, t, det_sign))
     }
 
     /// Newton on the bordered system from u_pred along `t`; u (in w.u) ends on the hyperplane
@@ -517,6 +543,7 @@ impl<P: Problem> Tracer<'_, P> {
             if !refresh && res > 0.25 * previous {
                 // Slow chord convergence: refresh the Jacobian here and redo this iteration.
                 self.evaluate(true)?;
+                res = norm(&self.w.r);
                 refresh = true;
             }
             if refresh && !self.w.factor_bordered(t) {
@@ -811,32 +838,19 @@ pub fn trace<P: Problem>(
 ) -> Traced<P> {
     opts.validate()?;
     let n = problem.dim();
-    let mut x = x0.to_vec();
-    let name = problem.parameter_name();
-    let (iterations, residual) = newton(problem, &mut x, p0, opts)?;
     let mut tr = Tracer {
         problem,
         opts,
         w: Work::new(n),
     };
-    tr.w.u[..n].copy_from_slice(&x);
-    tr.w.u[n] = p0;
-    let mut e = vec![0.0; n + 1];
-    e[n] = direction.signum();
-    let start = |cause| ContinuationError::Start { name, p: p0, cause };
-    let (mut t, mut det_sign) = tr.tangent(&e).map_err(start)?;
-    let first = Corrected {
-        iterations,
-        residual,
-    };
-    let first = tr.point(&first, t[n]).map_err(start)?;
+    let (first, mut t, mut det_sign) = tr.start(x0, p0, direction)?;
+    let mut closure = Closure::new(&first, &t, opts.max_angle);
     let mut branch = Branch {
         points: vec![first],
         events: Vec::new(),
         end: EndReason::MaxPoints,
     };
     let terminal: Vec<bool> = tr.problem.monitors().iter().map(|m| m.terminal).collect();
-    let mut closure = Closure::new(&branch.points[0], &t, opts.max_angle);
     let mut h = opts.initial_step;
     while branch.points.len() < opts.max_points {
         let Some(last) = branch.points.last().cloned() else {
@@ -845,10 +859,9 @@ pub fn trace<P: Problem>(
         let (c, tangent, sign) = match tr.advance(&last, &t, h) {
             Ok(v) => v,
             Err(cause) => {
-                h *= 0.5;
                 // A shorter step does not lower a noise floor.
                 let noise = matches!(cause, StepFailure::NoiseFloor { .. });
-                if h < opts.min_step || noise {
+                if 0.5 * h < opts.min_step || noise {
                     branch.end = EndReason::Failure {
                         p: last.p,
                         step: h,
@@ -856,6 +869,7 @@ pub fn trace<P: Problem>(
                     };
                     return Ok(branch);
                 }
+                h *= 0.5;
                 continue;
             }
         };
@@ -881,28 +895,38 @@ pub fn trace<P: Problem>(
                 return Ok(branch);
             }
         };
-        let found = tr.events(&last, &t, det_sign, &step, h, branch.points.len() - 1);
+        let mut found = tr.events(&last, &t, det_sign, &step, h, branch.points.len() - 1);
+        // A step that passes the start closes the branch there: its events beyond the start
+        // are the first steps' again.
+        let closes_at = closure.passes(&last, &t, &step.point);
+        if let Some(s) = closes_at {
+            found.retain(|e| dot_point(&e.point, &last, &t) <= s);
+        }
         if let Some(end) = record_events(&mut branch, found, &terminal, opts.stop_at_branch_point) {
             branch.end = end;
             return Ok(branch);
         }
-        let closes = closure.passes(&last, &step.point);
-        let iterations = step.point.iterations;
-        branch.points.push(step.point);
-        if closes {
+        if closes_at.is_some() {
+            branch.points.push(branch.points[0].clone());
             branch.end = EndReason::Closed;
             return Ok(branch);
         }
+        h = next_step(h, step.point.iterations, opts);
+        branch.points.push(step.point);
         (t, det_sign) = (step.tangent, step.det_sign);
-        // Step control from the corrector's effort.
-        if iterations < opts.target_iterations {
-            h = (h * 1.5).min(opts.max_step);
-        } else if iterations > opts.target_iterations {
-            h = (h * 0.6).max(opts.min_step);
-        }
     }
     branch.end = EndReason::MaxPoints;
     Ok(branch)
+}
+
+/// The next step from the corrector's effort: longer after fewer iterations than the target,
+/// shorter after more.
+fn next_step(h: f64, iterations: usize, opts: &ContinuationOptions) -> f64 {
+    match iterations.cmp(&opts.target_iterations) {
+        std::cmp::Ordering::Less => (h * 1.5).min(opts.max_step),
+        std::cmp::Ordering::Greater => (h * 0.6).max(opts.min_step),
+        std::cmp::Ordering::Equal => h,
+    }
 }
 
 /// Watches for a branch that comes back through its first point: the start's (x, p), its
@@ -924,11 +948,12 @@ impl Closure {
         }
     }
 
-    /// True if the step from `a` to `b` passes the start in its direction, having been more
-    /// than two such steps away from it: the start lies between a and b along the chord, within
-    /// a tenth of its length of it (a chord's sagitta is below max_angle / 8 of it), and the
-    /// chord is within twice max_angle of the first tangent.
-    fn passes<I>(&mut self, a: &Point<I>, b: &Point<I>) -> bool {
+    /// Where the step from `a` (tangent `t`) to `b` passes the start in its direction, having
+    /// been more than two such steps away from it: the start's arclength along t from a. The
+    /// start must lie between a and b along the chord, within a tenth of its length of it (a
+    /// chord's sagitta is below max_angle / 8 of it), and the chord within twice max_angle of
+    /// the first tangent.
+    fn passes<I>(&mut self, a: &Point<I>, t: &[f64], b: &Point<I>) -> Option<f64> {
         let (ua, ub) = (joint(a), joint(b));
         let chord: Vec<f64> = ub.iter().zip(&ua).map(|(b, a)| b - a).collect();
         let length = norm(&chord);
@@ -937,7 +962,7 @@ impl Closure {
         let from_b: Vec<f64> = self.origin.iter().zip(&ub).map(|(o, b)| o - b).collect();
         self.farthest = self.farthest.max(norm(&from_b));
         if !(been_away && length > 0.0) {
-            return false;
+            return None;
         }
         let s = dot(&to_origin, &chord) / (length * length);
         let off: Vec<f64> = to_origin
@@ -945,9 +970,10 @@ impl Closure {
             .zip(&chord)
             .map(|(o, c)| o - s * c)
             .collect();
-        (0.0..=1.0).contains(&s)
+        let passes = (0.0..=1.0).contains(&s)
             && norm(&off) < 0.1 * length
-            && dot(&chord, &self.tangent) > self.min_cos * length
+            && dot(&chord, &self.tangent) > self.min_cos * length;
+        passes.then(|| dot(&to_origin, t))
     }
 }
 

@@ -29,7 +29,8 @@ pub struct ContinuationOptions {
     /// (the Jacobian evaluated there) is below `step_tol` and the residual is below this and no
     /// longer falls (not halved by the last iteration): the residual is at the problem's noise
     /// floor, as an integrated one is, where the integration error amplified by the orbit's
-    /// multipliers exceeds `residual_tol` (default 1e-9).
+    /// multipliers exceeds `residual_tol` (default 1e-9; below `residual_tol` it is
+    /// `residual_tol`).
     pub noise_residual_tol: f64,
     /// Most Newton iterations per correction (default 12).
     pub max_iterations: usize,
@@ -88,15 +89,21 @@ impl ContinuationOptions {
         step: f64,
         full_step: bool,
     ) -> bool {
-        let at_noise_floor = self.stagnant(residual, previous, step, full_step)
-            && residual < self.noise_residual_tol;
+        let at_noise_floor =
+            self.stagnant(residual, previous, step, full_step) && residual < self.noise_cap();
         step < self.step_tol && (residual < self.residual_tol || at_noise_floor)
     }
 
     /// Whether Newton has stalled at a noise floor above `noise_residual_tol`: a full step
     /// below `step_tol` and a residual that no longer falls, but too large to accept.
     pub(super) fn stalled(&self, residual: f64, previous: f64, step: f64, full_step: bool) -> bool {
-        self.stagnant(residual, previous, step, full_step) && residual >= self.noise_residual_tol
+        self.stagnant(residual, previous, step, full_step) && residual >= self.noise_cap()
+    }
+
+    /// The largest residual accepted at a noise floor: `noise_residual_tol`, or `residual_tol`
+    /// where that is the larger.
+    fn noise_cap(&self) -> f64 {
+        self.noise_residual_tol.max(self.residual_tol)
     }
 
     /// A full Newton step below `step_tol` that left the residual above half its last value.
@@ -144,12 +151,8 @@ impl ContinuationOptions {
         if !pos(self.step_tol) {
             return bad("step_tol", self.step_tol, "> 0");
         }
-        if !(pos(self.noise_residual_tol) && self.noise_residual_tol >= self.residual_tol) {
-            return bad(
-                "noise_residual_tol",
-                self.noise_residual_tol,
-                ">= residual_tol",
-            );
+        if !pos(self.noise_residual_tol) {
+            return bad("noise_residual_tol", self.noise_residual_tol, "> 0");
         }
         if self.max_iterations == 0 {
             return bad("max_iterations", 0.0, ">= 1");

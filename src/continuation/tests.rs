@@ -133,8 +133,8 @@ fn the_circle_is_traced_once_round_and_ends_closed() {
     };
     let b = trace(&mut problem, &[0.9], 0.0, 1.0, &o).unwrap();
     assert_eq!(b.end, EndReason::Closed);
-    // Once round: two folds, and the chords add up to the circumference (plus the last step,
-    // which passes the start).
+    // Once round: two folds, and the chords (an inscribed polygon) add up to the
+    // circumference.
     assert_eq!(folds(&b).len(), 2);
     let length: f64 = b
         .points
@@ -143,15 +143,12 @@ fn the_circle_is_traced_once_round_and_ends_closed() {
         .sum();
     let two_pi = std::f64::consts::TAU;
     assert!(
-        length > two_pi - 1e-3 && length < two_pi + 0.05,
+        length > two_pi - 1e-3 && length <= two_pi,
         "length {length}"
     );
+    // It ends on its first point.
     let (first, last) = (&b.points[0], b.points.last().unwrap());
-    assert!(
-        last.p > first.p && last.p - first.p < 0.05,
-        "ends at p = {}",
-        last.p
-    );
+    assert_eq!((first.x[0], first.p), (last.x[0], last.p));
 }
 
 #[test]
@@ -322,11 +319,27 @@ fn a_bound_the_corrector_cannot_solve_on_still_ends_the_branch_just_past_it() {
     assert!(b.points.iter().rev().skip(1).all(|pt| pt.p < 1.0));
 }
 
-/// x = p, with a residual that carries noise of size between 0.75 `noise` and `noise` (as an
-/// integrated residual carries the integration error), alternating in sign.
+/// scale (x - p) = 0, with a residual that carries noise of size between 0.75 and 1 times
+/// `quiet` (`loud` where p > `loud_above`), alternating in sign, as an integrated residual
+/// carries the integration error.
 struct NoisyLine {
-    noise: f64,
+    scale: f64,
+    quiet: f64,
+    loud: f64,
+    loud_above: f64,
     calls: u32,
+}
+
+impl NoisyLine {
+    fn quiet(noise: f64) -> Self {
+        Self {
+            scale: 1.0,
+            quiet: noise,
+            loud: noise,
+            loud_above: f64::INFINITY,
+            calls: 0,
+        }
+    }
 }
 
 impl Problem for NoisyLine {
@@ -345,7 +358,12 @@ impl Problem for NoisyLine {
         } else {
             -1.0
         };
-        r[0] = x[0] - p + sign * size * self.noise;
+        let noise = if p > self.loud_above {
+            self.loud
+        } else {
+            self.quiet
+        };
+        r[0] = self.scale * (x[0] - p) + sign * size * noise;
         Ok(())
     }
 
@@ -358,8 +376,8 @@ impl Problem for NoisyLine {
         jp: &mut [f64],
     ) -> Result<(), OutOfDomain> {
         self.residual(x, p, r)?;
-        jx[(0, 0)] = 1.0;
-        jp[0] = -1.0;
+        jx[(0, 0)] = self.scale;
+        jp[0] = -self.scale;
         Ok(())
     }
 
@@ -376,10 +394,7 @@ impl Problem for NoisyLine {
 fn a_residual_at_its_noise_floor_above_residual_tol_is_accepted_and_the_branch_is_right() {
     // Noise of 5e-12 against residual_tol 1e-12: no iterate meets residual_tol, but Newton's
     // step is down to the noise (5e-12 < step_tol) and the residual no longer falls.
-    let mut problem = NoisyLine {
-        noise: 5e-12,
-        calls: 0,
-    };
+    let mut problem = NoisyLine::quiet(5e-12);
     let b = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap();
     assert_eq!(b.end, EndReason::ParameterBound);
     let last = b.points.last().unwrap().p;
@@ -390,15 +405,44 @@ fn a_residual_at_its_noise_floor_above_residual_tol_is_accepted_and_the_branch_i
 }
 
 #[test]
-fn a_residual_stalled_above_noise_residual_tol_is_not_accepted() {
-    // Noise of 1e-7: the Newton step is down to the noise but the residual is above
-    // noise_residual_tol (1e-9), so the start does not converge.
+fn a_residual_stalled_above_noise_residual_tol_is_a_noise_floor_start_error() {
+    // Noise of 1e-7 on a residual of slope 1e4: Newton's step is down to 1e-11 (below
+    // step_tol) but the residual stays above noise_residual_tol (1e-9).
     let mut problem = NoisyLine {
-        noise: 1e-7,
-        calls: 0,
+        scale: 1e4,
+        ..NoisyLine::quiet(1e-7)
     };
     let err = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap_err();
-    assert!(matches!(err, ContinuationError::Start { .. }), "{err:?}");
+    assert!(
+        matches!(
+            err,
+            ContinuationError::Start {
+                cause: StepFailure::NoiseFloor { .. },
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+}
+
+#[test]
+fn a_noise_floor_met_along_the_branch_ends_it_at_once() {
+    // Quiet up to p = 1/2, then noise of 1e-7 on a slope of 1e4: the first corrector beyond
+    // 1/2 stalls, and the branch ends there without halving its step to min_step.
+    let mut problem = NoisyLine {
+        scale: 1e4,
+        loud: 1e-7,
+        loud_above: 0.5,
+        ..NoisyLine::quiet(1e-13)
+    };
+    let b = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap();
+    let EndReason::Failure { p, step, cause } = &b.end else {
+        panic!("ends {:?}", b.end);
+    };
+    assert!(matches!(cause, StepFailure::NoiseFloor { .. }), "{cause:?}");
+    assert!(*p < 0.5 && *p > 0.4, "last point at {p}");
+    assert!(*step > 1e-3, "the step {step} was not shrunk");
+    assert!(b.points.iter().all(|pt| pt.p <= 0.5));
 }
 
 /// x = p with the monitor p - 1/2, and no solution within 1e-3 of p = 1/2: the monitor's zero

@@ -367,12 +367,18 @@ fn fold_curve_both_ways(
         )
         .map_err(|e| StudyError::solver("the fold curve", e))
     };
-    let (down, up) = (trace(-1.0)?, trace(1.0)?);
+    // A closed fold curve is whole after one half.
+    let up = trace(1.0)?;
+    let down = match up.end {
+        EndReason::Closed => None,
+        _ => Some(trace(-1.0)?),
+    };
     let mut curve: Vec<FoldPoint> = up.points.iter().rev().map(|p| p.info.clone()).collect();
-    curve.extend(down.points.iter().skip(1).map(|p| p.info.clone()));
-    let turns: Vec<(f64, f64)> = down
-        .events
-        .iter()
+    if let Some(down) = &down {
+        curve.extend(down.points.iter().skip(1).map(|p| p.info.clone()));
+    }
+    let down_events = down.iter().flat_map(|d| &d.events);
+    let turns: Vec<(f64, f64)> = down_events
         .chain(&up.events)
         .filter(|e| e.kind == CEvent::Fold)
         .map(|e| (e.point.p, e.point.info.omega))
@@ -385,7 +391,10 @@ fn fold_curve_both_ways(
         EndReason::Closed => "closed curve".to_owned(),
         EndReason::Failure { p, cause, .. } => format!("failed at {p}: {cause}"),
     };
-    let end = format!("down: {}; up: {}", describe(&down.end), describe(&up.end));
+    let end = match &down {
+        Some(down) => format!("down: {}; up: {}", describe(&down.end), describe(&up.end)),
+        None => format!("up: {}", describe(&up.end)),
+    };
     Ok((curve, turns, end))
 }
 
@@ -402,25 +411,28 @@ fn condition_both_ways(
     Vec<crate::continuation::Branch<CurvePoint, HbError>>,
 ) {
     let (.., copts) = setup(s);
-    let halves: Vec<_> = [1.0, -1.0]
-        .into_iter()
-        .filter_map(|dir| {
-            condition_curve(
-                |q| model(s, q),
-                s.harmonics,
-                condition,
-                x,
-                omega,
-                s.start,
-                dir,
-                (s.range[0], s.range[1]),
-                limits,
-                &copts,
-            )
-            .ok()
-            .map(|b| (dir, b))
-        })
-        .collect();
+    let mut halves = Vec::new();
+    for dir in [1.0, -1.0] {
+        let half = condition_curve(
+            |q| model(s, q),
+            s.harmonics,
+            condition,
+            x,
+            omega,
+            s.start,
+            dir,
+            (s.range[0], s.range[1]),
+            limits,
+            &copts,
+        );
+        let Ok(b) = half else { continue };
+        // A closed curve is whole after the first half.
+        let closed = matches!(b.end, EndReason::Closed);
+        halves.push((dir, b));
+        if closed {
+            break;
+        }
+    }
     let mut points: Vec<CurvePoint> = Vec::new();
     for (dir, b) in &halves {
         let pts = b.points.iter().map(|p| p.info.clone());

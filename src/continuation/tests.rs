@@ -261,9 +261,11 @@ fn a_start_without_a_solution_is_a_typed_start_error() {
 }
 
 /// x = p, with no solution for p in `blind` (a corrector that cannot solve there, as single
-/// shooting whose residual stalls at the integration error).
+/// shooting whose residual stalls at the integration error), and, if `monitor` is `Some(c)`,
+/// the monitor p - c.
 struct BlindLine {
     blind: (f64, f64),
+    monitor: Option<f64>,
 }
 
 impl Problem for BlindLine {
@@ -297,10 +299,16 @@ impl Problem for BlindLine {
     }
 
     fn monitors(&self) -> &[MonitorSpec] {
-        &[]
+        match self.monitor {
+            Some(_) => &MONITOR,
+            None => &[],
+        }
     }
 
-    fn inspect(&mut self, _: &[f64], _: f64, _: &mut [f64]) -> Result<(), OutOfDomain> {
+    fn inspect(&mut self, _: &[f64], p: f64, out: &mut [f64]) -> Result<(), OutOfDomain> {
+        if let Some(c) = self.monitor {
+            out[0] = p - c;
+        }
         Ok(())
     }
 }
@@ -311,6 +319,7 @@ fn a_bound_the_corrector_cannot_solve_on_still_ends_the_branch_just_past_it() {
     // ends at the first point past it instead of running on out of the range.
     let mut problem = BlindLine {
         blind: (1.0 - 1e-3, 1.0 + 1e-3),
+        monitor: None,
     };
     let b = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap();
     assert_eq!(b.end, EndReason::ParameterBound);
@@ -445,53 +454,14 @@ fn a_noise_floor_met_along_the_branch_ends_it_at_once() {
     assert!(b.points.iter().all(|pt| pt.p <= 0.5));
 }
 
-/// x = p with the monitor p - 1/2, and no solution within 1e-3 of p = 1/2: the monitor's zero
-/// cannot be located.
-struct BlindMonitor;
-
-impl Problem for BlindMonitor {
-    type Error = OutOfDomain;
-    type Info = ();
-
-    fn dim(&self) -> usize {
-        1
-    }
-
-    fn residual(&mut self, x: &[f64], p: f64, r: &mut [f64]) -> Result<(), OutOfDomain> {
-        if (p - 0.5).abs() < 1e-3 {
-            return Err(OutOfDomain { x: x[0] });
-        }
-        r[0] = x[0] - p;
-        Ok(())
-    }
-
-    fn jacobian(
-        &mut self,
-        x: &[f64],
-        p: f64,
-        r: &mut [f64],
-        jx: &mut Mat<f64>,
-        jp: &mut [f64],
-    ) -> Result<(), OutOfDomain> {
-        self.residual(x, p, r)?;
-        jx[(0, 0)] = 1.0;
-        jp[0] = -1.0;
-        Ok(())
-    }
-
-    fn monitors(&self) -> &[MonitorSpec] {
-        &MONITOR
-    }
-
-    fn inspect(&mut self, _: &[f64], p: f64, out: &mut [f64]) -> Result<(), OutOfDomain> {
-        out[0] = p - 0.5;
-        Ok(())
-    }
-}
-
 #[test]
 fn an_event_that_cannot_be_located_is_kept_with_why() {
-    let b = trace(&mut BlindMonitor, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap();
+    // The monitor's zero p = 1/2 lies where the corrector cannot solve.
+    let mut problem = BlindLine {
+        blind: (0.5 - 1e-3, 0.5 + 1e-3),
+        monitor: Some(0.5),
+    };
+    let b = trace(&mut problem, &[0.0], 0.0, 1.0, &opts(-1.0, 1.0)).unwrap();
     assert_eq!(b.end, EndReason::ParameterBound);
     let zeros: Vec<_> = b
         .events

@@ -40,7 +40,9 @@ use crate::continuation::{self, ContinuationError, ContinuationOptions, MonitorS
 use crate::model::{ForcedSystem, LimitSpec};
 use crate::response::{ResponseBranch, ResponsePoint};
 use aft::HarmonicBalance;
-pub use outputs::{argmax, refine_max, series, tail_share_blocks, ModelView, Samples};
+pub use outputs::{
+    argmax, output_grid_len, peak_abs, refine_max, series, tail_share_blocks, ModelView, Samples,
+};
 
 /// Errors of the harmonic-balance layer.
 #[derive(Debug, Clone, PartialEq, Error)]

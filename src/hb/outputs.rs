@@ -2,9 +2,11 @@
 //! freedom's extremes, the model's declared outputs and limit distances, and the stability, by
 //! Hill's method or by the monodromy along the orbit.
 //!
-//! Extremes and peaks of signals linear in the motion are refined by Newton on the Fourier
-//! series from the largest grid sample (exact in the HB sense); peaks of signals with a
-//! nonlinear part by Brent's method on the exactly evaluated signal.
+//! Extremes and peaks are read off an output grid of max(16 (H + 1), 256) phases and refined
+//! from every local maximum of the samples within the grid's resolution of the largest (so the
+//! true maximum is among them): signals linear in the motion by Newton on the Fourier series
+//! (exact in the HB sense), signals with a nonlinear part by Brent's method on the exactly
+//! evaluated signal. The monodromy samples its coefficients on a grid of its own, finer.
 
 use super::aft::{Dense, HarmonicBalance};
 use super::{hill, HbError, StabilityMethod};
@@ -164,23 +166,37 @@ fn state_at(x: &[f64], dofs: usize, w: f64, psi: f64, out: &mut [Vec<f64>; 3]) {
     }
 }
 
-/// The sampled motion of an HB solution on a dense grid: per degree of freedom y, y_theta,
-/// y_thetatheta.
+/// The sampled motion of an HB solution: per degree of freedom y, y_theta, y_thetatheta on the
+/// output grid (the extremes and peaks) and on the monodromy's grid.
 pub struct Samples {
-    /// Per degree of freedom.
-    pub grids: Vec<Dense>,
-    /// (sin, cos) of the forcing's phase P theta_i at each phase, for the P of `phases_p` (None
-    /// until first filled): the outputs' forcing terms and first harmonics at every point,
-    /// computed once per grid.
+    /// The monodromy's grid, per degree of freedom: its RK4 takes the variational coefficients
+    /// at these phases (two per step).
+    dense: Vec<Dense>,
+    /// The output grid, per degree of freedom, for the H it was made for ([`output_grid_len`]).
+    grids: Vec<Dense>,
+    grids_h: Option<usize>,
+    /// (sin, cos) of the forcing's phase P theta_i at each output phase, for the P of
+    /// `phases_p` (None until first filled): the outputs' forcing terms and first harmonics at
+    /// every point, computed once per grid.
     phases: Vec<(f64, f64)>,
     phases_p: Option<f64>,
 }
 
+/// Phases of the output grid for H harmonics with a monodromy grid of `dense` phases:
+/// max(16 (H + 1), 256), at most `dense`. Sixteen samples to the shortest wavelength of the
+/// series resolve its extremes for refinement, and 256 keep the aliasing of a nonlinear
+/// signal's first harmonic below rounding at small H.
+pub fn output_grid_len(harmonics: usize, dense: usize) -> usize {
+    (16 * (harmonics + 1)).max(256).min(dense)
+}
+
 impl Samples {
-    /// A grid of m phases for N degrees of freedom.
+    /// The grids of N degrees of freedom with a monodromy grid of m phases.
     pub fn new(dofs: usize, m: usize) -> Self {
         Self {
-            grids: (0..dofs).map(|_| Dense::new(m)).collect(),
+            dense: (0..dofs).map(|_| Dense::new(m)).collect(),
+            grids: Vec::new(),
+            grids_h: None,
             phases: Vec::new(),
             phases_p: None,
         }
@@ -196,22 +212,86 @@ impl Samples {
         }
     }
 
-    /// Number of phases.
+    /// Number of phases of the output grid (0 before the first solution is sampled).
     pub fn len(&self) -> usize {
         self.grids.first().map_or(0, Dense::len)
     }
 
-    /// True if there are no phases.
+    /// True if no solution was sampled yet.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
+    /// The output grid of degree of freedom j, as last sampled.
+    pub fn grid(&self, j: usize) -> &Dense {
+        &self.grids[j]
+    }
+
+    /// Number of phases of the monodromy's grid.
+    pub fn monodromy_len(&self) -> usize {
+        self.dense.first().map_or(0, Dense::len)
+    }
+
+    /// Samples x on the output grid, made for x's H if it was made for another.
     fn eval(&mut self, x: &[f64]) {
-        let dofs = self.grids.len();
+        let dofs = self.dense.len();
+        let h = (x.len() / dofs.max(1)).saturating_sub(1) / 2;
+        if self.grids_h != Some(h) {
+            let m = output_grid_len(h, self.monodromy_len());
+            self.grids = (0..dofs).map(|_| Dense::new(m)).collect();
+            self.grids_h = Some(h);
+        }
         for (j, g) in self.grids.iter_mut().enumerate() {
             g.eval(block(x, dofs, j));
         }
     }
+
+    /// Samples x on the monodromy's grid.
+    fn eval_dense(&mut self, x: &[f64]) {
+        let dofs = self.dense.len();
+        for (j, g) in self.dense.iter_mut().enumerate() {
+            g.eval(block(x, dofs, j));
+        }
+    }
+}
+
+/// The grid's resolution of the periodic samples `vals`: their largest second difference,
+/// about f'' dt^2, eight times the most that a sample half a cell from a maximum lies below it.
+fn resolution(vals: &[f64]) -> f64 {
+    let m = vals.len() as isize;
+    let at = |i: isize| vals[i.rem_euclid(m) as usize];
+    (0..m)
+        .map(|i| (at(i + 1) - 2.0 * at(i) + at(i - 1)).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The grid indices from which the maximum of the periodic samples `vals` is refined: every
+/// local maximum whose sample lies within the grid's [`resolution`] of the largest, so that
+/// the true maximum's nearest sample is among them. The largest sample always is.
+fn peak_candidates(vals: &[f64]) -> Vec<usize> {
+    let m = vals.len() as isize;
+    let (imax, vmax) = argmax(vals.iter().copied());
+    let floor = vmax - resolution(vals);
+    let at = |i: isize| vals[i.rem_euclid(m) as usize];
+    let mut out = vec![imax];
+    out.extend((0..m).filter_map(|i| {
+        let v = at(i);
+        let near = v >= floor && v >= at(i - 1) && v >= at(i + 1);
+        (near && i as usize != imax).then_some(i as usize)
+    }));
+    out
+}
+
+/// The maximum of sign times a signal over the period from its output-grid samples `vals`:
+/// each candidate ([`peak_candidates`]) refined by `refine` (its phase, its sample), the
+/// largest kept.
+fn refined_max(vals: &[f64], sign: f64, mut refine: impl FnMut(f64, f64) -> f64) -> f64 {
+    let dt = std::f64::consts::TAU / vals.len() as f64;
+    let signed: Vec<f64> = vals.iter().map(|v| sign * v).collect();
+    peak_candidates(&signed)
+        .into_iter()
+        .map(|i| refine(i as f64 * dt, signed[i]))
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 /// The statistic of one output over the period.
@@ -253,27 +333,62 @@ fn output_value<S: ForcedSystem + ?Sized>(
                 .fold((0.0, 0.0), |(r, i), (v, (sn, cs))| (r + v * cs, i + v * sn));
             2.0 * re.hypot(im) / m as f64 * spec.scale.abs()
         }
-        Statistic::PeakAbs => {
-            let (imax, vmax) = argmax(grid_values.iter().map(|v| v.abs()));
-            let sg = grid_values[imax].signum();
-            let theta = imax as f64 * dt;
-            let peak = if spec.signal.is_linear() {
-                refine_max(theta, dt, vmax, |t| {
-                    let d = linear_signal(&spec.signal, x, dofs, rate, t);
-                    (sg * d[0], sg * d[1], sg * d[2])
-                })
-            } else {
-                let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
-                crate::numeric::brent_max(theta - dt, theta + dt, 1e-10, |t| {
-                    state_at(x, dofs, rate.w, t, &mut st);
-                    let v = spec.signal.value(model, &st[0], &st[1], &st[2], rate.p * t);
-                    Some((sg * v, ()))
-                })
-                .map_or(vmax, |(_, v, _)| v.max(vmax))
+        Statistic::PeakAbs if spec.signal.is_linear() => {
+            let f = |t| {
+                let d = linear_signal(&spec.signal, x, dofs, rate, t);
+                (d[0], d[1], d[2])
             };
-            peak * spec.scale.abs()
+            peak_abs(grid_values, f) * spec.scale.abs()
+        }
+        Statistic::PeakAbs => {
+            let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
+            let peak = |sg: f64| {
+                refined_max(grid_values, sg, |theta, sample| {
+                    crate::numeric::brent_max(theta - dt, theta + dt, 1e-10, |t| {
+                        state_at(x, dofs, rate.w, t, &mut st);
+                        let v = spec.signal.value(model, &st[0], &st[1], &st[2], rate.p * t);
+                        Some((sg * v, ()))
+                    })
+                    .map_or(sample, |(_, v, _)| v.max(sample))
+                })
+            };
+            largest_abs(grid_values, peak) * spec.scale.abs()
         }
     }
+}
+
+/// The largest |f| over the period of a smooth f(theta) sampled at `vals` on an equally spaced
+/// grid: the side (or both) whose extreme can be the largest, each candidate maximum refined
+/// by Newton with `f` giving (f, f', f'').
+pub fn peak_abs(vals: &[f64], f: impl Fn(f64) -> (f64, f64, f64)) -> f64 {
+    let dt = std::f64::consts::TAU / vals.len() as f64;
+    largest_abs(vals, |sg| {
+        refined_max(vals, sg, |theta, sample| {
+            refine_max(theta, dt, sample, |t| {
+                let d = f(t);
+                (sg * d.0, sg * d.1, sg * d.2)
+            })
+        })
+    })
+}
+
+/// max |v| over the period from `peak(sign)`, the refined maximum of sign times v, asked only
+/// of the sides whose largest sample is within the grid's resolution of the other's.
+fn largest_abs(vals: &[f64], mut peak: impl FnMut(f64) -> f64) -> f64 {
+    let (hi, lo) = vals
+        .iter()
+        .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(h, l), v| {
+            (h.max(*v), l.max(-v))
+        });
+    let res = resolution(vals);
+    let mut side = |sg: f64, own: f64, other: f64| {
+        if own >= other - res {
+            peak(sg)
+        } else {
+            f64::NEG_INFINITY
+        }
+    };
+    side(1.0, hi, lo).max(side(-1.0, lo, hi))
 }
 
 /// Max and min over the period of a linear signal of q, refined on the series.
@@ -283,27 +398,25 @@ fn extremes(s: &Signal, x: &[f64], dofs: usize, rate: Rate, samples: &Samples) -
     let value = |i: usize| -> f64 { s.q.iter().map(|(j, c)| c * samples.grids[*j].y[i]).sum() };
     let vals: Vec<f64> = (0..m).map(value).collect();
     let refine = |sign: f64| {
-        let (i, v) = argmax(vals.iter().map(|v| sign * v));
-        sign * refine_max(i as f64 * dt, dt, v, |t| {
-            let d = linear_signal(s, x, dofs, rate, t);
-            (sign * d[0], sign * d[1], sign * d[2])
+        sign * refined_max(&vals, sign, |theta, sample| {
+            refine_max(theta, dt, sample, |t| {
+                let d = linear_signal(s, x, dofs, rate, t);
+                (sign * d[0], sign * d[1], sign * d[2])
+            })
         })
     };
     (refine(1.0), refine(-1.0))
 }
 
-/// One pass over the grid: each output's signal at every phase (each nonlinear signal evaluated
-/// once per phase for all the outputs that use it) and, for the monodromy, the variational
-/// coefficients K and C at every phase (flat, row-major, phase after phase).
-fn grid_pass<S: ForcedSystem + ?Sized>(
+/// Each output's signal at every phase of the output grid (each nonlinear signal evaluated
+/// once per phase for all the outputs that use it).
+fn output_pass<S: ForcedSystem + ?Sized>(
     model: &S,
     view: &ModelView,
     w: f64,
     samples: &Samples,
-    monodromy: bool,
-) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
+) -> Vec<Vec<f64>> {
     let (dofs, m) = (view.dofs, samples.len());
-    let mut terms = NonlinearTerms::new(dofs);
     let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
     let mut out_samples = vec![vec![0.0; m]; view.outputs.len()];
     let mut nonlinear: Vec<usize> = view
@@ -325,13 +438,8 @@ fn grid_pass<S: ForcedSystem + ?Sized>(
         })
         .collect();
     let mut nl = vec![0.0; nonlinear.len()];
-    let cap = if monodromy { m * dofs * dofs } else { 0 };
-    let (mut kk, mut cc) = (Vec::with_capacity(cap), Vec::with_capacity(cap));
     for i in 0..m {
-        for j in 0..dofs {
-            let g = &samples.grids[j];
-            (st[0][j], st[1][j], st[2][j]) = (g.y[i], w * g.yt[i], w * w * g.ytt[i]);
-        }
+        state_on(&samples.grids, i, w, &mut st);
         for (slot, k) in nonlinear.iter().enumerate() {
             nl[slot] = model.nonlinear_signal(*k, &st[0], &st[1], &st[2]);
         }
@@ -342,16 +450,44 @@ fn grid_pass<S: ForcedSystem + ?Sized>(
                 spec.signal
                     .value_with_terms(&st[0], &st[1], &st[2], samples.phases[i], cached);
         }
-        if monodromy {
-            model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
-            variational(&view.linear, &terms, &mut kk, &mut cc);
-        }
     }
-    (out_samples, kk, cc)
+    out_samples
 }
 
-/// Everything reported of the HB solution x at omega; `samples` is the dense grid of the
-/// extrema and the monodromy. With Hill's method `hb` (the same H) gives the Hill matrices.
+/// The state (q, q', q'') of every degree of freedom at phase i of `grids`, w the fundamental.
+fn state_on(grids: &[Dense], i: usize, w: f64, st: &mut [Vec<f64>; 3]) {
+    for (j, g) in grids.iter().enumerate() {
+        (st[0][j], st[1][j], st[2][j]) = (g.y[i], w * g.yt[i], w * w * g.ytt[i]);
+    }
+}
+
+/// The variational coefficients K and C at every phase of the monodromy's grid (flat,
+/// row-major, phase after phase), sampled there from x.
+fn monodromy_coefficients<S: ForcedSystem + ?Sized>(
+    model: &S,
+    view: &ModelView,
+    x: &[f64],
+    w: f64,
+    samples: &mut Samples,
+) -> (Vec<f64>, Vec<f64>) {
+    samples.eval_dense(x);
+    let (dofs, m) = (view.dofs, samples.monodromy_len());
+    let mut terms = NonlinearTerms::new(dofs);
+    let mut st: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; dofs]);
+    let (mut kk, mut cc) = (
+        Vec::with_capacity(m * dofs * dofs),
+        Vec::with_capacity(m * dofs * dofs),
+    );
+    for i in 0..m {
+        state_on(&samples.dense, i, w, &mut st);
+        model.nonlinear(&st[0], &st[1], &st[2], &mut terms);
+        variational(&view.linear, &terms, &mut kk, &mut cc);
+    }
+    (kk, cc)
+}
+
+/// Everything reported of the HB solution x at omega; `samples` holds the output grid and the
+/// monodromy's. With Hill's method `hb` (the same H) gives the Hill matrices.
 pub fn outputs<S: ForcedSystem + ?Sized>(
     hb: &mut HarmonicBalance<'_, S>,
     view: &ModelView,
@@ -374,13 +510,7 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     for j in 0..dofs {
         (q_max[j], q_min[j]) = extremes(&Signal::displacement(j), x, dofs, rate, samples);
     }
-    let hill = match stability {
-        StabilityMethod::Hill => hill_stability(hb, x, omega),
-        _ => None,
-    };
-    let monodromy = stability == StabilityMethod::Monodromy
-        || (stability == StabilityMethod::Hill && hill.is_none());
-    let (out_samples, kk, cc) = grid_pass(model, view, rate.w, samples, monodromy);
+    let out_samples = output_pass(model, view, rate.w, samples);
     let outputs: Vec<f64> = view
         .outputs
         .iter()
@@ -395,9 +525,18 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
             (l.upper - hi, lo - l.lower)
         })
         .collect();
+    let hill = match stability {
+        StabilityMethod::Hill => hill_stability(hb, x, omega),
+        _ => None,
+    };
+    let monodromy = stability == StabilityMethod::Monodromy
+        || (stability == StabilityMethod::Hill && hill.is_none());
     let multipliers = match hill {
         Some(s) => Some(s.multipliers),
-        None if monodromy => monodromy_floquet(model, view, x, w, kk, cc).map(|f| f.multipliers),
+        None if monodromy => {
+            let (kk, cc) = monodromy_coefficients(model, view, x, w, samples);
+            monodromy_floquet(model, view, x, w, kk, cc).map(|f| f.multipliers)
+        }
         None => None,
     };
     let multipliers = multipliers.unwrap_or_default();
@@ -530,4 +669,56 @@ pub fn hill_exponents<S: ForcedSystem + ?Sized>(
     let mut hb = HarmonicBalance::new(model, harmonics)?;
     let m = hb.hill(x, omega)?;
     Ok(hill::stability(&m))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// f = cos 3(t - c) + d cos(t - c) with (f, f', f'').
+    fn three_bumps(c: f64, d: f64) -> impl Fn(f64) -> (f64, f64, f64) {
+        move |t| {
+            let u = t - c;
+            (
+                (3.0 * u).cos() + d * u.cos(),
+                -3.0 * (3.0 * u).sin() - d * u.sin(),
+                -9.0 * (3.0 * u).cos() - d * u.cos(),
+            )
+        }
+    }
+
+    #[test]
+    fn the_peak_is_refined_from_the_true_maximum_when_another_sample_is_larger() {
+        // On 16 phases the true maximum 1.05 at t = dt/2 lies half a cell from its samples
+        // (0.881), while a lower maximum (about 0.975) has a sample at 0.953: the largest
+        // sample's neighbourhood alone would give the wrong peak.
+        let m = 16;
+        let dt = std::f64::consts::TAU / m as f64;
+        let f = three_bumps(dt / 2.0, 0.05);
+        let vals: Vec<f64> = (0..m).map(|i| f(i as f64 * dt).0).collect();
+        let (imax, _) = argmax(vals.iter().copied());
+        assert!(
+            imax != 0 && imax != 1,
+            "the largest sample is not beside the peak"
+        );
+        assert!((peak_abs(&vals, &f) - 1.05).abs() < 1e-14);
+        // The same for the minimum (|f| of -f).
+        let neg: Vec<f64> = vals.iter().map(|v| -v).collect();
+        let g = |t| {
+            let (a, b, c) = f(t);
+            (-a, -b, -c)
+        };
+        assert!((peak_abs(&neg, g) - 1.05).abs() < 1e-14);
+    }
+
+    #[test]
+    fn every_local_maximum_within_the_resolution_is_a_candidate_and_no_other() {
+        let vals = [0.0, 1.0, 0.0, 0.9, 0.0, 0.2, 0.1, -0.1];
+        // Second differences up to 2: every local maximum (1.0, 0.9, 0.2) is within 2 of 1.0.
+        assert_eq!(peak_candidates(&vals), vec![1, 3, 5]);
+        let smooth: Vec<f64> = (0..64)
+            .map(|i| (std::f64::consts::TAU * i as f64 / 64.0).cos())
+            .collect();
+        assert_eq!(peak_candidates(&smooth), vec![0]);
+    }
 }

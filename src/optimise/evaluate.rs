@@ -331,14 +331,15 @@ fn measures(
     let (model, cycle) = (hb.model, hb.cycle());
     let none = StabilityMethod::None;
     let pt = hb::outputs::outputs(hb, view, x, omega, samples, none);
-    let dense = &samples.grids[0];
+    let grid = samples.grid(0);
     // F_I = F cos(theta) - Omega^2 y'' - 2 xi Omega y' - y (eq 32 read for the inerter force):
     // band-limited, so its peak is refined by Newton on the series like TR's. The series is in
     // psi = theta / P: derivatives carry w = Omega / P, the forcing is cos(P psi).
     let fe = model.f_e;
     let (p, xi) = (cycle.max(1) as f64, model.xi);
     let w = omega / p;
-    let fi = |t: f64, s: &[f64; 5]| {
+    let fi = |t: f64| {
+        let s = hb::series(x, t);
         let (sn, cs) = (p * t).sin_cos();
         (
             fe * cs - w * w * s[2] - 2.0 * xi * w * s[1] - s[0],
@@ -346,18 +347,15 @@ fn measures(
             -p * p * fe * cs - w * w * s[4] - 2.0 * xi * w * s[3] - s[2],
         )
     };
-    let m = dense.len();
+    let m = grid.len();
     let dt = 2.0 * std::f64::consts::PI / m as f64;
-    let val = |i: usize| {
-        let t = i as f64 * dt;
-        fe * (p * t).cos() - w * w * dense.ytt[i] - 2.0 * xi * w * dense.yt[i] - dense.y[i]
-    };
-    let (imax, vmax) = hb::argmax((0..m).map(|i| val(i).abs()));
-    let sg = val(imax).signum();
-    let force_nd = hb::refine_max(imax as f64 * dt, dt, vmax, |t| {
-        let (a, b, c) = fi(t, &hb::series(x, t));
-        (sg * a, sg * b, sg * c)
-    });
+    let vals: Vec<f64> = (0..m)
+        .map(|i| {
+            let t = i as f64 * dt;
+            fe * (p * t).cos() - w * w * grid.ytt[i] - 2.0 * xi * w * grid.yt[i] - grid.y[i]
+        })
+        .collect();
+    let force_nd = hb::peak_abs(&vals, fi);
     let r = d.r;
     let dead = pt
         .limits

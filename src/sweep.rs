@@ -28,6 +28,7 @@
 
 use std::f64::consts::TAU;
 
+use nalgebra::{allocator::Allocator, Const, DefaultAllocator, Dim, OVector};
 use ode_solvers::{DVector, Dopri5, OutputType, System};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -603,8 +604,11 @@ struct PhaseFlow<'a, O: SweepModel> {
     rhs: std::cell::RefCell<Rhs<'a, O>>,
 }
 
-impl<O: SweepModel> System<f64, DVector<f64>> for PhaseFlow<'_, O> {
-    fn system(&self, theta: f64, z: &DVector<f64>, dz: &mut DVector<f64>) {
+impl<O: SweepModel, D: Dim> System<f64, OVector<f64, D>> for PhaseFlow<'_, O>
+where
+    DefaultAllocator: Allocator<D>,
+{
+    fn system(&self, theta: f64, z: &OVector<f64, D>, dz: &mut OVector<f64, D>) {
         self.rhs
             .borrow_mut()
             .eval(theta, z.as_slice(), dz.as_mut_slice());
@@ -712,7 +716,9 @@ fn rk4_period<O: SweepModel>(
     Ok((z, out, crossings))
 }
 
-/// One period of adaptive Dopri5 (rtol, atol = rtol / 10).
+/// One period of adaptive Dopri5 (rtol, atol = rtol / 10). A single degree of freedom's
+/// state is a fixed-size vector: Dopri5's stage arithmetic on a dynamic one allocates at every
+/// operation, most of a one-DOF sweep's time.
 fn adaptive_period<O: SweepModel>(
     model: &O,
     omega: f64,
@@ -721,10 +727,34 @@ fn adaptive_period<O: SweepModel>(
     watch: &Watch<'_, O>,
     samples: Option<usize>,
 ) -> Result<(Vec<f64>, Samples, usize), PeriodError> {
+    match z.len() {
+        2 => {
+            let z0 = OVector::<f64, Const<2>>::from_column_slice(z);
+            adaptive_period_in(model, omega, z0, rtol, watch, samples)
+        }
+        _ => {
+            let z0 = DVector::from_column_slice(z);
+            adaptive_period_in(model, omega, z0, rtol, watch, samples)
+        }
+    }
+}
+
+/// [`adaptive_period`] from the state z0 of dimension D.
+fn adaptive_period_in<O: SweepModel, D: Dim>(
+    model: &O,
+    omega: f64,
+    z0: OVector<f64, D>,
+    rtol: f64,
+    watch: &Watch<'_, O>,
+    samples: Option<usize>,
+) -> Result<(Vec<f64>, Samples, usize), PeriodError>
+where
+    DefaultAllocator: Allocator<D>,
+    OVector<f64, D>: std::ops::Mul<f64, Output = OVector<f64, D>>,
+{
     let flow = || PhaseFlow {
         rhs: std::cell::RefCell::new(Rhs::new(model, omega)),
     };
-    let z0 = DVector::from_column_slice(z);
     let mut s = Dopri5::new(flow(), 0.0, TAU, TAU, z0.clone(), rtol, rtol * 0.1);
     s.set_output(OutputType::Sparse);
     s.integrate()

@@ -10,6 +10,7 @@
 use std::f64::consts::TAU;
 
 use faer::Mat;
+use nalgebra::{allocator::Allocator, DefaultAllocator, Dim, OVector};
 use ode_solvers::System;
 
 use super::{end_multipliers, periodicity, run_flow, Full, Layout, ShootingError, ShootingOptions};
@@ -40,8 +41,11 @@ impl PhiFlow<'_> {
     }
 }
 
-impl System<f64, Full> for PhiFlow<'_> {
-    fn system(&self, theta: f64, z: &Full, dz: &mut Full) {
+impl<D: Dim> System<f64, OVector<f64, D>> for PhiFlow<'_>
+where
+    DefaultAllocator: Allocator<D>,
+{
+    fn system(&self, theta: f64, z: &OVector<f64, D>, dz: &mut OVector<f64, D>) {
         let (w2, w) = (self.omega * self.omega, self.omega);
         let l = Layout { n: 1 };
         let (a, ap, av) = self.accel(z[0], w * z[1], theta);

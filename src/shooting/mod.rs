@@ -37,6 +37,7 @@ use std::cell::{Cell, RefCell};
 use std::f64::consts::TAU;
 
 use faer::Mat;
+use nalgebra::{allocator::Allocator, Const, DefaultAllocator, Dim, OVector};
 use ode_solvers::{DVector, Dopri5, OutputType, System};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -266,14 +267,14 @@ fn linearised<S: ForcedSystem + ?Sized>(
     model.forcing_slope(omega, &mut w.slope);
     let (s, c) = theta.sin_cos();
     let t = &w.terms;
-    let mut me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
     if n == 1 {
-        let m = me[0];
+        let m = lin.mass[0] + t.da[0];
         w.kt[0] = (lin.stiffness[0] + t.dq[0]) / m;
         w.ct[0] = (lin.damping[0] + t.dv[0]) / m;
         w.ft[0] = (w.slope.cos[0] * c + w.slope.sin[0] * s) / m;
         return m != 0.0;
     }
+    let me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
     // Columns of [K + g_q | C + g_v | f_Omega] solved one by one against M_e.
     let mut col = vec![0.0; n];
     for which in 0..(2 * n + 1) {
@@ -296,12 +297,14 @@ fn linearised<S: ForcedSystem + ?Sized>(
             }
         }
     }
-    me.clear();
     true
 }
 
-impl<S: ForcedSystem + ?Sized> System<f64, Full> for Flow<'_, S> {
-    fn system(&self, theta: f64, z: &Full, dz: &mut Full) {
+impl<S: ForcedSystem + ?Sized, D: Dim> System<f64, OVector<f64, D>> for Flow<'_, S>
+where
+    DefaultAllocator: Allocator<D>,
+{
+    fn system(&self, theta: f64, z: &OVector<f64, D>, dz: &mut OVector<f64, D>) {
         let (n, w, w2) = (self.n, self.omega, self.omega * self.omega);
         let l = Layout { n };
         let d = l.dim();
@@ -345,7 +348,7 @@ impl<S: ForcedSystem + ?Sized> System<f64, Full> for Flow<'_, S> {
         }
     }
 
-    fn solout(&mut self, theta: f64, z: &Full, _dz: &Full) -> bool {
+    fn solout(&mut self, theta: f64, z: &OVector<f64, D>, _dz: &OVector<f64, D>) -> bool {
         let outside = self.bounds.iter().any(|b| {
             let s: f64 = b.signal.q.iter().map(|(j, c)| c * z[*j]).sum();
             !(s > b.lower && s < b.upper)
@@ -390,7 +393,7 @@ pub(crate) type FlowRun = (Option<Full>, Vec<f64>, Vec<Full>);
 /// (x, identity, 0) over [0, end_phase] by Dopri5; `check` runs right after the integration
 /// (a domain flag). Returns the end vector (None with dense output, whose last point may be
 /// off) and the outputs.
-pub(crate) fn run_flow<F: System<f64, Full>>(
+pub(crate) fn run_flow<F: System<f64, Full> + System<f64, OneDof>>(
     flow: F,
     x: &[f64],
     omega: f64,
@@ -411,6 +414,65 @@ pub(crate) fn run_flow<F: System<f64, Full>>(
         z0[i] = *v;
         z0[l.phi(i, i)] = 1.0;
     }
+    let (ts, zs, res) = if l.n == 1 {
+        let z0 = OneDof::from_column_slice(z0.as_slice());
+        let (ts, zs, res) = dopri5(flow, z0, opts, dense, end_phase);
+        let zs = zs
+            .iter()
+            .map(|z| Full::from_column_slice(z.as_slice()))
+            .collect();
+        (ts, zs, res)
+    } else {
+        dopri5(flow, z0, opts, dense, end_phase)
+    };
+    check()?;
+    res.map_err(|e| ShootingError::Integration {
+        omega,
+        message: e.to_string(),
+    })?;
+    if dense.is_some() {
+        return Ok((None, ts, zs));
+    }
+    let end = zs
+        .last()
+        .cloned()
+        .ok_or_else(|| ShootingError::Integration {
+            omega,
+            message: "no output".into(),
+        })?;
+    if (ts.last().copied().unwrap_or(0.0) - end_phase).abs() > 1e-9
+        || end.iter().any(|v| !v.is_finite())
+    {
+        return Err(ShootingError::Integration {
+            omega,
+            message: "the integration did not reach the end of the period".into(),
+        });
+    }
+    Ok((Some(end), ts, zs))
+}
+
+/// The [`Full`] vector of one degree of freedom (length 8) as a fixed-size vector: Dopri5's
+/// stage arithmetic on a dynamic vector allocates at every operation.
+pub(crate) type OneDof = OVector<f64, Const<8>>;
+
+/// One Dopri5 run of `flow` from z0 over [0, end_phase] with the shooting's tolerances and
+/// step controls; its output phases, vectors and outcome.
+#[allow(clippy::type_complexity)]
+fn dopri5<F: System<f64, OVector<f64, D>>, D: Dim>(
+    flow: F,
+    z0: OVector<f64, D>,
+    opts: &ShootingOptions,
+    dense: Option<usize>,
+    end_phase: f64,
+) -> (
+    Vec<f64>,
+    Vec<OVector<f64, D>>,
+    Result<ode_solvers::dop_shared::Stats, ode_solvers::dop_shared::IntegrationError>,
+)
+where
+    DefaultAllocator: Allocator<D>,
+    OVector<f64, D>: std::ops::Mul<f64, Output = OVector<f64, D>>,
+{
     let dx = dense.map_or(end_phase, |m| end_phase / m as f64);
     let mut solver = Dopri5::from_param(
         flow,
@@ -435,31 +497,7 @@ pub(crate) fn run_flow<F: System<f64, Full>>(
         },
     );
     let res = solver.integrate();
-    check()?;
-    res.map_err(|e| ShootingError::Integration {
-        omega,
-        message: e.to_string(),
-    })?;
-    let (ts, zs) = (solver.x_out().clone(), solver.y_out().clone());
-    if dense.is_some() {
-        return Ok((None, ts, zs));
-    }
-    let end = zs
-        .last()
-        .cloned()
-        .ok_or_else(|| ShootingError::Integration {
-            omega,
-            message: "no output".into(),
-        })?;
-    if (ts.last().copied().unwrap_or(0.0) - end_phase).abs() > 1e-9
-        || end.iter().any(|v| !v.is_finite())
-    {
-        return Err(ShootingError::Integration {
-            omega,
-            message: "the integration did not reach the end of the period".into(),
-        });
-    }
-    Ok((Some(end), ts, zs))
+    (solver.x_out().clone(), solver.y_out().clone(), res)
 }
 
 /// Integrates state, variational matrix and Omega-sensitivity from phase 0 to `end_phase`.

@@ -9,6 +9,17 @@ struct Scalar {
     domain: Option<f64>,
 }
 
+impl Scalar {
+    /// r alone: no monitor, no domain limit.
+    fn plain(r: fn(f64, f64) -> (f64, f64, f64)) -> Self {
+        Self {
+            r,
+            monitor: None,
+            domain: None,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Error)]
 #[error("x = {x} left the domain")]
 struct OutOfDomain {
@@ -99,11 +110,7 @@ fn folds<I>(b: &Branch<I, OutOfDomain>) -> Vec<&Event<I, OutOfDomain>> {
 
 #[test]
 fn every_point_of_the_circle_solves_it_and_the_fold_sits_at_p_equal_one() {
-    let mut problem = Scalar {
-        r: circle,
-        monitor: None,
-        domain: None,
-    };
+    let mut problem = Scalar::plain(circle);
     let o = ContinuationOptions {
         max_points: 400,
         ..opts(-2.0, 2.0)
@@ -122,11 +129,7 @@ fn every_point_of_the_circle_solves_it_and_the_fold_sits_at_p_equal_one() {
 
 #[test]
 fn the_circle_is_traced_once_round_and_ends_closed() {
-    let mut problem = Scalar {
-        r: circle,
-        monitor: None,
-        domain: None,
-    };
+    let mut problem = Scalar::plain(circle);
     let o = ContinuationOptions {
         max_points: 5000,
         ..opts(-2.0, 2.0)
@@ -153,11 +156,7 @@ fn the_circle_is_traced_once_round_and_ends_closed() {
 
 #[test]
 fn the_cubic_folds_are_located_at_their_closed_form() {
-    let mut problem = Scalar {
-        r: cubic,
-        monitor: None,
-        domain: None,
-    };
+    let mut problem = Scalar::plain(cubic);
     // From x = -2 (p = -6) up to p = 6: both folds of the S.
     let b = trace(&mut problem, &[-2.0], -6.0, 1.0, &opts(-6.5, 6.0)).unwrap();
     assert_eq!(b.end, EndReason::ParameterBound);
@@ -193,11 +192,7 @@ fn a_monitor_zero_is_located_on_the_branch() {
 
 #[test]
 fn the_trivial_branch_of_a_pitchfork_reports_a_branch_point_at_zero() {
-    let mut problem = Scalar {
-        r: pitchfork,
-        monitor: None,
-        domain: None,
-    };
+    let mut problem = Scalar::plain(pitchfork);
     let b = trace(&mut problem, &[0.0], -1.0, 1.0, &opts(-1.5, 1.0)).unwrap();
     let bp: Vec<_> = b
         .events
@@ -235,11 +230,7 @@ fn a_problem_error_ends_the_branch_with_that_error_typed() {
 
 #[test]
 fn a_start_without_a_solution_is_a_typed_start_error() {
-    let mut problem = Scalar {
-        r: circle,
-        monitor: None,
-        domain: None,
-    };
+    let mut problem = Scalar::plain(circle);
     // x^2 + 4 - 1 = 0 has no real solution at p = 2.
     let err = trace(&mut problem, &[0.5], 2.0, 1.0, &opts(-3.0, 3.0)).unwrap_err();
     assert!(

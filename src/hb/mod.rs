@@ -249,7 +249,7 @@ pub trait Balance {
     }
 }
 
-/// The HB of a [`ForcedSystem`] with its dense output grid.
+/// The HB of a [`ForcedSystem`] with its output and monodromy grids ([`Samples`]).
 pub struct SystemBalance<'m, S: ForcedSystem + ?Sized> {
     hb: HarmonicBalance<'m, S>,
     view: ModelView,
@@ -543,7 +543,8 @@ pub fn view_point_outputs<S: ForcedSystem + ?Sized>(
     ))
 }
 
-/// The output grid [`SystemBalance`] uses for H harmonics of N degrees of freedom.
+/// The grids [`SystemBalance`] uses for H harmonics of N degrees of freedom: the monodromy's,
+/// and the output grid made for the H of the first solution sampled.
 pub fn samples_for(dofs: usize, harmonics: usize) -> Samples {
     Samples::new(dofs, 2 * (2 * aft::samples_for(harmonics)).max(1024))
 }

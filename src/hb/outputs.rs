@@ -267,7 +267,8 @@ fn resolution(vals: &[f64]) -> f64 {
 
 /// The grid indices from which the maximum of the periodic samples `vals` is refined: every
 /// local maximum whose sample lies within the grid's [`resolution`] of the largest, so that
-/// the true maximum's nearest sample is among them. The largest sample always is.
+/// the true maximum's nearest sample is among them (a flat run of samples once, at its first).
+/// The largest sample always is.
 fn peak_candidates(vals: &[f64]) -> Vec<usize> {
     let m = vals.len() as isize;
     let (imax, vmax) = argmax(vals.iter().copied());
@@ -276,7 +277,7 @@ fn peak_candidates(vals: &[f64]) -> Vec<usize> {
     let mut out = vec![imax];
     out.extend((0..m).filter_map(|i| {
         let v = at(i);
-        let near = v >= floor && v >= at(i - 1) && v >= at(i + 1);
+        let near = v >= floor && v > at(i - 1) && v >= at(i + 1);
         (near && i as usize != imax).then_some(i as usize)
     }));
     out
@@ -622,7 +623,7 @@ fn variational_n(lin: &LinearPart, t: &NonlinearTerms) -> (Vec<f64>, Vec<f64>) {
 const MAX_MONODROMY_STEPS: usize = 1 << 22;
 
 /// Floquet multipliers by the monodromy of the variational equation along the HB orbit, from
-/// its coefficients on the output grid; where that grid's RK4 step would exceed 0.5 over the
+/// its coefficients on the monodromy's grid; where that grid's RK4 step would exceed 0.5 over the
 /// fastest local rate (a long period at low Omega), on a grid fine enough.
 fn monodromy_floquet<S: ForcedSystem + ?Sized>(
     model: &S,
@@ -720,5 +721,15 @@ mod tests {
             .map(|i| (std::f64::consts::TAU * i as f64 / 64.0).cos())
             .collect();
         assert_eq!(peak_candidates(&smooth), vec![0]);
+        // A second bump far below the largest sample (resolution about 0.01) is not refined.
+        let bump: Vec<f64> = (0..64)
+            .map(|i| {
+                let t = std::f64::consts::TAU * i as f64 / 64.0;
+                t.cos() + 0.05 * (-(t - std::f64::consts::PI).powi(2) * 20.0).exp()
+            })
+            .collect();
+        assert_eq!(peak_candidates(&bump), vec![0]);
+        // A flat signal (a degree of freedom at rest) has one candidate, not one per sample.
+        assert_eq!(peak_candidates(&[0.0; 16]), vec![0]);
     }
 }

@@ -485,7 +485,7 @@ impl<'m> Local<'m> {
     }
 }
 
-/// The dense grid used for measures and monodromies at H harmonics (as [`HbProblem`]'s).
+/// The output and monodromy grids of the measures and monodromies at H harmonics (as [`HbProblem`]'s).
 fn dense_for(harmonics: usize) -> hb::Samples {
     hb::samples_for(1, harmonics)
 }

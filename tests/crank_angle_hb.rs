@@ -311,3 +311,72 @@ fn swinging_branches_approach_the_separatrix_where_y_stops() {
         .fold(f64::MIN, f64::max);
     assert!(max_phi < PI, "{max_phi}");
 }
+
+/// The largest value of `signal` over the period by brute force: 20000 samples, then 2000
+/// across the best one's two cells (a spacing of 3e-7: the sampling misses the maximum by
+/// about f'' 1e-14 / 8).
+fn brute_force_max(signal: impl Fn(f64) -> f64) -> f64 {
+    let n = 20_000;
+    let dt = TAU / n as f64;
+    let (i, _) = (0..n)
+        .map(|i| signal(i as f64 * dt))
+        .enumerate()
+        .fold((0, f64::MIN), |b, (i, v)| if v > b.1 { (i, v) } else { b });
+    let t0 = (i as f64 - 1.0) * dt;
+    (0..=2000)
+        .map(|j| signal(t0 + 2.0 * dt * j as f64 / 2000.0))
+        .fold(f64::MIN, f64::max)
+}
+
+#[test]
+fn phi_extremes_and_peaks_are_the_maxima_of_a_fine_sampling() {
+    // The swinging branches and the turning crank (over both dead points every period, TR
+    // above 40 near its fold): the slider's extremes and the peaks of TR and of the inerter
+    // force, read off the grid and refined, equal brute-force maxima of the same series to
+    // 1e-10 relative, and are never below them.
+    use crank_inerter::model::isolator_outputs::{INERTER_FORCE, TR_PEAK};
+    let (_, ca) = fig15();
+    let turning = StartPoint {
+        omega: 0.7,
+        amplitude: 2.6214,
+        sine: 0.974,
+    };
+    let swinging = hb_phi(&ca, &request(0.3, 1.25, vec![]), 0);
+    let turning = hb_phi(&ca, &request(0.3, 2.0, vec![turning]), 1);
+    let mut compared = 0;
+    for (r, turns) in [(swinging, 0.0), (turning, 1.0)] {
+        for p in r.branches.iter().flat_map(|b| b.points.iter().step_by(7)) {
+            let w = p.omega;
+            let slider = |t: f64| {
+                let d = hb::series(&p.state, t);
+                ca.slider(turns * t + d[0], w * (turns + d[1]), w * w * d[2])
+            };
+            let transmitted = |t: f64| ca.f_e * t.cos() - slider(t).2;
+            let inerter = |t: f64| {
+                let (y, v, _) = slider(t);
+                transmitted(t) - 2.0 * ca.xi * v - y
+            };
+            let pairs = [
+                (p.q_max[0], brute_force_max(|t| slider(t).0)),
+                (-p.q_min[0], brute_force_max(|t| -slider(t).0)),
+                (
+                    p.output(TR_PEAK),
+                    brute_force_max(|t| transmitted(t).abs()) / ca.f_e,
+                ),
+                (
+                    p.output(INERTER_FORCE),
+                    brute_force_max(|t| inerter(t).abs()),
+                ),
+            ];
+            for (k, (found, brute)) in pairs.iter().enumerate() {
+                let scale = brute.abs().max(1.0);
+                assert!(
+                    *found >= brute - 1e-13 * scale && found - brute < 1e-10 * scale,
+                    "quantity {k} at Omega {w} ({turns} turns): refined {found}, brute force {brute}"
+                );
+            }
+            compared += 1;
+        }
+    }
+    assert!(compared > 20, "compared {compared} points");
+}

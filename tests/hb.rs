@@ -486,28 +486,35 @@ fn a_branch_that_joins_both_range_ends_is_traced_once_and_the_skipped_start_retr
 
 #[test]
 fn refined_extremes_and_peaks_are_the_maxima_of_a_fine_sampling() {
-    // Fig. 15 at H = 32, up to the dead-point margin: the extremes and TR's peak (a nonlinear
-    // signal, sharp near the dead points) read off the output grid and refined equal the
-    // maxima found by brute force, 20000 samples of the series and of the exactly evaluated
-    // signal, then 2000 more across the best one's cell (a spacing of 3e-7, so the sampling
-    // misses the maximum by f'' 1e-14 / 8): to 1e-10, and never below them.
+    // Fig. 15 at H = 8 and H = 32, up to the dead-point margin: the extremes and TR's peak (a
+    // nonlinear signal, sharp near the dead points) read off the output grid and refined equal
+    // the maxima found by brute force, 20000 samples of the series and of the exactly
+    // evaluated signal, then 2000 more across the best one's cell (a spacing of 3e-7, so the
+    // sampling misses the maximum by f'' 1e-14 / 8): to 1e-10, and never below them. TR's
+    // first harmonic, a quadrature on the output grid, equals a 20000-sample one to 1e-10.
+    for h in [8, 32] {
+        compare_with_fine_sampling(h);
+    }
+}
+
+fn compare_with_fine_sampling(h: usize) {
     use crank_inerter::hb::{self, StabilityMethod};
-    use crank_inerter::model::isolator_outputs::TR_PEAK;
+    use crank_inerter::model::isolator_outputs::{TR_H1, TR_PEAK};
     use crank_inerter::model::ForcedSystem;
     let iso = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
-    let r = frequency_response(&iso, &fig15_request(), &fixed(32)).unwrap();
+    let r = frequency_response(&iso, &fig15_request(), &fixed(h)).unwrap();
     let tr = &iso.outputs()[TR_PEAK];
     let mut compared = 0;
     for p in r.branches.iter().flat_map(|b| b.points.iter().step_by(5)) {
-        let mut samples = hb::samples_for(1, 32);
+        let mut samples = hb::samples_for(1, h);
         let pt = hb::point_outputs(&iso, &p.state, p.omega, &mut samples, StabilityMethod::None)
             .unwrap();
         let w = p.omega;
         let signals = |t: f64| {
             let d = hb::series(&p.state, t);
             let (y, v, a) = (d[0], w * d[1], w * w * d[2]);
-            let tr = tr.signal.value(&iso, &[y], &[v], &[a], t).abs() * tr.scale.abs();
-            [y, -y, tr]
+            let tr = tr.signal.value(&iso, &[y], &[v], &[a], t) * tr.scale.abs();
+            [y, -y, tr.abs(), tr]
         };
         let brute = |k: usize| {
             let n = 20_000;
@@ -521,17 +528,32 @@ fn refined_extremes_and_peaks_are_the_maxima_of_a_fine_sampling() {
                 .map(|j| signals(t0 + 2.0 * dt * j as f64 / 2000.0)[k])
                 .fold(f64::MIN, f64::max)
         };
+        let first_harmonic = {
+            let n = 20_000;
+            let (re, im) = (0..n).fold((0.0, 0.0), |(re, im), i| {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                let v = signals(t)[3];
+                (re + v * t.cos(), im + v * t.sin())
+            });
+            2.0 * re.hypot(im) / n as f64
+        };
         let found = [pt.q_max[0], -pt.q_min[0], pt.output(TR_PEAK)];
         for (k, f) in found.iter().enumerate() {
             let b = brute(k);
             let scale = b.abs().max(1.0);
             assert!(
                 *f >= b - 1e-13 * scale && f - b < 1e-10 * scale,
-                "signal {k} at Omega {}: refined {f}, brute force {b}",
+                "H {h}, signal {k} at Omega {}: refined {f}, brute force {b}",
                 p.omega
             );
         }
+        let h1 = pt.output(TR_H1);
+        assert!(
+            (h1 - first_harmonic).abs() < 1e-10 * first_harmonic.max(1.0),
+            "H {h}, TR's first harmonic at Omega {}: {h1} on the output grid, {first_harmonic} from 20000 samples",
+            p.omega
+        );
         compared += 1;
     }
-    assert!(compared > 20, "compared {compared} points");
+    assert!(compared > 20, "H {h}: compared {compared} points");
 }

@@ -286,7 +286,7 @@ fn peak_candidates(vals: &[f64]) -> Vec<usize> {
 /// The maximum of sign times a signal over the period from its output-grid samples `vals`:
 /// each candidate ([`peak_candidates`]) refined by `refine` (its phase, its sample), the
 /// largest kept.
-fn refined_max(vals: &[f64], sign: f64, mut refine: impl FnMut(f64, f64) -> f64) -> f64 {
+pub(super) fn refined_max(vals: &[f64], sign: f64, mut refine: impl FnMut(f64, f64) -> f64) -> f64 {
     let dt = std::f64::consts::TAU / vals.len() as f64;
     let signed: Vec<f64> = vals.iter().map(|v| sign * v).collect();
     peak_candidates(&signed)
@@ -375,7 +375,7 @@ pub fn peak_abs(vals: &[f64], f: impl Fn(f64) -> (f64, f64, f64)) -> f64 {
 
 /// max |v| over the period from `peak(sign)`, the refined maximum of sign times v, asked only
 /// of the sides whose largest sample is within the grid's resolution of the other's.
-fn largest_abs(vals: &[f64], mut peak: impl FnMut(f64) -> f64) -> f64 {
+pub(super) fn largest_abs(vals: &[f64], mut peak: impl FnMut(f64) -> f64) -> f64 {
     let (hi, lo) = vals
         .iter()
         .fold((f64::NEG_INFINITY, f64::NEG_INFINITY), |(h, l), v| {

@@ -207,6 +207,20 @@ fn refine_max(theta: f64, dt: f64, grid_value: f64, f: impl Fn(f64) -> f64) -> f
         .map_or(grid_value, |(_, v, _)| v.max(grid_value))
 }
 
+/// The maximum of sign times f over the period from its grid samples `vals`: every candidate
+/// maximum of the samples refined by Brent's method.
+fn signed_max(vals: &[f64], sign: f64, f: impl Fn(f64) -> f64) -> f64 {
+    let dt = std::f64::consts::TAU / vals.len() as f64;
+    super::outputs::refined_max(vals, sign, |theta, sample| {
+        refine_max(theta, dt, sample, |t| sign * f(t))
+    })
+}
+
+/// max |f| over the period from its grid samples `vals`, each side's candidates refined.
+fn peak_abs(vals: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    super::outputs::largest_abs(vals, |sign| signed_max(vals, sign, &f))
+}
+
 /// The slider's (Y, Y', Y'') at phase theta of the response x with `turns` turns per period.
 fn slider_at(
     model: &CrankAngleIsolator,
@@ -244,8 +258,9 @@ pub fn outputs(
     let m = dense.len();
     let dt = std::f64::consts::TAU / m as f64;
     let (mut phis, mut ft, mut ys) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+    let mut fi = vec![0.0; m];
     let (mut kk, mut cc) = (Vec::with_capacity(m), Vec::with_capacity(m));
-    let (mut re, mut im, mut force_peak) = (0.0, 0.0, 0.0f64);
+    let (mut re, mut im) = (0.0, 0.0);
     for i in 0..m {
         let psi = i as f64 * dt;
         let theta = p * psi;
@@ -256,8 +271,7 @@ pub fn outputs(
         let t = fe * theta.cos() - ya;
         re += t * theta.cos();
         im += t * theta.sin();
-        force_peak = force_peak.max((t - 2.0 * model.xi * yv - y).abs());
-        (phis[i], ft[i], ys[i]) = (phi, t, y);
+        (phis[i], ft[i], ys[i], fi[i]) = (phi, t, y, t - 2.0 * model.xi * yv - y);
         if monodromy {
             let d = model.partials(phi, v, a, theta);
             kk.push(d.d_phi / d.d_a);
@@ -265,15 +279,14 @@ pub fn outputs(
         }
     }
     let at = |t: f64| slider_at(model, k, x, w, t);
-    let (i, v) = super::argmax(ft.iter().map(|f| f.abs()));
-    let sg = ft[i].signum();
-    let tr_peak = refine_max(i as f64 * dt, dt, v, |t| {
-        sg * (fe * (p * t).cos() - at(t)[2])
-    }) / fe;
-    let (i, v) = super::argmax(ys.iter().copied());
-    let y_max = refine_max(i as f64 * dt, dt, v, |t| at(t)[0]);
-    let (i, v) = super::argmax(ys.iter().map(|y| -y));
-    let y_min = -refine_max(i as f64 * dt, dt, v, |t| -at(t)[0]);
+    let transmitted = |t: f64| fe * (p * t).cos() - at(t)[2];
+    let tr_peak = peak_abs(&ft, transmitted) / fe;
+    let force_peak = peak_abs(&fi, |t| {
+        let [y, v, _] = at(t);
+        transmitted(t) - 2.0 * model.xi * v - y
+    });
+    let y_max = signed_max(&ys, 1.0, |t| at(t)[0]);
+    let y_min = -signed_max(&ys, -1.0, |t| at(t)[0]);
     // The monodromy over the whole response period 2 pi / w.
     let multipliers = if monodromy {
         floquet::monodromy(1, &kk, &cc, w).map(|f| f.multipliers)

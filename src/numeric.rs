@@ -34,6 +34,66 @@ impl fmt::Display for Num {
     }
 }
 
+/// Why a time integration over a period stopped short of its end: a numerical failure of the
+/// integrator, at the phase (time over the forcing period, in radians) it reached.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, thiserror::Error)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum IntegrationFailure {
+    /// Dopri5 took its whole step budget.
+    #[error("Dopri5 took its {steps} steps and stopped at phase {}", Num(*.phase))]
+    StepBudget {
+        /// The phase reached.
+        phase: f64,
+        /// The budget.
+        steps: u32,
+    },
+    /// The step size fell below what the phase's precision resolves.
+    #[error("the step size underflowed at phase {}", Num(*.phase))]
+    StepUnderflow {
+        /// The phase reached.
+        phase: f64,
+    },
+    /// Dopri5's stiffness test fired.
+    #[error("the problem became stiff at phase {}", Num(*.phase))]
+    Stiff {
+        /// The phase reached.
+        phase: f64,
+    },
+    /// The initial state or the frequency is not a finite number.
+    #[error("the initial state or the frequency is not finite")]
+    NonFiniteStart,
+    /// The integrator returned before the end of the period, or a non-finite state there.
+    #[error("the integration stopped at phase {} of {}", Num(*.reached), Num(*.end))]
+    ShortOfEnd {
+        /// The last phase with a finite state.
+        reached: f64,
+        /// The phase it had to reach.
+        end: f64,
+    },
+    /// Dense output returned fewer samples than asked for.
+    #[error("dense output has {got} of {wanted} samples")]
+    MissingSamples {
+        /// Samples returned.
+        got: usize,
+        /// Samples asked for.
+        wanted: usize,
+    },
+}
+
+impl From<ode_solvers::dop_shared::IntegrationError> for IntegrationFailure {
+    fn from(e: ode_solvers::dop_shared::IntegrationError) -> Self {
+        use ode_solvers::dop_shared::IntegrationError as E;
+        match e {
+            E::MaxNumStepReached { x, n_step } => Self::StepBudget {
+                phase: x,
+                steps: n_step,
+            },
+            E::StepSizeUnderflow { x } => Self::StepUnderflow { phase: x },
+            E::StiffnessDetected { x } => Self::Stiff { phase: x },
+        }
+    }
+}
+
 /// Brent's method for a maximum of f on [a, b] (parabolic steps through the three best points,
 /// golden-section steps where a parabola would not shrink the bracket fast enough; Brent 1973,
 /// ch. 5), at most 100 steps, until the maximiser is known to `tol` plus sqrt(eps) of its size.

@@ -34,6 +34,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::model::{AccelerationWork, CrankAngleIsolator, ForcedSystem, LimitSpec, OutputSpec};
+use crate::numeric::IntegrationFailure;
 use crate::response::CrankMotion;
 
 /// What a sweep observes of the motion at one instant: the first coordinate's displacement (the
@@ -490,8 +491,10 @@ pub enum SweepEnd {
     },
     /// The integrator failed.
     Failure {
-        /// Where and why.
-        message: String,
+        /// Frequency at which it happened.
+        omega: f64,
+        /// What stopped it.
+        failure: IntegrationFailure,
     },
 }
 
@@ -513,7 +516,7 @@ type Samples = Vec<(f64, Vec<f64>)>;
 enum PeriodError {
     DeadPoint,
     Diverged,
-    Failure(String),
+    Failure(IntegrationFailure),
 }
 
 impl PeriodError {
@@ -528,9 +531,7 @@ impl PeriodError {
                     Integrator::Adaptive { .. } => 0,
                 },
             },
-            PeriodError::Failure(m) => SweepEnd::Failure {
-                message: format!("at Omega = {omega}: {m}"),
-            },
+            PeriodError::Failure(failure) => SweepEnd::Failure { omega, failure },
         }
     }
 }
@@ -556,7 +557,9 @@ impl std::fmt::Display for SweepEnd {
                     "adaptive integrator".to_owned()
                 }
             ),
-            SweepEnd::Failure { message } => write!(f, "the integrator failed: {message}"),
+            SweepEnd::Failure { omega, failure } => {
+                write!(f, "the integrator failed at Omega = {}: {failure}", Num(*omega))
+            }
         }
     }
 }
@@ -757,8 +760,7 @@ where
     };
     let mut s = Dopri5::new(flow(), 0.0, TAU, TAU, z0.clone(), rtol, rtol * 0.1);
     s.set_output(OutputType::Sparse);
-    s.integrate()
-        .map_err(|e| PeriodError::Failure(e.to_string()))?;
+    s.integrate().map_err(|e| PeriodError::Failure(e.into()))?;
     let zs = s.y_out();
     for v in zs {
         watch.check(v.as_slice())?;
@@ -770,14 +772,16 @@ where
     let end = zs
         .last()
         .map(|v| v.as_slice().to_vec())
-        .ok_or(PeriodError::Failure("no output".into()))?;
+        .ok_or(PeriodError::Failure(IntegrationFailure::ShortOfEnd {
+            reached: 0.0,
+            end: TAU,
+        }))?;
     let mut out = Vec::new();
     if let Some(m) = samples {
         // Uniform samples for the outputs: a second, dense pass (its interior points are
         // reliable; the end state comes from the Sparse pass above).
         let mut d = Dopri5::new(flow(), 0.0, TAU, TAU / m as f64, z0, rtol, rtol * 0.1);
-        d.integrate()
-            .map_err(|e| PeriodError::Failure(e.to_string()))?;
+        d.integrate().map_err(|e| PeriodError::Failure(e.into()))?;
         out = d
             .x_out()
             .iter()

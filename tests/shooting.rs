@@ -182,3 +182,38 @@ fn shooting_backbone_agrees_with_quadrature_and_hb() {
     // the three agree.
     assert!((pts.last().unwrap().0 - 0.9).abs() < 1e-9);
 }
+
+#[test]
+fn a_period_that_cannot_be_integrated_is_a_typed_failure() {
+    // A non-finite initial state is refused before integrating; at Omega = 1e-5 the linear
+    // oscillator rings 1e5 times per period, more than the step budget allows.
+    use crank_inerter::numeric::IntegrationFailure;
+    use crank_inerter::shooting::ShootingError;
+    let lin = Linear {
+        xi: 0.05,
+        forcing: 0.3,
+    };
+    let mut p = ShootingProblem::new(&lin, 0.0, ShootingOptions::default());
+    let mut r = [0.0; 2];
+    match p.residual(&[f64::NAN, 0.0], 1.0, &mut r) {
+        Err(ShootingError::Integration {
+            omega,
+            failure: IntegrationFailure::NonFiniteStart,
+        }) => assert_eq!(omega, 1.0),
+        other => panic!("expected a non-finite start, got {other:?}"),
+    }
+    match p.residual(&[0.0, 0.0], 1e-5, &mut r) {
+        Err(ShootingError::Integration {
+            omega,
+            failure:
+                IntegrationFailure::StepBudget { phase, .. } | IntegrationFailure::Stiff { phase },
+        }) => {
+            assert_eq!(omega, 1e-5);
+            assert!(
+                phase > 0.0 && phase < std::f64::consts::TAU,
+                "phase {phase}"
+            );
+        }
+        other => panic!("expected the step budget, got {other:?}"),
+    }
+}

@@ -207,3 +207,44 @@ fn phi_sweep_goes_over_the_dead_point_where_the_y_sweep_stops() {
         .filter(|p| p.omega > j.omega_from - 1e-9)
         .all(|p| p.dead_point_crossings == 0 && p.y_max < 0.99));
 }
+
+#[test]
+fn an_integration_that_cannot_finish_ends_the_sweep_with_a_typed_failure() {
+    // At Omega = 1e-4 the linear oscillator rings 1e4 times per forcing period: Dopri5 at
+    // rtol 1e-12 needs far more steps than its budget. The sweep says so, and where, and keeps
+    // the point before it.
+    use crank_inerter::numeric::IntegrationFailure;
+    let lin = Linear {
+        xi: 0.02,
+        forcing: 0.05,
+    };
+    let opts = SweepOptions {
+        omega_min: 1e-4,
+        omega_max: 0.3001,
+        omega_step: 0.3,
+        direction: Direction::Down,
+        integrator: Integrator::Adaptive { rtol: 1e-12 },
+        ..SweepOptions::default()
+    };
+    let r = sweep(&lin, &opts).unwrap();
+    assert_eq!(r.points.len(), 1, "{:?}", r.end);
+    match r.end {
+        SweepEnd::Failure {
+            omega,
+            failure: IntegrationFailure::StepBudget { phase, steps },
+        } => {
+            assert_eq!(omega, 1e-4);
+            assert!(
+                phase > 0.0 && phase < std::f64::consts::TAU,
+                "phase {phase}"
+            );
+            assert!(steps > 0);
+        }
+        ref e => panic!("expected the step budget, got {e:?}"),
+    }
+    let said = r.end.to_string();
+    assert!(
+        said.contains("Omega = 0.0001") && said.contains("steps"),
+        "{said}"
+    );
+}

@@ -51,7 +51,7 @@ use crate::model::{
     AccelerationWork, ForcedSystem, Forcing, LimitSpec, LinearPart, NonlinearTerms, OutputSpec,
     Statistic,
 };
-use crate::numeric::periodic_max;
+use crate::numeric::{periodic_max, IntegrationFailure};
 use crate::response::{ResponseBranch, ResponsePoint};
 
 /// Errors of the shooting layer.
@@ -76,12 +76,12 @@ pub enum ShootingError {
         theta: f64,
     },
     /// The integrator failed.
-    #[error("the integration failed at Omega = {}: {message}", crate::numeric::Num(*.omega))]
+    #[error("the integration failed at Omega = {}: {failure}", crate::numeric::Num(*.omega))]
     Integration {
         /// Frequency.
         omega: f64,
-        /// What the integrator said.
-        message: String,
+        /// What stopped it.
+        failure: IntegrationFailure,
     },
     /// Continuation could not start.
     #[error(transparent)]
@@ -405,7 +405,7 @@ pub(crate) fn run_flow<F: System<f64, Full> + System<f64, OneDof>>(
     if !(omega.is_finite() && omega > 0.0) || x.iter().any(|v| !v.is_finite()) {
         return Err(ShootingError::Integration {
             omega,
-            message: "non-finite state or frequency".into(),
+            failure: IntegrationFailure::NonFiniteStart,
         });
     }
     let l = Layout { n: x.len() / 2 };
@@ -428,25 +428,23 @@ pub(crate) fn run_flow<F: System<f64, Full> + System<f64, OneDof>>(
     check()?;
     res.map_err(|e| ShootingError::Integration {
         omega,
-        message: e.to_string(),
+        failure: e.into(),
     })?;
     if dense.is_some() {
         return Ok((None, ts, zs));
     }
-    let end = zs
-        .last()
-        .cloned()
-        .ok_or_else(|| ShootingError::Integration {
-            omega,
-            message: "no output".into(),
-        })?;
+    let short = || ShootingError::Integration {
+        omega,
+        failure: IntegrationFailure::ShortOfEnd {
+            reached: reached(&ts, &zs),
+            end: end_phase,
+        },
+    };
+    let end = zs.last().cloned().ok_or_else(short)?;
     if (ts.last().copied().unwrap_or(0.0) - end_phase).abs() > 1e-9
         || end.iter().any(|v| !v.is_finite())
     {
-        return Err(ShootingError::Integration {
-            omega,
-            message: "the integration did not reach the end of the period".into(),
-        });
+        return Err(short());
     }
     Ok((Some(end), ts, zs))
 }
@@ -454,6 +452,15 @@ pub(crate) fn run_flow<F: System<f64, Full> + System<f64, OneDof>>(
 /// The [`Full`] vector of one degree of freedom (length 8) as a fixed-size vector: Dopri5's
 /// stage arithmetic on a dynamic vector allocates at every operation.
 pub(crate) type OneDof = OVector<f64, Const<8>>;
+
+/// The last phase of an integration's output with a finite state (0 if none).
+fn reached(ts: &[f64], zs: &[Full]) -> f64 {
+    ts.iter()
+        .zip(zs)
+        .rev()
+        .find(|(_, z)| z.iter().all(|v| v.is_finite()))
+        .map_or(0.0, |(t, _)| *t)
+}
 
 /// One Dopri5 run of `flow` from z0 over [0, end_phase] with the shooting's tolerances and
 /// step controls; its output phases, vectors and outcome.
@@ -606,7 +613,10 @@ impl<'m, S: ForcedSystem + ?Sized> ShootingProblem<'m, S> {
         if ts.len() < m {
             return Err(ShootingError::Integration {
                 omega,
-                message: format!("dense output has {} of {m} samples", ts.len()),
+                failure: IntegrationFailure::MissingSamples {
+                    got: ts.len(),
+                    wanted: m,
+                },
             });
         }
         // The Dense output's last point (at the end of the response period) is not used.
@@ -763,7 +773,10 @@ impl FreeShooting<'_> {
         )?;
         end.ok_or(ShootingError::Integration {
             omega,
-            message: "no output".into(),
+            failure: IntegrationFailure::ShortOfEnd {
+                reached: 0.0,
+                end: std::f64::consts::PI,
+            },
         })
     }
 }

@@ -65,6 +65,36 @@ fn phi_partials_are_derivatives_of_the_residual() {
 }
 
 #[test]
+fn phi_acceleration_partials_are_its_derivatives() {
+    // The acceleration that shooting in phi integrates, and its partials in phi and phi' (the
+    // variational equations), without and with the device's smoothed friction: the
+    // acceleration solves the residual, and the partials equal central differences of it.
+    let (_, mut ca) = fig15();
+    for friction in [0.0, 0.05] {
+        ca.friction = crank_inerter::model::Friction::new(friction, 0.3).unwrap();
+        let mut worst = 0.0f64;
+        for i in 0..24 {
+            let phi = -3.0 + 0.27 * i as f64;
+            let (v, th) = (0.8 - 0.07 * i as f64, 0.4 * i as f64);
+            let (a, a_phi, a_v) = ca.acceleration_with_partials(phi, v, th);
+            assert!((a - ca.acceleration(phi, v, th)).abs() < 1e-12 * (1.0 + a.abs()));
+            assert!(ca.residual(phi, v, a, th).abs() < 1e-12 * (1.0 + a.abs()));
+            let h = 1e-6;
+            let fd = |f: &dyn Fn(f64) -> f64, x: f64| (f(x + h) - f(x - h)) / (2.0 * h);
+            let d_phi = fd(&|x| ca.acceleration(x, v, th), phi);
+            let d_v = fd(&|x| ca.acceleration(phi, x, th), v);
+            for (exact, approx) in [(a_phi, d_phi), (a_v, d_v)] {
+                worst = worst.max((exact - approx).abs() / (1.0 + exact.abs()));
+            }
+        }
+        assert!(
+            worst < 1e-8,
+            "friction {friction}: worst relative difference {worst:e}"
+        );
+    }
+}
+
+#[test]
 fn phi_hb_jacobian_is_the_derivative_of_its_residual() {
     let (_, ca) = fig15();
     for turns in [0, 1] {

@@ -117,9 +117,24 @@ impl CrankAngleIsolator {
     /// The residual of the equation of motion and its partials in phi, phi' and phi'' (for the
     /// harmonic balance and the Floquet analysis in phi).
     pub fn partials(&self, phi: f64, phi_t: f64, phi_tt: f64, theta: f64) -> PhiPartials {
+        self.partials_at(&self.position(phi), phi_t, phi_tt, self.f_e * theta.cos())
+    }
+
+    /// phi'' from the equation of motion at (phi, phi') and phase theta, with its exact partials
+    /// in phi and phi' (the residual is linear in phi'': phi'' = -r(0) / r_a, and its partials
+    /// follow by implicit differentiation). For the variational equations of shooting in phi.
+    pub fn acceleration_with_partials(&self, phi: f64, phi_t: f64, theta: f64) -> (f64, f64, f64) {
         let p = self.position(phi);
+        let d0 = self.partials_at(&p, phi_t, 0.0, self.f_e * theta.cos());
+        let a = -d0.r / d0.d_a;
+        let d_phi = d0.d_phi + 2.0 * p.y_phi * p.y_phiphi * a;
+        (a, -d_phi / d0.d_a, -d0.d_v / d0.d_a)
+    }
+
+    /// The residual and its partials at the position p, with phi' = v, phi'' = a and the force
+    /// f = F_e cos(theta).
+    fn partials_at(&self, p: &Position, v: f64, a: f64, f: f64) -> PhiPartials {
         let (y1, y2, y3) = (p.y_phi, p.y_phiphi, p.y_phiphiphi);
-        let (v, a, f) = (phi_t, phi_tt, self.f_e * theta.cos());
         let xi2 = 2.0 * self.xi;
         let (ff, dff) = self.friction.force_and_slope(y1 * v);
         PhiPartials {

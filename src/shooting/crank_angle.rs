@@ -4,8 +4,8 @@
 //! outputs as the Y formulation. Nothing stops at a dead point here: phi is regular there.
 //!
 //! The flow and its variational equations have the structure of the Y shooting (phase theta,
-//! period 2 pi); the partials of phi'' in phi and phi' are central differences of the exact
-//! acceleration (they only steer Newton: the solutions are exact to the integrator's tolerance).
+//! period 2 pi); the partials of phi'' in phi and phi' are exact
+//! ([`CrankAngleIsolator::acceleration_with_partials`]).
 
 use std::f64::consts::TAU;
 
@@ -26,21 +26,6 @@ struct PhiFlow<'m> {
     omega: f64,
 }
 
-impl PhiFlow<'_> {
-    /// phi'' and its partials in phi and phi'.
-    fn accel(&self, phi: f64, w: f64, theta: f64) -> (f64, f64, f64) {
-        let a = self.model.acceleration(phi, w, theta);
-        let (hp, hw) = (1e-7 * (1.0 + phi.abs()), 1e-7 * (1.0 + w.abs()));
-        let ap = (self.model.acceleration(phi + hp, w, theta)
-            - self.model.acceleration(phi - hp, w, theta))
-            / (2.0 * hp);
-        let aw = (self.model.acceleration(phi, w + hw, theta)
-            - self.model.acceleration(phi, w - hw, theta))
-            / (2.0 * hw);
-        (a, ap, aw)
-    }
-}
-
 impl<D: Dim> System<f64, OVector<f64, D>> for PhiFlow<'_>
 where
     DefaultAllocator: Allocator<D>,
@@ -48,7 +33,7 @@ where
     fn system(&self, theta: f64, z: &OVector<f64, D>, dz: &mut OVector<f64, D>) {
         let (w2, w) = (self.omega * self.omega, self.omega);
         let l = Layout { n: 1 };
-        let (a, ap, av) = self.accel(z[0], w * z[1], theta);
+        let (a, ap, av) = self.model.acceleration_with_partials(z[0], w * z[1], theta);
         dz[0] = z[1];
         dz[1] = a / w2;
         let (j10, j11) = (ap / w2, av / w);

@@ -2,7 +2,8 @@
 //! steady motion (the sweep's settling, [`crate::sweep::settle`]), group the motions reached into
 //! distinct attractors, and count each one's share of the states with its confidence interval.
 //! What the states are (a disturbance about rest, the whole phase space) is the caller's; given
-//! the same states the census is the same, however many threads run it.
+//! the same states the census is the same, however many threads run it. A state that comes
+//! close to an attractor already found stops there ([`BasinOptions::capture_tol`]).
 //!
 //! ```
 //! use crank_inerter::basins::{census, BasinOptions};
@@ -22,7 +23,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::sweep::{self, SweepEnd, SweepError, SweepModel, SweepOptions, SweepPoint};
+use crate::sweep::{self, Settled, SweepEnd, SweepError, SweepModel, SweepOptions, SweepPoint};
 
 /// Options of a basin census.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,7 +37,16 @@ pub struct BasinOptions {
     pub same_tol: f64,
     /// The normal quantile of the shares' intervals (default 1.96: 95 % Wilson intervals).
     pub z: f64,
+    /// A state within this distance (the steadiness test's measure) of an attractor already
+    /// found, in two consecutive periods, counts as reaching it without settling to
+    /// `steady_tol` (default 1e-4, a tenth of `same_tol`; 0 settles every state fully). The
+    /// states are taken in fixed batches of [`BATCH`], each batch against the attractors of
+    /// the batches before, so the census does not depend on the number of threads.
+    pub capture_tol: f64,
 }
+
+/// States settled in parallel against the same known attractors.
+pub const BATCH: usize = 8;
 
 impl Default for BasinOptions {
     fn default() -> Self {
@@ -47,6 +57,7 @@ impl Default for BasinOptions {
             },
             same_tol: 1e-3,
             z: 1.96,
+            capture_tol: 1e-4,
         }
     }
 }
@@ -84,6 +95,9 @@ pub struct BasinCensus {
     pub failed: usize,
     /// How the first failed state ended.
     pub first_failure: Option<SweepEnd>,
+    /// Forcing periods integrated over all states (to steadiness or to an attractor found
+    /// before), not counting the recorded cycles.
+    pub periods: usize,
 }
 
 /// Wilson's score interval of a share k / n at the normal quantile z (the whole [0, 1] for
@@ -119,11 +133,43 @@ pub fn census<O: SweepModel>(
     opts: &BasinOptions,
 ) -> Result<BasinCensus, SweepError> {
     check(model, states, opts)?;
-    let ends: Vec<Result<SweepPoint, SweepEnd>> = states
-        .par_iter()
-        .map(|z| sweep::settle(model, omega, z, &opts.settle))
-        .collect::<Result<_, _>>()?;
-    Ok(count(omega, ends, opts))
+    let mut known: Vec<SweepPoint> = Vec::new();
+    let mut cycles: Vec<Vec<Vec<f64>>> = Vec::new();
+    let (mut ends, mut periods) = (Vec::with_capacity(states.len()), 0);
+    for batch in states.chunks(BATCH) {
+        let settled: Vec<_> = batch
+            .par_iter()
+            .map(|z| {
+                sweep::settle_or_reach(model, omega, z, &opts.settle, (&cycles, opts.capture_tol))
+            })
+            .collect::<Result<_, _>>()?;
+        for end in settled {
+            ends.push(match end {
+                Ok(Settled::Steady { point, cycle }) => {
+                    periods += point.periods;
+                    let new = !known
+                        .iter()
+                        .any(|k| same_attractor(k, &point, opts.same_tol));
+                    if point.steady() && new {
+                        known.push(point.clone());
+                        cycles.push(cycle);
+                    }
+                    Ok(point)
+                }
+                Ok(Settled::Reached { motion, periods: n }) => {
+                    periods += n;
+                    Ok(SweepPoint {
+                        periods: n,
+                        ..known[motion].clone()
+                    })
+                }
+                Err(e) => Err(e),
+            });
+        }
+    }
+    let mut c = count(omega, ends, opts);
+    c.periods = periods;
+    Ok(c)
 }
 
 fn check<O: SweepModel>(
@@ -143,6 +189,9 @@ fn check<O: SweepModel>(
     }
     if !(opts.z > 0.0 && opts.z.is_finite()) {
         return invalid("z", opts.z, "(0, inf)");
+    }
+    if !(0.0..opts.same_tol).contains(&opts.capture_tol) {
+        return invalid("capture_tol", opts.capture_tol, "[0, same_tol)");
     }
     if states.is_empty() {
         return invalid("states", 0.0, "at least one initial state");
@@ -200,6 +249,7 @@ fn count(omega: f64, ends: Vec<Result<SweepPoint, SweepEnd>>, opts: &BasinOption
         unsettled_interval: wilson(unsettled, n, opts.z),
         failed,
         first_failure,
+        periods: 0,
     }
 }
 

@@ -801,10 +801,12 @@ fn settle_cycle<O: SweepModel>(
     z: &mut Vec<f64>,
     integrator: Integrator,
     opts: &SweepOptions,
-) -> Result<(usize, usize, usize), PeriodError> {
+    known: Known<'_>,
+) -> Result<Cycle, PeriodError> {
     let angular = model.angular();
     let mut history: Vec<Vec<f64>> = vec![z.clone()];
     let (mut cycle, mut periods, mut crossings) = (0, 0, 0);
+    let mut near = None;
     while periods < opts.max_periods {
         let (mut next, _, c) = period(model, omega, z, integrator, opts.dead_point_margin, None)?;
         if angular {
@@ -814,6 +816,15 @@ fn settle_cycle<O: SweepModel>(
         }
         *z = next;
         periods += 1;
+        // Within the tolerance of the same known motion twice running: it has reached it.
+        let now = known.nearest(z, angular);
+        if now.is_some() && now == near {
+            return Ok(Cycle::Reached {
+                motion: now.unwrap_or(0),
+                periods,
+            });
+        }
+        near = now;
         history.push(z.clone());
         if periods >= opts.min_periods {
             cycle = repeats(&history, angular, opts.steady_tol);
@@ -822,7 +833,66 @@ fn settle_cycle<O: SweepModel>(
             }
         }
     }
-    Ok((periods, cycle, crossings))
+    Ok(Cycle::Steady {
+        periods,
+        cycle,
+        crossings,
+    })
+}
+
+/// How settling ended, before the cycle is recorded.
+enum Cycle {
+    /// Steady with `cycle` periods (0: not within the periods allowed).
+    Steady {
+        periods: usize,
+        cycle: usize,
+        crossings: usize,
+    },
+    /// Reached a known motion.
+    Reached { motion: usize, periods: usize },
+}
+
+/// Steady motions already known at the frequency (each the states at phase 0 along its cycle),
+/// and how near a settling state must come to one of them to have reached it.
+#[derive(Clone, Copy)]
+struct Known<'a> {
+    cycles: &'a [Vec<Vec<f64>>],
+    tol: f64,
+}
+
+impl Known<'_> {
+    const NONE: Known<'static> = Known {
+        cycles: &[],
+        tol: 0.0,
+    };
+
+    /// The first known motion one of whose states is within the tolerance of z.
+    fn nearest(&self, z: &[f64], angular: bool) -> Option<usize> {
+        self.cycles.iter().position(|c| {
+            c.iter()
+                .any(|s| s.len() == z.len() && distance(z, s, angular) < self.tol)
+        })
+    }
+}
+
+/// How settling from a state ended ([`settle_or_reach`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Settled {
+    /// Steady on its own (or not within the periods allowed: `period == 0`), with the states at
+    /// phase 0 along its recorded cycle.
+    Steady {
+        /// The steady response.
+        point: SweepPoint,
+        /// The state at the start of each period of the cycle.
+        cycle: Vec<Vec<f64>>,
+    },
+    /// Came within the tolerance of a known motion in two consecutive periods.
+    Reached {
+        /// Its index among the known motions.
+        motion: usize,
+        /// Periods integrated.
+        periods: usize,
+    },
 }
 
 /// The steady response at one frequency from the state z (the state at phase 0 is updated to
@@ -833,6 +903,21 @@ fn settle_at<O: SweepModel>(
     state: &mut Vec<f64>,
     opts: &SweepOptions,
 ) -> Result<SweepPoint, SweepEnd> {
+    match settle_towards(model, omega, state, opts, Known::NONE)? {
+        Settled::Steady { point, .. } => Ok(point),
+        Settled::Reached { .. } => unreachable!("no motion is known"),
+    }
+}
+
+/// Settles from `state` (updated to the start of the recorded cycle) unless it first reaches
+/// one of the `known` motions; a steady cycle is then recorded and observed.
+fn settle_towards<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    state: &mut Vec<f64>,
+    opts: &SweepOptions,
+    known: Known<'_>,
+) -> Result<Settled, SweepEnd> {
     let (samples, integrator) = match opts.integrator {
         Integrator::Rk4 { steps_per_period } => {
             let n = rk4_steps(model, omega, steps_per_period);
@@ -848,10 +933,18 @@ fn settle_at<O: SweepModel>(
     let ended = |e: PeriodError| e.ended(omega, integrator);
     let mut z = state.clone();
     let (periods, cycle, crossings) =
-        settle_cycle(model, omega, &mut z, integrator, opts).map_err(ended)?;
+        match settle_cycle(model, omega, &mut z, integrator, opts, known).map_err(ended)? {
+            Cycle::Reached { motion, periods } => return Ok(Settled::Reached { motion, periods }),
+            Cycle::Steady {
+                periods,
+                cycle,
+                crossings,
+            } => (periods, cycle, crossings),
+        };
     // The recorded cycle: one period, or the whole cycle of a subharmonic response.
     let record = cycle.max(1);
     let mut trace = Vec::with_capacity(record * samples);
+    let mut starts = Vec::with_capacity(record);
     let mut turns = 0;
     let mut zc = z.clone();
     for _ in 0..record {
@@ -866,11 +959,14 @@ fn settle_at<O: SweepModel>(
         .map_err(ended)?;
         turns += ((next[0] - zc[0]) / TAU).round() as i32;
         trace.extend(t);
-        zc = next;
+        starts.push(std::mem::replace(&mut zc, next));
     }
-    let p = observe_cycle(model, omega, &trace, &z, (periods, cycle, crossings, turns));
+    let point = observe_cycle(model, omega, &trace, &z, (periods, cycle, crossings, turns));
     *state = z;
-    Ok(p)
+    Ok(Settled::Steady {
+        point,
+        cycle: starts,
+    })
 }
 
 /// The sweep point of a recorded cycle `trace` that starts at the state z.
@@ -964,21 +1060,25 @@ pub const MAX_CYCLE: usize = 4;
 /// 3k samples each equal to the one k before (to `tol` relative to the state's size), and, for
 /// k > 1, the k samples of the cycle distinct (by more than sqrt(tol)). The second condition
 /// keeps a decaying transient whose Poincare multipliers are near a k-th root of unity (it
+/// The distance of two states in the steadiness test's measure: the largest difference
+/// (an angle's modulo a whole turn) over the size of a, at least 1.
+fn distance(a: &[f64], b: &[f64], angular: bool) -> f64 {
+    let scale = a.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    let d = a.iter().zip(b).enumerate().fold(0.0f64, |m, (i, (x, y))| {
+        let dq = if angular && i == 0 {
+            wrapped(x - y)
+        } else {
+            x - y
+        };
+        m.max(dq.abs())
+    });
+    d / scale
+}
+
 /// nearly repeats every k periods) from passing for a subharmonic response. 0 if none.
 fn repeats(history: &[Vec<f64>], angular: bool, tol: f64) -> usize {
     let n = history.len();
-    let dist = |a: &[f64], b: &[f64]| {
-        let scale = a.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-        let d = a.iter().zip(b).enumerate().fold(0.0f64, |m, (i, (x, y))| {
-            let dq = if angular && i == 0 {
-                wrapped(x - y)
-            } else {
-                x - y
-            };
-            m.max(dq.abs())
-        });
-        d / scale
-    };
+    let dist = |a: &[f64], b: &[f64]| distance(a, b, angular);
     (1..=MAX_CYCLE)
         .find(|&k| {
             n > 4 * k
@@ -1042,6 +1142,39 @@ pub fn settle<O: SweepModel>(
     check(model, &o)?;
     let mut state = start_state(model, &o)?;
     Ok(settle_at(model, omega, &mut state, &o))
+}
+
+/// Like [`settle`], but a state that comes within `tol` (in the steadiness test's measure) of
+/// one of the `known` motions' states in two consecutive periods has reached that motion and
+/// is not integrated further. `known` holds, for each motion, the states at phase 0 along its
+/// cycle ([`Settled::Steady`] gives them). For basins of attraction: a state inside a stable
+/// motion's neighbourhood converges to it, and proving so takes a fraction of the periods that
+/// settling to `steady_tol` does.
+pub fn settle_or_reach<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    z: &[f64],
+    opts: &SweepOptions,
+    (known, tol): (&[Vec<Vec<f64>>], f64),
+) -> Result<Result<Settled, SweepEnd>, SweepError> {
+    if !(0.0..1.0).contains(&tol) {
+        return Err(SweepError::InvalidOption {
+            field: "capture_tol",
+            value: tol,
+            allowed: "[0, 1) (0: settle every state to steady_tol)",
+        });
+    }
+    let o = SweepOptions {
+        omega_min: omega,
+        omega_max: 2.0 * omega,
+        omega_step: omega,
+        initial_state: Some(z.to_vec()),
+        ..opts.clone()
+    };
+    check(model, &o)?;
+    let mut state = start_state(model, &o)?;
+    let known = Known { cycles: known, tol };
+    Ok(settle_towards(model, omega, &mut state, &o, known))
 }
 
 /// The samples (theta, state) of `cycle` forcing periods from z (q, dq/dtheta at phase 0) at

@@ -146,3 +146,57 @@ fn an_attractor_above_the_reported_peak_fails_the_rig_test_and_says_which_limit(
     assert_eq!(rig.breaking, 1);
     assert!(!rig.passed);
 }
+
+#[test]
+fn states_that_reach_a_known_attractor_are_counted_as_settling_fully_counts_them() {
+    // Fig. 15 in the crank angle, 48 states drawn as the rig draws them (any angle, up to
+    // 25 rad/s) at Omega 0.35, 0.65 and 0.9 (one to three attractors): with states stopped
+    // where they come near an attractor found before (capture_tol 1e-4), the census finds the
+    // same attractors with the same counts as settling every state to steady_tol, in fewer
+    // periods, and the same census on one thread as on two.
+    let model = CrankAngleIsolator::new(&fig15()).unwrap();
+    let spec = RigSpec::default();
+    let full = BasinOptions {
+        capture_tol: 0.0,
+        ..BasinOptions::default()
+    };
+    let (mut with, mut without) = (0, 0);
+    for (i, omega) in [0.35, 0.65, 0.9].into_iter().enumerate() {
+        let states: Vec<Vec<f64>> = spec.draw(i, omega, model.rest_angle())[..48].to_vec();
+        let fast = census(&model, omega, &states, &BasinOptions::default()).unwrap();
+        let slow = census(&model, omega, &states, &full).unwrap();
+        let counts = |c: &crank_inerter::basins::BasinCensus| {
+            c.basins
+                .iter()
+                .map(|b| {
+                    (
+                        b.point.motion,
+                        b.point.period,
+                        b.point.turns,
+                        b.count,
+                        b.first_state,
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(counts(&fast), counts(&slow), "Omega {omega}");
+        assert_eq!((fast.unsettled, fast.failed), (slow.unsettled, slow.failed));
+        for (f, s) in fast.basins.iter().zip(&slow.basins) {
+            assert_eq!(
+                f.point, s.point,
+                "Omega {omega}: the first occurrence is settled fully"
+            );
+        }
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| census(&model, omega, &states, &BasinOptions::default()).unwrap());
+        assert_eq!(one, fast, "Omega {omega}: one thread");
+        (with, without) = (with + fast.periods, without + slow.periods);
+    }
+    assert!(
+        (with as f64) < 0.8 * without as f64,
+        "{with} periods with capture, {without} without"
+    );
+}

@@ -590,30 +590,26 @@ pub fn variational(
     c_out.extend(c);
 }
 
-/// [`variational`] for N > 1, by N solves with M_e.
+/// [`variational`] for N > 1: the 2 N columns of [K + g_q | C + g_v] solved together against
+/// M_e (NaN if M_e is singular).
 fn variational_n(lin: &LinearPart, t: &NonlinearTerms) -> (Vec<f64>, Vec<f64>) {
     let n = lin.n;
-    let me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
+    let mut me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
     let (mut k, mut c) = (vec![f64::NAN; n * n], vec![f64::NAN; n * n]);
-    let mut col = vec![0.0; n];
-    for j in 0..2 * n {
-        for r in 0..n {
-            col[r] = if j < n {
-                lin.stiffness[r * n + j] + t.dq[r * n + j]
-            } else {
-                lin.damping[r * n + j - n] + t.dv[r * n + j - n]
-            };
+    let mut cols = vec![0.0; 2 * n * n];
+    for r in 0..n {
+        for j in 0..n {
+            cols[j * n + r] = lin.stiffness[r * n + j] + t.dq[r * n + j];
+            cols[(n + j) * n + r] = lin.damping[r * n + j] + t.dv[r * n + j];
         }
-        let mut m = me.clone();
-        if !crate::model::system::solve_dense(n, &mut m, &mut col) {
-            return (k, c);
-        }
-        for r in 0..n {
-            if j < n {
-                k[r * n + j] = col[r];
-            } else {
-                c[r * n + j - n] = col[r];
-            }
+    }
+    if !crate::model::system::solve_dense_columns(n, &mut me, &mut cols) {
+        return (k, c);
+    }
+    for r in 0..n {
+        for j in 0..n {
+            k[r * n + j] = cols[j * n + r];
+            c[r * n + j] = cols[(n + j) * n + r];
         }
     }
     (k, c)

@@ -415,11 +415,22 @@ impl AccelerationWork {
 /// Solves m x = b in place (m row-major n x n, overwritten) by Gaussian elimination with partial
 /// pivoting; false if m is singular. For the small effective-mass matrices of time integration.
 pub fn solve_dense(n: usize, m: &mut [f64], b: &mut [f64]) -> bool {
+    solve_dense_columns(n, m, &mut b[..n])
+}
+
+/// Solves m X = B in place for the columns of B, each n consecutive numbers of `b` (m row-major
+/// n x n, overwritten), with one elimination of m; false if m is singular. Each column gets
+/// exactly the operations [`solve_dense`] would apply to it alone.
+pub fn solve_dense_columns(n: usize, m: &mut [f64], b: &mut [f64]) -> bool {
+    if n == 0 {
+        return true;
+    }
+    let k = b.len() / n;
     if n == 1 {
         if m[0] == 0.0 || !m[0].is_finite() {
             return false;
         }
-        b[0] /= m[0];
+        b.iter_mut().for_each(|v| *v /= m[0]);
         return true;
     }
     for col in 0..n {
@@ -430,25 +441,65 @@ pub fn solve_dense(n: usize, m: &mut [f64], b: &mut [f64]) -> bool {
             return false;
         }
         if p != col {
-            for k in 0..n {
-                m.swap(p * n + k, col * n + k);
+            for j in 0..n {
+                m.swap(p * n + j, col * n + j);
             }
-            b.swap(p, col);
+            (0..k).for_each(|c| b.swap(c * n + p, c * n + col));
         }
         let d = m[col * n + col];
         for r in col + 1..n {
             let f = m[r * n + col] / d;
             if f != 0.0 {
-                for k in col..n {
-                    m[r * n + k] -= f * m[col * n + k];
+                for j in col..n {
+                    m[r * n + j] -= f * m[col * n + j];
                 }
-                b[r] -= f * b[col];
+                (0..k).for_each(|c| b[c * n + r] -= f * b[c * n + col]);
             }
         }
     }
-    for r in (0..n).rev() {
-        let s: f64 = (r + 1..n).map(|k| m[r * n + k] * b[k]).sum();
-        b[r] = (b[r] - s) / m[r * n + r];
+    for x in b.chunks_exact_mut(n) {
+        for r in (0..n).rev() {
+            let s: f64 = (r + 1..n).map(|j| m[r * n + j] * x[j]).sum();
+            x[r] = (x[r] - s) / m[r * n + r];
+        }
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn columns_solved_together_equal_each_solved_alone_and_solve_the_system() {
+        // A 4 x 4 matrix that needs pivoting (zero leading entry), three right-hand sides.
+        let n = 4;
+        let m0: Vec<f64> = (0..n * n)
+            .map(|e| {
+                if e == 0 {
+                    0.0
+                } else {
+                    ((e * 7 % 11) as f64 - 5.0) / 3.0
+                }
+            })
+            .collect();
+        let b0: Vec<f64> = (0..3 * n).map(|e| (e as f64 * 0.37).sin()).collect();
+        let mut together = b0.clone();
+        assert!(solve_dense_columns(n, &mut m0.clone(), &mut together));
+        for (c, x) in together.chunks_exact(n).enumerate() {
+            let mut alone = b0[c * n..(c + 1) * n].to_vec();
+            assert!(solve_dense(n, &mut m0.clone(), &mut alone));
+            assert_eq!(x, &alone[..], "column {c}");
+            for r in 0..n {
+                let mx: f64 = (0..n).map(|j| m0[r * n + j] * x[j]).sum();
+                assert!((mx - b0[c * n + r]).abs() < 1e-12, "column {c}, row {r}");
+            }
+        }
+        let mut singular = vec![1.0, 2.0, 2.0, 4.0];
+        assert!(!solve_dense_columns(
+            2,
+            &mut singular,
+            &mut [1.0, 1.0, 0.0, 1.0]
+        ));
+    }
 }

@@ -223,6 +223,9 @@ struct FlowWork {
     kt: Vec<f64>,
     ct: Vec<f64>,
     ft: Vec<f64>,
+    /// M_e (row-major) and the 2 N + 1 right-hand sides solved against it, for N > 1.
+    me: Vec<f64>,
+    cols: Vec<f64>,
 }
 
 impl<'a, S: ForcedSystem + ?Sized> Flow<'a, S> {
@@ -244,6 +247,8 @@ impl<'a, S: ForcedSystem + ?Sized> Flow<'a, S> {
                 kt: vec![0.0; n * n],
                 ct: vec![0.0; n * n],
                 ft: vec![0.0; n],
+                me: vec![0.0; n * n],
+                cols: vec![0.0; (2 * n + 1) * n],
             }),
             out_of_domain: flag,
         }
@@ -274,28 +279,27 @@ fn linearised<S: ForcedSystem + ?Sized>(
         w.ft[0] = (w.slope.cos[0] * c + w.slope.sin[0] * s) / m;
         return m != 0.0;
     }
-    let me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
-    // Columns of [K + g_q | C + g_v | f_Omega] solved one by one against M_e.
-    let mut col = vec![0.0; n];
-    for which in 0..(2 * n + 1) {
-        for r in 0..n {
-            col[r] = match which {
-                j if j < n => lin.stiffness[r * n + j] + t.dq[r * n + j],
-                j if j < 2 * n => lin.damping[r * n + j - n] + t.dv[r * n + j - n],
-                _ => w.slope.cos[r] * c + w.slope.sin[r] * s,
-            };
+    // The columns of [K + g_q | C + g_v | f_Omega], solved together against M_e.
+    let (me, cols) = (&mut w.me, &mut w.cols);
+    for e in 0..n * n {
+        me[e] = lin.mass[e] + t.da[e];
+    }
+    for r in 0..n {
+        for j in 0..n {
+            cols[j * n + r] = lin.stiffness[r * n + j] + t.dq[r * n + j];
+            cols[(n + j) * n + r] = lin.damping[r * n + j] + t.dv[r * n + j];
         }
-        let mut m = me.clone();
-        if !crate::model::system::solve_dense(n, &mut m, &mut col) {
-            return false;
+        cols[2 * n * n + r] = w.slope.cos[r] * c + w.slope.sin[r] * s;
+    }
+    if !crate::model::system::solve_dense_columns(n, me, cols) {
+        return false;
+    }
+    for r in 0..n {
+        for j in 0..n {
+            w.kt[r * n + j] = cols[j * n + r];
+            w.ct[r * n + j] = cols[(n + j) * n + r];
         }
-        for r in 0..n {
-            match which {
-                j if j < n => w.kt[r * n + j] = col[r],
-                j if j < 2 * n => w.ct[r * n + j - n] = col[r],
-                _ => w.ft[r] = col[r],
-            }
-        }
+        w.ft[r] = cols[2 * n * n + r];
     }
     true
 }

@@ -374,6 +374,40 @@ pub struct Summary {
     pub best_start: usize,
     /// Wall time (s).
     pub seconds: f64,
+    /// Where the wall time went, stage by stage (s).
+    #[serde(default)]
+    pub stage_seconds: StageSeconds,
+}
+
+/// The wall time of each stage of the design study (s), for finding where the time goes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageSeconds {
+    /// The multi-start SQP.
+    pub optimisation: f64,
+    /// The optimum's nominal (and under `robust`, worst-case) evaluation and the baseline's.
+    pub evaluations: f64,
+    /// Shooting over the band and the shooting check.
+    pub shooting: f64,
+    /// The time-domain sweeps in Y.
+    pub sweeps: f64,
+    /// The crank-angle check (sweeps, census, turning families by HB in phi).
+    pub crank_angle_check: f64,
+    /// The Monte Carlo rig test.
+    pub rig_test: f64,
+    /// The swinging families (switching in Y) and the families seeded in the crank angle.
+    pub families: f64,
+    /// The tolerance study.
+    pub tolerance: f64,
+    /// The reachability test and the families it seeds.
+    pub reachability: f64,
+}
+
+/// f's result, with its wall time added to `seconds`.
+fn timed<T>(seconds: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t = Instant::now();
+    let out = f();
+    *seconds += t.elapsed().as_secs_f64();
+    out
 }
 
 fn solver(context: &str, e: impl Into<super::SolverError>) -> StudyError {
@@ -991,6 +1025,54 @@ fn history_rows(opt: &optimise::Optimum) -> Vec<HistoryRow> {
         .collect()
 }
 
+/// The optimisation's error if no start found a feasible design.
+fn feasible(opt: &optimise::Optimum) -> Result<(), StudyError> {
+    if opt.feasible {
+        return Ok(());
+    }
+    let r = &opt.best.best;
+    Err(solver(
+        "the optimisation",
+        optimise::OptimiseError::NoFeasibleDesign {
+            limit: r.worst_limit,
+            violation: r.max_violation,
+            starts: opt.outcomes.len(),
+        },
+    ))
+}
+
+/// The optimum as built (the tolerance study) and, under `[reachability]`, the families a
+/// stated disturbance reaches (which may add families to `checks`).
+fn as_built(
+    problem: &DesignProblem,
+    spec: &DesignSpec,
+    optimum: &Evaluation,
+    checks: &mut Checks,
+    stages: &mut StageSeconds,
+) -> Result<
+    (
+        super::tolerance::ToleranceReport,
+        Option<super::reachability::Reachability>,
+    ),
+    StudyError,
+> {
+    let tolerance = timed(&mut stages.tolerance, || {
+        super::tolerance::tolerance_study(
+            problem,
+            &optimum.design,
+            &spec.tolerance,
+            &spec.optimiser.evaluation,
+        )
+    })?;
+    let reachability = match &spec.reachability {
+        Some(r) => Some(timed(&mut stages.reachability, || {
+            reach(problem, optimum, r, checks)
+        })?),
+        None => None,
+    };
+    Ok((tolerance, reachability))
+}
+
 /// Runs the design study: optimum, baselines, shooting check, summary and figures in `out`.
 /// `tick` is called after every SQP iteration (a progress bar).
 pub fn run_design(
@@ -1002,39 +1084,28 @@ pub fn run_design(
     spec.validate()?;
     check_name("name", &spec.name)?;
     let problem = spec.problem()?;
-    let opt = optimise::optimise(&problem, &spec.optimiser, tick)
-        .map_err(|e| solver("the optimisation", e))?;
-    if !opt.feasible {
-        let r = &opt.best.best;
-        return Err(solver(
-            "the optimisation",
-            optimise::OptimiseError::NoFeasibleDesign {
-                limit: r.worst_limit,
-                violation: r.max_violation,
-                starts: opt.outcomes.len(),
-            },
-        ));
-    }
-    let (optimum, robust) = nominal_and_worst(&problem, spec, &opt.best.best)?;
+    let mut stages = StageSeconds::default();
+    let opt = timed(&mut stages.optimisation, || {
+        optimise::optimise(&problem, &spec.optimiser, tick)
+    })
+    .map_err(|e| solver("the optimisation", e))?;
+    feasible(&opt)?;
+    let (optimum, robust) = timed(&mut stages.evaluations, || {
+        nominal_and_worst(&problem, spec, &opt.best.best)
+    })?;
     let optimum = &optimum;
     let z_base = problem.scaled(&spec.baseline);
-    let baseline = evaluate(&problem, &z_base, &spec.optimiser.evaluation)
-        .map_err(|e| solver("baseline", e))?;
+    let baseline = timed(&mut stages.evaluations, || {
+        evaluate(&problem, &z_base, &spec.optimiser.evaluation)
+    })
+    .map_err(|e| solver("baseline", e))?;
     let iso = &problem.isolator;
     let classic_mu = problem.nominal_inertance(&spec.baseline) / iso.m;
     let (lo, hi) = iso.band_omega();
     let (classic_peak_tr, _) = classic_peak(classic_mu, iso.xi(), lo, hi);
-    let mut checks = checks(&problem, optimum, (&spec.rig, &spec.crank_angle_check))?;
-    let tolerance = super::tolerance::tolerance_study(
-        &problem,
-        &optimum.design,
-        &spec.tolerance,
-        &spec.optimiser.evaluation,
-    )?;
-    let reachability = match &spec.reachability {
-        Some(r) => Some(reach(&problem, optimum, r, &mut checks)?),
-        None => None,
-    };
+    let specs = (&spec.rig, &spec.crank_angle_check);
+    let mut checks = checks(&problem, optimum, specs, &mut stages)?;
+    let (tolerance, reachability) = as_built(&problem, spec, optimum, &mut checks, &mut stages)?;
     let opt_report = report(&problem, optimum);
     let summary = Summary {
         units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
@@ -1074,6 +1145,7 @@ pub fn run_design(
         starts: start_reports(&problem, &opt),
         best_start: opt.best_start,
         seconds: t0.elapsed().as_secs_f64(),
+        stage_seconds: stages,
     };
     let written = write_design(spec, out, &summary, &opt, (&problem, &baseline, classic_mu))?;
     Ok((summary, written))
@@ -1153,14 +1225,25 @@ fn checks(
     problem: &DesignProblem,
     optimum: &Evaluation,
     (rig_spec, crank_spec): (&super::rig::RigSpec, &super::crank_check::CrankCheckSpec),
+    stages: &mut StageSeconds,
 ) -> Result<Checks, StudyError> {
-    let band = BandShooting::run(problem, optimum)?;
-    let shooting = shooting_check_of(problem, optimum, &band)?;
-    let sweeps = sweep_check(problem, optimum)?;
-    let crank = crank_angle_check(problem, optimum, &sweeps, crank_spec)?;
-    let rig = rig_test(problem, optimum, rig_spec)?;
-    let swinging = swinging_families(problem, optimum, &band);
-    let seeded = seeded_families(problem, optimum, &crank, &rig, &swinging.families)?;
+    let (band, shooting) = timed(&mut stages.shooting, || {
+        let band = BandShooting::run(problem, optimum)?;
+        let check = shooting_check_of(problem, optimum, &band)?;
+        Ok::<_, StudyError>((band, check))
+    })?;
+    let sweeps = timed(&mut stages.sweeps, || sweep_check(problem, optimum))?;
+    let crank = timed(&mut stages.crank_angle_check, || {
+        crank_angle_check(problem, optimum, &sweeps, crank_spec)
+    })?;
+    let rig = timed(&mut stages.rig_test, || {
+        rig_test(problem, optimum, rig_spec)
+    })?;
+    let (swinging, seeded) = timed(&mut stages.families, || {
+        let swinging = swinging_families(problem, optimum, &band);
+        let seeded = seeded_families(problem, optimum, &crank, &rig, &swinging.families)?;
+        Ok::<_, StudyError>((swinging, seeded))
+    })?;
     let mut families = swinging.families;
     families.extend(seeded.families);
     Ok(Checks {

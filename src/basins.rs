@@ -95,8 +95,8 @@ pub struct BasinCensus {
     pub failed: usize,
     /// How the first failed state ended.
     pub first_failure: Option<SweepEnd>,
-    /// Forcing periods integrated over all states (to steadiness or to an attractor found
-    /// before), not counting the recorded cycles.
+    /// Forcing periods integrated over the states that did not fail (to steadiness or to an
+    /// attractor found before), not counting the recorded cycles.
     pub periods: usize,
 }
 
@@ -133,6 +133,8 @@ pub fn census<O: SweepModel>(
     opts: &BasinOptions,
 ) -> Result<BasinCensus, SweepError> {
     check(model, states, opts)?;
+    // Each fully settled steady motion's cycle, with the motion it is (a mirror image of a
+    // motion has the same measures and a cycle of its own).
     let mut known: Vec<SweepPoint> = Vec::new();
     let mut cycles: Vec<Vec<Vec<f64>>> = Vec::new();
     let (mut ends, mut periods) = (Vec::with_capacity(states.len()), 0);
@@ -140,17 +142,15 @@ pub fn census<O: SweepModel>(
         let settled: Vec<_> = batch
             .par_iter()
             .map(|z| {
-                sweep::settle_or_reach(model, omega, z, &opts.settle, (&cycles, opts.capture_tol))
+                let known = (cycles.as_slice(), opts.capture_tol);
+                sweep::settle_or_reach(model, omega, z, &opts.settle, known)
             })
             .collect::<Result<_, _>>()?;
         for end in settled {
             ends.push(match end {
                 Ok(Settled::Steady { point, cycle }) => {
                     periods += point.periods;
-                    let new = !known
-                        .iter()
-                        .any(|k| same_attractor(k, &point, opts.same_tol));
-                    if point.steady() && new {
+                    if point.steady() && !cycle.is_empty() {
                         known.push(point.clone());
                         cycles.push(cycle);
                     }
@@ -167,9 +167,7 @@ pub fn census<O: SweepModel>(
             });
         }
     }
-    let mut c = count(omega, ends, opts);
-    c.periods = periods;
-    Ok(c)
+    Ok(count(omega, ends, periods, opts))
 }
 
 fn check<O: SweepModel>(
@@ -210,7 +208,12 @@ fn check<O: SweepModel>(
 }
 
 /// Groups the settled motions into attractors, in the states' order.
-fn count(omega: f64, ends: Vec<Result<SweepPoint, SweepEnd>>, opts: &BasinOptions) -> BasinCensus {
+fn count(
+    omega: f64,
+    ends: Vec<Result<SweepPoint, SweepEnd>>,
+    periods: usize,
+    opts: &BasinOptions,
+) -> BasinCensus {
     let n = ends.len();
     let mut basins: Vec<Basin> = Vec::new();
     let (mut unsettled, mut failed, mut first_failure) = (0, 0, None);
@@ -249,7 +252,7 @@ fn count(omega: f64, ends: Vec<Result<SweepPoint, SweepEnd>>, opts: &BasinOption
         unsettled_interval: wilson(unsettled, n, opts.z),
         failed,
         first_failure,
-        periods: 0,
+        periods,
     }
 }
 

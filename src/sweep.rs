@@ -793,8 +793,8 @@ where
     Ok((end, out, crossings))
 }
 
-/// Integrates until the Poincare samples repeat (or max_periods): the number of periods, the
-/// cycle found (0 if none), the dead-point crossings, and the state (wrapped for an angle).
+/// Integrates until the Poincare samples repeat (or max_periods), or until the state has reached
+/// one of the `known` motions; z ends as the last state (wrapped for an angle).
 fn settle_cycle<O: SweepModel>(
     model: &O,
     omega: f64,
@@ -816,13 +816,16 @@ fn settle_cycle<O: SweepModel>(
         }
         *z = next;
         periods += 1;
-        // Within the tolerance of the same known motion twice running: it has reached it.
+        // Within the tolerance of a known motion twice running, at the next state of its cycle
+        // and nearer: it has reached it.
         let now = known.nearest(z, angular);
-        if now.is_some() && now == near {
-            return Ok(Cycle::Reached {
-                motion: now.unwrap_or(0),
-                periods,
-            });
+        if let (Some(a), Some(b)) = (near, now) {
+            if known.follows(a, b) {
+                return Ok(Cycle::Reached {
+                    motion: b.motion,
+                    periods,
+                });
+            }
         }
         near = now;
         history.push(z.clone());
@@ -853,7 +856,8 @@ enum Cycle {
 }
 
 /// Steady motions already known at the frequency (each the states at phase 0 along its cycle),
-/// and how near a settling state must come to one of them to have reached it.
+/// and how near a settling state must come to one of them to have reached it (twice running,
+/// at consecutive states of the cycle, the second time nearer).
 #[derive(Clone, Copy)]
 struct Known<'a> {
     cycles: &'a [Vec<Vec<f64>>],
@@ -866,13 +870,35 @@ impl Known<'_> {
         tol: 0.0,
     };
 
-    /// The first known motion one of whose states is within the tolerance of z.
-    fn nearest(&self, z: &[f64], angular: bool) -> Option<usize> {
-        self.cycles.iter().position(|c| {
-            c.iter()
-                .any(|s| s.len() == z.len() && distance(z, s, angular) < self.tol)
+    /// The first known motion one of whose states is within the tolerance of z, that state and
+    /// its distance.
+    fn nearest(&self, z: &[f64], angular: bool) -> Option<Near> {
+        self.cycles.iter().enumerate().find_map(|(motion, c)| {
+            c.iter().enumerate().find_map(|(state, s)| {
+                let d = distance(z, s, angular);
+                (s.len() == z.len() && d < self.tol).then_some(Near {
+                    motion,
+                    state,
+                    distance: d,
+                })
+            })
         })
     }
+
+    /// True if b, one period after a, is near the same motion at the next state of its cycle,
+    /// and nearer than a was.
+    fn follows(&self, a: Near, b: Near) -> bool {
+        let k = self.cycles[a.motion].len();
+        a.motion == b.motion && b.state == (a.state + 1) % k && b.distance < a.distance
+    }
+}
+
+/// A state near one of a known motion's states.
+#[derive(Clone, Copy)]
+struct Near {
+    motion: usize,
+    state: usize,
+    distance: f64,
 }
 
 /// How settling from a state ended ([`settle_or_reach`]).
@@ -886,7 +912,8 @@ pub enum Settled {
         /// The state at the start of each period of the cycle.
         cycle: Vec<Vec<f64>>,
     },
-    /// Came within the tolerance of a known motion in two consecutive periods.
+    /// Came within the tolerance of a known motion in two consecutive periods, at consecutive
+    /// states of its cycle, the second time nearer.
     Reached {
         /// Its index among the known motions.
         motion: usize,
@@ -959,7 +986,11 @@ fn settle_towards<O: SweepModel>(
         .map_err(ended)?;
         turns += ((next[0] - zc[0]) / TAU).round() as i32;
         trace.extend(t);
-        starts.push(std::mem::replace(&mut zc, next));
+        let mut start = std::mem::replace(&mut zc, next);
+        if model.angular() {
+            start[0] = wrapped(start[0]);
+        }
+        starts.push(start);
     }
     let point = observe_cycle(model, omega, &trace, &z, (periods, cycle, crossings, turns));
     *state = z;
@@ -1056,10 +1087,6 @@ fn check_steps<O: SweepModel>(model: &O, opts: &SweepOptions) -> Result<(), Swee
 /// The longest subharmonic cycle the steadiness test looks for.
 pub const MAX_CYCLE: usize = 4;
 
-/// The shortest cycle k <= [`MAX_CYCLE`] with which the once-per-period samples repeat: the last
-/// 3k samples each equal to the one k before (to `tol` relative to the state's size), and, for
-/// k > 1, the k samples of the cycle distinct (by more than sqrt(tol)). The second condition
-/// keeps a decaying transient whose Poincare multipliers are near a k-th root of unity (it
 /// The distance of two states in the steadiness test's measure: the largest difference
 /// (an angle's modulo a whole turn) over the size of a, at least 1.
 fn distance(a: &[f64], b: &[f64], angular: bool) -> f64 {
@@ -1075,6 +1102,10 @@ fn distance(a: &[f64], b: &[f64], angular: bool) -> f64 {
     d / scale
 }
 
+/// The shortest cycle k <= [`MAX_CYCLE`] with which the once-per-period samples repeat: the last
+/// 3k samples each equal to the one k before (to `tol` relative to the state's size), and, for
+/// k > 1, the k samples of the cycle distinct (by more than sqrt(tol)). The second condition
+/// keeps a decaying transient whose Poincare multipliers are near a k-th root of unity (it
 /// nearly repeats every k periods) from passing for a subharmonic response. 0 if none.
 fn repeats(history: &[Vec<f64>], angular: bool, tol: f64) -> usize {
     let n = history.len();
@@ -1131,22 +1162,17 @@ pub fn settle<O: SweepModel>(
     z: &[f64],
     opts: &SweepOptions,
 ) -> Result<Result<SweepPoint, SweepEnd>, SweepError> {
-    // A range around omega only so that `validate` checks every other option.
-    let o = SweepOptions {
-        omega_min: omega,
-        omega_max: 2.0 * omega,
-        omega_step: omega,
-        initial_state: Some(z.to_vec()),
-        ..opts.clone()
-    };
-    check(model, &o)?;
-    let mut state = start_state(model, &o)?;
-    Ok(settle_at(model, omega, &mut state, &o))
+    Ok(
+        settle_or_reach(model, omega, z, opts, (&[], 0.0))?.map(|s| match s {
+            Settled::Steady { point, .. } => point,
+            Settled::Reached { .. } => unreachable!("no motion is known"),
+        }),
+    )
 }
 
 /// Like [`settle`], but a state that comes within `tol` (in the steadiness test's measure) of
-/// one of the `known` motions' states in two consecutive periods has reached that motion and
-/// is not integrated further. `known` holds, for each motion, the states at phase 0 along its
+/// one of the `known` motions' states in two consecutive periods (at consecutive states of its
+/// cycle, the second time nearer) has reached that motion and is not integrated further. `known` holds, for each motion, the states at phase 0 along its
 /// cycle ([`Settled::Steady`] gives them). For basins of attraction: a state inside a stable
 /// motion's neighbourhood converges to it, and proving so takes a fraction of the periods that
 /// settling to `steady_tol` does.

@@ -153,7 +153,7 @@ fn states_that_reach_a_known_attractor_are_counted_as_settling_fully_counts_them
     // 25 rad/s) at Omega 0.35, 0.65 and 0.9 (one to three attractors): with states stopped
     // where they come near an attractor found before (capture_tol 1e-4), the census finds the
     // same attractors with the same counts as settling every state to steady_tol, in fewer
-    // periods, and the same census on one thread as on two.
+    // periods, and the same census on one thread and on three as on the default pool.
     let model = CrankAngleIsolator::new(&fig15()).unwrap();
     let spec = RigSpec::default();
     let full = BasinOptions {
@@ -187,12 +187,14 @@ fn states_that_reach_a_known_attractor_are_counted_as_settling_fully_counts_them
                 "Omega {omega}: the first occurrence is settled fully"
             );
         }
-        let one = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap()
-            .install(|| census(&model, omega, &states, &BasinOptions::default()).unwrap());
-        assert_eq!(one, fast, "Omega {omega}: one thread");
+        for threads in [1, 3] {
+            let other = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| census(&model, omega, &states, &BasinOptions::default()).unwrap());
+            assert_eq!(other, fast, "Omega {omega}: {threads} threads");
+        }
         (with, without) = (with + fast.periods, without + slow.periods);
     }
     assert!(

@@ -214,6 +214,6 @@ fn a_period_that_cannot_be_integrated_is_a_typed_failure() {
                 "phase {phase}"
             );
         }
-        other => panic!("expected the step budget, got {other:?}"),
+        other => panic!("expected the step budget or stiffness, got {other:?}"),
     }
 }

@@ -238,7 +238,8 @@ fn an_integration_that_cannot_finish_ends_the_sweep_with_a_typed_failure() {
                 phase > 0.0 && phase < std::f64::consts::TAU,
                 "phase {phase}"
             );
-            assert!(steps > 0);
+            // Dopri5::new's budget of 100 000 steps, used up.
+            assert!(steps >= 100_000, "{steps} steps");
         }
         ref e => panic!("expected the step budget, got {e:?}"),
     }

@@ -597,20 +597,9 @@ fn variational_n(lin: &LinearPart, t: &NonlinearTerms) -> (Vec<f64>, Vec<f64>) {
     let mut me: Vec<f64> = (0..n * n).map(|e| lin.mass[e] + t.da[e]).collect();
     let (mut k, mut c) = (vec![f64::NAN; n * n], vec![f64::NAN; n * n]);
     let mut cols = vec![0.0; 2 * n * n];
-    for r in 0..n {
-        for j in 0..n {
-            cols[j * n + r] = lin.stiffness[r * n + j] + t.dq[r * n + j];
-            cols[(n + j) * n + r] = lin.damping[r * n + j] + t.dv[r * n + j];
-        }
-    }
-    if !crate::model::system::solve_dense_columns(n, &mut me, &mut cols) {
-        return (k, c);
-    }
-    for r in 0..n {
-        for j in 0..n {
-            k[r * n + j] = cols[j * n + r];
-            c[r * n + j] = cols[(n + j) * n + r];
-        }
+    crate::model::system::pack_columns(lin, t, &mut cols);
+    if crate::model::system::solve_dense_columns(n, &mut me, &mut cols) {
+        crate::model::system::unpack_columns(n, &cols, &mut k, &mut c);
     }
     (k, c)
 }

@@ -282,8 +282,8 @@ pub fn outputs(
     let transmitted = |t: f64| fe * (p * t).cos() - at(t)[2];
     let tr_peak = peak_abs(&ft, transmitted) / fe;
     let force_peak = peak_abs(&fi, |t| {
-        let [y, v, _] = at(t);
-        transmitted(t) - 2.0 * model.xi * v - y
+        let [y, v, a] = at(t);
+        fe * (p * t).cos() - a - 2.0 * model.xi * v - y
     });
     let y_max = signed_max(&ys, 1.0, |t| at(t)[0]);
     let y_min = -signed_max(&ys, -1.0, |t| at(t)[0]);

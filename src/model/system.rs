@@ -412,6 +412,29 @@ impl AccelerationWork {
     }
 }
 
+/// The 2N right-hand sides [K + g_q | C + g_v] of the variational matrix into `cols` (column j
+/// of K + g_q at `cols[j N..]`, column j of C + g_v at `cols[(N + j) N..]`), for
+/// [`solve_dense_columns`] against M_e; [`unpack_columns`] reads the solutions back.
+pub fn pack_columns(lin: &LinearPart, t: &NonlinearTerms, cols: &mut [f64]) {
+    let n = lin.n;
+    for r in 0..n {
+        for j in 0..n {
+            cols[j * n + r] = lin.stiffness[r * n + j] + t.dq[r * n + j];
+            cols[(n + j) * n + r] = lin.damping[r * n + j] + t.dv[r * n + j];
+        }
+    }
+}
+
+/// The solved columns of [`pack_columns`] as row-major N x N matrices k and c.
+pub fn unpack_columns(n: usize, cols: &[f64], k: &mut [f64], c: &mut [f64]) {
+    for r in 0..n {
+        for j in 0..n {
+            k[r * n + j] = cols[j * n + r];
+            c[r * n + j] = cols[(n + j) * n + r];
+        }
+    }
+}
+
 /// Solves m x = b in place (m row-major n x n, overwritten) by Gaussian elimination with partial
 /// pivoting; false if m is singular. For the small effective-mass matrices of time integration.
 pub fn solve_dense(n: usize, m: &mut [f64], b: &mut [f64]) -> bool {

@@ -284,23 +284,15 @@ fn linearised<S: ForcedSystem + ?Sized>(
     for e in 0..n * n {
         me[e] = lin.mass[e] + t.da[e];
     }
+    crate::model::system::pack_columns(lin, t, cols);
     for r in 0..n {
-        for j in 0..n {
-            cols[j * n + r] = lin.stiffness[r * n + j] + t.dq[r * n + j];
-            cols[(n + j) * n + r] = lin.damping[r * n + j] + t.dv[r * n + j];
-        }
         cols[2 * n * n + r] = w.slope.cos[r] * c + w.slope.sin[r] * s;
     }
     if !crate::model::system::solve_dense_columns(n, me, cols) {
         return false;
     }
-    for r in 0..n {
-        for j in 0..n {
-            w.kt[r * n + j] = cols[j * n + r];
-            w.ct[r * n + j] = cols[(n + j) * n + r];
-        }
-        w.ft[r] = cols[2 * n * n + r];
-    }
+    crate::model::system::unpack_columns(n, cols, &mut w.kt, &mut w.ct);
+    w.ft.copy_from_slice(&cols[2 * n * n..]);
     true
 }
 

@@ -39,14 +39,15 @@ pub struct BasinOptions {
     pub z: f64,
     /// A state within this distance (the steadiness test's measure) of an attractor already
     /// found, in two consecutive periods, counts as reaching it without settling to
-    /// `steady_tol` (default 1e-4, a tenth of `same_tol`; 0 settles every state fully). The
-    /// states are taken in fixed batches of [`BATCH`], each batch against the attractors of
-    /// the batches before, so the census does not depend on the number of threads.
+    /// `steady_tol` (default 1e-4, a tenth of `same_tol`; 0 settles every state fully).
     pub capture_tol: f64,
+    /// States settled in parallel against the same known attractors (default 8). The states
+    /// are taken in fixed batches of this size, each batch against the attractors of the
+    /// batches before, so the census does not depend on the number of threads. A smaller
+    /// batch captures more (1: every state against all before it) and runs in parallel less;
+    /// a caller that runs censuses side by side (one per frequency) wants 1.
+    pub batch: usize,
 }
-
-/// States settled in parallel against the same known attractors.
-pub const BATCH: usize = 8;
 
 impl Default for BasinOptions {
     fn default() -> Self {
@@ -58,6 +59,7 @@ impl Default for BasinOptions {
             same_tol: 1e-3,
             z: 1.96,
             capture_tol: 1e-4,
+            batch: 8,
         }
     }
 }
@@ -138,7 +140,7 @@ pub fn census<O: SweepModel>(
     let mut known: Vec<SweepPoint> = Vec::new();
     let mut cycles: Vec<Vec<Vec<f64>>> = Vec::new();
     let (mut ends, mut periods) = (Vec::with_capacity(states.len()), 0);
-    for batch in states.chunks(BATCH) {
+    for batch in states.chunks(opts.batch) {
         let settled: Vec<_> = batch
             .par_iter()
             .map(|z| {
@@ -190,6 +192,9 @@ fn check<O: SweepModel>(
     }
     if !(0.0..opts.same_tol).contains(&opts.capture_tol) {
         return invalid("capture_tol", opts.capture_tol, "[0, same_tol)");
+    }
+    if !(1..=1 << 20).contains(&opts.batch) {
+        return invalid("batch", opts.batch as f64, "1 to 1048576");
     }
     if states.is_empty() {
         return invalid("states", 0.0, "at least one initial state");
@@ -271,5 +276,46 @@ mod tests {
         let (lo1, hi1) = wilson(50, 50, 1.96);
         assert!(hi1 == 1.0 && (1.0 - lo1 - hi0).abs() < 1e-12);
         assert_eq!(wilson(0, 0, 1.96), (0.0, 1.0));
+    }
+
+    #[test]
+    fn census_refuses_bad_options_by_name_before_integrating() {
+        let duffing = crate::model::Duffing {
+            xi: 0.05,
+            alpha: 1.0,
+            forcing: 0.3,
+        };
+        let refused =
+            |opts: BasinOptions, states: &[Vec<f64>]| match census(&duffing, 1.5, states, &opts) {
+                Err(SweepError::InvalidOption { field, .. }) => field,
+                other => panic!("accepted: {other:?}"),
+            };
+        let rest = [vec![0.0, 0.0]];
+        let d = BasinOptions::default;
+        assert_eq!(
+            refused(
+                BasinOptions {
+                    same_tol: 0.0,
+                    ..d()
+                },
+                &rest
+            ),
+            "same_tol"
+        );
+        assert_eq!(refused(BasinOptions { z: f64::NAN, ..d() }, &rest), "z");
+        assert_eq!(
+            refused(
+                BasinOptions {
+                    capture_tol: 1e-3,
+                    ..d()
+                },
+                &rest
+            ),
+            "capture_tol"
+        );
+        assert_eq!(refused(BasinOptions { batch: 0, ..d() }, &rest), "batch");
+        assert_eq!(refused(d(), &[]), "states");
+        assert_eq!(refused(d(), &[vec![0.0, f64::INFINITY]]), "initial_state");
+        assert_eq!(refused(d(), &[vec![0.0]]), "initial_state");
     }
 }

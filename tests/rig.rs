@@ -153,7 +153,8 @@ fn states_that_reach_a_known_attractor_are_counted_as_settling_fully_counts_them
     // 25 rad/s) at Omega 0.35, 0.65 and 0.9 (one to three attractors): with states stopped
     // where they come near an attractor found before (capture_tol 1e-4), the census finds the
     // same attractors with the same counts as settling every state to steady_tol, in fewer
-    // periods, and the same census on one thread and on three as on the default pool.
+    // periods, in batches of eight states or of one, and the same census on one thread and on
+    // three as on the default pool.
     let model = CrankAngleIsolator::new(&fig15()).unwrap();
     let spec = RigSpec::default();
     let full = BasinOptions {
@@ -187,6 +188,14 @@ fn states_that_reach_a_known_attractor_are_counted_as_settling_fully_counts_them
                 "Omega {omega}: the first occurrence is settled fully"
             );
         }
+        // Batches of one state (each against every state before it) capture no differently.
+        let single = BasinOptions {
+            batch: 1,
+            ..BasinOptions::default()
+        };
+        let one_by_one = census(&model, omega, &states, &single).unwrap();
+        assert_eq!(counts(&one_by_one), counts(&slow), "Omega {omega}, batch 1");
+        assert!(one_by_one.periods <= slow.periods, "Omega {omega}, batch 1");
         for threads in [1, 3] {
             let other = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -200,5 +209,69 @@ fn states_that_reach_a_known_attractor_are_counted_as_settling_fully_counts_them
     assert!(
         (with as f64) < 0.8 * without as f64,
         "{with} periods with capture, {without} without"
+    );
+}
+
+#[test]
+fn above_twice_the_natural_frequency_dopri5_reaches_what_rk4_reaches() {
+    // The rig's default integrator (Dopri5 at Omega >= 2, RK4 below) against RK4 at 800 steps
+    // a period (four times the rig's, its error 256 times smaller): at Omega 2.5 and 4, 16
+    // states drawn as the rig draws them settle on the same attractors in the same numbers by
+    // either, and the measures the rig reports (TR, stroke, clearance, inerter force on a cycle
+    // recorded from the steady state, peaks refined) agree to 1e-9. (The census's own TR is the
+    // largest of the integrator's samples and differs by up to 1.2e-4 between them: it only
+    // tells attractors apart. At the rig's 200 steps RK4's strokes are 1e-9 off.)
+    use crank_inerter::study::rig::CensusIntegrator;
+    use crank_inerter::sweep::Integrator;
+    let model = CrankAngleIsolator::new(&fig15()).unwrap();
+    let spec = RigSpec::default();
+    assert!(matches!(
+        CensusIntegrator::Auto.at(1.99),
+        Integrator::Rk4 { .. }
+    ));
+    for (i, omega) in [2.5, 4.0].into_iter().enumerate() {
+        assert!(matches!(
+            CensusIntegrator::Auto.at(omega),
+            Integrator::Adaptive { .. }
+        ));
+        let states = spec.draw(i, omega, model.rest_angle())[..16].to_vec();
+        let opts = CensusIntegrator::Auto.basin_options(omega);
+        let auto = census(&model, omega, &states, &opts).unwrap();
+        let mut fine = BasinOptions::default();
+        fine.settle.integrator = Integrator::Rk4 {
+            steps_per_period: Some(800),
+        };
+        let rk4 = census(&model, omega, &states, &fine).unwrap();
+        assert_eq!(auto.basins.len(), rk4.basins.len(), "Omega {omega}");
+        assert_eq!((auto.unsettled, auto.failed), (0, 0), "Omega {omega}");
+        for (a, b) in auto.basins.iter().zip(&rk4.basins) {
+            let kind = |p: &crank_inerter::sweep::SweepPoint| (p.motion, p.period, p.turns);
+            assert_eq!((kind(&a.point), a.count), (kind(&b.point), b.count));
+            let measures = |p: &crank_inerter::sweep::SweepPoint| {
+                let m = cycle_measures(&model, omega, &p.state(), p.period).unwrap();
+                [m.0, m.1, m.2, m.3]
+            };
+            for (x, y) in measures(&a.point).into_iter().zip(measures(&b.point)) {
+                assert!(
+                    (x - y).abs() <= 1e-9 * y.abs(),
+                    "Omega {omega}: {x} against {y}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_rig_integrator_is_a_key_that_names_its_choices() {
+    use crank_inerter::study::rig::CensusIntegrator;
+    let spec: RigSpec = toml::from_str("integrator = \"dopri5\"").unwrap();
+    assert_eq!(spec.integrator, CensusIntegrator::Dopri5);
+    assert_eq!(RigSpec::default().integrator, CensusIntegrator::Auto);
+    let e = toml::from_str::<RigSpec>("integrator = \"euler\"")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("integrator") && e.contains("auto") && e.contains("dopri5"),
+        "{e}"
     );
 }

@@ -7,7 +7,9 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::rig::CensusIntegrator;
 use super::StudyError;
+use crate::basins::{self, BasinOptions};
 use crate::model::CrankAngleIsolator;
 use crate::response::CrankMotion;
 use crate::sweep::{self, Direction, Integrator, SweepOptions, SweepPoint, SweepResult};
@@ -128,6 +130,10 @@ pub struct CensusPoint {
     pub hz: f64,
     /// The motions, by increasing TR.
     pub attractors: Vec<Attractor>,
+    /// States not steady within 10 000 periods.
+    pub unsettled: usize,
+    /// States whose integration failed.
+    pub failed: usize,
 }
 
 /// The crank-angle check of one design.
@@ -301,41 +307,29 @@ fn phi_sweeps(
 }
 
 /// The distinct steady motions that the initial states reach at each of `count` (at least 2)
-/// log-spaced frequencies over `census`, in parallel.
+/// log-spaced frequencies over `census`: a basin census at each (the rig test's integrators,
+/// up to 10 000 periods a state), the frequencies in parallel and the states of one in order.
 fn take_census(
     model: &CrankAngleIsolator,
     ((c_lo, c_hi), count): ((f64, f64), usize),
     hz: f64,
 ) -> Result<Vec<CensusPoint>, StudyError> {
-    let states = initial_states(model);
+    let states: Vec<Vec<f64>> = initial_states(model).iter().map(|z| z.to_vec()).collect();
     (0..count)
         .into_par_iter()
         .map(|i| {
             let t = i as f64 / (count.max(2) - 1) as f64;
             let omega = c_lo * (c_hi / c_lo).powf(t);
-            let mut found: Vec<Attractor> = Vec::new();
-            // High frequencies settle slowly (little damping per forcing period).
-            let opts = SweepOptions {
-                max_periods: 10_000,
-                ..SweepOptions::default()
+            let opts = BasinOptions {
+                batch: 1,
+                ..CensusIntegrator::Auto.basin_options(omega)
             };
-            for z in &states {
-                let settled = sweep::settle(model, omega, &z[..], &opts);
-                if let Ok(p) = settled.map_err(solver)? {
-                    let a = attractor(&p);
-                    let same = |b: &Attractor| {
-                        (b.motion, b.period, b.turns) == (a.motion, a.period, a.turns)
-                            && (b.tr - a.tr).abs() < 1e-3 * a.tr
-                    };
-                    if !found.iter().any(same) {
-                        found.push(a);
-                    }
-                }
-            }
-            found.sort_by(|a, b| a.tr.total_cmp(&b.tr));
+            let c = basins::census(model, omega, &states, &opts).map_err(solver)?;
             Ok(CensusPoint {
                 hz: omega * hz,
-                attractors: found,
+                attractors: c.basins.iter().map(|b| attractor(&b.point)).collect(),
+                unsettled: c.unsettled,
+                failed: c.failed,
             })
         })
         .collect()

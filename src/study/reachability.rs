@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::families::{lists, verdict, Family, Verdict};
-use super::rig::{RigSpec, RigTest};
+use super::rig::{CensusIntegrator, RigSpec, RigTest};
 use super::StudyError;
 use crate::basins::wilson;
 
@@ -40,6 +40,9 @@ pub struct ReachabilitySpec {
     /// Seed of the draws (default 2, not the rig test's 1: independent draws).
     #[serde(default = "default_seed")]
     pub seed: u64,
+    /// How each state is integrated (default `auto`, as the rig test's).
+    #[serde(default)]
+    pub integrator: CensusIntegrator,
 }
 
 fn default_count() -> usize {
@@ -62,6 +65,7 @@ impl ReachabilitySpec {
             angle_max: self.angle_max,
             speed_max: self.speed_max,
             seed: self.seed,
+            integrator: self.integrator,
         }
     }
 
@@ -239,6 +243,7 @@ mod tests {
             count: 1,
             states: 10,
             seed: 2,
+            integrator: CensusIntegrator::Auto,
         }
     }
 

@@ -14,11 +14,59 @@ use crate::basins::{self, BasinCensus, BasinOptions};
 use crate::model::CrankAngleIsolator;
 use crate::numeric::{periodic_max, Num};
 use crate::response::CrankMotion;
-use crate::sweep::{self, SweepEnd};
+use crate::sweep::{self, Integrator, SweepEnd};
 
 /// RK4 steps per forcing period of the recorded cycle from which an attractor's measures are
 /// taken (the TR's sampled peak is then within 1e-6 of its refined value).
 const RECORD_STEPS: usize = 1024;
+
+/// How a census integrates its states in the crank angle (the `integrator` key of the `[rig]`
+/// and `[reachability]` tables).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CensusIntegrator {
+    /// RK4 below [`DOPRI5_ABOVE`] times the natural frequency, Dopri5 above (the default).
+    /// Above it the forcing period, not the isolator's, sets Dopri5's step, while the
+    /// transients die out over many forcing periods that RK4 resolves with 200 steps each:
+    /// on the optimum's rig states Dopri5 takes a half to a third of RK4's time there, and
+    /// five times as long at a tenth of the natural frequency (BENCHMARKS.md).
+    #[default]
+    Auto,
+    /// RK4, the paper's 200 steps per period or more where 200 would not be stable.
+    Rk4,
+    /// Dopri5 at relative tolerance [`DOPRI5_RTOL`].
+    Dopri5,
+}
+
+/// Above this frequency ratio (Omega = f / f0) [`CensusIntegrator::Auto`] integrates by Dopri5.
+pub const DOPRI5_ABOVE: f64 = 2.0;
+
+/// The relative tolerance of a census's Dopri5 (the steady states agree with RK4's to 1e-12).
+pub const DOPRI5_RTOL: f64 = 1e-11;
+
+impl CensusIntegrator {
+    /// The integrator at frequency ratio omega.
+    pub fn at(self, omega: f64) -> Integrator {
+        let rk4 = Integrator::Rk4 {
+            steps_per_period: None,
+        };
+        let dopri5 = Integrator::Adaptive { rtol: DOPRI5_RTOL };
+        match self {
+            Self::Rk4 => rk4,
+            Self::Dopri5 => dopri5,
+            Self::Auto if omega >= DOPRI5_ABOVE => dopri5,
+            Self::Auto => rk4,
+        }
+    }
+
+    /// The basin census's options at frequency ratio omega: the default ones, integrated by
+    /// this integrator.
+    pub fn basin_options(self, omega: f64) -> BasinOptions {
+        let mut opts = BasinOptions::default();
+        opts.settle.integrator = self.at(omega);
+        opts
+    }
+}
 
 /// What the rig test draws and where (the `[rig]` table of a design study).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,6 +84,8 @@ pub struct RigSpec {
     pub speed_max: f64,
     /// Seed of the draws (default 1); frequency i draws from stream i.
     pub seed: u64,
+    /// How each state is integrated (default `auto`).
+    pub integrator: CensusIntegrator,
 }
 
 impl Default for RigSpec {
@@ -47,6 +97,7 @@ impl Default for RigSpec {
             angle_max: std::f64::consts::PI,
             speed_max: 25.0,
             seed: 1,
+            integrator: CensusIntegrator::Auto,
         }
     }
 }
@@ -260,7 +311,6 @@ pub fn rig_test(
     band_hz: (f64, f64),
 ) -> Result<RigTest, StudyError> {
     spec.validate(band_hz)?;
-    let opts = BasinOptions::default();
     let rest = model.rest_angle();
     let points = spec
         .frequencies(band_hz)
@@ -269,6 +319,7 @@ pub fn rig_test(
         .map(|(i, hz)| {
             let omega = hz / limits.f0_hz;
             let states = spec.draw(i, hz, rest);
+            let opts = spec.integrator.basin_options(omega);
             let c = basins::census(model, omega, &states, &opts)
                 .map_err(|e| StudyError::solver(format!("the rig test at {hz} Hz"), e))?;
             Ok(rig_point(model, &limits, hz, c))

@@ -354,3 +354,76 @@ fn one_dof_crank_angle_response_has_no_neimark_sacker_point_by_either_method() {
         );
     }
 }
+
+/// The eigenvalues of the linearised Hill pencil [[0, I], [-J2^-1 J0, -J2^-1 J1]], every one,
+/// by faer's dense eigendecomposition.
+fn whole_spectrum(m: &crank_inerter::hb::hill::HillMatrices) -> Vec<faer::c64> {
+    use faer::linalg::solvers::Solve;
+    let n = m.j0.nrows();
+    let lu = m.j2.partial_piv_lu();
+    let (a0, a1) = (lu.solve(&m.j0), lu.solve(&m.j1));
+    let a = faer::Mat::<f64>::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+        (true, true) => 0.0,
+        (true, false) => f64::from(u8::from(j - n == i)),
+        (false, true) => -a0[(i - n, j)],
+        (false, false) => -a1[(i - n, j - n)],
+    });
+    a.eigenvalues().expect("eigenvalues")
+}
+
+#[test]
+fn a_search_from_the_last_points_eigenvectors_finds_the_same_exponents() {
+    // Along Fig. 15's response at H = 16 and 32, the Hill exponents from 16 Arnoldi steps
+    // started at the previous point's eigenvectors are the ones the search from the fixed
+    // start finds (as multipliers, to 1e-8: each search accepts a Ritz pair at a relative
+    // residual of 1e-9) and eigenvalues of the pencil (within 1e-8 of its whole spectrum by a
+    // dense eigendecomposition), and the short search suffices at most points (measured: at
+    // 133 of 134 at either H, all but the first; at 12 steps, 106 of 134).
+    use crank_inerter::hb::aft::HarmonicBalance;
+    use crank_inerter::hb::hill;
+    let iso = fig15();
+    let close = |a: (f64, f64), b: (f64, f64)| {
+        (a.0 - b.0).hypot(a.1 - b.1) <= 1e-8 * b.0.hypot(b.1).max(1.0)
+    };
+    for h in [16, 32] {
+        let r = harmonic_balance(
+            &iso,
+            &request(0.1, 10.0),
+            &options(Harmonics::Fixed(h), StabilityMethod::Hill),
+        )
+        .unwrap();
+        let mut hb = HarmonicBalance::new(&iso, h).unwrap();
+        let (mut start, mut points, mut warm) = (Vec::new(), 0, 0);
+        for p in r.branches.iter().flat_map(|b| &b.points) {
+            let m = hb.hill(&p.state, p.omega).unwrap();
+            let fixed = hill::stability(&m).expect("the search's exponents");
+            let search = hill::stability_from(&m, Some(&start)).expect("the exponents");
+            assert!(search.stability.consistent(), "Omega {}", p.omega);
+            let t = std::f64::consts::TAU / m.omega;
+            let dense: Vec<(f64, f64)> = whole_spectrum(&m)
+                .iter()
+                .map(|l| {
+                    let z = (*l * t).exp();
+                    (z.re, z.im)
+                })
+                .collect();
+            // As sets, each up to its conjugate: a conjugate pair's order is the rounding's,
+            // and where a multiplier is real (Im lambda = Omega / 2 or 0) the truncation
+            // splits lambda from its conjugate's copy by a little, so either may be chosen.
+            let conj = |b: &(f64, f64)| (b.0, -b.1);
+            for a in &search.stability.multipliers {
+                let at = format!("H {h}, Omega {}: {a:?}, {:?}", p.omega, fixed.multipliers);
+                let same = |b: &(f64, f64)| close(*a, *b) || close(*a, conj(b));
+                assert!(fixed.multipliers.iter().any(same), "{at}");
+                assert!(dense.iter().any(same), "{at}: not in the spectrum");
+            }
+            warm += usize::from(search.warm);
+            points += 1;
+            start = search.start;
+        }
+        assert!(
+            warm * 10 >= points * 9,
+            "H {h}: {warm} of {points} from the start"
+        );
+    }
+}

@@ -72,6 +72,8 @@ pub struct HarmonicBalance<'m, S: ForcedSystem + ?Sized> {
     /// A (2H + 1)-square block of the Jacobian.
     block: Mat<f64>,
     /// Whether `sample_partials` also takes the mean of tr(M_e^-1 C_e) (for Hill's method).
+    /// The start of the next Hill search: the last solution's eigenvectors.
+    pub(super) hill_start: Vec<f64>,
     want_trace: bool,
     /// That mean, from the last sampling that took it.
     damping_trace: Option<f64>,
@@ -145,6 +147,7 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
             block: Mat::zeros(2 * harmonics + 1, 2 * harmonics + 1),
             want_trace: false,
             damping_trace: None,
+            hill_start: Vec::new(),
         })
     }
 

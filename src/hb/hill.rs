@@ -15,9 +15,11 @@
 //! eigenvectors are most symmetric about harmonic 0 (their harmonic centroid nearest 0); the
 //! multipliers are exp(lambda T), T = 2 pi / Omega, the same for every copy.
 //!
-//! Only the eigenvalues near the imaginary axis are needed: for more than 64 unknowns they come
+//! Only the eigenvalues near the imaginary axis are needed: for more than 12 unknowns they come
 //! from shift-and-invert Arnoldi on the linearised pencil (one LU of J0 + s J1 + s^2 J2 per
-//! point), otherwise from faer's full eigendecomposition. A forced system has no trivial
+//! point), otherwise from faer's full eigendecomposition. Along a branch the search starts from
+//! the last solution's eigenvectors, whose Krylov space holds the next ones nearly: 16 steps
+//! instead of at least 24 ([`stability_from`]). A forced system has no trivial
 //! exponent; an autonomous one would have lambda = 0 (the phase), which this selection keeps.
 
 use faer::{c64, Mat};
@@ -94,6 +96,30 @@ impl HillStability {
 /// formula, more are asked for (up to the full spectrum) and the set that meets it best is
 /// kept.
 pub fn stability(m: &HillMatrices) -> Option<HillStability> {
+    stability_from(m, None).map(|s| s.stability)
+}
+
+/// Arnoldi steps of a search started from the last solution's eigenvectors.
+pub const WARM_STEPS: usize = 16;
+
+/// Hill's stability of one solution, and the start for the next one's search.
+#[derive(Debug, Clone)]
+pub struct HillSearch {
+    /// The exponents and multipliers.
+    pub stability: HillStability,
+    /// The chosen exponents' eigenvectors [u; lambda u] combined (real and imaginary parts,
+    /// each normalised): a Krylov space from it holds the next solution's eigenvectors nearly,
+    /// so a short search finds them. Empty where the whole spectrum was computed.
+    pub start: Vec<f64>,
+    /// True if the exponents came from the short search from the given start
+    /// ([`WARM_STEPS`] Arnoldi steps instead of at least 24).
+    pub warm: bool,
+}
+
+/// [`stability`], first trying [`WARM_STEPS`] Arnoldi steps from `start` (the last solution's
+/// [`HillSearch::start`] along a branch): their exponents are kept if they meet Liouville's
+/// formula, and the search from the fixed start runs as at a first point otherwise.
+pub fn stability_from(m: &HillMatrices, start: Option<&[f64]>) -> Option<HillSearch> {
     let n = m.j0.nrows();
     let want = 2 * m.dofs;
     let t = std::f64::consts::TAU / m.omega;
@@ -101,65 +127,107 @@ pub fn stability(m: &HillMatrices) -> Option<HillStability> {
         m.damping_trace
             .map(|tr| t * (chosen.iter().map(|l| l.re).sum::<f64>() + tr).abs())
     };
-    // Each attempt's 2N exponents; the one that meets Liouville's formula best is kept, and
-    // the search stops at the first that meets it.
-    let mut best: Option<(f64, Vec<c64>)> = None;
-    let mut consider = |candidates: &[Candidate]| -> bool {
+    // Each attempt's 2N exponents (and the next start); the one that meets Liouville's formula
+    // best is kept, and the search stops at the first that meets it.
+    let mut best: Option<(f64, Vec<c64>, Vec<f64>, bool)> = None;
+    let mut consider = |candidates: &[Candidate], warm: bool| -> bool {
         let chosen = select(m, candidates, want);
         if chosen.len() != want {
             return false;
         }
-        let d = defect(&chosen).unwrap_or(0.0);
-        if best.as_ref().is_none_or(|(b, _)| d < *b) {
-            best = Some((d, chosen));
+        let lambdas: Vec<c64> = chosen.iter().map(|c| c.0).collect();
+        let d = defect(&lambdas).unwrap_or(0.0);
+        if best.as_ref().is_none_or(|(b, ..)| d < *b) {
+            let next = next_start(candidates, &chosen, n);
+            best = Some((d, lambdas, next, warm));
         }
         d <= LIOUVILLE_TOL
     };
     if 2 * n <= 24 {
-        consider(&full_eigen(m)?);
+        consider(&full_eigen(m)?, false);
     } else {
         let mut k = (4 * m.dofs + 2).min(2 * n);
-        // 2k steps for k Ritz values (ARPACK's advice), at least 24; a retry with more Ritz
-        // values (the first k did not give the 2N exponents, or not the solution's) 10 more,
-        // and the full spectrum last.
-        let mut extra = 0;
-        loop {
-            let steps = (2 * k + extra).max(24).min(2 * n);
-            let Some(c) = arnoldi_nearest(m, k, steps) else {
-                break;
-            };
-            if consider(&c) || k >= 2 * n {
-                break;
-            }
-            k = (2 * k).min(2 * n);
-            extra = 10;
-            if k == 2 * n {
-                if let Some(c) = full_eigen(m) {
-                    consider(&c);
+        let from_start = start
+            .filter(|s| s.len() == 2 * n)
+            .and_then(|s| arnoldi_nearest(m, k, WARM_STEPS.min(2 * n), Some(s)));
+        if !from_start.is_some_and(|c| consider(&c, true)) {
+            // 2k steps for k Ritz values (ARPACK's advice), at least 24; a retry with more
+            // Ritz values (the first k did not give the 2N exponents, or not the solution's) 10
+            // more, and the full spectrum last.
+            let mut extra = 0;
+            loop {
+                let steps = (2 * k + extra).max(24).min(2 * n);
+                let Some(c) = arnoldi_nearest(m, k, steps, None) else {
+                    break;
+                };
+                if consider(&c, false) || k >= 2 * n {
+                    break;
                 }
-                break;
+                k = (2 * k).min(2 * n);
+                extra = 10;
+                if k == 2 * n {
+                    if let Some(c) = full_eigen(m) {
+                        consider(&c, false);
+                    }
+                    break;
+                }
             }
         }
     }
-    let (_, chosen) = best?;
-    let mut multipliers: Vec<(f64, f64)> = chosen
+    let (_, chosen, start, warm) = best?;
+    Some(HillSearch {
+        stability: HillStability {
+            exponents: chosen.iter().map(|l| (l.re, l.im)).collect(),
+            multipliers: multipliers(&chosen, t),
+            liouville_defect: defect(&chosen),
+        },
+        start,
+        warm,
+    })
+}
+
+/// exp(lambda T) of each exponent, by decreasing modulus.
+fn multipliers(exponents: &[c64], t: f64) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = exponents
         .iter()
         .map(|l| {
             let z = (c64::new(l.re, l.im) * t).exp();
             (z.re, z.im)
         })
         .collect();
-    multipliers.sort_by(|a, b| {
+    out.sort_by(|a, b| {
         b.0.hypot(b.1)
             .total_cmp(&a.0.hypot(a.1))
             .then(b.0.total_cmp(&a.0))
     });
-    let liouville_defect = defect(&chosen);
-    Some(HillStability {
-        exponents: chosen.iter().map(|l| (l.re, l.im)).collect(),
-        multipliers,
-        liouville_defect,
-    })
+    out
+}
+
+/// The start for the next search: the chosen candidates' [u; lambda u], each normalised, real
+/// part plus imaginary part weighted 1 / (j + 1) (so that a conjugate pair keeps both); empty
+/// if a vector is not finite (the next search then starts from the fixed vector).
+fn next_start(candidates: &[Candidate], chosen: &[(c64, usize)], n: usize) -> Vec<f64> {
+    let mut v = vec![0.0; 2 * n];
+    for (j, &(_, i)) in chosen.iter().enumerate() {
+        let c = &candidates[i];
+        if c.u.len() != n {
+            return Vec::new();
+        }
+        let z: Vec<c64> =
+            c.u.iter()
+                .copied()
+                .chain(c.u.iter().map(|x| c.lambda * x))
+                .collect();
+        let s = z.iter().map(|x| x.norm_sqr()).sum::<f64>().sqrt();
+        if !(s.is_finite() && s > 0.0) {
+            return Vec::new();
+        }
+        let w = 1.0 / (j + 1) as f64;
+        for (o, x) in v.iter_mut().zip(&z) {
+            *o += (x.re + w * x.im) / s;
+        }
+    }
+    v
 }
 
 /// An eigenvalue lambda of the pencil with the u part of its eigenvector (length N (2H + 1)).
@@ -205,33 +273,35 @@ fn centroid(u: &[c64], dofs: usize, h: usize) -> f64 {
 /// harmonic-1 exponents are the HB approximation's own (one of them is 0 exactly where the HB
 /// Jacobian is singular, at its folds); the harmonic-0 ones are truncated copies whose partner
 /// harmonic 2 is missing.
-fn select(m: &HillMatrices, candidates: &[Candidate], want: usize) -> Vec<c64> {
-    let mut moved: Vec<(c64, (i64, f64))> = candidates
+fn select(m: &HillMatrices, candidates: &[Candidate], want: usize) -> Vec<(c64, usize)> {
+    let mut moved: Vec<(c64, (i64, f64), usize)> = candidates
         .iter()
-        .filter(|c| c.lambda.re.is_finite() && c.lambda.im.is_finite())
-        .map(|c| {
+        .enumerate()
+        .filter(|(_, c)| c.lambda.re.is_finite() && c.lambda.im.is_finite())
+        .map(|(i, c)| {
             let cen = centroid(&c.u, m.dofs, m.harmonics);
             let s = cen.round();
             let symmetry = (100.0 * cen.abs()).round() as i64;
             (
                 c.lambda + c64::new(0.0, s * m.omega),
                 (symmetry, c.lambda.im.abs()),
+                i,
             )
         })
         .collect();
     moved.sort_by(|a, b| a.1 .0.cmp(&b.1 .0).then(a.1 .1.total_cmp(&b.1 .1)));
-    let mut out: Vec<c64> = Vec::new();
+    let mut out: Vec<(c64, usize)> = Vec::new();
     let scale = m.omega.max(1e-300);
-    for (l, _) in moved {
+    for (l, _, i) in moved {
         if out.len() == want {
             break;
         }
-        let copy = out.iter().any(|o| {
+        let copy = out.iter().any(|(o, _)| {
             let d = (l - o) / c64::new(0.0, scale);
             (d.re - d.re.round()).abs() < 1e-6 && d.im.abs() < 1e-6
         });
         if !copy {
-            out.push(l);
+            out.push((l, i));
         }
     }
     out
@@ -276,7 +346,12 @@ fn full_eigen(m: &HillMatrices) -> Option<Vec<Candidate>> {
 /// The k eigenvalues of the pencil nearest the shift sigma = -Omega / 4, by Arnoldi on
 /// (A - sigma B)^-1 B with full reorthogonalisation, `steps` steps. Each application costs one
 /// solve with Q(sigma) = J0 + sigma J1 + sigma^2 J2 (factored once).
-fn arnoldi_nearest(m: &HillMatrices, k: usize, steps: usize) -> Option<Vec<Candidate>> {
+fn arnoldi_nearest(
+    m: &HillMatrices,
+    k: usize,
+    steps: usize,
+    start: Option<&[f64]>,
+) -> Option<Vec<Candidate>> {
     let n = m.j0.nrows();
     let dim = 2 * n;
     let sigma = -0.25 * m.omega;
@@ -311,7 +386,7 @@ fn arnoldi_nearest(m: &HillMatrices, k: usize, steps: usize) -> Option<Vec<Candi
             w2[i] = v1[i] + sigma * w1[i];
         }
     };
-    let (basis, hess, beta) = arnoldi(&mut apply, dim, steps)?;
+    let (basis, hess, beta) = arnoldi(&mut apply, dim, steps, start)?;
     let p = hess.ncols();
     let mut theta = hessenberg_eigenvalues(&hess)?;
     theta.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
@@ -476,19 +551,24 @@ fn dot(x: &[f64], y: &[f64]) -> f64 {
     acc.iter().sum::<f64>() + tail
 }
 
-/// `steps` Arnoldi steps of the operator from a fixed start vector: the orthonormal basis, the
+/// `steps` Arnoldi steps of the operator from `start` or a fixed start vector: the orthonormal basis, the
 /// square Hessenberg matrix and the last subdiagonal entry beta (fewer steps, beta = 0, if the
 /// Krylov space closes).
 fn arnoldi(
     apply: &mut impl FnMut(&[f64], &mut [f64]),
     dim: usize,
     steps: usize,
+    start: Option<&[f64]>,
 ) -> Option<(Vec<Vec<f64>>, Mat<f64>, f64)> {
     let norm = |v: &[f64]| dot(v, v).sqrt();
-    // A start with weight on every unknown (deterministic).
-    let mut v0: Vec<f64> = (0..dim)
-        .map(|i| 1.0 + 0.37 * ((i * 7919) % 101) as f64 / 101.0)
-        .collect();
+    // The given start, or one with weight on every unknown (deterministic).
+    let given = start.filter(|s| s.len() == dim && norm(s).is_finite() && norm(s) > 0.0);
+    let mut v0: Vec<f64> = match given {
+        Some(s) => s.to_vec(),
+        None => (0..dim)
+            .map(|i| 1.0 + 0.37 * ((i * 7919) % 101) as f64 / 101.0)
+            .collect(),
+    };
     let s = norm(&v0);
     v0.iter_mut().for_each(|a| *a /= s);
     let mut basis = vec![v0];

@@ -556,8 +556,9 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
     }
 }
 
-/// Hill's stability of x at omega (the exponents that meet Liouville's formula best, see
-/// [`hill::stability`]); None if it fails, and the caller takes the monodromy along the orbit
+/// Hill's stability of x at omega (the exponents that meet Liouville's formula best, searched
+/// for from the last solution's eigenvectors first, see [`hill::stability_from`]); None if it
+/// fails, and the caller takes the monodromy along the orbit
 /// instead. Exponents that miss the formula by truncation error are kept: they are the
 /// truncated solution's, as at every other point of its branch.
 fn hill_stability<S: ForcedSystem + ?Sized>(
@@ -566,7 +567,9 @@ fn hill_stability<S: ForcedSystem + ?Sized>(
     omega: f64,
 ) -> Option<hill::HillStability> {
     let h = hb.hill(x, omega).ok()?;
-    hill::stability(&h)
+    let search = hill::stability_from(&h, Some(&hb.hill_start))?;
+    hb.hill_start = search.start;
+    Some(search.stability)
 }
 
 /// The coefficients of the variational equation d'' + C d' + K d = 0 at one instant, appended

@@ -42,6 +42,8 @@ pub struct PhiBalance<'m> {
     dense: Dense,
     /// The mean of R_v / R_a over the last sampling with partials (Liouville's formula).
     damping_trace: Option<f64>,
+    /// The start of the next Hill search: the last solution's eigenvectors.
+    hill_start: Vec<f64>,
 }
 
 impl<'m> PhiBalance<'m> {
@@ -72,6 +74,7 @@ impl<'m> PhiBalance<'m> {
             ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
             dense: Dense::new(2 * (2 * n).max(1024)),
             damping_trace: None,
+            hill_start: Vec::new(),
         })
     }
 
@@ -347,7 +350,16 @@ impl Balance for PhiBalance<'_> {
         // Hill's exponents (those that meet Liouville's formula best) unless Hill fails; the
         // monodromy along the orbit then.
         let hill = match stability {
-            StabilityMethod::Hill => self.hill(x, omega).ok().and_then(|h| hill::stability(&h)),
+            StabilityMethod::Hill => {
+                let search = self
+                    .hill(x, omega)
+                    .ok()
+                    .and_then(|h| hill::stability_from(&h, Some(&self.hill_start)));
+                search.map(|s| {
+                    self.hill_start = s.start;
+                    s.stability
+                })
+            }
             _ => None,
         };
         let monodromy = stability == StabilityMethod::Monodromy

@@ -282,18 +282,23 @@ fn hill_and_monodromy_agree_on_the_turning_crank() {
     }
 }
 
+/// Fig. 15's response over [0.1, 10] at H harmonics with Hill's stability.
+fn fig15_by_hill(h: usize) -> FrequencyResponse {
+    harmonic_balance(
+        &fig15(),
+        &request(0.1, 10.0),
+        &options(Harmonics::Fixed(h), StabilityMethod::Hill),
+    )
+    .unwrap()
+}
+
 #[test]
 fn hill_exponents_meet_liouvilles_formula_along_fig15() {
     // det(monodromy) = exp(-integral of tr(M_e^-1 C_e)) over a period: the exponents come from
     // the Hill eigenproblem, the trace from the orbit, so the two are independent.
     let iso = fig15();
     for h in [16, 32] {
-        let r = harmonic_balance(
-            &iso,
-            &request(0.1, 10.0),
-            &options(Harmonics::Fixed(h), StabilityMethod::Hill),
-        )
-        .unwrap();
+        let r = fig15_by_hill(h);
         let mut worst = 0.0f64;
         for p in r.branches.iter().flat_map(|b| &b.points) {
             let s = hb::outputs::hill_exponents(&iso, h, &p.state, p.omega)
@@ -386,12 +391,7 @@ fn a_search_from_the_last_points_eigenvectors_finds_the_same_exponents() {
         (a.0 - b.0).hypot(a.1 - b.1) <= 1e-8 * b.0.hypot(b.1).max(1.0)
     };
     for h in [16, 32] {
-        let r = harmonic_balance(
-            &iso,
-            &request(0.1, 10.0),
-            &options(Harmonics::Fixed(h), StabilityMethod::Hill),
-        )
-        .unwrap();
+        let r = fig15_by_hill(h);
         let mut hb = HarmonicBalance::new(&iso, h).unwrap();
         let (mut start, mut points, mut warm) = (Vec::new(), 0, 0);
         for p in r.branches.iter().flat_map(|b| &b.points) {
@@ -410,11 +410,16 @@ fn a_search_from_the_last_points_eigenvectors_finds_the_same_exponents() {
             // As sets, each up to its conjugate: a conjugate pair's order is the rounding's,
             // and where a multiplier is real (Im lambda = Omega / 2 or 0) the truncation
             // splits lambda from its conjugate's copy by a little, so either may be chosen.
+            // Matched one to one with the fixed start's.
             let conj = |b: &(f64, f64)| (b.0, -b.1);
+            let mut unmatched = fixed.multipliers.clone();
+            assert_eq!(search.stability.multipliers.len(), unmatched.len());
             for a in &search.stability.multipliers {
                 let at = format!("H {h}, Omega {}: {a:?}, {:?}", p.omega, fixed.multipliers);
                 let same = |b: &(f64, f64)| close(*a, *b) || close(*a, conj(b));
-                assert!(fixed.multipliers.iter().any(same), "{at}");
+                let i = unmatched.iter().position(same);
+                assert!(i.is_some(), "{at}");
+                unmatched.remove(i.unwrap_or_default());
                 assert!(dense.iter().any(same), "{at}: not in the spectrum");
             }
             warm += usize::from(search.warm);

@@ -195,7 +195,13 @@ fn states_that_reach_a_known_attractor_are_counted_as_settling_fully_counts_them
         };
         let one_by_one = census(&model, omega, &states, &single).unwrap();
         assert_eq!(counts(&one_by_one), counts(&slow), "Omega {omega}, batch 1");
-        assert!(one_by_one.periods <= slow.periods, "Omega {omega}, batch 1");
+        assert_eq!(
+            (one_by_one.unsettled, one_by_one.failed),
+            (slow.unsettled, slow.failed)
+        );
+        // Each state sees every attractor settled before it, a batch of eight's states only
+        // those of the batches before theirs: it stops no later.
+        assert!(one_by_one.periods <= fast.periods, "Omega {omega}, batch 1");
         for threads in [1, 3] {
             let other = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)

@@ -72,11 +72,11 @@ pub struct HarmonicBalance<'m, S: ForcedSystem + ?Sized> {
     /// A (2H + 1)-square block of the Jacobian.
     block: Mat<f64>,
     /// Whether `sample_partials` also takes the mean of tr(M_e^-1 C_e) (for Hill's method).
-    /// The start of the next Hill search: the last solution's eigenvectors.
-    pub(super) hill_start: Vec<f64>,
     want_trace: bool,
     /// That mean, from the last sampling that took it.
     damping_trace: Option<f64>,
+    /// The start of the next Hill search: the last solution's eigenvectors.
+    pub(super) hill_start: Vec<f64>,
 }
 
 impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {

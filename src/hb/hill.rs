@@ -109,16 +109,17 @@ pub struct HillSearch {
     pub stability: HillStability,
     /// The chosen exponents' eigenvectors [u; lambda u] combined (real and imaginary parts,
     /// each normalised): a Krylov space from it holds the next solution's eigenvectors nearly,
-    /// so a short search finds them. Empty where the whole spectrum was computed.
+    /// so a short search finds them. Empty if a chosen vector is not finite.
     pub start: Vec<f64>,
     /// True if the exponents came from the short search from the given start
-    /// ([`WARM_STEPS`] Arnoldi steps instead of at least 24).
+    /// ([`WARM_STEPS`] Arnoldi steps instead of at least 24) and met Liouville's formula.
     pub warm: bool,
 }
 
 /// [`stability`], first trying [`WARM_STEPS`] Arnoldi steps from `start` (the last solution's
-/// [`HillSearch::start`] along a branch): their exponents are kept if they meet Liouville's
-/// formula, and the search from the fixed start runs as at a first point otherwise.
+/// [`HillSearch::start`] along a branch): their exponents are kept only if they meet
+/// Liouville's formula (so never where the formula's trace is unknown); otherwise the result
+/// is [`stability`]'s, the search from the fixed start.
 pub fn stability_from(m: &HillMatrices, start: Option<&[f64]>) -> Option<HillSearch> {
     let n = m.j0.nrows();
     let want = 2 * m.dofs;
@@ -130,13 +131,18 @@ pub fn stability_from(m: &HillMatrices, start: Option<&[f64]>) -> Option<HillSea
     // Each attempt's 2N exponents (and the next start); the one that meets Liouville's formula
     // best is kept, and the search stops at the first that meets it.
     let mut best: Option<(f64, Vec<c64>, Vec<f64>, bool)> = None;
+    // A short search's exponents count only if they meet the formula.
     let mut consider = |candidates: &[Candidate], warm: bool| -> bool {
         let chosen = select(m, candidates, want);
         if chosen.len() != want {
             return false;
         }
         let lambdas: Vec<c64> = chosen.iter().map(|c| c.0).collect();
-        let d = defect(&lambdas).unwrap_or(0.0);
+        let d = match (defect(&lambdas), warm) {
+            (Some(d), true) if d > LIOUVILLE_TOL => return false,
+            (None, true) => return false,
+            (d, _) => d.unwrap_or(0.0),
+        };
         if best.as_ref().is_none_or(|(b, ..)| d < *b) {
             let next = next_start(candidates, &chosen, n);
             best = Some((d, lambdas, next, warm));

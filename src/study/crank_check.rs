@@ -307,8 +307,11 @@ fn phi_sweeps(
 }
 
 /// The distinct steady motions that the initial states reach at each of `count` (at least 2)
-/// log-spaced frequencies over `census`: a basin census at each (the rig test's integrators,
-/// up to 10 000 periods a state), the frequencies in parallel and the states of one in order.
+/// log-spaced frequencies over `census`: a basin census at each (by [`CensusIntegrator::Auto`]
+/// whatever the rig test's key says, up to 10 000 periods a state, capture on), the
+/// frequencies in parallel and the states of one in order. Motions are the same attractor by
+/// [`basins::same_attractor`] (kind, TR and extremes); states that do not settle or fail are
+/// counted, not listed.
 fn take_census(
     model: &CrankAngleIsolator,
     ((c_lo, c_hi), count): ((f64, f64), usize),

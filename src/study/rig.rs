@@ -25,11 +25,12 @@ const RECORD_STEPS: usize = 1024;
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CensusIntegrator {
-    /// RK4 below [`DOPRI5_ABOVE`] times the natural frequency, Dopri5 above (the default).
-    /// Above it the forcing period, not the isolator's, sets Dopri5's step, while the
+    /// RK4 below [`DOPRI5_ABOVE`] times the natural frequency, Dopri5 at or above it (the
+    /// default). There the forcing period, not the isolator's, sets Dopri5's step, while the
     /// transients die out over many forcing periods that RK4 resolves with 200 steps each:
-    /// on the optimum's rig states Dopri5 takes a half to a third of RK4's time there, and
-    /// five times as long at a tenth of the natural frequency (BENCHMARKS.md).
+    /// on the optimum's rig states Dopri5 takes a half to a third of RK4's time at 4.9 and
+    /// 20 Hz (Omega 2.5 and 10), and three to four times as long at Omega 0.2 and 0.5
+    /// (BENCHMARKS.md, `benches/basins.rs`).
     #[default]
     Auto,
     /// RK4, the paper's 200 steps per period or more where 200 would not be stable.
@@ -41,7 +42,9 @@ pub enum CensusIntegrator {
 /// Above this frequency ratio (Omega = f / f0) [`CensusIntegrator::Auto`] integrates by Dopri5.
 pub const DOPRI5_ABOVE: f64 = 2.0;
 
-/// The relative tolerance of a census's Dopri5 (the steady states agree with RK4's to 1e-12).
+/// The relative tolerance of a census's Dopri5 (on the optimum's rig states at 4.9 and 20 Hz
+/// the attractors' TR agrees with RK4's to 1e-12; their extremes differ by RK4's error at 200
+/// steps a period, up to 1e-5 at Omega 2).
 pub const DOPRI5_RTOL: f64 = 1e-11;
 
 impl CensusIntegrator {

@@ -24,6 +24,7 @@ mod study_fuzz;
 mod subharmonic;
 mod sweep;
 mod switch;
+mod system_design;
 
 /// A file in tests/ that no `mod` line above declares is compiled into no binary and never
 /// runs (`autotests = false`): every test file and folder with a `mod.rs` must be declared.

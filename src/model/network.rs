@@ -327,6 +327,9 @@ pub struct SystemSpec {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SystemAddition {
+    /// Parameters added to the system's (a device's numbers, which its elements may name);
+    /// one the system already has takes the added value.
+    pub parameters: BTreeMap<String, f64>,
     /// Nodes added after the system's own.
     pub nodes: Vec<NodeSpec>,
     /// Elements added after the system's own.
@@ -339,7 +342,10 @@ pub struct SystemAddition {
 impl SystemAddition {
     /// Whether it adds nothing.
     pub fn is_empty(&self) -> bool {
-        self.nodes.is_empty() && self.elements.is_empty() && self.outputs.is_empty()
+        self.parameters.is_empty()
+            && self.nodes.is_empty()
+            && self.elements.is_empty()
+            && self.outputs.is_empty()
     }
 }
 
@@ -552,6 +558,7 @@ impl SystemSpec {
         if self.outputs.is_empty() && !add.outputs.is_empty() {
             self.outputs.push(self.default_output());
         }
+        self.parameters.extend(add.parameters.clone());
         self.nodes.extend(add.nodes.iter().cloned());
         self.elements.extend(add.elements.iter().cloned());
         self.outputs.extend(add.outputs.iter().cloned());

@@ -20,8 +20,11 @@
 
 pub mod design;
 pub mod evaluate;
+pub mod isolator;
 pub mod robust;
+pub mod space;
 pub mod sqp;
+pub mod system;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -34,7 +37,9 @@ use thiserror::Error;
 pub use design::{Bounds, Design, DesignIsolator, DesignProblem, IsolatorSpec, Limit, Limits};
 pub use evaluate::{evaluate, gradients, EvalOptions, Evaluation, Motions};
 pub use robust::{Evaluator, Scenario, Tolerances};
+pub use space::{DesignSpace, LinearRow, Row};
 pub use sqp::{sqp, sqp_with, SqpOptions, SqpRun};
+pub use system::{DesignVariable, OutputLimit, SystemDesign, SystemEvaluation};
 
 /// Errors of the optimisation layer.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -56,6 +61,15 @@ pub enum OptimiseError {
         design: Design,
         /// What went wrong.
         reason: Box<DesignFailure>,
+    },
+    /// A system design could not be evaluated (the network cannot be built with its values,
+    /// or harmonic balance could not trace it).
+    #[error("the system with {}: {reason}", show_parameters(.parameters))]
+    System {
+        /// The design variables' values.
+        parameters: Vec<(String, f64)>,
+        /// What went wrong.
+        reason: Box<system::SystemFailure>,
     },
     /// No start could run at all: each one's design failed to evaluate.
     #[error("none of the {starts} starts could be evaluated; the first: {first}")]
@@ -90,6 +104,18 @@ pub enum OptimiseError {
         /// Starts run.
         starts: usize,
     },
+}
+
+/// "k = 1, c = 0.1" (or "its parameters as given" for none).
+fn show_parameters(p: &[(String, f64)]) -> String {
+    if p.is_empty() {
+        return "its parameters as given".into();
+    }
+    let parts: Vec<String> = p
+        .iter()
+        .map(|(k, v)| format!("{k} = {}", crate::numeric::Num(*v)))
+        .collect();
+    parts.join(", ")
 }
 
 /// Why one design could not be evaluated.
@@ -138,28 +164,28 @@ impl Default for OptimiseOptions {
 
 /// One start's outcome.
 #[derive(Debug, Clone, PartialEq)]
-pub struct StartOutcome {
+pub struct StartOutcome<E = Evaluation> {
     /// Scaled start point.
-    pub start: [f64; 5],
+    pub start: Vec<f64>,
     /// The run, or why it could not start.
-    pub run: Result<SqpRun, OptimiseError>,
+    pub run: Result<SqpRun<E>, OptimiseError>,
 }
 
 /// The result of the multi-start optimisation.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Optimum {
+pub struct Optimum<E = Evaluation> {
     /// Whether some start reached a design meeting every limit. If none did, `best` is the
     /// least violating run (an outcome, not an error: the caller decides).
     pub feasible: bool,
     /// Index of the best start.
     pub best_start: usize,
     /// The best run.
-    pub best: SqpRun,
+    pub best: SqpRun<E>,
     /// Every start, in order.
-    pub outcomes: Vec<StartOutcome>,
+    pub outcomes: Vec<StartOutcome<E>>,
 }
 
-impl Optimum {
+impl<E> Optimum<E> {
     /// Iterations summed over all starts.
     pub fn iterations(&self) -> usize {
         self.runs().map(|r| r.iterations).sum()
@@ -170,23 +196,34 @@ impl Optimum {
         self.runs().map(|r| r.evaluations).sum()
     }
 
-    fn runs(&self) -> impl Iterator<Item = &SqpRun> {
+    fn runs(&self) -> impl Iterator<Item = &SqpRun<E>> {
         self.outcomes.iter().filter_map(|o| o.run.as_ref().ok())
     }
 }
 
+/// The first primes, the Halton sequence's bases: at most this many variables.
+pub const HALTON_BASES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
+
 /// The k-th point (k >= 1) of the Halton sequence in bases 2, 3, 5, 7, 11.
 fn halton(k: usize) -> [f64; 5] {
-    const BASES: [usize; 5] = [2, 3, 5, 7, 11];
-    BASES.map(|b| {
-        let (mut f, mut r, mut i) = (1.0, 0.0, k);
-        while i > 0 {
-            f /= b as f64;
-            r += f * (i % b) as f64;
-            i /= b;
-        }
-        r
-    })
+    let h = halton_n(k, 5);
+    std::array::from_fn(|i| h[i])
+}
+
+/// The k-th point (k >= 1) of the Halton sequence in the first n (<= 16) prime bases.
+pub fn halton_n(k: usize, n: usize) -> Vec<f64> {
+    HALTON_BASES[..n.min(HALTON_BASES.len())]
+        .iter()
+        .map(|&b| {
+            let (mut f, mut r, mut i) = (1.0, 0.0, k);
+            while i > 0 {
+                f /= b as f64;
+                r += f * (i % b) as f64;
+                i /= b;
+            }
+            r
+        })
+        .collect()
 }
 
 /// The most interior point of the linear limits within [0, 1]^5 (largest equal slack), by LP.
@@ -332,49 +369,65 @@ pub fn optimise(
                 allowed: format!("a design within the bounds that meets the linear limits (violates `{name}` or a bound)"),
             });
         }
-        starts.push(z);
+        starts.push(z.to_vec());
     }
-    starts.extend(start_points(problem, opts.starts)?);
+    starts.extend(
+        start_points(problem, opts.starts)?
+            .iter()
+            .map(|z| z.to_vec()),
+    );
     let evaluator = match &opts.robust {
         Some(t) => Evaluator::robust(problem, &opts.evaluation, t),
         None => Evaluator::nominal(problem, &opts.evaluation),
     };
-    let outcomes: Vec<StartOutcome> = starts
-        .par_iter()
+    multi_start(&evaluator, starts, &opts.sqp, tick)
+}
+
+/// Runs the SQP from every start in parallel (rayon), each sequentially, so the result is the
+/// same for any number of threads. The best feasible run wins (ties: the first start); if no
+/// run is feasible, the least violating one is returned with `feasible = false`.
+pub fn multi_start<P: DesignSpace>(
+    problem: &P,
+    starts: Vec<Vec<f64>>,
+    opts: &SqpOptions,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Optimum<P::Evaluation>, OptimiseError> {
+    let outcomes: Vec<StartOutcome<P::Evaluation>> = starts
+        .into_par_iter()
         .map(|z0| StartOutcome {
-            start: *z0,
-            run: sqp_with(&evaluator, z0, &opts.sqp, tick),
+            run: sqp_with(problem, &z0, opts, tick),
+            start: z0,
         })
         .collect();
-    let tol = opts.sqp.feasibility_tolerance;
-    let feasible = |r: &SqpRun| r.best.max_violation <= tol;
-    let best = outcomes
-        .iter()
-        .enumerate()
-        .filter_map(|(i, o)| o.run.as_ref().ok().map(|r| (i, r)))
-        .filter(|(_, r)| feasible(r))
+    let tol = opts.feasibility_tolerance;
+    let runs = || {
+        outcomes
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| o.run.as_ref().ok().map(|r| (i, r)))
+    };
+    let best = runs()
+        .filter(|(_, r)| problem.max_violation(&r.best) <= tol)
         .min_by(|a, b| {
-            a.1.best
-                .peak_tr
-                .total_cmp(&b.1.best.peak_tr)
-                .then(a.0.cmp(&b.0))
+            let (fa, fb) = (problem.objective(&a.1.best), problem.objective(&b.1.best));
+            fa.total_cmp(&fb).then(a.0.cmp(&b.0))
         });
-    if let Some((i, r)) = best {
-        return Ok(Optimum {
-            feasible: true,
-            best_start: i,
-            best: r.clone(),
-            outcomes: outcomes.clone(),
-        });
-    }
-    let least = outcomes
-        .iter()
-        .enumerate()
-        .filter_map(|(i, o)| o.run.as_ref().ok().map(|r| (i, r)))
-        .min_by(|a, b| a.1.best.max_violation.total_cmp(&b.1.best.max_violation));
-    match least {
+    let least = || {
+        runs().min_by(|a, b| {
+            let (va, vb) = (
+                problem.max_violation(&a.1.best),
+                problem.max_violation(&b.1.best),
+            );
+            va.total_cmp(&vb)
+        })
+    };
+    let (feasible, chosen) = match best {
+        Some(b) => (true, Some(b)),
+        None => (false, least()),
+    };
+    match chosen {
         Some((i, r)) => Ok(Optimum {
-            feasible: false,
+            feasible,
             best_start: i,
             best: r.clone(),
             outcomes: outcomes.clone(),

@@ -20,9 +20,10 @@ use clarabel::solver::{
 };
 use serde::{Deserialize, Serialize};
 
-use super::design::{DesignProblem, Limit};
-use super::evaluate::{CriticalKind, EvalOptions, Evaluation, Functional};
+use super::design::DesignProblem;
+use super::evaluate::{EvalOptions, Evaluation};
 use super::robust::Evaluator;
+use super::space::{DesignSpace, Row};
 use super::OptimiseError;
 
 /// Options of the SQP.
@@ -105,7 +106,7 @@ impl SqpOptions {
 pub struct Iteration {
     /// Iteration number (0 = the start).
     pub iteration: usize,
-    /// Peak TR at the current design.
+    /// The objective (for the isolator, the peak TR) at the current design.
     pub peak_tr: f64,
     /// Largest normalised violation at the current design.
     pub max_violation: f64,
@@ -119,33 +120,11 @@ pub struct Iteration {
     pub evaluations: usize,
 }
 
-impl Iteration {
-    /// The record of iteration `iteration` at the current design `e`.
-    fn at(
-        iteration: usize,
-        e: &Evaluation,
-        merit: f64,
-        radius: f64,
-        accepted: bool,
-        evaluations: usize,
-    ) -> Self {
-        Self {
-            iteration,
-            peak_tr: e.peak_tr,
-            max_violation: e.max_violation,
-            merit,
-            radius,
-            accepted,
-            evaluations,
-        }
-    }
-}
-
 /// The outcome of one SQP run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SqpRun {
+pub struct SqpRun<E = Evaluation> {
     /// The final design's evaluation.
-    pub best: Evaluation,
+    pub best: E,
     /// The history.
     pub history: Vec<Iteration>,
     /// Iterations done.
@@ -163,72 +142,11 @@ pub struct SqpRun {
 /// The largest penalty the Sl1QP update may reach.
 const MAX_PENALTY: f64 = 1e7;
 
-/// The groups of nonlinear limits, each with its elastic slack in the QP.
-const GROUPS: [&str; 4] = ["stroke", "dead_point", "force", "coverage"];
-
-/// One linearised row: TR (group None) or a normalised limit c <= 0, with what identifies it
-/// from one iterate to the next (functional, kind, Omega).
-struct Row {
-    group: Option<usize>,
-    value: f64,
-    gradient: [f64; 5],
-    id: (Functional, CriticalKind, f64),
-}
-
-/// The rows of an evaluation. The limits are tightened by the relative back-off; a point whose
-/// gradient failed enters with its value only.
-fn rows(problem: &DesignProblem, e: &Evaluation, backoff: f64) -> Vec<Row> {
-    let l = &problem.limits;
-    let f = 1.0 - backoff;
-    let mut out = Vec::new();
-    for c in &e.candidates {
-        let g = c.gradient.unwrap_or([0.0; 5]);
-        let (group, value, scale) = match c.functional {
-            Functional::Tr => (None, c.value, 1.0),
-            Functional::Stroke => {
-                let s = 1.0 / (f * l.stroke_max);
-                (Some(0), c.value * s - 1.0, s)
-            }
-            // -dist <= -margin (1 + backoff)
-            Functional::DeadPoint => {
-                let s = 1.0 / (l.dead_point_margin * (1.0 + backoff));
-                (Some(1), c.value * s + 1.0, s)
-            }
-            Functional::Force => {
-                let s = 1.0 / (f * l.force_max);
-                (Some(2), c.value * s - 1.0, s)
-            }
-            Functional::Frequency => continue,
-        };
-        out.push(Row {
-            group,
-            value,
-            gradient: g.map(|v| v * scale),
-            id: (c.functional, c.kind, c.omega),
-        });
-    }
-    let (lo, hi) = problem.isolator.band_omega();
-    for gap in &e.coverage {
-        let end = gap.right.as_ref().or(gap.left.as_ref());
-        let id = end.map_or((Functional::Frequency, CriticalKind::BandEdge, lo), |c| {
-            (Functional::Frequency, c.kind, c.omega)
-        });
-        out.push(Row {
-            group: Some(3),
-            // The parts must overlap by the back-off share of the band.
-            value: gap.value / (hi - lo) + backoff,
-            gradient: gap.gradient().unwrap_or([0.0; 5]).map(|v| v / (hi - lo)),
-            id,
-        });
-    }
-    out
-}
-
-/// The exact penalty: peak TR plus rho times each group's largest violation.
-fn merit(problem: &DesignProblem, e: &Evaluation, rho: f64, backoff: f64) -> f64 {
-    let rows = rows(problem, e, backoff);
-    let mut phi = e.peak_tr;
-    for k in 0..GROUPS.len() {
+/// The exact penalty: the objective plus rho times each group's largest violation.
+fn merit<P: DesignSpace>(problem: &P, e: &P::Evaluation, rho: f64, backoff: f64) -> f64 {
+    let rows = problem.rows(e, backoff);
+    let mut phi = problem.objective(e);
+    for k in 0..problem.groups().len() {
         let worst = rows
             .iter()
             .filter(|r| r.group == Some(k))
@@ -241,9 +159,9 @@ fn merit(problem: &DesignProblem, e: &Evaluation, rho: f64, backoff: f64) -> f64
 
 /// The solution of one QP: the step, its model value and the multipliers of the rows.
 struct QpStep {
-    d: [f64; 5],
+    d: Vec<f64>,
     model: f64,
-    /// Multipliers of the rows, in the order of [`rows`].
+    /// Multipliers of the rows, in the order of [`DesignSpace::rows`].
     multipliers: Vec<f64>,
     /// Sum of the elastic slacks (0 when the linearised limits hold).
     slack: f64,
@@ -251,72 +169,98 @@ struct QpStep {
     group_multiplier: f64,
 }
 
-/// Builds and solves the QP at evaluation e.
-fn solve_qp(
-    problem: &DesignProblem,
-    e: &Evaluation,
-    b: &[[f64; 5]; 5],
+/// The QP's data at one iterate: rows of A w <= rhs over w = (d, t, sigma), P and q.
+struct QpData {
+    a_rows: Vec<Vec<f64>>,
+    rhs: Vec<f64>,
+    p: Vec<Vec<f64>>,
+    q: Vec<f64>,
+}
+
+/// Builds the QP at evaluation e: the linearised rows, sigma >= 0, the linear limits, the trust
+/// region within [0, 1]^n, and the objective t + rho sum sigma + d^T B d / 2.
+#[allow(clippy::too_many_arguments)]
+fn qp_data<P: DesignSpace>(
+    problem: &P,
+    z: &[f64],
+    lin_rows: &[Row],
+    ng: usize,
+    b: &[Vec<f64>],
     radius: f64,
     rho: f64,
-    backoff: f64,
-) -> Option<QpStep> {
-    let ng = GROUPS.len();
-    // Variables w = (d_0..d_4, t, sigma_0..sigma_{ng-1}).
-    let nv = 6 + ng;
-    let lin_rows = rows(problem, e, backoff);
+) -> QpData {
+    let n = z.len();
+    let nv = n + 1 + ng;
     let mut a_rows: Vec<Vec<f64>> = Vec::new();
     let mut rhs = Vec::new();
-    for r in &lin_rows {
+    for r in lin_rows {
         let mut row = vec![0.0; nv];
-        row[..5].copy_from_slice(&r.gradient);
+        row[..n].copy_from_slice(&r.gradient);
         match r.group {
-            None => row[5] = -1.0,
-            Some(k) => row[6 + k] = -1.0,
+            None => row[n] = -1.0,
+            Some(k) => row[n + 1 + k] = -1.0,
         }
         a_rows.push(row);
         rhs.push(-r.value);
     }
     for k in 0..ng {
         let mut row = vec![0.0; nv];
-        row[6 + k] = -1.0;
+        row[n + 1 + k] = -1.0;
         a_rows.push(row);
         rhs.push(0.0);
     }
-    for (a, bound, _) in problem.scaled_linear_constraints() {
+    for lin in problem.linear() {
         let mut row = vec![0.0; nv];
-        row[..5].copy_from_slice(&a);
+        row[..n].copy_from_slice(&lin.a);
         a_rows.push(row);
-        rhs.push(bound - (0..5).map(|i| a[i] * e.z[i]).sum::<f64>());
+        rhs.push(lin.b - (0..n).map(|i| lin.a[i] * z[i]).sum::<f64>());
     }
-    for k in 0..5 {
+    for k in 0..n {
         let mut up = vec![0.0; nv];
         up[k] = 1.0;
         a_rows.push(up);
-        rhs.push(radius.min(1.0 - e.z[k]).max(0.0));
+        rhs.push(radius.min(1.0 - z[k]).max(0.0));
         let mut down = vec![0.0; nv];
         down[k] = -1.0;
         a_rows.push(down);
-        rhs.push(radius.min(e.z[k]).max(0.0));
+        rhs.push(radius.min(z[k]).max(0.0));
     }
     let mut p = vec![vec![0.0; nv]; nv];
-    for i in 0..5 {
-        for j in i..5 {
+    for i in 0..n {
+        for j in i..n {
             p[i][j] = b[i][j];
         }
     }
     let mut q = vec![0.0; nv];
-    q[5] = 1.0;
+    q[n] = 1.0;
     for k in 0..ng {
-        q[6 + k] = rho;
+        q[n + 1 + k] = rho;
     }
-    let pm = CscMatrix::from(&p);
-    let am = CscMatrix::from(&a_rows);
-    let cones = [NonnegativeConeT(a_rows.len())];
+    QpData { a_rows, rhs, p, q }
+}
+
+/// Builds and solves the QP at evaluation e.
+fn solve_qp<P: DesignSpace>(
+    problem: &P,
+    e: &P::Evaluation,
+    b: &[Vec<f64>],
+    radius: f64,
+    rho: f64,
+    backoff: f64,
+) -> Option<QpStep> {
+    let ng = problem.groups().len();
+    let z = problem.point(e);
+    let n = z.len();
+    let lin_rows = problem.rows(e, backoff);
+    let data = qp_data(problem, z, &lin_rows, ng, b, radius, rho);
+    let pm = CscMatrix::from(&data.p);
+    let am = CscMatrix::from(&data.a_rows);
+    let cones = [NonnegativeConeT(data.a_rows.len())];
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .build()
         .ok()?;
-    let mut solver = DefaultSolver::new(&pm, &q, &am, &rhs, &cones, settings).ok()?;
+    let mut solver = DefaultSolver::new(&pm, &data.q, &am, &data.rhs, &cones, settings).ok()?;
     solver.solve();
     if !matches!(
         solver.solution.status,
@@ -325,11 +269,11 @@ fn solve_qp(
         return None;
     }
     let w = &solver.solution.x;
-    let d: [f64; 5] = std::array::from_fn(|k| w[k]);
-    let quad: f64 = (0..5)
-        .map(|i| (0..5).map(|j| d[i] * b[i][j] * d[j]).sum::<f64>())
+    let d: Vec<f64> = w[..n].to_vec();
+    let quad: f64 = (0..n)
+        .map(|i| (0..n).map(|j| d[i] * b[i][j] * d[j]).sum::<f64>())
         .sum::<f64>();
-    let model = w[5] + rho * w[6..6 + ng].iter().sum::<f64>() + 0.5 * quad;
+    let model = w[n] + rho * w[n + 1..n + 1 + ng].iter().sum::<f64>() + 0.5 * quad;
     let multipliers = solver.solution.z[..lin_rows.len()].to_vec();
     let group_multiplier = (0..ng)
         .map(|k| {
@@ -345,120 +289,82 @@ fn solve_qp(
         d,
         model,
         multipliers,
-        slack: w[6..6 + ng].iter().sum(),
+        slack: w[n + 1..n + 1 + ng].iter().sum(),
         group_multiplier,
     })
 }
 
 /// The Lagrangian gradient sum_i lambda_i grad_i at evaluation `at`, each multiplier's row
-/// (taken from `old`) matched in `at` by group, functional and kind at the nearest frequency.
-fn lagrangian_gradient(
-    problem: &DesignProblem,
-    old: &Evaluation,
+/// (taken from `old`) matched in `at` by group and key at the nearest frequency.
+fn lagrangian_gradient<P: DesignSpace>(
+    problem: &P,
+    old: &P::Evaluation,
     multipliers: &[f64],
-    at: &Evaluation,
+    at: &P::Evaluation,
     backoff: f64,
-) -> [f64; 5] {
-    let old_rows = rows(problem, old, backoff);
-    let new_rows = rows(problem, at, backoff);
-    let mut g = [0.0; 5];
+) -> Vec<f64> {
+    let old_rows = problem.rows(old, backoff);
+    let new_rows = problem.rows(at, backoff);
+    let mut g = vec![0.0; problem.dim()];
     for (r, &lam) in old_rows.iter().zip(multipliers) {
         if lam <= 1e-12 {
             continue;
         }
         let matched = new_rows
             .iter()
-            .filter(|n| n.group == r.group && n.id.0 == r.id.0 && n.id.1 == r.id.1)
-            .min_by(|a, b| (a.id.2 - r.id.2).abs().total_cmp(&(b.id.2 - r.id.2).abs()));
-        let grad = matched.map_or(r.gradient, |n| n.gradient);
-        for k in 0..5 {
-            g[k] += lam * grad[k];
+            .filter(|n| n.group == r.group && n.key.0 == r.key.0 && n.key.1 == r.key.1)
+            .min_by(|a, b| {
+                (a.key.2 - r.key.2)
+                    .abs()
+                    .total_cmp(&(b.key.2 - r.key.2).abs())
+            });
+        let grad = matched.map_or(&r.gradient, |n| &n.gradient);
+        for (gk, v) in g.iter_mut().zip(grad) {
+            *gk += lam * v;
         }
     }
     g
 }
 
-fn mat_vec(b: &[[f64; 5]; 5], v: &[f64; 5]) -> [f64; 5] {
-    std::array::from_fn(|i| (0..5).map(|j| b[i][j] * v[j]).sum())
+fn mat_vec(b: &[Vec<f64>], v: &[f64]) -> Vec<f64> {
+    b.iter().map(|row| dot(row, v)).collect()
 }
 
-fn dot5(a: &[f64; 5], b: &[f64; 5]) -> f64 {
-    (0..5).map(|i| a[i] * b[i]).sum()
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// Powell-damped BFGS update of B with step s and gradient change y.
-fn bfgs(b: &mut [[f64; 5]; 5], s: &[f64; 5], y: &[f64; 5]) {
+fn bfgs(b: &mut [Vec<f64>], s: &[f64], y: &[f64]) {
     let bs = mat_vec(b, s);
-    let sbs = dot5(s, &bs);
+    let sbs = dot(s, &bs);
     if sbs.is_nan() || sbs <= 1e-16 {
         return;
     }
-    let sy = dot5(s, y);
+    let sy = dot(s, y);
     let theta = if sy >= 0.2 * sbs {
         1.0
     } else {
         0.8 * sbs / (sbs - sy)
     };
-    let r: [f64; 5] = std::array::from_fn(|i| theta * y[i] + (1.0 - theta) * bs[i]);
-    let sr = dot5(s, &r);
+    let r: Vec<f64> = (0..s.len())
+        .map(|i| theta * y[i] + (1.0 - theta) * bs[i])
+        .collect();
+    let sr = dot(s, &r);
     if sr.is_nan() || sr <= 1e-16 {
         return;
     }
-    for i in 0..5 {
-        for j in 0..5 {
-            b[i][j] += r[i] * r[j] / sr - bs[i] * bs[j] / sbs;
+    for (i, row) in b.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v += r[i] * r[j] / sr - bs[i] * bs[j] / sbs;
         }
     }
-}
-
-/// True if a stable response of the evaluation runs into the dead-point margin of the
-/// continuation (the branch stops there while stable).
-pub fn reaches_dead_point(e: &Evaluation) -> bool {
-    e.candidates
-        .iter()
-        .any(|c| c.kind == CriticalKind::DeadPointEnd)
-}
-
-/// Names of the limits active at an evaluation (within `tol` of their bound).
-pub fn active_limits(problem: &DesignProblem, e: &Evaluation, tol: f64) -> Vec<String> {
-    let mut out = Vec::new();
-    let coverage = e
-        .coverage
-        .iter()
-        .map(|g| g.value)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let (lo, hi) = problem.isolator.band_omega();
-    for (v, limit) in [
-        (e.stroke.violation, Limit::Stroke),
-        (e.dead_point.violation, Limit::DeadPoint),
-        (e.force.violation, Limit::Force),
-        (coverage / (hi - lo), Limit::Coverage),
-    ] {
-        if v > -tol {
-            out.push(limit.name().to_owned());
-        }
-    }
-    for (a, b, limit) in problem.scaled_linear_constraints() {
-        let v: f64 = (0..5).map(|i| a[i] * e.z[i]).sum::<f64>() - b;
-        if v > -tol {
-            out.push(limit.name().to_owned());
-        }
-    }
-    for (i, name) in super::design::NAMES.iter().enumerate() {
-        if e.z[i] < tol {
-            out.push(format!("{name}_lower_bound"));
-        } else if e.z[i] > 1.0 - tol {
-            out.push(format!("{name}_upper_bound"));
-        }
-    }
-    out
 }
 
 /// The SQP's state between iterations.
-struct Iterate<'p> {
-    problem: &'p DesignProblem,
-    evaluator: &'p Evaluator<'p>,
-    current: Evaluation,
+struct Iterate<'p, P: DesignSpace> {
+    problem: &'p P,
+    current: P::Evaluation,
     hessian: Hessian,
     rho: f64,
     phi: f64,
@@ -474,23 +380,25 @@ enum Outcome {
     Stop { converged: bool, message: String },
 }
 
-impl Iterate<'_> {
+impl<P: DesignSpace> Iterate<'_, P> {
     /// Records iteration `it` in the history.
     fn record(&mut self, it: usize, accepted: bool) {
-        self.history.push(Iteration::at(
-            it,
-            &self.current,
-            self.phi,
-            self.radius,
+        let p = self.problem;
+        self.history.push(Iteration {
+            iteration: it,
+            peak_tr: p.objective(&self.current),
+            max_violation: p.max_violation(&self.current),
+            merit: self.phi,
+            radius: self.radius,
             accepted,
-            self.evaluations,
-        ));
+            evaluations: self.evaluations,
+        });
     }
 
     /// One trust-region SQP iteration.
     fn step(&mut self, it: usize, opts: &SqpOptions) -> Outcome {
         let (problem, backoff) = (self.problem, opts.backoff);
-        let b = self.hessian.b;
+        let b = self.hessian.b.clone();
         let Some(step) = solve_qp(problem, &self.current, &b, self.radius, self.rho, backoff)
         else {
             self.radius *= 0.25;
@@ -525,7 +433,8 @@ impl Iterate<'_> {
                 )
             });
         }
-        if predicted < opts.tolerance * self.current.peak_tr.abs().max(1.0) {
+        let scale = problem.objective(&self.current).abs().max(1.0);
+        if predicted < opts.tolerance * scale {
             return stop(
                 true,
                 format!("predicted decrease {predicted:.2e} below tolerance"),
@@ -542,19 +451,22 @@ impl Iterate<'_> {
     /// prediction; grows or shrinks the trust region.
     fn try_step(&mut self, step: &QpStep, predicted: f64, backoff: f64) -> bool {
         let problem = self.problem;
-        let trial_z: [f64; 5] =
-            std::array::from_fn(|k| (self.current.z[k] + step.d[k]).clamp(0.0, 1.0));
+        let z = problem.point(&self.current);
+        let trial_z: Vec<f64> = (0..z.len())
+            .map(|k| (z[k] + step.d[k]).clamp(0.0, 1.0))
+            .collect();
         self.evaluations += 1;
-        let trial = self.evaluator.evaluate(&trial_z).ok();
-        // The stable response reaching a dead point is a barrier: the dead-point distance is
-        // then pinned at the continuation's margin and says nothing about how far beyond.
-        let usable = trial.filter(|t| !reaches_dead_point(t) || reaches_dead_point(&self.current));
+        let trial = problem.evaluate(&trial_z).ok();
+        // The barrier (for the isolator, a stable response reaching a dead point): the rows
+        // are then pinned at the continuation's margin and say nothing about how far beyond.
+        let at_barrier = problem.barrier(&self.current);
+        let usable = trial.filter(|t| !problem.barrier(t) || at_barrier);
         let step_norm = step.d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         if let Some(mut next) = usable {
             let trial_phi = merit(problem, &next, self.rho, backoff);
             let ratio = (self.phi - trial_phi) / predicted;
             if ratio > 0.1 {
-                self.evaluator.gradients(&mut next);
+                problem.gradients(&mut next);
                 let (current, multipliers) = (&self.current, &step.multipliers);
                 self.hessian
                     .update(problem, current, &next, multipliers, backoff);
@@ -583,8 +495,8 @@ fn stop(converged: bool, message: String) -> Outcome {
     Outcome::Stop { converged, message }
 }
 
-/// Runs the SQP on the design itself from scaled variables z0; `tick` is called after each
-/// iteration.
+/// Runs the SQP on the isolator's design itself from scaled variables z0; `tick` is called
+/// after each iteration.
 pub fn sqp(
     problem: &DesignProblem,
     z0: &[f64; 5],
@@ -595,34 +507,38 @@ pub fn sqp(
     sqp_with(&Evaluator::nominal(problem, eval_opts), z0, opts, tick)
 }
 
-/// Runs the SQP on what `evaluator` evaluates (the design, or its worst case over scenarios)
-/// from scaled variables z0; `tick` is called after each iteration.
-pub fn sqp_with(
-    evaluator: &Evaluator,
-    z0: &[f64; 5],
+/// Runs the SQP on any design problem (the isolator's design, its worst case over scenarios,
+/// a network's parameters) from scaled variables z0; `tick` is called after each iteration.
+pub fn sqp_with<P: DesignSpace>(
+    problem: &P,
+    z0: &[f64],
     opts: &SqpOptions,
     tick: &(dyn Fn() + Sync),
-) -> Result<SqpRun, OptimiseError> {
-    let problem = evaluator.problem();
-    let mut evaluations = 1;
-    let mut current = evaluator.evaluate(z0)?;
-    restore(evaluator, z0, &mut current, &mut evaluations);
-    evaluator.gradients(&mut current);
-    let rho = opts.penalty * current.peak_tr.abs().max(1.0) / 10.0;
-    let radius = opts.initial_radius;
-    let phi = merit(problem, &current, rho, opts.backoff);
-    let history = vec![Iteration::at(0, &current, phi, radius, true, evaluations)];
+) -> Result<SqpRun<P::Evaluation>, OptimiseError> {
+    let n = problem.dim();
+    if z0.len() != n || z0.iter().any(|v| !(0.0..=1.0).contains(v)) {
+        return Err(OptimiseError::InvalidInput {
+            field: "start".into(),
+            value: z0.len() as f64,
+            allowed: format!("{n} scaled variables, each in [0, 1]"),
+        });
+    }
+    let mut current = problem.evaluate(z0)?;
+    let evaluations = 1 + problem.restore(z0, &mut current);
+    problem.gradients(&mut current);
+    let rho = opts.penalty * problem.objective(&current).abs().max(1.0) / 10.0;
     let mut state = Iterate {
         problem,
-        evaluator,
         current,
-        hessian: Hessian::identity(),
+        hessian: Hessian::identity(n),
         rho,
-        phi,
-        radius,
+        phi: 0.0,
+        radius: opts.initial_radius,
         evaluations,
-        history,
+        history: Vec::new(),
     };
+    state.phi = merit(problem, &state.current, rho, opts.backoff);
+    state.record(0, true);
     let (mut converged, mut iterations) = (false, 0);
     let mut message = format!("iteration limit ({}) reached", opts.max_iterations);
     for it in 1..=opts.max_iterations {
@@ -641,7 +557,7 @@ pub fn sqp_with(
             break;
         }
     }
-    let active = active_limits(problem, &state.current, 1e-4);
+    let active = problem.active(&state.current, 1e-4);
     Ok(SqpRun {
         best: state.current,
         history: state.history,
@@ -653,44 +569,13 @@ pub fn sqp_with(
     })
 }
 
-/// Restoration: a start whose stable response runs into a dead point is moved off it by
-/// scaling the linkage (r, l, x_B0) up, which lowers F_e = f_e / (k r) and mu_in.
-fn restore(
-    evaluator: &Evaluator,
-    z0: &[f64; 5],
-    current: &mut Evaluation,
-    evaluations: &mut usize,
-) {
-    let problem = evaluator.problem();
-    for factor in [1.05, 1.1, 1.2, 1.35, 1.5, 2.0, 3.0] {
-        if !reaches_dead_point(current) {
-            break;
-        }
-        let d = problem.design(z0);
-        let scaled = super::design::Design {
-            r: d.r * factor,
-            l: d.l * factor,
-            x_b0: d.x_b0 * factor,
-            ..d
-        };
-        let z = problem.scaled(&scaled).map(|v| v.clamp(0.0, 1.0));
-        if problem.linear_violation(&z).0 > 0.0 {
-            continue;
-        }
-        *evaluations += 1;
-        if let Ok(e) = evaluator.evaluate(&z) {
-            *current = e;
-        }
-    }
-}
-
 /// The exact penalty needs rho above the multipliers; and if the linearised limits can be met
 /// in the trust region, a larger rho must meet them (Fletcher's Sl1QP update). Returns the
 /// penalty and the step solved with it.
-fn raise_penalty(
-    problem: &DesignProblem,
-    current: &Evaluation,
-    b: &[[f64; 5]; 5],
+fn raise_penalty<P: DesignSpace>(
+    problem: &P,
+    current: &P::Evaluation,
+    b: &[Vec<f64>],
     radius: f64,
     mut rho: f64,
     backoff: f64,
@@ -716,45 +601,47 @@ fn raise_penalty(
 
 /// The damped-BFGS approximation of the Lagrangian's Hessian in scaled variables.
 struct Hessian {
-    b: [[f64; 5]; 5],
+    b: Vec<Vec<f64>>,
     /// True once the identity has been scaled by y.y / s.y (before the first update).
     scaled: bool,
 }
 
 impl Hessian {
-    fn identity() -> Self {
-        let mut b = [[0.0; 5]; 5];
-        for (i, row) in b.iter_mut().enumerate() {
-            row[i] = 1.0;
+    fn identity(n: usize) -> Self {
+        Self {
+            b: scaled_identity(n, 1.0),
+            scaled: false,
         }
-        Self { b, scaled: false }
     }
 
     /// The update for the step from `current` to `next` with the QP's multipliers.
-    fn update(
+    fn update<P: DesignSpace>(
         &mut self,
-        problem: &DesignProblem,
-        current: &Evaluation,
-        next: &Evaluation,
+        problem: &P,
+        current: &P::Evaluation,
+        next: &P::Evaluation,
         multipliers: &[f64],
         backoff: f64,
     ) {
         let g_old = lagrangian_gradient(problem, current, multipliers, current, backoff);
         let g_new = lagrangian_gradient(problem, current, multipliers, next, backoff);
-        let s: [f64; 5] = std::array::from_fn(|k| next.z[k] - current.z[k]);
-        let y: [f64; 5] = std::array::from_fn(|k| g_new[k] - g_old[k]);
+        let (zc, zn) = (problem.point(current), problem.point(next));
+        let s: Vec<f64> = zn.iter().zip(zc).map(|(a, b)| a - b).collect();
+        let y: Vec<f64> = g_new.iter().zip(&g_old).map(|(a, b)| a - b).collect();
         if !self.scaled {
             self.scaled = true;
             // Scale the initial Hessian by y.y / s.y before the first update (Shanno-Phua).
-            let sy = dot5(&s, &y);
+            let sy = dot(&s, &y);
             if sy > 1e-16 {
-                let scale = dot5(&y, &y) / sy;
-                for (i, row) in self.b.iter_mut().enumerate() {
-                    *row = [0.0; 5];
-                    row[i] = scale;
-                }
+                self.b = scaled_identity(s.len(), dot(&y, &y) / sy);
             }
         }
         bfgs(&mut self.b, &s, &y);
     }
+}
+
+fn scaled_identity(n: usize, scale: f64) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|i| (0..n).map(|j| if i == j { scale } else { 0.0 }).collect())
+        .collect()
 }

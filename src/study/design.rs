@@ -990,7 +990,7 @@ fn start_reports(problem: &DesignProblem, opt: &optimise::Optimum) -> Vec<StartR
     opt.outcomes
         .iter()
         .map(|o| StartReport {
-            start: problem.design(&o.start),
+            start: problem.design(&std::array::from_fn(|i| o.start[i])),
             end: o.run.as_ref().ok().map(|r| r.best.design),
             peak_tr: o.run.as_ref().ok().map(|r| r.best.peak_tr),
             max_violation: o.run.as_ref().ok().map(|r| r.best.max_violation),

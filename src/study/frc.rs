@@ -305,8 +305,9 @@ impl FrcSpec {
         .map_err(|source| StudyError::model(self.context(), source))
     }
 
-    /// The network of `system`, its parameters set (None for the isolator).
-    pub fn network(&self) -> Result<Option<Network>, StudyError> {
+    /// The system of `system` with `add` appended and its parameters set (None for the
+    /// isolator).
+    pub fn system_spec(&self) -> Result<Option<SystemSpec>, StudyError> {
         let Some(src) = &self.system else {
             if let Some(k) = self.parameters.keys().next() {
                 return Err(StudyError::invalid(
@@ -326,12 +327,29 @@ impl FrcSpec {
         };
         let mut spec = src.spec()?;
         spec.extend(&self.add);
-        let ctx = || format!("{} (its system)", self.context());
         spec.set_parameters(&self.parameters)
-            .map_err(|e| StudyError::model(ctx(), e))?;
+            .map_err(|e| StudyError::model(format!("{} (its system)", self.context()), e))?;
+        Ok(Some(spec))
+    }
+
+    /// The network of `system`, its parameters set (None for the isolator).
+    pub fn network(&self) -> Result<Option<Network>, StudyError> {
+        let Some(spec) = self.system_spec()? else {
+            return Ok(None);
+        };
         spec.build()
             .map(Some)
-            .map_err(|e| StudyError::model(ctx(), e))
+            .map_err(|e| StudyError::model(format!("{} (its system)", self.context()), e))
+    }
+
+    /// The band, the margin and the starts as a solver's request.
+    pub fn request(&self) -> FrcRequest {
+        FrcRequest {
+            omega_min: self.omega_min,
+            omega_max: self.omega_max,
+            limit_margin: self.dead_point_margin,
+            starts: self.starts.clone(),
+        }
     }
 
     /// Checks every key against what can give a meaningful answer, before any work.
@@ -544,7 +562,8 @@ impl FrcSpec {
         ))
     }
 
-    fn hb_options(&self) -> Result<HbOptions, StudyError> {
+    /// The harmonic-balance options of the keys (harmonics, stability, max_step), checked.
+    pub fn hb_options(&self) -> Result<HbOptions, StudyError> {
         let harmonics = match self.harmonics {
             HarmonicsChoice::Fixed(h) if !(1..=1024).contains(&h) => {
                 return Err(StudyError::invalid(
@@ -590,12 +609,7 @@ impl FrcSpec {
     /// Computes the frequency response (after [`FrcSpec::validate`]).
     pub fn run(&self) -> Result<FrequencyResponse, StudyError> {
         self.validate()?;
-        let req = FrcRequest {
-            omega_min: self.omega_min,
-            omega_max: self.omega_max,
-            limit_margin: self.dead_point_margin,
-            starts: self.starts.clone(),
-        };
+        let req = self.request();
         let opts = self.hb_options()?;
         if let Some(net) = self.network()? {
             return self.solve(&net, &req, opts);
@@ -638,12 +652,7 @@ impl FrcSpec {
         model: &O,
     ) -> Result<FrequencyResponse, StudyError> {
         check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
-        let req = FrcRequest {
-            omega_min: self.omega_min,
-            omega_max: self.omega_max,
-            limit_margin: self.dead_point_margin,
-            starts: self.starts.clone(),
-        };
+        let req = self.request();
         req.validate()
             .map_err(|e| StudyError::solver(self.context(), crate::hb::HbError::from(e)))?;
         let opts = self.hb_options()?;

@@ -27,6 +27,7 @@ pub mod peers;
 pub mod reachability;
 pub mod rig;
 pub mod sweep;
+pub mod system_design;
 pub mod systems;
 pub mod table;
 pub mod table2;
@@ -257,6 +258,8 @@ pub enum StudyFile {
     Bifurcation(bifurcation::BifurcationSpec),
     /// Frequency responses of mechanical networks, one panel per quantity.
     Systems(systems::SystemsSpec),
+    /// The design of a mechanical network's parameters.
+    SystemDesign(Box<system_design::SystemDesignSpec>),
 }
 
 /// Just the `kind` key of a study file.
@@ -266,7 +269,7 @@ struct KindOnly {
 }
 
 /// The kinds `crank study` runs.
-pub const KINDS: [&str; 7] = [
+pub const KINDS: [&str; 8] = [
     "frequency_responses",
     "methods",
     "work_precision",
@@ -274,6 +277,7 @@ pub const KINDS: [&str; 7] = [
     "design_space",
     "bifurcation_map",
     "system_responses",
+    "system_design",
 ];
 
 /// The `kind` of a study file's text (None if it has none).
@@ -324,6 +328,7 @@ impl StudyFile {
             Some("design") => StudyFile::Design(Box::new(parse_spec(&text, path)?)),
             Some("bifurcation_map") => StudyFile::Bifurcation(parse_spec(&text, path)?),
             Some("system_responses") => StudyFile::Systems(parse_spec(&text, path)?),
+            Some("system_design") => StudyFile::SystemDesign(Box::new(parse_spec(&text, path)?)),
             Some("design_space") => {
                 StudyFile::DesignSpace(parse_spec(&text, path)?, path.to_owned())
             }
@@ -374,6 +379,7 @@ impl StudyFile {
             StudyFile::DesignSpace(s, path) => s.resolve(path).map(|_| ()),
             StudyFile::Bifurcation(s) => s.validate(),
             StudyFile::Systems(s) => s.validate(),
+            StudyFile::SystemDesign(s) => s.validate(),
         }
     }
 
@@ -390,6 +396,7 @@ impl StudyFile {
             }
             StudyFile::Bifurcation(s) => bifurcation::run(s, out),
             StudyFile::Systems(s) => systems::run(s, out),
+            StudyFile::SystemDesign(s) => system_design::run(s, out, tick),
         }
     }
 
@@ -398,6 +405,9 @@ impl StudyFile {
         match self {
             StudyFile::Design(s) => (s.optimiser.starts * s.optimiser.sqp.max_iterations) as u64,
             StudyFile::DesignSpace(s, _) => (s.x.cells * s.y.cells) as u64,
+            StudyFile::SystemDesign(s) => {
+                (s.optimiser.starts * s.optimiser.sqp.max_iterations) as u64
+            }
             _ => 0,
         }
     }

@@ -1,0 +1,353 @@
+//! The design of a mechanical network's parameters: the gradients of its critical points
+//! against central differences of the whole evaluation, the classic (linear) TID's optimum
+//! against a direct minimax of its exact complex frequency response, and bad problems refused
+//! by name.
+
+use crank_inerter::branch::FrcRequest;
+use crank_inerter::hb::{Harmonics, HbOptions};
+use crank_inerter::model::network::SystemSpec;
+use crank_inerter::optimise::system::{system_starts, PointKind, Quantity};
+use crank_inerter::optimise::{
+    multi_start, DesignSpace, DesignVariable, OptimiseError, OutputLimit, SqpOptions, SystemDesign,
+    SystemEvaluation,
+};
+use crank_inerter::study::StudyFile;
+
+/// The committed crank TID design problem (studies/tid_design.toml).
+fn crank_tid() -> SystemDesign {
+    let Ok(StudyFile::SystemDesign(spec)) = StudyFile::read("studies/tid_design.toml".as_ref())
+    else {
+        panic!("studies/tid_design.toml is a system design study");
+    };
+    spec.problem().expect("the committed problem is valid")
+}
+
+/// The classic TID on the primary of studies/systems/tid_primary.toml: k_d and c_d free,
+/// inertance b = 0.1.
+const CLASSIC: &str = r#"
+units = "nondimensional"
+[parameters]
+force = 0.05
+k_d = 0.0826446
+c_d = 0.0305191
+[[nodes]]
+name = "primary"
+mass = 1.0
+[[nodes]]
+name = "device"
+mass = 0.0
+[[elements]]
+kind = "spring"
+between = ["primary", "ground"]
+k = 1.0
+[[elements]]
+kind = "damper"
+between = ["primary", "ground"]
+c = 0.02
+[[elements]]
+kind = "spring"
+between = ["primary", "device"]
+k = "k_d"
+[[elements]]
+kind = "damper"
+between = ["primary", "device"]
+c = "c_d"
+[[elements]]
+kind = "inerter"
+between = ["device", "ground"]
+b = 0.1
+[excitation]
+kind = "force"
+forces = [{ node = "primary", amplitude = "force" }]
+[[outputs]]
+kind = "displacement"
+name = "primary_peak"
+node = "primary"
+[[outputs]]
+kind = "displacement"
+name = "device_stroke"
+node = "device"
+"#;
+
+fn band() -> FrcRequest {
+    FrcRequest {
+        omega_min: 0.6,
+        omega_max: 1.4,
+        ..FrcRequest::default()
+    }
+}
+
+fn hb() -> HbOptions {
+    let mut o = HbOptions {
+        harmonics: Harmonics::Fixed(4),
+        ..HbOptions::default()
+    };
+    o.continuation.max_step = 0.02;
+    o
+}
+
+fn variable(parameter: &str, min: f64, max: f64) -> DesignVariable {
+    DesignVariable {
+        parameter: parameter.into(),
+        min,
+        max,
+    }
+}
+
+fn classic(limits: Vec<OutputLimit>) -> Result<SystemDesign, OptimiseError> {
+    let system: SystemSpec = toml::from_str(CLASSIC).expect("a valid system");
+    let vars = vec![variable("k_d", 0.03, 0.15), variable("c_d", 0.005, 0.08)];
+    SystemDesign::new(
+        system,
+        vars,
+        "primary_peak".into(),
+        limits,
+        None,
+        band(),
+        hb(),
+    )
+}
+
+/// The value the SQP sees of one quantity: the largest of its critical points.
+fn largest(e: &SystemEvaluation, q: Quantity) -> f64 {
+    e.candidates
+        .iter()
+        .filter(|c| c.quantity == q)
+        .map(|c| c.value)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+#[test]
+fn ift_gradients_of_the_crank_tid_agree_with_central_differences_of_the_whole_evaluation() {
+    let p = crank_tid();
+    for values in [[0.0826446, 0.0305191, 0.103], [0.0713, 0.0511, 0.0855]] {
+        let z = p.scaled(&values);
+        let mut e = p.evaluate(&z).expect("evaluates");
+        p.gradients(&mut e);
+        for q in [Quantity::Objective, Quantity::Limit(0)] {
+            let worst = e
+                .candidates
+                .iter()
+                .filter(|c| c.quantity == q)
+                .max_by(|a, b| a.value.total_cmp(&b.value))
+                .expect("a critical point");
+            assert_eq!(
+                worst.kind,
+                PointKind::Interior,
+                "{q:?} peaks inside the band"
+            );
+            let g = worst.gradient.as_ref().expect("an IFT gradient");
+            for k in 0..z.len() {
+                let h = 1e-4;
+                let at = |s: f64| {
+                    let mut zz = z.clone();
+                    zz[k] += s * h;
+                    largest(&p.evaluate(&zz).expect("evaluates"), q)
+                };
+                let fd = (at(1.0) - at(-1.0)) / (2.0 * h);
+                let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                assert!(
+                    (g[k] - fd).abs() <= 5e-4 * scale,
+                    "{q:?} at {values:?}, d/dz_{k}: IFT {} against central differences {fd}",
+                    g[k]
+                );
+            }
+        }
+    }
+}
+
+/// The exact response of the classic TID: |X_p| at Omega from the 2x2 complex system
+/// (K - Omega^2 M + i Omega C) X = F.
+fn exact_primary(k_d: f64, c_d: f64, w: f64) -> f64 {
+    type C = (f64, f64);
+    let c = |re: f64, im: f64| -> C { (re, im) };
+    let mul = |a: C, b: C| -> C { (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0) };
+    let sub = |a: C, b: C| -> C { (a.0 - b.0, a.1 - b.1) };
+    let a11 = c(1.0 + k_d - w * w, w * (0.02 + c_d));
+    let a12 = c(-k_d, -w * c_d);
+    let a22 = c(k_d - 0.1 * w * w, w * c_d);
+    let det = sub(mul(a11, a22), mul(a12, a12));
+    // X_p = F a22 / det.
+    let num = (0.05 * a22.0, 0.05 * a22.1);
+    num.0.hypot(num.1) / det.0.hypot(det.1)
+}
+
+/// The largest |X_p| over [0.6, 1.4]: a grid of 4001 points, each local maximum refined by
+/// golden section.
+fn exact_peak(k_d: f64, c_d: f64) -> f64 {
+    let n = 4001;
+    let w = |i: usize| 0.6 + 0.8 * i as f64 / (n - 1) as f64;
+    let v: Vec<f64> = (0..n).map(|i| exact_primary(k_d, c_d, w(i))).collect();
+    let mut best = v[0].max(v[n - 1]);
+    for i in 1..n - 1 {
+        if v[i] >= v[i - 1] && v[i] >= v[i + 1] {
+            let (mut a, mut b) = (w(i - 1), w(i + 1));
+            for _ in 0..80 {
+                let (c, d) = (b - 0.618 * (b - a), a + 0.618 * (b - a));
+                if exact_primary(k_d, c_d, c) > exact_primary(k_d, c_d, d) {
+                    b = d;
+                } else {
+                    a = c;
+                }
+            }
+            best = best.max(exact_primary(k_d, c_d, 0.5 * (a + b)));
+        }
+    }
+    best
+}
+
+/// Nelder-Mead on f from x0 with initial steps s.
+fn nelder_mead(f: impl Fn(&[f64; 2]) -> f64, x0: [f64; 2], s: [f64; 2]) -> ([f64; 2], f64) {
+    let mut simplex = [x0, [x0[0] + s[0], x0[1]], [x0[0], x0[1] + s[1]]];
+    let mut vals = simplex.map(|x| f(&x));
+    for _ in 0..2000 {
+        let mut idx = [0, 1, 2];
+        idx.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]));
+        simplex = idx.map(|i| simplex[i]);
+        vals = idx.map(|i| vals[i]);
+        let centre = [
+            0.5 * (simplex[0][0] + simplex[1][0]),
+            0.5 * (simplex[0][1] + simplex[1][1]),
+        ];
+        let along = |t: f64| {
+            [
+                centre[0] + t * (simplex[2][0] - centre[0]),
+                centre[1] + t * (simplex[2][1] - centre[1]),
+            ]
+        };
+        let r = along(-1.0);
+        let fr = f(&r);
+        if fr < vals[0] {
+            let e = along(-2.0);
+            let fe = f(&e);
+            (simplex[2], vals[2]) = if fe < fr { (e, fe) } else { (r, fr) };
+        } else if fr < vals[1] {
+            (simplex[2], vals[2]) = (r, fr);
+        } else {
+            let c = along(0.5);
+            let fc = f(&c);
+            if fc < vals[2] {
+                (simplex[2], vals[2]) = (c, fc);
+            } else {
+                let best = simplex[0];
+                for i in 1..3 {
+                    simplex[i] = std::array::from_fn(|k| best[k] + 0.5 * (simplex[i][k] - best[k]));
+                    vals[i] = f(&simplex[i]);
+                }
+            }
+        }
+        if (vals[2] - vals[0]).abs() < 1e-15 {
+            break;
+        }
+    }
+    (simplex[0], vals[0])
+}
+
+#[test]
+fn the_classic_tid_design_is_the_minimax_of_its_exact_frequency_response() {
+    let p = classic(Vec::new()).expect("a valid problem");
+    let starts = system_starts(&p, 2);
+    let opt = multi_start(&p, starts, &SqpOptions::default(), &|| {}).expect("runs");
+    assert!(opt.feasible);
+    let best = &opt.best.best;
+    let (k_d, c_d) = (best.values[0], best.values[1]);
+    // The HB peak is the exact response's (linear: one harmonic is exact).
+    let exact_here = exact_peak(k_d, c_d);
+    assert!(
+        (best.peak - exact_here).abs() < 1e-9 * exact_here,
+        "HB peak {} against the exact {exact_here}",
+        best.peak
+    );
+    let (x, direct) = nelder_mead(
+        |x| exact_peak(x[0], x[1]),
+        [0.0826446, 0.0305191],
+        [0.01, 0.005],
+    );
+    assert!(
+        (best.peak - direct).abs() < 1e-5 * direct,
+        "SQP peak {} at k_d {k_d}, c_d {c_d}; direct minimax {direct} at {x:?}",
+        best.peak
+    );
+    assert!((k_d - x[0]).abs() < 2e-3 * x[0] && (c_d - x[1]).abs() < 2e-2 * x[1]);
+}
+
+#[test]
+fn a_stroke_limit_on_the_classic_tid_holds_at_its_optimum_and_costs_peak() {
+    let free = classic(Vec::new()).expect("valid");
+    let limited = classic(vec![OutputLimit {
+        output: "device_stroke".into(),
+        max: 0.5,
+    }])
+    .expect("valid");
+    let run = |p: &SystemDesign| {
+        let opt = multi_start(p, system_starts(p, 2), &SqpOptions::default(), &|| {});
+        opt.expect("runs")
+    };
+    let (a, b) = (run(&free), run(&limited));
+    assert!(b.feasible);
+    let stroke = &b.best.best.limits[0];
+    assert!(
+        stroke.value <= 0.5 && stroke.value > 0.5 * (1.0 - 1e-4),
+        "{stroke:?}"
+    );
+    assert!(b.best.active.contains(&"device_stroke".to_owned()));
+    assert!(b.best.best.peak > a.best.best.peak);
+}
+
+#[test]
+fn a_bad_system_design_is_refused_by_name_before_any_work() {
+    let system: SystemSpec = toml::from_str(CLASSIC).expect("a valid system");
+    let make = |vars: Vec<DesignVariable>, objective: &str, limits: Vec<OutputLimit>| {
+        let e = SystemDesign::new(
+            system.clone(),
+            vars,
+            objective.into(),
+            limits,
+            None,
+            band(),
+            hb(),
+        )
+        .expect_err("refused");
+        e.to_string()
+    };
+    let ok = || vec![variable("k_d", 0.03, 0.15)];
+    let m = make(vec![variable("k_dd", 0.0, 1.0)], "primary_peak", vec![]);
+    assert!(
+        m.contains("variables[0].parameter") && m.contains("k_d"),
+        "{m}"
+    );
+    let m = make(vec![variable("k_d", 0.2, 0.1)], "primary_peak", vec![]);
+    assert!(m.contains("variables[0].max"), "{m}");
+    let m = make(
+        vec![variable("k_d", 0.03, 0.15), variable("k_d", 0.03, 0.15)],
+        "primary_peak",
+        vec![],
+    );
+    assert!(
+        m.contains("variables[1].parameter") && m.contains("once"),
+        "{m}"
+    );
+    let m = make(ok(), "tip", vec![]);
+    assert!(m.contains("objective") && m.contains("primary_peak"), "{m}");
+    let bad_limit = vec![OutputLimit {
+        output: "device_stroke".into(),
+        max: -1.0,
+    }];
+    let m = make(ok(), "primary_peak", bad_limit);
+    assert!(m.contains("limits[0].max"), "{m}");
+    let m = make(vec![], "primary_peak", vec![]);
+    assert!(m.contains("variables") && m.contains("1 to 16"), "{m}");
+    // A crank inerter needs its dead-point margin stated.
+    let p = crank_tid();
+    let e = SystemDesign::new(
+        p.system.clone(),
+        p.variables.clone(),
+        p.objective.clone(),
+        p.limits.clone(),
+        None,
+        p.request.clone(),
+        p.hb.clone(),
+    )
+    .expect_err("refused");
+    assert!(e.to_string().contains("dead_point_margin"), "{e}");
+}

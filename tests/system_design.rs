@@ -351,3 +351,79 @@ fn a_bad_system_design_is_refused_by_name_before_any_work() {
     .expect_err("refused");
     assert!(e.to_string().contains("dead_point_margin"), "{e}");
 }
+
+/// q(0) and dq/dtheta(0) of every degree of freedom from HB coefficients [c0, a1, b1, ...].
+fn phase_zero_state(x: &[f64], dofs: usize) -> Vec<f64> {
+    let per = x.len() / dofs;
+    let (mut q, mut dq) = (Vec::new(), Vec::new());
+    for block in x.chunks(per) {
+        let pairs = block[1..].chunks(2);
+        q.push(block[0] + pairs.clone().map(|p| p[0]).sum::<f64>());
+        dq.push(
+            pairs
+                .enumerate()
+                .map(|(k, p)| (k + 1) as f64 * p[1])
+                .sum::<f64>(),
+        );
+    }
+    q.extend(dq);
+    q
+}
+
+#[test]
+fn the_committed_crank_tid_optimum_is_converged_in_h_and_confirmed_by_time_integration() {
+    use crank_inerter::sweep::{settle, Integrator, SweepOptions};
+    let text = std::fs::read_to_string("figures/data/tid_design_summary.json").expect("committed");
+    let summary: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    let values: Vec<f64> = summary["variables"]
+        .as_array()
+        .expect("variables")
+        .iter()
+        .map(|v| v["optimum"].as_f64().expect("a number"))
+        .collect();
+    let p = crank_tid();
+    let z = p.scaled(&values);
+    let e = p.evaluate(&z).expect("evaluates");
+    assert!((e.peak - summary["optimum"]["peak"].as_f64().unwrap()).abs() < 1e-12);
+    assert!(e.max_violation <= 0.0, "the optimum meets its limits");
+    // The same design at twice the harmonics: the peak and the stroke move by less than 1e-9.
+    let mut finer = p.clone();
+    finer.hb.harmonics = Harmonics::Fixed(32);
+    let f = finer.evaluate(&z).expect("evaluates");
+    assert!(
+        (f.peak - e.peak).abs() < 1e-9 * e.peak,
+        "{} {}",
+        f.peak,
+        e.peak
+    );
+    let (s, sf) = (e.limits[0].value, f.limits[0].value);
+    assert!(
+        (s - sf).abs() < 1e-9 * s,
+        "stroke {s} at H 16, {sf} at H 32"
+    );
+    // Time integration from the HB state at the peak stays on it: the primary's largest
+    // displacement over the settled period is the HB peak.
+    let peak = e
+        .candidates
+        .iter()
+        .find(|c| c.quantity == Quantity::Objective && c.value == e.peak)
+        .expect("the peak's critical point");
+    let net = p.network(&z).expect("builds");
+    let opts = SweepOptions {
+        integrator: Integrator::Rk4 {
+            steps_per_period: Some(4000),
+        },
+        ..SweepOptions::default()
+    };
+    let state = phase_zero_state(&peak.state, 2);
+    let point = settle(&net, peak.omega, &state, &opts)
+        .expect("integrates")
+        .expect("settles");
+    let largest = point.y_max.abs().max(point.y_min.abs());
+    assert_eq!(point.period, 1);
+    assert!(
+        (largest - e.peak).abs() < 1e-6 * e.peak,
+        "time integration {largest} against HB {}",
+        e.peak
+    );
+}

@@ -414,7 +414,7 @@ fn figure(
                     .flat_map(|b| b.points.iter().filter_map(|p| value(r, p, q)))
             });
             let bound = k.checked_sub(1).map(|i| spec.limits[i].max);
-            let y = Axis::fit(q.clone(), values.chain(bound).chain([0.0]));
+            let y = y_axis(q, values.chain(bound).collect());
             let letter = (b'a' + k as u8) as char;
             let what = if k == 0 { "objective" } else { "limit" };
             let x = Axis::linear("frequency ratio Omega", lo, hi);
@@ -437,4 +437,16 @@ fn figure(
         grid: (rows, 1),
         size: (1100, 80 + 420 * rows as u32),
     }
+}
+
+/// A linear axis from 0 over the values, or a logarithmic one where they span more than a
+/// decade and a half (a device against none).
+fn y_axis(label: &str, values: Vec<f64>) -> Axis {
+    let pos = values.iter().copied().filter(|v| v.is_finite() && *v > 0.0);
+    let (mn, mx) = pos.fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+    if mn.is_finite() && mx > 30.0 * mn {
+        let lo = 10f64.powf(mn.log10().floor());
+        return Axis::log(label, lo, 2.0 * mx);
+    }
+    Axis::fit(label, values.into_iter().chain([0.0]))
 }

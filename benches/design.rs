@@ -2,7 +2,8 @@
 //! band, isola guard, critical points refined), and the IFT gradients of every critical point;
 //! each counting the period-one swings (the default) and every swing of period 1, 2 and 4.
 //! An SQP iteration costs about one of each; `crank optimise` runs about 300 of them over
-//! ten starts on two cores (BENCHMARKS.md).
+//! ten starts on two cores (BENCHMARKS.md). Then the same for a network's design: the crank
+//! TID of studies/tid_design.toml at its design as given.
 
 use std::path::Path;
 
@@ -65,5 +66,42 @@ fn design(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, design);
+/// One evaluation of the crank TID's design (its band by HB at H = 16, the critical points
+/// refined) and the IFT gradients of its critical points.
+fn tid_design(c: &mut Criterion) {
+    use crank_inerter::optimise::DesignSpace;
+    use crank_inerter::study::StudyFile;
+    let Ok(StudyFile::SystemDesign(spec)) = StudyFile::read(Path::new("studies/tid_design.toml"))
+    else {
+        panic!("studies/tid_design.toml is a system design study");
+    };
+    let p = spec.problem().expect("valid problem");
+    let z = p.scaled(&[0.0826446, 0.0305191, 0.10308204914618908]);
+    let e = p.evaluate(&z).expect("evaluates");
+    eprintln!(
+        "crank TID as given: peak {:.6}, {} candidates, {} points",
+        e.peak,
+        e.candidates.len(),
+        e.response
+            .branches
+            .iter()
+            .map(|b| b.points.len())
+            .sum::<usize>()
+    );
+    let mut group = c.benchmark_group("tid_design");
+    group.sample_size(10);
+    group.bench_function("evaluate", |b| {
+        b.iter(|| p.evaluate(black_box(&z)).map(|e| e.peak))
+    });
+    group.bench_function("gradients", |b| {
+        b.iter(|| {
+            let mut e = e.clone();
+            p.gradients(&mut e);
+            e.candidates.len()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, design, tid_design);
 criterion_main!(benches);

@@ -108,51 +108,76 @@ fn classic(limits: Vec<OutputLimit>) -> Result<SystemDesign, OptimiseError> {
     )
 }
 
-/// The value the SQP sees of one quantity: the largest of its critical points.
-fn largest(e: &SystemEvaluation, q: Quantity) -> f64 {
+/// The value of the critical point of quantity q and kind `kind` nearest `omega`.
+fn matching(e: &SystemEvaluation, q: Quantity, kind: PointKind, omega: f64) -> f64 {
+    let near = |c: &&crank_inerter::optimise::system::SystemCritical| (c.omega - omega).abs();
     e.candidates
         .iter()
-        .filter(|c| c.quantity == q)
+        .filter(|c| c.quantity == q && c.kind == kind)
+        .min_by(|a, b| near(a).total_cmp(&near(b)))
         .map(|c| c.value)
-        .fold(f64::NEG_INFINITY, f64::max)
+        .expect("a matching critical point")
+}
+
+/// Checks every regular critical point's IFT gradient (the smooth maxima and the band edges
+/// of each quantity) against differences of the whole evaluation: central, or one-sided where
+/// z_k sits at a bound.
+fn check_gradients(p: &SystemDesign, z: &[f64]) {
+    let mut e = p.evaluate(z).expect("evaluates");
+    p.gradients(&mut e);
+    let regular: Vec<_> = e
+        .candidates
+        .iter()
+        .filter(|c| c.kind != PointKind::End)
+        .collect();
+    assert!(regular.iter().any(|c| c.kind == PointKind::Interior));
+    assert!(regular.iter().any(|c| c.quantity == Quantity::DeadPoint));
+    let h = 1e-4;
+    let shifted = |k: usize, s: f64| {
+        let mut zz = z.to_vec();
+        zz[k] += s * h;
+        p.evaluate(&zz).expect("evaluates")
+    };
+    for k in 0..z.len() {
+        let (up, down) = match z[k] {
+            t if t + h > 1.0 => (0.0, -1.0),
+            t if t - h < 0.0 => (1.0, 0.0),
+            _ => (1.0, -1.0),
+        };
+        let (eu, ed) = (shifted(k, up), shifted(k, down));
+        for c in &regular {
+            let g = c.gradient.as_ref().expect("an IFT gradient");
+            let value = |e: &SystemEvaluation| matching(e, c.quantity, c.kind, c.omega);
+            let fd = (value(&eu) - value(&ed)) / ((up - down) * h);
+            let scale = g.iter().fold(1e-3f64, |a, v| a.max(v.abs()));
+            // One-sided differences are first order: h times the curvature.
+            let tol = if up - down < 2.0 { 2e-3 } else { 5e-4 };
+            assert!(
+                (g[k] - fd).abs() <= tol * scale,
+                "{:?} {:?} at Omega {}, d/dz_{k}: IFT {} against differences {fd}",
+                c.quantity,
+                c.kind,
+                c.omega,
+                g[k]
+            );
+        }
+    }
 }
 
 #[test]
-fn ift_gradients_of_the_crank_tid_agree_with_central_differences_of_the_whole_evaluation() {
+fn ift_gradients_of_the_crank_tid_agree_with_differences_of_the_whole_evaluation() {
     let p = crank_tid();
-    for values in [[0.0826446, 0.0305191, 0.103], [0.0713, 0.0511, 0.0855]] {
-        let z = p.scaled(&values);
-        let mut e = p.evaluate(&z).expect("evaluates");
-        p.gradients(&mut e);
-        for q in [Quantity::Objective, Quantity::Limit(0)] {
-            let worst = e
-                .candidates
-                .iter()
-                .filter(|c| c.quantity == q)
-                .max_by(|a, b| a.value.total_cmp(&b.value))
-                .expect("a critical point");
-            assert_eq!(
-                worst.kind,
-                PointKind::Interior,
-                "{q:?} peaks inside the band"
-            );
-            let g = worst.gradient.as_ref().expect("an IFT gradient");
-            for k in 0..z.len() {
-                let h = 1e-4;
-                let at = |s: f64| {
-                    let mut zz = z.clone();
-                    zz[k] += s * h;
-                    largest(&p.evaluate(&zz).expect("evaluates"), q)
-                };
-                let fd = (at(1.0) - at(-1.0)) / (2.0 * h);
-                let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                assert!(
-                    (g[k] - fd).abs() <= 5e-4 * scale,
-                    "{q:?} at {values:?}, d/dz_{k}: IFT {} against central differences {fd}",
-                    g[k]
-                );
-            }
-        }
+    // The design as given, a detuned one, and the committed optimum (I at its upper bound).
+    for values in [
+        [0.0826446, 0.0305191, 0.103],
+        [0.0713, 0.0511, 0.0855],
+        [
+            0.09068785783796854,
+            0.043077850462918316,
+            0.10308204914618908,
+        ],
+    ] {
+        check_gradients(&p, &p.scaled(&values));
     }
 }
 
@@ -337,6 +362,40 @@ fn a_bad_system_design_is_refused_by_name_before_any_work() {
     assert!(m.contains("limits[0].max"), "{m}");
     let m = make(vec![], "primary_peak", vec![]);
     assert!(m.contains("variables") && m.contains("1 to 16"), "{m}");
+    // A dead-point margin where there is no crank inerter; other periods; no stability.
+    let e = SystemDesign::new(
+        system.clone(),
+        ok(),
+        "primary_peak".into(),
+        vec![],
+        Some(0.2),
+        band(),
+        hb(),
+    )
+    .expect_err("refused");
+    assert!(e.to_string().contains("dead_point_margin") && e.to_string().contains("no crank"));
+    for (opts, key) in [
+        (HbOptions { cycle: 2, ..hb() }, "cycle"),
+        (
+            HbOptions {
+                stability: crank_inerter::hb::StabilityMethod::None,
+                ..hb()
+            },
+            "stability",
+        ),
+    ] {
+        let e = SystemDesign::new(
+            system.clone(),
+            ok(),
+            "primary_peak".into(),
+            vec![],
+            None,
+            band(),
+            opts,
+        )
+        .expect_err("refused");
+        assert!(e.to_string().contains(key), "{e}");
+    }
     // A crank inerter needs its dead-point margin stated.
     let p = crank_tid();
     let e = SystemDesign::new(

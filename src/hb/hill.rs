@@ -102,6 +102,12 @@ pub fn stability(m: &HillMatrices) -> Option<HillStability> {
 /// Arnoldi steps of a search started from the last solution's eigenvectors.
 pub const WARM_STEPS: usize = 16;
 
+/// Arnoldi steps of a started search for k = 4N + 2 Ritz values: k + 10, and at least
+/// [`WARM_STEPS`] (one degree of freedom's).
+fn warm_steps(k: usize) -> usize {
+    WARM_STEPS.max(k + 10)
+}
+
 /// Hill's stability of one solution, and the start for the next one's search.
 #[derive(Debug, Clone)]
 pub struct HillSearch {
@@ -155,7 +161,7 @@ pub fn stability_from(m: &HillMatrices, start: Option<&[f64]>) -> Option<HillSea
         let mut k = (4 * m.dofs + 2).min(2 * n);
         let from_start = start
             .filter(|s| s.len() == 2 * n)
-            .and_then(|s| arnoldi_nearest(m, k, WARM_STEPS.min(2 * n), Some(s)));
+            .and_then(|s| arnoldi_nearest(m, k, warm_steps(k).min(2 * n), Some(s)));
         if !from_start.is_some_and(|c| consider(&c, true)) {
             // 2k steps for k Ritz values (ARPACK's advice), at least 24; a retry with more
             // Ritz values (the first k did not give the 2N exponents, or not the solution's) 10

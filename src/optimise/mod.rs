@@ -1,5 +1,7 @@
-//! Design optimisation of a crank inerter: minimise the peak force transmissibility over a
-//! frequency band, under stroke, dead-point, force and size limits.
+//! Design optimisation: the crank inerter of an isolator (minimise the peak force
+//! transmissibility over a band, under stroke, dead-point, force and size limits), and any
+//! named parameters of a mechanical network ([`system`]: minimise an output's peak under limits
+//! on others), both solved by the same SQP over [`space::DesignSpace`].
 //!
 //! [`design`] states the problem (no solver code), [`evaluate`](mod@evaluate) turns a design into its
 //! frequency response, critical points and gradients (harmonic balance), [`sqp`](mod@sqp) is the local
@@ -61,6 +63,16 @@ pub enum OptimiseError {
         design: Design,
         /// What went wrong.
         reason: Box<DesignFailure>,
+    },
+    /// A name in the input (a parameter, an output) is not one the problem offers.
+    #[error("`{field}` = {given:?} is not allowed: {allowed}")]
+    InvalidName {
+        /// The field.
+        field: String,
+        /// The name given.
+        given: String,
+        /// What is allowed.
+        allowed: String,
     },
     /// A system design could not be evaluated (the network cannot be built with its values,
     /// or harmonic balance could not trace it).

@@ -67,6 +67,14 @@ pub enum SystemFailure {
     /// No stable periodic response anywhere in the band.
     #[error("no stable periodic response anywhere in the band")]
     NoStableResponse,
+    /// A quantity came out NaN or infinite on a stable response.
+    #[error("{quantity:?} is not finite on the stable response at Omega = {omega}")]
+    NotFinite {
+        /// Which quantity.
+        quantity: Quantity,
+        /// Where.
+        omega: f64,
+    },
 }
 
 /// What a critical point measures.
@@ -143,7 +151,7 @@ pub struct SystemEvaluation {
     pub max_violation: f64,
     /// True if a stable branch stopped at the dead-point margin of the continuation.
     pub reaches_dead_point: bool,
-    /// Omega intervals of the band with no stable periodic response.
+    /// Omega intervals of the band with no stable periodic response (a limit: none may be).
     pub uncovered: Vec<(f64, f64)>,
     /// The critical points.
     pub candidates: Vec<SystemCritical>,
@@ -167,16 +175,22 @@ pub struct SystemDesign {
     pub dead_point_margin: Option<f64>,
     /// The band and the continuation's margin.
     pub request: FrcRequest,
-    /// Harmonic balance's options.
+    /// Harmonic balance's options (one forcing period a response period).
     pub hb: HbOptions,
-    /// Index in the response's outputs of the objective, then of each limit.
-    outputs: Vec<usize>,
 }
 
 fn invalid(field: String, value: f64, allowed: impl Into<String>) -> OptimiseError {
     OptimiseError::InvalidInput {
         field,
         value,
+        allowed: allowed.into(),
+    }
+}
+
+fn invalid_name(field: String, given: &str, allowed: impl Into<String>) -> OptimiseError {
+    OptimiseError::InvalidName {
+        field,
+        given: given.to_owned(),
         allowed: allowed.into(),
     }
 }
@@ -209,7 +223,15 @@ impl SystemDesign {
             }
         }
         hb.validate().map_err(|e| system_error(&[], e.into()))?;
-        let mut problem = Self {
+        if hb.cycle != 1 {
+            let allowed = "1: a design counts responses of the forcing period";
+            return Err(invalid("cycle".into(), hb.cycle as f64, allowed));
+        }
+        if hb.stability == StabilityMethod::None {
+            let allowed = "hill or monodromy: a design counts the stable responses";
+            return Err(invalid_name("stability".into(), "none", allowed));
+        }
+        let problem = Self {
             system,
             variables,
             objective,
@@ -217,16 +239,21 @@ impl SystemDesign {
             dead_point_margin,
             request,
             hb,
-            outputs: Vec::new(),
         };
         let centre = vec![0.5; problem.variables.len()];
         let net = problem.network(&centre)?;
-        problem.outputs = problem.output_indices(&net)?;
-        if problem.dead_point_margin.is_none() && !net.limits().is_empty() {
-            let allowed = "a share of the half-width in (margin, 1): required where the system has crank inerters";
-            return Err(invalid("dead_point_margin".into(), f64::NAN, allowed));
+        problem.output_indices(&net)?;
+        match (problem.dead_point_margin, net.limits().is_empty()) {
+            (None, false) => {
+                let allowed = "a share of the half-width in (margin, 1): required where the system has crank inerters";
+                Err(invalid("dead_point_margin".into(), f64::NAN, allowed))
+            }
+            (Some(m), true) => {
+                let allowed = "none: the system has no crank inerter (no dead points)";
+                Err(invalid("dead_point_margin".into(), m, allowed))
+            }
+            _ => Ok(problem),
         }
-        Ok(problem)
     }
 
     /// The variables' values at scaled z.
@@ -274,11 +301,7 @@ impl SystemDesign {
         );
         keys.map(|(key, name)| {
             names.iter().position(|n| n == name).ok_or_else(|| {
-                invalid(
-                    key,
-                    f64::NAN,
-                    format!("one of the system's outputs {names:?} (given {name:?})"),
-                )
+                invalid_name(key, name, format!("one of the system's outputs {names:?}"))
             })
         })
         .collect()
@@ -294,11 +317,16 @@ impl SystemDesign {
         q
     }
 
-    /// A quantity's value at a point of a response of this problem's network.
+    /// A quantity's value at a point of a response of this problem's network (NaN if the
+    /// network does not declare the output).
     fn value_of(&self, q: Quantity, p: &ResponsePoint, net: &Network) -> f64 {
+        let output = |name: &str| {
+            let at = net.outputs().iter().position(|o| o.name == name);
+            at.map_or(f64::NAN, |i| p.output(i))
+        };
         match q {
-            Quantity::Objective => p.output(self.outputs[0]),
-            Quantity::Limit(k) => p.output(self.outputs[1 + k]),
+            Quantity::Objective => output(&self.objective),
+            Quantity::Limit(k) => output(&self.limits[k].output),
             Quantity::DeadPoint => {
                 let limits = net.limits();
                 p.limits
@@ -317,25 +345,14 @@ fn check_variables(system: &SystemSpec, variables: &[DesignVariable]) -> Result<
         return Err(invalid("variables".into(), variables.len() as f64, allowed));
     }
     for (i, v) in variables.iter().enumerate() {
+        let key = format!("variables[{i}].parameter");
         if !system.parameters.contains_key(&v.parameter) {
             let names: Vec<&String> = system.parameters.keys().collect();
-            let allowed = format!(
-                "one of the system's parameters {names:?} (given {:?})",
-                v.parameter
-            );
-            return Err(invalid(
-                format!("variables[{i}].parameter"),
-                f64::NAN,
-                allowed,
-            ));
+            let allowed = format!("one of the system's parameters {names:?}");
+            return Err(invalid_name(key, &v.parameter, allowed));
         }
         if variables[..i].iter().any(|w| w.parameter == v.parameter) {
-            let allowed = format!("each parameter once ({:?} repeats)", v.parameter);
-            return Err(invalid(
-                format!("variables[{i}].parameter"),
-                f64::NAN,
-                allowed,
-            ));
+            return Err(invalid_name(key, &v.parameter, "each parameter once"));
         }
         if !(v.min.is_finite() && v.max.is_finite() && v.min < v.max) {
             let allowed = format!("finite and above variables[{i}].min = {}", v.min);
@@ -438,10 +455,16 @@ impl SystemDesign {
                     for i in 1..pts.len().saturating_sub(1) {
                         if vals[i] >= vals[i - 1] && vals[i] > vals[i + 1] {
                             let at = &pts[i - 1..=i + 1];
-                            out.extend(self.refine(q, &t.net, at, vals[i]));
+                            out.push(self.refine(q, &t.net, at, vals[i]));
                         }
                     }
-                    for (j, p) in [(0, &pts[0]), (pts.len() - 1, &pts[pts.len() - 1])] {
+                    let ends = if pts.len() == 1 {
+                        vec![0]
+                    } else {
+                        vec![0, pts.len() - 1]
+                    };
+                    for j in ends {
+                        let p = &pts[j];
                         let edge = (p.omega - lo).abs() < 1e-12 || (p.omega - hi).abs() < 1e-12;
                         out.push(SystemCritical {
                             quantity: q,
@@ -471,7 +494,7 @@ impl SystemDesign {
         net: &Network,
         at: &[ResponsePoint],
         grid_value: f64,
-    ) -> Option<SystemCritical> {
+    ) -> SystemCritical {
         let mid = &at[1];
         let fallback = SystemCritical {
             quantity: q,
@@ -481,19 +504,33 @@ impl SystemDesign {
             gradient: None,
             state: mid.state.clone(),
         };
-        let h = mid.harmonics?;
-        let mut balance = SystemBalance::new(net, h, 0).ok()?;
+        let Some(h) = mid.harmonics else {
+            return fallback;
+        };
+        let Ok(mut balance) = SystemBalance::new(net, h, 0) else {
+            return fallback;
+        };
+        // The refined solution must lie on this stretch of the branch, not on a coexisting
+        // one: no farther from the middle point than half again the farther neighbour.
+        let reach = at
+            .iter()
+            .filter(|p| p.state.len() == mid.state.len())
+            .map(|p| distance(&p.state, &mid.state))
+            .fold(0.0, f64::max);
         let mut lu = DenseLu::new(balance.dim());
         let mut x = mid.state.clone();
         let f = |omega: f64| {
             if !solve_at(&mut balance, omega, &mut x, &mut lu) {
                 return None;
             }
+            if distance(&x, &mid.state) > 1.5 * reach {
+                return None;
+            }
             let p = balance.outputs(&x, omega, StabilityMethod::None);
             Some((self.value_of(q, &p, net), x.clone()))
         };
         let found = crate::numeric::brent_max(at[0].omega, at[2].omega, 1e-10, f);
-        Some(match found {
+        match found {
             Some((omega, value, state)) if value >= grid_value => SystemCritical {
                 omega,
                 value,
@@ -501,8 +538,17 @@ impl SystemDesign {
                 ..fallback
             },
             _ => fallback,
-        })
+        }
     }
+}
+
+/// The Euclidean distance between two coefficient vectors.
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// The Omega intervals of [lo, hi] that no stable part covers.
@@ -535,11 +581,10 @@ fn uncovered(response: &FrequencyResponse, lo: f64, hi: f64) -> Vec<(f64, f64)> 
 /// True if a branch stopped at the continuation's dead-point margin while stable.
 fn stopped_stable_at_limit(response: &FrequencyResponse) -> bool {
     response.branches.iter().any(|b| {
-        b.end_reason == crate::response::EndReason::DeadPoint
-            && b.points.last().is_some_and(|p| p.stable)
-            || b.events
-                .iter()
-                .any(|e| e.kind == EventKind::DeadPoint && e.point.stable)
+        let stopped = b.end_reason == crate::response::EndReason::DeadPoint
+            && b.points.last().is_some_and(|p| p.stable);
+        let event = (b.events.iter()).any(|e| e.kind == EventKind::DeadPoint && e.point.stable);
+        stopped || event
     })
 }
 
@@ -559,9 +604,14 @@ impl SystemDesign {
         let t = self.trace(z)?;
         let values = self.values(z);
         let candidates = self.candidates(&t);
+        let named = || self.named(&values);
+        if let Some(c) = candidates.iter().find(|c| !c.value.is_finite()) {
+            let (quantity, omega) = (c.quantity, c.omega);
+            let failure = SystemFailure::NotFinite { quantity, omega };
+            return Err(system_error(&named(), failure));
+        }
         let Some((peak, peak_omega)) = worst(&candidates, Quantity::Objective) else {
-            let named = self.named(&values);
-            return Err(system_error(&named, SystemFailure::NoStableResponse));
+            return Err(system_error(&named(), SystemFailure::NoStableResponse));
         };
         let mut limits = Vec::new();
         for (k, l) in self.limits.iter().enumerate() {
@@ -582,11 +632,15 @@ impl SystemDesign {
                 violation: 1.0 + v / m,
             });
         }
-        let max_violation = limits
-            .iter()
-            .map(|l| l.violation)
-            .fold(f64::NEG_INFINITY, f64::max);
         let (lo, hi) = (self.request.omega_min, self.request.omega_max);
+        let gaps = uncovered(&t.response, lo, hi);
+        // A gap counts once it is there (a covered band adds nothing to the other limits).
+        let coverage = self.coverage(&gaps);
+        let floor = match limits.is_empty() || coverage > 0.0 {
+            true => coverage,
+            false => f64::NEG_INFINITY,
+        };
+        let max_violation = limits.iter().map(|l| l.violation).fold(floor, f64::max);
         Ok(SystemEvaluation {
             z: z.to_vec(),
             values,
@@ -595,10 +649,17 @@ impl SystemDesign {
             limits,
             max_violation,
             reaches_dead_point: stopped_stable_at_limit(&t.response),
-            uncovered: uncovered(&t.response, lo, hi),
+            uncovered: gaps,
             candidates,
             response: t.response,
         })
+    }
+
+    /// The share of the band with no stable periodic response: a limit (<= 0 holds, so any
+    /// gap violates it).
+    pub fn coverage(&self, uncovered: &[(f64, f64)]) -> f64 {
+        let width: f64 = uncovered.iter().map(|(a, b)| b - a).sum();
+        width / (self.request.omega_max - self.request.omega_min)
     }
 
     /// The gradients of the regular critical points (smooth maxima and band edges) by the
@@ -689,7 +750,8 @@ impl SystemDesign {
 /// H of a block of HB coefficients of `dofs` degrees of freedom.
 fn harmonics_of(state: &[f64], dofs: usize) -> Option<usize> {
     let per = state.len().checked_div(dofs)?;
-    (per % 2 == 1 && per >= 3).then_some((per - 1) / 2)
+    let whole = per * dofs == state.len();
+    (whole && per % 2 == 1 && per >= 3).then_some((per - 1) / 2)
 }
 
 impl DesignSpace for SystemDesign {
@@ -703,6 +765,7 @@ impl DesignSpace for SystemDesign {
         if self.dead_point_margin.is_some() {
             g.push("dead_point".into());
         }
+        g.push("coverage".into());
         g
     }
     fn evaluate(&self, z: &[f64]) -> Result<SystemEvaluation, OptimiseError> {
@@ -723,7 +786,8 @@ impl DesignSpace for SystemDesign {
     fn rows(&self, e: &SystemEvaluation, backoff: f64) -> Vec<Row> {
         let nl = self.limits.len();
         let n = self.dim();
-        e.candidates
+        let mut rows: Vec<Row> = e
+            .candidates
             .iter()
             .map(|c| {
                 let (group, index, scale, shift) = match c.quantity {
@@ -749,7 +813,22 @@ impl DesignSpace for SystemDesign {
                     key: (index, c.kind as usize, c.omega),
                 }
             })
-            .collect()
+            .collect();
+        // The share of the band with no stable response, value only: it bars a step into a gap
+        // (the merit rises by rho times it); the ends that bound a gap move along branches.
+        // Only a gap enters: a row 0 <= sigma that always holds would be degenerate, its
+        // multiplier anywhere in [0, rho], and the penalty rule would read it as too small.
+        let coverage = self.coverage(&e.uncovered);
+        if coverage > 0.0 {
+            let group = nl + usize::from(self.dead_point_margin.is_some());
+            rows.push(Row {
+                group: Some(group),
+                value: coverage,
+                gradient: vec![0.0; n],
+                key: (2 + nl, PointKind::End as usize, self.request.omega_min),
+            });
+        }
+        rows
     }
     fn barrier(&self, e: &SystemEvaluation) -> bool {
         e.reaches_dead_point
@@ -761,6 +840,9 @@ impl DesignSpace for SystemDesign {
             .filter(|l| l.violation > -tol)
             .map(|l| l.name.clone())
             .collect();
+        if self.coverage(&e.uncovered) > 0.0 {
+            out.push("coverage".into());
+        }
         for (v, z) in self.variables.iter().zip(&e.z) {
             if *z < tol {
                 out.push(format!("{}_lower_bound", v.parameter));

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::frc::{add_response, slug, FrcSpec};
+use super::frc::{add_response, slug, FrcSpec, Method};
 use super::output::{check_name, OutputSet};
 use super::systems::value;
 use super::StudyError;
@@ -232,6 +232,18 @@ impl SystemDesignSpec {
             return Err(StudyError::invalid("kind", kind, "\"system_design\""));
         }
         self.response.validate().map_err(|e| e.at("response"))?;
+        if self.response.method != Method::Hb {
+            let allowed = "\"hb\": a design is evaluated by harmonic balance";
+            return Err(StudyError::invalid(
+                "response.method",
+                "\"shooting\"",
+                allowed,
+            ));
+        }
+        if self.response.switch {
+            let allowed = "false: a design counts the responses of the forcing period";
+            return Err(StudyError::invalid("response.switch", true, allowed));
+        }
         let problem = self.problem()?;
         self.given(&problem)?;
         let starts = self.optimiser.starts;

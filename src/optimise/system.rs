@@ -12,7 +12,26 @@
 //! dR/dp by central differences of the residual of the network built at p +- h (no re-tracing),
 //! and the envelope theorem in Omega and in time. An end where stability is lost (a fold, a
 //! period doubling, a Neimark-Sacker point) moves with the parameters along its branch: it
-//! enters the SQP with its value only.
+//! enters the SQP with its value only. Every Omega of the band must have a stable periodic
+//! response (`coverage`).
+//!
+//! ```
+//! use crank_inerter::optimise::DesignSpace;
+//! use crank_inerter::study::StudyFile;
+//!
+//! // The crank TID of studies/tid_design.toml at its design as given (Den Hartog's tuning of
+//! // the classic TID): its peak primary displacement over the band, and its stroke, which
+//! // breaks the limit of 0.5 that `crank study` then designs for.
+//! let Ok(StudyFile::SystemDesign(spec)) = StudyFile::read("studies/tid_design.toml".as_ref())
+//! else {
+//!     panic!("a system design study");
+//! };
+//! let problem = spec.problem().unwrap();
+//! let z = problem.scaled(&[0.0826446, 0.0305191, 0.10308204914618908]);
+//! let e = problem.evaluate(&z).unwrap();
+//! assert!((e.peak - 0.24948).abs() < 1e-4);
+//! assert!(e.limits[0].value > 0.5 && e.max_violation > 0.0);
+//! ```
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;

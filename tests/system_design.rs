@@ -396,8 +396,42 @@ fn a_bad_system_design_is_refused_by_name_before_any_work() {
         .expect_err("refused");
         assert!(e.to_string().contains(key), "{e}");
     }
-    // A crank inerter needs its dead-point margin stated.
+    let m = make(
+        vec![variable("k_d", f64::NAN, 0.15)],
+        "primary_peak",
+        vec![],
+    );
+    assert!(m.contains("variables[0].min"), "{m}");
+    // A parameter no element uses is no variable.
+    let mut spare = system.clone();
+    spare.parameters.insert("unused".into(), 1.0);
+    let e = SystemDesign::new(
+        spare,
+        vec![variable("unused", 0.5, 2.0)],
+        "primary_peak".into(),
+        vec![],
+        None,
+        band(),
+        hb(),
+    )
+    .expect_err("refused");
+    assert!(e.to_string().contains("variables[0].parameter"), "{e}");
+    // A crank inerter needs its dead-point margin stated, and an inertia that can be built
+    // at each bound.
     let p = crank_tid();
+    let mut vars = p.variables.clone();
+    vars[2].min = -0.05;
+    let e = SystemDesign::new(
+        p.system.clone(),
+        vars,
+        p.objective.clone(),
+        p.limits.clone(),
+        p.dead_point_margin,
+        p.request.clone(),
+        p.hb.clone(),
+    )
+    .expect_err("refused");
+    assert!(e.to_string().contains("variables[2].min"), "{e}");
     let e = SystemDesign::new(
         p.system.clone(),
         p.variables.clone(),

@@ -262,10 +262,18 @@ impl SystemDesign {
         let centre = vec![0.5; problem.variables.len()];
         let net = problem.network(&centre)?;
         problem.output_indices(&net)?;
+        problem.check_bounds(&net)?;
         match (problem.dead_point_margin, net.limits().is_empty()) {
             (None, false) => {
-                let allowed = "a share of the half-width in (margin, 1): required where the system has crank inerters";
-                Err(invalid("dead_point_margin".into(), f64::NAN, allowed))
+                let allowed = format!(
+                    "a share of the half-stroke in ({}, 1): required where the system has crank inerters",
+                    problem.request.limit_margin
+                );
+                Err(invalid_name(
+                    "dead_point_margin".into(),
+                    "(missing)",
+                    allowed,
+                ))
             }
             (Some(m), true) => {
                 let allowed = "none: the system has no crank inerter (no dead points)";
@@ -273,6 +281,33 @@ impl SystemDesign {
             }
             _ => Ok(problem),
         }
+    }
+
+    /// Each variable at each of its bounds (the others at the centre) must give a network,
+    /// and a different one from its other bound (a parameter no element uses is no variable).
+    fn check_bounds(&self, centre_net: &Network) -> Result<(), OptimiseError> {
+        for (i, v) in self.variables.iter().enumerate() {
+            let mut ends = Vec::new();
+            for (t, key) in [(0.0, "min"), (1.0, "max")] {
+                let mut z = vec![0.5; self.variables.len()];
+                z[i] = t;
+                let net = self.network(&z).map_err(|e| {
+                    let value = if t == 0.0 { v.min } else { v.max };
+                    let allowed = format!("a bound at which the network can be built: {e}");
+                    invalid(format!("variables[{i}].{key}"), value, allowed)
+                })?;
+                ends.push(net);
+            }
+            if ends[0] == ends[1] && ends[0] == *centre_net {
+                let allowed = "a parameter that an element, a force or a mass of the system uses";
+                return Err(invalid_name(
+                    format!("variables[{i}].parameter"),
+                    &v.parameter,
+                    allowed,
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The variables' values at scaled z.
@@ -373,7 +408,11 @@ fn check_variables(system: &SystemSpec, variables: &[DesignVariable]) -> Result<
         if variables[..i].iter().any(|w| w.parameter == v.parameter) {
             return Err(invalid_name(key, &v.parameter, "each parameter once"));
         }
-        if !(v.min.is_finite() && v.max.is_finite() && v.min < v.max) {
+        if !v.min.is_finite() {
+            let allowed = "a finite number";
+            return Err(invalid(format!("variables[{i}].min"), v.min, allowed));
+        }
+        if !(v.max.is_finite() && v.min < v.max) {
             let allowed = format!("finite and above variables[{i}].min = {}", v.min);
             return Err(invalid(format!("variables[{i}].max"), v.max, allowed));
         }

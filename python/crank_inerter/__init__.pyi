@@ -93,7 +93,7 @@ def frequency_response(
     switch: bool = False,
     system: Union[PathLike, Mapping[str, Any], None] = None,
     parameters: Mapping[str, float] = {},
-    add: Mapping[str, Any] = {"nodes": [], "elements": [], "outputs": []},
+    add: Mapping[str, Any] = {"parameters": {}, "nodes": [], "elements": [], "outputs": []},
 ) -> Dict[str, Any]:
     """Every branch of a frequency response (``crank frc``); see the module's docs for the
     result's keys and the columns' shapes and dtypes."""
@@ -121,7 +121,7 @@ def sweep(
     excitation: Literal["force", "base"] = "force",
     dead_point_margin: float = 0.01,
     parameters: Mapping[str, float] = {},
-    add: Mapping[str, Any] = {"nodes": [], "elements": [], "outputs": []},
+    add: Mapping[str, Any] = {"parameters": {}, "nodes": [], "elements": [], "outputs": []},
 ) -> Dict[str, Any]:
     """A frequency sweep by time integration (``crank sweep``)."""
 

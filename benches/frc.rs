@@ -1,11 +1,13 @@
 //! The whole Fig. 15 crank response by harmonic balance: every branch over [0.1, 10] up to the
 //! default dead-point margin, events located, with stability by Hill's method, by the monodromy,
 //! and without; at H = 32 (every TR within 1e-6 of H = 64, tests/hb.rs) and with the default
-//! harmonics chosen per segment.
+//! harmonics chosen per segment; the last also with the two range ends traced at once, as
+//! `crank frc` traces them (`StartOrder::AtOnce`, on rayon's global pool).
 
+use crank_inerter::hb::HbSolver;
 use crank_inerter::hb::{FrcRequest, Harmonics, HbOptions, StabilityMethod};
 use crank_inerter::model::NondimIsolator;
-use crank_inerter::periodic::harmonic_balance;
+use crank_inerter::periodic::{frequency_response_of_each_ordered, harmonic_balance, StartOrder};
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
@@ -45,6 +47,13 @@ fn fig15(c: &mut Criterion) {
             b.iter(|| harmonic_balance(black_box(&iso), &req, &opts).map(|r| r.branches.len()))
         });
     }
+    let solver = HbSolver::new(&iso, HbOptions::default()).expect("default options");
+    group.bench_function("auto_hill_starts_at_once", |b| {
+        b.iter(|| {
+            frequency_response_of_each_ordered(black_box(&solver), &req, StartOrder::AtOnce)
+                .map(|r| r.0.branches.len())
+        })
+    });
     group.finish();
 }
 

@@ -163,7 +163,7 @@ pub struct Names {
 /// A periodic solver as the driver sees it.
 pub trait BranchSolver: Sync {
     /// The solver's failure to start a branch.
-    type Error: std::error::Error + From<RequestError>;
+    type Error: std::error::Error + From<RequestError> + Send;
 
     /// The method's name in results ("hb", "shooting", ...).
     fn method(&self) -> String;
@@ -199,33 +199,45 @@ pub const MONITORS: [MonitorSpec; 3] = [
     MonitorSpec {
         name: "limit",
         terminal: true,
+        locate: true,
     },
     MonitorSpec {
         name: "period_doubling",
         terminal: false,
+        locate: true,
     },
     MonitorSpec {
         name: "neimark_sacker",
         terminal: false,
+        locate: true,
     },
 ];
 
 /// Fills the standard monitors from a point's outputs; `margins` per limit (see
 /// [`BranchRequest::margins`]).
 pub fn fill_monitors(pt: &ResponsePoint, margins: &[f64], stability: bool, out: &mut [f64]) {
-    let closest = pt
-        .limits
-        .iter()
-        .zip(margins)
-        .map(|((up, lo), m)| (up - m).min(lo - m))
-        .fold(f64::INFINITY, f64::min);
-    out[LIMIT] = if closest.is_finite() { closest } else { 1.0 };
+    out[LIMIT] = limit_monitor(&pt.limits, margins);
     if stability {
         out[PERIOD_DOUBLING] = floquet::period_doubling_test(&pt.multipliers);
         out[NEIMARK_SACKER] = floquet::neimark_sacker_test(&pt.multipliers);
     } else {
         out[PERIOD_DOUBLING] = 1.0;
         out[NEIMARK_SACKER] = -1.0;
+    }
+}
+
+/// The limit monitor: the smallest distance of any limit's signal (`limits`, as in
+/// [`ResponsePoint::limits`]) to its margin; 1 without limits.
+pub fn limit_monitor(limits: &[(f64, f64)], margins: &[f64]) -> f64 {
+    let closest = limits
+        .iter()
+        .zip(margins)
+        .map(|((up, lo), m)| (up - m).min(lo - m))
+        .fold(f64::INFINITY, f64::min);
+    if closest.is_finite() {
+        closest
+    } else {
+        1.0
     }
 }
 
@@ -395,12 +407,15 @@ pub fn convert<E: std::error::Error>(
     }
 }
 
-/// Appends `next` (which starts at `a`'s last point, re-solved) to `a`: the joint kept once,
-/// events re-indexed, `next`'s end.
-pub fn append(mut a: ResponseBranch, next: ResponseBranch) -> ResponseBranch {
-    let offset = a.points.len().saturating_sub(1);
-    let skip = usize::from(!a.points.is_empty());
-    a.points.extend(next.points.into_iter().skip(skip));
+/// Appends `next`, which restarted from `a`'s last point with another discretisation (other
+/// harmonics), to `a`: that point as `next` solved it replaces `a`'s, events re-indexed,
+/// `next`'s end.
+pub fn append_restarted(mut a: ResponseBranch, next: ResponseBranch) -> ResponseBranch {
+    if !next.points.is_empty() {
+        a.points.pop();
+    }
+    let offset = a.points.len();
+    a.points.extend(next.points);
     a.events.extend(next.events.into_iter().map(|mut e| {
         e.after += offset;
         e

@@ -57,12 +57,37 @@ pub struct FailedStart<E> {
 /// The branches traced and the starts that failed.
 pub type EachResponse<E> = (FrequencyResponse, Vec<FailedStart<E>>);
 
+/// How the driver traces its starts. The response is the same either way (continuation is
+/// deterministic, and the starts' branches are kept or skipped in their order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StartOrder {
+    /// One after the other: a start whose branch an earlier start reached is not traced.
+    #[default]
+    InTurn,
+    /// At once, on rayon's threads, when there are several starts, more than one thread and
+    /// the caller is not itself a parallel task (a study's curves or an optimiser's starts
+    /// already keep the threads busy); otherwise in turn. For one response someone waits for
+    /// (`crank frc`): Fig. 15's two branches take about the time of the longer one. A start
+    /// whose branch an earlier one reaches (the upper end of a response whose lower branch runs
+    /// through the range) is then traced for nothing, on the other thread.
+    AtOnce,
+}
+
 /// As [`frequency_response`], but a start that fails does not stop the others: the branches of
 /// the starts that traced, and each failed start with its error. An error only if the request
 /// is invalid or no start traced anything.
 pub fn frequency_response_of_each<S: BranchSolver>(
     solver: &S,
     req: &FrcRequest,
+) -> Result<EachResponse<S::Error>, S::Error> {
+    frequency_response_of_each_ordered(solver, req, StartOrder::InTurn)
+}
+
+/// As [`frequency_response_of_each`], the starts traced in the given order.
+pub fn frequency_response_of_each_ordered<S: BranchSolver>(
+    solver: &S,
+    req: &FrcRequest,
+    order: StartOrder,
 ) -> Result<EachResponse<S::Error>, S::Error> {
     req.validate()?;
     let br = req.branch_request();
@@ -96,13 +121,21 @@ pub fn frequency_response_of_each<S: BranchSolver>(
         };
         starts.push((start, &[-1.0, 1.0]));
     }
+    // Each start's branch, traced at once where that can pay; then kept or skipped in the
+    // starts' order exactly as one after the other would.
+    let mut traced = trace_starts(solver, &starts, &br, order).into_iter();
     let mut branches: Vec<ResponseBranch> = Vec::new();
     let mut failed = Vec::new();
     for (start, directions) in &starts {
+        let outcome = traced.next().expect("one outcome per start");
         if already_traced(solver, start, directions, &br, &branches) {
             continue;
         }
-        match trace_both_ways(solver, start, directions, &br) {
+        let outcome = match outcome {
+            Some(o) => o,
+            None => trace_both_ways(solver, start, directions, &br),
+        };
+        match outcome {
             Ok(mut parts) => {
                 let b = match parts.len() {
                     2 => {
@@ -128,6 +161,29 @@ pub fn frequency_response_of_each<S: BranchSolver>(
         return Ok((response(solver, req, branches), Vec::new()));
     }
     Ok((response(solver, req, branches), failed))
+}
+
+/// With [`StartOrder::AtOnce`] (where it applies), each start's branches traced in parallel;
+/// otherwise None for each, and the driver traces a start only once it knows that no earlier
+/// branch covers it.
+fn trace_starts<S: BranchSolver>(
+    solver: &S,
+    starts: &[(Start, &[f64])],
+    br: &BranchRequest,
+    order: StartOrder,
+) -> Vec<Option<Result<Vec<ResponseBranch>, S::Error>>> {
+    use rayon::prelude::*;
+    let parallel = order == StartOrder::AtOnce
+        && starts.len() > 1
+        && rayon::current_num_threads() > 1
+        && rayon::current_thread_index().is_none();
+    if !parallel {
+        return starts.iter().map(|_| None).collect();
+    }
+    starts
+        .par_iter()
+        .map(|(start, directions)| Some(trace_both_ways(solver, start, directions, br)))
+        .collect()
 }
 
 /// The branch from `start` in each of `directions`, but not the second where the first came

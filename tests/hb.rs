@@ -485,6 +485,38 @@ fn a_branch_that_joins_both_range_ends_is_traced_once_and_the_skipped_start_retr
 }
 
 #[test]
+fn starts_traced_at_once_give_the_response_of_starts_traced_in_turn() {
+    use crank_inerter::periodic::{frequency_response_of_each_ordered, StartOrder};
+    // At once (on rayon's global pool from the test's own thread, where it has two threads or
+    // more) and in turn, the responses are equal in every number: a branch that joins both
+    // ends (the classic inerter's), two branches that end at dead points (Fig. 15's), and the
+    // same with a start point on the first one's unstable middle.
+    let classic = NondimIsolator::classic(0.5, 0.02, 0.05).unwrap();
+    let crank = NondimIsolator::crank(0.5, 0.02, 10.0, 10.0, 0.05).unwrap();
+    let mut with_start = fig15_request();
+    with_start.starts = vec![crank_inerter::periodic::StartPoint {
+        omega: 0.75,
+        amplitude: 0.62,
+        sine: 0.0,
+    }];
+    let cases = [
+        (&classic, FrcRequest::default(), 1),
+        (&crank, fig15_request(), 2),
+        (&crank, with_start, 2),
+    ];
+    for (iso, req, branches) in cases {
+        let solver = crank_inerter::hb::HbSolver::new(iso, HbOptions::default()).unwrap();
+        let at_once =
+            frequency_response_of_each_ordered(&solver, &req, StartOrder::AtOnce).unwrap();
+        let in_turn =
+            frequency_response_of_each_ordered(&solver, &req, StartOrder::InTurn).unwrap();
+        assert_eq!(at_once.0.branches.len(), branches);
+        assert!(at_once.1.is_empty() && in_turn.1.is_empty());
+        assert_eq!(at_once.0, in_turn.0);
+    }
+}
+
+#[test]
 fn refined_extremes_and_peaks_are_the_maxima_of_a_fine_sampling() {
     // Fig. 15 at H = 8 and H = 32, up to the dead-point margin: the extremes and TR's peak (a
     // nonlinear signal, sharp near the dead points) read off the output grid and refined equal

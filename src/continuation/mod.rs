@@ -60,6 +60,10 @@ pub struct MonitorSpec {
     pub name: &'static str,
     /// True if a zero ends the branch (e.g. the response reaches a dead-point margin).
     pub terminal: bool,
+    /// True if its zero is located (regula falsi along the arclength); false if the first
+    /// point past the sign change will do (a terminal monitor that asks for a change of
+    /// discretisation, say, which needs no precise place): the event is then that point.
+    pub locate: bool,
 }
 
 /// What continuation needs from a problem: a residual in n unknowns and one parameter.
@@ -767,7 +771,11 @@ impl<P: Problem> Tracer<'_, P> {
         for k in 0..last.monitors.len() {
             let (fa, fb) = (last.monitors[k], pt.monitors[k]);
             if fa * fb < 0.0 {
-                let r = self.locate(last, t, s_b, (fa, fb), Test::Monitor(k));
+                let r = if self.problem.monitors()[k].locate {
+                    self.locate(last, t, s_b, (fa, fb), Test::Monitor(k))
+                } else {
+                    Ok((pt.clone(), true))
+                };
                 push(EventKind::Monitor(k), r);
             }
         }

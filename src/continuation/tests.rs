@@ -7,6 +7,8 @@ struct Scalar {
     r: fn(f64, f64) -> (f64, f64, f64),
     monitor: Option<fn(f64, f64) -> f64>,
     domain: Option<f64>,
+    /// The monitor's spec (with `monitor`): [`MONITOR`] unless a test gives another.
+    spec: &'static [MonitorSpec],
 }
 
 impl Scalar {
@@ -16,6 +18,7 @@ impl Scalar {
             r,
             monitor: None,
             domain: None,
+            spec: &MONITOR,
         }
     }
 }
@@ -29,6 +32,7 @@ struct OutOfDomain {
 const MONITOR: [MonitorSpec; 1] = [MonitorSpec {
     name: "m",
     terminal: false,
+    locate: true,
 }];
 
 impl Problem for Scalar {
@@ -64,7 +68,7 @@ impl Problem for Scalar {
 
     fn monitors(&self) -> &[MonitorSpec] {
         if self.monitor.is_some() {
-            &MONITOR
+            self.spec
         } else {
             &[]
         }
@@ -177,6 +181,7 @@ fn a_monitor_zero_is_located_on_the_branch() {
         r: cubic,
         monitor: Some(|x, _| x - 0.25),
         domain: None,
+        spec: &MONITOR,
     };
     let b = trace(&mut problem, &[-2.0], -6.0, 1.0, &opts(-6.5, 6.0)).unwrap();
     let m: Vec<_> = b
@@ -188,6 +193,37 @@ fn a_monitor_zero_is_located_on_the_branch() {
     let x = m[0].point.x[0];
     assert!((x - 0.25).abs() < 1e-10);
     assert!((m[0].point.p - (x * x * x - x)).abs() < 1e-12);
+}
+
+#[test]
+fn a_terminal_monitor_not_located_ends_the_branch_at_the_first_point_past_its_zero() {
+    const UNLOCATED: [MonitorSpec; 1] = [MonitorSpec {
+        name: "m",
+        terminal: true,
+        locate: false,
+    }];
+    let mut problem = Scalar {
+        r: cubic,
+        monitor: Some(|x, _| x - 0.25),
+        domain: None,
+        spec: &UNLOCATED,
+    };
+    let b = trace(&mut problem, &[-2.0], -6.0, 1.0, &opts(-6.5, 6.0)).unwrap();
+    assert!(
+        matches!(b.end, EndReason::Terminal { monitor: 0 }),
+        "{:?}",
+        b.end
+    );
+    let [.., before, last] = &b.points[..] else {
+        panic!("a branch of at least two points");
+    };
+    // The last point is a step's own point past the zero, not a located one.
+    assert!(before.x[0] < 0.25 && last.x[0] > 0.25);
+    assert!(last.x[0] - 0.25 > 1e-6, "{}", last.x[0]);
+    let ev = b.events.last().expect("the terminal event");
+    assert_eq!(ev.kind, EventKind::Monitor(0));
+    assert_eq!(ev.point.x, last.x);
+    assert!((last.p - (last.x[0].powi(3) - last.x[0])).abs() < 1e-10);
 }
 
 #[test]
@@ -211,6 +247,7 @@ fn a_problem_error_ends_the_branch_with_that_error_typed() {
         r: cubic,
         monitor: None,
         domain: Some(1.5),
+        spec: &MONITOR,
     };
     let b = trace(&mut problem, &[-2.0], -6.0, 1.0, &opts(-6.5, 6.0)).unwrap();
     match &b.end {

@@ -71,8 +71,16 @@ pub struct HarmonicBalance<'m, S: ForcedSystem + ?Sized> {
     ext: [Vec<C>; 3],
     /// A (2H + 1)-square block of the Jacobian.
     block: Mat<f64>,
-    /// Whether `sample_partials` also takes the mean of tr(M_e^-1 C_e) (for Hill's method).
+    /// Whether `sample_partials` also takes the mean of tr(M_e^-1 C_e) (for Hill's method): from
+    /// the first call of [`HarmonicBalance::hill`] on, so that every later Jacobian can serve
+    /// Hill's method at its point.
     want_trace: bool,
+    /// The (x, omega) of the last Jacobian and the Jacobian itself, for Hill's method at the
+    /// same point (continuation's tangent evaluates it at the converged solution just before
+    /// the point is described); None after a sampling without the trace.
+    last_jacobian: Option<(Vec<f64>, f64, Mat<f64>)>,
+    /// Scratch of [`damping_trace`] (2 N^2 numbers).
+    trace_scratch: Vec<f64>,
     /// That mean, from the last sampling that took it.
     damping_trace: Option<f64>,
     /// The start of the next Hill search: the last solution's eigenvectors.
@@ -146,6 +154,8 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
             ext: std::array::from_fn(|_| vec![C::default(); 4 * harmonics + 1]),
             block: Mat::zeros(2 * harmonics + 1, 2 * harmonics + 1),
             want_trace: false,
+            last_jacobian: None,
+            trace_scratch: Vec::new(),
             damping_trace: None,
             hill_start: Vec::new(),
         })
@@ -297,7 +307,7 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
             self.evaluate(i, omega);
             let t = &self.terms;
             if let Some(sum) = trace.as_mut() {
-                *sum += damping_trace(&self.linear, t);
+                *sum += damping_trace(&self.linear, t, &mut self.trace_scratch);
             }
             for r in 0..nd {
                 self.g_time[r][i] = t.g[r];
@@ -338,6 +348,7 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
         jx: &mut Mat<f64>,
         jw: &mut [f64],
     ) -> Result<(), HbError> {
+        let kept = self.last_jacobian.take();
         self.sample(x, omega)?;
         self.sample_partials(omega);
         self.assemble_residual(x, omega, r);
@@ -357,6 +368,15 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
         }
         self.add_linear_jacobian(w, jx);
         self.omega_derivative(x, omega, jw);
+        // Kept in the last one's storage where it fits.
+        self.last_jacobian = self.want_trace.then(|| match kept {
+            Some((mut kx, _, mut kj)) if kj.nrows() == jx.nrows() && kx.len() == x.len() => {
+                kx.copy_from_slice(x);
+                kj.copy_from(&*jx);
+                (kx, omega, kj)
+            }
+            _ => (x.to_vec(), omega, jx.clone()),
+        });
         Ok(())
     }
 
@@ -425,12 +445,18 @@ impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
         let (nd, h, dim) = (self.dofs, self.h, self.dim());
         let m = 2 * h + 1;
         let w = self.fundamental(omega);
-        let mut j0 = Mat::zeros(dim, dim);
-        let (mut r, mut jw) = (vec![0.0; dim], vec![0.0; dim]);
-        self.want_trace = true;
-        let sampled = self.jacobian(x, omega, &mut r, &mut j0, &mut jw);
-        self.want_trace = false;
-        sampled?;
+        // The Jacobian at x if the last one was taken there (with the trace and the partials'
+        // spectra J1 and J2 need), else a new one.
+        let reuse = matches!(&self.last_jacobian, Some((lx, lw, _)) if lx == x && *lw == omega);
+        let j0 = if reuse {
+            self.last_jacobian.as_ref().expect("matched").2.clone()
+        } else {
+            let mut j0 = Mat::zeros(dim, dim);
+            let (mut r, mut jw) = (vec![0.0; dim], vec![0.0; dim]);
+            self.want_trace = true;
+            self.jacobian(x, omega, &mut r, &mut j0, &mut jw)?;
+            j0
+        };
         let (mut j1, mut j2) = (Mat::zeros(dim, dim), Mat::zeros(dim, dim));
         let zero = vec![C::default(); self.n / 2 + 1];
         for c in 0..self.couplings.len() {
@@ -478,10 +504,28 @@ impl<S: ForcedSystem + ?Sized> HarmonicBalance<'_, S> {
 /// tr(M_e^-1 C_e) at one instant, M_e = M + dg/dq'', C_e = C + dg/dq' (Liouville's formula
 /// for Hill's exponents), from the variational coefficients the monodromy uses; NaN if M_e is
 /// singular there.
-fn damping_trace(lin: &LinearPart, t: &NonlinearTerms) -> f64 {
-    let (mut k, mut c) = (Vec::new(), Vec::new());
-    super::outputs::variational(lin, t, &mut k, &mut c);
-    (0..lin.n).map(|j| c[j * lin.n + j]).sum()
+fn damping_trace(lin: &LinearPart, t: &NonlinearTerms, scratch: &mut Vec<f64>) -> f64 {
+    let n = lin.n;
+    if n == 1 {
+        return (lin.damping[0] + t.dv[0]) / (lin.mass[0] + t.da[0]);
+    }
+    // M_e and the columns of C_e, solved as the monodromy's variational coefficients are (each
+    // column by the same operations), without the stiffness's columns.
+    scratch.clear();
+    scratch.resize(2 * n * n, 0.0);
+    let (me, cols) = scratch.split_at_mut(n * n);
+    for (e, m) in me.iter_mut().enumerate() {
+        *m = lin.mass[e] + t.da[e];
+    }
+    for r in 0..n {
+        for j in 0..n {
+            cols[j * n + r] = lin.damping[r * n + j] + t.dv[r * n + j];
+        }
+    }
+    if !crate::model::system::solve_dense_columns(n, me, cols) {
+        return f64::NAN;
+    }
+    (0..n).map(|j| cols[j * n + j]).sum()
 }
 
 /// The limits as bounds on linear combinations of q.

@@ -106,14 +106,17 @@ const MONITORS: [MonitorSpec; 3] = [
     MonitorSpec {
         name: "dead_point",
         terminal: true,
+        locate: true,
     },
     MonitorSpec {
         name: "fold",
         terminal: false,
+        locate: true,
     },
     MonitorSpec {
         name: "period_doubling",
         terminal: false,
+        locate: true,
     },
 ];
 

@@ -82,6 +82,7 @@ impl<F: Fn(f64) -> Result<NondimIsolator, HbError>> FoldProblem<F> {
 const FOLD_MONITORS: [MonitorSpec; 1] = [MonitorSpec {
     name: "dead_point",
     terminal: true,
+    locate: true,
 }];
 
 impl<F: Fn(f64) -> Result<NondimIsolator, HbError>> Problem for FoldProblem<F> {

@@ -370,18 +370,29 @@ fn arnoldi_nearest(
     let mut lu = DenseLu::new(n);
     {
         let q = lu.matrix_mut();
-        for i in 0..n {
-            for j in 0..n {
-                q[(i, j)] = m.j0[(i, j)] + sigma * m.j1[(i, j)] + sigma * sigma * m.j2[(i, j)];
+        for j in 0..n {
+            let (c0, c1, c2) = (
+                m.j0.col_as_slice(j),
+                m.j1.col_as_slice(j),
+                m.j2.col_as_slice(j),
+            );
+            let qc = q.col_as_slice_mut(j);
+            for i in 0..n {
+                qc[i] = c0[i] + sigma * c1[i] + sigma * sigma * c2[i];
             }
         }
     }
     if !lu.factor() {
         return None;
     }
-    let j2 = Product::of(n, |i, j| m.j2[(i, j)]);
+    let j2 = Product::of_columns(n, |j, col| col.copy_from_slice(m.j2.col_as_slice(j)));
     // J1 + sigma J2, so that an application costs two products and one solve.
-    let j1s = Product::of(n, |i, j| m.j1[(i, j)] + sigma * m.j2[(i, j)]);
+    let j1s = Product::of_columns(n, |j, col| {
+        let (c1, c2) = (m.j1.col_as_slice(j), m.j2.col_as_slice(j));
+        for i in 0..n {
+            col[i] = c1[i] + sigma * c2[i];
+        }
+    });
     // w = (A - sigma B)^-1 B v, v = [v1; v2], B v = [v1; J2 v2]:
     // w1 = -Q^-1 (J2 v2 + (J1 + sigma J2) v1), w2 = v1 + sigma w1.
     let (mut r2, mut t1) = (vec![0.0; n], vec![0.0; n]);
@@ -445,14 +456,27 @@ enum Product {
 }
 
 impl Product {
+    #[cfg(test)]
     fn of(n: usize, a: impl Fn(usize, usize) -> f64) -> Self {
+        Self::of_columns(n, |j, col| {
+            for (i, c) in col.iter_mut().enumerate() {
+                *c = a(i, j);
+            }
+        })
+    }
+
+    /// The matrix whose column j `fill(j, column)` writes.
+    fn of_columns(n: usize, mut fill: impl FnMut(usize, &mut [f64])) -> Self {
         let mut rows = vec![0.0; n * n];
+        let mut col = vec![0.0; n];
+        let mut nonzero = 0;
         for j in 0..n {
-            for i in 0..n {
-                rows[i * n + j] = a(i, j);
+            fill(j, &mut col);
+            for (i, v) in col.iter().enumerate() {
+                rows[i * n + j] = *v;
+                nonzero += usize::from(*v != 0.0);
             }
         }
-        let nonzero = rows.iter().filter(|v| **v != 0.0).count();
         if 4 * nonzero > n * n {
             return Product::Dense { n, rows };
         }

@@ -243,6 +243,12 @@ pub trait Balance {
     ) -> Result<(), HbError>;
     /// Every output at a solution.
     fn outputs(&mut self, x: &[f64], omega: f64, stability: StabilityMethod) -> ResponsePoint;
+    /// Each limit's distances (upper - highest, lowest - lower) at a solution, as
+    /// [`Balance::outputs`] gives them in [`ResponsePoint::limits`]; a balance that can compute
+    /// them alone (for the margin monitor's location) overrides this.
+    fn limit_distances(&mut self, x: &[f64], omega: f64) -> Vec<(f64, f64)> {
+        self.outputs(x, omega, StabilityMethod::None).limits
+    }
     /// The model's limits (for the margin monitor).
     fn limits(&self) -> Vec<LimitSpec> {
         Vec::new()
@@ -321,6 +327,9 @@ impl<S: ForcedSystem + ?Sized> Balance for SystemBalance<'_, S> {
             stability,
         )
     }
+    fn limit_distances(&mut self, x: &[f64], omega: f64) -> Vec<(f64, f64)> {
+        outputs::limit_distances(&self.hb, &self.view, x, omega, &mut self.samples)
+    }
     fn limits(&self) -> Vec<LimitSpec> {
         self.view.limits.clone()
     }
@@ -339,10 +348,12 @@ const MONITORS: [MonitorSpec; 5] = [
     MonitorSpec {
         name: "tail_above_tolerance",
         terminal: true,
+        locate: false,
     },
     MonitorSpec {
         name: "half_the_harmonics_would_do",
         terminal: true,
+        locate: false,
     },
 ];
 
@@ -453,6 +464,10 @@ impl<B: Balance> Problem for BalanceProblem<B> {
     /// A limit or a tail monitor without the stability, which only the bifurcation monitors
     /// need.
     fn monitor(&mut self, x: &[f64], p: f64, k: usize) -> Result<f64, HbError> {
+        if k == branch::LIMIT {
+            let limits = self.hb.limit_distances(x, p);
+            return Ok(branch::limit_monitor(&limits, &self.margins));
+        }
         let stability = match k {
             branch::PERIOD_DOUBLING | branch::NEIMARK_SACKER => self.stability,
             _ => StabilityMethod::None,
@@ -632,7 +647,7 @@ pub fn trace_segments<B: Balance>(
         };
         let segment = branch::convert(&traced, Some(h));
         out = Some(match out {
-            Some(b) => branch::append(b, segment),
+            Some(b) => branch::append_restarted(b, segment),
             None => segment,
         });
         let (Some(nh), Some(last)) = (next_h, traced.points.last()) else {

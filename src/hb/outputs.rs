@@ -518,14 +518,7 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         .zip(&out_samples)
         .map(|(spec, vals)| output_value(model, spec, x, dofs, rate, vals, &samples.phases))
         .collect();
-    let limits: Vec<(f64, f64)> = view
-        .limits
-        .iter()
-        .map(|l| {
-            let (hi, lo) = extremes(&l.signal, x, dofs, rate, samples);
-            (l.upper - hi, lo - l.lower)
-        })
-        .collect();
+    let limits = limits_on(view, x, rate, samples);
     let hill = match stability {
         StabilityMethod::Hill => hill_stability(hb, x, omega),
         _ => None,
@@ -554,6 +547,35 @@ pub fn outputs<S: ForcedSystem + ?Sized>(
         motion: None,
         state: x.to_vec(),
     }
+}
+
+/// Each of `view`'s limits' distances (upper - highest, lowest - lower) at the solution x, as
+/// [`outputs`] gives them, without the other outputs or the stability.
+pub fn limit_distances<S: ForcedSystem + ?Sized>(
+    hb: &HarmonicBalance<'_, S>,
+    view: &ModelView,
+    x: &[f64],
+    omega: f64,
+    samples: &mut Samples,
+) -> Vec<(f64, f64)> {
+    let rate = Rate {
+        w: hb.fundamental(omega),
+        p: hb.cycle() as f64,
+    };
+    samples.eval(x);
+    samples.ensure_phases(rate.p);
+    limits_on(view, x, rate, samples)
+}
+
+/// [`limit_distances`] on `samples`, already evaluated at x.
+fn limits_on(view: &ModelView, x: &[f64], rate: Rate, samples: &Samples) -> Vec<(f64, f64)> {
+    view.limits
+        .iter()
+        .map(|l| {
+            let (hi, lo) = extremes(&l.signal, x, view.dofs, rate, samples);
+            (l.upper - hi, lo - l.lower)
+        })
+        .collect()
 }
 
 /// Hill's stability of x at omega (the exponents that meet Liouville's formula best, searched

@@ -827,6 +827,60 @@ fn a_key_that_does_not_apply_is_refused_not_ignored() {
 }
 
 #[test]
+fn with_a_system_the_isolators_keys_and_the_crank_angle_are_refused_by_name() {
+    let dir = scratch("system_keys");
+    let out = dir.join("out");
+    let tid = "system = \"studies/systems/tid_primary.toml\"\n";
+    for (extra, words) in [
+        (
+            "mu_in = 0.3\n",
+            vec!["curves[0].mu_in", "not given with a `system`", "parameters"],
+        ),
+        (
+            "excitation = \"base\"\n",
+            vec!["curves[0].excitation", "not given with a `system`"],
+        ),
+        ("cycle = 2\n", vec!["curves[0].cycle", "1 with a system"]),
+        ("turns = 1\n", vec!["curves[0].turns", "0 with a system"]),
+        (
+            "coordinate = \"phi\"\n",
+            vec!["curves[0].coordinate", "\"y\" with a system"],
+        ),
+        (
+            "dead_point_margin = 0.9\n",
+            vec!["curves[0].dead_point_margin", "[0, 0.5)", "half-stroke"],
+        ),
+        (
+            "harmonics = 8\nharmonics_tol = 1e-3\n",
+            vec!["curves[0].harmonics_tol", "not given"],
+        ),
+    ] {
+        let p = edited(&dir, "tid.toml", tid, &format!("{tid}{extra}"));
+        fails_naming(&study_in(&p, &out), &words);
+    }
+    // A system file that is not there: the key that names it, and the path.
+    let p = edited(&dir, "tid.toml", tid, "system = \"no/such/system.toml\"\n");
+    fails_naming(
+        &study_in(&p, &out),
+        &["`curves[0].system`", "no/such/system.toml"],
+    );
+    // On the command line the isolator's flags set the system's parameters, as before.
+    ok(&crank(&[
+        "frc",
+        "--system",
+        "studies/systems/isolator.toml",
+        "--mu-in",
+        "0.4",
+        "--omega-min",
+        "0.5",
+        "--omega-max",
+        "1.5",
+        "--json",
+    ]));
+    assert!(files(&out).is_empty());
+}
+
+#[test]
 fn a_range_is_exactly_two_numbers() {
     let dir = scratch("pairs");
     let out = dir.join("out");

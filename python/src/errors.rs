@@ -28,14 +28,15 @@ pub fn study_error(e: &StudyError) -> PyErr {
         | E::OutsideOutput { .. }
         | E::DuplicateOutput { .. }
         | E::NonFinite { .. }
-        | E::InFile { .. } => PyValueError::new_err(message),
+        | E::InFile { .. }
+        | E::KeyFile { .. } => PyValueError::new_err(message),
     }
 }
 
-/// The error an `InFile` wraps (which says what kind of error it is).
+/// The error an `InFile` or a `KeyFile` wraps (which says what kind of error it is).
 fn innermost(e: &StudyError) -> &StudyError {
     match e {
-        E::InFile { source, .. } => innermost(source),
+        E::InFile { source, .. } | E::KeyFile { source, .. } => innermost(source),
         e => e,
     }
 }

@@ -148,6 +148,17 @@ impl ModelArgs {
             }
             None => Default::default(),
         };
+        if self.system.is_some() {
+            // The system holds the model; the flags above set its parameters.
+            return Ok(FrcSpec {
+                omega_min: self.omega_min,
+                omega_max: self.omega_max,
+                dead_point_margin: self.dead_point_margin,
+                system: self.system.clone().map(frc::SystemSource::Path),
+                parameters,
+                ..d
+            });
+        }
         Ok(FrcSpec {
             label: String::new(),
             inerter: match self.inerter.unwrap_or(InerterArg::Crank) {
@@ -403,6 +414,8 @@ impl FrcArgs {
             turns: self.turns.unwrap_or(0),
             cycle: self.cycle.unwrap_or(1),
             switch: self.switch,
+            // One response, someone waiting for it: the range ends traced at once.
+            starts_at_once: true,
             ..self.model.spec()?
         })
     }

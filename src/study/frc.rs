@@ -183,6 +183,11 @@ pub struct FrcSpec {
     pub parameters: BTreeMap<String, f64>,
     /// Nodes, elements and outputs added to the system (a device on a structure).
     pub add: SystemAddition,
+    /// Trace the starts at once ([`crate::periodic::StartOrder::AtOnce`]; default false, in
+    /// turn): set by `crank frc`, where someone waits for one response. Not a study key: a
+    /// study's curves run in parallel already.
+    #[serde(skip)]
+    pub starts_at_once: bool,
 }
 
 /// Where a system comes from: a path (a string) or an inline table.
@@ -256,6 +261,7 @@ impl Default for FrcSpec {
             system: None,
             parameters: BTreeMap::new(),
             add: SystemAddition::default(),
+            starts_at_once: false,
         }
     }
 }
@@ -325,7 +331,10 @@ impl FrcSpec {
             }
             return Ok(None);
         };
-        let mut spec = src.spec()?;
+        let mut spec = src.spec().map_err(|e| StudyError::KeyFile {
+            key: "system".into(),
+            source: Box::new(e),
+        })?;
         spec.extend(&self.add);
         spec.set_parameters(&self.parameters)
             .map_err(|e| StudyError::model(format!("{} (its system)", self.context()), e))?;
@@ -357,14 +366,9 @@ impl FrcSpec {
         check_label("label", &self.label)?;
         if self.network()?.is_some() {
             check_omega_range("omega_min", self.omega_min, "omega_max", self.omega_max)?;
+            self.check_system_keys()?;
+            self.check_method_keys()?;
             self.hb_options()?;
-            if self.coordinate != Coordinate::Y || self.turns != 0 || self.cycle != 1 {
-                return Err(StudyError::invalid(
-                    "coordinate",
-                    "\"phi\"",
-                    "\"y\" with a system (the crank angle is a one-node isolator's form)",
-                ));
-            }
             return self.check_starts();
         }
         let iso = self.isolator()?;
@@ -384,10 +388,8 @@ impl FrcSpec {
         self.check_rest(&iso)
     }
 
-    /// A key that does not apply to the method, the harmonics, the inerter or the coordinate
-    /// chosen is an error, not silently ignored. (A key is taken as given when it differs from
-    /// its default; a default written out changes nothing and passes.)
-    fn check_applicable(&self) -> Result<(), StudyError> {
+    /// The keys of the method and its harmonics: each applies only where it is used.
+    fn check_method_keys(&self) -> Result<(), StudyError> {
         let d = Self::default();
         let refuse =
             |key: &str, value: String, why: &str| Err(StudyError::invalid(key, value, why));
@@ -418,6 +420,77 @@ impl FrcSpec {
         if (fixed || self.method == Method::Shooting) && self.harmonics_tol != d.harmonics_tol {
             return refuse("harmonics_tol", Num(self.harmonics_tol).to_string(), "not given with a fixed number of harmonics or with shooting (it steers the automatic choice of H)");
         }
+        Ok(())
+    }
+
+    /// With a system, the isolator's keys and the crank-angle form do not apply (the system
+    /// holds the model: its numbers are set under `parameters`), and the dead-point margin is a
+    /// share of each crank inerter's half-stroke.
+    fn check_system_keys(&self) -> Result<(), StudyError> {
+        let d = Self::default();
+        let refuse =
+            |key: &str, value: String, why: &str| Err(StudyError::invalid(key, value, why));
+        let not_here = "not given with a `system` (the system holds the model: set its numbers under `parameters`)";
+        if self.inerter != d.inerter {
+            return refuse(
+                "inerter",
+                format!("{:?}", self.inerter).to_lowercase(),
+                not_here,
+            );
+        }
+        if self.excitation != d.excitation {
+            return refuse("excitation", "\"base\"".into(), not_here);
+        }
+        for (key, v, dv) in [
+            ("mu_in", self.mu_in, d.mu_in),
+            ("xi", self.xi, d.xi),
+            ("l_ratio", self.l_ratio, d.l_ratio),
+            ("xb0_ratio", self.xb0_ratio, d.xb0_ratio),
+            ("fe", self.fe, d.fe),
+        ] {
+            if v != dv {
+                return refuse(key, Num(v).to_string(), not_here);
+            }
+        }
+        if self.coordinate != Coordinate::Y {
+            return refuse(
+                "coordinate",
+                "\"phi\"".into(),
+                "\"y\" with a system (the crank angle is a one-node isolator's form)",
+            );
+        }
+        if self.turns != 0 {
+            return refuse(
+                "turns",
+                self.turns.to_string(),
+                "0 with a system (whole turns are a crank-angle notion)",
+            );
+        }
+        if self.cycle != 1 {
+            return refuse(
+                "cycle",
+                self.cycle.to_string(),
+                "1 with a system (several forcing periods: a one-node isolator in coordinate = \"phi\")",
+            );
+        }
+        if !(self.dead_point_margin >= 0.0 && self.dead_point_margin < 0.5) {
+            return refuse(
+                "dead_point_margin",
+                Num(self.dead_point_margin).to_string(),
+                "[0, 0.5) (with a system: a share of each crank inerter's half-stroke)",
+            );
+        }
+        Ok(())
+    }
+
+    /// A key that does not apply to the method, the harmonics, the inerter or the coordinate
+    /// chosen is an error, not silently ignored. (A key is taken as given when it differs from
+    /// its default; a default written out changes nothing and passes.)
+    fn check_applicable(&self) -> Result<(), StudyError> {
+        self.check_method_keys()?;
+        let d = Self::default();
+        let refuse =
+            |key: &str, value: String, why: &str| Err(StudyError::invalid(key, value, why));
         if self.inerter == InerterChoice::None && !(self.mu_in == d.mu_in || self.mu_in == 0.0) {
             return refuse(
                 "mu_in",
@@ -667,12 +740,18 @@ impl FrcSpec {
         opts: HbOptions,
     ) -> Result<FrequencyResponse, StudyError> {
         let ctx = self.context();
+        let order = if self.starts_at_once {
+            crate::periodic::StartOrder::AtOnce
+        } else {
+            crate::periodic::StartOrder::InTurn
+        };
         match self.method {
             Method::Hb => {
                 let solver = crate::hb::HbSolver::new(model, opts.clone())
                     .map_err(|e| StudyError::solver(ctx.clone(), e))?;
-                let (mut resp, failed) = crate::periodic::frequency_response_of_each(&solver, req)
-                    .map_err(|e| StudyError::solver(ctx, e))?;
+                let (mut resp, failed) =
+                    crate::periodic::frequency_response_of_each_ordered(&solver, req, order)
+                        .map_err(|e| StudyError::solver(ctx, e))?;
                 add_failed_starts(failed, &mut resp);
                 if self.switch {
                     let switched = crate::hb::switch::switch_period_doublings(
@@ -693,8 +772,9 @@ impl FrcSpec {
                 };
                 let solver = crate::shooting::ShootingSolver::new(model, sopts.clone())
                     .map_err(|e| StudyError::solver(ctx.clone(), e))?;
-                let (mut resp, failed) = crate::periodic::frequency_response_of_each(&solver, req)
-                    .map_err(|e| StudyError::solver(ctx, e))?;
+                let (mut resp, failed) =
+                    crate::periodic::frequency_response_of_each_ordered(&solver, req, order)
+                        .map_err(|e| StudyError::solver(ctx, e))?;
                 add_failed_starts(failed, &mut resp);
                 if self.switch {
                     let switched = crate::shooting::switch::switch_period_doublings(

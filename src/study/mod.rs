@@ -72,6 +72,15 @@ pub enum StudyError {
         /// What is allowed.
         allowed: String,
     },
+    /// A file that a key names could not be read or is not what the key takes.
+    #[error("the file that `{key}` names")]
+    KeyFile {
+        /// The key, with its place (`curves[1].system`).
+        key: String,
+        /// Why (reading or parsing it).
+        #[source]
+        source: Box<StudyError>,
+    },
     /// An error in a study file (the file named, the error after it).
     #[error("{path}")]
     InFile {
@@ -217,6 +226,10 @@ impl StudyError {
             },
             StudyError::Model { context, source } => StudyError::Model {
                 context: format!("{prefix} ({context})"),
+                source,
+            },
+            StudyError::KeyFile { key, source } => StudyError::KeyFile {
+                key: format!("{prefix}.{key}"),
                 source,
             },
             StudyError::Solver { context, source } => StudyError::Solver {

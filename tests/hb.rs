@@ -360,7 +360,7 @@ fn crossing_with_the_uncontrolled_curve_is_located_exactly() {
     use crank_inerter::study::frc::crossings;
     let iso = NondimIsolator::classic(0.5, 0.02, 0.05).unwrap();
     let r = frequency_response(&iso, &fig15_request(), &fixed(3)).unwrap();
-    let c = crossings(&iso, &r, |w| classic_transmissibility(0.0, 0.02, w));
+    let c = crossings(Some(&iso), &r, |w| classic_transmissibility(0.0, 0.02, w));
     // Analytic crossings of |1 - 0.5 W^2 + 0.04 i W| / |1 - 1.5 W^2 + 0.04 i W| with the
     // uncontrolled TR (scipy brentq to 1e-15).
     let exact = [0.873407465196, 2.289881961966];

@@ -1083,11 +1083,12 @@ pub(crate) fn slug(s: &str) -> String {
 }
 
 /// Where an HB response's TR (tr_peak) crosses a reference curve: bracketed between
-/// neighbouring points, then located by a secant in Omega, re-solving the HB equations at each
-/// trial frequency from the interpolated coefficients (to 1e-12 in Omega). Falls back to linear
-/// interpolation (and says so) where the re-solution fails.
+/// neighbouring points, then located by a secant in Omega, re-solving the HB equations of `iso`
+/// in Y at each trial frequency from the interpolated coefficients (to 1e-12 in Omega). Falls
+/// back to linear interpolation (and says so) where the re-solution fails, and always without
+/// `iso` (a response in the crank angle, whose states are not Y's coefficients).
 pub fn crossings(
-    iso: &NondimIsolator,
+    iso: Option<&NondimIsolator>,
     resp: &FrequencyResponse,
     reference: impl Fn(f64) -> f64,
 ) -> Vec<Crossing> {
@@ -1105,9 +1106,9 @@ pub fn crossings(
             let linear = w[0].omega + d0 / (d0 - d1) * (w[1].omega - w[0].omega);
             let h = w[0].harmonics.unwrap_or(0);
             let same = h > 0 && w[1].harmonics == Some(h) && w[0].state.len() == 2 * h + 1;
-            let refined = same
-                .then(|| hb::HbProblem::new(iso, h, 0.0, hb::StabilityMethod::None).ok())
-                .flatten()
+            let refined = iso
+                .filter(|_| same)
+                .and_then(|iso| hb::HbProblem::new(iso, h, 0.0, hb::StabilityMethod::None).ok())
                 .and_then(|mut problem| {
                     let mut solve = |t: f64| -> Option<(f64, f64)> {
                         let omega = w[0].omega + t * (w[1].omega - w[0].omega);
@@ -1206,7 +1207,10 @@ fn fig15_summary(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Vec<Curve
                     Vec::new()
                 } else {
                     match c.isolator() {
-                        Ok(iso) => crossings(&iso, r, |w| classic_transmissibility(0.0, xi, w)),
+                        Ok(iso) => {
+                            let in_y = (c.coordinate == Coordinate::Y).then_some(&iso);
+                            crossings(in_y, r, |w| classic_transmissibility(0.0, xi, w))
+                        }
                         Err(_) => Vec::new(),
                     }
                 },

@@ -432,3 +432,99 @@ fn a_search_from_the_last_points_eigenvectors_finds_the_same_exponents() {
         );
     }
 }
+
+/// The crank TID of studies/tid.toml as one system: two degrees of freedom, the crank's
+/// inertance varying along the orbit (so M_e and Liouville's trace do).
+const CRANK_TID: &str = r#"
+[[nodes]]
+name = "primary"
+mass = 1.0
+[[nodes]]
+name = "device"
+mass = 0.0
+[[elements]]
+kind = "spring"
+between = ["primary", "ground"]
+k = 1.0
+[[elements]]
+kind = "damper"
+between = ["primary", "ground"]
+c = 0.02
+[[elements]]
+kind = "spring"
+between = ["primary", "device"]
+k = 0.0826446
+[[elements]]
+kind = "damper"
+between = ["primary", "device"]
+c = 0.0305191
+[[elements]]
+kind = "crank_inerter"
+between = ["device", "ground"]
+r = 1.0
+l = 5.0
+x_b0 = 5.0
+inertia = 0.10308204914618908
+[excitation]
+kind = "force"
+forces = [{ node = "primary", amplitude = 0.05 }]
+"#;
+
+/// Hill's matrices at x from a workspace that last took its Jacobian there (after Jacobians
+/// and a residual elsewhere) equal a fresh workspace's, and after a Jacobian elsewhere too.
+fn hill_from_the_kept_jacobian_is_a_fresh_ones<S: crank_inerter::model::ForcedSystem>(
+    model: &S,
+    x: &[f64],
+    omega: f64,
+) {
+    use crank_inerter::hb::aft::HarmonicBalance;
+    let h = (x.len() / model.dofs() - 1) / 2;
+    let fresh = HarmonicBalance::new(model, h)
+        .unwrap()
+        .hill(x, omega)
+        .unwrap();
+    let mut hb = HarmonicBalance::new(model, h).unwrap();
+    hb.hill(x, omega).unwrap();
+    let n = x.len();
+    let (mut r, mut jx, mut jw) = (vec![0.0; n], faer::Mat::zeros(n, n), vec![0.0; n]);
+    let y: Vec<f64> = x.iter().map(|v| 0.97 * v).collect();
+    let same = |m: &crank_inerter::hb::hill::HillMatrices| {
+        m.j0 == fresh.j0
+            && m.j1 == fresh.j1
+            && m.j2 == fresh.j2
+            && m.damping_trace == fresh.damping_trace
+    };
+    hb.jacobian(&y, omega, &mut r, &mut jx, &mut jw).unwrap();
+    hb.jacobian(x, omega, &mut r, &mut jx, &mut jw).unwrap();
+    hb.residual(&y, 1.01 * omega, &mut r).unwrap();
+    assert!(same(&hb.hill(x, omega).unwrap()), "from the kept Jacobian");
+    hb.jacobian(&y, omega, &mut r, &mut jx, &mut jw).unwrap();
+    assert!(
+        same(&hb.hill(x, omega).unwrap()),
+        "after a Jacobian elsewhere"
+    );
+    assert!(fresh.damping_trace.is_some());
+}
+
+#[test]
+fn hill_from_the_continuations_last_jacobian_is_hill_from_a_fresh_one() {
+    // One DOF: Fig. 15's crank isolator near its fold; two: the crank TID at its resonance.
+    let iso = fig15();
+    let r = fig15_by_hill(16);
+    let p = r.branches[0]
+        .points
+        .iter()
+        .find(|p| p.omega > 0.74 && !p.stable)
+        .expect("a point of the upper part");
+    hill_from_the_kept_jacobian_is_a_fresh_ones(&iso, &p.state, p.omega);
+    let spec: crank_inerter::model::network::SystemSpec = toml::from_str(CRANK_TID).unwrap();
+    let net = spec.build().unwrap();
+    let r = harmonic_balance(
+        &net,
+        &request(0.9, 1.1),
+        &options(Harmonics::Fixed(8), StabilityMethod::Hill),
+    )
+    .unwrap();
+    let p = &r.branches[0].points[r.branches[0].points.len() / 2];
+    hill_from_the_kept_jacobian_is_a_fresh_ones(&net, &p.state, p.omega);
+}

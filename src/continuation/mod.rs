@@ -62,7 +62,8 @@ pub struct MonitorSpec {
     pub terminal: bool,
     /// True if its zero is located (regula falsi along the arclength); false if the first
     /// point past the sign change will do (a terminal monitor that asks for a change of
-    /// discretisation, say, which needs no precise place): the event is then that point.
+    /// discretisation, say, which needs no precise place): the event is then that point,
+    /// unless the same step has other events, which it is then located among.
     pub locate: bool,
 }
 
@@ -748,7 +749,9 @@ impl<P: Problem> Tracer<'_, P> {
         // a fold or a parameter bound is never lost because the corrector cannot refine it
         // (single shooting near strongly unstable orbits, whose residual stalls at the
         // integration error, ran on past the range's end when its bound was dropped).
-        let mut push = |kind, r: StepResult<(Point<P::Info>, bool), P>| {
+        let push = |found: &mut Vec<Event<P::Info, P::Error>>,
+                    kind,
+                    r: StepResult<(Point<P::Info>, bool), P>| {
             let (point, converged, failure) = match r {
                 Ok((point, converged)) => (point, converged, None),
                 Err(cause) => (pt.clone(), false, Some(cause)),
@@ -763,20 +766,22 @@ impl<P: Problem> Tracer<'_, P> {
         };
         if last.tangent_p * pt.tangent_p < 0.0 {
             let r = self.locate(last, t, s_b, (last.tangent_p, pt.tangent_p), Test::Fold);
-            push(EventKind::Fold, r);
+            push(&mut found, EventKind::Fold, r);
         }
         if step.det_sign * det_sign < 0.0 {
-            push(EventKind::BranchPoint, Ok((pt.clone(), false)));
+            push(&mut found, EventKind::BranchPoint, Ok((pt.clone(), false)));
         }
+        // Monitors that need no precise place are placed last (below).
+        let mut unlocated = Vec::new();
         for k in 0..last.monitors.len() {
             let (fa, fb) = (last.monitors[k], pt.monitors[k]);
             if fa * fb < 0.0 {
-                let r = if self.problem.monitors()[k].locate {
-                    self.locate(last, t, s_b, (fa, fb), Test::Monitor(k))
+                if self.problem.monitors()[k].locate {
+                    let r = self.locate(last, t, s_b, (fa, fb), Test::Monitor(k));
+                    push(&mut found, EventKind::Monitor(k), r);
                 } else {
-                    Ok((pt.clone(), true))
-                };
-                push(EventKind::Monitor(k), r);
+                    unlocated.push((k, fa, fb));
+                }
             }
         }
         for bound in [self.opts.p_min, self.opts.p_max] {
@@ -789,8 +794,25 @@ impl<P: Problem> Tracer<'_, P> {
                     Test::Bound(bound),
                 );
                 // The bound is met exactly enough by construction of the location.
-                push(EventKind::ParameterBound, r.map(|(q, _)| (q, true)));
+                push(
+                    &mut found,
+                    EventKind::ParameterBound,
+                    r.map(|(q, _)| (q, true)),
+                );
             }
+        }
+        // A monitor that needs no precise place is the step's own point, unless the step has
+        // other events: then it is located, so that they fall on its right side (a segment
+        // that ends there leaves to the next segment the events beyond it, and a bound or a
+        // dead point before it ends the branch where it is).
+        let alone = found.is_empty();
+        for (k, fa, fb) in unlocated {
+            let r = if alone {
+                Ok((pt.clone(), true))
+            } else {
+                self.locate(last, t, s_b, (fa, fb), Test::Monitor(k))
+            };
+            push(&mut found, EventKind::Monitor(k), r);
         }
         found.sort_by(|a, b| {
             let d = |e: &Event<P::Info, P::Error>| dot_point(&e.point, last, t);

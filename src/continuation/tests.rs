@@ -227,6 +227,37 @@ fn a_terminal_monitor_not_located_ends_the_branch_at_the_first_point_past_its_ze
 }
 
 #[test]
+fn a_monitor_not_located_is_located_when_its_step_has_another_event() {
+    const UNLOCATED: [MonitorSpec; 1] = [MonitorSpec {
+        name: "m",
+        terminal: true,
+        locate: false,
+    }];
+    // The monitor's zero a millionth past the cubic's first fold (x = -1/sqrt(3)): the step
+    // over the fold crosses both, so the monitor is located and the fold comes before it.
+    let mut problem = Scalar {
+        r: cubic,
+        monitor: Some(|x, _| x - (1e-6 - 1.0 / 3f64.sqrt())),
+        domain: None,
+        spec: &UNLOCATED,
+    };
+    let b = trace(&mut problem, &[-2.0], -6.0, 1.0, &opts(-6.5, 6.0)).unwrap();
+    assert!(
+        matches!(b.end, EndReason::Terminal { monitor: 0 }),
+        "{:?}",
+        b.end
+    );
+    let last = b.points.last().expect("points");
+    assert!(
+        (last.x[0] - (1e-6 - 1.0 / 3f64.sqrt())).abs() < 1e-9,
+        "{}",
+        last.x[0]
+    );
+    let kinds: Vec<EventKind> = b.events.iter().map(|e| e.kind).collect();
+    assert_eq!(kinds, [EventKind::Fold, EventKind::Monitor(0)]);
+}
+
+#[test]
 fn the_trivial_branch_of_a_pitchfork_reports_a_branch_point_at_zero() {
     let mut problem = Scalar::plain(pitchfork);
     let b = trace(&mut problem, &[0.0], -1.0, 1.0, &opts(-1.5, 1.0)).unwrap();

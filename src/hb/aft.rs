@@ -172,6 +172,8 @@ impl<'m, S: ForcedSystem + ?Sized> HarmonicBalance<'m, S> {
             });
         }
         self.cycle = cycle;
+        // A Jacobian kept for Hill's method was of the old fundamental.
+        self.last_jacobian = None;
         Ok(self)
     }
 

@@ -1086,7 +1086,8 @@ pub(crate) fn slug(s: &str) -> String {
 /// neighbouring points, then located by a secant in Omega, re-solving the HB equations of `iso`
 /// in Y at each trial frequency from the interpolated coefficients (to 1e-12 in Omega). Falls
 /// back to linear interpolation (and says so) where the re-solution fails, and always without
-/// `iso` (a response in the crank angle, whose states are not Y's coefficients).
+/// `iso` (a response whose states are not this isolator's coefficients in Y: in the crank
+/// angle, under base excitation, of a system).
 pub fn crossings(
     iso: Option<&NondimIsolator>,
     resp: &FrequencyResponse,
@@ -1100,7 +1101,9 @@ pub fn crossings(
                 w[0].output(crate::model::isolator_outputs::TR_PEAK) - reference(w[0].omega),
                 w[1].output(crate::model::isolator_outputs::TR_PEAK) - reference(w[1].omega),
             );
-            if d0 * d1 >= 0.0 {
+            // (A point without a TR, NaN, brackets nothing.)
+            let brackets = d0 * d1 < 0.0;
+            if !brackets {
                 continue;
             }
             let linear = w[0].omega + d0 / (d0 - d1) * (w[1].omega - w[0].omega);
@@ -1208,7 +1211,11 @@ fn fig15_summary(spec: &Fig15Spec, responses: &[FrequencyResponse]) -> Vec<Curve
                 } else {
                     match c.isolator() {
                         Ok(iso) => {
-                            let in_y = (c.coordinate == Coordinate::Y).then_some(&iso);
+                            // Refined only where the states are this isolator's in Y.
+                            let own = c.coordinate == Coordinate::Y
+                                && c.excitation == Excitation::Force
+                                && c.system.is_none();
+                            let in_y = own.then_some(&iso);
                             crossings(in_y, r, |w| classic_transmissibility(0.0, xi, w))
                         }
                         Err(_) => Vec::new(),

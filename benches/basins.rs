@@ -11,8 +11,10 @@ use crank_inerter::study::rig::{CensusIntegrator, RigSpec};
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
-/// The optimum of figures/design/summary.json (2026-12-24) in the non-dimensional form:
-/// mu_in, xi, L, X_B0, F_e; its natural frequency is 2 Hz, so Omega = f / 2 Hz.
+/// The offset design at l = 147.69 mm (figures/design/summary.json's optimum until the SQP's
+/// penalty rule was mended on 2026-12-24; BENCHMARKS.md's basin rows are at this design) in the
+/// non-dimensional form: mu_in, xi, L, X_B0, F_e; its natural frequency is 2 Hz, so
+/// Omega = f / 2 Hz.
 fn optimum() -> CrankAngleIsolator {
     let nd = NondimIsolator::crank(
         2.852051517673888,

@@ -1,4 +1,4 @@
-//! One design evaluation of studies/design.toml at its optimum (HB frequency response over the
+//! One design evaluation of studies/design.toml at an optimum (HB frequency response over the
 //! band, isola guard, critical points refined), and the IFT gradients of every critical point;
 //! each counting the period-one swings (the default) and every swing of period 1, 2 and 4.
 //! An SQP iteration costs about one of each; `crank optimise` runs about 300 of them over
@@ -16,8 +16,9 @@ use std::hint::black_box;
 fn design(c: &mut Criterion) {
     let spec: DesignSpec = read_spec(Path::new("studies/design.toml")).expect("design study");
     let p = spec.problem().expect("valid problem");
-    // The optimum as committed on 2026-12-18 (figures/design/summary.json then; today's, 7 um
-    // away in l and x_B0, evaluates the same way): BENCHMARKS.md's rows are at this design.
+    // The offset optimum as committed on 2026-12-18 (figures/design/summary.json then; the
+    // committed one is now the centred design at l = 126.6 mm, docs/design.md): BENCHMARKS.md's
+    // rows are at this design.
     let optimum = Design {
         r: 0.00800000001669533,
         l: 0.1476872981337656,

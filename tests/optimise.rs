@@ -127,9 +127,10 @@ fn gradient_agrees_with_finite_differences_at_a_fold_and_an_interior_peak() {
 
 #[test]
 fn gradients_of_the_period_two_and_four_critical_points_agree_with_finite_differences() {
-    // The design optimum of the period-one evaluation: its stable upper branch ends at a
-    // supercritical period doubling, whose period-2 swing (and its period 4) come closer to
-    // the dead point and carry more force than any period-one response.
+    // The offset optimum of the period-one evaluation committed until 2026-12-24 (l = 147.69
+    // mm): its stable upper branch ends at a supercritical period doubling, whose period-2
+    // swing (and its period 4) come closer to the dead point and carry more force than any
+    // period-one response.
     let p = problem();
     let d = Design {
         r: 0.00800000001669533,

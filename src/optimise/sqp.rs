@@ -14,17 +14,16 @@
 //! approximation of the Lagrangian's Hessian (Powell's damping keeps it positive definite),
 //! built from the QP's multipliers.
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
-};
 use serde::{Deserialize, Serialize};
 
 use super::design::DesignProblem;
 use super::evaluate::{EvalOptions, Evaluation};
 use super::robust::Evaluator;
-use super::space::{DesignSpace, Row};
+use super::space::DesignSpace;
 use super::OptimiseError;
+use qp::{matching_row, QpStep, Subproblem};
+
+mod qp;
 
 /// Options of the SQP.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -157,143 +156,6 @@ fn merit<P: DesignSpace>(problem: &P, e: &P::Evaluation, rho: f64, backoff: f64)
     phi
 }
 
-/// The solution of one QP: the step, its model value and the multipliers of the rows.
-struct QpStep {
-    d: Vec<f64>,
-    model: f64,
-    /// Multipliers of the rows, in the order of [`DesignSpace::rows`].
-    multipliers: Vec<f64>,
-    /// Sum of the elastic slacks (0 when the linearised limits hold).
-    slack: f64,
-    /// Largest multiplier sum of a limit group.
-    group_multiplier: f64,
-}
-
-/// The QP's data at one iterate: rows of A w <= rhs over w = (d, t, sigma), P and q.
-struct QpData {
-    a_rows: Vec<Vec<f64>>,
-    rhs: Vec<f64>,
-    p: Vec<Vec<f64>>,
-    q: Vec<f64>,
-}
-
-/// Builds the QP at evaluation e: the linearised rows, sigma >= 0, the linear limits, the trust
-/// region within [0, 1]^n, and the objective t + rho sum sigma + d^T B d / 2.
-#[allow(clippy::too_many_arguments)]
-fn qp_data<P: DesignSpace>(
-    problem: &P,
-    z: &[f64],
-    lin_rows: &[Row],
-    ng: usize,
-    b: &[Vec<f64>],
-    radius: f64,
-    rho: f64,
-) -> QpData {
-    let n = z.len();
-    let nv = n + 1 + ng;
-    let mut a_rows: Vec<Vec<f64>> = Vec::new();
-    let mut rhs = Vec::new();
-    for r in lin_rows {
-        let mut row = vec![0.0; nv];
-        row[..n].copy_from_slice(&r.gradient);
-        match r.group {
-            None => row[n] = -1.0,
-            Some(k) => row[n + 1 + k] = -1.0,
-        }
-        a_rows.push(row);
-        rhs.push(-r.value);
-    }
-    for k in 0..ng {
-        let mut row = vec![0.0; nv];
-        row[n + 1 + k] = -1.0;
-        a_rows.push(row);
-        rhs.push(0.0);
-    }
-    for lin in problem.linear() {
-        let mut row = vec![0.0; nv];
-        row[..n].copy_from_slice(&lin.a);
-        a_rows.push(row);
-        rhs.push(lin.b - (0..n).map(|i| lin.a[i] * z[i]).sum::<f64>());
-    }
-    for k in 0..n {
-        let mut up = vec![0.0; nv];
-        up[k] = 1.0;
-        a_rows.push(up);
-        rhs.push(radius.min(1.0 - z[k]).max(0.0));
-        let mut down = vec![0.0; nv];
-        down[k] = -1.0;
-        a_rows.push(down);
-        rhs.push(radius.min(z[k]).max(0.0));
-    }
-    let mut p = vec![vec![0.0; nv]; nv];
-    for i in 0..n {
-        for j in i..n {
-            p[i][j] = b[i][j];
-        }
-    }
-    let mut q = vec![0.0; nv];
-    q[n] = 1.0;
-    for k in 0..ng {
-        q[n + 1 + k] = rho;
-    }
-    QpData { a_rows, rhs, p, q }
-}
-
-/// Builds and solves the QP at evaluation e.
-fn solve_qp<P: DesignSpace>(
-    problem: &P,
-    e: &P::Evaluation,
-    b: &[Vec<f64>],
-    radius: f64,
-    rho: f64,
-    backoff: f64,
-) -> Option<QpStep> {
-    let ng = problem.groups().len();
-    let z = problem.point(e);
-    let n = z.len();
-    let lin_rows = problem.rows(e, backoff);
-    let data = qp_data(problem, z, &lin_rows, ng, b, radius, rho);
-    let pm = CscMatrix::from(&data.p);
-    let am = CscMatrix::from(&data.a_rows);
-    let cones = [NonnegativeConeT(data.a_rows.len())];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .build()
-        .ok()?;
-    let mut solver = DefaultSolver::new(&pm, &data.q, &am, &data.rhs, &cones, settings).ok()?;
-    solver.solve();
-    if !matches!(
-        solver.solution.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ) {
-        return None;
-    }
-    let w = &solver.solution.x;
-    let d: Vec<f64> = w[..n].to_vec();
-    let quad: f64 = (0..n)
-        .map(|i| (0..n).map(|j| d[i] * b[i][j] * d[j]).sum::<f64>())
-        .sum::<f64>();
-    let model = w[n] + rho * w[n + 1..n + 1 + ng].iter().sum::<f64>() + 0.5 * quad;
-    let multipliers = solver.solution.z[..lin_rows.len()].to_vec();
-    let group_multiplier = (0..ng)
-        .map(|k| {
-            lin_rows
-                .iter()
-                .zip(&multipliers)
-                .filter(|(r, _)| r.group == Some(k))
-                .map(|(_, m)| m)
-                .sum::<f64>()
-        })
-        .fold(0.0, f64::max);
-    Some(QpStep {
-        d,
-        model,
-        multipliers,
-        slack: w[n + 1..n + 1 + ng].iter().sum(),
-        group_multiplier,
-    })
-}
-
 /// The Lagrangian gradient sum_i lambda_i grad_i at evaluation `at`, each multiplier's row
 /// (taken from `old`) matched in `at` by group and key at the nearest frequency.
 fn lagrangian_gradient<P: DesignSpace>(
@@ -310,14 +172,7 @@ fn lagrangian_gradient<P: DesignSpace>(
         if lam <= 1e-12 {
             continue;
         }
-        let matched = new_rows
-            .iter()
-            .filter(|n| n.group == r.group && n.key.0 == r.key.0 && n.key.1 == r.key.1)
-            .min_by(|a, b| {
-                (a.key.2 - r.key.2)
-                    .abs()
-                    .total_cmp(&(b.key.2 - r.key.2).abs())
-            });
+        let matched = matching_row(&new_rows, r);
         let grad = matched.map_or(&r.gradient, |n| &n.gradient);
         for (gk, v) in g.iter_mut().zip(grad) {
             *gk += lam * v;
@@ -398,24 +253,26 @@ impl<P: DesignSpace> Iterate<'_, P> {
     /// One trust-region SQP iteration.
     fn step(&mut self, it: usize, opts: &SqpOptions) -> Outcome {
         let (problem, backoff) = (self.problem, opts.backoff);
-        let b = self.hessian.b.clone();
-        let Some(step) = solve_qp(problem, &self.current, &b, self.radius, self.rho, backoff)
-        else {
+        let (b, z) = (
+            self.hessian.b.clone(),
+            problem.point(&self.current).to_vec(),
+        );
+        let rows = problem.rows(&self.current, backoff);
+        let qp = Subproblem {
+            problem,
+            z: &z,
+            rows: &rows,
+            b: &b,
+            radius: self.radius,
+        };
+        let Some(step) = qp.solve(self.rho) else {
             self.radius *= 0.25;
             return match self.radius < opts.min_radius {
                 true => stop(false, "the QP subproblem could not be solved".into()),
                 false => Outcome::Continue,
             };
         };
-        let (rho, step) = raise_penalty(
-            problem,
-            &self.current,
-            &b,
-            self.radius,
-            self.rho,
-            backoff,
-            step,
-        );
+        let (rho, step) = raise_penalty(&qp, self.rho, step);
         if rho != self.rho {
             self.rho = rho;
             self.phi = merit(problem, &self.current, rho, backoff);
@@ -434,40 +291,64 @@ impl<P: DesignSpace> Iterate<'_, P> {
             });
         }
         let scale = problem.objective(&self.current).abs().max(1.0);
+        if predicted < opts.tolerance * scale && self.hessian.updated {
+            // A step across a kink of the limits (a branch end that changes kind, say) can
+            // scale B far above the curvature along the way on, and then every step is tiny
+            // and so is the predicted decrease: convergence is judged with the identity.
+            self.hessian.reset();
+            self.record(it, false);
+            return Outcome::Continue;
+        }
         if predicted < opts.tolerance * scale {
             return stop(
                 true,
                 format!("predicted decrease {predicted:.2e} below tolerance"),
             );
         }
-        let accepted = self.try_step(&step, predicted, backoff);
+        let accepted = self.try_step(&qp, &step, predicted, backoff);
         self.record(it, accepted);
         self.radius_floor(opts, || {
             format!("trust region below {:.1e}", opts.min_radius)
         })
     }
 
-    /// Evaluates the step and accepts it if the merit falls by at least a tenth of the
-    /// prediction; grows or shrinks the trust region.
-    fn try_step(&mut self, step: &QpStep, predicted: f64, backoff: f64) -> bool {
+    /// Evaluates the step (with its second-order correction if the limits' curvature spoils
+    /// it) and accepts it if the merit falls by at least a tenth of the prediction; grows or
+    /// shrinks the trust region.
+    fn try_step(
+        &mut self,
+        qp: &Subproblem<P>,
+        step: &QpStep,
+        predicted: f64,
+        backoff: f64,
+    ) -> bool {
         let problem = self.problem;
-        let z = problem.point(&self.current);
-        let trial_z: Vec<f64> = (0..z.len())
-            .map(|k| (z[k] + step.d[k]).clamp(0.0, 1.0))
-            .collect();
-        self.evaluations += 1;
-        let trial = problem.evaluate(&trial_z).ok();
-        // The barrier (for the isolator, a stable response reaching a dead point): the rows
-        // are then pinned at the continuation's margin and say nothing about how far beyond.
-        let at_barrier = problem.barrier(&self.current);
-        let usable = trial.filter(|t| !problem.barrier(t) || at_barrier);
         let step_norm = step.d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        if let Some(mut next) = usable {
-            let trial_phi = merit(problem, &next, self.rho, backoff);
-            let ratio = (self.phi - trial_phi) / predicted;
+        let mut trial = self.trial(&step.d, backoff);
+        let mut multipliers = &step.multipliers;
+        let phi0 = self.phi;
+        let ratio_of = |phi: f64| (phi0 - phi) / predicted;
+        let correction = match &trial {
+            Some((next, phi)) if ratio_of(*phi) < 0.75 => {
+                let violation = (phi - problem.objective(next)) / self.rho;
+                match violation > step.slack + 1e-12 {
+                    true => self.second_order(qp, step, next, backoff),
+                    false => None,
+                }
+            }
+            _ => None,
+        };
+        if let Some((soc, soc_step)) = &correction {
+            if trial.as_ref().is_none_or(|t| soc.1 < t.1) {
+                trial = Some(soc.clone());
+                multipliers = &soc_step.multipliers;
+            }
+        }
+        if let Some((mut next, trial_phi)) = trial {
+            let ratio = ratio_of(trial_phi);
             if ratio > 0.1 {
                 problem.gradients(&mut next);
-                let (current, multipliers) = (&self.current, &step.multipliers);
+                let current = &self.current;
                 self.hessian
                     .update(problem, current, &next, multipliers, backoff);
                 self.current = next;
@@ -480,6 +361,43 @@ impl<P: DesignSpace> Iterate<'_, P> {
         }
         self.radius = 0.25 * step_norm.min(self.radius);
         false
+    }
+
+    /// The evaluation at z + d and its merit; None if it failed or crossed the barrier
+    /// (for the isolator, a stable response reaching a dead point: the rows are then pinned
+    /// at the continuation's margin and say nothing about how far beyond).
+    fn trial(&mut self, d: &[f64], backoff: f64) -> Option<(P::Evaluation, f64)> {
+        let problem = self.problem;
+        let z = problem.point(&self.current);
+        let trial_z: Vec<f64> = (0..z.len())
+            .map(|k| (z[k] + d[k]).clamp(0.0, 1.0))
+            .collect();
+        self.evaluations += 1;
+        let trial = problem.evaluate(&trial_z).ok()?;
+        let at_barrier = problem.barrier(&self.current);
+        if problem.barrier(&trial) && !at_barrier {
+            return None;
+        }
+        let phi = merit(problem, &trial, self.rho, backoff);
+        Some((trial, phi))
+    }
+
+    /// The second-order correction of a step whose trial point `next` violates the limits
+    /// more than the QP's linearisation said: the QP again with the rows' values from the
+    /// trial point, and the evaluation at its step.
+    #[allow(clippy::type_complexity)]
+    fn second_order(
+        &mut self,
+        qp: &Subproblem<P>,
+        step: &QpStep,
+        next: &P::Evaluation,
+        backoff: f64,
+    ) -> Option<((P::Evaluation, f64), QpStep)> {
+        let rows = qp.corrected(&self.problem.rows(next, backoff), &step.d);
+        let corrected = Subproblem { rows: &rows, ..*qp };
+        let soc_step = corrected.solve(self.rho)?;
+        let trial = self.trial(&soc_step.d, backoff)?;
+        Some((trial, soc_step))
     }
 
     /// Stops, converged, once the trust region is below its floor.
@@ -569,30 +487,43 @@ pub fn sqp_with<P: DesignSpace>(
     })
 }
 
-/// The exact penalty needs rho above the multipliers; and if the linearised limits can be met
-/// in the trust region, a larger rho must meet them (Fletcher's Sl1QP update). Returns the
+/// The exact penalty needs rho above the multipliers of the linearised limits, when the QP
+/// meets them (Fletcher's Sl1QP update). When it cannot, a group's slack takes multiplier rho
+/// whatever rho is, and rho is raised instead until the step removes at least half of the
+/// linearised violation that any step in the trust region could remove (Byrd, Nocedal and
+/// Waltz's steering rule; that best step is the QP's at the largest penalty). Returns the
 /// penalty and the step solved with it.
 fn raise_penalty<P: DesignSpace>(
-    problem: &P,
-    current: &P::Evaluation,
-    b: &[Vec<f64>],
-    radius: f64,
+    qp: &Subproblem<P>,
     mut rho: f64,
-    backoff: f64,
     mut step: QpStep,
 ) -> (f64, QpStep) {
+    if step.slack > 1e-9 {
+        let Some(best) = qp.solve(MAX_PENALTY) else {
+            return (rho, step);
+        };
+        let now = qp.violation();
+        let wanted = now - 0.5 * (now - best.slack).max(0.0);
+        while step.slack > wanted + 1e-12 && rho < MAX_PENALTY {
+            rho = (10.0 * rho).min(MAX_PENALTY);
+            step = match rho < MAX_PENALTY {
+                true => match qp.solve(rho) {
+                    Some(s) => s,
+                    None => break,
+                },
+                false => return (rho, best),
+            };
+        }
+        return (rho, step);
+    }
     for _ in 0..6 {
-        let need_multiplier = step.group_multiplier > 0.5 * rho;
-        if !(need_multiplier || step.slack > 1e-9) || rho >= MAX_PENALTY {
+        if step.group_multiplier <= 0.5 * rho || rho >= MAX_PENALTY {
             break;
         }
         let bigger = (10.0 * rho).min(MAX_PENALTY);
-        let Some(trial) = solve_qp(problem, current, b, radius, bigger, backoff) else {
+        let Some(trial) = qp.solve(bigger) else {
             break;
         };
-        if !need_multiplier && trial.slack > 0.5 * step.slack {
-            break;
-        }
         rho = bigger;
         step = trial;
     }
@@ -604,6 +535,8 @@ struct Hessian {
     b: Vec<Vec<f64>>,
     /// True once the identity has been scaled by y.y / s.y (before the first update).
     scaled: bool,
+    /// True once updated (B is no longer the identity).
+    updated: bool,
 }
 
 impl Hessian {
@@ -611,7 +544,17 @@ impl Hessian {
         Self {
             b: scaled_identity(n, 1.0),
             scaled: false,
+            updated: false,
         }
+    }
+
+    /// Back to the unscaled identity, kept unscaled by the next update.
+    fn reset(&mut self) {
+        let n = self.b.len();
+        *self = Self {
+            scaled: true,
+            ..Self::identity(n)
+        };
     }
 
     /// The update for the step from `current` to `next` with the QP's multipliers.
@@ -637,6 +580,7 @@ impl Hessian {
             }
         }
         bfgs(&mut self.b, &s, &y);
+        self.updated = true;
     }
 }
 
@@ -645,3 +589,6 @@ fn scaled_identity(n: usize, scale: f64) -> Vec<Vec<f64>> {
         .map(|i| (0..n).map(|j| if i == j { scale } else { 0.0 }).collect())
         .collect()
 }
+
+#[cfg(test)]
+mod tests;

@@ -121,23 +121,47 @@ pub fn from_branches(
     }
 }
 
-/// The TR of a family's stable part at `hz`, interpolated between its neighbouring stable
-/// points (None where it is not stable or not traced).
-fn stable_tr_at(f: &Family, hz: f64) -> Option<f64> {
-    f.curve.iter().find_map(|c| {
-        c.windows(2).find_map(|w| {
-            let ((a, ta, sa), (b, tb, sb)) = (w[0], w[1]);
+/// The TR of each of a family's stable parts at `hz`: more than one where stable parts coexist
+/// (on either side of a fold, or on two branches), none where it is not stable or not traced.
+/// Each part gives its linear interpolant between the stable points either side of `hz` and the
+/// quadratic ones through a third stable neighbour on either side, whose spread is the
+/// interpolation's own error (near an anti-resonance TR bends sharply between points).
+fn stable_trs_at(f: &Family, hz: f64) -> impl Iterator<Item = f64> + '_ {
+    f.curve.iter().flat_map(move |c| {
+        (0..c.len().saturating_sub(1)).flat_map(move |i| {
+            let ((a, ta, sa), (b, tb, sb)) = (c[i], c[i + 1]);
             let between = (a - hz) * (b - hz) <= 0.0 && sa && sb;
-            between.then(|| match b == a {
+            let linear = match b == a {
                 true => ta,
                 false => ta + (tb - ta) * (hz - a) / (b - a),
-            })
+            };
+            let third = |k: Option<usize>| {
+                let (x, t, stable) = c[k.filter(|&k| k < c.len())?];
+                stable
+                    .then(|| quadratic([(x, t), (a, ta), (b, tb)], hz))
+                    .flatten()
+            };
+            let quadratics = [third(i.checked_sub(1)), third(Some(i + 2))];
+            let values = std::iter::once(Some(linear)).chain(quadratics);
+            values.flatten().filter(move |_| between)
         })
     })
 }
 
-/// True if a family of the same kind is stable at `hz` with the attractor's TR there (to 2 %:
-/// the curve is interpolated between continuation points).
+/// The quadratic through three points at x (None if two share their abscissa).
+fn quadratic(p: [(f64, f64); 3], x: f64) -> Option<f64> {
+    let [(x0, y0), (x1, y1), (x2, y2)] = p;
+    if x0 == x1 || x1 == x2 || x0 == x2 {
+        return None;
+    }
+    let d01 = (y1 - y0) / (x1 - x0);
+    let d12 = (y2 - y1) / (x2 - x1);
+    let d012 = (d12 - d01) / (x2 - x0);
+    Some(y0 + d01 * (x - x0) + d012 * (x - x0) * (x - x1))
+}
+
+/// True if a family of the same kind is stable at `hz` with the attractor's TR there (to 2 % of
+/// one of its interpolants between continuation points).
 pub fn lists(families: &[Family], hz: f64, a: &RigAttractor) -> bool {
     a.motion
         .is_some_and(|m| listed_kind(families, hz, (m, a.period, a.turns), a.tr))
@@ -154,7 +178,7 @@ fn listed_kind(
             && period == f.period
             // Y(phi) is even: a turning family lists its mirror image too.
             && turns.abs() == f.turns.abs()
-            && stable_tr_at(f, hz).is_some_and(|t| (t - tr).abs() <= 0.02 * tr)
+            && stable_trs_at(f, hz).any(|t| (t - tr).abs() <= 0.02 * tr)
     })
 }
 
@@ -372,5 +396,85 @@ pub fn verdict(families: &[Family], limits: &RigLimits) -> Verdict {
         clearance,
         force,
         broken,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn attractor(tr: f64) -> RigAttractor {
+        RigAttractor {
+            motion: Some(CrankMotion::Swinging),
+            period: 1,
+            turns: 0,
+            tr,
+            stroke: 0.0,
+            clearance: 0.0,
+            force: 0.0,
+            count: 1,
+            share: 1.0,
+            interval: (0.0, 1.0),
+            breaks: Vec::new(),
+            state: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_family_lists_every_stable_part_that_coexists_at_a_frequency() {
+        // A response that bends over: the low stable part up to a fold at 1.2 Hz, the
+        // unstable middle back to 0.8 Hz, the high stable part from there on.
+        let family = Family {
+            motion: CrankMotion::Swinging,
+            period: 1,
+            turns: 0,
+            method: "test".into(),
+            stable_hz: vec![(0.5, 1.2), (0.8, 2.0)],
+            peak_tr: Some((3.0, 1.2)),
+            stroke: None,
+            clearance: None,
+            force: None,
+            ends: Vec::new(),
+            curve: vec![vec![
+                (0.5, 1.0, true),
+                (1.2, 3.0, true),
+                (0.8, 2.0, false),
+                (0.8, 0.5, true),
+                (2.0, 0.2, true),
+            ]],
+        };
+        let families = [family];
+        // At 1 Hz the low part has TR 2.43, the high one 0.4; the unstable middle lists none.
+        assert!(lists(&families, 1.0, &attractor(1.0 + 2.0 * 0.5 / 0.7)));
+        assert!(lists(&families, 1.0, &attractor(0.5 - 0.3 * 0.2 / 1.2)));
+        assert!(!lists(&families, 1.0, &attractor(2.5)));
+        assert!(!lists(&families, 2.5, &attractor(0.2)));
+    }
+
+    #[test]
+    fn a_family_lists_an_attractor_where_its_tr_bends_between_two_points() {
+        // TR = 1 + 10 (hz - 1)^2 sampled every 0.1 Hz: at 1.05 Hz the chord says 1.05, the
+        // curve 1.025; a quadratic through a third point is exact.
+        let curve = (0..=10)
+            .map(|k| {
+                let hz = 0.8 + 0.1 * k as f64;
+                (hz, 1.0 + 10.0 * (hz - 1.0).powi(2), true)
+            })
+            .collect();
+        let families = [Family {
+            motion: CrankMotion::Swinging,
+            period: 1,
+            turns: 0,
+            method: "test".into(),
+            stable_hz: vec![(0.8, 1.8)],
+            peak_tr: None,
+            stroke: None,
+            clearance: None,
+            force: None,
+            ends: Vec::new(),
+            curve: vec![curve],
+        }];
+        assert!(lists(&families, 1.05, &attractor(1.025)));
+        assert!(!lists(&families, 1.05, &attractor(1.08)));
     }
 }

@@ -1,0 +1,108 @@
+//! The SQP on problems with a known KKT point.
+
+use super::{sqp_with, SqpOptions};
+use crate::optimise::space::{DesignSpace, Row};
+use crate::optimise::OptimiseError;
+
+/// Minimise z0 over the disc (z - 0.5)^2 <= 0.09 scaled by 1/0.09: the KKT point is
+/// (0.2, 0.5) with multiplier 0.09 / 0.6 = 0.15. The disc is curved, so steps along its edge
+/// leave it by the square of their length: an exact penalty far above the multiplier turns
+/// every such step down, and without a second-order correction the steps that are taken
+/// creep along the edge (the Maratos effect).
+struct Disc;
+
+const CENTRE: f64 = 0.5;
+const RADIUS2: f64 = 0.09;
+
+impl DesignSpace for Disc {
+    type Evaluation = Vec<f64>;
+
+    fn dim(&self) -> usize {
+        2
+    }
+    fn groups(&self) -> Vec<String> {
+        vec!["disc".into()]
+    }
+    fn evaluate(&self, z: &[f64]) -> Result<Vec<f64>, OptimiseError> {
+        Ok(z.to_vec())
+    }
+    fn gradients(&self, _e: &mut Vec<f64>) {}
+    fn point<'e>(&self, e: &'e Vec<f64>) -> &'e [f64] {
+        e
+    }
+    fn objective(&self, e: &Vec<f64>) -> f64 {
+        e[0]
+    }
+    fn max_violation(&self, e: &Vec<f64>) -> f64 {
+        disc(e)
+    }
+    fn rows(&self, e: &Vec<f64>, backoff: f64) -> Vec<Row> {
+        let grad = e.iter().map(|z| 2.0 * (z - CENTRE) / RADIUS2).collect();
+        vec![
+            Row {
+                group: None,
+                value: e[0],
+                gradient: vec![1.0, 0.0],
+                key: (0, 0, 0.0),
+            },
+            Row {
+                group: Some(0),
+                value: disc(e) + backoff,
+                gradient: grad,
+                key: (1, 0, 0.0),
+            },
+        ]
+    }
+    fn active(&self, e: &Vec<f64>, tol: f64) -> Vec<String> {
+        match disc(e) > -tol {
+            true => vec!["disc".into()],
+            false => Vec::new(),
+        }
+    }
+}
+
+/// The normalised limit: > 0 outside the disc.
+fn disc(z: &[f64]) -> f64 {
+    z.iter().map(|v| (v - CENTRE).powi(2)).sum::<f64>() / RADIUS2 - 1.0
+}
+
+#[test]
+fn from_a_start_whose_linearised_limit_cannot_be_met_the_sqp_reaches_the_kkt_point() {
+    // The start is 0.34 from the disc, the first trust region 0.1: the first QPs cannot meet
+    // the linearised limit, and their slacks' multipliers sit at the penalty.
+    let opts = SqpOptions {
+        backoff: 0.0,
+        ..SqpOptions::default()
+    };
+    let run = sqp_with(&Disc, &[0.95, 0.05], &opts, &|| {}).expect("runs");
+    let z = &run.best;
+    assert!(run.converged, "{}", run.message);
+    assert!(disc(z) <= 1e-6, "infeasible end {z:?}");
+    assert!(
+        (z[0] - 0.2).abs() < 1e-7 && (z[1] - 0.5).abs() < 1e-3,
+        "ended at {z:?} (objective {}), not at the KKT point (0.2, 0.5): {}",
+        z[0],
+        run.message
+    );
+}
+
+#[test]
+fn from_a_feasible_start_the_sqp_reaches_the_kkt_point() {
+    let run = sqp_with(&Disc, &[0.6, 0.45], &SqpOptions::default(), &|| {}).expect("runs");
+    let z = &run.best;
+    assert!(run.converged, "{}", run.message);
+    assert!(disc(z) <= 1e-6, "infeasible end {z:?}");
+    // The back-off (1e-5) moves the optimum to 0.5 - 0.3 sqrt(1 - 1e-5).
+    let optimum = CENTRE - (RADIUS2 * (1.0 - 1e-5)).sqrt();
+    assert!(
+        (z[0] - optimum).abs() < 1e-7,
+        "ended at {z:?}: {}",
+        run.message
+    );
+    assert!((z[1] - 0.5).abs() < 1e-3, "ended at {z:?}: {}", run.message);
+    assert!(
+        run.evaluations <= 25,
+        "{} evaluations: the curvature of the limit is not corrected",
+        run.evaluations
+    );
+}

@@ -1,7 +1,8 @@
 //! The families of steady motions and the rig test's check against them: a family traced by
 //! shooting in the crank angle from a motion the Monte Carlo reached passes through it (a second
 //! method: continuation of a periodic orbit against time integration to a steady state), the
-//! matching of attractors to families, and the stable ranges of a branch that turns back.
+//! matching of attractors to families (every stable part at a frequency, between points where
+//! TR bends), and the stable ranges of a branch that turns back.
 
 use crank_inerter::model::{CrankAngleIsolator, NondimIsolator};
 use crank_inerter::response::{CrankMotion, EndReason, ResponseBranch, ResponsePoint};
@@ -171,4 +172,47 @@ fn the_verdict_takes_the_worst_family_for_each_limit() {
     assert_eq!(v.broken, vec![RigLimit::DeadPoint]);
     let v = verdict(&[swing], &limits);
     assert!(v.broken.is_empty());
+}
+
+#[test]
+fn a_family_lists_every_stable_part_that_coexists_at_a_frequency() {
+    // A response that bends over: the low stable part up to a fold at 1.2 Hz, the unstable
+    // middle back to 0.8 Hz, the high stable part from there on.
+    let families = [Family {
+        stable_hz: vec![(0.5, 1.2), (0.8, 2.0)],
+        curve: vec![vec![
+            (0.5, 1.0, true),
+            (1.2, 3.0, true),
+            (0.8, 2.0, false),
+            (0.8, 0.5, true),
+            (2.0, 0.2, true),
+        ]],
+        ..family(CrankMotion::Swinging, 1, 0)
+    }];
+    let swing = |tr| attractor(CrankMotion::Swinging, 1, 0, tr);
+    // At 1 Hz the low part has TR 2.43, the high one 0.45; the unstable middle lists none.
+    assert!(lists(&families, 1.0, &swing(1.0 + 2.0 * 0.5 / 0.7)));
+    assert!(lists(&families, 1.0, &swing(0.5 - 0.3 * 0.2 / 1.2)));
+    assert!(!lists(&families, 1.0, &swing(2.5)));
+    assert!(!lists(&families, 2.5, &swing(0.2)));
+}
+
+#[test]
+fn a_family_lists_an_attractor_where_its_tr_bends_between_two_points() {
+    // TR = 1 + 10 (hz - 1)^2 sampled every 0.1 Hz: at 1.05 Hz the chord says 1.05, the curve
+    // 1.025; a quadratic through a third point is exact.
+    let curve = (0..=10)
+        .map(|k| {
+            let hz = 0.8 + 0.1 * k as f64;
+            (hz, 1.0 + 10.0 * (hz - 1.0).powi(2), true)
+        })
+        .collect();
+    let families = [Family {
+        stable_hz: vec![(0.8, 1.8)],
+        curve: vec![curve],
+        ..family(CrankMotion::Swinging, 1, 0)
+    }];
+    let swing = |tr| attractor(CrankMotion::Swinging, 1, 0, tr);
+    assert!(lists(&families, 1.05, &swing(1.025)));
+    assert!(!lists(&families, 1.05, &swing(1.08)));
 }

@@ -433,43 +433,6 @@ fn a_search_from_the_last_points_eigenvectors_finds_the_same_exponents() {
     }
 }
 
-/// The crank TID of studies/tid.toml as one system: two degrees of freedom, the crank's
-/// inertance varying along the orbit (so M_e and Liouville's trace do).
-const CRANK_TID: &str = r#"
-[[nodes]]
-name = "primary"
-mass = 1.0
-[[nodes]]
-name = "device"
-mass = 0.0
-[[elements]]
-kind = "spring"
-between = ["primary", "ground"]
-k = 1.0
-[[elements]]
-kind = "damper"
-between = ["primary", "ground"]
-c = 0.02
-[[elements]]
-kind = "spring"
-between = ["primary", "device"]
-k = 0.0826446
-[[elements]]
-kind = "damper"
-between = ["primary", "device"]
-c = 0.0305191
-[[elements]]
-kind = "crank_inerter"
-between = ["device", "ground"]
-r = 1.0
-l = 5.0
-x_b0 = 5.0
-inertia = 0.10308204914618908
-[excitation]
-kind = "force"
-forces = [{ node = "primary", amplitude = 0.05 }]
-"#;
-
 /// Hill's matrices at x from a workspace that last took its Jacobian there (after Jacobians
 /// and a residual elsewhere) equal a fresh workspace's, and after a Jacobian elsewhere too.
 fn hill_from_the_kept_jacobian_is_a_fresh_ones<S: crank_inerter::model::ForcedSystem>(
@@ -517,8 +480,17 @@ fn hill_from_the_continuations_last_jacobian_is_hill_from_a_fresh_one() {
         .find(|p| p.omega > 0.74 && !p.stable)
         .expect("a point of the upper part");
     hill_from_the_kept_jacobian_is_a_fresh_ones(&iso, &p.state, p.omega);
-    let spec: crank_inerter::model::network::SystemSpec = toml::from_str(CRANK_TID).unwrap();
-    let net = spec.build().unwrap();
+    // The crank TID of studies/tid_design.toml at its design as given (Den Hartog's k_d and c_d,
+    // the crank at the classic TID's inertance): two degrees of freedom, the crank's inertance
+    // varying along the orbit (so M_e and Liouville's trace do).
+    use crank_inerter::study::StudyFile;
+    let Ok(StudyFile::SystemDesign(spec)) = StudyFile::read("studies/tid_design.toml".as_ref())
+    else {
+        panic!("studies/tid_design.toml is a system design study");
+    };
+    let design = spec.problem().expect("the committed problem is valid");
+    let given = design.scaled(&[0.0826446, 0.0305191, 0.10308204914618908]);
+    let net = design.network(&given).unwrap();
     let r = harmonic_balance(
         &net,
         &request(0.9, 1.1),

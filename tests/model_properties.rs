@@ -34,9 +34,13 @@ proptest! {
 
     #[test]
     fn b_is_half_derivative_of_a((g, x) in geometry_and_x()) {
-        let fd = 0.5 * derivative(|x| g.a(x), x, step(&g, x));
+        let h = step(&g, x);
+        let fd = 0.5 * derivative(|x| g.a(x), x, h);
         let b = g.b(x);
-        prop_assert!((b - fd).abs() <= 1e-7 * b.abs().max(g.a(x) / g.r() * 1e-9), "b={b} fd={fd}");
+        // Where b crosses zero the difference is rounding alone: each quotient carries about
+        // eps a / h, Richardson's 4/3 and 1/3 of the two make it 3 eps a / h; ten times that.
+        let rounding = 10.0 * 3.0 * f64::EPSILON * g.a(x) / h;
+        prop_assert!((b - fd).abs() <= (1e-7 * b.abs()).max(rounding), "b={b} fd={fd}");
     }
 
     #[test]

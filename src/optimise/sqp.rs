@@ -189,12 +189,13 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Powell-damped BFGS update of B with step s and gradient change y.
-fn bfgs(b: &mut [Vec<f64>], s: &[f64], y: &[f64]) {
+/// Powell-damped BFGS update of B with step s and gradient change y; false when skipped
+/// (the step too short, or the damped curvature not positive).
+fn bfgs(b: &mut [Vec<f64>], s: &[f64], y: &[f64]) -> bool {
     let bs = mat_vec(b, s);
     let sbs = dot(s, &bs);
     if sbs.is_nan() || sbs <= 1e-16 {
-        return;
+        return false;
     }
     let sy = dot(s, y);
     let theta = if sy >= 0.2 * sbs {
@@ -207,13 +208,14 @@ fn bfgs(b: &mut [Vec<f64>], s: &[f64], y: &[f64]) {
         .collect();
     let sr = dot(s, &r);
     if sr.is_nan() || sr <= 1e-16 {
-        return;
+        return false;
     }
     for (i, row) in b.iter_mut().enumerate() {
         for (j, v) in row.iter_mut().enumerate() {
             *v += r[i] * r[j] / sr - bs[i] * bs[j] / sbs;
         }
     }
+    true
 }
 
 /// The SQP's state between iterations.
@@ -487,35 +489,58 @@ pub fn sqp_with<P: DesignSpace>(
     })
 }
 
-/// The exact penalty needs rho above the multipliers of the linearised limits, when the QP
-/// meets them (Fletcher's Sl1QP update). When it cannot, a group's slack takes multiplier rho
-/// whatever rho is, and rho is raised instead until the step removes at least half of the
-/// linearised violation that any step in the trust region could remove (Byrd, Nocedal and
-/// Waltz's steering rule; that best step is the QP's at the largest penalty). Returns the
-/// penalty and the step solved with it.
-fn raise_penalty<P: DesignSpace>(
+/// The penalty for this iteration and the QP step solved with it: steered when the QP cannot
+/// meet the linearised limits in the trust region, kept above the multipliers when it can.
+fn raise_penalty<P: DesignSpace>(qp: &Subproblem<P>, rho: f64, step: QpStep) -> (f64, QpStep) {
+    match step.slack > STEERING_MARGIN {
+        true => steer_penalty(qp, rho, step),
+        false => penalty_above_multipliers(qp, rho, step),
+    }
+}
+
+/// The slack (linearised violation) below which the QP's step counts as meeting the
+/// linearised limits: above the interior-point solver's noise, at both ends of the steering.
+const STEERING_MARGIN: f64 = 1e-9;
+
+/// Byrd, Nocedal and Waltz's steering rule, for a QP that cannot meet the linearised limits
+/// in the trust region: rho rises tenfold until the step removes at least half of the
+/// linearised violation that the best step (the QP at the largest penalty) removes. Rho rises
+/// only with a QP solved at it, so the step returned is always the QP's at the rho returned.
+/// If the QP at the largest penalty cannot be solved, rho rises once, tenfold.
+fn steer_penalty<P: DesignSpace>(
     qp: &Subproblem<P>,
     mut rho: f64,
     mut step: QpStep,
 ) -> (f64, QpStep) {
-    if step.slack > 1e-9 {
-        let Some(best) = qp.solve(MAX_PENALTY) else {
-            return (rho, step);
+    let Some(best) = qp.solve(MAX_PENALTY) else {
+        let bigger = (10.0 * rho).min(MAX_PENALTY);
+        return match qp.solve(bigger) {
+            Some(s) => (bigger, s),
+            None => (rho, step),
         };
-        let now = qp.violation();
-        let wanted = now - 0.5 * (now - best.slack).max(0.0);
-        while step.slack > wanted + 1e-12 && rho < MAX_PENALTY {
-            rho = (10.0 * rho).min(MAX_PENALTY);
-            step = match rho < MAX_PENALTY {
-                true => match qp.solve(rho) {
-                    Some(s) => s,
-                    None => break,
-                },
-                false => return (rho, best),
-            };
+    };
+    let now = qp.violation();
+    let wanted = now - 0.5 * (now - best.slack).max(0.0);
+    while step.slack > wanted + STEERING_MARGIN && rho < MAX_PENALTY {
+        let bigger = (10.0 * rho).min(MAX_PENALTY);
+        if bigger >= MAX_PENALTY {
+            return (MAX_PENALTY, best);
         }
-        return (rho, step);
+        let Some(s) = qp.solve(bigger) else {
+            break;
+        };
+        (rho, step) = (bigger, s);
     }
+    (rho, step)
+}
+
+/// For a QP that meets the linearised limits: rho stays at least twice the limit groups'
+/// multipliers (the exact penalty's threshold), raised tenfold at a time.
+fn penalty_above_multipliers<P: DesignSpace>(
+    qp: &Subproblem<P>,
+    mut rho: f64,
+    mut step: QpStep,
+) -> (f64, QpStep) {
     for _ in 0..6 {
         if step.group_multiplier <= 0.5 * rho || rho >= MAX_PENALTY {
             break;
@@ -524,8 +549,7 @@ fn raise_penalty<P: DesignSpace>(
         let Some(trial) = qp.solve(bigger) else {
             break;
         };
-        rho = bigger;
-        step = trial;
+        (rho, step) = (bigger, trial);
     }
     (rho, step)
 }
@@ -577,10 +601,10 @@ impl Hessian {
             let sy = dot(&s, &y);
             if sy > 1e-16 {
                 self.b = scaled_identity(s.len(), dot(&y, &y) / sy);
+                self.updated = true;
             }
         }
-        bfgs(&mut self.b, &s, &y);
-        self.updated = true;
+        self.updated |= bfgs(&mut self.b, &s, &y);
     }
 }
 

@@ -106,3 +106,73 @@ fn from_a_feasible_start_the_sqp_reaches_the_kkt_point() {
         run.evaluations
     );
 }
+
+/// Minimise 0.5 (z0 - 0.9)^2 + KINK max(0, 0.5 - z0), whose slope jumps by KINK at 0.5
+/// (as an evaluation's slope does where a branch end changes kind). The first step, from
+/// 0.45 to the trust region's edge at 0.55, crosses the kink, and its gradient change
+/// scales B to about KINK / 0.1 = 1e6 against the true curvature 1: from 0.55 the step is
+/// then 3.5e-7 long and predicts a decrease of 6e-8, below the tolerance, 0.35 from the
+/// minimum at 0.9. One limit, z0 <= 1, is never active.
+struct Kink;
+
+const KINK: f64 = 1e5;
+
+impl DesignSpace for Kink {
+    type Evaluation = Vec<f64>;
+
+    fn dim(&self) -> usize {
+        1
+    }
+    fn groups(&self) -> Vec<String> {
+        vec!["upper".into()]
+    }
+    fn evaluate(&self, z: &[f64]) -> Result<Vec<f64>, OptimiseError> {
+        Ok(z.to_vec())
+    }
+    fn gradients(&self, _e: &mut Vec<f64>) {}
+    fn point<'e>(&self, e: &'e Vec<f64>) -> &'e [f64] {
+        e
+    }
+    fn objective(&self, e: &Vec<f64>) -> f64 {
+        0.5 * (e[0] - 0.9).powi(2) + KINK * (0.5 - e[0]).max(0.0)
+    }
+    fn max_violation(&self, e: &Vec<f64>) -> f64 {
+        e[0] - 1.0
+    }
+    fn rows(&self, e: &Vec<f64>, backoff: f64) -> Vec<Row> {
+        let slope = (e[0] - 0.9) - if e[0] < 0.5 { KINK } else { 0.0 };
+        vec![
+            Row {
+                group: None,
+                value: self.objective(e),
+                gradient: vec![slope],
+                key: (0, 0, 0.0),
+            },
+            Row {
+                group: Some(0),
+                value: e[0] - 1.0 + backoff,
+                gradient: vec![1.0],
+                key: (1, 0, 0.0),
+            },
+        ]
+    }
+    fn active(&self, e: &Vec<f64>, tol: f64) -> Vec<String> {
+        match e[0] - 1.0 > -tol {
+            true => vec!["upper".into()],
+            false => Vec::new(),
+        }
+    }
+}
+
+#[test]
+fn a_quasi_newton_matrix_scaled_by_a_kink_does_not_stop_the_sqp_short_of_the_minimum() {
+    let run = sqp_with(&Kink, &[0.45], &SqpOptions::default(), &|| {}).expect("runs");
+    assert!(run.converged, "{}", run.message);
+    assert!(
+        (run.best[0] - 0.9).abs() < 1e-3,
+        "stopped at {:?} (objective {:.3e}), not at the minimum 0.9: {}",
+        run.best,
+        Kink.objective(&run.best),
+        run.message
+    );
+}

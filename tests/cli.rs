@@ -321,8 +321,8 @@ fn sweep_json_has_points_and_jumps() {
     }
 }
 
-/// studies/design.toml with a short optimiser run (from near the optimum, two iterations) and a
-/// small rig test.
+/// studies/design.toml with a short optimiser run (two iterations from the optimum with every
+/// swing counted, docs/design.md) and a small rig test.
 fn short_design_spec(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string("studies/design.toml").unwrap();
     // Everything from the [optimiser] table on is replaced (it is the file's last table).
@@ -335,7 +335,7 @@ fn short_design_spec(dir: &Path) -> PathBuf {
     let text = format!(
         "{head}[rig]\ncount = 4\nstates = 8\n\n[crank_angle_check]\nsweep_steps = 60\ncensus_frequencies = 9\n\n[tolerance]\nm = 0.0\nk = 0.0\nfriction = [0.0]\n\n\
          [reachability]\nangle_max = 0.1\nspeed_max = 1.0\nfrequencies_hz = [0.2, 2.0]\nstates = 8\n\n[optimiser]\nstarts = 1\nsqp = {{ max_iterations = 2 }}\n\
-         initial = [{{ r = 0.008000000012244548, l = 0.05000000228295143, R = 0.13999999995421653, m0 = 2.4999999985900505, x_b0 = 0.04736252363983536 }}]\n"
+         initial = [{{ r = 0.008000000000616785, l = 0.12494635689174986, R = 0.1399999999841908, m0 = 2.4999999999484372, x_b0 = 0.12506794793532033 }}]\n"
     );
     let path = dir.join("design.toml");
     std::fs::write(&path, text).unwrap();
@@ -347,9 +347,12 @@ fn optimise_writes_the_documented_summary() {
     let dir = scratch("optimise");
     let spec = short_design_spec(&dir);
     let out = dir.join("out");
+    // The file leaves `optimiser.evaluation.motions` at its default; the flag replaces it.
     let run = crank(&[
         "optimise",
         spec.to_str().unwrap(),
+        "--motions",
+        "swinging",
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -370,6 +373,7 @@ fn optimise_writes_the_documented_summary() {
         assert!(s["constraints"][c]["value"].is_f64() && s["constraints"][c]["limit"].is_f64());
     }
     assert!(s["active"].is_array() && s["iterations"].is_u64() && s["evaluations"].is_u64());
+    assert_eq!(s["motions"], "swinging");
     for k in ["m", "k", "c", "f_e"] {
         assert!(s["isolator"][k].is_f64(), "isolator.{k}");
     }

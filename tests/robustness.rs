@@ -563,6 +563,20 @@ fn a_study_is_checked_whole_before_any_work() {
         &crank(&["optimise", p.to_str().unwrap(), "--out", o]),
         &["optimiser.starts"],
     );
+    // A flag's bad value is a usage error (exit 2) that lists the allowed values.
+    let run = crank(&[
+        "optimise",
+        "studies/design.toml",
+        "--motions",
+        "all",
+        "--out",
+        o,
+    ]);
+    let err = stderr(&run);
+    assert_eq!(run.status.code(), Some(2), "{err}");
+    for w in ["--motions", "period_one", "swinging"] {
+        assert!(err.contains(w), "stderr does not name `{w}`: {err}");
+    }
     let p = design_with(&dir, "band.toml", |t| {
         t.replace("band_hz = [0.2, 20.0]", "band_hz = [0.2, 1e9]")
     });

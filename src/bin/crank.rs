@@ -70,6 +70,11 @@ enum Command {
         /// Output directory (summary.json and the figures go here).
         #[arg(long, default_value = "figures/design")]
         out: PathBuf,
+        /// The steady motions each design evaluation counts, in place of the file's
+        /// `optimiser.evaluation.motions`: period-one swings, or also the period-2 and period-4
+        /// swings switched at every period doubling.
+        #[arg(long, value_enum)]
+        motions: Option<MotionsArg>,
     },
     /// Table 2: inertance and negative stiffness at X = 11, 12, 13 mm beside the paper's values.
     Table2 {
@@ -315,6 +320,22 @@ struct IdentifyArgs {
     /// Print JSON.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum MotionsArg {
+    #[value(name = "period_one")]
+    PeriodOne,
+    Swinging,
+}
+
+impl From<MotionsArg> for crank_inerter::optimise::evaluate::Motions {
+    fn from(m: MotionsArg) -> Self {
+        match m {
+            MotionsArg::PeriodOne => Self::PeriodOne,
+            MotionsArg::Swinging => Self::Swinging,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -637,8 +658,16 @@ fn identify_command(a: &IdentifyArgs, out: &Stdout) -> Result<()> {
     ))
 }
 
-fn optimise_command(spec: &Path, out_dir: &Path, out: &Stdout) -> Result<()> {
-    let s = StudyFile::read_design(spec)?;
+fn optimise_command(
+    spec: &Path,
+    out_dir: &Path,
+    motions: Option<MotionsArg>,
+    out: &Stdout,
+) -> Result<()> {
+    let mut s = StudyFile::read_design(spec)?;
+    if let Some(m) = motions {
+        s.optimiser.evaluation.motions = m.into();
+    }
     let bar = progress((s.optimiser.starts * s.optimiser.sqp.max_iterations) as u64);
     let result = study::design::run_design(&s, out_dir, &|| bar.inc(1));
     bar.finish_and_clear();
@@ -739,7 +768,11 @@ fn run(cli: Cli) -> Result<()> {
             merge,
         } => study_command(&spec, &dir, shard.as_deref(), merge),
         Command::Identify(args) => identify_command(&args, &out),
-        Command::Optimise { spec, out: dir } => optimise_command(&spec, &dir, &out),
+        Command::Optimise {
+            spec,
+            out: dir,
+            motions,
+        } => optimise_command(&spec, &dir, motions, &out),
         Command::Loops { spec, out: dir } => {
             let s: loops::LoopsSpec = study::read_spec(&spec)?;
             s.validate().map_err(|e| e.in_file(&spec))?;

@@ -65,8 +65,8 @@ pub struct EvalOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Motions {
-    /// The period-one swinging responses only (the default, for now: with `swinging` the
-    /// multi-start SQP of studies/design.toml finds no feasible design, see docs/design.md).
+    /// The period-one swinging responses only (the default; docs/design.md sets its optimum
+    /// beside the one with every swing counted).
     #[default]
     PeriodOne,
     /// Every swinging response of period 1, 2 and 4: the branches of twice the period are

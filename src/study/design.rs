@@ -330,6 +330,8 @@ pub struct Summary {
     pub constraints: Constraints,
     /// Limits active at the optimum.
     pub active: Vec<String>,
+    /// The steady motions each design evaluation counted (`optimiser.evaluation.motions`).
+    pub motions: optimise::evaluate::Motions,
     /// SQP iterations (all starts).
     pub iterations: usize,
     /// Design evaluations (all starts; each a full HB frequency response).
@@ -1117,6 +1119,7 @@ pub fn run_design(
         classic_inertance: classic_mu * iso.m,
         constraints: opt_report.constraints.clone(),
         active: opt.best.active.clone(),
+        motions: spec.optimiser.evaluation.motions,
         iterations: opt.iterations(),
         evaluations: opt.evaluations(),
         isolator: IsolatorReport {

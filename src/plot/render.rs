@@ -194,8 +194,15 @@ fn draw_figure<DB: DrawingBackend>(
             .map_err(|e| err(&e))?
     };
     let cells = area.split_evenly(figure.grid);
-    for (panel, cell) in figure.panels.iter().zip(cells.iter()) {
-        draw_panel(panel, cell).map_err(|e| err(&e))?;
+    let layouts: Vec<_> = figure
+        .panels
+        .iter()
+        .zip(cells.iter())
+        .map(|(panel, cell)| PanelLayout::new(panel, cell))
+        .collect();
+    let layouts = shared_y_axes(&figure.panels, layouts);
+    for (panel, layout) in figure.panels.iter().zip(layouts) {
+        draw_panel(panel, layout).map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
@@ -255,21 +262,65 @@ impl Scale {
     }
 }
 
-fn draw_panel<DB: DrawingBackend>(panel: &Panel, area: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
-    let (area, bar) = match panel.heat_map {
-        Some(_) => {
-            let w = area.dim_in_pixel().0;
-            let (a, b) = area.split_horizontally(w.saturating_sub(150));
-            (a, Some(b))
+/// Where a panel is drawn: its axes' area, the colour bar's beside a heat map, the legend's
+/// corner and the y axis (raised where the legend needs headroom above the data).
+struct PanelLayout<DB: DrawingBackend> {
+    area: DrawingArea<DB, Shift>,
+    bar: Option<DrawingArea<DB, Shift>>,
+    legend: LegendPosition,
+    y: super::figure::Axis,
+}
+
+impl<DB: DrawingBackend> PanelLayout<DB> {
+    fn new(panel: &Panel, cell: &DrawingArea<DB, Shift>) -> Self {
+        let (area, bar) = match panel.heat_map {
+            Some(_) => {
+                let w = cell.dim_in_pixel().0;
+                let (a, b) = cell.split_horizontally(w.saturating_sub(150));
+                (a, Some(b))
+            }
+            None => (cell.clone(), None),
+        };
+        let (legend, clear) = resolve_legend(panel, area.dim_in_pixel());
+        let y = match clear {
+            true => panel.y.clone(),
+            false => with_legend_headroom(panel, legend, area.dim_in_pixel().1),
+        };
+        Self {
+            area,
+            bar,
+            legend,
+            y,
         }
-        None => (area.clone(), None),
-    };
+    }
+}
+
+/// Panels given the same axes keep them: where one is raised for its legend's headroom, every
+/// panel with the same x and y axes is raised as far, so that side-by-side maps stay comparable.
+fn shared_y_axes<DB: DrawingBackend>(
+    panels: &[Panel],
+    mut layouts: Vec<PanelLayout<DB>>,
+) -> Vec<PanelLayout<DB>> {
+    let same = |a: &Panel, b: &Panel| a.x == b.x && a.y == b.y;
+    for i in 0..panels.len() {
+        let top = (0..panels.len())
+            .filter(|&j| same(&panels[i], &panels[j]))
+            .map(|j| layouts[j].y.max)
+            .fold(layouts[i].y.max, f64::max);
+        layouts[i].y.max = top;
+    }
+    layouts
+}
+
+fn draw_panel<DB: DrawingBackend>(panel: &Panel, layout: PanelLayout<DB>) -> DrawResult<DB> {
+    let PanelLayout {
+        area,
+        bar,
+        legend,
+        y,
+    } = layout;
     let x = &panel.x;
-    let (legend, clear) = resolve_legend(panel, area.dim_in_pixel());
-    let y = &match clear {
-        true => panel.y.clone(),
-        false => with_legend_headroom(panel, legend, area.dim_in_pixel().1),
-    };
+    let y = &y;
     let scale = Scale {
         x_log: x.log,
         y_log: y.log,
@@ -577,7 +628,7 @@ fn with_legend_headroom(
         LegendPosition::UpperLeft | LegendPosition::UpperRight
     );
     let mut y = panel.y.clone();
-    if rows == 0 || !upper || panel.heat_map.is_some() {
+    if rows == 0 || !upper {
         return y;
     }
     let plot_px = f64::from(area_height.saturating_sub(40 + 64 + 28).max(100));
@@ -600,8 +651,8 @@ fn resolve_legend(panel: &Panel, (w, h): (u32, u32)) -> (LegendPosition, bool) {
     if panel.legend != LegendPosition::Clear {
         return (panel.legend, false);
     }
-    // A heat map fills every corner: the legend goes upper right, over the map; bars are not
-    // tested, so a panel with bars takes the upper right with headroom above them.
+    // A heat map fills every corner and bars are not tested: the legend goes upper right,
+    // with headroom above the map or the bars.
     if panel.heat_map.is_some() || !panel.bars.is_empty() {
         return (LegendPosition::UpperRight, false);
     }
@@ -885,6 +936,40 @@ mod tests {
             resolve_legend(&p, (900, 700)),
             (LegendPosition::LowerRight, true)
         );
+    }
+
+    #[test]
+    fn a_heat_maps_legend_sits_above_the_map_and_its_twin_panel_is_raised_as_far() {
+        let map = HeatMap {
+            x_edges: vec![0.0, 0.5, 1.0],
+            y_edges: vec![0.0, 0.5, 1.0],
+            values: vec![vec![1.0, 2.0], vec![3.0, 4.0]],
+            label: "v".into(),
+        };
+        let mut a = panel_with(vec![vec![(0.0, 0.5), (1.0, 0.5)]]);
+        a.heat_map = Some(map.clone());
+        // The twin shows another map on the same axes, without a legend of its own.
+        let mut b = panel_with(vec![]);
+        b.heat_map = Some(map);
+        let mut buffer = vec![0u8; 3 * 1800 * 700];
+        let root = BitMapBackend::with_buffer(&mut buffer, (1800, 700)).into_drawing_area();
+        let cells = root.split_evenly((1, 2));
+        let layouts = vec![
+            PanelLayout::new(&a, &cells[0]),
+            PanelLayout::new(&b, &cells[1]),
+        ];
+        assert_eq!(layouts[1].y.max, 1.0, "no legend, no headroom of its own");
+        let layouts = shared_y_axes(&[a.clone(), b.clone()], layouts);
+        assert!(layouts[0].y.max > 1.0, "the legend is above the map");
+        assert_eq!(layouts[0].y.max, layouts[1].y.max);
+        // A panel on other axes keeps its own.
+        b.y = crate::plot::Axis::linear("y", 0.0, 2.0);
+        let layouts = vec![
+            PanelLayout::new(&a, &cells[0]),
+            PanelLayout::new(&b, &cells[1]),
+        ];
+        let layouts = shared_y_axes(&[a, b], layouts);
+        assert_eq!(layouts[1].y.max, 2.0);
     }
 
     #[test]

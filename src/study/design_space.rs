@@ -111,6 +111,14 @@ pub struct Shard {
     pub cells: Vec<Cell>,
 }
 
+/// What a design-space map takes from a design study's summary.json: the optimum and its peak
+/// TR (the rest of the summary, whichever version wrote it, is not read).
+#[derive(Debug, Deserialize)]
+struct SummaryOptimum {
+    design: Design,
+    peak_tr: f64,
+}
+
 /// The study's summary.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SpaceSummary {
@@ -217,7 +225,7 @@ impl DesignSpaceSpec {
                         format!("a design summary.json that can be read, relative to the working folder ({source})"),
                     )
                 })?;
-                let s: super::design::Summary = serde_json::from_str(&text)
+                let s: SummaryOptimum = serde_json::from_str(&text)
                     .map_err(|e| spec_error(p, format!("not a design summary: {e}")))?;
                 (s.design, Some(s.peak_tr))
             }

@@ -153,16 +153,17 @@ impl ModelArgs {
             }
             None => Default::default(),
         };
+        let base = FrcSpec {
+            omega_min: self.omega_min,
+            omega_max: self.omega_max,
+            dead_point_margin: self.dead_point_margin,
+            system: self.system.clone().map(frc::SystemSource::Path),
+            parameters,
+            ..d
+        };
         if self.system.is_some() {
             // The system holds the model; the flags above set its parameters.
-            return Ok(FrcSpec {
-                omega_min: self.omega_min,
-                omega_max: self.omega_max,
-                dead_point_margin: self.dead_point_margin,
-                system: self.system.clone().map(frc::SystemSource::Path),
-                parameters,
-                ..d
-            });
+            return Ok(base);
         }
         Ok(FrcSpec {
             label: String::new(),
@@ -171,21 +172,16 @@ impl ModelArgs {
                 InerterArg::Classic => InerterChoice::Classic,
                 InerterArg::None => InerterChoice::None,
             },
-            mu_in: self.mu_in.unwrap_or(d.mu_in),
-            xi: self.xi.unwrap_or(d.xi),
-            l_ratio: self.l_ratio.unwrap_or(d.l_ratio),
-            xb0_ratio: self.xb0_ratio.unwrap_or(d.xb0_ratio),
-            fe: self.fe.unwrap_or(d.fe),
+            mu_in: self.mu_in.unwrap_or(base.mu_in),
+            xi: self.xi.unwrap_or(base.xi),
+            l_ratio: self.l_ratio.unwrap_or(base.l_ratio),
+            xb0_ratio: self.xb0_ratio.unwrap_or(base.xb0_ratio),
+            fe: self.fe.unwrap_or(base.fe),
             excitation: match self.excitation.unwrap_or(ExcitationArg::Force) {
                 ExcitationArg::Force => frc::Excitation::Force,
                 ExcitationArg::Base => frc::Excitation::Base,
             },
-            omega_min: self.omega_min,
-            omega_max: self.omega_max,
-            dead_point_margin: self.dead_point_margin,
-            system: self.system.clone().map(frc::SystemSource::Path),
-            parameters,
-            ..d
+            ..base
         })
     }
 }

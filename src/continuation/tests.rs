@@ -195,13 +195,15 @@ fn a_monitor_zero_is_located_on_the_branch() {
     assert!((m[0].point.p - (x * x * x - x)).abs() < 1e-12);
 }
 
+/// A terminal monitor that is not located on its own.
+const UNLOCATED: [MonitorSpec; 1] = [MonitorSpec {
+    name: "m",
+    terminal: true,
+    locate: false,
+}];
+
 #[test]
 fn a_terminal_monitor_not_located_ends_the_branch_at_the_first_point_past_its_zero() {
-    const UNLOCATED: [MonitorSpec; 1] = [MonitorSpec {
-        name: "m",
-        terminal: true,
-        locate: false,
-    }];
     let mut problem = Scalar {
         r: cubic,
         monitor: Some(|x, _| x - 0.25),
@@ -228,11 +230,6 @@ fn a_terminal_monitor_not_located_ends_the_branch_at_the_first_point_past_its_ze
 
 #[test]
 fn a_monitor_not_located_is_located_when_its_step_has_another_event() {
-    const UNLOCATED: [MonitorSpec; 1] = [MonitorSpec {
-        name: "m",
-        terminal: true,
-        locate: false,
-    }];
     // The monitor's zero a millionth past the cubic's first fold (x = -1/sqrt(3)): the step
     // over the fold crosses both, so the monitor is located and the fold comes before it.
     let mut problem = Scalar {

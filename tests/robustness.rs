@@ -307,6 +307,62 @@ fn inputs_that_cannot_give_a_meaningful_answer_are_refused() {
     assert!(files(&out).is_empty());
 }
 
+/// A design-space map takes its fixed design from any design summary that has the optimum and
+/// its peak TR, whatever else the summary holds (a field added later must not break it), and
+/// refuses one without them, naming the file, before any work.
+#[test]
+fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
+    let dir = scratch("fixed-from");
+    std::fs::copy("studies/design.toml", dir.join("design.toml")).unwrap();
+    let design = "{\"r\": 0.0245, \"l\": 0.0876, \"R\": 0.104, \"m0\": 1.357, \"x_b0\": 0.0788}";
+    let summary = dir.join("summary.json");
+    std::fs::write(
+        &summary,
+        format!("{{\"design\": {design}, \"peak_tr\": 2.5, \"a_later_field\": [1, 2]}}"),
+    )
+    .unwrap();
+    let partial = dir.join("partial.json");
+    std::fs::write(&partial, format!("{{\"design\": {design}}}")).unwrap();
+    let space = |from: &Path| {
+        let spec = dir.join("space.toml");
+        std::fs::write(
+            &spec,
+            format!(
+                "kind = \"design_space\"\nproblem = \"design.toml\"\nfixed_from = {:?}\n\
+                 x = {{ variable = \"r\", range = [0.0240, 0.0250], cells = 2 }}\n\
+                 y = {{ variable = \"m0\", range = [1.3, 1.4], cells = 2 }}\n",
+                from.to_str().unwrap()
+            ),
+        )
+        .unwrap();
+        spec
+    };
+    let out = dir.join("refused");
+    fails_naming(
+        &crank(&[
+            "study",
+            space(&partial).to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["partial.json", "not a design summary", "peak_tr"],
+    );
+    assert!(files(&out).is_empty());
+    let out = dir.join("out");
+    ok(&crank(&[
+        "study",
+        space(&summary).to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("design_space_summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(s["optimum_peak_tr"], 2.5);
+    assert_eq!(s["fixed"]["l"], 0.0876);
+}
+
 // ---- Shards ---------------------------------------------------------------------------------
 
 /// A short design study (one start, two iterations) and a map over r and x_b0 whose x_b0 range

@@ -309,7 +309,8 @@ fn inputs_that_cannot_give_a_meaningful_answer_are_refused() {
 
 /// A design-space map takes its fixed design from any design summary that has the optimum and
 /// its peak TR, whatever else the summary holds (a field added later must not break it), and
-/// refuses one without them, naming the file, before any work.
+/// refuses, before any work, one without them (naming the file) or one whose optimum counted
+/// other motions than the problem does (its TR would be set against cells counted otherwise).
 #[test]
 fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
     let dir = scratch("fixed-from");
@@ -323,6 +324,13 @@ fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
     .unwrap();
     let partial = dir.join("partial.json");
     std::fs::write(&partial, format!("{{\"design\": {design}}}")).unwrap();
+    // An optimum that counted other motions than the problem's cells would count.
+    let swinging = dir.join("swinging.json");
+    std::fs::write(
+        &swinging,
+        format!("{{\"design\": {design}, \"peak_tr\": 2.5, \"motions\": \"swinging\"}}"),
+    )
+    .unwrap();
     let space = |from: &Path| {
         let spec = dir.join("space.toml");
         std::fs::write(
@@ -346,6 +354,16 @@ fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
             out.to_str().unwrap(),
         ]),
         &["partial.json", "not a design summary", "peak_tr"],
+    );
+    assert!(files(&out).is_empty());
+    fails_naming(
+        &crank(&[
+            "study",
+            space(&swinging).to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        &["fixed_from", "swinging", "period_one"],
     );
     assert!(files(&out).is_empty());
     let out = dir.join("out");

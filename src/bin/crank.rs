@@ -320,8 +320,10 @@ struct IdentifyArgs {
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum MotionsArg {
+    /// The period-one swinging responses only.
     #[value(name = "period_one")]
     PeriodOne,
+    /// Also the period-2 and period-4 swings switched at every period doubling.
     Swinging,
 }
 

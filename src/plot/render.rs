@@ -295,15 +295,17 @@ impl<DB: DrawingBackend> PanelLayout<DB> {
     }
 }
 
-/// Panels given the same axes keep them: where one is raised for its legend's headroom, every
-/// panel with the same x and y axes is raised as far, so that side-by-side maps stay comparable.
+/// Panels drawn on the same axes stay on the same axes: where one is raised for its legend's
+/// headroom, every panel whose x and y axes are equal to its own (labels, ranges and scales) is
+/// raised as far, so that side-by-side maps stay comparable. `layouts[i]` is `panels[i]`'s.
 fn shared_y_axes<DB: DrawingBackend>(
     panels: &[Panel],
     mut layouts: Vec<PanelLayout<DB>>,
 ) -> Vec<PanelLayout<DB>> {
     let same = |a: &Panel, b: &Panel| a.x == b.x && a.y == b.y;
-    for i in 0..panels.len() {
-        let top = (0..panels.len())
+    let n = panels.len().min(layouts.len());
+    for i in 0..n {
+        let top = (0..n)
             .filter(|&j| same(&panels[i], &panels[j]))
             .map(|j| layouts[j].y.max)
             .fold(layouts[i].y.max, f64::max);
@@ -962,14 +964,18 @@ mod tests {
         let layouts = shared_y_axes(&[a.clone(), b.clone()], layouts);
         assert!(layouts[0].y.max > 1.0, "the legend is above the map");
         assert_eq!(layouts[0].y.max, layouts[1].y.max);
-        // A panel on other axes keeps its own.
+        // A panel on other axes keeps its own: another y range, or the same y over another x.
+        let mut c = b.clone();
         b.y = crate::plot::Axis::linear("y", 0.0, 2.0);
+        c.x = crate::plot::Axis::linear("x", 0.0, 3.0);
         let layouts = vec![
             PanelLayout::new(&a, &cells[0]),
             PanelLayout::new(&b, &cells[1]),
+            PanelLayout::new(&c, &cells[1]),
         ];
-        let layouts = shared_y_axes(&[a, b], layouts);
+        let layouts = shared_y_axes(&[a, b, c], layouts);
         assert_eq!(layouts[1].y.max, 2.0);
+        assert_eq!(layouts[2].y.max, 1.0);
     }
 
     #[test]

@@ -13,6 +13,7 @@ use super::design::DesignSpec;
 use super::output::{check_name, OutputSet};
 use super::{read_spec, StudyError};
 use crate::numeric::Num;
+use crate::optimise::evaluate::Motions;
 use crate::optimise::{self, Design, DesignProblem, Limit};
 use crate::plot::{
     cell_edges, Axis, Figure, HeatMap, LegendPosition, LineStyle, Marker, MarkerKind, Panel,
@@ -111,12 +112,24 @@ pub struct Shard {
     pub cells: Vec<Cell>,
 }
 
-/// What a design-space map takes from a design study's summary.json: the optimum and its peak
-/// TR (the rest of the summary, whichever version wrote it, is not read).
+/// What a design-space map takes from a design study's summary.json: the optimum, its peak
+/// TR and the motions it counted (the rest of the summary, whichever version wrote it, is not
+/// read).
 #[derive(Debug, Deserialize)]
 struct SummaryOptimum {
     design: Design,
     peak_tr: f64,
+    /// Absent in a summary written before it was recorded.
+    #[serde(default)]
+    motions: Option<Motions>,
+}
+
+/// A motions setting as the study file spells it.
+fn motions_name(m: Motions) -> &'static str {
+    match m {
+        Motions::PeriodOne => "period_one",
+        Motions::Swinging => "swinging",
+    }
 }
 
 /// The study's summary.
@@ -227,6 +240,23 @@ impl DesignSpaceSpec {
                 })?;
                 let s: SummaryOptimum = serde_json::from_str(&text)
                     .map_err(|e| spec_error(p, format!("not a design summary: {e}")))?;
+                // The optimum's peak TR is compared with the cells', so both must count the
+                // same motions.
+                let counted = design.optimiser.evaluation.motions;
+                if let Some(m) = s.motions.filter(|&m| m != counted) {
+                    return Err(StudyError::invalid(
+                        "fixed_from",
+                        format!(
+                            "{:?} (its optimum counted `{}` motions)",
+                            p.display().to_string(),
+                            motions_name(m)
+                        ),
+                        format!(
+                            "a summary of the motions the problem counts, `{}` (its `optimiser.evaluation.motions`)",
+                            motions_name(counted)
+                        ),
+                    ));
+                }
                 (s.design, Some(s.peak_tr))
             }
             _ => {

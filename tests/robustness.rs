@@ -346,26 +346,23 @@ fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
         spec
     };
     let out = dir.join("refused");
-    fails_naming(
-        &crank(&[
+    for (from, words) in [
+        (
+            &partial,
+            ["partial.json", "not a design summary", "peak_tr"],
+        ),
+        (&swinging, ["fixed_from", "swinging", "period_one"]),
+    ] {
+        let spec = space(from);
+        let run = crank(&[
             "study",
-            space(&partial).to_str().unwrap(),
+            spec.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
-        ]),
-        &["partial.json", "not a design summary", "peak_tr"],
-    );
-    assert!(files(&out).is_empty());
-    fails_naming(
-        &crank(&[
-            "study",
-            space(&swinging).to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]),
-        &["fixed_from", "swinging", "period_one"],
-    );
-    assert!(files(&out).is_empty());
+        ]);
+        fails_naming(&run, &words);
+        assert!(files(&out).is_empty());
+    }
     let out = dir.join("out");
     ok(&crank(&[
         "study",

@@ -4,6 +4,70 @@ use super::{sqp_with, SqpOptions};
 use crate::optimise::space::{DesignSpace, Row};
 use crate::optimise::OptimiseError;
 
+/// A problem of one objective and one normalised limit (> 0 where broken), both in closed form
+/// with their gradients: [`Closed`] makes it a design space whose evaluation is the design.
+trait OneLimit: Sync {
+    /// The limit's name (its group).
+    const LIMIT: &'static str;
+    /// Variables.
+    fn dim(&self) -> usize;
+    /// The objective and its gradient at z.
+    fn objective(&self, z: &[f64]) -> (f64, Vec<f64>);
+    /// The limit and its gradient at z.
+    fn limit(&self, z: &[f64]) -> (f64, Vec<f64>);
+}
+
+/// A [`OneLimit`] problem as a design space.
+struct Closed<P>(P);
+
+impl<P: OneLimit> DesignSpace for Closed<P> {
+    type Evaluation = Vec<f64>;
+
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+    fn groups(&self) -> Vec<String> {
+        vec![P::LIMIT.into()]
+    }
+    fn evaluate(&self, z: &[f64]) -> Result<Vec<f64>, OptimiseError> {
+        Ok(z.to_vec())
+    }
+    fn gradients(&self, _e: &mut Vec<f64>) {}
+    fn point<'e>(&self, e: &'e Vec<f64>) -> &'e [f64] {
+        e
+    }
+    fn objective(&self, e: &Vec<f64>) -> f64 {
+        self.0.objective(e).0
+    }
+    fn max_violation(&self, e: &Vec<f64>) -> f64 {
+        self.0.limit(e).0
+    }
+    fn rows(&self, e: &Vec<f64>, backoff: f64) -> Vec<Row> {
+        let (f, df) = self.0.objective(e);
+        let (g, dg) = self.0.limit(e);
+        vec![
+            Row {
+                group: None,
+                value: f,
+                gradient: df,
+                key: (0, 0, 0.0),
+            },
+            Row {
+                group: Some(0),
+                value: g + backoff,
+                gradient: dg,
+                key: (1, 0, 0.0),
+            },
+        ]
+    }
+    fn active(&self, e: &Vec<f64>, tol: f64) -> Vec<String> {
+        match self.0.limit(e).0 > -tol {
+            true => vec![P::LIMIT.into()],
+            false => Vec::new(),
+        }
+    }
+}
+
 /// Minimise z0 over the disc (z - 0.5)^2 <= 0.09 scaled by 1/0.09: the KKT point is
 /// (0.2, 0.5) with multiplier 0.09 / 0.6 = 0.15. The disc is curved, so steps along its edge
 /// leave it by the square of their length: an exact penalty far above the multiplier turns
@@ -14,50 +78,18 @@ struct Disc;
 const CENTRE: f64 = 0.5;
 const RADIUS2: f64 = 0.09;
 
-impl DesignSpace for Disc {
-    type Evaluation = Vec<f64>;
+impl OneLimit for Disc {
+    const LIMIT: &'static str = "disc";
 
     fn dim(&self) -> usize {
         2
     }
-    fn groups(&self) -> Vec<String> {
-        vec!["disc".into()]
+    fn objective(&self, z: &[f64]) -> (f64, Vec<f64>) {
+        (z[0], vec![1.0, 0.0])
     }
-    fn evaluate(&self, z: &[f64]) -> Result<Vec<f64>, OptimiseError> {
-        Ok(z.to_vec())
-    }
-    fn gradients(&self, _e: &mut Vec<f64>) {}
-    fn point<'e>(&self, e: &'e Vec<f64>) -> &'e [f64] {
-        e
-    }
-    fn objective(&self, e: &Vec<f64>) -> f64 {
-        e[0]
-    }
-    fn max_violation(&self, e: &Vec<f64>) -> f64 {
-        disc(e)
-    }
-    fn rows(&self, e: &Vec<f64>, backoff: f64) -> Vec<Row> {
-        let grad = e.iter().map(|z| 2.0 * (z - CENTRE) / RADIUS2).collect();
-        vec![
-            Row {
-                group: None,
-                value: e[0],
-                gradient: vec![1.0, 0.0],
-                key: (0, 0, 0.0),
-            },
-            Row {
-                group: Some(0),
-                value: disc(e) + backoff,
-                gradient: grad,
-                key: (1, 0, 0.0),
-            },
-        ]
-    }
-    fn active(&self, e: &Vec<f64>, tol: f64) -> Vec<String> {
-        match disc(e) > -tol {
-            true => vec!["disc".into()],
-            false => Vec::new(),
-        }
+    fn limit(&self, z: &[f64]) -> (f64, Vec<f64>) {
+        let grad = z.iter().map(|v| 2.0 * (v - CENTRE) / RADIUS2).collect();
+        (disc(z), grad)
     }
 }
 
@@ -74,7 +106,7 @@ fn from_a_start_whose_linearised_limit_cannot_be_met_the_sqp_reaches_the_kkt_poi
         backoff: 0.0,
         ..SqpOptions::default()
     };
-    let run = sqp_with(&Disc, &[0.95, 0.05], &opts, &|| {}).expect("runs");
+    let run = sqp_with(&Closed(Disc), &[0.95, 0.05], &opts, &|| {}).expect("runs");
     let z = &run.best;
     assert!(run.converged, "{}", run.message);
     assert!(disc(z) <= 1e-6, "infeasible end {z:?}");
@@ -88,7 +120,7 @@ fn from_a_start_whose_linearised_limit_cannot_be_met_the_sqp_reaches_the_kkt_poi
 
 #[test]
 fn from_a_feasible_start_the_sqp_reaches_the_kkt_point() {
-    let run = sqp_with(&Disc, &[0.6, 0.45], &SqpOptions::default(), &|| {}).expect("runs");
+    let run = sqp_with(&Closed(Disc), &[0.6, 0.45], &SqpOptions::default(), &|| {}).expect("runs");
     let z = &run.best;
     assert!(run.converged, "{}", run.message);
     assert!(disc(z) <= 1e-6, "infeasible end {z:?}");
@@ -117,62 +149,31 @@ struct Kink;
 
 const KINK: f64 = 1e5;
 
-impl DesignSpace for Kink {
-    type Evaluation = Vec<f64>;
+impl OneLimit for Kink {
+    const LIMIT: &'static str = "upper";
 
     fn dim(&self) -> usize {
         1
     }
-    fn groups(&self) -> Vec<String> {
-        vec!["upper".into()]
+    fn objective(&self, z: &[f64]) -> (f64, Vec<f64>) {
+        let f = 0.5 * (z[0] - 0.9).powi(2) + KINK * (0.5 - z[0]).max(0.0);
+        let slope = (z[0] - 0.9) - if z[0] < 0.5 { KINK } else { 0.0 };
+        (f, vec![slope])
     }
-    fn evaluate(&self, z: &[f64]) -> Result<Vec<f64>, OptimiseError> {
-        Ok(z.to_vec())
-    }
-    fn gradients(&self, _e: &mut Vec<f64>) {}
-    fn point<'e>(&self, e: &'e Vec<f64>) -> &'e [f64] {
-        e
-    }
-    fn objective(&self, e: &Vec<f64>) -> f64 {
-        0.5 * (e[0] - 0.9).powi(2) + KINK * (0.5 - e[0]).max(0.0)
-    }
-    fn max_violation(&self, e: &Vec<f64>) -> f64 {
-        e[0] - 1.0
-    }
-    fn rows(&self, e: &Vec<f64>, backoff: f64) -> Vec<Row> {
-        let slope = (e[0] - 0.9) - if e[0] < 0.5 { KINK } else { 0.0 };
-        vec![
-            Row {
-                group: None,
-                value: self.objective(e),
-                gradient: vec![slope],
-                key: (0, 0, 0.0),
-            },
-            Row {
-                group: Some(0),
-                value: e[0] - 1.0 + backoff,
-                gradient: vec![1.0],
-                key: (1, 0, 0.0),
-            },
-        ]
-    }
-    fn active(&self, e: &Vec<f64>, tol: f64) -> Vec<String> {
-        match e[0] - 1.0 > -tol {
-            true => vec!["upper".into()],
-            false => Vec::new(),
-        }
+    fn limit(&self, z: &[f64]) -> (f64, Vec<f64>) {
+        (z[0] - 1.0, vec![1.0])
     }
 }
 
 #[test]
 fn a_quasi_newton_matrix_scaled_by_a_kink_does_not_stop_the_sqp_short_of_the_minimum() {
-    let run = sqp_with(&Kink, &[0.45], &SqpOptions::default(), &|| {}).expect("runs");
+    let run = sqp_with(&Closed(Kink), &[0.45], &SqpOptions::default(), &|| {}).expect("runs");
     assert!(run.converged, "{}", run.message);
     assert!(
         (run.best[0] - 0.9).abs() < 1e-3,
         "stopped at {:?} (objective {:.3e}), not at the minimum 0.9: {}",
         run.best,
-        Kink.objective(&run.best),
+        Kink.objective(&run.best).0,
         run.message
     );
 }

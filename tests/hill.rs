@@ -483,13 +483,11 @@ fn hill_from_the_continuations_last_jacobian_is_hill_from_a_fresh_one() {
     // The crank TID of studies/tid_design.toml at its design as given (Den Hartog's k_d and c_d,
     // the crank at the classic TID's inertance): two degrees of freedom, the crank's inertance
     // varying along the orbit (so M_e and Liouville's trace do).
-    use crank_inerter::study::StudyFile;
-    let Ok(StudyFile::SystemDesign(spec)) = StudyFile::read("studies/tid_design.toml".as_ref())
-    else {
-        panic!("studies/tid_design.toml is a system design study");
-    };
+    let spec = crate::common::crank_tid_study();
     let design = spec.problem().expect("the committed problem is valid");
-    let given = design.scaled(&[0.0826446, 0.0305191, 0.10308204914618908]);
+    let given = spec
+        .given(&design)
+        .expect("the design as given is within its bounds");
     let net = design.network(&given).unwrap();
     let r = harmonic_balance(
         &net,

@@ -309,8 +309,9 @@ fn inputs_that_cannot_give_a_meaningful_answer_are_refused() {
 
 /// A design-space map takes its fixed design from any design summary that has the optimum and
 /// its peak TR, whatever else the summary holds (a field added later must not break it), and
-/// refuses, before any work, one without them (naming the file) or one whose optimum counted
-/// other motions than the problem does (its TR would be set against cells counted otherwise).
+/// refuses, before any work, one without them (naming the file), one whose optimum counted
+/// other motions than the problem does (its TR would be set against cells counted otherwise),
+/// and one whose peak TR or design is impossible, each naming `fixed_from`.
 #[test]
 fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
     let dir = scratch("fixed-from");
@@ -345,6 +346,21 @@ fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
         .unwrap();
         spec
     };
+    let negative = dir.join("negative.json");
+    std::fs::write(
+        &negative,
+        format!("{{\"design\": {design}, \"peak_tr\": -1.0}}"),
+    )
+    .unwrap();
+    let impossible = dir.join("impossible.json");
+    std::fs::write(
+        &impossible,
+        format!(
+            "{{\"design\": {}, \"peak_tr\": 2.5}}",
+            design.replace("0.0245", "-0.01")
+        ),
+    )
+    .unwrap();
     let out = dir.join("refused");
     for (from, words) in [
         (
@@ -352,6 +368,8 @@ fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
             ["partial.json", "not a design summary", "peak_tr"],
         ),
         (&swinging, ["fixed_from", "swinging", "period_one"]),
+        (&negative, ["fixed_from", "peak_tr = -1", ">= 0"]),
+        (&impossible, ["fixed_from", "`r` = -0.01", "> 0"]),
     ] {
         let spec = space(from);
         let run = crank(&[

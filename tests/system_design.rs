@@ -3,6 +3,7 @@
 //! against a direct minimax of its exact complex frequency response, and bad problems refused
 //! by name.
 
+use crate::common::crank_tid;
 use crank_inerter::branch::FrcRequest;
 use crank_inerter::hb::{Harmonics, HbOptions};
 use crank_inerter::model::network::SystemSpec;
@@ -11,16 +12,6 @@ use crank_inerter::optimise::{
     multi_start, DesignSpace, DesignVariable, OptimiseError, OutputLimit, SqpOptions, SystemDesign,
     SystemEvaluation,
 };
-use crank_inerter::study::StudyFile;
-
-/// The committed crank TID design problem (studies/tid_design.toml).
-fn crank_tid() -> SystemDesign {
-    let Ok(StudyFile::SystemDesign(spec)) = StudyFile::read("studies/tid_design.toml".as_ref())
-    else {
-        panic!("studies/tid_design.toml is a system design study");
-    };
-    spec.problem().expect("the committed problem is valid")
-}
 
 /// The classic TID on the primary of studies/systems/tid_primary.toml: k_d and c_d free,
 /// inertance b = 0.1.

@@ -77,6 +77,16 @@ pub enum Motions {
     Swinging,
 }
 
+impl Motions {
+    /// The setting as a study file spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Motions::PeriodOne => "period_one",
+            Motions::Swinging => "swinging",
+        }
+    }
+}
+
 impl Default for EvalOptions {
     fn default() -> Self {
         Self {

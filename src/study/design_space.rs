@@ -124,14 +124,6 @@ struct SummaryOptimum {
     motions: Option<Motions>,
 }
 
-/// A motions setting as the study file spells it.
-fn motions_name(m: Motions) -> &'static str {
-    match m {
-        Motions::PeriodOne => "period_one",
-        Motions::Swinging => "swinging",
-    }
-}
-
 /// The study's summary.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SpaceSummary {
@@ -238,8 +230,20 @@ impl DesignSpaceSpec {
                         format!("a design summary.json that can be read, relative to the working folder ({source})"),
                     )
                 })?;
-                let s: SummaryOptimum = serde_json::from_str(&text)
-                    .map_err(|e| spec_error(p, format!("not a design summary: {e}")))?;
+                let s: SummaryOptimum = serde_json::from_str(&text).map_err(|e| {
+                    spec_error(p, format!("not a design summary (`fixed_from`): {e}"))
+                })?;
+                if !(s.peak_tr.is_finite() && s.peak_tr >= 0.0) {
+                    return Err(StudyError::invalid(
+                        "fixed_from",
+                        format!(
+                            "{:?} (its peak_tr = {})",
+                            p.display().to_string(),
+                            Num(s.peak_tr)
+                        ),
+                        "a summary whose peak_tr is finite and >= 0",
+                    ));
+                }
                 // The optimum's peak TR is compared with the cells', so both must count the
                 // same motions.
                 let counted = design.optimiser.evaluation.motions;
@@ -249,11 +253,11 @@ impl DesignSpaceSpec {
                         format!(
                             "{:?} (its optimum counted `{}` motions)",
                             p.display().to_string(),
-                            motions_name(m)
+                            m.name()
                         ),
                         format!(
                             "a summary of the motions the problem counts, `{}` (its `optimiser.evaluation.motions`)",
-                            motions_name(counted)
+                            counted.name()
                         ),
                     ));
                 }
@@ -267,9 +271,13 @@ impl DesignSpaceSpec {
                 ))
             }
         };
+        let which = match self.fixed {
+            Some(_) => "the fixed design (`fixed`)",
+            None => "the fixed design (`fixed_from`'s optimum)",
+        };
         problem
             .check_design(&fixed)
-            .map_err(|source| StudyError::model("the fixed design (`fixed`)", source))?;
+            .map_err(|source| StudyError::model(which, source))?;
         self.check_span(&design, &fixed)?;
         Ok(Resolved {
             design,

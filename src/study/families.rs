@@ -128,23 +128,28 @@ pub fn from_branches(
 /// interpolation's own error (near an anti-resonance TR bends sharply between points).
 fn stable_trs_at(f: &Family, hz: f64) -> impl Iterator<Item = f64> + '_ {
     f.curve.iter().flat_map(move |c| {
-        (0..c.len().saturating_sub(1)).flat_map(move |i| {
-            let ((a, ta, sa), (b, tb, sb)) = (c[i], c[i + 1]);
-            let between = (a - hz) * (b - hz) <= 0.0 && sa && sb;
-            let linear = match b == a {
-                true => ta,
-                false => ta + (tb - ta) * (hz - a) / (b - a),
-            };
-            let third = |k: Option<usize>| {
-                let (x, t, stable) = c[k.filter(|&k| k < c.len())?];
-                stable
-                    .then(|| quadratic([(x, t), (a, ta), (b, tb)], hz))
-                    .flatten()
-            };
-            let quadratics = [third(i.checked_sub(1)), third(Some(i + 2))];
-            let values = std::iter::once(Some(linear)).chain(quadratics);
-            values.flatten().filter(move |_| between)
-        })
+        let between = move |i: &usize| {
+            let ((a, _, sa), (b, _, sb)) = (c[*i], c[*i + 1]);
+            (a - hz) * (b - hz) <= 0.0 && sa && sb
+        };
+        (0..c.len().saturating_sub(1))
+            .filter(between)
+            .flat_map(move |i| {
+                let ((a, ta, _), (b, tb, _)) = (c[i], c[i + 1]);
+                let linear = match b == a {
+                    true => ta,
+                    false => ta + (tb - ta) * (hz - a) / (b - a),
+                };
+                let third = |k: Option<usize>| {
+                    let (x, t, stable) = c[k.filter(|&k| k < c.len())?];
+                    stable
+                        .then(|| quadratic([(x, t), (a, ta), (b, tb)], hz))
+                        .flatten()
+                };
+                let quadratics = [third(i.checked_sub(1)), third(Some(i + 2))];
+                let values = std::iter::once(Some(linear)).chain(quadratics);
+                values.flatten()
+            })
     })
 }
 

@@ -201,8 +201,9 @@ impl SystemDesignSpec {
         .map_err(|e| StudyError::solver("the design problem", e))
     }
 
-    /// The design as given, scaled; each value within its bounds.
-    fn given(&self, problem: &SystemDesign) -> Result<Vec<f64>, StudyError> {
+    /// The design as given in the system (its parameters' values), scaled; each value within
+    /// its bounds.
+    pub fn given(&self, problem: &SystemDesign) -> Result<Vec<f64>, StudyError> {
         let values: Vec<f64> = problem
             .variables
             .iter()

@@ -342,6 +342,63 @@ fn short_design_spec(dir: &Path) -> PathBuf {
     path
 }
 
+/// An optimisation that finds no feasible design is an outcome, not an error: every file is
+/// written, the summary says `feasible: false` and holds the least-violating design with the
+/// limit it breaks, and the command says so.
+#[test]
+fn an_infeasible_optimisation_writes_its_least_violating_design() {
+    let dir = scratch("optimise-infeasible");
+    let spec = short_design_spec(&dir);
+    // A 2 mm stroke: no design can keep the resonance within it (the static deflection
+    // f_e / k is already 0.75 mm).
+    let text = std::fs::read_to_string(&spec).unwrap();
+    let tight = text.replace("stroke_max = 0.018 ", "stroke_max = 0.002 ");
+    assert_ne!(tight, text);
+    std::fs::write(&spec, tight).unwrap();
+    let out = dir.join("out");
+    let run = crank(&[
+        "optimise",
+        spec.to_str().unwrap(),
+        "--motions",
+        "swinging",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(stdout.contains("NO FEASIBLE DESIGN"), "{stdout}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["feasible"], false);
+    assert_eq!(s["optimum"]["feasible"], false);
+    let violation = s["optimum"]["max_violation"].as_f64().unwrap();
+    assert!(violation > 0.0, "max_violation {violation}");
+    let limit = s["optimum"]["worst_limit"].as_str().unwrap();
+    assert_eq!(limit, "stroke");
+    assert!(stdout.contains("breaks `stroke`"), "{stdout}");
+    // The design written is the start's end, and every file of the set is there.
+    assert_eq!(s["starts"][0]["end"], s["design"]);
+    for f in DESIGN_FILES {
+        assert!(out.join(f).exists(), "{f}");
+    }
+}
+
+/// The files `crank optimise` writes for a study named `design`.
+const DESIGN_FILES: [&str; 8] = [
+    "summary.json",
+    "design_history.csv",
+    "design_frc.png",
+    "design_frc.svg",
+    "design_basins.png",
+    "design_basins.svg",
+    "design_convergence.png",
+    "design_convergence.svg",
+];
+
 #[test]
 fn optimise_writes_the_documented_summary() {
     let dir = scratch("optimise");
@@ -372,6 +429,20 @@ fn optimise_writes_the_documented_summary() {
     for c in ["stroke", "force"] {
         assert!(s["constraints"][c]["value"].is_f64() && s["constraints"][c]["limit"].is_f64());
     }
+    // The limits on the steady motions name the motion and frequency that set them; the
+    // budgets do not.
+    for c in ["stroke", "force", "dead_point"] {
+        let at = &s["constraints"][c]["set_by"];
+        let hz = at["hz"].as_f64().unwrap();
+        assert!((0.2..=20.0).contains(&hz), "{c} set at {hz} Hz");
+        assert!(
+            [1, 2, 4].contains(&at["period"].as_u64().unwrap()),
+            "{c}: {at}"
+        );
+        assert!(at["kind"].is_string(), "{c}: {at}");
+    }
+    assert!(s["constraints"]["flywheel_mass"].get("set_by").is_none());
+    assert!([1, 2, 4].contains(&s["optimum"]["peak_period"].as_u64().unwrap()));
     assert!(s["active"].is_array() && s["iterations"].is_u64() && s["evaluations"].is_u64());
     assert_eq!(s["motions"], "swinging");
     for k in ["m", "k", "c", "f_e"] {
@@ -439,14 +510,7 @@ fn optimise_writes_the_documented_summary() {
     for f in reach {
         assert_eq!(f["reached"], !f["shares"].as_array().unwrap().is_empty());
     }
-    for f in [
-        "design_frc.png",
-        "design_frc.svg",
-        "design_basins.png",
-        "design_basins.svg",
-        "design_convergence.png",
-        "design_history.csv",
-    ] {
+    for f in DESIGN_FILES {
         assert!(out.join(f).exists(), "{f}");
     }
 }

@@ -311,27 +311,44 @@ fn inputs_that_cannot_give_a_meaningful_answer_are_refused() {
 /// its peak TR, whatever else the summary holds (a field added later must not break it), and
 /// refuses, before any work, one without them (naming the file), one whose optimum counted
 /// other motions than the problem does (its TR would be set against cells counted otherwise),
-/// and one whose peak TR or design is impossible, each naming `fixed_from`.
+/// one whose peak TR or design is impossible, and one whose study found no feasible design
+/// (its design is the least-violating one), each naming `fixed_from`.
 #[test]
 fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
     let dir = scratch("fixed-from");
     std::fs::copy("studies/design.toml", dir.join("design.toml")).unwrap();
     let design = "{\"r\": 0.0245, \"l\": 0.0876, \"R\": 0.104, \"m0\": 1.357, \"x_b0\": 0.0788}";
-    let summary = dir.join("summary.json");
-    std::fs::write(
-        &summary,
+    let fixture = |name: &str, json: String| {
+        let path = dir.join(name);
+        std::fs::write(&path, json).unwrap();
+        path
+    };
+    let summary = fixture(
+        "summary.json",
         format!("{{\"design\": {design}, \"peak_tr\": 2.5, \"a_later_field\": [1, 2]}}"),
-    )
-    .unwrap();
-    let partial = dir.join("partial.json");
-    std::fs::write(&partial, format!("{{\"design\": {design}}}")).unwrap();
+    );
+    let partial = fixture("partial.json", format!("{{\"design\": {design}}}"));
     // An optimum that counted other motions than the problem's cells would count.
-    let swinging = dir.join("swinging.json");
-    std::fs::write(
-        &swinging,
+    let swinging = fixture(
+        "swinging.json",
         format!("{{\"design\": {design}, \"peak_tr\": 2.5, \"motions\": \"swinging\"}}"),
-    )
-    .unwrap();
+    );
+    let negative = fixture(
+        "negative.json",
+        format!("{{\"design\": {design}, \"peak_tr\": -1.0}}"),
+    );
+    let impossible = fixture(
+        "impossible.json",
+        format!(
+            "{{\"design\": {}, \"peak_tr\": 2.5}}",
+            design.replace("0.0245", "-0.01")
+        ),
+    );
+    // A study that found no feasible design writes its least-violating one.
+    let infeasible = fixture(
+        "infeasible.json",
+        format!("{{\"design\": {design}, \"peak_tr\": 2.5, \"feasible\": false}}"),
+    );
     let space = |from: &Path| {
         let spec = dir.join("space.toml");
         std::fs::write(
@@ -346,21 +363,6 @@ fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
         .unwrap();
         spec
     };
-    let negative = dir.join("negative.json");
-    std::fs::write(
-        &negative,
-        format!("{{\"design\": {design}, \"peak_tr\": -1.0}}"),
-    )
-    .unwrap();
-    let impossible = dir.join("impossible.json");
-    std::fs::write(
-        &impossible,
-        format!(
-            "{{\"design\": {}, \"peak_tr\": 2.5}}",
-            design.replace("0.0245", "-0.01")
-        ),
-    )
-    .unwrap();
     let out = dir.join("refused");
     for (from, words) in [
         (
@@ -370,6 +372,10 @@ fn a_design_space_takes_its_fixed_design_from_any_design_summary() {
         (&swinging, ["fixed_from", "swinging", "period_one"]),
         (&negative, ["fixed_from", "peak_tr = -1", ">= 0"]),
         (&impossible, ["fixed_from", "`r` = -0.01", "> 0"]),
+        (
+            &infeasible,
+            ["fixed_from", "least-violating", "feasible optimum"],
+        ),
     ] {
         let spec = space(from);
         let run = crank(&[

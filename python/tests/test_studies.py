@@ -155,12 +155,16 @@ def test_loops_then_identify_from_arrays_equal_crank_identify(crank_json, tmp_pa
         ci.identify(t, x, -f, **device)
 
 
-def test_optimise_reports_progress_and_raises_solver_error_when_nothing_is_feasible(tmp_path):
+def test_optimise_reports_progress_and_returns_the_least_violating_design_when_nothing_is_feasible(tmp_path):
     # One start of the multi-start optimiser does not reach a feasible design for this problem
-    # (studies/design.toml uses ten): the core's failure is a SolverError with its message.
+    # (studies/design.toml uses ten): an outcome, not an error. The summary says so, holds the
+    # least-violating design with the limit it breaks, and every file is written.
     seen = []
-    with pytest.raises(ci.SolverError, match="no feasible design found from 1 starts"):
-        ci.optimise(DATA / "design.toml", tmp_path, progress=lambda d, t: seen.append((d, t)))
+    s = ci.optimise(DATA / "design.toml", tmp_path, progress=lambda d, t: seen.append((d, t)))
     assert seen and all(t == seen[0][1] > 0 for _, t in seen)
     assert [d for d, _ in seen] == sorted(d for d, _ in seen) and seen[-1][0] > 0
-    assert not any(tmp_path.iterdir()), "a failed optimisation writes nothing"
+    assert s["feasible"] is False and s["optimum"]["feasible"] is False
+    assert s["optimum"]["max_violation"] > 0 and s["optimum"]["worst_limit"]
+    assert s["design"] == s["starts"][0]["end"]
+    assert sorted(Path(p).name for p in s["written"]) == sorted(p.name for p in tmp_path.iterdir())
+    assert (tmp_path / "summary.json").exists()

@@ -671,8 +671,23 @@ fn optimise_command(
     bar.finish_and_clear();
     let (summary, written) = result.with_context(|| format!("optimising {}", spec.display()))?;
     let d = &summary.design;
-    let mut text = format!(
-        "optimum: r = {:.2} mm, l = {:.2} mm, R = {:.2} mm, m0 = {:.3} kg, x_B0 = {:.2} mm\n",
+    let mut text = if summary.feasible {
+        String::new()
+    } else {
+        format!(
+            "NO FEASIBLE DESIGN from {} starts: the least-violating design breaks `{}` by {:.3e} (normalised); it is written and checked below as an optimum would be\n",
+            summary.starts.len(),
+            summary.optimum.worst_limit,
+            summary.optimum.max_violation
+        )
+    };
+    text += &format!(
+        "{}: r = {:.2} mm, l = {:.2} mm, R = {:.2} mm, m0 = {:.3} kg, x_B0 = {:.2} mm\n",
+        if summary.feasible {
+            "optimum"
+        } else {
+            "least-violating design"
+        },
         1e3 * d.r,
         1e3 * d.l,
         1e3 * d.flywheel_radius,

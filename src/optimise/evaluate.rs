@@ -313,6 +313,15 @@ pub struct Evaluation {
     pub response: FrequencyResponse,
 }
 
+impl Evaluation {
+    /// The critical point that sets functional `f`'s worst value (the peak TR, the stroke,
+    /// the closest approach to a dead point, the force): where in the band, on which branch and
+    /// motion it lies. None if no stable response was counted.
+    pub fn worst(&self, f: Functional) -> Option<&Critical> {
+        worst_of(&self.candidates, f)
+    }
+}
+
 /// Finite-difference step in the scaled variables and along the solution manifold.
 const FD_STEP: f64 = 1e-6;
 

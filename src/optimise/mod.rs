@@ -106,16 +106,6 @@ pub enum OptimiseError {
         /// Which stage: settings, setup or solution.
         stage: &'static str,
     },
-    /// No start reached a design meeting every limit.
-    #[error("no feasible design found from {starts} starts: the tightest limit is `{limit}` (best normalised violation {violation:.3e})")]
-    NoFeasibleDesign {
-        /// The tightest limit at the least-violating design found.
-        limit: Limit,
-        /// Its normalised violation.
-        violation: f64,
-        /// Starts run.
-        starts: usize,
-    },
 }
 
 /// "k = 1, c = 0.1" (or "its parameters as given" for none).

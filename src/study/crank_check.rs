@@ -74,7 +74,7 @@ pub struct MotionRange {
 /// One sweep in the crank angle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PhiSweepReport {
-    /// "rk4, 200 steps per period" or "dopri5, rtol 1e-12".
+    /// "rk4, 200 steps per period" (more where needed, then named) or "dopri5, rtol 1e-12".
     pub integrator: String,
     /// Up or down.
     pub direction: Direction,
@@ -254,12 +254,26 @@ pub fn check(
     })
 }
 
+/// The RK4 sweep's name: the paper's 200 steps per period, or up to `needed` (the most a sweep
+/// needs, at its lowest frequency) where fewer would not be stable.
+fn rk4_label(needed: usize) -> String {
+    if needed <= sweep::DEFAULT_RK4_STEPS {
+        format!("rk4, {} steps per period", sweep::DEFAULT_RK4_STEPS)
+    } else {
+        format!(
+            "rk4, {} to {needed} steps per period (as stability needs)",
+            sweep::DEFAULT_RK4_STEPS
+        )
+    }
+}
+
 fn solver(e: sweep::SweepError) -> StudyError {
     StudyError::solver("the crank-angle check", e)
 }
 
-/// Sweeps in phi up and down over (lo, hi) by RK4 (200 steps per period) and by Dopri5 (rtol
-/// 1e-12), in parallel, each with its report.
+/// Sweeps in phi up and down over (lo, hi) by RK4 (200 steps per period, or more where a
+/// light flywheel needs them to be stable) and by Dopri5 (rtol 1e-12), in parallel, each with
+/// its report.
 fn phi_sweeps(
     model: &CrankAngleIsolator,
     (lo, hi): (f64, f64),
@@ -268,12 +282,15 @@ fn phi_sweeps(
 ) -> Result<Vec<(PhiSweepReport, SweepResult)>, StudyError> {
     let integrators = [
         (
-            "rk4, 200 steps per period",
+            rk4_label(sweep::rk4_steps_needed(model, lo)),
             Integrator::Rk4 {
-                steps_per_period: Some(200),
+                steps_per_period: None,
             },
         ),
-        ("dopri5, rtol 1e-12", Integrator::Adaptive { rtol: 1e-12 }),
+        (
+            "dopri5, rtol 1e-12".to_string(),
+            Integrator::Adaptive { rtol: 1e-12 },
+        ),
     ];
     let cases: Vec<(usize, Direction)> = (0..2)
         .flat_map(|i| [(i, Direction::Up), (i, Direction::Down)])
@@ -291,7 +308,7 @@ fn phi_sweeps(
             };
             let r = sweep::sweep(model, &opts).map_err(solver)?;
             let report = PhiSweepReport {
-                integrator: integrators[i].0.into(),
+                integrator: integrators[i].0.clone(),
                 direction,
                 max_tr: r.points.iter().map(|p| p.tr).fold(0.0, f64::max),
                 jumps_hz: r

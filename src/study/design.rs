@@ -175,6 +175,37 @@ pub struct LimitReport {
     pub value: f64,
     /// The limit.
     pub limit: f64,
+    /// For a limit on the steady motions (stroke, force, dead point): the motion and
+    /// frequency that set the value (absent for the budgets, or when no stable response
+    /// counted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub set_by: Option<SetBy>,
+}
+
+/// The critical point of a steady motion that sets a reported value: which motion (its period
+/// in forcing periods), where in the band and what kind of point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetBy {
+    /// Frequency (Hz).
+    pub hz: f64,
+    /// Forcing periods per period of the motion: 1 the period-one swing, 2 and 4 the swings
+    /// switched at period doublings.
+    pub period: usize,
+    /// Where on its branch: interior maximum, fold, period doubling, band edge, the dead-point
+    /// margin, ...
+    pub kind: optimise::evaluate::CriticalKind,
+}
+
+impl SetBy {
+    /// The evaluation's worst critical point of `f` (frequencies scaled by `hz`, the natural
+    /// frequency in Hz).
+    fn of(e: &Evaluation, f: Functional, hz: f64) -> Option<SetBy> {
+        e.worst(f).map(|c| SetBy {
+            hz: c.omega * hz,
+            period: c.cycle,
+            kind: c.kind,
+        })
+    }
 }
 
 /// The limits at a design, as reported.
@@ -227,6 +258,8 @@ pub struct DesignReport {
     pub peak_hz: f64,
     /// Where it sits (interior maximum, fold, period doubling, band edge, dead point).
     pub peak_kind: String,
+    /// Forcing periods per period of the motion it sits on (1: the period-one swing).
+    pub peak_period: usize,
     /// Whether every limit holds.
     pub feasible: bool,
     /// The most violated limit (or the nearest to its bound).
@@ -303,6 +336,8 @@ pub struct StartReport {
     pub peak_tr: Option<f64>,
     /// Final largest normalised violation.
     pub max_violation: Option<f64>,
+    /// The limit with that violation.
+    pub worst_limit: Option<optimise::Limit>,
     /// Iterations.
     pub iterations: usize,
     /// Evaluations.
@@ -330,6 +365,11 @@ pub struct Summary {
     pub constraints: Constraints,
     /// Limits active at the optimum.
     pub active: Vec<String>,
+    /// Whether some start reached a design meeting every limit (under `optimiser.robust`, in
+    /// every scenario). If none did, `design` is the least-violating design found, checked and
+    /// drawn like an optimum, and `optimum.worst_limit` names the limit it breaks most: an
+    /// outcome to read, not an error.
+    pub feasible: bool,
     /// The steady motions each design evaluation counted (`optimiser.evaluation.motions`).
     pub motions: optimise::evaluate::Motions,
     /// SQP iterations (all starts).
@@ -436,6 +476,7 @@ pub fn report(problem: &DesignProblem, e: &Evaluation) -> DesignReport {
         .filter(|c| c.functional == Functional::Tr)
         .max_by(|a, b| a.value.total_cmp(&b.value));
     let uncovered: f64 = e.uncovered_hz.iter().map(|(a, b)| b - a).sum();
+    let hz = iso.omega0() / (2.0 * std::f64::consts::PI);
     DesignReport {
         design: d,
         peak_tr: e.peak_tr,
@@ -446,6 +487,7 @@ pub fn report(problem: &DesignProblem, e: &Evaluation) -> DesignReport {
                 .and_then(|v| v.as_str().map(str::to_owned))
                 .unwrap_or_default()
         }),
+        peak_period: peak.map_or(1, |c| c.cycle),
         feasible: e.max_violation <= 1e-6,
         worst_limit: e.worst_limit,
         max_violation: e.max_violation,
@@ -453,30 +495,37 @@ pub fn report(problem: &DesignProblem, e: &Evaluation) -> DesignReport {
             stroke: LimitReport {
                 value: e.stroke.value,
                 limit: lim.stroke_max,
+                set_by: SetBy::of(e, Functional::Stroke, hz),
             },
             force: LimitReport {
                 value: e.force.value,
                 limit: lim.force_max,
+                set_by: SetBy::of(e, Functional::Force, hz),
             },
             dead_point: LimitReport {
                 value: e.dead_point.value,
                 limit: lim.dead_point_margin,
+                set_by: SetBy::of(e, Functional::DeadPoint, hz),
             },
             flywheel_mass: LimitReport {
                 value: d.m0,
                 limit: lim.flywheel_mass_max,
+                set_by: None,
             },
             flywheel_radius: LimitReport {
                 value: d.flywheel_radius,
                 limit: lim.flywheel_radius_max,
+                set_by: None,
             },
             rod_crank_ratio: LimitReport {
                 value: d.l / d.r,
                 limit: lim.rod_crank_ratio_min,
+                set_by: None,
             },
             uncovered_hz: LimitReport {
                 value: uncovered,
                 limit: 0.0,
+                set_by: None,
             },
         },
         mu_in: problem.inertia(&d) / (iso.m * d.r * d.r),
@@ -739,8 +788,9 @@ pub fn sweep_check(problem: &DesignProblem, e: &Evaluation) -> Result<SweepCheck
             omega_step: (b - a) / 300.0,
             direction,
             start: Start::Continue,
+            // The paper's 200 steps per period, more where a light flywheel needs them.
             integrator: Integrator::Rk4 {
-                steps_per_period: Some(200),
+                steps_per_period: None,
             },
             dead_point_margin: margin,
             ..SweepOptions::default()
@@ -996,6 +1046,7 @@ fn start_reports(problem: &DesignProblem, opt: &optimise::Optimum) -> Vec<StartR
             end: o.run.as_ref().ok().map(|r| r.best.design),
             peak_tr: o.run.as_ref().ok().map(|r| r.best.peak_tr),
             max_violation: o.run.as_ref().ok().map(|r| r.best.max_violation),
+            worst_limit: o.run.as_ref().ok().map(|r| r.best.worst_limit),
             iterations: o.run.as_ref().map_or(0, |r| r.iterations),
             evaluations: o.run.as_ref().map_or(0, |r| r.evaluations),
             message: match &o.run {
@@ -1025,22 +1076,6 @@ fn history_rows(opt: &optimise::Optimum) -> Vec<HistoryRow> {
             })
         })
         .collect()
-}
-
-/// The optimisation's error if no start found a feasible design.
-fn feasible(opt: &optimise::Optimum) -> Result<(), StudyError> {
-    if opt.feasible {
-        return Ok(());
-    }
-    let r = &opt.best.best;
-    Err(solver(
-        "the optimisation",
-        optimise::OptimiseError::NoFeasibleDesign {
-            limit: r.worst_limit,
-            violation: r.max_violation,
-            starts: opt.outcomes.len(),
-        },
-    ))
 }
 
 /// The optimum as built (the tolerance study) and, under `[reachability]`, the families a
@@ -1091,7 +1126,6 @@ pub fn run_design(
         optimise::optimise(&problem, &spec.optimiser, tick)
     })
     .map_err(|e| solver("the optimisation", e))?;
-    feasible(&opt)?;
     let (optimum, robust) = timed(&mut stages.evaluations, || {
         nominal_and_worst(&problem, spec, &opt.best.best)
     })?;
@@ -1119,6 +1153,7 @@ pub fn run_design(
         classic_inertance: classic_mu * iso.m,
         constraints: opt_report.constraints.clone(),
         active: opt.best.active.clone(),
+        feasible: opt.feasible,
         motions: spec.optimiser.evaluation.motions,
         iterations: opt.iterations(),
         evaluations: opt.evaluations(),
@@ -1196,6 +1231,7 @@ fn write_design(
             classic_mu,
             &summary.crank_angle_check,
             &summary.families,
+            summary.feasible,
         ),
     )?;
     set.figure(

@@ -75,7 +75,8 @@ fn add_response(panel: &mut Panel, resp: &FrequencyResponse, hz: f64, colour: us
 
 /// The optimum's response over the band against the prototype, the classic inerter of the
 /// prototype's inertance (`classic_mu`) and no inerter, with the optimum's steady motions in the
-/// crank angle; each family one colour, one legend entry.
+/// crank angle; each family one colour, one legend entry. The title says when no design met
+/// every limit (`feasible` false: `optimum` is the least-violating design).
 pub fn frc_figure(
     problem: &DesignProblem,
     optimum: &Evaluation,
@@ -83,6 +84,7 @@ pub fn frc_figure(
     classic_mu: f64,
     crank: &CrankAngleCheck,
     families: &[Family],
+    feasible: bool,
 ) -> Figure {
     let iso = &problem.isolator;
     let hz = iso.omega0() / (2.0 * std::f64::consts::PI);
@@ -107,18 +109,29 @@ pub fn frc_figure(
         colour::BASELINE,
         "paper's prototype",
     );
+    // What the design is called in the legend.
+    let who = if feasible {
+        "optimum"
+    } else {
+        "least-violating design"
+    };
     add_response(
         &mut panel,
         &optimum.response,
         hz,
         colour::OPTIMUM,
-        "optimum, swinging (dots: census)",
+        &format!("{who}, swinging (dots: census)"),
     );
     add_references(&mut panel, problem, classic_mu, hz);
-    add_families(&mut panel, families);
-    add_census(&mut panel, crank);
+    add_families(&mut panel, families, who);
+    add_census(&mut panel, crank, who);
     Figure {
-        title: "Design: optimum crank inerter against the prototype and a classic inerter".into(),
+        title: if feasible {
+            "Design: optimum crank inerter against the prototype and a classic inerter"
+        } else {
+            "Design: no design met every limit; the least-violating one against the prototype"
+        }
+        .into(),
         panels: vec![panel],
         grid: (1, 1),
         size: (1100, 750),
@@ -155,21 +168,17 @@ fn add_references(panel: &mut Panel, problem: &DesignProblem, classic_mu: f64, h
 
 /// The optimum's families beyond its period-one swing (period-2 and -4 swings from branch
 /// switching; over a dead point and turning, traced in the crank angle from the steady motions
-/// found), one colour per kind, stable solid and unstable dashed.
-fn add_families(panel: &mut Panel, families: &[Family]) {
+/// found), one colour per kind, stable solid and unstable dashed; `who` names the design.
+fn add_families(panel: &mut Panel, families: &[Family], who: &str) {
     let mut labelled: Vec<usize> = Vec::new();
     for f in families {
-        let (colour, label) = match (f.motion, f.period) {
+        let (colour, kind) = match (f.motion, f.period) {
             (CrankMotion::Swinging, 1) => continue,
-            (CrankMotion::Swinging, _) => {
-                (colour::SUBHARMONIC, "optimum, swinging, period 2 or more")
-            }
-            (CrankMotion::OverDeadPoint, _) => (
-                colour::OVER_DEAD_POINT,
-                "optimum, over a dead point (crosses: census)",
-            ),
-            (CrankMotion::Turning, _) => (colour::TURNING, "optimum, turning (circles: census)"),
+            (CrankMotion::Swinging, _) => (colour::SUBHARMONIC, "swinging, period 2 or more"),
+            (CrankMotion::OverDeadPoint, _) => (colour::OVER_DEAD_POINT, OVER_DEAD_POINT),
+            (CrankMotion::Turning, _) => (colour::TURNING, "turning (circles: census)"),
         };
+        let label = format!("{who}, {kind}");
         // The legend shows a stable run (solid) where the kind has one.
         let any_stable = f.curve.iter().flatten().any(|p| p.2);
         for curve in &f.curve {
@@ -183,7 +192,7 @@ fn add_families(panel: &mut Panel, families: &[Family]) {
                 } else {
                     LineStyle::Dashed
                 };
-                panel.add_line(first.then_some(label), colour, style, run);
+                panel.add_line(first.then_some(label.as_str()), colour, style, run);
             }
         }
     }
@@ -191,8 +200,8 @@ fn add_families(panel: &mut Panel, families: &[Family]) {
 
 /// The steady motions the crank-angle census found from several initial states at each
 /// frequency, a marker each, coloured by family; the motions over a dead point get their own
-/// legend entry (the others share their family's).
-fn add_census(panel: &mut Panel, crank: &CrankAngleCheck) {
+/// legend entry (the others share their family's); `who` names the design.
+fn add_census(panel: &mut Panel, crank: &CrankAngleCheck, who: &str) {
     let kinds = [
         (CrankMotion::Swinging, MarkerKind::Point, colour::OPTIMUM),
         (
@@ -228,13 +237,16 @@ fn add_census(panel: &mut Panel, crank: &CrankAngleCheck) {
             .any(|a| a.motion == Some(CrankMotion::OverDeadPoint))
     {
         panel.add_line(
-            Some("optimum, over a dead point (crosses: census)"),
+            Some(&format!("{who}, {OVER_DEAD_POINT}")),
             colour::OVER_DEAD_POINT,
             LineStyle::Solid,
             Vec::new(),
         );
     }
 }
+
+/// The legend's name of the motions over a dead point (a family's line or the census alone).
+const OVER_DEAD_POINT: &str = "over a dead point (crosses: census)";
 
 /// Peak TR and the largest limit violation at every SQP iteration, a line per start.
 pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {

@@ -122,6 +122,63 @@ struct SummaryOptimum {
     /// Absent in a summary written before it was recorded.
     #[serde(default)]
     motions: Option<Motions>,
+    /// Absent in a summary written before it was recorded (one was written only when feasible).
+    #[serde(default)]
+    feasible: Option<bool>,
+}
+
+/// The optimum of a design study's summary.json (`fixed_from`), refused unless it is feasible,
+/// its peak TR finite and >= 0 and its motions those the problem counts (`counted`).
+fn read_fixed_from(p: &Path, counted: Motions) -> Result<SummaryOptimum, StudyError> {
+    let text = std::fs::read_to_string(p).map_err(|source| {
+        StudyError::invalid(
+            "fixed_from",
+            format!("{:?}", p.display().to_string()),
+            format!(
+                "a design summary.json that can be read, relative to the working folder ({source})"
+            ),
+        )
+    })?;
+    let s: SummaryOptimum = serde_json::from_str(&text)
+        .map_err(|e| spec_error(p, format!("not a design summary (`fixed_from`): {e}")))?;
+    if !(s.peak_tr.is_finite() && s.peak_tr >= 0.0) {
+        return Err(StudyError::invalid(
+            "fixed_from",
+            format!(
+                "{:?} (its peak_tr = {})",
+                p.display().to_string(),
+                Num(s.peak_tr)
+            ),
+            "a summary whose peak_tr is finite and >= 0",
+        ));
+    }
+    // The optimum's peak TR is compared with the cells', so both must count the
+    // same motions.
+    if let Some(m) = s.motions.filter(|&m| m != counted) {
+        return Err(StudyError::invalid(
+                "fixed_from",
+                format!(
+                    "{:?} (its optimum counted `{}` motions)",
+                    p.display().to_string(),
+                    m.name()
+                ),
+                format!(
+                    "a summary of the motions the problem counts, `{}` (its `optimiser.evaluation.motions`)",
+                    counted.name()
+                ),
+            ));
+    }
+    if s.feasible == Some(false) {
+        return Err(StudyError::invalid(
+            "fixed_from",
+            format!(
+                "{:?} (no design met every limit: its design is the least-violating one)",
+                p.display().to_string()
+            ),
+            "a summary of a feasible optimum",
+        ));
+    }
+    Ok(s)
 }
 
 /// The study's summary.
@@ -223,44 +280,7 @@ impl DesignSpaceSpec {
         let (fixed, optimum_tr) = match (&self.fixed, &self.fixed_from) {
             (Some(d), None) => (*d, None),
             (None, Some(p)) => {
-                let text = std::fs::read_to_string(p).map_err(|source| {
-                    StudyError::invalid(
-                        "fixed_from",
-                        format!("{:?}", p.display().to_string()),
-                        format!("a design summary.json that can be read, relative to the working folder ({source})"),
-                    )
-                })?;
-                let s: SummaryOptimum = serde_json::from_str(&text).map_err(|e| {
-                    spec_error(p, format!("not a design summary (`fixed_from`): {e}"))
-                })?;
-                if !(s.peak_tr.is_finite() && s.peak_tr >= 0.0) {
-                    return Err(StudyError::invalid(
-                        "fixed_from",
-                        format!(
-                            "{:?} (its peak_tr = {})",
-                            p.display().to_string(),
-                            Num(s.peak_tr)
-                        ),
-                        "a summary whose peak_tr is finite and >= 0",
-                    ));
-                }
-                // The optimum's peak TR is compared with the cells', so both must count the
-                // same motions.
-                let counted = design.optimiser.evaluation.motions;
-                if let Some(m) = s.motions.filter(|&m| m != counted) {
-                    return Err(StudyError::invalid(
-                        "fixed_from",
-                        format!(
-                            "{:?} (its optimum counted `{}` motions)",
-                            p.display().to_string(),
-                            m.name()
-                        ),
-                        format!(
-                            "a summary of the motions the problem counts, `{}` (its `optimiser.evaluation.motions`)",
-                            counted.name()
-                        ),
-                    ));
-                }
+                let s = read_fixed_from(p, design.optimiser.evaluation.motions)?;
                 (s.design, Some(s.peak_tr))
             }
             _ => {

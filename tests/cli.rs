@@ -349,10 +349,10 @@ fn short_design_spec(dir: &Path) -> PathBuf {
 fn an_infeasible_optimisation_writes_its_least_violating_design() {
     let dir = scratch("optimise-infeasible");
     let spec = short_design_spec(&dir);
-    // A 2 mm stroke: no design can keep the resonance within it (the static deflection
-    // f_e / k is already 0.75 mm).
+    // A 0.5 mm stroke: no design can meet it, since at the band's lower end (Omega = 0.1) every
+    // design moves by about the static deflection f_e / k = 0.75 mm.
     let text = std::fs::read_to_string(&spec).unwrap();
-    let tight = text.replace("stroke_max = 0.018 ", "stroke_max = 0.002 ");
+    let tight = text.replace("stroke_max = 0.018 ", "stroke_max = 0.0005 ");
     assert_ne!(tight, text);
     std::fs::write(&spec, tight).unwrap();
     let out = dir.join("out");
@@ -380,8 +380,9 @@ fn an_infeasible_optimisation_writes_its_least_violating_design() {
     let limit = s["optimum"]["worst_limit"].as_str().unwrap();
     assert_eq!(limit, "stroke");
     assert!(stdout.contains("breaks `stroke`"), "{stdout}");
-    // The design written is the start's end, and every file of the set is there.
-    assert_eq!(s["starts"][0]["end"], s["design"]);
+    // The design written is the best start's end, and every file of the set is there.
+    let best = s["best_start"].as_u64().unwrap() as usize;
+    assert_eq!(s["starts"][best]["end"], s["design"]);
     for f in DESIGN_FILES {
         assert!(out.join(f).exists(), "{f}");
     }

@@ -9,7 +9,7 @@ use crank_inerter::optimise::{
     self, evaluate, gradients, Design, DesignProblem, EvalOptions, Evaluator, Limit, OptimiseError,
     OptimiseOptions, Scenario, SqpOptions, Tolerances,
 };
-use crank_inerter::study::design::{shooting_check, DesignSpec};
+use crank_inerter::study::design::{report, shooting_check, DesignSpec};
 use crank_inerter::study::read_spec;
 
 fn spec() -> DesignSpec {
@@ -153,14 +153,22 @@ fn gradients_of_the_period_two_and_four_critical_points_agree_with_finite_differ
             .max_by(|a, b| a.value.total_cmp(&b.value))
             .cloned()
     };
-    // The worst clearance is the period-4 swing's, at its own period doubling.
+    // The worst clearance is the period-4 swing's, at its own period doubling (0.7980 Hz, as
+    // shooting's families found it), and the report names that motion as the one setting it.
     let worst = e
-        .candidates
-        .iter()
-        .filter(|c| c.functional == Functional::DeadPoint)
-        .max_by(|a, b| a.value.total_cmp(&b.value))
+        .worst(Functional::DeadPoint)
         .expect("a dead-point critical point");
     assert_eq!((worst.cycle, worst.kind), (4, CriticalKind::PeriodDoubling));
+    let set_by = report(&p, &e, 1e-6)
+        .constraints
+        .dead_point
+        .set_by
+        .expect("the clearance names its motion");
+    assert_eq!(
+        (set_by.period, set_by.kind),
+        (4, CriticalKind::PeriodDoubling)
+    );
+    assert!((set_by.hz - 0.7980).abs() < 5e-4, "{set_by:?}");
     assert!(
         e.dead_point.violation > 0.0,
         "the period-4 swing breaks the margin"

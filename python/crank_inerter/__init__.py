@@ -216,7 +216,9 @@ def optimise(
     """Optimises a crank inerter (``crank optimise SPEC --out OUT``): ``spec`` is a design
     study's path or a dict of its keys (``isolator``, ``bounds``, ``limits``, ``baseline``,
     ``optimiser``, ...). Returns ``summary.json``'s contents, with ``written``: the files
-    written into ``out``. ``progress(done, total)`` counts SQP iterations."""
+    written into ``out``. ``progress(done, total)`` counts SQP iterations. A problem no start
+    can meet is an outcome, not an error: ``feasible`` is then False and ``design`` the
+    least-violating design found, with every file written."""
     if isinstance(spec, Mapping):
         return _core.optimise(_plain(spec), os.fspath(out), progress=progress)
     return _core.optimise(os.fspath(spec), os.fspath(out), progress=progress)

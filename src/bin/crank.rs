@@ -608,6 +608,14 @@ fn study_command(spec: &Path, out_dir: &Path, shard: Option<&str>, merge: bool) 
         (_, Some(_), _) | (_, _, true) => {
             anyhow::bail!("--shard and --merge apply to design-space studies only")
         }
+        (StudyFile::Design(d), None, false) => {
+            let bar = progress(s.work());
+            let r = study::design::run_design(d, &out_dir.join(&d.name), &|| bar.inc(1));
+            bar.finish_and_clear();
+            let (summary, written) = r.with_context(context)?;
+            Stdout.print(&design_outcome(&summary))?;
+            written
+        }
         _ => {
             let bar = progress(s.work());
             let r = s.run(out_dir, &|| bar.inc(1));
@@ -670,15 +678,27 @@ fn optimise_command(
     let result = study::design::run_design(&s, out_dir, &|| bar.inc(1));
     bar.finish_and_clear();
     let (summary, written) = result.with_context(|| format!("optimising {}", spec.display()))?;
+    let text = design_outcome(&summary) + &design_checks(&summary);
+    out.print(&text)?;
+    out.written(&written)
+}
+
+/// What a design study found: the optimum (or, with no feasible design, the least-violating
+/// one and the limit it breaks, under `robust` in its worst case), its peak TR and the effort.
+fn design_outcome(summary: &study::design::Summary) -> String {
+    let judged = summary
+        .robust
+        .as_ref()
+        .map_or(&summary.optimum, |r| &r.worst);
     let d = &summary.design;
     let mut text = if summary.feasible {
         String::new()
     } else {
         format!(
-            "NO FEASIBLE DESIGN from {} starts: the least-violating design breaks `{}` by {:.3e} (normalised); it is written and checked below as an optimum would be\n",
+            "NO FEASIBLE DESIGN from {} starts: the least-violating design breaks `{}` by {:.3e} (normalised); it is written and checked as an optimum would be\n",
             summary.starts.len(),
-            summary.optimum.worst_limit,
-            summary.optimum.max_violation
+            judged.worst_limit,
+            judged.max_violation
         )
     };
     text += &format!(
@@ -704,6 +724,13 @@ fn optimise_command(
         summary.evaluations,
         summary.seconds
     );
+    text
+}
+
+/// How the design study's checks judged it: reachability, the robust worst case, shooting and
+/// the sweeps.
+fn design_checks(summary: &study::design::Summary) -> String {
+    let mut text = String::new();
     if let Some(r) = &summary.reachability {
         let reached = r.families.iter().filter(|f| f.reached).count();
         text += &format!(
@@ -750,8 +777,7 @@ fn optimise_command(
             ))
         );
     }
-    out.print(&text)?;
-    out.written(&written)
+    text
 }
 
 /// The output folder a command writes into, if any.

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::design::{Design, DesignProblem};
-use super::evaluate::{evaluate, gradients, EvalOptions, Evaluation, Gap};
+use super::evaluate::{evaluate, gradients, Critical, EvalOptions, Evaluation, Functional, Gap};
 use super::OptimiseError;
 
 /// Most friction levels of a scenario set.
@@ -267,7 +267,11 @@ fn worst_case(z: &[f64; 5], nominal: Evaluation, others: Vec<(f64, Evaluation)>)
         if width(&e.uncovered_hz) > width(&worst.uncovered_hz) {
             worst.uncovered_hz = e.uncovered_hz;
         }
-        worst.candidates.extend(e.candidates);
+        worst.candidates.extend(
+            e.candidates
+                .into_iter()
+                .map(|c| critical_in_nominal_omega(c, ratio)),
+        );
         worst
             .coverage
             .extend(e.coverage.into_iter().map(|g| in_nominal_omega(g, ratio)));
@@ -283,14 +287,24 @@ fn width(intervals: &[(f64, f64)]) -> f64 {
 }
 
 /// A scenario's coverage gap in the nominal Omega (its Omega times omega_0 / omega_0,nominal).
-fn in_nominal_omega(mut g: Gap, ratio: f64) -> Gap {
-    g.value *= ratio;
-    for c in [&mut g.left, &mut g.right].into_iter().flatten() {
-        c.omega *= ratio;
+fn in_nominal_omega(g: Gap, ratio: f64) -> Gap {
+    let end = |c: Option<Critical>| c.map(|c| critical_in_nominal_omega(c, ratio));
+    Gap {
+        value: g.value * ratio,
+        left: end(g.left),
+        right: end(g.right),
+    }
+}
+
+/// A scenario's critical point located in the nominal Omega; a frequency (a stable part's end)
+/// is also valued there, with its gradient. Its chart (`z`, `t`) stays the scenario's own.
+fn critical_in_nominal_omega(mut c: Critical, ratio: f64) -> Critical {
+    c.omega *= ratio;
+    if c.functional == Functional::Frequency {
         c.value *= ratio;
         if let Some(grad) = &mut c.gradient {
             *grad = grad.map(|v| v * ratio);
         }
     }
-    g
+    c
 }

@@ -145,7 +145,8 @@ pub struct CrankAngleCheck {
     /// The range of the census (Hz).
     #[serde(deserialize_with = "crate::numeric::exact_pair")]
     pub census_hz: [f64; 2],
-    /// Sweeps up and down with RK4 (200 steps per period) and Dopri5 (rtol 1e-12).
+    /// Sweeps up and down with RK4 (200 steps per period, more where a light flywheel needs
+    /// them to be stable) and Dopri5 (rtol 1e-12).
     pub sweeps: Vec<PhiSweepReport>,
     /// The steady motions reached from the initial states of [`initial_states`] on a log grid.
     pub census: Vec<CensusPoint>,

@@ -258,8 +258,10 @@ pub struct DesignReport {
     pub peak_hz: f64,
     /// Where it sits (interior maximum, fold, period doubling, band edge, dead point).
     pub peak_kind: String,
-    /// Forcing periods per period of the motion it sits on (1: the period-one swing).
-    pub peak_period: usize,
+    /// Forcing periods per period of the motion it sits on (1: the period-one swing; absent
+    /// when no stable response was counted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peak_period: Option<usize>,
     /// Whether every limit holds.
     pub feasible: bool,
     /// The most violated limit (or the nearest to its bound).
@@ -351,7 +353,7 @@ pub struct StartReport {
 pub struct Summary {
     /// A note on units.
     pub units: String,
-    /// The optimum.
+    /// The optimum (the least-violating design when `feasible` is false).
     pub design: Design,
     /// Its peak TR (the design as specified, also under `robust`).
     pub peak_tr: f64,
@@ -367,8 +369,9 @@ pub struct Summary {
     pub active: Vec<String>,
     /// Whether some start reached a design meeting every limit (under `optimiser.robust`, in
     /// every scenario). If none did, `design` is the least-violating design found, checked and
-    /// drawn like an optimum, and `optimum.worst_limit` names the limit it breaks most: an
-    /// outcome to read, not an error.
+    /// drawn like an optimum, and `optimum.worst_limit` (under `robust`,
+    /// `robust.worst.worst_limit`) names the limit it breaks most: an outcome to read, not an
+    /// error.
     pub feasible: bool,
     /// The steady motions each design evaluation counted (`optimiser.evaluation.motions`).
     pub motions: optimise::evaluate::Motions,
@@ -465,8 +468,9 @@ pub struct RobustReport {
     pub worst: DesignReport,
 }
 
-/// The report of an evaluated design.
-pub fn report(problem: &DesignProblem, e: &Evaluation) -> DesignReport {
+/// The report of an evaluated design; feasible when its largest normalised violation is at
+/// most `feasibility_tolerance` (the SQP's, `optimiser.sqp.feasibility_tolerance`).
+pub fn report(problem: &DesignProblem, e: &Evaluation, feasibility_tolerance: f64) -> DesignReport {
     let d = e.design;
     let iso = &problem.isolator;
     let lim = &problem.limits;
@@ -487,8 +491,8 @@ pub fn report(problem: &DesignProblem, e: &Evaluation) -> DesignReport {
                 .and_then(|v| v.as_str().map(str::to_owned))
                 .unwrap_or_default()
         }),
-        peak_period: peak.map_or(1, |c| c.cycle),
-        feasible: e.max_violation <= 1e-6,
+        peak_period: peak.map(|c| c.cycle),
+        feasible: e.max_violation <= feasibility_tolerance,
         worst_limit: e.worst_limit,
         max_violation: e.max_violation,
         constraints: Constraints {
@@ -1098,7 +1102,10 @@ fn as_built(
             problem,
             &optimum.design,
             &spec.tolerance,
-            &spec.optimiser.evaluation,
+            (
+                &spec.optimiser.evaluation,
+                spec.optimiser.sqp.feasibility_tolerance,
+            ),
         )
     })?;
     let reachability = match &spec.reachability {
@@ -1142,7 +1149,8 @@ pub fn run_design(
     let specs = (&spec.rig, &spec.crank_angle_check);
     let mut checks = checks(&problem, optimum, specs, &mut stages)?;
     let (tolerance, reachability) = as_built(&problem, spec, optimum, &mut checks, &mut stages)?;
-    let opt_report = report(&problem, optimum);
+    let tol = spec.optimiser.sqp.feasibility_tolerance;
+    let opt_report = report(&problem, optimum, tol);
     let summary = Summary {
         units: "SI: lengths in m, masses in kg, forces in N, frequencies in Hz; TR dimensionless"
             .into(),
@@ -1167,7 +1175,7 @@ pub fn run_design(
             xi: iso.xi(),
         },
         optimum: opt_report,
-        baseline: report(&problem, &baseline),
+        baseline: report(&problem, &baseline, tol),
         shooting_check: checks.shooting,
         sweep_check: checks.sweeps,
         crank_angle_check: checks.crank,
@@ -1185,7 +1193,12 @@ pub fn run_design(
         seconds: t0.elapsed().as_secs_f64(),
         stage_seconds: stages,
     };
-    let written = write_design(spec, out, &summary, &opt, (&problem, &baseline, classic_mu))?;
+    let written = write_design(
+        spec,
+        out,
+        (&summary, &opt),
+        (&problem, optimum, &baseline, classic_mu),
+    )?;
     Ok((summary, written))
 }
 
@@ -1205,20 +1218,19 @@ fn nominal_and_worst(
         scenarios: optimise::Evaluator::robust(problem, &spec.optimiser.evaluation, tolerances)
             .scenarios()
             .to_vec(),
-        worst: report(problem, best),
+        worst: report(problem, best, spec.optimiser.sqp.feasibility_tolerance),
     };
     Ok((nominal, Some(robust)))
 }
 
-/// The design study's files: the summary, the history and the three figures, as one set.
+/// The design study's files: the summary, the history and the three figures, as one set
+/// (`optimum` the design as the summary reports it, not the worst case under `robust`).
 fn write_design(
     spec: &DesignSpec,
     out: &Path,
-    summary: &Summary,
-    opt: &optimise::Optimum,
-    (problem, baseline, classic_mu): (&DesignProblem, &Evaluation, f64),
+    (summary, opt): (&Summary, &optimise::Optimum),
+    (problem, optimum, baseline, classic_mu): (&DesignProblem, &Evaluation, &Evaluation, f64),
 ) -> Result<Vec<PathBuf>, StudyError> {
-    let optimum = &opt.best.best;
     let mut set = OutputSet::new(out);
     set.json("summary.json", summary)?;
     set.csv(format!("{}_history.csv", spec.name), &history_rows(opt))?;

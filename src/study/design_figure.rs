@@ -129,7 +129,7 @@ pub fn frc_figure(
         title: if feasible {
             "Design: optimum crank inerter against the prototype and a classic inerter"
         } else {
-            "Design: no design met every limit; the least-violating one against the prototype"
+            "No feasible design: the least-violating crank inerter against the references"
         }
         .into(),
         panels: vec![panel],
@@ -282,7 +282,11 @@ pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
             v_hi = v_hi.max(v);
         }
         let best = i == opt.best_start;
-        let label = format!("start {}{}", i + 1, if best { " (optimum)" } else { "" });
+        let label = match (best, opt.feasible) {
+            (true, true) => format!("start {} (optimum)", i + 1),
+            (true, false) => format!("start {} (least violating)", i + 1),
+            (false, _) => format!("start {}", i + 1),
+        };
         // Colour and stroke together name a start: dashed for the palette's first round,
         // dotted for the second.
         let style = match (best, i / crate::plot::PALETTE.len()) {

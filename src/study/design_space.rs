@@ -113,8 +113,8 @@ pub struct Shard {
 }
 
 /// What a design-space map takes from a design study's summary.json: the optimum, its peak
-/// TR and the motions it counted (the rest of the summary, whichever version wrote it, is not
-/// read).
+/// TR, the motions it counted and whether it is feasible (the rest of the summary, whichever
+/// version wrote it, is not read).
 #[derive(Debug, Deserialize)]
 struct SummaryOptimum {
     design: Design,

@@ -17,7 +17,7 @@ use crate::numeric::Num;
 use crate::periodic::phi_shooting;
 use crate::periodic::{FrcRequest, StartPoint};
 use crate::response::{CrankMotion, ResponseBranch};
-use crate::shooting::ShootingOptions;
+use crate::shooting::{ShootingError, ShootingOptions};
 
 /// One family of steady motions.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -297,7 +297,7 @@ pub fn seeded(
             break;
         }
         open.retain(|x| !round.contains(x));
-        let results: Vec<(Seed, Result<Family, String>)> = round
+        let results: Vec<(Seed, Result<Option<Family>, ShootingError>)> = round
             .into_par_iter()
             .map(|x| {
                 let r = trace_seed(model, &x, band, s);
@@ -306,21 +306,23 @@ pub fn seeded(
             .collect();
         for (x, r) in results {
             match r {
-                Ok(f) => traced.push(f),
-                Err(why) => failed.push((x, why)),
+                Ok(Some(f)) => traced.push(f),
+                Ok(None) => failed.push((x, "no branch through the seed".into())),
+                Err(e) => failed.push((x, e.to_string())),
             }
         }
     }
     (traced, failed)
 }
 
-/// The family through one seed by shooting in the crank angle over `band`.
+/// The family through one seed by shooting in the crank angle over `band` (None if the
+/// continuation found no branch through it).
 fn trace_seed(
     model: &CrankAngleIsolator,
     seed: &Seed,
     band: (f64, f64),
     s: Scale,
-) -> Result<Family, String> {
+) -> Result<Option<Family>, ShootingError> {
     let req = FrcRequest {
         omega_min: band.0,
         omega_max: band.1,
@@ -331,22 +333,21 @@ fn trace_seed(
             sine: seed.state[1],
         }],
     };
-    let r = phi_shooting(model, &req, &seeded_options(), seed.turns, seed.period)
-        .map_err(|e| e.to_string())?;
+    let r = phi_shooting(model, &req, &seeded_options(), seed.turns, seed.period)?;
     if r.branches.is_empty() {
-        return Err("no branch through the seed".into());
+        return Ok(None);
     }
     let of: Vec<&ResponseBranch> = r.branches.iter().collect();
     let method = format!(
         "shooting in the crank angle from a steady motion at {} Hz",
         Num(seed.hz)
     );
-    Ok(from_branches(
+    Ok(Some(from_branches(
         &of,
         (seed.motion, seed.period, seed.turns),
         s,
         &method,
-    ))
+    )))
 }
 
 /// What the design's limits say when every family counts: the worst of each measure over all

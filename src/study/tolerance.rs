@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 use super::design::{report, shooting_check, DesignReport, ShootingCheck};
 use super::StudyError;
 use crate::optimise::{
-    evaluate, Design, DesignProblem, EvalOptions, Evaluation, Limit, Scenario, Tolerances,
+    evaluate, Design, DesignProblem, EvalOptions, Evaluation, Limit, OptimiseError, Scenario,
+    Tolerances,
 };
 
 /// The `[tolerance]` table of a design study: +- tolerances and friction levels, by default
@@ -109,14 +110,14 @@ pub fn tolerance_study(
     problem: &DesignProblem,
     design: &Design,
     spec: &ToleranceSpec,
-    opts: &EvalOptions,
+    (opts, feasibility_tolerance): (&EvalOptions, f64),
 ) -> Result<ToleranceReport, StudyError> {
     spec.validate(problem.isolator.f_e)?;
     let runs: Vec<(ScenarioResult, Option<(DesignProblem, Evaluation)>)> = spec
         .tolerances()
         .scenarios()
         .into_par_iter()
-        .map(|s| run_scenario(problem, design, s, opts))
+        .map(|s| run_scenario(problem, design, s, (opts, feasibility_tolerance)))
         .collect();
     let worst = runs
         .iter()
@@ -164,18 +165,21 @@ fn run_scenario(
     problem: &DesignProblem,
     design: &Design,
     s: Scenario,
-    opts: &EvalOptions,
+    (opts, feasibility_tolerance): (&EvalOptions, f64),
 ) -> (ScenarioResult, Option<(DesignProblem, Evaluation)>) {
     let (p, d) = s.apply(problem, design);
     let evaluated = p
         .check_design(&d)
-        .map_err(|e| e.to_string())
-        .and_then(|()| evaluate(&p, &p.scaled(&d), opts).map_err(|e| e.to_string()));
+        .map_err(|e| OptimiseError::Design {
+            design: d,
+            reason: Box::new(e.into()),
+        })
+        .and_then(|()| evaluate(&p, &p.scaled(&d), opts));
     match evaluated {
         Ok(e) => (
             ScenarioResult {
                 scenario: s,
-                report: Some(report(&p, &e)),
+                report: Some(report(&p, &e, feasibility_tolerance)),
                 failure: None,
             },
             Some((p, e)),
@@ -184,7 +188,7 @@ fn run_scenario(
             ScenarioResult {
                 scenario: s,
                 report: None,
-                failure: Some(why),
+                failure: Some(why.to_string()),
             },
             None,
         ),

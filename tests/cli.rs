@@ -356,20 +356,8 @@ fn an_infeasible_optimisation_writes_its_least_violating_design() {
     assert_ne!(tight, text);
     std::fs::write(&spec, tight).unwrap();
     let out = dir.join("out");
-    let run = crank(&[
-        "optimise",
-        spec.to_str().unwrap(),
-        "--motions",
-        "swinging",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = optimise_swinging(&spec, &out);
     let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     assert!(stdout.contains("NO FEASIBLE DESIGN"), "{stdout}");
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -386,6 +374,24 @@ fn an_infeasible_optimisation_writes_its_least_violating_design() {
     for f in DESIGN_FILES {
         assert!(out.join(f).exists(), "{f}");
     }
+}
+
+/// `crank optimise SPEC --motions swinging --out OUT`, which must succeed.
+fn optimise_swinging(spec: &Path, out: &Path) -> Output {
+    let run = crank(&[
+        "optimise",
+        spec.to_str().unwrap(),
+        "--motions",
+        "swinging",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    run
 }
 
 /// The files `crank optimise` writes for a study named `design`.
@@ -406,19 +412,7 @@ fn optimise_writes_the_documented_summary() {
     let spec = short_design_spec(&dir);
     let out = dir.join("out");
     // The file leaves `optimiser.evaluation.motions` at its default; the flag replaces it.
-    let run = crank(&[
-        "optimise",
-        spec.to_str().unwrap(),
-        "--motions",
-        "swinging",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    optimise_swinging(&spec, &out);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     for k in ["r", "l", "R", "m0", "x_b0"] {

@@ -610,7 +610,7 @@ fn study_command(spec: &Path, out_dir: &Path, shard: Option<&str>, merge: bool) 
         }
         (StudyFile::Design(d), None, false) => {
             let bar = progress(s.work());
-            let r = study::design::run_design(d, &out_dir.join(&d.name), &|| bar.inc(1));
+            let r = study::design::run_design(d, &d.study_dir(out_dir), &|| bar.inc(1));
             bar.finish_and_clear();
             let (summary, written) = r.with_context(context)?;
             Stdout.print(&design_outcome(&summary))?;

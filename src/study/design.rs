@@ -82,6 +82,11 @@ pub const MAX_STARTS: usize = 256;
 pub const MAX_SQP_ITERATIONS: usize = 10_000;
 
 impl DesignSpec {
+    /// The folder a design study writes into under `crank study --out OUT`: OUT/<name>.
+    pub fn study_dir(&self, out: &Path) -> PathBuf {
+        out.join(&self.name)
+    }
+
     /// The checked design problem.
     pub fn problem(&self) -> Result<DesignProblem, StudyError> {
         let err = |e: optimise::OptimiseError| StudyError::solver("the design problem", e);

@@ -403,7 +403,7 @@ impl StudyFile {
             StudyFile::FrequencyResponses(s) => frc::run_fig15(s, out).map(|(_, w)| w),
             StudyFile::Methods(s) => methods::run_methods(s, out),
             StudyFile::WorkPrecision(s) => methods::run_work_precision(s, out),
-            StudyFile::Design(s) => design::run_design(s, &out.join(&s.name), tick).map(|(_, w)| w),
+            StudyFile::Design(s) => design::run_design(s, &s.study_dir(out), tick).map(|(_, w)| w),
             StudyFile::DesignSpace(s, path) => {
                 design_space::run_design_space(s, path, out, design_space::SpaceMode::All, tick)
             }

@@ -520,3 +520,78 @@ fn a_bad_continuation_option_of_the_evaluation_is_refused_naming_its_key_and_val
         other => panic!("expected InvalidInput, got {other}"),
     }
 }
+
+/// The committed period-one optimum (figures/design/summary.json).
+fn period_one_optimum() -> Design {
+    Design {
+        r: 0.008000000000097412,
+        l: 0.12659313309700265,
+        flywheel_radius: 0.13999999999780616,
+        m0: 2.4999999999918545,
+        x_b0: 0.1267850223837217,
+    }
+}
+
+/// With `motions = "all"` the turning crank counts: at the period-one optimum its stable part
+/// (0.76-4.75 Hz, ending at a fold with TR 73 and about 1 kN of inerter force) sets the peak TR
+/// and breaks the force limit; shooting in the crank angle finds the same family (stable
+/// ranges, worst values), and the IFT gradients of its fold's TR and force agree with central
+/// differences of the whole evaluation.
+#[test]
+fn turning_crank_counts_with_all_motions_as_shooting_confirms() {
+    let p = problem();
+    let z = p.scaled(&period_one_optimum());
+    let opts = EvalOptions {
+        motions: Motions::All,
+        ..EvalOptions::default()
+    };
+    let mut e = evaluate(&p, &z, &opts).expect("evaluates");
+    gradients(&p, &mut e, &opts);
+    let turning = |e: &optimise::Evaluation, f: Functional| {
+        e.candidates
+            .iter()
+            .filter(|c| c.functional == f && c.turns == 1)
+            .max_by(|a, b| a.value.total_cmp(&b.value))
+            .cloned()
+    };
+    let tr = turning(&e, Functional::Tr).expect("the turning crank's peak");
+    assert_eq!(tr.kind, CriticalKind::Fold);
+    assert_eq!(e.worst(Functional::Tr).map(|c| c.turns), Some(1));
+    assert!(e.peak_tr > 50.0 && e.force.violation > 1.0, "{e:?}");
+    assert!(turning(&e, Functional::DeadPoint).is_none());
+    assert_eq!(report(&p, &e, 1e-6).turning_traced, Some(true));
+    let check = shooting_check(&p, &e).expect("shooting runs");
+    assert!(check.max_relative_difference < 1e-6, "{check:?}");
+    let hz = p.isolator.omega0() / (2.0 * std::f64::consts::PI);
+    let hb_stable: Vec<(f64, f64)> = e
+        .turning
+        .as_ref()
+        .expect("traced")
+        .branches
+        .iter()
+        .flat_map(|b| b.stable_ranges())
+        .map(|(a, b)| (a * hz, b * hz))
+        .collect();
+    assert!(!hb_stable.is_empty());
+    assert_eq!(hb_stable.len(), check.turning_stable_hz.len(), "{check:?}");
+    for (a, b) in hb_stable.iter().zip(&check.turning_stable_hz) {
+        assert!(
+            (a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6,
+            "{a:?} vs {b:?}"
+        );
+    }
+    let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
+    for f in [Functional::Tr, Functional::Force] {
+        let c = turning(&e, f).expect("a critical point of the turning crank");
+        let g = c.gradient.expect("gradient computed");
+        let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (i, gi) in g.iter().enumerate() {
+            let num = fd.derivative(i, |e| turning(e, f).map_or(f64::NAN, |c| c.value));
+            assert!(
+                (gi - num).abs() <= 5e-4 * scale,
+                "{f:?} of the turning crank ({:?}) d/dz{i}: IFT {gi} vs FD {num}",
+                c.kind
+            );
+        }
+    }
+}

@@ -663,13 +663,13 @@ fn a_study_is_checked_whole_before_any_work() {
         "optimise",
         "studies/design.toml",
         "--motions",
-        "all",
+        "every",
         "--out",
         o,
     ]);
     let err = stderr(&run);
     assert_eq!(run.status.code(), Some(2), "{err}");
-    for w in ["--motions", "period_one", "swinging"] {
+    for w in ["--motions", "period_one", "swinging", "all"] {
         assert!(err.contains(w), "stderr does not name `{w}`: {err}");
     }
     let p = design_with(&dir, "band.toml", |t| {

@@ -325,6 +325,8 @@ enum MotionsArg {
     PeriodOne,
     /// Also the period-2 and period-4 swings switched at every period doubling.
     Swinging,
+    /// Every swing, and the turning crank traced by HB in the crank angle.
+    All,
 }
 
 impl From<MotionsArg> for crank_inerter::optimise::evaluate::Motions {
@@ -332,6 +334,7 @@ impl From<MotionsArg> for crank_inerter::optimise::evaluate::Motions {
         match m {
             MotionsArg::PeriodOne => Self::PeriodOne,
             MotionsArg::Swinging => Self::Swinging,
+            MotionsArg::All => Self::All,
         }
     }
 }

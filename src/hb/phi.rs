@@ -11,6 +11,8 @@
 //! Y-formulation's, [`super::aft`]). Stability comes from the monodromy of the linearised
 //! equation R_a d'' + R_v d' + R_phi d = 0 ([`crate::floquet`]).
 
+use std::borrow::Cow;
+
 use faer::Mat;
 use realfft::num_complex::Complex;
 
@@ -25,7 +27,7 @@ type C = Complex<f64>;
 
 /// Harmonic-balance workspace for the crank angle with H harmonics.
 pub struct PhiBalance<'m> {
-    model: &'m CrankAngleIsolator,
+    model: Cow<'m, CrankAngleIsolator>,
     turns: f64,
     cycle: usize,
     h: usize,
@@ -50,6 +52,23 @@ impl<'m> PhiBalance<'m> {
     /// A workspace for `harmonics` harmonics (H in [1, 1024]) and `turns` turns per period.
     pub fn new(
         model: &'m CrankAngleIsolator,
+        turns: i32,
+        harmonics: usize,
+    ) -> Result<Self, HbError> {
+        Self::of(Cow::Borrowed(model), turns, harmonics)
+    }
+
+    /// As [`PhiBalance::new`], owning its model (for a workspace that outlives the caller's).
+    pub fn owned(
+        model: CrankAngleIsolator,
+        turns: i32,
+        harmonics: usize,
+    ) -> Result<PhiBalance<'static>, HbError> {
+        PhiBalance::of(Cow::Owned(model), turns, harmonics)
+    }
+
+    fn of(
+        model: Cow<'m, CrankAngleIsolator>,
         turns: i32,
         harmonics: usize,
     ) -> Result<Self, HbError> {
@@ -365,7 +384,7 @@ impl Balance for PhiBalance<'_> {
         let monodromy = stability == StabilityMethod::Monodromy
             || (stability == StabilityMethod::Hill && hill.is_none());
         let mut pt = outputs(
-            self.model,
+            &self.model,
             self.turns as i32,
             self.cycle,
             x,

@@ -34,10 +34,11 @@ use serde::{Deserialize, Serialize};
 use super::design::{Design, DesignProblem, Limit};
 use super::OptimiseError;
 use crate::continuation::{self, ContinuationOptions};
+use crate::hb::phi::PhiBalance;
 use crate::hb::{self, aft, Harmonics, HbOptions, HbProblem, StabilityMethod};
 use crate::linalg::DenseLu;
 use crate::model::backbone::backbone_frequency;
-use crate::model::NondimIsolator;
+use crate::model::{CrankAngleIsolator, NondimIsolator};
 use crate::periodic::{FrcRequest, StartPoint};
 use crate::response::{EndReason, EventKind, FrequencyResponse, ResponseBranch, ResponseEvent};
 
@@ -75,6 +76,13 @@ pub enum Motions {
     /// turning crank are outside a Y evaluation (the design study's families and rig test
     /// report them).
     Swinging,
+    /// Every swing as with `swinging`, and the turning crank (one turn per forcing period),
+    /// traced over the band by HB in the crank angle from a uniform turn (see
+    /// [`trace_turning`]). Its stable parts count in the peak TR, the stroke and the force,
+    /// refined and differentiated as the swings' are; not in the dead-point clearance (a
+    /// turning crank goes over both dead points by design) nor in the coverage (the band is to
+    /// be covered by swings).
+    All,
 }
 
 impl Motions {
@@ -83,6 +91,7 @@ impl Motions {
         match self {
             Motions::PeriodOne => "period_one",
             Motions::Swinging => "swinging",
+            Motions::All => "all",
         }
     }
 }
@@ -196,6 +205,11 @@ pub struct Critical {
     /// Forcing periods per period of the branch's motion (1, 2 or 4).
     #[serde(default = "one")]
     pub cycle: usize,
+    /// Crank turns per period of the motion: 0 for a swing (a branch of the HB in Y), else a
+    /// turning crank (the HB in the crank angle; `branch` then indexes
+    /// [`Evaluation::turning`]).
+    #[serde(default)]
+    pub turns: i32,
     /// Gradient with respect to the scaled variables z (None until computed or if it failed).
     pub gradient: Option<[f64; 5]>,
     /// (HB coefficients, Omega) of the point.
@@ -311,6 +325,10 @@ pub struct Evaluation {
     pub unswitched: Vec<f64>,
     /// The frequency response (non-dimensional).
     pub response: FrequencyResponse,
+    /// The turning crank's response, HB in the crank angle (with `motions = "all"`; None also
+    /// when no seed of [`trace_turning`] converged).
+    #[serde(default)]
+    pub turning: Option<FrequencyResponse>,
 }
 
 impl Evaluation {
@@ -390,11 +408,20 @@ fn measures(
     }
 }
 
+/// The balance a chart solves: the isolator's HB in Y, or its HB in the crank angle for a
+/// turning crank.
+enum Balance<'m> {
+    Y {
+        hb: Box<aft::HarmonicBalance<'m, NondimIsolator>>,
+        /// The outputs [`Local::measures`] takes.
+        view: hb::ModelView,
+    },
+    Phi(Box<PhiBalance<'static>>),
+}
+
 /// HB workspace at one design for local (chart) solves.
 struct Local<'m> {
-    hb: aft::HarmonicBalance<'m, NondimIsolator>,
-    /// The outputs [`Local::measures`] takes.
-    view: hb::ModelView,
+    balance: Balance<'m>,
     n: usize,
     r: Vec<f64>,
     jx: Mat<f64>,
@@ -403,16 +430,30 @@ struct Local<'m> {
 }
 
 impl<'m> Local<'m> {
+    /// A workspace for `harmonics` harmonics, `cycle` forcing periods per response period and
+    /// `turns` crank turns in it (0: the HB in Y; else the HB in the crank angle).
     fn new(
         model: &'m NondimIsolator,
         harmonics: usize,
-        cycle: usize,
+        (cycle, turns): (usize, i32),
     ) -> Result<Self, crate::hb::HbError> {
-        let hb = aft::HarmonicBalance::new(model, harmonics)?.with_cycle(cycle)?;
-        let n = hb.dim();
+        let balance = if turns == 0 {
+            Balance::Y {
+                hb: Box::new(aft::HarmonicBalance::new(model, harmonics)?.with_cycle(cycle)?),
+                view: measure_view(model),
+            }
+        } else {
+            let phi = CrankAngleIsolator::new(model)?;
+            Balance::Phi(Box::new(
+                PhiBalance::owned(phi, turns, harmonics)?.with_cycle(cycle),
+            ))
+        };
+        let n = match &balance {
+            Balance::Y { hb, .. } => hb.dim(),
+            Balance::Phi(hb) => hb.dim(),
+        };
         Ok(Self {
-            hb,
-            view: measure_view(model),
+            balance,
             n,
             r: vec![0.0; n],
             jx: Mat::zeros(n, n),
@@ -421,7 +462,9 @@ impl<'m> Local<'m> {
         })
     }
 
-    /// The measures of the solution z = (x, Omega) for the model of design `d`.
+    /// The measures of the solution z = (x, Omega) for the model of design `d`. A turning
+    /// crank goes over both dead points by design: its clearance is not a measure of it
+    /// (`dead` is infinite).
     fn measures(
         &mut self,
         problem: &DesignProblem,
@@ -430,25 +473,58 @@ impl<'m> Local<'m> {
         dense: &mut hb::Samples,
     ) -> Measures {
         let n = self.n;
-        let at = (&mut self.hb, &self.view);
-        measures(problem, d, at, (&z[..n], z[n]), dense)
+        match &mut self.balance {
+            Balance::Y { hb, view } => measures(problem, d, (hb, view), (&z[..n], z[n]), dense),
+            Balance::Phi(hb) => {
+                use crate::model::isolator_outputs::{INERTER_FORCE, TR_PEAK};
+                let pt = hb::Balance::outputs(hb.as_mut(), &z[..n], z[n], StabilityMethod::None);
+                Measures {
+                    tr: pt.output(TR_PEAK),
+                    stroke: d.r * pt.y_max().abs().max(pt.y_min().abs()),
+                    dead: f64::INFINITY,
+                    force: problem.isolator.k * d.r * pt.output(INERTER_FORCE),
+                }
+            }
+        }
+    }
+
+    /// The Floquet multipliers of the solution z (monodromy of the variational equation).
+    fn multipliers(&mut self, z: &[f64], dense: &mut hb::Samples) -> Option<Vec<(f64, f64)>> {
+        let n = self.n;
+        let mono = StabilityMethod::Monodromy;
+        let pt = match &mut self.balance {
+            Balance::Y { hb, .. } => {
+                hb::cycle_point_outputs(hb.model, &z[..n], z[n], hb.cycle(), dense, mono).ok()?
+            }
+            Balance::Phi(hb) => hb::Balance::outputs(hb.as_mut(), &z[..n], z[n], mono),
+        };
+        Some(pt.multipliers)
+    }
+
+    /// Residual, Jacobian dR/dx and dR/dOmega at (x, Omega).
+    fn jacobian(&mut self, x: &[f64], omega: f64) -> Result<(), crate::hb::HbError> {
+        let (r, jx, jp) = (&mut self.r, &mut self.jx, &mut self.jp);
+        match &mut self.balance {
+            Balance::Y { hb, .. } => hb.jacobian(x, omega, r, jx, jp),
+            Balance::Phi(hb) => hb.jacobian(x, omega, r, jx, jp),
+        }
     }
 
     /// Residual R(z) at z = (x, Omega).
     fn residual(&mut self, z: &[f64]) -> Option<Vec<f64>> {
         let n = self.n;
-        self.hb.residual(&z[..n], z[n], &mut self.r).ok()?;
+        let r = &mut self.r;
+        match &mut self.balance {
+            Balance::Y { hb, .. } => hb.residual(&z[..n], z[n], r).ok()?,
+            Balance::Phi(hb) => hb.residual(&z[..n], z[n], r).ok()?,
+        }
         Some(self.r.clone())
     }
 
     /// Factors K = [R_x R_Omega; t^T] at z (the residual is left in self.r).
     fn factor(&mut self, z: &[f64], t: &[f64]) -> bool {
         let n = self.n;
-        if self
-            .hb
-            .jacobian(&z[..n], z[n], &mut self.r, &mut self.jx, &mut self.jp)
-            .is_err()
-        {
+        if self.jacobian(&z[..n], z[n]).is_err() {
             return false;
         }
         let k = self.lu.matrix_mut();
@@ -516,7 +592,6 @@ fn tau(
     kind: CriticalKind,
     problem: &DesignProblem,
     d: &Design,
-    model: &NondimIsolator,
     local: &mut Local,
     z: &[f64],
     t: &[f64],
@@ -532,10 +607,7 @@ fn tau(
         // meet): det(M + I) = (1 + mu_1)(1 + mu_2) for period doubling, det M - 1 for
         // Neimark-Sacker (a complex pair has |mu|^2 = det M).
         CriticalKind::PeriodDoubling | CriticalKind::NeimarkSacker => {
-            let cycle = local.hb.cycle();
-            let mono = StabilityMethod::Monodromy;
-            let pt = hb::cycle_point_outputs(model, &z[..n], z[n], cycle, dense, mono).ok()?;
-            let mu = &pt.multipliers;
+            let mu = local.multipliers(z, dense)?;
             if mu.len() != 2 {
                 return None;
             }
@@ -577,11 +649,13 @@ pub fn evaluate(
     let margin_si = opts.request_margin_share * problem.limits.dead_point_margin;
     let Traced {
         response,
+        turning,
         guard_branches,
         unswitched,
     } = trace_band(&model, (w_lo, w_hi), margin_si / design.r, opts)
         .map_err(|e| failed(e.into()))?;
-    let parts = Parts::of(problem, &design, &model, &response, (w_lo, w_hi), margin_si)
+    let traced = (&response, turning.as_ref());
+    let parts = Parts::of(problem, &design, &model, traced, (w_lo, w_hi), margin_si)
         .map_err(|e| failed(e.into()))?;
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
     let uncovered_hz: Vec<(f64, f64)> = uncovered(&parts.stable_ranges, w_lo, w_hi)
@@ -636,6 +710,7 @@ pub fn evaluate(
         motions: opts.motions,
         unswitched,
         response,
+        turning,
     })
 }
 
@@ -672,7 +747,7 @@ fn trace_band(
         added = response.branches.len().saturating_sub(before);
     }
     let mut unswitched = Vec::new();
-    if opts.motions == Motions::Swinging {
+    if matches!(opts.motions, Motions::Swinging | Motions::All) {
         let (found, failed) = hb::switch::switch_period_doublings(
             model,
             &req.branch_request(),
@@ -683,17 +758,56 @@ fn trace_band(
         response.branches.extend(found);
         unswitched = failed.iter().map(|u| u.omega).collect();
     }
+    let turning = match opts.motions {
+        Motions::All => trace_turning(model, &req, &hb_opts)?,
+        _ => None,
+    };
     Ok(Traced {
         response,
+        turning,
         guard_branches: added,
         unswitched,
     })
 }
 
-/// The band's response (with the doubled branches if they count), the branches the guard added
-/// and the period doublings that could not be switched.
+/// The turning crank's frequency response over the band (HB in the crank angle, one turn per
+/// forcing period), from the first of these seeds that converges: a uniform turn phi = theta
+/// (phase 0, then pi) at 0.8 and then 0.5 of the energy bound Omega = F_e / (2 xi) near which
+/// the turning family ends (docs/design.md), each inside the band. None if none converges.
+pub fn trace_turning(
+    model: &NondimIsolator,
+    req: &FrcRequest,
+    hb_opts: &HbOptions,
+) -> Result<Option<FrequencyResponse>, hb::HbError> {
+    let phi_model = CrankAngleIsolator::new(model)?;
+    let bound = model.f_e / (2.0 * model.xi);
+    let inside = |w: f64| w.clamp(req.omega_min, req.omega_max);
+    for (share, phase) in [(0.8, 0.0), (0.8, std::f64::consts::PI), (0.5, 0.0)] {
+        let seeded = FrcRequest {
+            limit_margin: 0.0,
+            starts: vec![StartPoint {
+                omega: inside(share * bound),
+                amplitude: phase,
+                sine: 1.0,
+            }],
+            ..req.clone()
+        };
+        let Ok(r) = crate::periodic::phi_harmonic_balance(&phi_model, &seeded, hb_opts, 1, 1)
+        else {
+            continue;
+        };
+        if r.branches.iter().any(|b| b.points.len() > 1) {
+            return Ok(Some(r));
+        }
+    }
+    Ok(None)
+}
+
+/// The band's response (with the doubled branches if they count), the turning crank's (if it
+/// counts), the branches the guard added and the period doublings that could not be switched.
 struct Traced {
     response: FrequencyResponse,
+    turning: Option<FrequencyResponse>,
     guard_branches: usize,
     unswitched: Vec<f64>,
 }
@@ -711,7 +825,7 @@ impl Parts {
         problem: &DesignProblem,
         design: &Design,
         model: &crate::model::NondimIsolator,
-        response: &FrequencyResponse,
+        (response, turning): (&FrequencyResponse, Option<&FrequencyResponse>),
         band: (f64, f64),
         margin_si: f64,
     ) -> Result<Self, crate::hb::HbError> {
@@ -720,26 +834,49 @@ impl Parts {
             stable_ranges: Vec::new(),
             ends: Vec::new(),
         };
-        for (bi, branch) in response.branches.iter().enumerate() {
-            let at = (bi, branch.cycle.max(1));
-            for nodes in stable_parts(problem, design, model, branch, band, margin_si)? {
-                if let Some((a, b)) = part_end_points(&nodes, at) {
-                    parts.stable_ranges.push((a.omega, b.omega));
-                    parts.ends.push((a, b));
-                }
-                for f in [
-                    Functional::Tr,
-                    Functional::Stroke,
-                    Functional::DeadPoint,
-                    Functional::Force,
-                ] {
-                    let found = part_candidates(problem, design, model, &nodes, f, at);
-                    parts.candidates.extend(found);
-                }
+        let swings = response.branches.iter().map(|b| (b, 0));
+        let turns = turning
+            .into_iter()
+            .flat_map(|t| &t.branches)
+            .map(|b| (b, 1));
+        let indexed = swings.enumerate().chain(turns.enumerate());
+        for (bi, (branch, turns)) in indexed {
+            let at = (bi, branch.cycle.max(1), turns);
+            let of = (branch, turns);
+            for nodes in stable_parts(problem, design, model, of, band, margin_si)? {
+                parts.add_part(problem, (design, model), &nodes, at);
             }
         }
         parts.join_junctions();
         Ok(parts)
+    }
+
+    /// The critical points of one stable part; a swing's ends also bound the coverage (the
+    /// band is covered by swinging responses: a turning crank is a motion to keep out of it).
+    fn add_part(
+        &mut self,
+        problem: &DesignProblem,
+        (design, model): (&Design, &NondimIsolator),
+        nodes: &[Node],
+        at: (usize, usize, i32),
+    ) {
+        let turning = at.2 != 0;
+        if let (Some((a, b)), false) = (part_end_points(nodes, at), turning) {
+            self.stable_ranges.push((a.omega, b.omega));
+            self.ends.push((a, b));
+        }
+        for f in [
+            Functional::Tr,
+            Functional::Stroke,
+            Functional::DeadPoint,
+            Functional::Force,
+        ] {
+            if turning && f == Functional::DeadPoint {
+                continue;
+            }
+            let found = part_candidates(problem, design, model, nodes, f, at);
+            self.candidates.extend(found);
+        }
     }
 
     /// A stable part of a doubled branch that ends at a junction ends where its parent's stable
@@ -833,7 +970,7 @@ fn near_worst(candidates: &[Critical], lim: &super::Limits, share: f64) -> Vec<C
 /// The two end points (lower Omega first) of a stable part, as frequency critical points.
 fn part_end_points(
     nodes: &[Node],
-    (branch, cycle): (usize, usize),
+    (branch, cycle, turns): (usize, usize, i32),
 ) -> Option<(Critical, Critical)> {
     if nodes.len() < 2 {
         return None;
@@ -855,6 +992,7 @@ fn part_end_points(
             value: omega,
             branch,
             cycle,
+            turns,
             gradient: None,
             z: nodes[m].z.clone(),
             t,
@@ -983,7 +1121,7 @@ fn stable_parts(
     problem: &DesignProblem,
     d: &Design,
     model: &NondimIsolator,
-    branch: &ResponseBranch,
+    (branch, turns): (&ResponseBranch, i32),
     band: (f64, f64),
     margin_si: f64,
 ) -> Result<Vec<Vec<Node>>, crate::hb::HbError> {
@@ -991,9 +1129,9 @@ fn stable_parts(
     // Every node at the branch's largest H (segments with fewer harmonics padded with zeros,
     // which the tolerance allows), so that charts between nodes are of one size.
     let h = branch.harmonics.unwrap_or(1).max(1);
-    let cycle = branch.cycle.max(1);
+    let shape = (branch.cycle.max(1), turns);
     let mut dense = dense_for(h);
-    let mut local = Local::new(model, h, cycle)?;
+    let mut local = Local::new(model, h, shape)?;
     let mut node = |state: &[f64], omega: f64, kind| {
         let mut z = hb::resize(state, 1, h);
         z.push(omega);
@@ -1116,7 +1254,7 @@ fn part_candidates(
     model: &NondimIsolator,
     nodes: &[Node],
     f: Functional,
-    (branch, cycle): (usize, usize),
+    (branch, cycle, turns): (usize, usize, i32),
 ) -> Vec<Critical> {
     let Some(v) = nodes
         .iter()
@@ -1138,7 +1276,9 @@ fn part_candidates(
     };
     let mut out = Vec::new();
     for m in 0..len {
-        let left = m == 0 || v[m] >= v[m - 1];
+        // Strict on the left: a plateau (the turning crank's stroke, fixed by the geometry)
+        // gives one critical point, its first node.
+        let left = m == 0 || v[m] > v[m - 1];
         let right = m + 1 == len || v[m] >= v[m + 1];
         if !(left && right) {
             continue;
@@ -1159,6 +1299,7 @@ fn part_candidates(
                 value: v[m],
                 branch,
                 cycle,
+                turns,
                 gradient: None,
                 z: node.z.clone(),
                 t: chord(a, b),
@@ -1172,7 +1313,7 @@ fn part_candidates(
             &nodes[m - 1].z[..],
             &nodes[m + 1].z[..],
         );
-        let (value, z) = match refine_interior(problem, d, model, (f, cycle), chart) {
+        let (value, z) = match refine_interior(problem, d, model, (f, (cycle, turns)), chart) {
             Some((val, z)) if val >= v[m] => (val, z),
             _ => (v[m], node.z.clone()),
         };
@@ -1183,6 +1324,7 @@ fn part_candidates(
             value,
             branch,
             cycle,
+            turns,
             gradient: None,
             z,
             t,
@@ -1198,13 +1340,13 @@ fn refine_interior(
     problem: &DesignProblem,
     d: &Design,
     model: &NondimIsolator,
-    (f, cycle): (Functional, usize),
+    (f, shape): (Functional, (usize, i32)),
     (c, t, prev, next): (&[f64], &[f64], &[f64], &[f64]),
 ) -> Option<(f64, Vec<f64>)> {
     let sa = dot(t, prev) - dot(t, c);
     let sb = dot(t, next) - dot(t, c);
     let h = (c.len() - 2) / 2;
-    let mut local = Local::new(model, h, cycle).ok()?;
+    let mut local = Local::new(model, h, shape).ok()?;
     let mut dense = dense_for(h);
     let mut z = c.to_vec();
     let mut g = |s: f64, z: &mut Vec<f64>| -> Option<f64> {
@@ -1274,7 +1416,7 @@ fn candidate_gradient(
 ) -> Option<[f64; 5]> {
     let n = c.z.len() - 1;
     let h = (n - 1) / 2;
-    let mut local0 = Local::new(model0, h, c.cycle).ok()?;
+    let mut local0 = Local::new(model0, h, (c.cycle, c.turns)).ok()?;
     let edge = if (c.omega - band.0).abs() < (c.omega - band.1).abs() {
         band.0
     } else {
@@ -1300,16 +1442,8 @@ fn candidate_gradient(
     );
     let mut dense = dense_for(h);
     let tau_s = if needs_tau {
-        let mut local = Local::new(model0, h, c.cycle).ok()?;
-        let mut at = |a: f64| {
-            ctx.tau_at(
-                design0,
-                model0,
-                &mut local,
-                &shift(&c.z, &zs, a),
-                &mut dense,
-            )
-        };
+        let mut local = Local::new(model0, h, (c.cycle, c.turns)).ok()?;
+        let mut at = |a: f64| ctx.tau_at(design0, &mut local, &shift(&c.z, &zs, a), &mut dense);
         (at(FD_STEP)? - at(-FD_STEP)?) / (2.0 * FD_STEP)
     } else {
         0.0
@@ -1343,7 +1477,6 @@ impl GradientContext<'_> {
     fn tau_at(
         &self,
         design: &Design,
-        model: &NondimIsolator,
         local: &mut Local,
         z: &[f64],
         dense: &mut hb::Samples,
@@ -1354,7 +1487,6 @@ impl GradientContext<'_> {
             c.kind,
             self.problem,
             design,
-            model,
             local,
             z,
             &c.t,
@@ -1378,8 +1510,8 @@ impl GradientContext<'_> {
     ) -> Option<f64> {
         let c = self.c;
         let n = c.z.len() - 1;
-        let mut lp = Local::new(mp, self.h, c.cycle).ok()?;
-        let mut lm = Local::new(mm, self.h, c.cycle).ok()?;
+        let mut lp = Local::new(mp, self.h, (c.cycle, c.turns)).ok()?;
+        let mut lm = Local::new(mm, self.h, (c.cycle, c.turns)).ok()?;
         let rp = lp.residual(&c.z)?;
         let rm = lm.residual(&c.z)?;
         let mut zp: Vec<f64> = rp
@@ -1392,8 +1524,8 @@ impl GradientContext<'_> {
         local0.lu.solve_in_place(&mut zp);
         let dz = match tau_s {
             Some(tau_s) => {
-                let tp = self.tau_at(dp, mp, &mut lp, &shift(&c.z, &zp, FD_STEP), dense)?;
-                let tm = self.tau_at(dm, mm, &mut lm, &shift(&c.z, &zp, -FD_STEP), dense)?;
+                let tp = self.tau_at(dp, &mut lp, &shift(&c.z, &zp, FD_STEP), dense)?;
+                let tm = self.tau_at(dm, &mut lm, &shift(&c.z, &zp, -FD_STEP), dense)?;
                 let ds = -((tp - tm) / (2.0 * FD_STEP)) / tau_s;
                 if !ds.is_finite() {
                     return None;

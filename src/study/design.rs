@@ -196,6 +196,10 @@ pub struct SetBy {
     /// Forcing periods per period of the motion: 1 the period-one swing, 2 and 4 the swings
     /// switched at period doublings.
     pub period: usize,
+    /// Crank turns per period of the motion: 0 a swing, 1 the turning crank (counted with
+    /// `motions = "all"`).
+    #[serde(default)]
+    pub turns: i32,
     /// Where on its branch: interior maximum, fold, period doubling, band edge, the dead-point
     /// margin, ...
     pub kind: optimise::evaluate::CriticalKind,
@@ -208,6 +212,7 @@ impl SetBy {
         e.worst(f).map(|c| SetBy {
             hz: c.omega * hz,
             period: c.cycle,
+            turns: c.turns,
             kind: c.kind,
         })
     }
@@ -267,6 +272,11 @@ pub struct DesignReport {
     /// when no stable response was counted).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub peak_period: Option<usize>,
+    /// With `motions = "all"`: whether the turning crank was traced (false: no seed of the
+    /// evaluation converged, so none was counted, whether or not the design has one; the rig
+    /// test and the families look for it independently). Absent for the other settings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turning_traced: Option<bool>,
     /// Whether every limit holds.
     pub feasible: bool,
     /// The most violated limit (or the nearest to its bound).
@@ -302,6 +312,10 @@ pub struct ShootingCheck {
     pub force: f64,
     /// Uncovered band (Hz).
     pub uncovered_hz: f64,
+    /// The turning crank's stable ranges by shooting in the crank angle (Hz; with
+    /// `motions = "all"`, else empty).
+    #[serde(default)]
+    pub turning_stable_hz: Vec<(f64, f64)>,
     /// Whether every limit holds by shooting.
     pub satisfies_limits: bool,
     /// Largest relative difference from the HB values.
@@ -497,6 +511,8 @@ pub fn report(problem: &DesignProblem, e: &Evaluation, feasibility_tolerance: f6
                 .unwrap_or_default()
         }),
         peak_period: peak.map(|c| c.cycle),
+        turning_traced: (e.motions == optimise::evaluate::Motions::All)
+            .then_some(e.turning.is_some()),
         feasible: e.max_violation <= feasibility_tolerance,
         worst_limit: e.worst_limit,
         max_violation: e.max_violation,
@@ -635,7 +651,7 @@ fn shooting_check_of(
     let mut worst = Worst::new(problem.isolator.k, d.r);
     let mut ranges = Vec::new();
     // The motions the evaluation counted.
-    let swinging = e.motions == optimise::evaluate::Motions::Swinging;
+    let swinging = e.motions != optimise::evaluate::Motions::PeriodOne;
     for b in band.branches.iter().filter(|b| swinging || b.cycle == 1) {
         let cycled = ShootingOptions {
             cycle: b.cycle.max(1),
@@ -659,6 +675,10 @@ fn shooting_check_of(
         ranges.extend(b.stable_ranges());
     }
     shoot_interior_critical_points(e, model, req.limit_margin, opts, &mut worst);
+    let turning_stable = match &e.turning {
+        Some(t) => super::turning_check::shoot_turning(e, t, (model, req, opts), &mut worst)?,
+        None => Vec::new(),
+    };
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
     let gap = uncovered(ranges, lo, hi);
     let lim = &problem.limits;
@@ -669,6 +689,10 @@ fn shooting_check_of(
         dead_point: worst.dead,
         force: worst.force,
         uncovered_hz: gap * hz,
+        turning_stable_hz: turning_stable
+            .iter()
+            .map(|(a, b)| (a * hz, b * hz))
+            .collect(),
         satisfies_limits: worst.stroke <= lim.stroke_max
             && worst.dead >= lim.dead_point_margin
             && worst.force <= lim.force_max
@@ -686,7 +710,7 @@ fn shooting_check_of(
 
 /// The worst of the stable responses seen, in SI: peak TR, stroke, smallest dead-point
 /// clearance and inerter force.
-struct Worst {
+pub(super) struct Worst {
     k: f64,
     r: f64,
     tr: f64,
@@ -717,6 +741,14 @@ impl Worst {
         self.dead = self.dead.min(self.r * dead);
         self.force = self.force.max(self.k * self.r * p.output(INERTER_FORCE));
     }
+
+    /// As [`Worst::take`] for a turning crank: it goes over both dead points by design, so its
+    /// clearance is not taken.
+    pub(super) fn take_turning(&mut self, p: &crate::response::ResponsePoint) {
+        let dead = self.dead;
+        self.take(p);
+        self.dead = dead;
+    }
 }
 
 /// Shooting solutions at the HB's interior critical frequencies (between continuation points
@@ -735,7 +767,7 @@ fn shoot_interior_critical_points(
     let interior = e
         .candidates
         .iter()
-        .filter(|c| c.kind == CriticalKind::Interior);
+        .filter(|c| c.turns == 0 && c.kind == CriticalKind::Interior);
     for c in interior {
         let n = c.z.len() - 1;
         let x = &c.z[..n];

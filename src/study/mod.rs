@@ -32,6 +32,7 @@ pub mod systems;
 pub mod table;
 pub mod table2;
 pub mod tolerance;
+mod turning_check;
 
 use std::path::{Path, PathBuf};
 

@@ -1,6 +1,7 @@
 //! One design evaluation of studies/design.toml at an optimum (HB frequency response over the
 //! band, isola guard, critical points refined), and the IFT gradients of every critical point;
-//! each counting the period-one swings (the default) and every swing of period 1, 2 and 4.
+//! each counting the period-one swings (the default) and every swing of period 1, 2 and 4;
+//! and one evaluation counting the turning crank too (`motions = "all"`).
 //! An SQP iteration costs about one of each; `crank optimise` runs about 300 of them over
 //! ten starts on two cores (BENCHMARKS.md). Then the same for a network's design: the crank
 //! TID of studies/tid_design.toml at its design as given.
@@ -30,6 +31,10 @@ fn design(c: &mut Criterion) {
     let opts = EvalOptions::default();
     let swinging = EvalOptions {
         motions: Motions::Swinging,
+        ..EvalOptions::default()
+    };
+    let all = EvalOptions {
+        motions: Motions::All,
         ..EvalOptions::default()
     };
     let e = evaluate(&p, &z, &opts).expect("evaluates");
@@ -63,6 +68,9 @@ fn design(c: &mut Criterion) {
             gradients(black_box(&p), &mut e, &swinging);
             e.candidates.len()
         })
+    });
+    group.bench_function("evaluate_all", |b| {
+        b.iter(|| evaluate(black_box(&p), &z, &all).map(|e| e.peak_tr))
     });
     group.finish();
 }

@@ -554,8 +554,10 @@ fn turning_crank_counts_with_all_motions_as_shooting_confirms() {
             .max_by(|a, b| a.value.total_cmp(&b.value))
             .cloned()
     };
+    // The peak is just below the fold, where TR turns over (refined between the fold and the
+    // last continuation point).
     let tr = turning(&e, Functional::Tr).expect("the turning crank's peak");
-    assert_eq!(tr.kind, CriticalKind::Fold);
+    assert_eq!(tr.kind, CriticalKind::Interior);
     assert_eq!(e.worst(Functional::Tr).map(|c| c.turns), Some(1));
     assert!(e.peak_tr > 50.0 && e.force.violation > 1.0, "{e:?}");
     assert!(turning(&e, Functional::DeadPoint).is_none());
@@ -594,4 +596,50 @@ fn turning_crank_counts_with_all_motions_as_shooting_confirms() {
             );
         }
     }
+}
+
+/// A turning crank can be an isola, a closed curve between two folds reached only from seeds
+/// near it: at the end of one of the all-motions SQP starts (figures/design_all, the first run)
+/// only the seeds at 0.75 of the energy bound converge, onto a stable isola at 2.12-2.37 Hz with
+/// TR about 100 and 1.56 kN. The evaluation counts it; shooting in the crank angle, seeded from
+/// the HB's isola, traces the same closed curve and stable range and gives the same worst values.
+#[test]
+fn a_turning_isola_is_counted_as_shooting_confirms() {
+    let p = problem();
+    let d = Design {
+        r: 0.012687571329599353,
+        l: 0.19768324502272538,
+        flywheel_radius: 0.1215853506757389,
+        m0: 1.9556139469562783,
+        x_b0: 0.20887351172917334,
+    };
+    let opts = EvalOptions {
+        motions: Motions::All,
+        ..EvalOptions::default()
+    };
+    let e = evaluate(&p, &p.scaled(&d), &opts).expect("evaluates");
+    let turning = e.turning.as_ref().expect("the isola is found");
+    let folds = turning.branches[0]
+        .events
+        .iter()
+        .filter(|ev| ev.kind == crank_inerter::response::EventKind::Fold)
+        .count();
+    assert_eq!(folds, 2, "{:?}", turning.branches[0].events);
+    assert_eq!(e.worst(Functional::Tr).map(|c| c.turns), Some(1));
+    assert!(e.peak_tr > 90.0 && e.force.value > 1000.0, "{e:?}");
+    let check = shooting_check(&p, &e).expect("shooting runs");
+    assert!(check.max_relative_difference < 1e-6, "{check:?}");
+    let hz = p.isolator.omega0() / (2.0 * std::f64::consts::PI);
+    let hb_stable: Vec<(f64, f64)> = turning.branches[0]
+        .stable_ranges()
+        .into_iter()
+        .map(|(a, b)| (a * hz, b * hz))
+        .collect();
+    assert_eq!(hb_stable.len(), 1);
+    assert_eq!(check.turning_stable_hz.len(), 1, "{check:?}");
+    let (a, b) = (hb_stable[0], check.turning_stable_hz[0]);
+    assert!(
+        (a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6,
+        "{a:?} vs {b:?}"
+    );
 }

@@ -771,9 +771,12 @@ fn trace_band(
 }
 
 /// The turning crank's frequency response over the band (HB in the crank angle, one turn per
-/// forcing period), from the first of these seeds that converges: a uniform turn phi = theta
-/// (phase 0, then pi) at 0.8 and then 0.5 of the energy bound Omega = F_e / (2 xi) near which
-/// the turning family ends (docs/design.md), each inside the band. None if none converges.
+/// forcing period), from the first of these seeds that converges: a uniform turn phi = theta at
+/// 0.9, 0.8, 0.75, 0.7, 0.6, 0.5, 0.4 and 0.3 of the energy bound Omega = F_e / (2 xi) near
+/// which the turning family ends (docs/design.md), each at the phases 0, pi/2, pi and 3 pi/2,
+/// each frequency inside the band. A family that is an isola (a closed curve between two folds)
+/// is reached only from seeds near it: at the end of one SQP start (r 12.69 mm) only the share
+/// 0.75 converges, onto an isola with TR 100. None if no seed converges.
 pub fn trace_turning(
     model: &NondimIsolator,
     req: &FrcRequest,
@@ -782,7 +785,12 @@ pub fn trace_turning(
     let phi_model = CrankAngleIsolator::new(model)?;
     let bound = model.f_e / (2.0 * model.xi);
     let inside = |w: f64| w.clamp(req.omega_min, req.omega_max);
-    for (share, phase) in [(0.8, 0.0), (0.8, std::f64::consts::PI), (0.5, 0.0)] {
+    let shares = [0.9, 0.8, 0.75, 0.7, 0.6, 0.5, 0.4, 0.3];
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let seeds = shares
+        .into_iter()
+        .flat_map(|share| (0..4).map(move |k| (share, k as f64 * quarter)));
+    for (share, phase) in seeds {
         let seeded = FrcRequest {
             limit_margin: 0.0,
             starts: vec![StartPoint {
@@ -1304,6 +1312,22 @@ fn part_candidates(
                 z: node.z.clone(),
                 t: chord(a, b),
             });
+            let side = (&nodes[m], &nodes[neighbour], chord(m, neighbour));
+            if let Some((value, z)) = end_side_maximum(problem, d, model, (f, (cycle, turns)), side)
+            {
+                out.push(Critical {
+                    functional: f,
+                    kind: CriticalKind::Interior,
+                    omega: z[z.len() - 1],
+                    value,
+                    branch,
+                    cycle,
+                    turns,
+                    gradient: None,
+                    z,
+                    t: chord(a, b),
+                });
+            }
             continue;
         }
         let t = chord(m - 1, m + 1);
@@ -1331,6 +1355,34 @@ fn part_candidates(
         });
     }
     out
+}
+
+/// A maximum of functional `f` between an end of a stable part and its neighbour node, above
+/// the end's value: where the functional still rises from the neighbour, turns over and falls
+/// into the end (the turning crank's TR just below its fold). Looked for only if the value a
+/// thousandth of the way in from the end is above the end's (one chart solve).
+fn end_side_maximum(
+    problem: &DesignProblem,
+    d: &Design,
+    model: &NondimIsolator,
+    (f, shape): (Functional, (usize, i32)),
+    (end, neighbour, t): (&Node, &Node, Vec<f64>),
+) -> Option<(f64, Vec<f64>)> {
+    let at_end = end.m.get(f)?;
+    let sb = dot(&t, &neighbour.z) - dot(&t, &end.z);
+    let h = (end.z.len() - 2) / 2;
+    let mut local = Local::new(model, h, shape).ok()?;
+    let mut dense = dense_for(h);
+    let s = 1e-3 * sb;
+    let mut z: Vec<f64> = end.z.iter().zip(&t).map(|(c, t)| c + s * t).collect();
+    local.chart_solve(&end.z, &t, s, &mut z).then_some(())?;
+    if local.measures(problem, d, &z, &mut dense).get(f)? <= at_end {
+        return None;
+    }
+    let chart = (&end.z[..], &t[..], &end.z[..], &neighbour.z[..]);
+    let (value, z) = refine_interior(problem, d, model, (f, shape), chart)?;
+    let s = dot(&t, &z) - dot(&t, &end.z);
+    (value > at_end && s > 0.0 && s < sb).then_some((value, z))
 }
 
 /// An interior maximum of functional `f`: Brent's method along the chart through the node c

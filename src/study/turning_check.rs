@@ -1,6 +1,7 @@
 //! The shooting check of a turning crank (with `motions = "all"`): the evaluation's turning
 //! family traced again by shooting in the crank angle, from a stable point of the HB's, and
-//! the HB's interior critical points solved again by shooting at their frequencies.
+//! the HB's interior critical points solved again by shooting at their frequencies. Ranges
+//! that meet (a closed curve's, split where its trace began) are joined.
 
 use super::design::Worst;
 use super::StudyError;
@@ -23,6 +24,12 @@ pub(super) fn shoot_turning(
     worst: &mut Worst,
 ) -> Result<Vec<(f64, f64)>, StudyError> {
     let phi = CrankAngleIsolator::new(model).map_err(|er| StudyError::solver("turning", er))?;
+    // The inerter force of a turn peaks sharply where the crank passes a dead point: four
+    // times the samples, so the sampled peak (parabola-refined) is good to 1e-7.
+    let opts = &ShootingOptions {
+        samples: 4 * opts.samples,
+        ..opts.clone()
+    };
     let starts: Vec<StartPoint> = turning
         .branches
         .iter()
@@ -61,7 +68,7 @@ pub(super) fn shoot_turning(
         ranges.extend(b.stable_ranges());
     }
     shoot_interior(e, &phi, opts, worst);
-    Ok(ranges)
+    Ok(joined(ranges))
 }
 
 /// Shooting solutions at the HB's interior critical points of the turning crank, each from the
@@ -92,4 +99,17 @@ fn shoot_interior(
             }
         }
     }
+}
+
+/// The ranges sorted, those that meet or overlap joined.
+fn joined(mut ranges: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    ranges.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for (a, b) in ranges {
+        match out.last_mut() {
+            Some(last) if a <= last.1 => last.1 = last.1.max(b),
+            _ => out.push((a, b)),
+        }
+    }
+    out
 }

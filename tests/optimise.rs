@@ -533,9 +533,9 @@ fn period_one_optimum() -> Design {
 }
 
 /// With `motions = "all"` the turning crank counts: at the period-one optimum its stable part
-/// (0.76-4.75 Hz, ending at a fold with TR 73 and about 1 kN of inerter force) sets the peak TR
-/// and breaks the force limit; shooting in the crank angle finds the same family (stable
-/// ranges, worst values), and the IFT gradients of its fold's TR and force agree with central
+/// (0.76-4.75 Hz, ending at a fold; TR 73 just below it, about 1 kN of inerter force) sets the
+/// peak TR and breaks the force limit; shooting in the crank angle finds the same family (stable
+/// ranges, worst values), and the IFT gradients of its peak's TR and force agree with central
 /// differences of the whole evaluation.
 #[test]
 fn turning_crank_counts_with_all_motions_as_shooting_confirms() {
@@ -559,6 +559,7 @@ fn turning_crank_counts_with_all_motions_as_shooting_confirms() {
     let tr = turning(&e, Functional::Tr).expect("the turning crank's peak");
     assert_eq!(tr.kind, CriticalKind::Interior);
     assert_eq!(e.worst(Functional::Tr).map(|c| c.turns), Some(1));
+    assert_eq!(e.worst(Functional::Force).map(|c| c.turns), Some(1));
     assert!(e.peak_tr > 50.0 && e.force.violation > 1.0, "{e:?}");
     assert!(turning(&e, Functional::DeadPoint).is_none());
     assert_eq!(report(&p, &e, 1e-6).turning_traced, Some(true));
@@ -626,6 +627,7 @@ fn a_turning_isola_is_counted_as_shooting_confirms() {
         .count();
     assert_eq!(folds, 2, "{:?}", turning.branches[0].events);
     assert_eq!(e.worst(Functional::Tr).map(|c| c.turns), Some(1));
+    assert_eq!(e.worst(Functional::Force).map(|c| c.turns), Some(1));
     assert!(e.peak_tr > 90.0 && e.force.value > 1000.0, "{e:?}");
     let check = shooting_check(&p, &e).expect("shooting runs");
     assert!(check.max_relative_difference < 1e-6, "{check:?}");

@@ -1284,9 +1284,10 @@ fn part_candidates(
     };
     let mut out = Vec::new();
     for m in 0..len {
-        // Strict on the left: a plateau (the turning crank's stroke, fixed by the geometry)
-        // gives one critical point, its first node.
-        let left = m == 0 || v[m] > v[m - 1];
+        // Strict on the left for a node inside the part: a plateau (the turning crank's stroke,
+        // fixed by the geometry) gives one critical point, its first node, besides the ends.
+        let end = nodes[m].kind.is_some();
+        let left = m == 0 || v[m] > v[m - 1] || (end && v[m] >= v[m - 1]);
         let right = m + 1 == len || v[m] >= v[m + 1];
         if !(left && right) {
             continue;

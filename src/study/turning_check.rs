@@ -1,7 +1,8 @@
 //! The shooting check of a turning crank (with `motions = "all"`): the evaluation's turning
 //! family traced again by shooting in the crank angle, from a stable point of the HB's, and
-//! the HB's interior critical points solved again by shooting at their frequencies. Ranges
-//! that meet (a closed curve's, split where its trace began) are joined.
+//! the HB's interior critical points solved again by shooting at their frequencies. The
+//! stable ranges are reported as their union (sorted, those that meet or overlap joined, from
+//! any branch: a closed curve's are split where its trace began).
 
 use super::design::Worst;
 use super::StudyError;
@@ -16,7 +17,8 @@ use crate::shooting::crank_angle::PhiShooting;
 use crate::shooting::ShootingOptions;
 
 /// Takes the turning family by shooting into `worst` (TR, stroke and force; a turning crank's
-/// clearance is no limit of it) and returns its stable ranges (Omega).
+/// clearance is no limit of it) and returns the union of its stable ranges (Omega), from a
+/// stable point of each HB branch that has one (none: no ranges, nothing shot).
 pub(super) fn shoot_turning(
     e: &Evaluation,
     turning: &FrequencyResponse,
@@ -44,6 +46,10 @@ pub(super) fn shoot_turning(
             })
         })
         .collect();
+    // No stable turning point, nothing the evaluation counted: nothing to confirm.
+    if starts.is_empty() {
+        return Ok(Vec::new());
+    }
     let seeded = FrcRequest {
         limit_margin: 0.0,
         starts,

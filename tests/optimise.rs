@@ -563,26 +563,7 @@ fn turning_crank_counts_with_all_motions_as_shooting_confirms() {
     assert!(e.peak_tr > 50.0 && e.force.violation > 1.0, "{e:?}");
     assert!(turning(&e, Functional::DeadPoint).is_none());
     assert_eq!(report(&p, &e, 1e-6).turning_traced, Some(true));
-    let check = shooting_check(&p, &e).expect("shooting runs");
-    assert!(check.max_relative_difference < 1e-6, "{check:?}");
-    let hz = p.isolator.omega0() / (2.0 * std::f64::consts::PI);
-    let hb_stable: Vec<(f64, f64)> = e
-        .turning
-        .as_ref()
-        .expect("traced")
-        .branches
-        .iter()
-        .flat_map(|b| b.stable_ranges())
-        .map(|(a, b)| (a * hz, b * hz))
-        .collect();
-    assert!(!hb_stable.is_empty());
-    assert_eq!(hb_stable.len(), check.turning_stable_hz.len(), "{check:?}");
-    for (a, b) in hb_stable.iter().zip(&check.turning_stable_hz) {
-        assert!(
-            (a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6,
-            "{a:?} vs {b:?}"
-        );
-    }
+    shooting_confirms_the_turning_crank(&p, &e);
     let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
     for f in [Functional::Tr, Functional::Force] {
         let c = turning(&e, f).expect("a critical point of the turning crank");
@@ -629,15 +610,25 @@ fn a_turning_isola_is_counted_as_shooting_confirms() {
     assert_eq!(e.worst(Functional::Tr).map(|c| c.turns), Some(1));
     assert_eq!(e.worst(Functional::Force).map(|c| c.turns), Some(1));
     assert!(e.peak_tr > 90.0 && e.force.value > 1000.0, "{e:?}");
-    let check = shooting_check(&p, &e).expect("shooting runs");
+    shooting_confirms_the_turning_crank(&p, &e);
+}
+
+/// The shooting check gives the evaluation's worst values to 1e-6 and the turning crank's
+/// stable range (one, in both) to 1e-6 Hz.
+fn shooting_confirms_the_turning_crank(p: &DesignProblem, e: &optimise::Evaluation) {
+    let check = shooting_check(p, e).expect("shooting runs");
     assert!(check.max_relative_difference < 1e-6, "{check:?}");
     let hz = p.isolator.omega0() / (2.0 * std::f64::consts::PI);
-    let hb_stable: Vec<(f64, f64)> = turning.branches[0]
-        .stable_ranges()
-        .into_iter()
+    let hb_stable: Vec<(f64, f64)> = e
+        .turning
+        .as_ref()
+        .expect("traced")
+        .branches
+        .iter()
+        .flat_map(|b| b.stable_ranges())
         .map(|(a, b)| (a * hz, b * hz))
         .collect();
-    assert_eq!(hb_stable.len(), 1);
+    assert_eq!(hb_stable.len(), 1, "{hb_stable:?}");
     assert_eq!(check.turning_stable_hz.len(), 1, "{check:?}");
     let (a, b) = (hb_stable[0], check.turning_stable_hz[0]);
     assert!(

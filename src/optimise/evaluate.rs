@@ -1282,6 +1282,18 @@ fn part_candidates(
                 .collect(),
         )
     };
+    let critical = |kind, value, z: Vec<f64>, t| Critical {
+        functional: f,
+        kind,
+        omega: *z.last().unwrap_or(&f64::NAN),
+        value,
+        branch,
+        cycle,
+        turns,
+        gradient: None,
+        z,
+        t,
+    };
     let mut out = Vec::new();
     for m in 0..len {
         // Strict on the left for a node inside the part: a plateau (the turning crank's stroke,
@@ -1301,33 +1313,11 @@ fn part_candidates(
             // An end point (fold, period doubling, ...): its chord towards the part's inside.
             let neighbour = if m + 1 < len { m + 1 } else { m - 1 };
             let (a, b) = (m.min(neighbour), m.max(neighbour));
-            out.push(Critical {
-                functional: f,
-                kind,
-                omega: *node.z.last().unwrap_or(&f64::NAN),
-                value: v[m],
-                branch,
-                cycle,
-                turns,
-                gradient: None,
-                z: node.z.clone(),
-                t: chord(a, b),
-            });
+            out.push(critical(kind, v[m], node.z.clone(), chord(a, b)));
             let side = (&nodes[m], &nodes[neighbour], chord(m, neighbour));
             if let Some((value, z)) = end_side_maximum(problem, d, model, (f, (cycle, turns)), side)
             {
-                out.push(Critical {
-                    functional: f,
-                    kind: CriticalKind::Interior,
-                    omega: z[z.len() - 1],
-                    value,
-                    branch,
-                    cycle,
-                    turns,
-                    gradient: None,
-                    z,
-                    t: chord(a, b),
-                });
+                out.push(critical(CriticalKind::Interior, value, z, chord(a, b)));
             }
             continue;
         }
@@ -1342,18 +1332,7 @@ fn part_candidates(
             Some((val, z)) if val >= v[m] => (val, z),
             _ => (v[m], node.z.clone()),
         };
-        out.push(Critical {
-            functional: f,
-            kind: CriticalKind::Interior,
-            omega: z[z.len() - 1],
-            value,
-            branch,
-            cycle,
-            turns,
-            gradient: None,
-            z,
-            t,
-        });
+        out.push(critical(CriticalKind::Interior, value, z, t));
     }
     out
 }

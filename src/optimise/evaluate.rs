@@ -1272,6 +1272,11 @@ fn part_candidates(
         return Vec::new();
     };
     let len = nodes.len();
+    // One chart workspace for every refinement on this part (all its nodes have one size).
+    let h = (nodes[0].z.len() - 2) / 2;
+    let mut chart = Local::new(model, h, (cycle, turns))
+        .ok()
+        .map(|local| (local, dense_for(h)));
     let chord = |a: usize, b: usize| -> Vec<f64> {
         unit(
             nodes[b]
@@ -1315,20 +1320,25 @@ fn part_candidates(
             let (a, b) = (m.min(neighbour), m.max(neighbour));
             out.push(critical(kind, v[m], node.z.clone(), chord(a, b)));
             let side = (&nodes[m], &nodes[neighbour], chord(m, neighbour));
-            if let Some((value, z)) = end_side_maximum(problem, d, model, (f, (cycle, turns)), side)
-            {
+            let found = chart
+                .as_mut()
+                .and_then(|(local, dense)| end_side_maximum((problem, d), (local, dense), f, side));
+            if let Some((value, z)) = found {
                 out.push(critical(CriticalKind::Interior, value, z, chord(a, b)));
             }
             continue;
         }
         let t = chord(m - 1, m + 1);
-        let chart = (
+        let part_chart = (
             &node.z[..],
             &t[..],
             &nodes[m - 1].z[..],
             &nodes[m + 1].z[..],
         );
-        let (value, z) = match refine_interior(problem, d, model, (f, (cycle, turns)), chart) {
+        let refined = chart.as_mut().and_then(|(local, dense)| {
+            refine_interior((problem, d), (local, dense), f, part_chart)
+        });
+        let (value, z) = match refined {
             Some((val, z)) if val >= v[m] => (val, z),
             _ => (v[m], node.z.clone()),
         };
@@ -1342,25 +1352,21 @@ fn part_candidates(
 /// into the end (the turning crank's TR just below its fold). Looked for only if the value a
 /// thousandth of the way in from the end is above the end's (one chart solve).
 fn end_side_maximum(
-    problem: &DesignProblem,
-    d: &Design,
-    model: &NondimIsolator,
-    (f, shape): (Functional, (usize, i32)),
+    (problem, d): (&DesignProblem, &Design),
+    (local, dense): (&mut Local, &mut hb::Samples),
+    f: Functional,
     (end, neighbour, t): (&Node, &Node, Vec<f64>),
 ) -> Option<(f64, Vec<f64>)> {
     let at_end = end.m.get(f)?;
     let sb = dot(&t, &neighbour.z) - dot(&t, &end.z);
-    let h = (end.z.len() - 2) / 2;
-    let mut local = Local::new(model, h, shape).ok()?;
-    let mut dense = dense_for(h);
     let s = 1e-3 * sb;
     let mut z: Vec<f64> = end.z.iter().zip(&t).map(|(c, t)| c + s * t).collect();
     local.chart_solve(&end.z, &t, s, &mut z).then_some(())?;
-    if local.measures(problem, d, &z, &mut dense).get(f)? <= at_end {
+    if local.measures(problem, d, &z, dense).get(f)? <= at_end {
         return None;
     }
     let chart = (&end.z[..], &t[..], &end.z[..], &neighbour.z[..]);
-    let (value, z) = refine_interior(problem, d, model, (f, shape), chart)?;
+    let (value, z) = refine_interior((problem, d), (local, dense), f, chart)?;
     let s = dot(&t, &z) - dot(&t, &end.z);
     (value > at_end && s > 0.0 && s < sb).then_some((value, z))
 }
@@ -1369,24 +1375,20 @@ fn end_side_maximum(
 /// in the direction t, between the neighbours' projections (prev, next), each trial point solved
 /// on the chart from the chord's point c + s t. The refined value and its solution.
 fn refine_interior(
-    problem: &DesignProblem,
-    d: &Design,
-    model: &NondimIsolator,
-    (f, shape): (Functional, (usize, i32)),
+    (problem, d): (&DesignProblem, &Design),
+    (local, dense): (&mut Local, &mut hb::Samples),
+    f: Functional,
     (c, t, prev, next): (&[f64], &[f64], &[f64], &[f64]),
 ) -> Option<(f64, Vec<f64>)> {
     let sa = dot(t, prev) - dot(t, c);
     let sb = dot(t, next) - dot(t, c);
-    let h = (c.len() - 2) / 2;
-    let mut local = Local::new(model, h, shape).ok()?;
-    let mut dense = dense_for(h);
     let mut z = c.to_vec();
     let mut g = |s: f64, z: &mut Vec<f64>| -> Option<f64> {
         let ok = local.chart_solve(c, t, s, z);
         if !ok {
             return None;
         }
-        local.measures(problem, d, z, &mut dense).get(f)
+        local.measures(problem, d, z, dense).get(f)
     };
     // To 1e-8 of the bracket: the value is then exact to rounding unless the peak is far
     // narrower than the continuation step (a finer tolerance only walks in the noise).

@@ -337,16 +337,21 @@ impl ResponseBranch {
 
     /// The (first, last) point indices of each run of stable points.
     pub fn stable_runs(&self) -> Vec<(usize, usize)> {
+        self.runs_where(|p| p.stable)
+    }
+
+    /// The (first, last) point indices of each run of points for which `keep` holds.
+    pub fn runs_where(&self, keep: impl Fn(&ResponsePoint) -> bool) -> Vec<(usize, usize)> {
         let pts = &self.points;
         let mut runs = Vec::new();
         let mut i = 0;
         while i < pts.len() {
-            if !pts[i].stable {
+            if !keep(&pts[i]) {
                 i += 1;
                 continue;
             }
             let mut j = i;
-            while j + 1 < pts.len() && pts[j + 1].stable {
+            while j + 1 < pts.len() && keep(&pts[j + 1]) {
                 j += 1;
             }
             runs.push((i, j));
@@ -358,6 +363,12 @@ impl ResponseBranch {
     /// The Omega intervals (lo, hi) of the stable parts, each bounded by the located event
     /// where its stability changes (or by its end point).
     pub fn stable_ranges(&self) -> Vec<(f64, f64)> {
+        self.ranges_of(&self.stable_runs())
+    }
+
+    /// The Omega intervals (lo, hi) of runs of points, each bounded by the located event after
+    /// the point before it and after its last point (or by its end points).
+    pub fn ranges_of(&self, runs: &[(usize, usize)]) -> Vec<(f64, f64)> {
         let pts = &self.points;
         let ev_at = |after: usize| {
             self.events
@@ -366,7 +377,7 @@ impl ResponseBranch {
                 .map(|e| e.omega)
         };
         let mut ranges = Vec::new();
-        for (i, j) in self.stable_runs() {
+        for &(i, j) in runs {
             let a = if i > 0 {
                 ev_at(i - 1).unwrap_or(pts[i].omega)
             } else {

@@ -636,3 +636,97 @@ fn shooting_confirms_the_turning_crank(p: &DesignProblem, e: &optimise::Evaluati
         "{a:?} vs {b:?}"
     );
 }
+
+/// The earlier offset optimum (l = 142.18 mm; `tests/subharmonic.rs`,
+/// `studies/optimum_phi.toml`), whose crank a sweep throws onto a period-2 motion over the
+/// upper dead point.
+fn offset_optimum() -> Design {
+    Design {
+        r: 0.008,
+        l: 0.008 * 17.772923664413998,
+        flywheel_radius: 0.14,
+        m0: 2.5,
+        x_b0: 0.008 * 17.457082622800066,
+    }
+}
+
+/// With `motions = "all"` the motions over a dead point and back count: at the offset optimum
+/// the evaluation's seeds at the dead points reach the period-2 family the sweep settles on,
+/// whose stable part ends at the fold Omega = 0.5237044 with TR 4.11446 (HB with 256 harmonics
+/// and shooting over two periods, `tests/subharmonic.rs`). Shooting in the crank angle,
+/// seeded from the HB's families, gives the same peak TR and the same upper end of their
+/// stable ranges; the IFT gradients of the family's TR and stroke at the fold agree with
+/// central differences of the whole evaluation. Its clearance is no measure of it.
+#[test]
+fn motions_over_a_dead_point_count_with_all_motions_as_shooting_confirms() {
+    use crank_inerter::optimise::evaluate::Family;
+    let p = problem();
+    let z = p.scaled(&offset_optimum());
+    // Every critical point kept: the turning crank's TR of 70 would leave these out of the
+    // list the SQP takes.
+    let opts = EvalOptions {
+        motions: Motions::All,
+        candidate_share: 1.0,
+        ..EvalOptions::default()
+    };
+    let mut e = evaluate(&p, &z, &opts).expect("evaluates");
+    gradients(&p, &mut e, &opts);
+    let over = |e: &optimise::Evaluation, f: Functional| {
+        e.candidates
+            .iter()
+            .filter(|c| c.functional == f && c.family == Family::OverDeadPoint)
+            .max_by(|a, b| a.value.total_cmp(&b.value))
+            .cloned()
+    };
+    let tr = over(&e, Functional::Tr).expect("a motion over a dead point counted");
+    assert_eq!((tr.kind, tr.cycle, tr.turns), (CriticalKind::Fold, 2, 0));
+    assert!((tr.omega - 0.5237044).abs() < 1e-6, "{}", tr.omega);
+    assert!((tr.value - 4.11446).abs() < 1e-5, "{}", tr.value);
+    assert!(over(&e, Functional::DeadPoint).is_none());
+    assert!(!e.over_dead_point.is_empty());
+    let families = report(&p, &e, 1e-6).over_dead_point_families;
+    assert_eq!(families, Some(e.over_dead_point.len()));
+    let check = shooting_check(&p, &e).expect("shooting runs");
+    let shot = check.over_dead_point_peak_tr.expect("shot");
+    assert!(
+        (shot - tr.value).abs() < 1e-6 * tr.value,
+        "{shot} vs {}",
+        tr.value
+    );
+    let hz = p.isolator.omega0() / (2.0 * std::f64::consts::PI);
+    let hb_top = e
+        .over_dead_point
+        .iter()
+        .flat_map(|b| b.stable_ranges())
+        .map(|r| r.1 * hz)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let shot_top = check.over_dead_point_stable_hz.last().expect("ranges").1;
+    assert!((hb_top - shot_top).abs() < 1e-6, "{hb_top} vs {shot_top}");
+    // At the fold (the family the seeds reach at every design; a smaller family born at a
+    // branch point of another, near 0.96 Hz, is reached from some seeds only).
+    let at_fold = |e: &optimise::Evaluation, f: Functional| {
+        e.candidates
+            .iter()
+            .find(|c| {
+                c.functional == f
+                    && c.family == Family::OverDeadPoint
+                    && c.kind == CriticalKind::Fold
+                    && (c.omega - 0.5237).abs() < 1e-3
+            })
+            .cloned()
+    };
+    let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
+    for f in [Functional::Tr, Functional::Stroke] {
+        let c = at_fold(&e, f).expect("a critical point at the fold");
+        let g = c.gradient.expect("gradient computed");
+        let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (i, gi) in g.iter().enumerate() {
+            let num = fd.derivative(i, |e| at_fold(e, f).map_or(f64::NAN, |c| c.value));
+            assert!(
+                (gi - num).abs() <= 5e-4 * scale,
+                "{f:?} over a dead point ({:?}) d/dz{i}: IFT {gi} vs FD {num}",
+                c.kind
+            );
+        }
+    }
+}

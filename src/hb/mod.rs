@@ -616,7 +616,13 @@ pub fn trace_segments<B: Balance>(
         }
     }
     let mut out: Option<ResponseBranch> = None;
+    // The point limit is the branch's: each segment gets what the earlier ones left.
+    let mut left = copts.max_points;
     for _ in 0..64 {
+        let seg_opts = continuation::ContinuationOptions {
+            max_points: left.max(2),
+            ..copts.clone()
+        };
         let balance = make(h)?;
         let dofs = balance.dofs();
         let mut problem = BalanceProblem::from_balance(balance, req.margin, opts.stability);
@@ -625,7 +631,7 @@ pub fn trace_segments<B: Balance>(
             refine: 2 * h <= max,
             coarsen: h / 2 >= start,
         });
-        let traced = match continuation::trace(&mut problem, &x, omega, dir, &copts) {
+        let traced = match continuation::trace(&mut problem, &x, omega, dir, &seg_opts) {
             Ok(b) => b,
             // A later segment that cannot restart ends the branch where the last one did.
             Err(e) => match out {
@@ -645,12 +651,13 @@ pub fn trace_segments<B: Balance>(
             continuation::EndReason::Terminal { monitor: TAIL_DOWN } => Some(h / 2),
             _ => None,
         };
+        left = left.saturating_sub(traced.points.len());
         let segment = branch::convert(&traced, Some(h));
         out = Some(match out {
             Some(b) => branch::append_restarted(b, segment),
             None => segment,
         });
-        let (Some(nh), Some(last)) = (next_h, traced.points.last()) else {
+        let (Some(nh), Some(last), true) = (next_h, traced.points.last(), left > 1) else {
             break;
         };
         x = resize(&last.x, dofs, nh);

@@ -585,13 +585,15 @@ impl BranchSolver for PhiSolver<'_> {
             Start::State { state, .. } => super::resize(state, 1, h),
             Start::Linear { .. } => first_guess(model, turns, h, omega0, None),
         };
-        trace_segments(
+        let mut b = trace_segments(
             &|h| Ok(PhiBalance::new(model, turns, h)?.with_cycle(cycle)),
             &guess,
             omega0,
             direction,
             request,
             &self.opts,
-        )
+        )?;
+        b.cycle = cycle;
+        Ok(b)
     }
 }

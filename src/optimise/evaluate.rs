@@ -42,6 +42,8 @@ use crate::model::{CrankAngleIsolator, NondimIsolator};
 use crate::periodic::{FrcRequest, StartPoint};
 use crate::response::{EndReason, EventKind, FrequencyResponse, ResponseBranch, ResponseEvent};
 
+pub use super::phi_families::{trace_over_dead_point, trace_turning};
+
 /// Options of a design evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -76,12 +78,13 @@ pub enum Motions {
     /// turning crank are outside a Y evaluation (the design study's families and rig test
     /// report them).
     Swinging,
-    /// Every swing as with `swinging`, and the turning crank (one turn per forcing period),
-    /// traced over the band by HB in the crank angle from a uniform turn (see
-    /// [`trace_turning`]). Its stable parts count in the peak TR, the stroke and the force,
-    /// refined and differentiated as the swings' are; not in the dead-point clearance (a
-    /// turning crank goes over both dead points by design) nor in the coverage (the band is to
-    /// be covered by swings).
+    /// Every swing as with `swinging`, the turning crank (one turn per forcing period) and the
+    /// motions over a dead point and back (of one and two forcing periods), each traced over
+    /// the band by HB in the crank angle from seeds ([`trace_turning`],
+    /// [`trace_over_dead_point`]). Their stable parts count in the peak TR, the stroke and the
+    /// force, refined and differentiated as the swings' are; not in the dead-point clearance
+    /// (they go over a dead point by design) nor in the coverage (the band is to be covered by
+    /// swings). What the seeds miss is not counted: docs/design.md says what is known to be.
     All,
 }
 
@@ -205,11 +208,13 @@ pub struct Critical {
     /// Forcing periods per period of the branch's motion (1, 2 or 4).
     #[serde(default = "one")]
     pub cycle: usize,
-    /// Crank turns per period of the motion: 0 for a swing (a branch of the HB in Y), else a
-    /// turning crank (the HB in the crank angle; `branch` then indexes
-    /// [`Evaluation::turning`]).
+    /// Crank turns per period of the motion: 0 for a swing or a motion over a dead point, 1 for
+    /// the turning crank.
     #[serde(default)]
     pub turns: i32,
+    /// The family of motion, which says the balance that solves it and what `branch` indexes.
+    #[serde(default)]
+    pub family: Family,
     /// Gradient with respect to the scaled variables z (None until computed or if it failed).
     pub gradient: Option<[f64; 5]>,
     /// (HB coefficients, Omega) of the point.
@@ -222,6 +227,48 @@ pub struct Critical {
 
 fn one() -> usize {
     1
+}
+
+/// The family of motion a critical point lies on, and so the balance that solves it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Family {
+    /// A swing on one side of the dead points: the HB in Y (`branch` indexes
+    /// [`Evaluation::response`]).
+    #[default]
+    Swing,
+    /// A motion over a dead point and back: the HB in the crank angle with no turn (`branch`
+    /// indexes [`Evaluation::over_dead_point`]).
+    OverDeadPoint,
+    /// The turning crank: the HB in the crank angle, one turn a period (`branch` indexes
+    /// [`Evaluation::turning`]).
+    Turning,
+}
+
+impl Family {
+    /// Crank turns per period of the family's motion.
+    pub fn turns(self) -> i32 {
+        match self {
+            Family::Turning => 1,
+            _ => 0,
+        }
+    }
+}
+
+/// Which balance a branch solves: its forcing periods per period and its family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Shape {
+    cycle: usize,
+    family: Family,
+}
+
+impl Shape {
+    fn of(c: &Critical) -> Self {
+        Shape {
+            cycle: c.cycle,
+            family: c.family,
+        }
+    }
 }
 
 /// A limit's value at a design.
@@ -329,6 +376,10 @@ pub struct Evaluation {
     /// when no seed of [`trace_turning`] converged).
     #[serde(default)]
     pub turning: Option<FrequencyResponse>,
+    /// The families of motion over a dead point and back, HB in the crank angle (with
+    /// `motions = "all"`; see [`trace_over_dead_point`]).
+    #[serde(default)]
+    pub over_dead_point: Vec<ResponseBranch>,
 }
 
 impl Evaluation {
@@ -430,14 +481,15 @@ struct Local<'m> {
 }
 
 impl<'m> Local<'m> {
-    /// A workspace for `harmonics` harmonics, `cycle` forcing periods per response period and
-    /// `turns` crank turns in it (0: the HB in Y; else the HB in the crank angle).
+    /// A workspace for `harmonics` harmonics and the balance of `shape` (a swing: the HB in Y;
+    /// else the HB in the crank angle).
     fn new(
         model: &'m NondimIsolator,
         harmonics: usize,
-        (cycle, turns): (usize, i32),
+        Shape { cycle, family }: Shape,
     ) -> Result<Self, crate::hb::HbError> {
-        let balance = if turns == 0 {
+        let turns = family.turns();
+        let balance = if family == Family::Swing {
             Balance::Y {
                 hb: Box::new(aft::HarmonicBalance::new(model, harmonics)?.with_cycle(cycle)?),
                 view: measure_view(model),
@@ -462,8 +514,8 @@ impl<'m> Local<'m> {
         })
     }
 
-    /// The measures of the solution z = (x, Omega) for the model of design `d`. A turning
-    /// crank goes over both dead points by design: its clearance is not a measure of it
+    /// The measures of the solution z = (x, Omega) for the model of design `d`. A motion in
+    /// the crank angle goes over a dead point by design: its clearance is not a measure of it
     /// (`dead` is infinite).
     fn measures(
         &mut self,
@@ -650,11 +702,16 @@ pub fn evaluate(
     let Traced {
         response,
         turning,
+        over_dead_point,
         guard_branches,
         unswitched,
     } = trace_band(&model, (w_lo, w_hi), margin_si / design.r, opts)
         .map_err(|e| failed(e.into()))?;
-    let traced = (&response, turning.as_ref());
+    let traced = Families {
+        swings: &response,
+        turning: turning.as_ref(),
+        over_dead_point: &over_dead_point,
+    };
     let parts = Parts::of(problem, &design, &model, traced, (w_lo, w_hi), margin_si)
         .map_err(|e| failed(e.into()))?;
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
@@ -711,6 +768,7 @@ pub fn evaluate(
         unswitched,
         response,
         turning,
+        over_dead_point,
     })
 }
 
@@ -758,66 +816,59 @@ fn trace_band(
         response.branches.extend(found);
         unswitched = failed.iter().map(|u| u.omega).collect();
     }
-    let turning = match opts.motions {
-        Motions::All => trace_turning(model, &req, &hb_opts)?,
-        _ => None,
+    let (turning, over_dead_point) = match opts.motions {
+        Motions::All => (
+            trace_turning(model, &req, &hb_opts)?,
+            trace_over_dead_point(model, &req, &hb_opts, &response)?,
+        ),
+        _ => (None, Vec::new()),
     };
     Ok(Traced {
         response,
         turning,
+        over_dead_point,
         guard_branches: added,
         unswitched,
     })
 }
 
-/// The turning crank's frequency response over the band (HB in the crank angle, one turn per
-/// forcing period), from the first of these seeds that converges: a uniform turn phi = theta at
-/// 0.9, 0.8, 0.75, 0.7, 0.6, 0.5, 0.4 and 0.3 of the energy bound Omega = F_e / (2 xi) near
-/// which the turning family ends (docs/design.md), each at the phases 0, pi/2, pi and 3 pi/2,
-/// each frequency inside the band. A family that is an isola (a closed curve between two folds)
-/// is reached only from seeds near it: at the end of one SQP start (r 12.69 mm) only the share
-/// 0.75 converges, onto an isola with TR 100. None if no seed converges.
-pub fn trace_turning(
-    model: &NondimIsolator,
-    req: &FrcRequest,
-    hb_opts: &HbOptions,
-) -> Result<Option<FrequencyResponse>, hb::HbError> {
-    let phi_model = CrankAngleIsolator::new(model)?;
-    let bound = model.f_e / (2.0 * model.xi);
-    let inside = |w: f64| w.clamp(req.omega_min, req.omega_max);
-    let shares = [0.9, 0.8, 0.75, 0.7, 0.6, 0.5, 0.4, 0.3];
-    let quarter = std::f64::consts::FRAC_PI_2;
-    let seeds = shares
-        .into_iter()
-        .flat_map(|share| (0..4).map(move |k| (share, k as f64 * quarter)));
-    for (share, phase) in seeds {
-        let seeded = FrcRequest {
-            limit_margin: 0.0,
-            starts: vec![StartPoint {
-                omega: inside(share * bound),
-                amplitude: phase,
-                sine: 1.0,
-            }],
-            ..req.clone()
-        };
-        let Ok(r) = crate::periodic::phi_harmonic_balance(&phi_model, &seeded, hb_opts, 1, 1)
-        else {
-            continue;
-        };
-        if r.branches.iter().any(|b| b.points.len() > 1) {
-            return Ok(Some(r));
-        }
-    }
-    Ok(None)
-}
-
-/// The band's response (with the doubled branches if they count), the turning crank's (if it
-/// counts), the branches the guard added and the period doublings that could not be switched.
+/// The band's response (with the doubled branches if they count), the turning crank's and the
+/// motions over a dead point (if they count), the branches the guard added and the period
+/// doublings that could not be switched.
 struct Traced {
     response: FrequencyResponse,
     turning: Option<FrequencyResponse>,
+    over_dead_point: Vec<ResponseBranch>,
     guard_branches: usize,
     unswitched: Vec<f64>,
+}
+
+/// The responses an evaluation traced, by family.
+#[derive(Clone, Copy)]
+struct Families<'a> {
+    swings: &'a FrequencyResponse,
+    turning: Option<&'a FrequencyResponse>,
+    over_dead_point: &'a [ResponseBranch],
+}
+
+impl<'a> Families<'a> {
+    /// Every branch with its family and its index in that family's list.
+    fn indexed(self) -> impl Iterator<Item = (usize, (&'a ResponseBranch, Family))> {
+        let swings = self.swings.branches.iter().map(|b| (b, Family::Swing));
+        let turning = self
+            .turning
+            .into_iter()
+            .flat_map(|t| &t.branches)
+            .map(|b| (b, Family::Turning));
+        let over = self
+            .over_dead_point
+            .iter()
+            .map(|b| (b, Family::OverDeadPoint));
+        swings
+            .enumerate()
+            .chain(turning.enumerate())
+            .chain(over.enumerate())
+    }
 }
 
 /// What the stable parts of a response give: every refined critical point, the parts' Omega
@@ -833,7 +884,7 @@ impl Parts {
         problem: &DesignProblem,
         design: &Design,
         model: &crate::model::NondimIsolator,
-        (response, turning): (&FrequencyResponse, Option<&FrequencyResponse>),
+        traced: Families,
         band: (f64, f64),
         margin_si: f64,
     ) -> Result<Self, crate::hb::HbError> {
@@ -842,16 +893,13 @@ impl Parts {
             stable_ranges: Vec::new(),
             ends: Vec::new(),
         };
-        let swings = response.branches.iter().map(|b| (b, 0));
-        let turns = turning
-            .into_iter()
-            .flat_map(|t| &t.branches)
-            .map(|b| (b, 1));
-        let indexed = swings.enumerate().chain(turns.enumerate());
-        for (bi, (branch, turns)) in indexed {
-            let at = (bi, branch.cycle.max(1), turns);
-            let of = (branch, turns);
-            for nodes in stable_parts(problem, design, model, of, band, margin_si)? {
+        for (bi, (branch, family)) in traced.indexed() {
+            let shape = Shape {
+                cycle: branch.cycle.max(1),
+                family,
+            };
+            let at = (bi, shape);
+            for nodes in stable_parts(problem, design, model, (branch, shape), band, margin_si)? {
                 parts.add_part(problem, (design, model), &nodes, at);
             }
         }
@@ -860,16 +908,17 @@ impl Parts {
     }
 
     /// The critical points of one stable part; a swing's ends also bound the coverage (the
-    /// band is covered by swinging responses: a turning crank is a motion to keep out of it).
+    /// band is covered by swinging responses: a motion in the crank angle is one to keep out
+    /// of it).
     fn add_part(
         &mut self,
         problem: &DesignProblem,
         (design, model): (&Design, &NondimIsolator),
         nodes: &[Node],
-        at: (usize, usize, i32),
+        at: (usize, Shape),
     ) {
-        let turning = at.2 != 0;
-        if let (Some((a, b)), false) = (part_end_points(nodes, at), turning) {
+        let phi = at.1.family != Family::Swing;
+        if let (Some((a, b)), false) = (part_end_points(nodes, at), phi) {
             self.stable_ranges.push((a.omega, b.omega));
             self.ends.push((a, b));
         }
@@ -879,7 +928,7 @@ impl Parts {
             Functional::DeadPoint,
             Functional::Force,
         ] {
-            if turning && f == Functional::DeadPoint {
+            if phi && f == Functional::DeadPoint {
                 continue;
             }
             let found = part_candidates(problem, design, model, nodes, f, at);
@@ -978,7 +1027,7 @@ fn near_worst(candidates: &[Critical], lim: &super::Limits, share: f64) -> Vec<C
 /// The two end points (lower Omega first) of a stable part, as frequency critical points.
 fn part_end_points(
     nodes: &[Node],
-    (branch, cycle, turns): (usize, usize, i32),
+    (branch, Shape { cycle, family }): (usize, Shape),
 ) -> Option<(Critical, Critical)> {
     if nodes.len() < 2 {
         return None;
@@ -1000,7 +1049,8 @@ fn part_end_points(
             value: omega,
             branch,
             cycle,
-            turns,
+            turns: family.turns(),
+            family,
             gradient: None,
             z: nodes[m].z.clone(),
             t,
@@ -1129,7 +1179,7 @@ fn stable_parts(
     problem: &DesignProblem,
     d: &Design,
     model: &NondimIsolator,
-    (branch, turns): (&ResponseBranch, i32),
+    (branch, shape): (&ResponseBranch, Shape),
     band: (f64, f64),
     margin_si: f64,
 ) -> Result<Vec<Vec<Node>>, crate::hb::HbError> {
@@ -1137,7 +1187,6 @@ fn stable_parts(
     // Every node at the branch's largest H (segments with fewer harmonics padded with zeros,
     // which the tolerance allows), so that charts between nodes are of one size.
     let h = branch.harmonics.unwrap_or(1).max(1);
-    let shape = (branch.cycle.max(1), turns);
     let mut dense = dense_for(h);
     let mut local = Local::new(model, h, shape)?;
     let mut node = |state: &[f64], omega: f64, kind| {
@@ -1153,7 +1202,7 @@ fn stable_parts(
         margin_si,
     };
     let mut parts = Vec::new();
-    for (i, j) in branch.stable_runs() {
+    for (i, j) in counted_runs(branch, shape.family) {
         let mut nodes = Vec::new();
         let start_event = if i > 0 {
             bounding_event(branch, i - 1)
@@ -1184,6 +1233,18 @@ fn stable_parts(
         parts.push(nodes);
     }
     Ok(parts)
+}
+
+/// The runs of a branch's points that count: its stable points, and of a family over a dead
+/// point only those that go over one (where the crank angle's branch swings on one side, it
+/// is a swing, counted by the HB in Y with its clearance).
+pub fn counted_runs(branch: &ResponseBranch, family: Family) -> Vec<(usize, usize)> {
+    match family {
+        Family::OverDeadPoint => branch.runs_where(|p| {
+            p.stable && p.motion == Some(crate::response::CrankMotion::OverDeadPoint)
+        }),
+        _ => branch.stable_runs(),
+    }
 }
 
 /// The located bifurcation (fold, period doubling, Neimark-Sacker) right after point `after`.
@@ -1262,7 +1323,7 @@ fn part_candidates(
     model: &NondimIsolator,
     nodes: &[Node],
     f: Functional,
-    (branch, cycle, turns): (usize, usize, i32),
+    (branch, shape): (usize, Shape),
 ) -> Vec<Critical> {
     let Some(v) = nodes
         .iter()
@@ -1274,7 +1335,7 @@ fn part_candidates(
     let len = nodes.len();
     // One chart workspace for every refinement on this part (all its nodes have one size).
     let h = (nodes[0].z.len() - 2) / 2;
-    let mut chart = Local::new(model, h, (cycle, turns))
+    let mut chart = Local::new(model, h, shape)
         .ok()
         .map(|local| (local, dense_for(h)));
     let chord = |a: usize, b: usize| -> Vec<f64> {
@@ -1293,8 +1354,9 @@ fn part_candidates(
         omega: *z.last().unwrap_or(&f64::NAN),
         value,
         branch,
-        cycle,
-        turns,
+        cycle: shape.cycle,
+        turns: shape.family.turns(),
+        family: shape.family,
         gradient: None,
         z,
         t,
@@ -1450,7 +1512,7 @@ fn candidate_gradient(
 ) -> Option<[f64; 5]> {
     let n = c.z.len() - 1;
     let h = (n - 1) / 2;
-    let mut local0 = Local::new(model0, h, (c.cycle, c.turns)).ok()?;
+    let mut local0 = Local::new(model0, h, Shape::of(c)).ok()?;
     let edge = if (c.omega - band.0).abs() < (c.omega - band.1).abs() {
         band.0
     } else {
@@ -1476,7 +1538,7 @@ fn candidate_gradient(
     );
     let mut dense = dense_for(h);
     let tau_s = if needs_tau {
-        let mut local = Local::new(model0, h, (c.cycle, c.turns)).ok()?;
+        let mut local = Local::new(model0, h, Shape::of(c)).ok()?;
         let mut at = |a: f64| ctx.tau_at(design0, &mut local, &shift(&c.z, &zs, a), &mut dense);
         (at(FD_STEP)? - at(-FD_STEP)?) / (2.0 * FD_STEP)
     } else {
@@ -1544,8 +1606,8 @@ impl GradientContext<'_> {
     ) -> Option<f64> {
         let c = self.c;
         let n = c.z.len() - 1;
-        let mut lp = Local::new(mp, self.h, (c.cycle, c.turns)).ok()?;
-        let mut lm = Local::new(mm, self.h, (c.cycle, c.turns)).ok()?;
+        let mut lp = Local::new(mp, self.h, Shape::of(c)).ok()?;
+        let mut lm = Local::new(mm, self.h, Shape::of(c)).ok()?;
         let rp = lp.residual(&c.z)?;
         let rm = lm.residual(&c.z)?;
         let mut zp: Vec<f64> = rp

@@ -23,6 +23,7 @@
 pub mod design;
 pub mod evaluate;
 pub mod isolator;
+pub mod phi_families;
 pub mod robust;
 pub mod space;
 pub mod sqp;

@@ -290,6 +290,8 @@ impl BranchSolver for PhiShootingSolver<'_> {
             (Start::Linear { .. }, _) => vec![0.0, turns as f64],
         };
         let b = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
-        Ok(branch::convert(&b, None))
+        let mut out = branch::convert(&b, None);
+        out.cycle = self.cycle;
+        Ok(out)
     }
 }

@@ -8,11 +8,11 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::output::{check_name, OutputSet};
-use super::StudyError;
+use super::{phi_check, StudyError};
 use crate::continuation;
 use crate::model::classic_transmissibility;
 use crate::numeric::Num;
-use crate::optimise::evaluate::{CriticalKind, Functional};
+use crate::optimise::evaluate::{CriticalKind, Family, Functional};
 use crate::optimise::{
     self, evaluate, Bounds, Design, DesignProblem, Evaluation, IsolatorSpec, Limits,
     OptimiseOptions,
@@ -196,10 +196,14 @@ pub struct SetBy {
     /// Forcing periods per period of the motion: 1 the period-one swing, 2 and 4 the swings
     /// switched at period doublings.
     pub period: usize,
-    /// Crank turns per period of the motion: 0 a swing, 1 the turning crank (counted with
-    /// `motions = "all"`).
+    /// Crank turns per period of the motion: 0 a swing or a motion over a dead point, 1 the
+    /// turning crank (counted with `motions = "all"`).
     #[serde(default)]
     pub turns: i32,
+    /// Which family: a swing, a motion over a dead point and back, or the turning crank (the
+    /// last two counted with `motions = "all"`).
+    #[serde(default)]
+    pub family: Family,
     /// Where on its branch: interior maximum, fold, period doubling, band edge, the dead-point
     /// margin, ...
     pub kind: optimise::evaluate::CriticalKind,
@@ -213,6 +217,7 @@ impl SetBy {
             hz: c.omega * hz,
             period: c.cycle,
             turns: c.turns,
+            family: c.family,
             kind: c.kind,
         })
     }
@@ -277,6 +282,10 @@ pub struct DesignReport {
     /// test and the families look for it independently). Absent for the other settings.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub turning_traced: Option<bool>,
+    /// With `motions = "all"`: how many families of motion over a dead point and back the
+    /// evaluation traced and counted (0: no seed reached one). Absent for the other settings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub over_dead_point_families: Option<usize>,
     /// Whether every limit holds.
     pub feasible: bool,
     /// The most violated limit (or the nearest to its bound).
@@ -316,6 +325,18 @@ pub struct ShootingCheck {
     /// `motions = "all"`, else empty).
     #[serde(default)]
     pub turning_stable_hz: Vec<(f64, f64)>,
+    /// The stable ranges of the motions over a dead point by shooting in the crank angle (Hz;
+    /// with `motions = "all"`, else empty).
+    #[serde(default)]
+    pub over_dead_point_stable_hz: Vec<(f64, f64)>,
+    /// Their highest stable TR by shooting (None if none was shot).
+    #[serde(default)]
+    pub over_dead_point_peak_tr: Option<f64>,
+    /// The frequencies (Hz) of the HB branches in the crank angle (turning or over a dead point)
+    /// with a stable part that shooting could not trace from any of the stable points tried:
+    /// what they count is not confirmed (and not in this check's worst values).
+    #[serde(default)]
+    pub crank_angle_unshot_hz: Vec<f64>,
     /// Whether every limit holds by shooting.
     pub satisfies_limits: bool,
     /// Largest relative difference from the HB values.
@@ -513,6 +534,8 @@ pub fn report(problem: &DesignProblem, e: &Evaluation, feasibility_tolerance: f6
         peak_period: peak.map(|c| c.cycle),
         turning_traced: (e.motions == optimise::evaluate::Motions::All)
             .then_some(e.turning.is_some()),
+        over_dead_point_families: (e.motions == optimise::evaluate::Motions::All)
+            .then_some(e.over_dead_point.len()),
         feasible: e.max_violation <= feasibility_tolerance,
         worst_limit: e.worst_limit,
         max_violation: e.max_violation,
@@ -675,10 +698,11 @@ fn shooting_check_of(
         ranges.extend(b.stable_ranges());
     }
     shoot_interior_critical_points(e, model, req.limit_margin, opts, &mut worst);
-    let turning_stable = match &e.turning {
-        Some(t) => super::turning_check::shoot_turning(e, t, (model, req, opts), &mut worst)?,
-        None => Vec::new(),
-    };
+    let on_band = (model, req, opts);
+    let turning = e.turning.as_ref().map_or(&[][..], |t| &t.branches[..]);
+    let turning_shot = phi_check::shoot_family(e, (Family::Turning, turning), on_band, &mut worst)?;
+    let over = (Family::OverDeadPoint, &e.over_dead_point[..]);
+    let over_shot = phi_check::shoot_family(e, over, on_band, &mut worst)?;
     let hz = problem.isolator.omega0() / (2.0 * std::f64::consts::PI);
     let gap = uncovered(ranges, lo, hi);
     let lim = &problem.limits;
@@ -689,9 +713,21 @@ fn shooting_check_of(
         dead_point: worst.dead,
         force: worst.force,
         uncovered_hz: gap * hz,
-        turning_stable_hz: turning_stable
+        turning_stable_hz: turning_shot
+            .stable
             .iter()
             .map(|(a, b)| (a * hz, b * hz))
+            .collect(),
+        over_dead_point_stable_hz: over_shot
+            .stable
+            .iter()
+            .map(|(a, b)| (a * hz, b * hz))
+            .collect(),
+        over_dead_point_peak_tr: over_shot.peak_tr,
+        crank_angle_unshot_hz: [turning_shot.unconfirmed, over_shot.unconfirmed]
+            .concat()
+            .iter()
+            .map(|w| w * hz)
             .collect(),
         satisfies_limits: worst.stroke <= lim.stroke_max
             && worst.dead >= lim.dead_point_margin
@@ -742,9 +778,9 @@ impl Worst {
         self.force = self.force.max(self.k * self.r * p.output(INERTER_FORCE));
     }
 
-    /// As [`Worst::take`] for a turning crank: it goes over both dead points by design, so its
-    /// clearance is not taken.
-    pub(super) fn take_turning(&mut self, p: &crate::response::ResponsePoint) {
+    /// As [`Worst::take`] for a motion in the crank angle (turning, or over a dead point): it
+    /// goes over a dead point by design, so its clearance is not taken.
+    pub(super) fn take_over_dead_point(&mut self, p: &crate::response::ResponsePoint) {
         let dead = self.dead;
         self.take(p);
         self.dead = dead;
@@ -767,7 +803,7 @@ fn shoot_interior_critical_points(
     let interior = e
         .candidates
         .iter()
-        .filter(|c| c.turns == 0 && c.kind == CriticalKind::Interior);
+        .filter(|c| c.family == Family::Swing && c.kind == CriticalKind::Interior);
     for c in interior {
         let n = c.z.len() - 1;
         let x = &c.z[..n];

@@ -24,6 +24,7 @@ pub mod loops;
 pub mod methods;
 pub mod output;
 pub mod peers;
+mod phi_check;
 pub mod reachability;
 pub mod rig;
 pub mod sweep;
@@ -32,7 +33,6 @@ pub mod systems;
 pub mod table;
 pub mod table2;
 pub mod tolerance;
-mod turning_check;
 
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,301 @@
+//! The families a design evaluation traces by harmonic balance in the crank angle (with
+//! `motions = "all"`): the turning crank, and the motions over a dead point and back. Both are
+//! found from seeds (a Y evaluation cannot reach them: the crank goes over the dead points);
+//! what is seeded, and so what can be missed, is stated on each function.
+
+use super::evaluate::Family;
+use crate::branch::{BranchRequest, BranchSolver, Start};
+use crate::hb::phi::PhiSolver;
+use crate::hb::{self, HbOptions};
+use crate::model::{CrankAngleIsolator, NondimIsolator};
+use crate::periodic::{FrcRequest, StartPoint};
+use crate::response::{
+    CrankMotion, EndReason, EventKind, FrequencyResponse, ResponseBranch, ResponsePoint,
+};
+
+/// The turning crank's frequency response over the band (HB in the crank angle, one turn per
+/// forcing period), from the first of these seeds that converges: a uniform turn phi = theta at
+/// 0.9, 0.8, 0.75, 0.7, 0.6, 0.5, 0.4 and 0.3 of the energy bound Omega = F_e / (2 xi) near
+/// which the turning family ends (docs/design.md), each at the phases 0, pi/2, pi and 3 pi/2,
+/// each frequency inside the band. A family that is an isola (a closed curve between two folds)
+/// is reached only from seeds near it: at the end of one SQP start (r 12.69 mm) only the share
+/// 0.75 converges, onto an isola with TR 100. None if no seed converges.
+pub fn trace_turning(
+    model: &NondimIsolator,
+    req: &FrcRequest,
+    hb_opts: &HbOptions,
+) -> Result<Option<FrequencyResponse>, hb::HbError> {
+    let phi_model = CrankAngleIsolator::new(model)?;
+    let bound = model.f_e / (2.0 * model.xi);
+    let inside = |w: f64| w.clamp(req.omega_min, req.omega_max);
+    let shares = [0.9, 0.8, 0.75, 0.7, 0.6, 0.5, 0.4, 0.3];
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let seeds = shares
+        .into_iter()
+        .flat_map(|share| (0..4).map(move |k| (share, k as f64 * quarter)));
+    for (share, phase) in seeds {
+        let seeded = FrcRequest {
+            limit_margin: 0.0,
+            starts: vec![StartPoint {
+                omega: inside(share * bound),
+                amplitude: phase,
+                sine: 1.0,
+            }],
+            ..req.clone()
+        };
+        let Ok(r) = crate::periodic::phi_harmonic_balance(&phi_model, &seeded, hb_opts, 1, 1)
+        else {
+            continue;
+        };
+        if r.branches.iter().any(|b| b.points.len() > 1) {
+            return Ok(Some(r));
+        }
+    }
+    Ok(None)
+}
+
+/// The crank's rate dphi/dtheta at a dead point in the seeds of [`trace_over_dead_point`].
+const SEED_RATES: [f64; 2] = [0.3, -0.3];
+
+/// At most this many seed frequencies.
+const MAX_SEED_FREQUENCIES: usize = 8;
+
+/// The families of motion over a dead point and back, of one and of two forcing periods (HB in
+/// the crank angle, no turn), each traced over the band once. Seeded where a swing can be
+/// thrown over a dead point: at the frequencies where a stable part of the Y response `swings`
+/// ends (its folds, period doublings, Neimark-Sacker points and dead-point ends, where the
+/// swing jumps) and at the linearised crank's resonance, the crank at either dead point
+/// (phi = 0, pi) moving either way at dphi/dtheta = 0.3. Each seed is first solved alone (one
+/// continuation point); a solution that is over a dead point and lies on no family traced so
+/// far is traced both ways over the band. A solution over two periods that is one over one
+/// period (no odd harmonic of half the forcing frequency) is left to the one-period seeds.
+/// Motions over a dead point of four or more periods are not seeded. The families with a
+/// stable motion over a dead point are returned (empty if no seed reaches one).
+pub fn trace_over_dead_point(
+    model: &NondimIsolator,
+    req: &FrcRequest,
+    hb_opts: &HbOptions,
+    swings: &FrequencyResponse,
+) -> Result<Vec<ResponseBranch>, hb::HbError> {
+    let phi_model = CrankAngleIsolator::new(model)?;
+    let frequencies = seed_frequencies(&phi_model, req, swings);
+    let hb_opts = &family_options(hb_opts);
+    let mut families: Vec<ResponseBranch> = Vec::new();
+    for cycle in [1, 2] {
+        let solver = PhiSolver::new(&phi_model, 0, cycle, hb_opts.clone())?;
+        let probe = BranchRequest {
+            max_points: Some(2),
+            ..req.branch_request()
+        };
+        for &omega in &frequencies {
+            for phi0 in [0.0, std::f64::consts::PI] {
+                for rate in SEED_RATES {
+                    let start = Start::Guess {
+                        omega,
+                        amplitude: phi0,
+                        sine: rate,
+                    };
+                    let Ok(first) = solver.branch(&start, 1.0, &probe) else {
+                        continue;
+                    };
+                    let Some(p) = first.points.first() else {
+                        continue;
+                    };
+                    if !is_new_motion_over(p, (&solver, &probe), cycle, &families) {
+                        continue;
+                    }
+                    let seeded = FrcRequest {
+                        limit_margin: 0.0,
+                        starts: vec![StartPoint {
+                            omega,
+                            amplitude: phi0,
+                            sine: rate,
+                        }],
+                        ..req.clone()
+                    };
+                    let traced = crate::periodic::phi_harmonic_balance(
+                        &phi_model, &seeded, hb_opts, 0, cycle,
+                    );
+                    if let Ok(r) = traced {
+                        families.extend(r.branches.into_iter().filter(|b| b.points.len() > 1));
+                    }
+                }
+            }
+        }
+    }
+    let over =
+        |b: &ResponseBranch| !super::evaluate::counted_runs(b, Family::OverDeadPoint).is_empty();
+    Ok(families.into_iter().filter(over).collect())
+}
+
+/// The largest H of a motion over a dead point. Its force peaks sharply where the crank passes
+/// the dead point: at 64 harmonics (the swings' limit) a family of the offset optimum at
+/// r = 12.7 mm, swinging nearly a turn either way, had its peak TR 1.2e-4 below shooting's.
+const OVER_DEAD_POINT_MAX_HARMONICS: usize = 128;
+
+/// At most this many continuation points per family over a dead point: the families traced
+/// have 110-200 over the band, but a continuation can crawl (at the end of one all-motions
+/// SQP start, r 9.95 mm, two families took 10 609 and 15 877 points and 170 s).
+const OVER_DEAD_POINT_MAX_POINTS: usize = 400;
+
+/// The options of a family over a dead point: automatic H allowed up to
+/// [`OVER_DEAD_POINT_MAX_HARMONICS`], at most [`OVER_DEAD_POINT_MAX_POINTS`] points.
+fn family_options(opts: &HbOptions) -> HbOptions {
+    let harmonics = match opts.harmonics {
+        hb::Harmonics::Auto { tol, start, max } => hb::Harmonics::Auto {
+            tol,
+            start,
+            max: max.max(OVER_DEAD_POINT_MAX_HARMONICS),
+        },
+        fixed => fixed,
+    };
+    let mut continuation = opts.continuation.clone();
+    continuation.max_points = continuation.max_points.min(OVER_DEAD_POINT_MAX_POINTS);
+    HbOptions {
+        harmonics,
+        continuation,
+        ..opts.clone()
+    }
+}
+
+/// The seed frequencies of [`trace_over_dead_point`], sorted, inside the band, at most
+/// [`MAX_SEED_FREQUENCIES`] (the linear resonance first, then the Y response's part ends in
+/// Omega order).
+fn seed_frequencies(
+    phi: &CrankAngleIsolator,
+    req: &FrcRequest,
+    swings: &FrequencyResponse,
+) -> Vec<f64> {
+    let rest = phi.rest_angle();
+    let slope = phi.position(rest).y_phi;
+    let resonance = 1.0 / (1.0 + phi.mu_in / (slope * slope)).sqrt();
+    let mut ends: Vec<f64> = swings
+        .branches
+        .iter()
+        .flat_map(|b| {
+            let events = b.events.iter().filter(|e| {
+                matches!(
+                    e.kind,
+                    EventKind::Fold | EventKind::PeriodDoubling | EventKind::NeimarkSacker
+                )
+            });
+            let dead_end = (b.end_reason == EndReason::DeadPoint)
+                .then(|| b.points.last().map(|p| p.omega))
+                .flatten();
+            events.map(|e| e.omega).chain(dead_end).collect::<Vec<_>>()
+        })
+        .collect();
+    ends.sort_by(f64::total_cmp);
+    let mut out: Vec<f64> = Vec::new();
+    for w in std::iter::once(resonance).chain(ends) {
+        let w = w.clamp(req.omega_min, req.omega_max);
+        let known = out.iter().any(|v| (v - w).abs() < 1e-3 * (1.0 + w));
+        if !known && w.is_finite() && out.len() < MAX_SEED_FREQUENCIES {
+            out.push(w);
+        }
+    }
+    out
+}
+
+/// True if the solution `p` (over `cycle` forcing periods) goes over a dead point, is not a
+/// motion of fewer periods, and lies on none of `families`.
+fn is_new_motion_over(
+    p: &ResponsePoint,
+    (solver, probe): (&PhiSolver, &BranchRequest),
+    cycle: usize,
+    families: &[ResponseBranch],
+) -> bool {
+    if p.motion != Some(CrankMotion::OverDeadPoint) {
+        return false;
+    }
+    if cycle > 1 && !has_odd_harmonics(&p.state) {
+        return false;
+    }
+    !families
+        .iter()
+        .filter(|b| b.cycle.max(1) == cycle)
+        .any(|b| lies_on(b, p, (solver, probe), cycle))
+}
+
+/// True if HB coefficients [c0, a1, b1, a2, b2, ...] in psi = theta / 2 have a harmonic of odd
+/// order above 1e-6 of the largest.
+fn has_odd_harmonics(x: &[f64]) -> bool {
+    let largest = x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    let h = x.len().saturating_sub(1) / 2;
+    (1..=h)
+        .step_by(2)
+        .any(|j| x[2 * j - 1].hypot(x[2 * j]) > 1e-6 * largest)
+}
+
+/// The distance between two HB solutions in the crank angle of `cycle` forcing periods,
+/// relative to the first's size, over the images of one motion: the crank angle is defined up
+/// to whole turns (c0 mod 2 pi), the mirror phi -> -phi about a dead point gives the same
+/// slider motion (Y is even in phi), and a motion of two periods shifted by one (its odd
+/// harmonics of psi = theta / 2 with their sign changed) is the same motion. Coefficients
+/// beyond the shorter series count as zeros.
+fn distance(x: &[f64], y: &[f64], cycle: usize) -> f64 {
+    let n = x.len().max(y.len());
+    let at = |v: &[f64], k: usize| v.get(k).copied().unwrap_or(0.0);
+    let odd = |k: usize| cycle == 2 && k > 0 && k.div_ceil(2) % 2 == 1;
+    let norm = (0..n)
+        .map(|k| at(x, k).powi(2))
+        .sum::<f64>()
+        .sqrt()
+        .max(1e-300);
+    let images = [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)];
+    images
+        .iter()
+        .map(|&(mirror, shift)| {
+            let c0 = at(x, 0) - mirror * at(y, 0);
+            let turns = (c0 / std::f64::consts::TAU).round();
+            let mut d = (c0 - turns * std::f64::consts::TAU).powi(2);
+            for k in 1..n {
+                let sign = if odd(k) { mirror * shift } else { mirror };
+                d += (at(x, k) - sign * at(y, k)).powi(2);
+            }
+            d
+        })
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+        / norm
+}
+
+/// True if `p` lies on the branch `b`: between two neighbouring points of `b` that bracket
+/// its Omega, the state interpolated linearly is within 5 % of p's ([`distance`]), and Newton
+/// from it at p's Omega (one probe of the solver) converges to p to 1e-6.
+fn lies_on(
+    b: &ResponseBranch,
+    p: &ResponsePoint,
+    (solver, probe): (&PhiSolver, &BranchRequest),
+    cycle: usize,
+) -> bool {
+    b.points.windows(2).any(|w| {
+        let (lo, hi) = (w[0].omega.min(w[1].omega), w[0].omega.max(w[1].omega));
+        if !(lo <= p.omega && p.omega <= hi) {
+            return false;
+        }
+        let s = if hi > lo {
+            (p.omega - w[0].omega) / (w[1].omega - w[0].omega)
+        } else {
+            0.0
+        };
+        let n = w[0].state.len().max(w[1].state.len());
+        let at = |v: &[f64], k: usize| v.get(k).copied().unwrap_or(0.0);
+        let guess: Vec<f64> = (0..n)
+            .map(|k| at(&w[0].state, k) + s * (at(&w[1].state, k) - at(&w[0].state, k)))
+            .collect();
+        if distance(&p.state, &guess, cycle) > 5e-2 {
+            return false;
+        }
+        let start = Start::State {
+            omega: p.omega,
+            state: guess,
+        };
+        let Ok(q) = solver.branch(&start, 1.0, probe) else {
+            return false;
+        };
+        q.points
+            .first()
+            .is_some_and(|q| distance(&p.state, &q.state, cycle) < 1e-6)
+    })
+}

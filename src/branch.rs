@@ -426,6 +426,22 @@ pub fn append_restarted(mut a: ResponseBranch, next: ResponseBranch) -> Response
     a
 }
 
+/// The branch through one start, traced down in Omega and then up and joined ([`join`]);
+/// the first half alone if it came back through the start (a closed curve, traced whole).
+/// What the driver does for a start point, without the range-end starts a solver may add.
+pub fn trace_through<S: BranchSolver>(
+    solver: &S,
+    start: &Start,
+    request: &BranchRequest,
+) -> Result<ResponseBranch, S::Error> {
+    let back = solver.branch(start, -1.0, request)?;
+    if back.end_reason == EndReason::Closed {
+        return Ok(back);
+    }
+    let fwd = solver.branch(start, 1.0, request)?;
+    Ok(join(back, fwd))
+}
+
 /// Joins the two halves traced from one start point: the backward half reversed, then the
 /// forward half. Reports the more serious of the two ends.
 pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {

@@ -59,6 +59,27 @@ impl CentralDifferences {
         let (ep, em) = &self.pairs[i];
         (f(ep) - f(em)) / (2.0 * self.h)
     }
+
+    /// Asserts that the IFT gradient of the critical point `c` agrees with the central
+    /// differences of `value` (the same point's value in each evaluation) to 5e-4 of its
+    /// largest component.
+    fn assert_agrees(
+        &self,
+        c: &optimise::evaluate::Critical,
+        value: impl Fn(&optimise::Evaluation) -> f64,
+        what: &str,
+    ) {
+        let g = c.gradient.expect("gradient computed");
+        let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (i, gi) in g.iter().enumerate() {
+            let num = self.derivative(i, &value);
+            assert!(
+                (gi - num).abs() <= 5e-4 * scale,
+                "{what} ({:?}) d/dz{i}: IFT {gi} vs FD {num}",
+                c.kind
+            );
+        }
+    }
 }
 
 fn check_gradients(d: Design, kinds: &[CriticalKind]) {
@@ -79,17 +100,8 @@ fn check_gradients(d: Design, kinds: &[CriticalKind]) {
     let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
     for f in [Functional::Tr, Functional::Stroke, Functional::Force] {
         let c = worst(&e, f).expect("a critical point");
-        let g = c.gradient.expect("gradient computed");
-        for i in 0..5 {
-            let num = fd.derivative(i, |e| worst(e, f).map_or(f64::NAN, |c| c.value));
-            let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            assert!(
-                (g[i] - num).abs() <= 5e-4 * scale,
-                "{f:?} ({:?}) d/dz{i}: IFT {} vs FD {num}",
-                c.kind,
-                g[i]
-            );
-        }
+        let value = |e: &optimise::Evaluation| worst(e, f).map_or(f64::NAN, |c| c.value);
+        fd.assert_agrees(&c, value, &format!("{f:?}"));
     }
 }
 
@@ -185,17 +197,8 @@ fn gradients_of_the_period_two_and_four_critical_points_agree_with_finite_differ
         (Functional::Stroke, 4),
     ] {
         let c = of(&e, f, cycle).expect("a critical point of the doubled branch");
-        let g = c.gradient.expect("gradient computed");
-        let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for (i, gi) in g.iter().enumerate() {
-            let value = |e: &optimise::Evaluation| of(e, f, cycle).map_or(f64::NAN, |c| c.value);
-            let num = fd.derivative(i, value);
-            assert!(
-                (gi - num).abs() <= 5e-4 * scale,
-                "{f:?} of period {cycle} ({:?}) d/dz{i}: IFT {gi} vs FD {num}",
-                c.kind
-            );
-        }
+        let value = |e: &optimise::Evaluation| of(e, f, cycle).map_or(f64::NAN, |c| c.value);
+        fd.assert_agrees(&c, value, &format!("{f:?} of period {cycle}"));
     }
 }
 
@@ -567,16 +570,8 @@ fn turning_crank_counts_with_all_motions_as_shooting_confirms() {
     let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
     for f in [Functional::Tr, Functional::Force] {
         let c = turning(&e, f).expect("a critical point of the turning crank");
-        let g = c.gradient.expect("gradient computed");
-        let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for (i, gi) in g.iter().enumerate() {
-            let num = fd.derivative(i, |e| turning(e, f).map_or(f64::NAN, |c| c.value));
-            assert!(
-                (gi - num).abs() <= 5e-4 * scale,
-                "{f:?} of the turning crank ({:?}) d/dz{i}: IFT {gi} vs FD {num}",
-                c.kind
-            );
-        }
+        let value = |e: &optimise::Evaluation| turning(e, f).map_or(f64::NAN, |c| c.value);
+        fd.assert_agrees(&c, value, &format!("{f:?} of the turning crank"));
     }
 }
 
@@ -659,7 +654,7 @@ fn offset_optimum() -> Design {
 /// central differences of the whole evaluation. Its clearance is no measure of it.
 #[test]
 fn motions_over_a_dead_point_count_with_all_motions_as_shooting_confirms() {
-    use crank_inerter::optimise::evaluate::Family;
+    use crank_inerter::optimise::evaluate::{counted_runs, Family};
     let p = problem();
     let z = p.scaled(&offset_optimum());
     // Every critical point kept: the turning crank's TR of 70 would leave these out of the
@@ -697,7 +692,7 @@ fn motions_over_a_dead_point_count_with_all_motions_as_shooting_confirms() {
     let hb_top = e
         .over_dead_point
         .iter()
-        .flat_map(|b| b.stable_ranges())
+        .flat_map(|b| b.ranges_of(&counted_runs(b, Family::OverDeadPoint)))
         .map(|r| r.1 * hz)
         .fold(f64::NEG_INFINITY, f64::max);
     let shot_top = check.over_dead_point_stable_hz.last().expect("ranges").1;
@@ -718,15 +713,7 @@ fn motions_over_a_dead_point_count_with_all_motions_as_shooting_confirms() {
     let fd = CentralDifferences::new(&p, &z, 1e-5, &opts);
     for f in [Functional::Tr, Functional::Stroke] {
         let c = at_fold(&e, f).expect("a critical point at the fold");
-        let g = c.gradient.expect("gradient computed");
-        let scale = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for (i, gi) in g.iter().enumerate() {
-            let num = fd.derivative(i, |e| at_fold(e, f).map_or(f64::NAN, |c| c.value));
-            assert!(
-                (gi - num).abs() <= 5e-4 * scale,
-                "{f:?} over a dead point ({:?}) d/dz{i}: IFT {gi} vs FD {num}",
-                c.kind
-            );
-        }
+        let value = |e: &optimise::Evaluation| at_fold(e, f).map_or(f64::NAN, |c| c.value);
+        fd.assert_agrees(&c, value, &format!("{f:?} over a dead point"));
     }
 }

@@ -651,15 +651,26 @@ pub fn trace_segments<B: Balance>(
             continuation::EndReason::Terminal { monitor: TAIL_DOWN } => Some(h / 2),
             _ => None,
         };
-        left = left.saturating_sub(traced.points.len());
+        // A restarted segment's first point is the last one's end, kept once.
+        let restart = usize::from(out.is_some());
+        left = left.saturating_sub(traced.points.len().saturating_sub(restart));
         let segment = branch::convert(&traced, Some(h));
-        out = Some(match out {
+        let mut joined = match out {
             Some(b) => branch::append_restarted(b, segment),
             None => segment,
-        });
-        let (Some(nh), Some(last), true) = (next_h, traced.points.last(), left > 1) else {
+        };
+        let (Some(nh), Some(last)) = (next_h, traced.points.last()) else {
+            out = Some(joined);
             break;
         };
+        if left < 2 {
+            // The harmonics would change, but the branch has used its points.
+            joined.end_reason = crate::response::EndReason::Failure;
+            joined.end_message = "the maximum number of points was reached".to_owned();
+            out = Some(joined);
+            break;
+        }
+        out = Some(joined);
         x = resize(&last.x, dofs, nh);
         omega = last.p;
         if last.tangent_p != 0.0 {

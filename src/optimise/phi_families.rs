@@ -4,7 +4,7 @@
 //! what is seeded, and so what can be missed, is stated on each function.
 
 use super::evaluate::Family;
-use crate::branch::{BranchRequest, BranchSolver, Start};
+use crate::branch::{trace_through, BranchRequest, BranchSolver, Start};
 use crate::hb::phi::PhiSolver;
 use crate::hb::{self, HbOptions};
 use crate::model::{CrankAngleIsolator, NondimIsolator};
@@ -83,42 +83,41 @@ pub fn trace_over_dead_point(
     let mut families: Vec<ResponseBranch> = Vec::new();
     for cycle in [1, 2] {
         let solver = PhiSolver::new(&phi_model, 0, cycle, hb_opts.clone())?;
-        let probe = BranchRequest {
-            max_points: Some(2),
+        let whole = BranchRequest {
+            margin: 0.0,
+            max_points: Some(OVER_DEAD_POINT_MAX_POINTS),
             ..req.branch_request()
         };
-        for &omega in &frequencies {
-            for phi0 in [0.0, std::f64::consts::PI] {
-                for rate in SEED_RATES {
-                    let start = Start::Guess {
+        let probe = BranchRequest {
+            max_points: Some(2),
+            ..whole
+        };
+        let seeds = frequencies.iter().flat_map(|&omega| {
+            [0.0, std::f64::consts::PI]
+                .into_iter()
+                .flat_map(move |phi0| {
+                    SEED_RATES.map(move |rate| Start::Guess {
                         omega,
                         amplitude: phi0,
                         sine: rate,
-                    };
-                    let Ok(first) = solver.branch(&start, 1.0, &probe) else {
-                        continue;
-                    };
-                    let Some(p) = first.points.first() else {
-                        continue;
-                    };
-                    if !is_new_motion_over(p, (&solver, &probe), cycle, &families) {
-                        continue;
-                    }
-                    let seeded = FrcRequest {
-                        limit_margin: 0.0,
-                        starts: vec![StartPoint {
-                            omega,
-                            amplitude: phi0,
-                            sine: rate,
-                        }],
-                        ..req.clone()
-                    };
-                    let traced = crate::periodic::phi_harmonic_balance(
-                        &phi_model, &seeded, hb_opts, 0, cycle,
-                    );
-                    if let Ok(r) = traced {
-                        families.extend(r.branches.into_iter().filter(|b| b.points.len() > 1));
-                    }
+                    })
+                })
+        });
+        for start in seeds {
+            let Ok(first) = solver.branch(&start, 1.0, &probe) else {
+                continue;
+            };
+            let Some(p) = first.points.first() else {
+                continue;
+            };
+            if !is_new_motion_over(p, (&solver, &probe), cycle, &families) {
+                continue;
+            }
+            // The seed's branch alone (the driver would also start swings at the range's ends
+            // over one period).
+            if let Ok(b) = trace_through(&solver, &start, &whole) {
+                if b.points.len() > 1 {
+                    families.push(b);
                 }
             }
         }
@@ -133,13 +132,13 @@ pub fn trace_over_dead_point(
 /// r = 12.7 mm, swinging nearly a turn either way, had its peak TR 1.2e-4 below shooting's.
 const OVER_DEAD_POINT_MAX_HARMONICS: usize = 128;
 
-/// At most this many continuation points per family over a dead point: the families traced
-/// have 110-200 over the band, but a continuation can crawl (at the end of one all-motions
-/// SQP start, r 9.95 mm, two families took 10 609 and 15 877 points and 170 s).
+/// At most this many continuation points each way from a seed of a family over a dead point:
+/// the families traced have 110-200 over the band, but a continuation can crawl (at the end of
+/// one all-motions SQP start, r 9.95 mm, two families took 10 609 and 15 877 points and 170 s).
 const OVER_DEAD_POINT_MAX_POINTS: usize = 400;
 
 /// The options of a family over a dead point: automatic H allowed up to
-/// [`OVER_DEAD_POINT_MAX_HARMONICS`], at most [`OVER_DEAD_POINT_MAX_POINTS`] points.
+/// [`OVER_DEAD_POINT_MAX_HARMONICS`] (or the evaluation's largest H, if larger).
 fn family_options(opts: &HbOptions) -> HbOptions {
     let harmonics = match opts.harmonics {
         hb::Harmonics::Auto { tol, start, max } => hb::Harmonics::Auto {
@@ -149,11 +148,8 @@ fn family_options(opts: &HbOptions) -> HbOptions {
         },
         fixed => fixed,
     };
-    let mut continuation = opts.continuation.clone();
-    continuation.max_points = continuation.max_points.min(OVER_DEAD_POINT_MAX_POINTS);
     HbOptions {
         harmonics,
-        continuation,
         ..opts.clone()
     }
 }

@@ -1,20 +1,21 @@
 //! The shooting check of the families an evaluation traced in the crank angle (with
 //! `motions = "all"`: the turning crank, the motions over a dead point): each HB branch with a
-//! stable point traced again by shooting in the crank angle from it, and the HB's interior
+//! counted point traced again by shooting in the crank angle from it, and the HB's interior
 //! critical points solved again by shooting at their frequencies. The stable ranges are
 //! reported as their union (sorted, those that meet or overlap joined, from any branch: a
 //! closed curve's are split where its trace began).
 
 use super::design::Worst;
 use super::StudyError;
+use crate::branch::{trace_through, BranchRequest, Start};
 use crate::continuation::{self, ContinuationOptions};
 use crate::hb::phi::phase_zero_state;
 use crate::model::{CrankAngleIsolator, NondimIsolator};
 use crate::optimise::evaluate::{counted_runs, CriticalKind, Family};
 use crate::optimise::Evaluation;
-use crate::periodic::{FrcRequest, StartPoint};
-use crate::response::{EventKind, FrequencyResponse, ResponseBranch};
-use crate::shooting::crank_angle::PhiShooting;
+use crate::periodic::FrcRequest;
+use crate::response::{EventKind, ResponseBranch};
+use crate::shooting::crank_angle::{PhiShooting, PhiShootingSolver};
 use crate::shooting::ShootingOptions;
 
 /// The share of a stable range by which a motion over a dead point is shot beyond it on either
@@ -24,9 +25,9 @@ const BEYOND_STABLE: f64 = 0.05;
 
 /// Takes the family's stable motions by shooting into `worst` (TR, stroke and force: a motion
 /// in the crank angle goes over a dead point, so its clearance is no limit of it) and returns
-/// what shooting found of the family: the union of its stable ranges (Omega), from a stable
-/// point of each HB branch of `branches` that has one (none: no ranges, nothing shot), and
-/// its highest stable TR. A turning crank is traced over the band; a motion over a dead point
+/// what shooting found of the family: the union of its stable ranges (Omega), from a counted
+/// point ([`counted_runs`]) of each HB branch of `branches` that has one (none: no ranges,
+/// nothing shot), and its highest stable TR. A turning crank is traced over the band; a motion over a dead point
 /// over its stable range and [`BEYOND_STABLE`] beyond.
 pub(super) fn shoot_family(
     e: &Evaluation,
@@ -52,12 +53,10 @@ pub(super) fn shoot_family(
         };
         let shape = (turns, b.cycle.max(1));
         match shoot_branch(&phi, (family, b), shape, (range, opts)) {
-            Ok(Some(shot)) => {
-                for b in &shot.branches {
-                    let runs = counted_runs(b, family);
-                    take_stable(b, &runs, &mut taken);
-                    ranges.extend(b.ranges_of(&runs));
-                }
+            Ok(Some(b)) => {
+                let runs = counted_runs(&b, family);
+                take_stable(&b, &runs, &mut taken);
+                ranges.extend(b.ranges_of(&runs));
             }
             Ok(None) => {}
             Err(omega) => unconfirmed.push(omega),
@@ -73,14 +72,14 @@ pub(super) fn shoot_family(
 
 /// The branch `b` of `family` traced again by shooting in the crank angle (with `turns` and
 /// `cycle`) over `range`, from the first of its counted points ([`counted_runs`]) that shooting
-/// converges from: the middle one, then those a quarter and three quarters along. None if it has no stable point; the
-/// middle one's Omega if shooting converges from none.
+/// converges from: the middle one, then those a quarter and three quarters along. None if it
+/// has no counted point; the middle one's Omega if shooting converges from none.
 fn shoot_branch(
     phi: &CrankAngleIsolator,
     (family, b): (Family, &ResponseBranch),
     (turns, cycle): (i32, usize),
     ((omega_min, omega_max), opts): ((f64, f64), &ShootingOptions),
-) -> Result<Option<FrequencyResponse>, f64> {
+) -> Result<Option<ResponseBranch>, f64> {
     let stable: Vec<_> = counted_runs(b, family)
         .into_iter()
         .flat_map(|(i, j)| &b.points[i..=j])
@@ -89,19 +88,23 @@ fn shoot_branch(
         return Ok(None);
     };
     let n = stable.len();
+    let request = BranchRequest {
+        omega_min,
+        omega_max,
+        margin: 0.0,
+        max_points: None,
+    };
+    let solver =
+        PhiShootingSolver::new(phi, turns, cycle, opts.clone()).map_err(|_| middle.omega)?;
     for p in [n / 2, n / 4, 3 * n / 4].map(|i| stable[i]) {
         let [phi0, rate] = phase_zero_state(&p.state, turns, cycle);
-        let seeded = FrcRequest {
-            omega_min,
-            omega_max,
-            limit_margin: 0.0,
-            starts: vec![StartPoint {
-                omega: p.omega,
-                amplitude: phi0,
-                sine: rate,
-            }],
+        let start = Start::Guess {
+            omega: p.omega,
+            amplitude: phi0,
+            sine: rate,
         };
-        if let Ok(shot) = crate::periodic::phi_shooting(phi, &seeded, opts, turns, cycle) {
+        // The start's branch alone (the driver would also start swings at the range's ends).
+        if let Ok(shot) = trace_through(&solver, &start, &request) {
             return Ok(Some(shot));
         }
     }
@@ -136,6 +139,9 @@ impl Taken<'_> {
 /// ranges, widened by [`BEYOND_STABLE`] of their span on either side, inside the request's.
 fn shot_range(b: &ResponseBranch, req: &FrcRequest) -> (f64, f64) {
     let stable = b.ranges_of(&counted_runs(b, Family::OverDeadPoint));
+    if stable.is_empty() {
+        return (req.omega_min, req.omega_max);
+    }
     let lo = stable.iter().map(|r| r.0).fold(f64::INFINITY, f64::min);
     let hi = stable.iter().map(|r| r.1).fold(f64::NEG_INFINITY, f64::max);
     let pad = BEYOND_STABLE * (hi - lo).max(1e-3 * hi);

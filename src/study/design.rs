@@ -780,7 +780,7 @@ impl Worst {
 
     /// As [`Worst::take`] for a motion in the crank angle (turning, or over a dead point): it
     /// goes over a dead point by design, so its clearance is not taken.
-    pub(super) fn take_over_dead_point(&mut self, p: &crate::response::ResponsePoint) {
+    pub(super) fn take_in_crank_angle(&mut self, p: &crate::response::ResponsePoint) {
         let dead = self.dead;
         self.take(p);
         self.dead = dead;

@@ -129,7 +129,7 @@ struct Taken<'a> {
 
 impl Taken<'_> {
     fn take(&mut self, p: &crate::response::ResponsePoint) {
-        self.worst.take_over_dead_point(p);
+        self.worst.take_in_crank_angle(p);
         let tr = p.output(crate::model::isolator_outputs::TR_PEAK);
         self.peak = Some(self.peak.map_or(tr, |v| v.max(tr)));
     }

@@ -66,15 +66,28 @@ pub enum Start {
         /// The unknowns.
         state: Vec<f64>,
     },
+    /// The other branch through a located branch point (`state`, omega), along `direction`
+    /// (the event's [`ResponseEvent::direction`], in the solver's unknowns and Omega; the
+    /// opposite way for `direction < 0` in [`BranchSolver::branch`]): a first step of the
+    /// continuation's initial step, corrected on the hyperplane orthogonal to it.
+    Switch {
+        /// Frequency of the branch point.
+        omega: f64,
+        /// The solver's unknowns at the branch point.
+        state: Vec<f64>,
+        /// The unit direction of the other branch in (unknowns, Omega).
+        direction: Vec<f64>,
+    },
 }
 
 impl Start {
     /// The start's frequency.
     pub fn omega(&self) -> f64 {
         match self {
-            Start::Linear { omega } | Start::Guess { omega, .. } | Start::State { omega, .. } => {
-                *omega
-            }
+            Start::Linear { omega }
+            | Start::Guess { omega, .. }
+            | Start::State { omega, .. }
+            | Start::Switch { omega, .. } => *omega,
         }
     }
 }
@@ -186,6 +199,49 @@ pub trait BranchSolver: Sync {
     ) -> Result<ResponseBranch, Self::Error>;
 }
 
+/// The longest first step a switch tries, in initial steps ([`trace_start`]).
+const SWITCH_LONGEST_STEP: f64 = 8.0;
+
+/// Traces the continuation branch of a solver's `start`: Newton from `x0` (the start's guess
+/// in the solver's unknowns) at the start's Omega, then one way (`direction`); for a
+/// [`Start::Switch`], a step along its direction (the opposite one if `direction < 0`) of the
+/// options' initial step, or up to eight times that where a shorter one does not converge.
+pub fn trace_start<P: continuation::Problem>(
+    problem: &mut P,
+    start: &Start,
+    x0: &[f64],
+    direction: f64,
+    opts: &continuation::ContinuationOptions,
+) -> continuation::Traced<P> {
+    match start {
+        Start::Switch {
+            omega,
+            state,
+            direction: d,
+        } => {
+            let u: Vec<f64> = state.iter().copied().chain([*omega]).collect();
+            let along: Vec<f64> = d.iter().map(|v| v * direction.signum()).collect();
+            // Near the branch point the corrector is nearly singular: a first step that does
+            // not converge is tried again at two, four and eight times the length.
+            let mut step = opts.initial_step;
+            loop {
+                let begin = continuation::Begin::Along {
+                    u: &u,
+                    along: &along,
+                    step,
+                };
+                let traced = continuation::trace_from(problem, begin, opts);
+                let failed = matches!(traced, Err(continuation::ContinuationError::Start { .. }));
+                if !failed || step >= SWITCH_LONGEST_STEP * opts.initial_step {
+                    return traced;
+                }
+                step *= 2.0;
+            }
+        }
+        _ => continuation::trace(problem, x0, start.omega(), direction, opts),
+    }
+}
+
 /// Index of the limit monitor (terminal): the smallest distance of any limit's signal to the
 /// margin of an end.
 pub const LIMIT: usize = 0;
@@ -293,6 +349,7 @@ fn classify<E: std::error::Error>(
             .then(|| floquet::frequency_ratio(&out.multipliers))
             .flatten(),
         point: out.clone(),
+        direction: e.direction.clone(),
     })
 }
 
@@ -326,6 +383,7 @@ fn unexplained_changes<E: std::error::Error>(
                 after: i - 1,
                 frequency_ratio: None,
                 point: points[i].clone(),
+                direction: None,
             });
         }
     }
@@ -439,12 +497,20 @@ pub fn trace_through<S: BranchSolver>(
         return Ok(back);
     }
     let fwd = solver.branch(start, 1.0, request)?;
-    Ok(join(back, fwd))
+    // The two halves of a switch start a step either side of the branch point.
+    let shared = usize::from(!matches!(start, Start::Switch { .. }));
+    Ok(join_halves(back, fwd, shared))
 }
 
 /// Joins the two halves traced from one start point: the backward half reversed, then the
 /// forward half. Reports the more serious of the two ends.
 pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
+    join_halves(back, fwd, 1)
+}
+
+/// [`join`], the halves sharing their first `shared` points (1 from one start point, 0 for the
+/// halves of a switch, which start either side of the branch point).
+fn join_halves(back: ResponseBranch, fwd: ResponseBranch, shared: usize) -> ResponseBranch {
     let rank = |e: EndReason| match e {
         EndReason::Range | EndReason::Rejoins | EndReason::Closed => 0,
         EndReason::DeadPoint => 1,
@@ -460,8 +526,8 @@ pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
         back.end_message, fwd.end_message
     );
     let mut b = back.clone().reversed();
-    let offset = b.points.len().saturating_sub(1);
-    b.points.extend(fwd.points.into_iter().skip(1));
+    let offset = b.points.len().saturating_sub(shared);
+    b.points.extend(fwd.points.into_iter().skip(shared));
     b.events.extend(fwd.events.into_iter().map(|mut e| {
         e.after += offset;
         e

@@ -375,3 +375,165 @@ fn the_duffing_period_doubling_route_by_hb_agrees_with_the_reference_and_a_sweep
     let d = doubled_options(&opts, 1, 16);
     assert_eq!(d.cycle, 2);
 }
+
+/// The Duffing branch traced down from the asymmetric orbit at 1.5 turns at a
+/// symmetry-breaking branch point near Omega = 1.155, where it meets the symmetric orbit (odd
+/// harmonics only, y(theta + pi) = -y(theta)). Along the symmetric orbit that point is a simple
+/// branch point: HB and shooting locate it at the same Omega (1e-8), and the switch there by HB
+/// lands on the asymmetric orbit, which shooting solves at each of its points to the same peak
+/// (1e-8, relative) and stability; shooting's own switch lands on the orbit HB solves.
+#[test]
+fn the_duffing_symmetry_breaking_branch_point_is_located_and_switched_by_hb_and_shooting() {
+    use crank_inerter::branch::trace_through;
+    use crank_inerter::response::ResponseEvent;
+    use crank_inerter::shooting::ShootingSolver;
+    let model = duffing();
+    let request = BranchRequest {
+        omega_min: 1.1,
+        omega_max: 1.6,
+        margin: 0.01,
+        max_points: None,
+    };
+    let start = Start::State {
+        omega: 1.5,
+        state: settled_coefficients(&model, 1.5, 8),
+    };
+    let hb = HbSolver::new(&model, HbOptions::default()).expect("valid options");
+    let asymmetric = hb.branch(&start, -1.0, &request).expect("traces");
+    let turn = asymmetric
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::BranchPoint)
+        .expect("the asymmetric orbit meets the symmetric one");
+    // The symmetric orbit there: the turning point's even harmonics dropped, solved again.
+    let odd: Vec<f64> = turn
+        .point
+        .state
+        .iter()
+        .enumerate()
+        .map(|(k, v)| if k.div_ceil(2) % 2 == 1 { *v } else { 0.0 })
+        .collect();
+    let near = BranchRequest {
+        omega_min: turn.omega - 0.03,
+        omega_max: turn.omega + 0.03,
+        ..request
+    };
+    let on_symmetric = Start::State {
+        omega: turn.omega + 0.01,
+        state: odd,
+    };
+    let symmetric = trace_through(&hb, &on_symmetric, &near).expect("traces");
+    assert!(symmetric.points.iter().all(|q| even_share(&q.state) < 1e-9));
+    let located = |b: &ResponseBranch| -> Option<ResponseEvent> {
+        b.events
+            .iter()
+            .find(|e| e.kind == EventKind::BranchPoint && e.located && e.direction.is_some())
+            .cloned()
+    };
+    let bp = located(&symmetric).unwrap_or_else(|| {
+        panic!(
+            "HB locates the branch point: {} points {:?} .. {:?}, {:?}",
+            symmetric.points.len(),
+            symmetric.points.first().map(|q| q.omega),
+            symmetric.points.last().map(|q| q.omega),
+            symmetric
+                .events
+                .iter()
+                .map(|e| (e.kind, e.omega, e.located, e.direction.is_some()))
+                .collect::<Vec<_>>()
+        )
+    });
+    assert!(
+        (bp.omega - turn.omega).abs() < 1e-2,
+        "at {} and {}",
+        bp.omega,
+        turn.omega
+    );
+    // Shooting along the symmetric orbit, from HB's state at phase 0.
+    let phase_zero = |q: &ResponsePoint| {
+        let d = series(&q.state, 0.0);
+        vec![d[0], d[1]]
+    };
+    let shooter = ShootingSolver::new(&model, ShootingOptions::default()).expect("options");
+    let from = Start::State {
+        omega: symmetric.points[0].omega,
+        state: phase_zero(&symmetric.points[0]),
+    };
+    let shot = trace_through(&shooter, &from, &near).expect("shoots");
+    let shot_bp = located(&shot).expect("shooting locates the branch point");
+    assert!(
+        (shot_bp.omega - bp.omega).abs() < 1e-8,
+        "HB {:.12} vs shooting {:.12}",
+        bp.omega,
+        shot_bp.omega
+    );
+    let switch = |e: &ResponseEvent| Start::Switch {
+        omega: e.omega,
+        state: e.point.state.clone(),
+        direction: e.direction.clone().expect("a direction"),
+    };
+    let short = BranchRequest {
+        max_points: Some(12),
+        ..near
+    };
+    for sign in [1.0, -1.0] {
+        let by_hb = hb.branch(&switch(&bp), sign, &short).expect("HB switches");
+        let away: Vec<_> = by_hb
+            .points
+            .iter()
+            .filter(|q| even_share(&q.state) > 1e-3)
+            .collect();
+        assert!(
+            away.len() >= 3,
+            "HB's switch {sign} leaves the symmetric orbit"
+        );
+        for q in away {
+            let at = ResponsePoint {
+                state: phase_zero(q),
+                ..q.clone()
+            };
+            let s = shooting_at(&model, &at, 1, q.omega);
+            let (a, b) = (q.outputs[0], s.outputs[0]);
+            assert!(
+                (a - b).abs() < 1e-8 * a.abs().max(1.0),
+                "at {}: {a} vs {b}",
+                q.omega
+            );
+            assert_eq!(q.stable, s.stable, "stability at {}", q.omega);
+        }
+        let by_shooting = shooter
+            .branch(&switch(&shot_bp), sign, &short)
+            .expect("switches");
+        let mut compared = 0;
+        for s in &by_shooting.points[1..] {
+            let h = hb_at(&model, nearest(&by_hb, s.omega), 1, s.omega);
+            if even_share(&h.state) < 1e-3 {
+                continue; // HB from the nearest point fell back onto the symmetric orbit
+            }
+            let (a, b) = (s.outputs[0], h.outputs[0]);
+            assert!(
+                (a - b).abs() < 1e-8 * a.abs().max(1.0),
+                "at {}: {a} vs {b}",
+                s.omega
+            );
+            compared += 1;
+        }
+        assert!(
+            compared >= 3,
+            "{compared} points of shooting's switch compared"
+        );
+    }
+}
+
+/// The share of even harmonics (the mean included) in HB coefficients [c0, a1, b1, ...]: zero
+/// for an orbit with y(theta + pi) = -y(theta).
+fn even_share(x: &[f64]) -> f64 {
+    let total: f64 = x.iter().map(|v| v * v).sum();
+    let even: f64 = x
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| *k == 0 || k.div_ceil(2) % 2 == 0)
+        .map(|(_, v)| v * v)
+        .sum();
+    (even / total.max(1e-300)).sqrt()
+}

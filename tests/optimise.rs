@@ -698,7 +698,7 @@ fn motions_over_a_dead_point_count_with_all_motions_as_shooting_confirms() {
     let shot_top = check.over_dead_point_stable_hz.last().expect("ranges").1;
     assert!((hb_top - shot_top).abs() < 1e-6, "{hb_top} vs {shot_top}");
     // At the fold (the family the seeds reach at every design; a smaller family born at a
-    // branch point of another, near 0.96 Hz, is reached from some seeds only).
+    // branch point of another, near 0.96 Hz, is reached by the switch there).
     let at_fold = |e: &optimise::Evaluation, f: Functional| {
         e.candidates
             .iter()
@@ -715,5 +715,150 @@ fn motions_over_a_dead_point_count_with_all_motions_as_shooting_confirms() {
         let c = at_fold(&e, f).expect("a critical point at the fold");
         let value = |e: &optimise::Evaluation| at_fold(e, f).map_or(f64::NAN, |c| c.value);
         fd.assert_agrees(&c, value, &format!("{f:?} over a dead point"));
+    }
+}
+
+/// At the offset optimum two families of two periods over a dead point cross at a branch point
+/// near Omega = 0.48161 (0.9632 Hz: the stable family above it and the small one of
+/// 0.954-0.960 Hz). HB (the evaluation's branch) and shooting in the crank angle locate it at the
+/// same Omega; the switch there by HB lands on the branch shooting finds at each of its points
+/// (TR to 1e-6, the same stability), and the switch by shooting on the one HB finds.
+#[test]
+fn hb_and_shooting_locate_a_crank_angle_branch_point_alike_and_switch_onto_the_same_branch() {
+    use crank_inerter::branch::{trace_through, BranchRequest, BranchSolver, Start};
+    use crank_inerter::hb::phi::{phase_zero_state, PhiSolver};
+    use crank_inerter::hb::HbOptions;
+    use crank_inerter::model::CrankAngleIsolator;
+    use crank_inerter::response::{EventKind, ResponsePoint};
+    use crank_inerter::shooting::crank_angle::PhiShootingSolver;
+    use crank_inerter::shooting::ShootingOptions;
+    let p = problem();
+    let design = offset_optimum();
+    let opts = EvalOptions {
+        motions: Motions::All,
+        ..EvalOptions::default()
+    };
+    let e = evaluate(&p, &p.scaled(&design), &opts).expect("evaluates");
+    let (b, bp) = e
+        .over_dead_point
+        .iter()
+        .flat_map(|b| b.events.iter().map(move |ev| (b, ev)))
+        .find(|(_, ev)| {
+            ev.kind == EventKind::BranchPoint && ev.located && (ev.omega - 0.48161).abs() < 1e-4
+        })
+        .expect("the evaluation locates the branch point");
+    let direction = bp
+        .direction
+        .clone()
+        .expect("and its other branch's direction");
+    let model = p.nondim(&design).expect("the design is valid");
+    let phi = CrankAngleIsolator::new(&model).expect("a crank");
+    let shooter = PhiShootingSolver::new(&phi, 0, b.cycle, ShootingOptions::default())
+        .expect("a shooting solver");
+    let near = BranchRequest {
+        omega_min: bp.omega - 0.03,
+        omega_max: bp.omega + 0.03,
+        margin: 0.0,
+        max_points: Some(200),
+    };
+    let guess = |q: &ResponsePoint| {
+        let [phi0, rate] = phase_zero_state(&q.state, 0, b.cycle);
+        Start::Guess {
+            omega: q.omega,
+            amplitude: phi0,
+            sine: rate,
+        }
+    };
+    // Shooting along the same family through the branch point.
+    let shot = trace_through(&shooter, &guess(&b.points[bp.after]), &near).expect("shoots");
+    let shot_bp = shot
+        .events
+        .iter()
+        .filter(|ev| ev.kind == EventKind::BranchPoint && ev.located)
+        .min_by(|x, y| {
+            (x.omega - bp.omega)
+                .abs()
+                .total_cmp(&(y.omega - bp.omega).abs())
+        })
+        .expect("shooting locates the branch point");
+    assert!(
+        (shot_bp.omega - bp.omega).abs() < 1e-9,
+        "HB {} vs shooting {}",
+        bp.omega,
+        shot_bp.omega
+    );
+    // Either method's solution at Omega of a point of the other's switched branch, from it.
+    let first = |s: &dyn Fn(&Start) -> Option<ResponsePoint>, q: &ResponsePoint| {
+        s(&guess(q)).unwrap_or_else(|| panic!("no solution at Omega = {}", q.omega))
+    };
+    let one = BranchRequest {
+        max_points: Some(2),
+        ..near
+    };
+    let hb = PhiSolver::new(&phi, 0, b.cycle, HbOptions::default()).expect("an HB solver");
+    let by_shooting = |st: &Start| Some(shooter.branch(st, 1.0, &one).ok()?.points[0].clone());
+    let by_hb = |st: &Start| Some(hb.branch(st, 1.0, &one).ok()?.points[0].clone());
+    let agree = |q: &ResponsePoint, r: &ResponsePoint, what: &str| {
+        let (a, c) = (q.outputs[0], r.outputs[0]);
+        assert!(
+            (a - c).abs() < 1e-6 * a.max(1.0),
+            "{what} at {}: TR {a} vs {c}",
+            q.omega
+        );
+        assert_eq!(q.stable, r.stable, "{what} at {}: stability", q.omega);
+    };
+    let short = BranchRequest {
+        max_points: Some(8),
+        ..near
+    };
+    let hb_switch = Start::Switch {
+        omega: bp.omega,
+        state: bp.point.state.clone(),
+        direction,
+    };
+    let shot_switch = Start::Switch {
+        omega: shot_bp.omega,
+        state: shot_bp.point.state.clone(),
+        direction: shot_bp.direction.clone().expect("shooting's direction"),
+    };
+    // Points 0.005 or more from the branch point in Omega (nearer, the two branches are so
+    // close that Newton at a fixed Omega from the other method's state may land on either).
+    let away = |b: &crank_inerter::response::ResponseBranch| -> Vec<ResponsePoint> {
+        let far = |q: &&ResponsePoint| (q.omega - bp.omega).abs() > 5e-3;
+        b.points.iter().filter(far).cloned().collect()
+    };
+    let mut hb_points = Vec::new();
+    for sign in [1.0, -1.0] {
+        let by_hb_switch = away(&hb.branch(&hb_switch, sign, &short).expect("HB switches"));
+        assert!(!by_hb_switch.is_empty());
+        for q in &by_hb_switch {
+            agree(q, &first(&by_shooting, q), "HB's switch, shot");
+        }
+        hb_points.extend(by_hb_switch);
+    }
+    // Each point of shooting's switch against HB's solution at its Omega, from the nearest
+    // point of HB's switch on the same side of the branch point.
+    for sign in [1.0, -1.0] {
+        let shot = shooter.branch(&shot_switch, sign, &short);
+        let by_shot_switch = away(&shot.expect("shooting switches"));
+        assert!(!by_shot_switch.is_empty());
+        for q in &by_shot_switch {
+            let side = |r: &&ResponsePoint| (r.omega - bp.omega) * (q.omega - bp.omega) > 0.0;
+            let nearest = hb_points
+                .iter()
+                .filter(side)
+                .min_by(|a, b| {
+                    (a.omega - q.omega)
+                        .abs()
+                        .total_cmp(&(b.omega - q.omega).abs())
+                })
+                .expect("HB's switch reaches that side");
+            let from = Start::State {
+                omega: q.omega,
+                state: nearest.state.clone(),
+            };
+            let r = by_hb(&from).expect("HB solves there");
+            agree(q, &r, "shooting's switch, by HB");
+        }
     }
 }

@@ -166,8 +166,13 @@ pub struct Event<I, E: std::error::Error> {
     /// False if the location search did not meet its tolerance (the point is the best found).
     pub converged: bool,
     /// Why the location search failed, if it did: the point is then the step's end, past the
-    /// event (as a branch point's always is).
+    /// event.
     pub failure: Option<StepFailure<E>>,
+    /// At a located branch point, the unit tangent of the other branch through it in (x, p):
+    /// the null vector of the Jacobian [r_x r_p] orthogonal to this branch's tangent (the
+    /// direction a switch starts along, [`Begin::Along`]). None for other events, or if the
+    /// null vector could not be found.
+    pub direction: Option<Vec<f64>>,
 }
 
 /// Why a corrector run, a tangent or a problem evaluation failed: the numerical cause, or the
@@ -222,8 +227,8 @@ pub enum EndReason<E: std::error::Error> {
     ParameterBound,
     /// The maximum number of points was reached.
     MaxPoints,
-    /// A branch point was passed with `stop_at_branch_point` set (the last point is the first
-    /// past it: branch points are bracketed, not located).
+    /// A branch point was passed with `stop_at_branch_point` set (the last point is the located
+    /// branch point, or the first point past it if it could not be located).
     BranchPoint,
     /// A terminal monitor reached zero (the last point is the located zero).
     Terminal {
@@ -472,6 +477,32 @@ struct Corrected {
     residual: f64,
 }
 
+/// An iterate of the branch point's search: its arclength, determinant and (x, p).
+#[derive(Clone)]
+struct Bracketed {
+    s: f64,
+    f: f64,
+    u: Vec<f64>,
+}
+
+/// The polynomial through `nodes` (their arclengths and `value`s) at s, and its derivative.
+fn lagrange(nodes: &[&Bracketed], s: f64, value: impl Fn(&Bracketed) -> f64) -> (f64, f64) {
+    let (mut f, mut df) = (0.0, 0.0);
+    for (j, nj) in nodes.iter().enumerate() {
+        let (mut l, mut dl) = (1.0, 0.0);
+        for (m, nm) in nodes.iter().enumerate() {
+            if m != j {
+                let d = nj.s - nm.s;
+                dl = (dl * (s - nm.s) + l) / d;
+                l *= (s - nm.s) / d;
+            }
+        }
+        f += value(nj) * l;
+        df += value(nj) * dl;
+    }
+    (f, df)
+}
+
 /// The result of one continuation step: the corrected point, its tangent and the sign of the
 /// bordered determinant there.
 struct Step<I> {
@@ -528,6 +559,39 @@ impl<P: Problem> Tracer<'_, P> {
         Ok((first, t, det_sign))
     }
 
+    /// The first point a step `step` from `u` along `along` (see [`Begin::Along`]): its point,
+    /// unit tangent oriented along `along`, and the bordered determinant's sign.
+    fn start_along(&mut self, u: &[f64], along: &[f64], step: f64) -> Started<P> {
+        let n = self.w.n;
+        let name = self.problem.parameter_name();
+        let p0 = u.get(n).copied().unwrap_or(f64::NAN);
+        let start = |cause| ContinuationError::Start { name, p: p0, cause };
+        if u.len() != n + 1 || along.len() != n + 1 {
+            let length = if u.len() != n + 1 {
+                u.len()
+            } else {
+                along.len()
+            };
+            return Err(ContinuationError::InvalidOption {
+                field: "along (length of the branch point and direction)",
+                value: length as f64,
+                allowed: "the problem's unknowns and its parameter",
+            });
+        }
+        if !(step > 0.0 && step.is_finite()) {
+            return Err(ContinuationError::InvalidOption {
+                field: "step",
+                value: step,
+                allowed: "(0, inf)",
+            });
+        }
+        let pred: Vec<f64> = (0..=n).map(|i| u[i] + step * along[i]).collect();
+        let c = self.correct(&pred, along).map_err(start)?;
+        let (t, det_sign) = self.tangent(along).map_err(start)?;
+        let first = self.point(&c, t[n]).map_err(start)?;
+        Ok((first, t, det_sign))
+    }
+
     /// Newton on the bordered system from u_pred along `t`; u (in w.u) ends on the hyperplane
     /// t . (u - u_pred) = 0.
     fn correct(&mut self, u_pred: &[f64], t: &[f64]) -> StepResult<Corrected, P> {
@@ -552,6 +616,14 @@ impl<P: Problem> Tracer<'_, P> {
                 refresh = true;
             }
             if refresh && !self.w.factor_bordered(t) {
+                // A predictor that already solves the problem needs no step (one exactly on a
+                // branch point, where the bordered matrix is singular).
+                if res <= self.opts.residual_tol {
+                    return Ok(Corrected {
+                        iterations: it,
+                        residual: res,
+                    });
+                }
                 return Err(StepFailure::Singular);
             }
             let jacobian_here = refresh;
@@ -655,6 +727,216 @@ impl<P: Problem> Tracer<'_, P> {
             return Err(StepFailure::TurnedTooSharply);
         }
         Ok((c, tangent, det_sign))
+    }
+
+    /// The determinant of the bordered matrix last factored, times exp(-log_ref).
+    fn scaled_determinant(&self, log_ref: f64) -> f64 {
+        self.w.lu.determinant_sign() * (self.w.lu.log_abs_determinant() - log_ref).exp()
+    }
+
+    /// Locates the branch point between `a` (tangent `ta`) and arclength `s_b` along `ta`,
+    /// where the bordered determinant changes sign: the zero of the determinant of
+    /// [[r_x, r_p], [ta]] (smooth along the branch, with a simple zero there; relative to its
+    /// size at `a`) by the Illinois variant of regula falsi on the arclength. Near the branch
+    /// point every bordered corrector is nearly singular (its steps wander along the other
+    /// branch while the residual is already met), so the search stays on iterates that converge
+    /// and ends where the next would not, or where the bracket is below 1e-12 of `s_b`; the
+    /// branch point is then interpolated between the bracket's two iterates at the secant zero
+    /// of their determinants. Returns it and whether the search converged (the corrector's limit
+    /// reached, or the bracket below 1e-4 of `s_b`, where the interpolation through three
+    /// iterates is good to far better than the event tolerance).
+    fn locate_branch_point(
+        &mut self,
+        a: &Point<P::Info>,
+        ta: &[f64],
+        s_b: f64,
+    ) -> StepResult<(Point<P::Info>, bool), P> {
+        let mut log_ref = 0.0;
+        let mut ends: Vec<Bracketed> = Vec::with_capacity(2);
+        for (k, s) in [0.0, s_b].into_iter().enumerate() {
+            let Some(f) = self.determinant_at(a, ta, s, log_ref)? else {
+                return Ok((a.clone(), false));
+            };
+            if k == 0 {
+                log_ref = self.w.lu.log_abs_determinant();
+            }
+            let f = if k == 0 { f.signum() } else { f };
+            ends.push(Bracketed {
+                s,
+                f,
+                u: self.w.u.clone(),
+            });
+        }
+        let (mut lo, mut hi) = (ends[0].clone(), ends[1].clone());
+        let mut iterates = ends;
+        let opposite = lo.f * hi.f < 0.0;
+        if !opposite {
+            // The sign change seen along the steps' own tangents is not seen along `ta`.
+            return Ok((a.clone(), false));
+        }
+        // Regula falsi's weights (Illinois: halved on the side that stays).
+        let (mut w_lo, mut w_hi) = (lo.f, hi.f);
+        let mut side = 0i32;
+        let mut limit = false;
+        // Where an iterate fails, the next one closes in on it from one of the bracket's ends
+        // (halving its distance to it, from either end in turn) and regula falsi goes on from
+        // the narrower bracket, until `MAX_FAILED` have failed.
+        const MAX_FAILED: usize = 4;
+        let (mut failed, mut towards): (usize, Option<f64>) = (0, None);
+        for _ in 0..60 {
+            if (hi.s - lo.s).abs() <= 1e-12 * s_b.abs() || failed >= MAX_FAILED {
+                break;
+            }
+            let s = match towards {
+                Some(bad) if failed % 2 == 1 => lo.s + 0.5 * (bad - lo.s),
+                Some(bad) => hi.s + 0.5 * (bad - hi.s),
+                None => hi.s - w_hi * (hi.s - lo.s) / (w_hi - w_lo),
+            };
+            let fs = match self.determinant_at(a, ta, s, log_ref) {
+                Ok(Some(fs)) => {
+                    towards = None;
+                    fs
+                }
+                outcome => {
+                    limit |= matches!(outcome, Ok(None));
+                    failed += 1;
+                    towards = Some(s);
+                    continue;
+                }
+            };
+            let here = Bracketed {
+                s,
+                f: fs,
+                u: self.w.u.clone(),
+            };
+            iterates.push(here.clone());
+            if fs == 0.0 {
+                (lo, hi) = (here.clone(), here);
+                break;
+            }
+            if (fs > 0.0) == (hi.f > 0.0) {
+                (hi, w_hi) = (here, fs);
+                if side == 1 {
+                    w_lo *= 0.5;
+                }
+                side = 1;
+            } else {
+                (lo, w_lo) = (here, fs);
+                if side == -1 {
+                    w_hi *= 0.5;
+                }
+                side = -1;
+            }
+        }
+        let converged = limit || (hi.s - lo.s).abs() <= 1e-4 * s_b.abs();
+        let point = self.interpolated((&lo, &hi), &iterates, ta[self.w.n])?;
+        Ok((point, converged))
+    }
+
+    /// The branch point from the search's iterates: the zero of the determinant interpolated
+    /// through the three iterates nearest the secant zero of the bracket `lo`, `hi` (a
+    /// quadratic; the secant with fewer), and (x, p) interpolated through the same iterates
+    /// there (left in w.u), described with the tangent's parameter component `tangent_p`.
+    fn interpolated(
+        &mut self,
+        (lo, hi): (&Bracketed, &Bracketed),
+        iterates: &[Bracketed],
+        tangent_p: f64,
+    ) -> StepResult<Point<P::Info>, P> {
+        let n = self.w.n;
+        let secant = if hi.f != lo.f {
+            lo.s - lo.f * (hi.s - lo.s) / (hi.f - lo.f)
+        } else {
+            lo.s
+        };
+        let mut near: Vec<&Bracketed> = iterates.iter().collect();
+        near.sort_by(|a, b| (a.s - secant).abs().total_cmp(&(b.s - secant).abs()));
+        near.dedup_by(|a, b| a.s == b.s);
+        near.truncate(3);
+        let (s_min, s_max) = (lo.s.min(hi.s), lo.s.max(hi.s));
+        let mut root = secant;
+        if near.len() == 3 {
+            // Newton on the interpolating quadratic, from the secant zero, kept in the bracket.
+            for _ in 0..8 {
+                let (f, df) = lagrange(&near, root, |b| b.f);
+                if df == 0.0 {
+                    break;
+                }
+                root = (root - f / df).clamp(s_min, s_max);
+            }
+        } else if lo.s != hi.s {
+            near = vec![lo, hi];
+        } else {
+            near = vec![lo];
+        }
+        for i in 0..=n {
+            self.w.u[i] = lagrange(&near, root, |b| b.u[i]).0;
+        }
+        self.w.fresh = false;
+        self.evaluate(false)?;
+        let residual = norm(&self.w.r);
+        let c = Corrected {
+            iterations: 0,
+            residual,
+        };
+        self.point(&c, tangent_p)
+    }
+
+    /// The bordered determinant relative to exp(log_ref) at the corrected point at arclength
+    /// `s` from `a` along `ta` (left in w.u; zero if the matrix is exactly singular);
+    /// None where the corrector meets the residual tolerance (at most `noise_residual_tol`) but
+    /// not the step's (a branch point's near-singular neighbourhood).
+    fn determinant_at(
+        &mut self,
+        a: &Point<P::Info>,
+        ta: &[f64],
+        s: f64,
+        log_ref: f64,
+    ) -> StepResult<Option<f64>, P> {
+        let n = self.w.n;
+        let pred: Vec<f64> = (0..=n)
+            .map(|i| if i < n { a.x[i] } else { a.p } + s * ta[i])
+            .collect();
+        match self.correct(&pred, ta) {
+            Ok(_) => {}
+            Err(StepFailure::Diverged { residual, .. }) if residual < self.opts.noise_cap() => {
+                return Ok(None)
+            }
+            Err(e) => return Err(e),
+        };
+        match self.tangent(ta) {
+            Ok(_) => Ok(Some(self.scaled_determinant(log_ref))),
+            Err(StepFailure::Singular | StepFailure::NoTangent) => Ok(Some(0.0)),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// At a branch point just located (at w.u), the other branch's
+    /// direction: the right singular vector of the smallest singular value of the bordered
+    /// matrix [[r_x, r_p], [ta]] (ta the branch's tangent before it), a unit null vector of
+    /// [r_x r_p] orthogonal to ta. None unless that singular value is below 1e-2 of the next
+    /// (a simple branch point: one direction more than the branch's; the located point is the
+    /// nearest the corrector could solve, not the branch point itself, so the smallest value is
+    /// small, not zero).
+    fn branch_direction(&mut self, ta: &[f64]) -> Option<Vec<f64>> {
+        let n = self.w.n;
+        self.evaluate(true).ok()?;
+        self.w.fresh = false;
+        let b = Mat::from_fn(n + 1, n + 1, |i, j| match (i < n, j < n) {
+            (true, true) => self.w.jx[(i, j)],
+            (true, false) => self.w.jp[i],
+            (false, _) => ta[j],
+        });
+        let svd = b.svd().ok()?;
+        let s = svd.S().column_vector();
+        let (largest, smallest) = (s[0], s[n]);
+        let next = if n > 0 { s[n - 1] } else { largest };
+        let simple = smallest <= 1e-2 * next;
+        if !simple {
+            return None;
+        }
+        let v = svd.V();
+        Some((0..=n).map(|i| v[(i, n)]).collect())
     }
 
     /// Locates a zero of `f` between the branch point `a` (tangent `ta`) and a point at
@@ -762,6 +1044,7 @@ impl<P: Problem> Tracer<'_, P> {
                 point,
                 converged,
                 failure,
+                direction: None,
             });
         };
         if last.tangent_p * pt.tangent_p < 0.0 {
@@ -769,7 +1052,15 @@ impl<P: Problem> Tracer<'_, P> {
             push(&mut found, EventKind::Fold, r);
         }
         if step.det_sign * det_sign < 0.0 {
-            push(&mut found, EventKind::BranchPoint, Ok((pt.clone(), false)));
+            let r = self.locate_branch_point(last, t, s_b);
+            let direction = match &r {
+                Ok((_, true)) => self.branch_direction(t),
+                _ => None,
+            };
+            push(&mut found, EventKind::BranchPoint, r);
+            if let Some(e) = found.last_mut() {
+                e.direction = direction;
+            }
         }
         // Monitors that need no precise place are placed last (below).
         let mut unlocated = Vec::new();
@@ -866,6 +1157,42 @@ pub fn trace<P: Problem>(
     direction: f64,
     opts: &ContinuationOptions,
 ) -> Traced<P> {
+    trace_from(problem, Begin::At { x0, p0, direction }, opts)
+}
+
+/// Where a branch begins.
+#[derive(Debug, Clone, Copy)]
+pub enum Begin<'a> {
+    /// Newton at the fixed parameter p0 from `x0`, then along increasing p if
+    /// `direction > 0`, decreasing otherwise.
+    At {
+        /// The approximate solution.
+        x0: &'a [f64],
+        /// Its parameter.
+        p0: f64,
+        /// The sign of the first step in p.
+        direction: f64,
+    },
+    /// A step of arclength `step` from the point `u` = (x, p) along the unit vector `along`,
+    /// corrected on the hyperplane through the predictor orthogonal to `along`, and oriented
+    /// along it: the switch to another branch at a branch point `u` (`along` the event's
+    /// [`Event::direction`], or its opposite for the other half of that branch).
+    Along {
+        /// The branch point (x, p).
+        u: &'a [f64],
+        /// The unit direction in (x, p).
+        along: &'a [f64],
+        /// The arclength of the first step (> 0).
+        step: f64,
+    },
+}
+
+/// Traces a branch from `begin` (see [`Begin`]).
+pub fn trace_from<P: Problem>(
+    problem: &mut P,
+    begin: Begin,
+    opts: &ContinuationOptions,
+) -> Traced<P> {
     opts.validate()?;
     let n = problem.dim();
     let mut tr = Tracer {
@@ -873,7 +1200,10 @@ pub fn trace<P: Problem>(
         opts,
         w: Work::new(n),
     };
-    let (first, mut t, mut det_sign) = tr.start(x0, p0, direction)?;
+    let (first, mut t, mut det_sign) = match begin {
+        Begin::At { x0, p0, direction } => tr.start(x0, p0, direction)?,
+        Begin::Along { u, along, step } => tr.start_along(u, along, step)?,
+    };
     let mut closure = Closure::new(&first, &t, opts.max_angle);
     let mut branch = Branch {
         points: vec![first],

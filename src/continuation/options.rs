@@ -102,7 +102,7 @@ impl ContinuationOptions {
 
     /// The largest residual accepted at a noise floor: `noise_residual_tol`, or `residual_tol`
     /// where that is the larger.
-    fn noise_cap(&self) -> f64 {
+    pub(super) fn noise_cap(&self) -> f64 {
         self.noise_residual_tol.max(self.residual_tol)
     }
 

@@ -535,3 +535,80 @@ fn an_event_that_cannot_be_located_is_kept_with_why() {
     // At the step's end, past the zero.
     assert!(e.point.p > 0.5 + 1e-3, "at {}", e.point.p);
 }
+
+/// The pitchfork r = x^3 - p x: its trivial branch x = 0 meets the parabola p = x^2 at the
+/// origin. The branch point is located there (to the event tolerance), its direction is the
+/// parabola's tangent (1, 0) up to sign, and a switch along it traces points on p = x^2.
+#[test]
+fn a_pitchfork_branch_point_is_located_and_the_switch_traces_the_other_branch() {
+    let mut problem = Scalar::plain(pitchfork);
+    let o = opts(-1.5, 1.0);
+    let b = trace(&mut problem, &[0.0], -1.0, 1.0, &o).unwrap();
+    let bp = b
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::BranchPoint)
+        .expect("a branch point");
+    assert!(
+        bp.converged,
+        "{:?} {:?}",
+        bp,
+        b.points.iter().map(|p| p.p).collect::<Vec<_>>()
+    );
+    assert!(bp.point.p.abs() < o.event_tol, "p = {:e}", bp.point.p);
+    assert!(bp.point.x[0].abs() < 1e-12);
+    let d = bp.direction.clone().expect("a direction");
+    assert!(
+        (d[0].abs() - 1.0).abs() < 1e-8 && d[1].abs() < 1e-8,
+        "{d:?}"
+    );
+    let u = [bp.point.x[0], bp.point.p];
+    for sign in [1.0, -1.0] {
+        let along: Vec<f64> = d.iter().map(|v| sign * v).collect();
+        let begin = Begin::Along {
+            u: &u,
+            along: &along,
+            step: 0.05,
+        };
+        let other = trace_from(&mut problem, begin, &o).unwrap();
+        assert!(other.points.len() > 10);
+        assert!(other.points[0].x[0] * sign > 0.0);
+        for pt in &other.points {
+            assert!(
+                (pt.p - pt.x[0] * pt.x[0]).abs() < 1e-10,
+                "{} {}",
+                pt.x[0],
+                pt.p
+            );
+        }
+        assert_eq!(other.end, EndReason::ParameterBound);
+    }
+}
+
+/// A transcritical branch point, r = x (x - p): the branches x = 0 and x = p cross at the
+/// origin, not at right angles to each other in (x, p); the switch from x = 0 still lands on
+/// x = p.
+#[test]
+fn a_transcritical_branch_point_switches_onto_the_crossing_branch() {
+    let mut problem = Scalar::plain(|x, p| (x * (x - p), 2.0 * x - p, -x));
+    let o = opts(-1.0, 1.0);
+    let b = trace(&mut problem, &[0.0], -0.9, 1.0, &o).unwrap();
+    let bp = b
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::BranchPoint)
+        .expect("a branch point");
+    assert!(bp.converged && bp.point.p.abs() < o.event_tol);
+    let d = bp.direction.clone().expect("a direction");
+    let u = [bp.point.x[0], bp.point.p];
+    let begin = Begin::Along {
+        u: &u,
+        along: &d,
+        step: 0.05,
+    };
+    let other = trace_from(&mut problem, begin, &o).unwrap();
+    assert!(other.points.len() > 10);
+    for pt in &other.points {
+        assert!((pt.x[0] - pt.p).abs() < 1e-10, "{} {}", pt.x[0], pt.p);
+    }
+}

@@ -584,13 +584,14 @@ pub fn resize(x: &[f64], dofs: usize, h: usize) -> Vec<f64> {
     out
 }
 
-/// One branch of a harmonic balance traced in segments: from `x0` (for H = h0) at omega0 one
-/// way, with the harmonics fixed or chosen per segment (`opts.harmonics`); `make(h)` builds
-/// the balance for h harmonics.
+/// One branch of a harmonic balance traced in segments: from `start` (its guess `guess(h)`
+/// for h harmonics) one way, with the harmonics fixed or chosen per segment
+/// (`opts.harmonics`); `make(h)` builds the balance for h harmonics. A [`Start::Switch`]
+/// begins with its state's harmonics.
 pub fn trace_segments<B: Balance>(
     make: &dyn Fn(usize) -> Result<B, HbError>,
     guess: &dyn Fn(usize) -> Vec<f64>,
-    omega0: f64,
+    start: &Start,
     direction: f64,
     req: &BranchRequest,
     opts: &HbOptions,
@@ -601,10 +602,18 @@ pub fn trace_segments<B: Balance>(
         Harmonics::Auto { tol, start, max } => (start, Some((tol, start, max))),
     };
     let copts = req.continuation_options(&opts.continuation);
+    let mut switch = match start {
+        Start::Switch { state, .. } => {
+            let dofs = make(h)?.dofs().max(1);
+            h = (state.len() / dofs).saturating_sub(1) / 2;
+            Some(start)
+        }
+        _ => None,
+    };
     let mut x = guess(h);
-    let (mut omega, mut dir) = (omega0, direction);
+    let (mut omega, mut dir) = (start.omega(), direction);
     // At the start, enough harmonics for the tolerance.
-    if let Some((tol, _, max)) = auto {
+    if let (Some((tol, _, max)), None) = (auto, switch) {
         loop {
             let mut p = BalanceProblem::from_balance(make(h)?, req.margin, StabilityMethod::None);
             continuation::newton(&mut p, &mut x, omega, &copts)?;
@@ -631,7 +640,11 @@ pub fn trace_segments<B: Balance>(
             refine: 2 * h <= max,
             coarsen: h / 2 >= start,
         });
-        let traced = match continuation::trace(&mut problem, &x, omega, dir, &seg_opts) {
+        let traced = match switch.take() {
+            Some(start) => branch::trace_start(&mut problem, start, &x, dir, &seg_opts),
+            None => continuation::trace(&mut problem, &x, omega, dir, &seg_opts),
+        };
+        let traced = match traced {
             Ok(b) => b,
             // A later segment that cannot restart ends the branch where the last one did.
             Err(e) => match out {
@@ -718,7 +731,7 @@ impl<'m, S: ForcedSystem + ?Sized> HbSolver<'m, S> {
                 (x[2 * p - 1], x[2 * p]) = (*amplitude, *sine);
                 x
             }
-            Start::State { state, .. } => resize(state, n, h),
+            Start::State { state, .. } | Start::Switch { state, .. } => resize(state, n, h),
         }
     }
 }
@@ -749,7 +762,7 @@ impl<S: ForcedSystem + ?Sized> BranchSolver for HbSolver<'_, S> {
         trace_segments(
             &|h| SystemBalance::with_cycle(self.model, h, steps, cycle),
             &|h| self.guess(start, h),
-            start.omega(),
+            start,
             direction,
             request,
             &self.opts,

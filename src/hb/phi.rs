@@ -582,13 +582,13 @@ impl BranchSolver for PhiSolver<'_> {
             Start::Guess {
                 amplitude, sine, ..
             } => first_guess(model, turns, h, omega0, Some((*amplitude, *sine))),
-            Start::State { state, .. } => super::resize(state, 1, h),
+            Start::State { state, .. } | Start::Switch { state, .. } => super::resize(state, 1, h),
             Start::Linear { .. } => first_guess(model, turns, h, omega0, None),
         };
         let mut b = trace_segments(
             &|h| Ok(PhiBalance::new(model, turns, h)?.with_cycle(cycle)),
             &guess,
-            omega0,
+            start,
             direction,
             request,
             &self.opts,

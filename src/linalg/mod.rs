@@ -127,6 +127,14 @@ impl DenseLu {
         }
         sign
     }
+
+    /// ln |det| of the last factored matrix (-inf if singular): with [`Self::determinant_sign`]
+    /// a determinant that neither overflows nor underflows.
+    pub fn log_abs_determinant(&self) -> f64 {
+        (0..self.lu.nrows())
+            .map(|i| self.lu[(i, i)].abs().ln())
+            .sum()
+    }
 }
 
 /// Eigenvalues of a real square matrix (Floquet multipliers of a monodromy matrix), sorted by

@@ -69,8 +69,12 @@ const MAX_SEED_FREQUENCIES: usize = 8;
 /// continuation point); a solution that is over a dead point and lies on no family traced so
 /// far is traced both ways over the band. A solution over two periods that is one over one
 /// period (no odd harmonic of half the forcing frequency) is left to the one-period seeds.
-/// Motions over a dead point of four or more periods are not seeded. The families with a
-/// stable motion over a dead point are returned (empty if no seed reaches one).
+/// Then, at every located branch point of those families (and of the families found so), the
+/// other branch through it is traced if it goes over a dead point and is new
+/// ([`switch_at_branch_points`]): a family born at a branch point of another is found whether
+/// or not a seed lands on it. Motions over a dead point of four or more periods are not seeded.
+/// The families with a stable motion over a dead point are returned (empty if no seed reaches
+/// one).
 pub fn trace_over_dead_point(
     model: &NondimIsolator,
     req: &FrcRequest,
@@ -88,8 +92,15 @@ pub fn trace_over_dead_point(
             max_points: Some(OVER_DEAD_POINT_MAX_POINTS),
             ..req.branch_request()
         };
+        // A seed is judged by its first point, a switch by a point a few steps from the
+        // branch point (near it the branches are close and Newton at a fixed Omega, nearly
+        // singular, can land on either).
         let probe = BranchRequest {
             max_points: Some(2),
+            ..whole
+        };
+        let switch_probe = BranchRequest {
+            max_points: Some(SWITCH_PROBE_POINTS),
             ..whole
         };
         let seeds = frequencies.iter().flat_map(|&omega| {
@@ -103,29 +114,103 @@ pub fn trace_over_dead_point(
                     })
                 })
         });
+        let before = families.len();
         for start in seeds {
             let Ok(first) = solver.branch(&start, 1.0, &probe) else {
                 continue;
             };
-            let Some(p) = first.points.first() else {
-                continue;
-            };
-            if !is_new_motion_over(p, (&solver, &probe), cycle, &families) {
-                continue;
-            }
-            // The seed's branch alone (the driver would also start swings at the range's ends
-            // over one period).
-            if let Ok(b) = trace_through(&solver, &start, &whole) {
-                if b.points.len() > 1 {
-                    families.push(b);
-                }
+            if let Some(p) = first.points.first() {
+                trace_if_new(&start, p, (&solver, &probe, &whole), cycle, &mut families);
             }
         }
+        let requests = (&solver, &probe, &whole);
+        switch_at_branch_points(before, requests, &switch_probe, cycle, &mut families);
     }
     let over =
         |b: &ResponseBranch| !super::evaluate::counted_runs(b, Family::OverDeadPoint).is_empty();
     Ok(families.into_iter().filter(over).collect())
 }
+
+/// Traces the branch of `start` into `families` if `p` (a point of it, from a probe) goes over
+/// a dead point and lies on no family there. The branch alone (the driver would also start
+/// swings at the range's ends over one period).
+fn trace_if_new(
+    start: &Start,
+    p: &ResponsePoint,
+    (solver, probe, whole): (&PhiSolver, &BranchRequest, &BranchRequest),
+    cycle: usize,
+    families: &mut Vec<ResponseBranch>,
+) {
+    if !is_new_motion_over(p, (solver, probe), cycle, families) {
+        return;
+    }
+    if let Ok(b) = trace_through(solver, start, whole) {
+        if b.points.len() > 1 {
+            families.push(b);
+        }
+    }
+}
+
+/// The points of the probe that decides whether a switch at a branch point is new.
+const SWITCH_PROBE_POINTS: usize = 8;
+
+/// At most this many branch points switched at for each number of periods.
+const MAX_BRANCH_SWITCHES: usize = 8;
+
+/// The families born at the located branch points of `families[first..]` (and of those in
+/// turn): at each, the other branch through it ([`Start::Switch`] along the event's direction,
+/// both halves) is traced if the last point of its `switch_probe` (a few steps from the branch
+/// point) goes over a dead point and lies on no family found so far
+/// (the halves of a symmetry-breaking branch point are one motion's mirror images, or one
+/// another shifted by a period). A switch over two periods that lands on a motion of one
+/// period is not followed.
+fn switch_at_branch_points(
+    first: usize,
+    requests: (&PhiSolver, &BranchRequest, &BranchRequest),
+    switch_probe: &BranchRequest,
+    cycle: usize,
+    families: &mut Vec<ResponseBranch>,
+) {
+    let solver = requests.0;
+    // The Omega of every branch point switched at: a branch point is met again on the family
+    // switched onto, on the other family through it, and on a family's images.
+    let mut switched: Vec<f64> = Vec::new();
+    let mut k = first;
+    while k < families.len() && switched.len() < MAX_BRANCH_SWITCHES {
+        let starts: Vec<Start> = families[k]
+            .events
+            .iter()
+            .filter(|e| e.kind == EventKind::BranchPoint && e.located)
+            .filter_map(|e| {
+                e.direction.as_ref().map(|d| Start::Switch {
+                    omega: e.omega,
+                    state: e.point.state.clone(),
+                    direction: d.clone(),
+                })
+            })
+            .collect();
+        for start in starts {
+            let omega = start.omega();
+            let seen = switched
+                .iter()
+                .any(|w| (w - omega).abs() <= SAME_BRANCH_POINT * (1.0 + omega.abs()));
+            if seen || switched.len() >= MAX_BRANCH_SWITCHES {
+                continue;
+            }
+            switched.push(omega);
+            let Ok(first) = solver.branch(&start, 1.0, switch_probe) else {
+                continue;
+            };
+            if let Some(p) = first.points.last() {
+                trace_if_new(&start, p, requests, cycle, families);
+            }
+        }
+        k += 1;
+    }
+}
+
+/// Branch points this close in Omega (relative) are one: HB locates one to about 1e-10.
+const SAME_BRANCH_POINT: f64 = 1e-7;
 
 /// The largest H of a motion over a dead point. Its force peaks sharply where the crank passes
 /// the dead point: at 64 harmonics (the swings' limit) a family of the offset optimum at
@@ -256,9 +341,16 @@ fn distance(x: &[f64], y: &[f64], cycle: usize) -> f64 {
         / norm
 }
 
+/// A solution within this distance ([`distance`]) of the chord between two neighbouring
+/// points of a branch lies on it: a chord strays from its arc by about max_angle / 8 of its
+/// length (2 % at the default 0.15 rad), far less relative to the state; Newton at a fixed
+/// Omega near a branch point, nearly singular, can land on the other branch.
+const ON_THE_CHORD: f64 = 2e-3;
+
 /// True if `p` lies on the branch `b`: between two neighbouring points of `b` that bracket
-/// its Omega, the state interpolated linearly is within 5 % of p's ([`distance`]), and Newton
-/// from it at p's Omega (one probe of the solver) converges to p to 1e-6.
+/// its Omega, the state interpolated linearly is within [`ON_THE_CHORD`] of p's ([`distance`]),
+/// or within 5 % and Newton from it at p's Omega (one probe of the solver) converges to p to
+/// 1e-6.
 fn lies_on(
     b: &ResponseBranch,
     p: &ResponsePoint,
@@ -280,7 +372,11 @@ fn lies_on(
         let guess: Vec<f64> = (0..n)
             .map(|k| at(&w[0].state, k) + s * (at(&w[1].state, k) - at(&w[0].state, k)))
             .collect();
-        if distance(&p.state, &guess, cycle) > 5e-2 {
+        let d = distance(&p.state, &guess, cycle);
+        if d <= ON_THE_CHORD {
+            return true;
+        }
+        if d > 5e-2 {
             return false;
         }
         let start = Start::State {

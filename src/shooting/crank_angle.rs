@@ -15,7 +15,7 @@ use ode_solvers::System;
 
 use super::{end_multipliers, periodicity, run_flow, Full, Layout, ShootingError, ShootingOptions};
 use crate::branch::{self, BranchRequest, BranchSolver, Names, Start};
-use crate::continuation::{self, MonitorSpec, Problem};
+use crate::continuation::{MonitorSpec, Problem};
 use crate::floquet;
 use crate::model::{isolator_outputs, CrankAngleIsolator};
 use crate::numeric::periodic_max;
@@ -282,14 +282,25 @@ impl BranchSolver for PhiShootingSolver<'_> {
                 },
                 _,
             ) => vec![*amplitude, *sine],
-            (Start::State { state, .. }, _) => state[..2].to_vec(),
+            (Start::State { state, .. } | Start::Switch { state, .. }, _) => {
+                if state.len() < 2 {
+                    return Err(ShootingError::Switch {
+                        omega: omega0,
+                        reason: super::SwitchFailure::StateSize {
+                            len: state.len(),
+                            expected: 2,
+                        },
+                    });
+                }
+                state[..2].to_vec()
+            }
             (Start::Linear { .. }, 0) => {
                 let (rest, a, b) = model.linear_swing(omega0);
                 vec![rest + a, b]
             }
             (Start::Linear { .. }, _) => vec![0.0, turns as f64],
         };
-        let b = continuation::trace(&mut problem, &x0, omega0, direction, &copts)?;
+        let b = branch::trace_start(&mut problem, start, &x0, direction, &copts)?;
         let mut out = branch::convert(&b, None);
         out.cycle = self.cycle;
         Ok(out)

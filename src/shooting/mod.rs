@@ -886,7 +886,7 @@ impl<S: ForcedSystem + ?Sized> BranchSolver for ShootingSolver<'_, S> {
             Start::Guess {
                 amplitude, sine, ..
             } => (x0[0], x0[n]) = (*amplitude, *sine),
-            Start::State { state, .. } => {
+            Start::State { state, .. } | Start::Switch { state, .. } => {
                 if state.len() < 2 * n {
                     return Err(ShootingError::Switch {
                         omega: start.omega(),
@@ -899,7 +899,7 @@ impl<S: ForcedSystem + ?Sized> BranchSolver for ShootingSolver<'_, S> {
                 x0.copy_from_slice(&state[..2 * n])
             }
         }
-        let b = continuation::trace(&mut problem, &x0, start.omega(), direction, &copts)?;
+        let b = branch::trace_start(&mut problem, start, &x0, direction, &copts)?;
         let mut out = branch::convert(&b, None);
         // A response of P forcing periods: its multipliers are per P periods.
         out.cycle = self.opts.cycle;

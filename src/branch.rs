@@ -75,7 +75,7 @@ pub enum Start {
         omega: f64,
         /// The solver's unknowns at the branch point.
         state: Vec<f64>,
-        /// The unit direction of the other branch in (unknowns, Omega).
+        /// The unit direction the switch starts along, in (unknowns, Omega).
         direction: Vec<f64>,
     },
 }

@@ -167,8 +167,10 @@ pub struct ResponseEvent {
     pub frequency_ratio: Option<f64>,
     /// The response at the event.
     pub point: ResponsePoint,
-    /// At a located branch point, the other branch's unit tangent in the solver's unknowns
-    /// (the point's `state`) and Omega: where a switch to it starts ([`crate::branch::Start::Switch`]).
+    /// At a located branch point, the unit direction a switch to the other branch starts along
+    /// ([`crate::branch::Start::Switch`]), in the solver's unknowns (the point's `state`) and
+    /// Omega: the null vector of the Jacobian orthogonal to this branch's tangent (the other
+    /// branch's tangent where they cross at right angles).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub direction: Option<Vec<f64>>,
 }

@@ -827,10 +827,32 @@ fn hb_and_shooting_locate_a_crank_angle_branch_point_alike_and_switch_onto_the_s
         let far = |q: &&ResponsePoint| (q.omega - bp.omega).abs() > 5e-3;
         b.points.iter().filter(far).cloned().collect()
     };
+    // A point off the family switched from: HB from that family's nearest state at its Omega
+    // converges elsewhere.
+    let off_b = |q: &ResponsePoint| {
+        let nearest = b
+            .points
+            .iter()
+            .min_by(|x, y| {
+                (x.omega - q.omega)
+                    .abs()
+                    .total_cmp(&(y.omega - q.omega).abs())
+            })
+            .expect("points");
+        let from = Start::State {
+            omega: q.omega,
+            state: nearest.state.clone(),
+        };
+        by_hb(&from).is_none_or(|r| (r.outputs[0] - q.outputs[0]).abs() > 1e-4)
+    };
     let mut hb_points = Vec::new();
     for sign in [1.0, -1.0] {
         let by_hb_switch = away(&hb.branch(&hb_switch, sign, &short).expect("HB switches"));
         assert!(!by_hb_switch.is_empty());
+        assert!(
+            by_hb_switch.iter().all(off_b),
+            "HB's switch {sign} left the family"
+        );
         for q in &by_hb_switch {
             agree(q, &first(&by_shooting, q), "HB's switch, shot");
         }

@@ -168,9 +168,11 @@ pub struct Event<I, E: std::error::Error> {
     /// Why the location search failed, if it did: the point is then the step's end, past the
     /// event.
     pub failure: Option<StepFailure<E>>,
-    /// At a located branch point, the unit tangent of the other branch through it in (x, p):
-    /// the null vector of the Jacobian [r_x r_p] orthogonal to this branch's tangent (the
-    /// direction a switch starts along, [`Begin::Along`]). None for other events, or if the
+    /// At a located branch point, the direction a switch to the other branch starts along
+    /// ([`Begin::Along`]): the unit null vector of the Jacobian [r_x r_p] orthogonal to this
+    /// branch's tangent, in (x, p). It is the other branch's tangent where the branches cross
+    /// at right angles (a symmetry-breaking pitchfork); otherwise it points off this branch, and
+    /// the corrector on its hyperplane finds the other one. None for other events, or if the
     /// null vector could not be found.
     pub direction: Option<Vec<f64>>,
 }
@@ -739,12 +741,13 @@ impl<P: Problem> Tracer<'_, P> {
     /// [[r_x, r_p], [ta]] (smooth along the branch, with a simple zero there; relative to its
     /// size at `a`) by the Illinois variant of regula falsi on the arclength. Near the branch
     /// point every bordered corrector is nearly singular (its steps wander along the other
-    /// branch while the residual is already met), so the search stays on iterates that converge
-    /// and ends where the next would not, or where the bracket is below 1e-12 of `s_b`; the
-    /// branch point is then interpolated between the bracket's two iterates at the secant zero
-    /// of their determinants. Returns it and whether the search converged (the corrector's limit
-    /// reached, or the bracket below 1e-4 of `s_b`, where the interpolation through three
-    /// iterates is good to far better than the event tolerance).
+    /// branch while the residual is already met): an iterate that does not converge is not used,
+    /// the next closes in on it from one of the bracket's ends, and the search goes on, for at
+    /// most four such failures or until the bracket is below 1e-12 of `s_b`. The branch point is
+    /// then interpolated through the three iterates nearest the bracket's secant zero
+    /// ([`Self::interpolated`]). Returns it and whether the search converged: the bracket below
+    /// 1e-4 of `s_b`, or the corrector's limit met with the bracket below a tenth of it; and the
+    /// interpolated point's residual within ten times the noise cap.
     fn locate_branch_point(
         &mut self,
         a: &Point<P::Info>,
@@ -759,6 +762,9 @@ impl<P: Problem> Tracer<'_, P> {
             };
             if k == 0 {
                 log_ref = self.w.lu.log_abs_determinant();
+                if !log_ref.is_finite() {
+                    return Ok((a.clone(), false));
+                }
             }
             let f = if k == 0 { f.signum() } else { f };
             ends.push(Bracketed {
@@ -828,9 +834,32 @@ impl<P: Problem> Tracer<'_, P> {
                 side = -1;
             }
         }
-        let converged = limit || (hi.s - lo.s).abs() <= 1e-4 * s_b.abs();
+        let narrow = (hi.s - lo.s).abs() <= 1e-4 * s_b.abs();
+        let near = limit && (hi.s - lo.s).abs() <= 0.1 * s_b.abs();
         let point = self.interpolated((&lo, &hi), &iterates, ta[self.w.n])?;
-        Ok((point, converged))
+        let solves = point.residual <= 10.0 * self.opts.noise_cap();
+        Ok((point, (narrow || near) && solves))
+    }
+
+    /// A branch point between `last` and the step's new point `pt`: located, with the other
+    /// branch's direction; or, where the search does not converge, `pt` (the first point past
+    /// it), unconverged, with no direction.
+    #[allow(clippy::type_complexity)]
+    fn branch_point_event(
+        &mut self,
+        last: &Point<P::Info>,
+        t: &[f64],
+        s_b: f64,
+        pt: &Point<P::Info>,
+    ) -> (StepResult<(Point<P::Info>, bool), P>, Option<Vec<f64>>) {
+        match self.locate_branch_point(last, t, s_b) {
+            Ok((located, true)) => {
+                let direction = self.branch_direction(t);
+                (Ok((located, true)), direction)
+            }
+            Ok((_, false)) => (Ok((pt.clone(), false)), None),
+            Err(e) => (Err(e), None),
+        }
     }
 
     /// The branch point from the search's iterates: the zero of the determinant interpolated
@@ -883,9 +912,10 @@ impl<P: Problem> Tracer<'_, P> {
     }
 
     /// The bordered determinant relative to exp(log_ref) at the corrected point at arclength
-    /// `s` from `a` along `ta` (left in w.u; zero if the matrix is exactly singular);
-    /// None where the corrector meets the residual tolerance (at most `noise_residual_tol`) but
-    /// not the step's (a branch point's near-singular neighbourhood).
+    /// `s` from `a` along `ta` (left in w.u; zero if the matrix is exactly singular); None
+    /// where the corrector gives up with its residual below the noise cap (the larger of
+    /// `residual_tol` and `noise_residual_tol`) but its step above `step_tol` (a branch point's
+    /// near-singular neighbourhood).
     fn determinant_at(
         &mut self,
         a: &Point<P::Info>,
@@ -1052,11 +1082,7 @@ impl<P: Problem> Tracer<'_, P> {
             push(&mut found, EventKind::Fold, r);
         }
         if step.det_sign * det_sign < 0.0 {
-            let r = self.locate_branch_point(last, t, s_b);
-            let direction = match &r {
-                Ok((_, true)) => self.branch_direction(t),
-                _ => None,
-            };
+            let (r, direction) = self.branch_point_event(last, t, s_b, pt);
             push(&mut found, EventKind::BranchPoint, r);
             if let Some(e) = found.last_mut() {
                 e.direction = direction;

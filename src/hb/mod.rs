@@ -587,7 +587,7 @@ pub fn resize(x: &[f64], dofs: usize, h: usize) -> Vec<f64> {
 /// One branch of a harmonic balance traced in segments: from `start` (its guess `guess(h)`
 /// for h harmonics) one way, with the harmonics fixed or chosen per segment
 /// (`opts.harmonics`); `make(h)` builds the balance for h harmonics. A [`Start::Switch`]
-/// begins with its state's harmonics.
+/// begins with its state's harmonics (with fixed harmonics too: its direction is in them).
 pub fn trace_segments<B: Balance>(
     make: &dyn Fn(usize) -> Result<B, HbError>,
     guess: &dyn Fn(usize) -> Vec<f64>,
@@ -605,7 +605,15 @@ pub fn trace_segments<B: Balance>(
     let mut switch = match start {
         Start::Switch { state, .. } => {
             let dofs = make(h)?.dofs().max(1);
-            h = (state.len() / dofs).saturating_sub(1) / 2;
+            let block = state.len() / dofs;
+            if state.len() % dofs != 0 || block < 3 || block % 2 == 0 {
+                return Err(HbError::InvalidOption {
+                    field: "state (a switch's HB coefficients)",
+                    value: state.len() as f64,
+                    allowed: "(2 H + 1) coefficients per degree of freedom, H >= 1",
+                });
+            }
+            h = (block - 1) / 2;
             Some(start)
         }
         _ => None,

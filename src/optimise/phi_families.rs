@@ -132,35 +132,37 @@ pub fn trace_over_dead_point(
 }
 
 /// Traces the branch of `start` into `families` if `p` (a point of it, from a probe) goes over
-/// a dead point and lies on no family there. The branch alone (the driver would also start
-/// swings at the range's ends over one period).
+/// a dead point and lies on no family there; true if it did. The branch alone (the driver would
+/// also start swings at the range's ends over one period).
 fn trace_if_new(
     start: &Start,
     p: &ResponsePoint,
     (solver, probe, whole): (&PhiSolver, &BranchRequest, &BranchRequest),
     cycle: usize,
     families: &mut Vec<ResponseBranch>,
-) {
+) -> bool {
     if !is_new_motion_over(p, (solver, probe), cycle, families) {
-        return;
+        return false;
     }
-    if let Ok(b) = trace_through(solver, start, whole) {
-        if b.points.len() > 1 {
+    match trace_through(solver, start, whole) {
+        Ok(b) if b.points.len() > 1 => {
             families.push(b);
+            true
         }
+        _ => false,
     }
 }
 
 /// The points of the probe that decides whether a switch at a branch point is new.
 const SWITCH_PROBE_POINTS: usize = 8;
 
-/// At most this many branch points switched at for each number of periods.
+/// At most this many branch points tried for each number of periods.
 const MAX_BRANCH_SWITCHES: usize = 8;
 
 /// The families born at the located branch points of `families[first..]` (and of those in
 /// turn): at each, the other branch through it ([`Start::Switch`] along the event's direction,
-/// both halves) is traced if the last point of its `switch_probe` (a few steps from the branch
-/// point) goes over a dead point and lies on no family found so far
+/// both halves joined) is traced if the last point of a `switch_probe` (a few steps from the
+/// branch point) along either half goes over a dead point and lies on no family found so far
 /// (the halves of a symmetry-breaking branch point are one motion's mirror images, or one
 /// another shifted by a period). A switch over two periods that lands on a motion of one
 /// period is not followed.
@@ -175,38 +177,55 @@ fn switch_at_branch_points(
     // The Omega of every branch point switched at: a branch point is met again on the family
     // switched onto, on the other family through it, and on a family's images.
     let mut switched: Vec<f64> = Vec::new();
+    let mut tries = 0;
     let mut k = first;
-    while k < families.len() && switched.len() < MAX_BRANCH_SWITCHES {
-        let starts: Vec<Start> = families[k]
-            .events
-            .iter()
-            .filter(|e| e.kind == EventKind::BranchPoint && e.located)
-            .filter_map(|e| {
-                e.direction.as_ref().map(|d| Start::Switch {
-                    omega: e.omega,
-                    state: e.point.state.clone(),
-                    direction: d.clone(),
-                })
-            })
-            .collect();
-        for start in starts {
+    while k < families.len() && tries < MAX_BRANCH_SWITCHES {
+        for start in branch_point_starts(&families[k]) {
             let omega = start.omega();
             let seen = switched
                 .iter()
                 .any(|w| (w - omega).abs() <= SAME_BRANCH_POINT * (1.0 + omega.abs()));
-            if seen || switched.len() >= MAX_BRANCH_SWITCHES {
+            if seen || tries >= MAX_BRANCH_SWITCHES {
                 continue;
             }
-            switched.push(omega);
-            let Ok(first) = solver.branch(&start, 1.0, switch_probe) else {
-                continue;
-            };
-            if let Some(p) = first.points.last() {
-                trace_if_new(&start, p, requests, cycle, families);
+            tries += 1;
+            // Both halves: they are mirror images at a symmetry-breaking branch point, two
+            // motions at a transcritical one.
+            let mut probed = false;
+            for sign in [1.0, -1.0] {
+                let Ok(probe) = solver.branch(&start, sign, switch_probe) else {
+                    continue;
+                };
+                probed = true;
+                let Some(p) = probe.points.last() else {
+                    continue;
+                };
+                if trace_if_new(&start, p, requests, cycle, families) {
+                    break;
+                }
+            }
+            // A branch point no probe could leave is tried again from another family.
+            if probed {
+                switched.push(omega);
             }
         }
         k += 1;
     }
+}
+
+/// The switches at the located branch points of `b` that have a direction.
+fn branch_point_starts(b: &ResponseBranch) -> Vec<Start> {
+    b.events
+        .iter()
+        .filter(|e| e.kind == EventKind::BranchPoint && e.located)
+        .filter_map(|e| {
+            e.direction.as_ref().map(|d| Start::Switch {
+                omega: e.omega,
+                state: e.point.state.clone(),
+                direction: d.clone(),
+            })
+        })
+        .collect()
 }
 
 /// Branch points this close in Omega (relative) are one: HB locates one to about 1e-10.

@@ -257,20 +257,27 @@ fn settled_coefficients(model: &Duffing, omega: f64, h: usize) -> Vec<f64> {
     x
 }
 
-#[test]
-fn the_duffing_period_doubling_route_by_hb_agrees_with_the_reference_and_a_sweep() {
-    let model = duffing();
-    let opts = HbOptions::default();
+/// The request over [omega_min, 1.6] (margin 0.01) and the start on the asymmetric orbit that
+/// the motion from rest settles on at Omega = 1.5 (H = 8).
+fn from_the_asymmetric_orbit(model: &Duffing, omega_min: f64) -> (BranchRequest, Start) {
     let request = BranchRequest {
-        omega_min: 1.15,
+        omega_min,
         omega_max: 1.6,
         margin: 0.01,
         max_points: None,
     };
     let start = Start::State {
         omega: 1.5,
-        state: settled_coefficients(&model, 1.5, 8),
+        state: settled_coefficients(model, 1.5, 8),
     };
+    (request, start)
+}
+
+#[test]
+fn the_duffing_period_doubling_route_by_hb_agrees_with_the_reference_and_a_sweep() {
+    let model = duffing();
+    let opts = HbOptions::default();
+    let (request, start) = from_the_asymmetric_orbit(&model, 1.15);
     let solver = HbSolver::new(&model, opts.clone()).expect("valid options");
     let branch = solver.branch(&start, -1.0, &request).expect("traces");
     let pd = branch
@@ -388,16 +395,7 @@ fn the_duffing_symmetry_breaking_branch_point_is_located_and_switched_by_hb_and_
     use crank_inerter::response::ResponseEvent;
     use crank_inerter::shooting::ShootingSolver;
     let model = duffing();
-    let request = BranchRequest {
-        omega_min: 1.1,
-        omega_max: 1.6,
-        margin: 0.01,
-        max_points: None,
-    };
-    let start = Start::State {
-        omega: 1.5,
-        state: settled_coefficients(&model, 1.5, 8),
-    };
+    let (request, start) = from_the_asymmetric_orbit(&model, 1.1);
     let hb = HbSolver::new(&model, HbOptions::default()).expect("valid options");
     let asymmetric = hb.branch(&start, -1.0, &request).expect("traces");
     let turn = asymmetric

@@ -502,6 +502,48 @@ pub fn trace_through<S: BranchSolver>(
     Ok(join_halves(back, fwd, shared))
 }
 
+/// The other branch through the located branch point `e` (a branch point with its direction,
+/// as continuation reports it) by `solver`: both halves of the [`Start::Switch`] there, joined,
+/// with `e` itself between them (without a direction: the branch it leaves is known), so that
+/// the branch says it passes there. None if `e` has no direction.
+pub fn trace_switch<S: BranchSolver>(
+    solver: &S,
+    e: &ResponseEvent,
+    request: &BranchRequest,
+) -> Option<Result<ResponseBranch, S::Error>> {
+    let start = Start::Switch {
+        omega: e.omega,
+        state: e.point.state.clone(),
+        direction: e.direction.clone()?,
+    };
+    let halves = || -> Result<ResponseBranch, S::Error> {
+        let back = solver.branch(&start, -1.0, request)?;
+        let mut passed = ResponseEvent {
+            direction: None,
+            ..e.clone()
+        };
+        if back.end_reason == EndReason::Closed {
+            return Ok(with_event(back, passed, 0));
+        }
+        let fwd = solver.branch(&start, 1.0, request)?;
+        let (n, k) = (back.points.len(), back.events.len());
+        passed.after = n.saturating_sub(1);
+        let mut b = join_halves(back, fwd, 0);
+        passed.stable_after = b.points.get(n).is_some_and(|p| p.stable);
+        b.events.insert(k, passed);
+        Ok(b)
+    };
+    Some(halves())
+}
+
+/// `b` with `e` as its first event, between its first two points.
+fn with_event(mut b: ResponseBranch, mut e: ResponseEvent, after: usize) -> ResponseBranch {
+    e.after = after;
+    e.stable_after = b.points.get(after + 1).is_some_and(|p| p.stable);
+    b.events.insert(0, e);
+    b
+}
+
 /// Joins the two halves traced from one start point: the backward half reversed, then the
 /// forward half. Reports the more serious of the two ends.
 pub fn join(back: ResponseBranch, fwd: ResponseBranch) -> ResponseBranch {
@@ -615,13 +657,15 @@ impl FrcRequest {
     }
 }
 
-/// A period doubling at which branch switching failed: the period it was to double to, where,
-/// and why.
+/// A period doubling or branch point at which branch switching failed: the period of the branch
+/// it was to trace, where, and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unswitched<E> {
+    /// The event switched at ([`EventKind::PeriodDoubling`] or [`EventKind::BranchPoint`]).
+    pub kind: EventKind,
     /// The period (forcing periods) of the branch that was not traced.
     pub period: usize,
-    /// The period doubling's Omega.
+    /// The event's Omega.
     pub omega: f64,
     /// Why.
     pub error: E,
@@ -683,6 +727,7 @@ pub fn switch_cascade<E>(
                 match trace(b.cycle, e) {
                     Ok(d) => next.push(d),
                     Err(error) => failed.push(Unswitched {
+                        kind: EventKind::PeriodDoubling,
                         period,
                         omega: e.omega,
                         error,

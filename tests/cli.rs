@@ -930,7 +930,127 @@ fn frc_switch_starts_the_period_two_branch_at_fig15s_period_doubling() {
             "{name}: margin at {end}"
         );
     }
-    // Switching is in Y, so far: the crank angle refuses it, naming the key.
-    let phi = crank(&["frc", "--switch", "--coordinate", "phi"]);
-    assert_fails_naming(&phi, &["switch", "coordinate"]);
+    // In the crank angle --switch switches at branch points (Fig. 15's swing has none located).
+    let phi = crank(&["frc", "--switch", "--coordinate", "phi", "--json"]);
+    assert!(
+        phi.status.success(),
+        "{}",
+        String::from_utf8_lossy(&phi.stderr)
+    );
+}
+
+/// A hardening Duffing oscillator (x'' + 0.2 x' + x + x^3 = 20 cos(Omega t)) as a network.
+const DUFFING_NETWORK: &str = r#"
+units = "nondimensional"
+[parameters]
+force = 20.0
+[[nodes]]
+name = "mass"
+mass = 1.0
+[[elements]]
+kind = "spring"
+between = ["mass", "ground"]
+k = 1.0
+[[elements]]
+kind = "cubic_spring"
+between = ["mass", "ground"]
+k3 = 1.0
+[[elements]]
+kind = "damper"
+between = ["mass", "ground"]
+c = 0.2
+[excitation]
+kind = "force"
+forces = [{ node = "mass", amplitude = "force" }]
+[[outputs]]
+kind = "displacement"
+name = "peak"
+node = "mass"
+"#;
+
+#[test]
+fn frc_switch_leaves_the_symmetric_duffing_orbit_at_its_branch_point_for_the_asymmetric_one() {
+    // The range end traces the symmetric orbit through its symmetry-breaking branch point
+    // (1.15566707797, as tests/hb_switch.rs locates it); the switch there traces the asymmetric
+    // orbit, both mirror images, with the period doublings of the independent reference
+    // (tests/reference/REFERENCES.md, section 2), where the period-2 branches start.
+    let dir = scratch("duffing-switch");
+    let system = dir.join("duffing.toml");
+    std::fs::write(&system, DUFFING_NETWORK).unwrap();
+    let sys = system.to_str().unwrap();
+    let args = [
+        "frc",
+        "--system",
+        sys,
+        "--omega-min",
+        "1.0",
+        "--omega-max",
+        "1.6",
+    ];
+    let out = crank(&[&args[..], &["--switch", "--json"]].concat());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let branches = v["branches"].as_array().unwrap();
+    let events = |b: &serde_json::Value, kind: &str| -> Vec<f64> {
+        let all = b["events"].as_array().unwrap().iter();
+        all.filter(|e| e["kind"] == kind && e["located"] == true)
+            .map(|e| e["omega"].as_f64().unwrap())
+            .collect()
+    };
+    let one = |b: &&serde_json::Value| b["cycle"].is_null() || b["cycle"] == 1;
+    let symmetric: Vec<_> = branches
+        .iter()
+        .filter(one)
+        .filter(|b| {
+            !events(b, "branch_point").is_empty() && events(b, "period_doubling").is_empty()
+        })
+        .collect();
+    assert_eq!(
+        symmetric.len(),
+        1,
+        "the symmetric orbit through the branch point"
+    );
+    let bp = events(symmetric[0], "branch_point")[0];
+    assert!((bp - 1.15566707797).abs() < 1e-9, "branch point at {bp}");
+    let asymmetric: Vec<_> = branches
+        .iter()
+        .filter(one)
+        .filter(|b| !events(b, "period_doubling").is_empty())
+        .collect();
+    assert_eq!(asymmetric.len(), 1, "one branch switched onto");
+    let passes = events(asymmetric[0], "branch_point");
+    assert!(
+        passes.iter().any(|w| (w - bp).abs() < 1e-12),
+        "it passes the branch point"
+    );
+    let mut pds = events(asymmetric[0], "period_doubling");
+    pds.sort_by(f64::total_cmp);
+    assert_eq!(
+        pds.len(),
+        4,
+        "two period doublings on each mirror image: {pds:?}"
+    );
+    for (pd, reference) in pds.iter().zip([
+        1.209264422941,
+        1.209264422941,
+        1.423300205200,
+        1.423300205200,
+    ]) {
+        assert!(
+            (pd - reference).abs() < 1e-8,
+            "period doubling at {pd} (reference {reference})"
+        );
+    }
+    // Without --switch neither the asymmetric orbit nor a doubled branch is traced.
+    let plain = crank(&[&args[..], &["--json"]].concat());
+    let v: serde_json::Value = serde_json::from_slice(&plain.stdout).unwrap();
+    let plain = v["branches"].as_array().unwrap();
+    assert!(plain
+        .iter()
+        .all(|b| events(b, "period_doubling").is_empty()));
+    let _ = std::fs::remove_dir_all(&dir);
 }

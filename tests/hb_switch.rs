@@ -523,6 +523,112 @@ fn the_duffing_symmetry_breaking_branch_point_is_located_and_switched_by_hb_and_
     }
 }
 
+/// The driver's switch at branch points (`periodic::switch_at_branch_points`) on the Duffing
+/// oscillator: from the response HB traces over [1, 1.6] (the symmetric orbit, from the range's
+/// end) it traces one branch, the asymmetric orbit, passing the branch point; shooting's switch
+/// from its own symmetric orbit lands on the orbit HB solves at each of its points (TR 1e-8,
+/// stability); given both branches, nothing is left to switch to.
+#[test]
+fn the_drivers_switch_at_branch_points_traces_the_asymmetric_duffing_orbit_once_by_hb_and_shooting()
+{
+    use crank_inerter::branch::trace_through;
+    use crank_inerter::periodic::switch_at_branch_points;
+    use crank_inerter::shooting::ShootingSolver;
+    let model = duffing();
+    let req = FrcRequest {
+        omega_min: 1.0,
+        omega_max: 1.6,
+        ..FrcRequest::default()
+    };
+    let hb = HbSolver::new(&model, HbOptions::default()).expect("valid options");
+    let (resp, _) = crank_inerter::periodic::frequency_response_of_each(&hb, &req).expect("traces");
+    let is_bp = |e: &&crank_inerter::response::ResponseEvent| e.kind == EventKind::BranchPoint;
+    let bp = resp
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter().filter(is_bp))
+        .find(|e| e.located)
+        .expect("the symmetric orbit's branch point")
+        .clone();
+    assert!((bp.omega - 1.15566707797).abs() < 1e-9, "at {}", bp.omega);
+    let switched = switch_at_branch_points(&hb, &resp.branches, &req.branch_request(), 8);
+    assert!(switched.failed.is_empty(), "{:?}", switched.failed);
+    assert!(switched.unlocated.is_empty(), "{:?}", switched.unlocated);
+    let found = switched.branches;
+    assert_eq!(found.len(), 1, "one branch switched onto");
+    let asymmetric = &found[0];
+    assert!(asymmetric
+        .events
+        .iter()
+        .filter(is_bp)
+        .any(|e| e.omega == bp.omega));
+    assert!(asymmetric
+        .points
+        .iter()
+        .all(|q| even_share(&q.state) > 1e-3));
+    let known: Vec<ResponseBranch> = resp.branches.iter().chain(&found).cloned().collect();
+    let again = switch_at_branch_points(&hb, &known, &req.branch_request(), 8);
+    assert!(
+        again.branches.is_empty(),
+        "both branches known: nothing to switch to"
+    );
+    // Shooting: its symmetric orbit about the branch point, from HB's state near it.
+    let near = BranchRequest {
+        omega_min: bp.omega - 0.03,
+        omega_max: bp.omega + 0.03,
+        margin: 0.01,
+        max_points: None,
+    };
+    let symmetric = resp
+        .branches
+        .iter()
+        .find(|b| b.events.iter().any(|e| e.omega == bp.omega))
+        .expect("the symmetric orbit");
+    // (The orbit is S-shaped: its point just before the branch point, on that sheet.)
+    let before = &symmetric.points[bp.after];
+    let d = series(&before.state, 0.0);
+    let from = Start::State {
+        omega: before.omega,
+        state: vec![d[0], d[1]],
+    };
+    let shooter = ShootingSolver::new(&model, ShootingOptions::default()).expect("options");
+    let shot = trace_through(&shooter, &from, &near).expect("shoots");
+    let shot_bp = shot
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::BranchPoint && e.located)
+        .expect("shooting locates the branch point");
+    assert!(
+        (shot_bp.omega - bp.omega).abs() < 1e-8,
+        "HB {:.12} vs shooting {:.12}",
+        bp.omega,
+        shot_bp.omega
+    );
+    let by_shooting = switch_at_branch_points(&shooter, &[shot], &near, 8);
+    assert!(by_shooting.failed.is_empty(), "{:?}", by_shooting.failed);
+    let by_shooting = by_shooting.branches;
+    assert_eq!(by_shooting.len(), 1, "one branch switched onto by shooting");
+    let mut compared = 0;
+    for s in &by_shooting[0].points {
+        let h = hb_at(&model, nearest(asymmetric, s.omega), 1, s.omega);
+        if even_share(&h.state) < 1e-3 || (s.omega - bp.omega).abs() < 5e-3 {
+            continue; // near the branch point HB from the nearest point may land on either orbit
+        }
+        let (a, b) = (s.outputs[0], h.outputs[0]);
+        assert!(
+            (a - b).abs() < 1e-8 * a.abs().max(1.0),
+            "at {}: {a} vs {b}",
+            s.omega
+        );
+        assert_eq!(s.stable, h.stable, "stability at {}", s.omega);
+        compared += 1;
+    }
+    assert!(
+        compared >= 5,
+        "{compared} points of shooting's switch compared"
+    );
+}
+
 /// The share of even harmonics (the mean included) in HB coefficients [c0, a1, b1, ...]: zero
 /// for an orbit with y(theta + pi) = -y(theta).
 fn even_share(x: &[f64]) -> f64 {

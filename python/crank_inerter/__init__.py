@@ -122,8 +122,9 @@ def frequency_response(
     ``turns``, ``cycle``, ``omega_min``, ``omega_max``, ``method`` ("hb" or "shooting"),
     ``harmonics`` (a number or "auto"), ``stability``, ``harmonics_tol``,
     ``dead_point_margin``, ``max_step``, ``starts`` (tables ``{omega, amplitude, sine}`` or
-    tuples), ``switch`` (shooting: start the period-2 and period-4 branches at period
-    doublings; such branches carry ``cycle``), ``system`` (a system file's path, or an inline table, for an N-DOF network) and
+    tuples), ``switch`` (switch at branch points, in y and phi, and start the period-2
+    and period-4 branches at period doublings, in y; by HB or shooting; doubled branches carry
+    ``cycle``), ``system`` (a system file's path, or an inline table, for an N-DOF network) and
     ``parameters`` (the system's named numbers), ``add`` (nodes, elements and outputs added to
     the system). See ``defaults("frc")``.
 

@@ -241,9 +241,9 @@ struct FrcArgs {
     /// response; needs --start, e.g. a sweep's q0:dq0), in [1, 8].
     #[arg(long, allow_negative_numbers = true)]
     cycle: Option<usize>,
-    /// Start the branch of twice the period at every period doubling, and at theirs (to
-    /// period 4), each traced until it comes back onto the orbit it doubled (HB or shooting, in
-    /// y).
+    /// Switch branches: at every branch point, the other branch through it (in y and in phi);
+    /// in y also at every period doubling the branch of twice the period, and at theirs (to
+    /// period 4), each traced until it comes back onto the orbit it doubled (HB or shooting).
     #[arg(long)]
     switch: bool,
     /// Write frc.csv (every point) and frc_summary.json here.

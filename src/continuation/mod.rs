@@ -487,6 +487,21 @@ struct Bracketed {
     u: Vec<f64>,
 }
 
+/// The point at arclength `s` on the quadratic through the three `iterates` nearest it (a
+/// predictor on the branch traced, closer to it than the tangent's near a branch point, where
+/// the other branch is near too); None with fewer than three.
+fn quadratic_guess(iterates: &[Bracketed], s: f64) -> Option<Vec<f64>> {
+    let mut near: Vec<&Bracketed> = iterates.iter().collect();
+    near.sort_by(|a, b| (a.s - s).abs().total_cmp(&(b.s - s).abs()));
+    near.dedup_by(|a, b| a.s == b.s);
+    near.truncate(3);
+    (near.len() == 3).then(|| {
+        (0..near[0].u.len())
+            .map(|i| lagrange(&near, s, |b| b.u[i]).0)
+            .collect()
+    })
+}
+
 /// The polynomial through `nodes` (their arclengths and `value`s) at s, and its derivative.
 fn lagrange(nodes: &[&Bracketed], s: f64, value: impl Fn(&Bracketed) -> f64) -> (f64, f64) {
     let (mut f, mut df) = (0.0, 0.0);
@@ -741,7 +756,10 @@ impl<P: Problem> Tracer<'_, P> {
     /// [[r_x, r_p], [ta]] (smooth along the branch, with a simple zero there; relative to its
     /// size at `a`) by the Illinois variant of regula falsi on the arclength. Near the branch
     /// point every bordered corrector is nearly singular (its steps wander along the other
-    /// branch while the residual is already met): an iterate that does not converge is not used,
+    /// branch while the residual is already met): each iterate past the bracket's ends is
+    /// corrected from the quadratic through the three iterates nearest it (on the branch
+    /// traced, where the tangent's predictor lies nearer the other branch), and one whose
+    /// corrector does not converge, or takes more than the target iterations to, is not used;
     /// the next closes in on it from one of the bracket's ends, and the search goes on, for at
     /// most four such failures or until the bracket is below 1e-12 of `s_b`. The branch point is
     /// then interpolated through the three iterates nearest the bracket's secant zero
@@ -757,7 +775,7 @@ impl<P: Problem> Tracer<'_, P> {
         let mut log_ref = 0.0;
         let mut ends: Vec<Bracketed> = Vec::with_capacity(2);
         for (k, s) in [0.0, s_b].into_iter().enumerate() {
-            let Some(f) = self.determinant_at(a, ta, s, log_ref)? else {
+            let Some(f) = self.determinant_at(a, ta, s, log_ref, None)? else {
                 return Ok((a.clone(), false));
             };
             if k == 0 {
@@ -798,7 +816,8 @@ impl<P: Problem> Tracer<'_, P> {
                 Some(bad) => hi.s + 0.5 * (bad - hi.s),
                 None => hi.s - w_hi * (hi.s - lo.s) / (w_hi - w_lo),
             };
-            let fs = match self.determinant_at(a, ta, s, log_ref) {
+            let guess = quadratic_guess(&iterates, s);
+            let fs = match self.determinant_at(a, ta, s, log_ref, guess.as_deref()) {
                 Ok(Some(fs)) => {
                     towards = None;
                     fs
@@ -912,22 +931,32 @@ impl<P: Problem> Tracer<'_, P> {
     }
 
     /// The bordered determinant relative to exp(log_ref) at the corrected point at arclength
-    /// `s` from `a` along `ta` (left in w.u; zero if the matrix is exactly singular); None
+    /// `s` from `a` along `ta` (left in w.u; zero if the matrix is exactly singular), corrected
+    /// from `guess` (a point on that hyperplane) or else from the tangent's predictor; None
     /// where the corrector gives up with its residual below the noise cap (the larger of
     /// `residual_tol` and `noise_residual_tol`) but its step above `step_tol` (a branch point's
-    /// near-singular neighbourhood).
+    /// near-singular neighbourhood), or, from a guess, needs more than the target iterations.
     fn determinant_at(
         &mut self,
         a: &Point<P::Info>,
         ta: &[f64],
         s: f64,
         log_ref: f64,
+        guess: Option<&[f64]>,
     ) -> StepResult<Option<f64>, P> {
         let n = self.w.n;
-        let pred: Vec<f64> = (0..=n)
-            .map(|i| if i < n { a.x[i] } else { a.p } + s * ta[i])
-            .collect();
+        let pred: Vec<f64> = match guess {
+            Some(g) => g.to_vec(),
+            None => (0..=n)
+                .map(|i| if i < n { a.x[i] } else { a.p } + s * ta[i])
+                .collect(),
+        };
         match self.correct(&pred, ta) {
+            // From the quadratic's guess a corrector on the branch converges at once; one that
+            // takes longer is wandering towards the other branch.
+            Ok(c) if guess.is_some() && c.iterations > self.opts.target_iterations => {
+                return Ok(None)
+            }
             Ok(_) => {}
             Err(StepFailure::Diverged { residual, .. }) if residual < self.opts.noise_cap() => {
                 return Ok(None)
@@ -1231,11 +1260,16 @@ pub fn trace_from<P: Problem>(
         Begin::Along { u, along, step } => tr.start_along(u, along, step)?,
     };
     let mut closure = Closure::new(&first, &t, opts.max_angle);
+    let leaves = leaves_range(opts, first.p, t[n]);
     let mut branch = Branch {
         points: vec![first],
         events: Vec::new(),
         end: EndReason::MaxPoints,
     };
+    if leaves {
+        branch.end = EndReason::ParameterBound;
+        return Ok(branch);
+    }
     let terminal: Vec<bool> = tr.problem.monitors().iter().map(|m| m.terminal).collect();
     let mut h = opts.initial_step;
     while branch.points.len() < opts.max_points {
@@ -1368,6 +1402,13 @@ fn joint<I>(pt: &Point<I>) -> Vec<f64> {
     let mut u = pt.x.clone();
     u.push(pt.p);
     u
+}
+
+/// True if a branch at parameter `p` heading with parameter rate `dp` leaves the range: on a
+/// bound (or past it) and heading out. A start there ends at once (the bound test of a step
+/// sees only a crossing).
+fn leaves_range(opts: &ContinuationOptions, p: f64, dp: f64) -> bool {
+    (p >= opts.p_max && dp > 0.0) || (p <= opts.p_min && dp < 0.0)
 }
 
 /// If a step of arclength h from parameter `from` to `to` goes beyond a bound by more than half

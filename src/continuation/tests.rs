@@ -612,3 +612,18 @@ fn a_transcritical_branch_point_switches_onto_the_crossing_branch() {
         assert!((pt.x[0] - pt.p).abs() < 1e-10, "{} {}", pt.x[0], pt.p);
     }
 }
+
+#[test]
+fn a_start_on_a_bound_heading_out_ends_there_and_heading_in_goes_on() {
+    let mut problem = Scalar::plain(cubic);
+    // x = -2 solves the cubic at p = -6, the lower bound: towards decreasing p it would leave
+    // the range at once (a step's bound test sees crossings only).
+    let o = opts(-6.0, 6.0);
+    let out = trace(&mut problem, &[-2.0], -6.0, -1.0, &o).unwrap();
+    assert_eq!(out.end, EndReason::ParameterBound);
+    assert_eq!(out.points.len(), 1, "the start alone");
+    let inward = trace(&mut problem, &[-2.0], -6.0, 1.0, &o).unwrap();
+    assert_eq!(inward.end, EndReason::ParameterBound);
+    assert!((inward.points.last().unwrap().p - 6.0).abs() < 1e-12);
+    assert!(inward.points.iter().all(|q| (-6.0..=6.0).contains(&q.p)));
+}

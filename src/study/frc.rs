@@ -171,9 +171,10 @@ pub struct FrcSpec {
     pub max_step: f64,
     /// Extra starting points, e.g. `[{ omega = 0.7, amplitude = 1.0 }]` for an upper branch.
     pub starts: Vec<StartPoint>,
-    /// Start the branch of twice the period at every located period doubling, and at theirs
-    /// (to period 4), each traced until it comes back onto the orbit it doubled (default false;
-    /// by HB or shooting, in Y only so far).
+    /// Switch branches (default false): at every located branch point, the other branch
+    /// through it (and at theirs, at most 16; in Y and in the crank angle); then, in Y, at every
+    /// located period doubling the branch of twice the period, and at theirs (to period 4),
+    /// each traced until it comes back onto the orbit it doubled. By HB or shooting.
     pub switch: bool,
     /// A mechanical network instead of the isolator above: a system file's path (relative to
     /// the working directory) or an inline `[system]` table ([`crate::model::network`]). The
@@ -393,13 +394,6 @@ impl FrcSpec {
         let d = Self::default();
         let refuse =
             |key: &str, value: String, why: &str| Err(StudyError::invalid(key, value, why));
-        if self.switch && self.coordinate != Coordinate::Y {
-            return refuse(
-                "switch",
-                "true".into(),
-                "only in coordinate = \"y\" (branch switching in the crank angle is not there yet)",
-            );
-        }
         if self.method == Method::Shooting {
             if let HarmonicsChoice::Fixed(h) = self.harmonics {
                 return refuse(
@@ -692,21 +686,7 @@ impl FrcSpec {
         if self.coordinate == Coordinate::Phi {
             let ca = crate::model::CrankAngleIsolator::new(&iso)
                 .map_err(|source| StudyError::model(ctx.clone(), source))?;
-            return match self.method {
-                Method::Hb => {
-                    crate::periodic::phi_harmonic_balance(&ca, &req, &opts, self.turns, self.cycle)
-                        .map_err(|e| StudyError::solver(ctx, e))
-                }
-                Method::Shooting => {
-                    let sopts = crate::shooting::ShootingOptions {
-                        continuation: opts.continuation,
-                        samples: 1024,
-                        ..Default::default()
-                    };
-                    crate::periodic::phi_shooting(&ca, &req, &sopts, self.turns, self.cycle)
-                        .map_err(|e| StudyError::solver(ctx, e))
-                }
-            };
+            return self.solve_phi(&ca, &req, opts);
         }
         match self.excitation {
             Excitation::Force => self.solve(&iso, &req, opts),
@@ -715,6 +695,71 @@ impl FrcSpec {
                     .map_err(|source| StudyError::model(ctx, source))?;
                 self.solve(&base, &req, opts)
             }
+        }
+    }
+
+    /// The crank-angle response by the chosen method, switched at its branch points if asked.
+    fn solve_phi(
+        &self,
+        ca: &crate::model::CrankAngleIsolator,
+        req: &FrcRequest,
+        opts: HbOptions,
+    ) -> Result<FrequencyResponse, StudyError> {
+        let ctx = self.context();
+        let (turns, cycle) = (self.turns, self.cycle);
+        match self.method {
+            Method::Hb => {
+                let solver = crate::hb::phi::PhiSolver::new(ca, turns, cycle, opts)
+                    .map_err(|e| StudyError::solver(ctx.clone(), e))?;
+                let mut resp = crate::periodic::frequency_response(&solver, req)
+                    .map_err(|e| StudyError::solver(ctx, e))?;
+                resp.limit_margin = 0.0;
+                self.switch_branch_points(&solver, req, &mut resp);
+                Ok(resp)
+            }
+            Method::Shooting => {
+                let sopts = crate::shooting::ShootingOptions {
+                    continuation: opts.continuation,
+                    samples: 1024,
+                    ..Default::default()
+                };
+                let solver =
+                    crate::shooting::crank_angle::PhiShootingSolver::new(ca, turns, cycle, sopts)
+                        .map_err(|e| StudyError::solver(ctx.clone(), e))?;
+                let mut resp = crate::periodic::frequency_response(&solver, req)
+                    .map_err(|e| StudyError::solver(ctx, e))?;
+                resp.limit_margin = 0.0;
+                self.switch_branch_points(&solver, req, &mut resp);
+                Ok(resp)
+            }
+        }
+    }
+
+    /// With `switch`, the branches switched onto at the response's located branch points
+    /// (and theirs, at most [`MAX_BRANCH_SWITCHES`]), appended.
+    fn switch_branch_points<S: crate::branch::BranchSolver>(
+        &self,
+        solver: &S,
+        req: &FrcRequest,
+        resp: &mut FrequencyResponse,
+    ) {
+        if self.switch {
+            let switched = crate::periodic::switch_at_branch_points(
+                solver,
+                &resp.branches,
+                &req.branch_request(),
+                MAX_BRANCH_SWITCHES,
+            );
+            let unlocated = switched.unlocated.iter().map(|&omega| {
+                let why = format!(
+                    "the branch point near Omega = {} was not switched at: its location did not \
+                     converge",
+                    crate::numeric::Num(omega)
+                );
+                failure_branch(1, why)
+            });
+            resp.branches.extend(unlocated.collect::<Vec<_>>());
+            add_switched((switched.branches, switched.failed), resp);
         }
     }
 
@@ -753,6 +798,7 @@ impl FrcSpec {
                     crate::periodic::frequency_response_of_each_ordered(&solver, req, order)
                         .map_err(|e| StudyError::solver(ctx, e))?;
                 add_failed_starts(failed, &mut resp);
+                self.switch_branch_points(&solver, req, &mut resp);
                 if self.switch {
                     let switched = crate::hb::switch::switch_period_doublings(
                         model,
@@ -776,6 +822,7 @@ impl FrcSpec {
                     crate::periodic::frequency_response_of_each_ordered(&solver, req, order)
                         .map_err(|e| StudyError::solver(ctx, e))?;
                 add_failed_starts(failed, &mut resp);
+                self.switch_branch_points(&solver, req, &mut resp);
                 if self.switch {
                     let switched = crate::shooting::switch::switch_period_doublings(
                         model,
@@ -792,8 +839,11 @@ impl FrcSpec {
     }
 }
 
-/// The branches started at the response's period doublings (to period 4), appended; a period
-/// doubling that could not be switched is kept as an empty branch that says why.
+/// At most this many branch points switched at in one response (`switch`).
+const MAX_BRANCH_SWITCHES: usize = 16;
+
+/// The branches switched onto (at period doublings, to period 4, or at branch points),
+/// appended; an event that could not be switched at is kept as an empty branch that says why.
 fn add_switched<E: std::fmt::Display>(
     (found, failed): (
         Vec<crate::response::ResponseBranch>,
@@ -804,8 +854,9 @@ fn add_switched<E: std::fmt::Display>(
     resp.branches.extend(found);
     resp.branches.extend(failed.into_iter().map(|u| {
         let why = format!(
-            "the period-{} branch from the period doubling at Omega = {}: {}",
+            "the period-{} branch from the {} at Omega = {}: {}",
             u.period,
+            u.kind,
             crate::numeric::Num(u.omega),
             u.error
         );

@@ -25,6 +25,10 @@
 //! assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-8));
 //! ```
 
+mod branch_points;
+
+pub use branch_points::{switch_at_branch_points, Switched};
+
 use crate::branch::join;
 pub use crate::branch::{BranchRequest, BranchSolver, FrcRequest, RequestError, Start, StartPoint};
 use crate::model::{CrankAngleIsolator, ForcedSystem};

@@ -487,6 +487,61 @@ struct Bracketed {
     u: Vec<f64>,
 }
 
+/// The Illinois variant of regula falsi on the arclength: a bracket [s0, s1] of a sign change
+/// with a weight at each end (the test function's value there, halved on the side that stays
+/// when the same end moves twice running).
+struct Illinois {
+    s0: f64,
+    w0: f64,
+    s1: f64,
+    w1: f64,
+    side: i32,
+}
+
+impl Illinois {
+    fn new((s0, f0): (f64, f64), (s1, f1): (f64, f64)) -> Self {
+        Self {
+            s0,
+            w0: f0,
+            s1,
+            w1: f1,
+            side: 0,
+        }
+    }
+
+    /// The next iterate: the weighted secant's zero (the midpoint if the weights are equal).
+    fn next(&self) -> f64 {
+        if (self.w1 - self.w0).abs() > 0.0 {
+            self.s1 - self.w1 * (self.s1 - self.s0) / (self.w1 - self.w0)
+        } else {
+            0.5 * (self.s0 + self.s1)
+        }
+    }
+
+    /// Narrows the bracket with the value `fs` at `s`; true if it replaced the s1 end.
+    fn update(&mut self, s: f64, fs: f64) -> bool {
+        if (fs > 0.0) == (self.w1 > 0.0) {
+            (self.s1, self.w1) = (s, fs);
+            if self.side == 1 {
+                self.w0 *= 0.5;
+            }
+            self.side = 1;
+            true
+        } else {
+            (self.s0, self.w0) = (s, fs);
+            if self.side == -1 {
+                self.w1 *= 0.5;
+            }
+            self.side = -1;
+            false
+        }
+    }
+
+    fn width(&self) -> f64 {
+        (self.s1 - self.s0).abs()
+    }
+}
+
 /// The point at arclength `s` on the quadratic through the three `iterates` nearest it (a
 /// predictor on the branch traced, closer to it than the tangent's near a branch point, where
 /// the other branch is near too); None with fewer than three.
@@ -526,6 +581,13 @@ struct Step<I> {
     point: Point<I>,
     tangent: Vec<f64>,
     det_sign: f64,
+}
+
+/// What [`Tracer::step`] gave: the step, a shorter step to try instead, or the branch's end.
+enum Stepped<P: Problem> {
+    Done(Step<P::Info>),
+    Retry(f64),
+    End(EndReason<P::Error>),
 }
 
 /// The tracer: problem, options and work arrays.
@@ -798,9 +860,7 @@ impl<P: Problem> Tracer<'_, P> {
             // The sign change seen along the steps' own tangents is not seen along `ta`.
             return Ok((a.clone(), false));
         }
-        // Regula falsi's weights (Illinois: halved on the side that stays).
-        let (mut w_lo, mut w_hi) = (lo.f, hi.f);
-        let mut side = 0i32;
+        let mut bracket = Illinois::new((lo.s, lo.f), (hi.s, hi.f));
         let mut limit = false;
         // Where an iterate fails, the next one closes in on it from one of the bracket's ends
         // (halving its distance to it, from either end in turn) and regula falsi goes on from
@@ -814,7 +874,7 @@ impl<P: Problem> Tracer<'_, P> {
             let s = match towards {
                 Some(bad) if failed % 2 == 1 => lo.s + 0.5 * (bad - lo.s),
                 Some(bad) => hi.s + 0.5 * (bad - hi.s),
-                None => hi.s - w_hi * (hi.s - lo.s) / (w_hi - w_lo),
+                None => bracket.next(),
             };
             let guess = quadratic_guess(&iterates, s);
             let fs = match self.determinant_at(a, ta, s, log_ref, guess.as_deref()) {
@@ -839,18 +899,10 @@ impl<P: Problem> Tracer<'_, P> {
                 (lo, hi) = (here.clone(), here);
                 break;
             }
-            if (fs > 0.0) == (hi.f > 0.0) {
-                (hi, w_hi) = (here, fs);
-                if side == 1 {
-                    w_lo *= 0.5;
-                }
-                side = 1;
+            if bracket.update(s, fs) {
+                hi = here;
             } else {
-                (lo, w_lo) = (here, fs);
-                if side == -1 {
-                    w_hi *= 0.5;
-                }
-                side = -1;
+                lo = here;
             }
         }
         let narrow = (hi.s - lo.s).abs() <= 1e-4 * s_b.abs();
@@ -1012,19 +1064,14 @@ impl<P: Problem> Tracer<'_, P> {
         let n = self.w.n;
         let mut ua = a.x.clone();
         ua.push(a.p);
-        let (mut s0, mut f0, mut s1, mut f1) = (0.0, f_a, s_b, f_b);
-        let mut side = 0i32;
+        let mut bracket = Illinois::new((0.0, f_a), (s_b, f_b));
         // The last iterate (its corrector's outcome, state and tangent component), inspected
         // in full only once it is the answer.
         let mut best: Option<(Corrected, Vec<f64>, f64)> = None;
         let (mut last_p, mut last_s) = (f64::NAN, f64::NAN);
         let scale = f_a.abs().max(f_b.abs());
         for _ in 0..60 {
-            let s = if (f1 - f0).abs() > 0.0 {
-                s1 - f1 * (s1 - s0) / (f1 - f0)
-            } else {
-                0.5 * (s0 + s1)
-            };
+            let s = bracket.next();
             let pred: Vec<f64> = (0..=n).map(|i| ua[i] + s * ta[i]).collect();
             let c = self.correct(&pred, ta)?;
             let (t, _) = self.tangent(ta)?;
@@ -1043,25 +1090,13 @@ impl<P: Problem> Tracer<'_, P> {
             // insensitive to the arclength at a fold) and the parameter meets its tolerance.
             let settled =
                 (s - last_s).abs() < 1e-10 && (p - last_p).abs() < 0.1 * self.opts.event_tol;
-            let done = settled || (s1 - s0).abs() < 1e-14 || fs.abs() <= 1e-14 * scale;
+            let done = settled || bracket.width() < 1e-14 || fs.abs() <= 1e-14 * scale;
             (last_p, last_s) = (p, s);
             if done {
                 return Ok((self.point(&c, t[n])?, true));
             }
             best = Some((c, self.w.u.clone(), t[n]));
-            if (fs > 0.0) == (f1 > 0.0) {
-                (s1, f1) = (s, fs);
-                if side == 1 {
-                    f0 *= 0.5;
-                }
-                side = 1;
-            } else {
-                (s0, f0) = (s, fs);
-                if side == -1 {
-                    f1 *= 0.5;
-                }
-                side = -1;
-            }
+            bracket.update(s, fs);
         }
         match best {
             Some((c, u, tangent_p)) => {
@@ -1070,6 +1105,43 @@ impl<P: Problem> Tracer<'_, P> {
                 Ok((self.point(&c, tangent_p)?, false))
             }
             None => Ok((a.clone(), false)),
+        }
+    }
+
+    /// One step of arclength `h` from `last` along `t`, described: a corrector failure asks
+    /// for half the step (the branch ends below `min_step`, or at a noise floor, which a
+    /// shorter step does not lower); a step that lands far beyond a parameter bound asks for
+    /// one that ends just past it (the problem is never described far outside the range); the
+    /// problem's failure to describe a converged point ends the branch there.
+    fn step(&mut self, last: &Point<P::Info>, t: &[f64], h: f64) -> Stepped<P> {
+        let n = self.w.n;
+        let failure = |cause| {
+            Stepped::End(EndReason::Failure {
+                p: last.p,
+                step: h,
+                cause,
+            })
+        };
+        let (c, tangent, det_sign) = match self.advance(last, t, h) {
+            Ok(v) => v,
+            Err(cause) => {
+                let noise = matches!(cause, StepFailure::NoiseFloor { .. });
+                if 0.5 * h < self.opts.min_step || noise {
+                    return failure(cause);
+                }
+                return Stepped::Retry(0.5 * h);
+            }
+        };
+        if let Some(shorter) = overshoot(self.opts, last.p, self.w.u[n], h) {
+            return Stepped::Retry(shorter);
+        }
+        match self.point(&c, tangent[n]) {
+            Ok(point) => Stepped::Done(Step {
+                point,
+                tangent,
+                det_sign,
+            }),
+            Err(cause) => failure(cause),
         }
     }
 
@@ -1085,37 +1157,18 @@ impl<P: Problem> Tracer<'_, P> {
         after: usize,
     ) -> Vec<Event<P::Info, P::Error>> {
         let pt = &step.point;
+        let event = |kind, r| event_from(kind, after, pt, r);
         let mut found: Vec<Event<P::Info, P::Error>> = Vec::new();
-        // An event whose location fails is kept at the step's new point, marked not converged:
-        // a fold or a parameter bound is never lost because the corrector cannot refine it
-        // (single shooting near strongly unstable orbits, whose residual stalls at the
-        // integration error, ran on past the range's end when its bound was dropped).
-        let push = |found: &mut Vec<Event<P::Info, P::Error>>,
-                    kind,
-                    r: StepResult<(Point<P::Info>, bool), P>| {
-            let (point, converged, failure) = match r {
-                Ok((point, converged)) => (point, converged, None),
-                Err(cause) => (pt.clone(), false, Some(cause)),
-            };
-            found.push(Event {
-                kind,
-                after,
-                point,
-                converged,
-                failure,
-                direction: None,
-            });
-        };
         if last.tangent_p * pt.tangent_p < 0.0 {
             let r = self.locate(last, t, s_b, (last.tangent_p, pt.tangent_p), Test::Fold);
-            push(&mut found, EventKind::Fold, r);
+            found.push(event(EventKind::Fold, r));
         }
         if step.det_sign * det_sign < 0.0 {
             let (r, direction) = self.branch_point_event(last, t, s_b, pt);
-            push(&mut found, EventKind::BranchPoint, r);
-            if let Some(e) = found.last_mut() {
-                e.direction = direction;
-            }
+            found.push(Event {
+                direction,
+                ..event(EventKind::BranchPoint, r)
+            });
         }
         // Monitors that need no precise place are placed last (below).
         let mut unlocated = Vec::new();
@@ -1124,7 +1177,7 @@ impl<P: Problem> Tracer<'_, P> {
             if fa * fb < 0.0 {
                 if self.problem.monitors()[k].locate {
                     let r = self.locate(last, t, s_b, (fa, fb), Test::Monitor(k));
-                    push(&mut found, EventKind::Monitor(k), r);
+                    found.push(event(EventKind::Monitor(k), r));
                 } else {
                     unlocated.push((k, fa, fb));
                 }
@@ -1132,19 +1185,10 @@ impl<P: Problem> Tracer<'_, P> {
         }
         for bound in [self.opts.p_min, self.opts.p_max] {
             if (last.p - bound) * (pt.p - bound) < 0.0 || pt.p == bound {
-                let r = self.locate(
-                    last,
-                    t,
-                    s_b,
-                    (last.p - bound, pt.p - bound),
-                    Test::Bound(bound),
-                );
+                let test = Test::Bound(bound);
+                let r = self.locate(last, t, s_b, (last.p - bound, pt.p - bound), test);
                 // The bound is met exactly enough by construction of the location.
-                push(
-                    &mut found,
-                    EventKind::ParameterBound,
-                    r.map(|(q, _)| (q, true)),
-                );
+                found.push(event(EventKind::ParameterBound, r.map(|(q, _)| (q, true))));
             }
         }
         // A monitor that needs no precise place is the step's own point, unless the step has
@@ -1158,13 +1202,38 @@ impl<P: Problem> Tracer<'_, P> {
             } else {
                 self.locate(last, t, s_b, (fa, fb), Test::Monitor(k))
             };
-            push(&mut found, EventKind::Monitor(k), r);
+            found.push(event(EventKind::Monitor(k), r));
         }
         found.sort_by(|a, b| {
             let d = |e: &Event<P::Info, P::Error>| dot_point(&e.point, last, t);
             d(a).total_cmp(&d(b))
         });
         found
+    }
+}
+
+/// An event of `kind` after point `after` from its location's outcome `r`. An event whose
+/// location fails is kept at the step's new point `pt`, marked not converged: a fold or a
+/// parameter bound is never lost because the corrector cannot refine it (single shooting near
+/// strongly unstable orbits, whose residual stalls at the integration error, ran on past the
+/// range's end when its bound was dropped).
+fn event_from<I: Clone, E: std::error::Error>(
+    kind: EventKind,
+    after: usize,
+    pt: &Point<I>,
+    r: Result<(Point<I>, bool), StepFailure<E>>,
+) -> Event<I, E> {
+    let (point, converged, failure) = match r {
+        Ok((point, converged)) => (point, converged, None),
+        Err(cause) => (pt.clone(), false, Some(cause)),
+    };
+    Event {
+        kind,
+        after,
+        point,
+        converged,
+        failure,
+        direction: None,
     }
 }
 
@@ -1276,42 +1345,14 @@ pub fn trace_from<P: Problem>(
         let Some(last) = branch.points.last().cloned() else {
             break;
         };
-        let (c, tangent, sign) = match tr.advance(&last, &t, h) {
-            Ok(v) => v,
-            Err(cause) => {
-                // A shorter step does not lower a noise floor.
-                let noise = matches!(cause, StepFailure::NoiseFloor { .. });
-                if 0.5 * h < opts.min_step || noise {
-                    branch.end = EndReason::Failure {
-                        p: last.p,
-                        step: h,
-                        cause,
-                    };
-                    return Ok(branch);
-                }
-                h *= 0.5;
+        let step = match tr.step(&last, &t, h) {
+            Stepped::Done(step) => step,
+            Stepped::Retry(shorter) => {
+                h = shorter;
                 continue;
             }
-        };
-        // A step that lands far beyond a parameter bound is shortened to end just past it, so
-        // the problem is never described (inspected) far outside the requested range.
-        if let Some(shorter) = overshoot(opts, last.p, tr.w.u[n], h) {
-            h = shorter;
-            continue;
-        }
-        // The problem's failure to describe a converged point ends the branch there.
-        let step = match tr.point(&c, tangent[n]) {
-            Ok(point) => Step {
-                point,
-                tangent,
-                det_sign: sign,
-            },
-            Err(cause) => {
-                branch.end = EndReason::Failure {
-                    p: last.p,
-                    step: h,
-                    cause,
-                };
+            Stepped::End(end) => {
+                branch.end = end;
                 return Ok(branch);
             }
         };

@@ -584,6 +584,66 @@ pub fn resize(x: &[f64], dofs: usize, h: usize) -> Vec<f64> {
     out
 }
 
+/// The harmonics of a switch's HB state (its direction is in them; `h` only sizes the balance
+/// that counts the degrees of freedom), or an error naming a malformed state.
+fn switch_harmonics<B: Balance>(
+    make: &dyn Fn(usize) -> Result<B, HbError>,
+    state: &[f64],
+    h: usize,
+) -> Result<usize, HbError> {
+    let dofs = make(h)?.dofs().max(1);
+    let block = state.len() / dofs;
+    if !state.len().is_multiple_of(dofs) || block < 3 || block.is_multiple_of(2) {
+        return Err(HbError::InvalidOption {
+            field: "state (a switch's HB coefficients)",
+            value: state.len() as f64,
+            allowed: "(2 H + 1) coefficients per degree of freedom, H >= 1",
+        });
+    }
+    Ok((block - 1) / 2)
+}
+
+/// At a start, enough harmonics for the tolerance: `x` solved at `omega` with H doubled from
+/// `h` until its tail share is within `tol` or 2H would pass `max`; the solution and its H.
+fn starting_harmonics<B: Balance>(
+    make: &dyn Fn(usize) -> Result<B, HbError>,
+    mut x: Vec<f64>,
+    (mut h, tol, max): (usize, f64, usize),
+    omega: f64,
+    margin: f64,
+    copts: &continuation::ContinuationOptions,
+) -> Result<(Vec<f64>, usize), HbError> {
+    loop {
+        let mut p = BalanceProblem::from_balance(make(h)?, margin, StabilityMethod::None);
+        continuation::newton(&mut p, &mut x, omega, copts)?;
+        if tail_share_blocks(&x, p.hb.dofs()) <= tol || 2 * h > max {
+            return Ok((x, h));
+        }
+        x = resize(&x, p.hb.dofs(), 2 * h);
+        h *= 2;
+    }
+}
+
+/// A segment that could not start: the error if it was the first; else a later segment could
+/// not restart with the new harmonics, and the branch ends where the last one did.
+fn restart_failed(
+    out: Option<ResponseBranch>,
+    omega: f64,
+    e: ContinuationError<HbError>,
+) -> Result<ResponseBranch, HbError> {
+    match out {
+        Some(mut b) => {
+            b.end_reason = crate::response::EndReason::Failure;
+            b.end_message = format!(
+                "the harmonics could not be changed at Omega = {}: {e}",
+                crate::numeric::Num(omega)
+            );
+            Ok(b)
+        }
+        None => Err(e.into()),
+    }
+}
+
 /// One branch of a harmonic balance traced in segments: from `start` (its guess `guess(h)`
 /// for h harmonics) one way, with the harmonics fixed or chosen per segment
 /// (`opts.harmonics`); `make(h)` builds the balance for h harmonics. A [`Start::Switch`]
@@ -604,33 +664,15 @@ pub fn trace_segments<B: Balance>(
     let copts = req.continuation_options(&opts.continuation);
     let mut switch = match start {
         Start::Switch { state, .. } => {
-            let dofs = make(h)?.dofs().max(1);
-            let block = state.len() / dofs;
-            if state.len() % dofs != 0 || block < 3 || block % 2 == 0 {
-                return Err(HbError::InvalidOption {
-                    field: "state (a switch's HB coefficients)",
-                    value: state.len() as f64,
-                    allowed: "(2 H + 1) coefficients per degree of freedom, H >= 1",
-                });
-            }
-            h = (block - 1) / 2;
+            h = switch_harmonics(make, state, h)?;
             Some(start)
         }
         _ => None,
     };
     let mut x = guess(h);
     let (mut omega, mut dir) = (start.omega(), direction);
-    // At the start, enough harmonics for the tolerance.
     if let (Some((tol, _, max)), None) = (auto, switch) {
-        loop {
-            let mut p = BalanceProblem::from_balance(make(h)?, req.margin, StabilityMethod::None);
-            continuation::newton(&mut p, &mut x, omega, &copts)?;
-            if tail_share_blocks(&x, p.hb.dofs()) <= tol || 2 * h > max {
-                break;
-            }
-            x = resize(&x, p.hb.dofs(), 2 * h);
-            h *= 2;
-        }
+        (x, h) = starting_harmonics(make, x, (h, tol, max), omega, req.margin, &copts)?;
     }
     let mut out: Option<ResponseBranch> = None;
     // The point limit is the branch's: each segment gets what the earlier ones left.
@@ -654,18 +696,7 @@ pub fn trace_segments<B: Balance>(
         };
         let traced = match traced {
             Ok(b) => b,
-            // A later segment that cannot restart ends the branch where the last one did.
-            Err(e) => match out {
-                Some(mut b) => {
-                    b.end_reason = crate::response::EndReason::Failure;
-                    b.end_message = format!(
-                        "the harmonics could not be changed at Omega = {}: {e}",
-                        crate::numeric::Num(omega)
-                    );
-                    return Ok(b);
-                }
-                None => return Err(e.into()),
-            },
+            Err(e) => return restart_failed(out, omega, e),
         };
         let next_h = match traced.end {
             continuation::EndReason::Terminal { monitor: TAIL_UP } => Some(2 * h),

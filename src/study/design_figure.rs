@@ -294,8 +294,8 @@ pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
             (false, 0) => LineStyle::Dashed,
             (false, _) => LineStyle::Dotted,
         };
-        tr.add_line(Some(&label), i, style, pts);
-        viol.add_line(None, i, style, vs);
+        tr.add_line(None, i, style, pts);
+        viol.add_line(Some(&label), i, style, vs);
     }
     for p in [&mut tr, &mut viol] {
         p.x = Axis::linear("SQP iteration", 0.0, it_max);
@@ -310,7 +310,10 @@ pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
         1e-8,
         10f64.powf(v_hi.log10().ceil()),
     );
-    tr.legend = LegendPosition::Clear;
+    // The starts' legend (one for both panels) where the violations leave a corner clear:
+    // the peak TRs of a dozen starts leave none, and the legend lifted above them made the
+    // log axis three decades taller than the data.
+    viol.legend = LegendPosition::Clear;
     Figure {
         title: "Design: SQP convergence from every start".into(),
         panels: vec![tr, viol],

@@ -251,7 +251,7 @@ const OVER_DEAD_POINT: &str = "over a dead point (crosses: census)";
 /// Peak TR and the largest limit violation at every SQP iteration, a line per start.
 pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
     let mut tr = Panel::new(
-        "(a) peak TR at the current design",
+        "(a) peak TR; the other starts dashed or dotted",
         Axis::linear("SQP iteration", 0.0, 1.0),
         Axis::log("peak TR", 0.1, 100.0),
     );
@@ -294,8 +294,10 @@ pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
             (false, 0) => LineStyle::Dashed,
             (false, _) => LineStyle::Dotted,
         };
-        tr.add_line(None, i, style, pts);
-        viol.add_line(Some(&label), i, style, vs);
+        // Only the best start is named: a legend of a dozen starts fits no corner clear of
+        // the data, and one lifted above them made the log axis decades taller than the data.
+        tr.add_line(best.then_some(label.as_str()), i, style, pts);
+        viol.add_line(None, i, style, vs);
     }
     for p in [&mut tr, &mut viol] {
         p.x = Axis::linear("SQP iteration", 0.0, it_max);
@@ -310,10 +312,7 @@ pub fn convergence_figure(opt: &optimise::Optimum) -> Figure {
         1e-8,
         10f64.powf(v_hi.log10().ceil()),
     );
-    // The starts' legend (one for both panels) where the violations leave a corner clear:
-    // the peak TRs of a dozen starts leave none, and the legend lifted above them made the
-    // log axis three decades taller than the data.
-    viol.legend = LegendPosition::Clear;
+    tr.legend = LegendPosition::Clear;
     Figure {
         title: "Design: SQP convergence from every start".into(),
         panels: vec![tr, viol],

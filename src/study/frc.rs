@@ -750,13 +750,18 @@ impl FrcSpec {
                 &req.branch_request(),
                 MAX_BRANCH_SWITCHES,
             );
+            // The primary branches' period: the crank angle's own cycle, one in Y.
+            let cycle = match self.coordinate {
+                Coordinate::Phi => self.cycle,
+                Coordinate::Y => 1,
+            };
             let unlocated = switched.unlocated.iter().map(|&omega| {
                 let why = format!(
                     "the branch point near Omega = {} was not switched at: its location did not \
                      converge",
                     crate::numeric::Num(omega)
                 );
-                failure_branch(1, why)
+                failure_branch(cycle, why)
             });
             resp.branches.extend(unlocated.collect::<Vec<_>>());
             add_switched((switched.branches, switched.failed), resp);

@@ -162,7 +162,7 @@ fn crank_angle_figure(
             .map(|p| p.tr)
     });
     let mut trp = Panel::new(
-        "(a) TR; ● fold ▲ period doubling ■ dead-point margin",
+        "(a) TR, dashed where unstable; ● fold ▲ period doubling ■ dead-point margin",
         Axis::linear("frequency ratio Omega", spec.zoom[0], spec.zoom[1]),
         Axis::fit(
             "TR = max|F_T| / F_e",
@@ -181,6 +181,7 @@ fn crank_angle_figure(
         add_amplitudes(&mut amp, r, ci, &c.label);
     }
     add_sweeps(&mut trp, &mut amp, spec, sweeps);
+    once_per_colour(&mut trp);
     // The curves' colours are the same in both panels: (a)'s legend names them, (b)'s the
     // reference lines only.
     for s in &mut amp.series {
@@ -195,6 +196,32 @@ fn crank_angle_figure(
         panels: vec![trp, amp],
         grid: (1, 2),
         size: (2100, 820),
+    }
+}
+
+/// One legend entry per colour (a curve's stable and unstable parts share it; the panel's
+/// title says dashed is unstable): a legend of half the entries fits a corner clear of the
+/// data instead of being lifted above them (the axis of the optimum's TR to 25 for data to 11).
+fn once_per_colour(panel: &mut Panel) {
+    // The entry goes on a labelled solid (stable) series of the colour if there is one, so
+    // that its swatch does not read as unstable.
+    let labelled: Vec<(usize, bool)> = panel
+        .series
+        .iter()
+        .filter(|s| s.label.is_some())
+        .map(|s| (s.colour, s.style == LineStyle::Solid))
+        .collect();
+    let has_solid = |c: usize| labelled.contains(&(c, true));
+    let mut named: Vec<usize> = Vec::new();
+    for s in &mut panel.series {
+        let Some(label) = s.label.take() else {
+            continue;
+        };
+        let solid = s.style == LineStyle::Solid;
+        if !named.contains(&s.colour) && (solid || !has_solid(s.colour)) {
+            named.push(s.colour);
+            s.label = Some(label.trim_end_matches(" (unstable)").to_owned());
+        }
     }
 }
 

@@ -710,12 +710,8 @@ impl FrcSpec {
         match self.method {
             Method::Hb => {
                 let solver = crate::hb::phi::PhiSolver::new(ca, turns, cycle, opts)
-                    .map_err(|e| StudyError::solver(ctx.clone(), e))?;
-                let mut resp = crate::periodic::frequency_response(&solver, req)
                     .map_err(|e| StudyError::solver(ctx, e))?;
-                resp.limit_margin = 0.0;
-                self.switch_branch_points(&solver, req, &mut resp);
-                Ok(resp)
+                self.phi_response(&solver, req)
             }
             Method::Shooting => {
                 let sopts = crate::shooting::ShootingOptions {
@@ -725,14 +721,27 @@ impl FrcSpec {
                 };
                 let solver =
                     crate::shooting::crank_angle::PhiShootingSolver::new(ca, turns, cycle, sopts)
-                        .map_err(|e| StudyError::solver(ctx.clone(), e))?;
-                let mut resp = crate::periodic::frequency_response(&solver, req)
-                    .map_err(|e| StudyError::solver(ctx, e))?;
-                resp.limit_margin = 0.0;
-                self.switch_branch_points(&solver, req, &mut resp);
-                Ok(resp)
+                        .map_err(|e| StudyError::solver(ctx, e))?;
+                self.phi_response(&solver, req)
             }
         }
+    }
+
+    /// A crank-angle solver's response (no dead-point margin: phi goes over the dead points),
+    /// switched at its branch points if asked.
+    fn phi_response<S: crate::branch::BranchSolver>(
+        &self,
+        solver: &S,
+        req: &FrcRequest,
+    ) -> Result<FrequencyResponse, StudyError>
+    where
+        S::Error: Into<crate::study::SolverError>,
+    {
+        let mut resp = crate::periodic::frequency_response(solver, req)
+            .map_err(|e| StudyError::solver(self.context(), e))?;
+        resp.limit_margin = 0.0;
+        self.switch_branch_points(solver, req, &mut resp);
+        Ok(resp)
     }
 
     /// With `switch`, the branches switched onto at the response's located branch points

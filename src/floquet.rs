@@ -121,7 +121,37 @@ pub fn monodromy(n: usize, k: &[f64], c: &[f64], omega: f64) -> Option<Floquet> 
             out[n + r] = acc;
         }
     };
-    let mut mono = vec![0.0; dim * dim];
+    let mono = if n == 1 {
+        scalar_monodromy(k, c, h)
+    } else {
+        let mut mono = vec![0.0; dim * dim];
+        integrate_columns(n, m, h, &f, &mut mono);
+        mono
+    };
+    if mono.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mat = Mat::from_fn(dim, dim, |i, j| mono[i * dim + j]);
+    let mut mu: Vec<c64> = multipliers(&mat)?;
+    if n == 1 {
+        let mean_c = c.iter().sum::<f64>() / m as f64;
+        liouville_pair(&mut mu, (-mean_c * period).exp());
+    }
+    Some(Floquet {
+        monodromy: mono,
+        multipliers: mu.iter().map(|z| (z.re, z.im)).collect(),
+    })
+}
+
+/// The monodromy's columns by m / 2 RK4 steps of length h of z' = f(phase index, z).
+fn integrate_columns(
+    n: usize,
+    m: usize,
+    h: f64,
+    f: &impl Fn(usize, &[f64], &mut [f64]),
+    mono: &mut [f64],
+) {
+    let dim = 2 * n;
     let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (
         vec![0.0; dim],
         vec![0.0; dim],
@@ -149,19 +179,31 @@ pub fn monodromy(n: usize, k: &[f64], c: &[f64], omega: f64) -> Option<Floquet> 
             mono[r * dim + col] = z[r];
         }
     }
-    if mono.iter().any(|v| !v.is_finite()) {
-        return None;
+}
+
+/// The 2 x 2 monodromy (row-major) of d'' + c d' + k d = 0 by the RK4 steps of
+/// [`integrate_columns`], both columns at once: the same arithmetic, without the N x N loops.
+fn scalar_monodromy(k: &[f64], c: &[f64], h: f64) -> Vec<f64> {
+    let m = k.len();
+    let f = |i: usize, z: [f64; 2]| {
+        let i = i % m;
+        [z[1], 0.0 - (k[i] * z[0] + c[i] * z[1])]
+    };
+    let step = |z: [f64; 2], a: f64, d: [f64; 2]| [z[0] + a * d[0], z[1] + a * d[1]];
+    let mut cols = [[1.0, 0.0], [0.0, 1.0]];
+    for s in 0..m / 2 {
+        let (i0, i1, i2) = (2 * s, 2 * s + 1, 2 * s + 2);
+        for z in cols.iter_mut() {
+            let k1 = f(i0, *z);
+            let k2 = f(i1, step(*z, 0.5 * h, k1));
+            let k3 = f(i1, step(*z, 0.5 * h, k2));
+            let k4 = f(i2, step(*z, h, k3));
+            for j in 0..2 {
+                z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+            }
+        }
     }
-    let mat = Mat::from_fn(dim, dim, |i, j| mono[i * dim + j]);
-    let mut mu: Vec<c64> = multipliers(&mat)?;
-    if n == 1 {
-        let mean_c = c.iter().sum::<f64>() / m as f64;
-        liouville_pair(&mut mu, (-mean_c * period).exp());
-    }
-    Some(Floquet {
-        monodromy: mono,
-        multipliers: mu.iter().map(|z| (z.re, z.im)).collect(),
-    })
+    vec![cols[0][0], cols[1][0], cols[0][1], cols[1][1]]
 }
 
 /// Makes a pair of multipliers (by decreasing modulus) meet Liouville's formula mu_1 mu_2 = det,

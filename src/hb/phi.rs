@@ -33,6 +33,8 @@ pub struct PhiBalance<'m> {
     h: usize,
     n: usize,
     fft: Transform,
+    /// cos(theta) at the n samples of the response period (theta = cycle psi).
+    forcing: Vec<f64>,
     /// Samples of q, dq/dtheta, d2q/dtheta2.
     q: [Vec<f64>; 3],
     /// Time samples of R, dR/dphi, dR/dphi'', dR/dphi', dR/dOmega (overwritten by the FFT).
@@ -87,6 +89,7 @@ impl<'m> PhiBalance<'m> {
             h: harmonics,
             n,
             fft: Transform::new(n),
+            forcing: forcing_cosines(n, 1),
             q: std::array::from_fn(|_| vec![0.0; n]),
             time: std::array::from_fn(|_| vec![0.0; n]),
             spec: std::array::from_fn(|_| vec![C::default(); n / 2 + 1]),
@@ -101,6 +104,7 @@ impl<'m> PhiBalance<'m> {
     /// the turns per response period.
     pub fn with_cycle(mut self, cycle: usize) -> Self {
         self.cycle = cycle.max(1);
+        self.forcing = forcing_cosines(self.n, self.cycle);
         self
     }
 
@@ -124,9 +128,10 @@ impl<'m> PhiBalance<'m> {
         for i in 0..self.n {
             let psi = i as f64 * dt;
             let (q, qt, qtt) = (self.q[0][i], self.q[1][i], self.q[2][i]);
-            let p = self
-                .model
-                .partials(k * psi + q, w * (k + qt), w * w * qtt, cycle * psi);
+            let at = self.model.position(k * psi + q);
+            let p =
+                self.model
+                    .partials_at_position(&at, w * (k + qt), w * w * qtt, self.forcing[i]);
             self.time[0][i] = p.r;
             if partials {
                 trace += p.d_v / p.d_a;
@@ -288,14 +293,16 @@ pub fn outputs(
         let theta = p * psi;
         let phi = k * psi + dense.y[i];
         let (v, a) = (w * (k + dense.yt[i]), w * w * dense.ytt[i]);
-        let (y, yv, ya) = model.slider(phi, v, a);
+        let at = model.position(phi);
+        let (y, yv, ya) = CrankAngleIsolator::slider_at(&at, v, a);
+        let (sin_theta, cos_theta) = theta.sin_cos();
         // F_T = F cos(theta) - Y'' (eq 33 with eq 32); F_I = F_T - 2 xi Y' - Y.
-        let t = fe * theta.cos() - ya;
-        re += t * theta.cos();
-        im += t * theta.sin();
+        let t = fe * cos_theta - ya;
+        re += t * cos_theta;
+        im += t * sin_theta;
         (phis[i], ft[i], ys[i], fi[i]) = (phi, t, y, t - 2.0 * model.xi * yv - y);
         if monodromy {
-            let d = model.partials(phi, v, a, theta);
+            let d = model.partials_at_position(&at, v, a, cos_theta);
             kk.push(d.d_phi / d.d_a);
             cc.push(d.d_v / d.d_a);
         }
@@ -335,6 +342,14 @@ pub fn outputs(
     };
     pt.stable = floquet::stable(&pt.multipliers);
     pt
+}
+
+/// cos(cycle psi) at the n phases psi = 2 pi i / n of a response period of `cycle` forcing
+/// periods: the forcing's phase, tabulated once per workspace.
+fn forcing_cosines(n: usize, cycle: usize) -> Vec<f64> {
+    let dt = std::f64::consts::TAU / n as f64;
+    let cycle = cycle as f64;
+    (0..n).map(|i| (cycle * (i as f64 * dt)).cos()).collect()
 }
 
 /// Y at the inner and outer dead points (phi = 0 and pi).

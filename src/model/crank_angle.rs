@@ -120,6 +120,18 @@ impl CrankAngleIsolator {
         self.partials_at(&self.position(phi), phi_t, phi_tt, self.f_e * theta.cos())
     }
 
+    /// As [`CrankAngleIsolator::partials`], at the position `p` of phi and the phase's cosine
+    /// cos(theta) given: for samplers that have the position already or tabulate the forcing.
+    pub fn partials_at_position(
+        &self,
+        p: &Position,
+        phi_t: f64,
+        phi_tt: f64,
+        cos_theta: f64,
+    ) -> PhiPartials {
+        self.partials_at(p, phi_t, phi_tt, self.f_e * cos_theta)
+    }
+
     /// phi'' from the equation of motion at (phi, phi') and phase theta, with its exact partials
     /// in phi and phi' (the residual is linear in phi'': phi'' = -r(0) / r_a, and its partials
     /// follow by implicit differentiation). For the variational equations of shooting in phi.
@@ -223,7 +235,11 @@ impl CrankAngleIsolator {
 
     /// (Y, Y', Y'') of the slider for a crank motion (phi, phi', phi'').
     pub fn slider(&self, phi: f64, phi_t: f64, phi_tt: f64) -> (f64, f64, f64) {
-        let p = self.position(phi);
+        Self::slider_at(&self.position(phi), phi_t, phi_tt)
+    }
+
+    /// As [`CrankAngleIsolator::slider`], at the position `p` of phi.
+    pub fn slider_at(p: &Position, phi_t: f64, phi_tt: f64) -> (f64, f64, f64) {
         (
             p.y,
             p.y_phi * phi_t,

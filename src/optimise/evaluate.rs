@@ -817,10 +817,15 @@ fn trace_band(
         unswitched = failed.iter().map(|u| u.omega).collect();
     }
     let (turning, over_dead_point) = match opts.motions {
-        Motions::All => (
-            trace_turning(model, &req, &hb_opts)?,
-            trace_over_dead_point(model, &req, &hb_opts, &response)?,
-        ),
+        // Independent of each other: traced side by side (the same result as one after the
+        // other).
+        Motions::All => {
+            let (turning, over) = rayon::join(
+                || trace_turning(model, &req, &hb_opts),
+                || trace_over_dead_point(model, &req, &hb_opts, &response),
+            );
+            (turning?, over?)
+        }
         _ => (None, Vec::new()),
     };
     Ok(Traced {

@@ -84,51 +84,64 @@ pub fn trace_over_dead_point(
     let phi_model = CrankAngleIsolator::new(model)?;
     let frequencies = seed_frequencies(&phi_model, req, swings);
     let hb_opts = &family_options(hb_opts);
-    let mut families: Vec<ResponseBranch> = Vec::new();
-    for cycle in [1, 2] {
-        let solver = PhiSolver::new(&phi_model, 0, cycle, hb_opts.clone())?;
-        let whole = BranchRequest {
-            margin: 0.0,
-            max_points: Some(OVER_DEAD_POINT_MAX_POINTS),
-            ..req.branch_request()
-        };
-        // A seed is judged by its first point, a switch by a point a few steps from the
-        // branch point (near it the branches are close and Newton at a fixed Omega, nearly
-        // singular, can land on either).
-        let probe = BranchRequest {
-            max_points: Some(2),
-            ..whole
-        };
-        let switch_probe = BranchRequest {
-            max_points: Some(SWITCH_PROBE_POINTS),
-            ..whole
-        };
-        let seeds = frequencies.iter().flat_map(|&omega| {
-            [0.0, std::f64::consts::PI]
-                .into_iter()
-                .flat_map(move |phi0| {
-                    SEED_RATES.map(move |rate| Start::Guess {
-                        omega,
-                        amplitude: phi0,
-                        sine: rate,
-                    })
-                })
-        });
-        let before = families.len();
-        for start in seeds {
-            let Ok(first) = solver.branch(&start, 1.0, &probe) else {
-                continue;
-            };
-            if let Some(p) = first.points.first() {
-                trace_if_new(&start, p, (&solver, &probe, &whole), cycle, &mut families);
-            }
-        }
-        let requests = (&solver, &probe, &whole);
-        switch_at_branch_points(before, requests, &switch_probe, cycle, &mut families);
-    }
+    // The families of one and of two periods are found apart (a solution is compared with
+    // families of its own period only): side by side.
+    let of_cycle = |cycle| families_over_dead_point(&phi_model, req, hb_opts, &frequencies, cycle);
+    let (one, two) = rayon::join(|| of_cycle(1), || of_cycle(2));
     let over =
         |b: &ResponseBranch| !super::evaluate::counted_runs(b, Family::OverDeadPoint).is_empty();
-    Ok(families.into_iter().filter(over).collect())
+    Ok(one?.into_iter().chain(two?).filter(over).collect())
+}
+
+/// The families over a dead point of `cycle` forcing periods of [`trace_over_dead_point`],
+/// every one traced (stable or not).
+fn families_over_dead_point(
+    phi_model: &CrankAngleIsolator,
+    req: &FrcRequest,
+    hb_opts: &HbOptions,
+    frequencies: &[f64],
+    cycle: usize,
+) -> Result<Vec<ResponseBranch>, hb::HbError> {
+    let solver = PhiSolver::new(phi_model, 0, cycle, hb_opts.clone())?;
+    let mut families: Vec<ResponseBranch> = Vec::new();
+    let whole = BranchRequest {
+        margin: 0.0,
+        max_points: Some(OVER_DEAD_POINT_MAX_POINTS),
+        ..req.branch_request()
+    };
+    // A seed is judged by its first point, a switch by a point a few steps from the
+    // branch point (near it the branches are close and Newton at a fixed Omega, nearly
+    // singular, can land on either).
+    let probe = BranchRequest {
+        max_points: Some(2),
+        ..whole
+    };
+    let switch_probe = BranchRequest {
+        max_points: Some(SWITCH_PROBE_POINTS),
+        ..whole
+    };
+    let seeds = frequencies.iter().flat_map(|&omega| {
+        [0.0, std::f64::consts::PI]
+            .into_iter()
+            .flat_map(move |phi0| {
+                SEED_RATES.map(move |rate| Start::Guess {
+                    omega,
+                    amplitude: phi0,
+                    sine: rate,
+                })
+            })
+    });
+    for start in seeds {
+        let Ok(first) = solver.branch(&start, 1.0, &probe) else {
+            continue;
+        };
+        if let Some(p) = first.points.first() {
+            trace_if_new(&start, p, (&solver, &probe, &whole), cycle, &mut families);
+        }
+    }
+    let requests = (&solver, &probe, &whole);
+    switch_at_branch_points(requests, &switch_probe, cycle, &mut families);
+    Ok(families)
 }
 
 /// Traces the branch of `start` into `families` if `p` (a point of it, from a probe) goes over
@@ -159,7 +172,7 @@ const SWITCH_PROBE_POINTS: usize = 8;
 /// At most this many branch points tried for each number of periods.
 const MAX_BRANCH_SWITCHES: usize = 8;
 
-/// The families born at the located branch points of `families[first..]` (and of those in
+/// The families born at the located branch points of `families` (and of those in
 /// turn): at each, the other branch through it ([`Start::Switch`] along the event's direction,
 /// both halves joined) is traced if the last point of a `switch_probe` (a few steps from the
 /// branch point) along either half goes over a dead point and lies on no family found so far
@@ -167,7 +180,6 @@ const MAX_BRANCH_SWITCHES: usize = 8;
 /// another shifted by a period). A switch over two periods that lands on a motion of one
 /// period is not followed.
 fn switch_at_branch_points(
-    first: usize,
     requests: (&PhiSolver, &BranchRequest, &BranchRequest),
     switch_probe: &BranchRequest,
     cycle: usize,
@@ -178,7 +190,7 @@ fn switch_at_branch_points(
     // switched onto, on the other family through it, and on a family's images.
     let mut switched: Vec<f64> = Vec::new();
     let mut tries = 0;
-    let mut k = first;
+    let mut k = 0;
     while k < families.len() && tries < MAX_BRANCH_SWITCHES {
         for start in branch_point_starts(&families[k]) {
             let omega = start.omega();

@@ -410,3 +410,77 @@ fn phi_extremes_and_peaks_are_the_maxima_of_a_fine_sampling() {
     }
     assert!(compared > 20, "compared {compared} points");
 }
+
+/// The work the force does over one period of a crank-angle HB solution x (`turns` turns per
+/// period) at omega, the damper's dissipation, and the first harmonic amplitude Y1 of the
+/// slider's motion: sums over 4096 phases of F_e cos(theta) Y', 2 xi Y'^2 and Y e^{-i theta}.
+fn work_dissipation_and_y1(ca: &CrankAngleIsolator, x: &[f64], omega: f64, turns: i32) -> [f64; 3] {
+    let n = 4096;
+    let (q, qt, _) = hb::series_grid(x, n);
+    let (mut work, mut dissipated, mut re, mut im) = (0.0, 0.0, 0.0, 0.0);
+    for i in 0..n {
+        let theta = TAU * i as f64 / n as f64;
+        let p = ca.position(turns as f64 * theta + q[i]);
+        let v = p.y_phi * omega * (turns as f64 + qt[i]);
+        work += ca.f_e * theta.cos() * v;
+        dissipated += 2.0 * ca.xi * v * v;
+        re += p.y * theta.cos();
+        im += p.y * theta.sin();
+    }
+    let dt = TAU / n as f64;
+    [work * dt, dissipated * dt, 2.0 * re.hypot(im) / n as f64]
+}
+
+/// Over one period of any periodic motion (no friction) the force's work equals the damper's
+/// dissipation (the spring, the mass and the flywheel only store energy); the work is at most
+/// pi F_e Y1 and the dissipation at least pi 2 xi Omega Y1^2, so 2 xi Omega Y1 <= F_e. A
+/// uniform turn has Y1 = r exactly (the rod's part of Y has only even harmonics), so the
+/// turning family ends near Omega = F_e / (2 xi r) (r = 1 in these units), the estimate the
+/// design's turning seeds are placed by (docs/design.md). Checked on Fig. 15's turning crank
+/// and swings, both by HB in the crank angle.
+#[test]
+fn crank_angle_motions_balance_work_and_dissipation_and_keep_the_frequency_bound() {
+    let (_, ca) = fig15();
+    let turning = StartPoint {
+        omega: 0.7,
+        amplitude: 2.6214,
+        sine: 0.974,
+    };
+    let families = [
+        (hb_phi(&ca, &request(0.3, 2.0, vec![turning]), 1), 1),
+        (hb_phi(&ca, &request(0.3, 2.0, Vec::new()), 0), 0),
+    ];
+    let bound = ca.f_e / (2.0 * ca.xi);
+    let mut checked = 0;
+    for (r, turns) in &families {
+        for p in r.branches.iter().flat_map(|b| b.points.iter()) {
+            let [work, dissipated, y1] = work_dissipation_and_y1(&ca, &p.state, p.omega, *turns);
+            // Exact for the discrete balance but for the Newton tolerance and the AFT's
+            // aliasing (8e-13 at worst here).
+            assert!(
+                (work - dissipated).abs() < 1e-9 * dissipated,
+                "turns {turns}, Omega {}: work {work} against dissipation {dissipated}",
+                p.omega
+            );
+            assert!(
+                p.omega * y1 <= bound * (1.0 + 1e-12),
+                "turns {turns}, Omega {}: Omega Y1 = {} above F_e / (2 xi) = {bound}",
+                p.omega,
+                p.omega * y1
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "checked {checked} points");
+    // The turning family ends at its fold, within 5 % of the uniform turn's estimate.
+    let fold = families[0].0.branches[0]
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::Fold)
+        .expect("the turning family's fold");
+    assert!(
+        (fold.omega / bound - 1.0).abs() < 0.05,
+        "fold at {} against F_e / (2 xi r) = {bound}",
+        fold.omega
+    );
+}

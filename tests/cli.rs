@@ -11,6 +11,16 @@ fn crank(args: &[&str]) -> Output {
         .expect("the crank binary runs")
 }
 
+/// The JSON a command that must succeed printed (its stderr in the failure message).
+fn succeeded_json(out: &Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("the command prints JSON")
+}
+
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("crank-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -821,12 +831,7 @@ fn crank_angle_commands_trace_and_sweep_past_the_dead_points() {
         "1.25",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = succeeded_json(&out);
     let branches = v["branches"].as_array().unwrap();
     assert_eq!(branches.len(), 2);
     assert!(branches.iter().all(|b| b["end_reason"] == "range"));
@@ -889,12 +894,7 @@ fn every_study_file_parses() {
 /// The one period-2 branch of a `crank frc --switch --json` run: it ends at the dead-point
 /// margin with no stable point; its margin's Omega.
 fn period_two_margin(out: &Output) -> f64 {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = succeeded_json(out);
     let doubled: Vec<_> = v["branches"]
         .as_array()
         .unwrap()
@@ -988,12 +988,7 @@ fn frc_switch_leaves_the_symmetric_duffing_orbit_at_its_branch_point_for_the_asy
         "1.6",
     ];
     let out = crank(&[&args[..], &["--switch", "--json"]].concat());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = succeeded_json(&out);
     let branches = v["branches"].as_array().unwrap();
     let events = |b: &serde_json::Value, kind: &str| -> Vec<f64> {
         let all = b["events"].as_array().unwrap().iter();

@@ -33,6 +33,16 @@ fn hb_phi(ca: &CrankAngleIsolator, req: &FrcRequest, turns: i32) -> FrequencyRes
     crank_inerter::periodic::phi_harmonic_balance(ca, req, &HbOptions::default(), turns, 1).unwrap()
 }
 
+/// Fig. 15's turning crank over Omega in [0.3, 2], by HB in phi from a turn at Omega 0.7.
+fn turning_crank(ca: &CrankAngleIsolator) -> FrequencyResponse {
+    let start = StartPoint {
+        omega: 0.7,
+        amplitude: 2.6214,
+        sine: 0.974,
+    };
+    hb_phi(ca, &request(0.3, 2.0, vec![start]), 1)
+}
+
 #[test]
 fn phi_partials_are_derivatives_of_the_residual() {
     let (_, ca) = fig15();
@@ -236,12 +246,7 @@ fn phi_hb_agrees_with_y_hb_away_from_the_dead_points() {
 #[test]
 fn phi_hb_and_phi_shooting_find_the_same_turning_crank() {
     let (_, ca) = fig15();
-    let start = StartPoint {
-        omega: 0.7,
-        amplitude: 2.6214,
-        sine: 0.974,
-    };
-    let r = hb_phi(&ca, &request(0.3, 2.0, vec![start]), 1);
+    let r = turning_crank(&ca);
     let b = &r.branches[0];
     assert!(b
         .points
@@ -441,13 +446,8 @@ fn work_dissipation_and_y1(ca: &CrankAngleIsolator, x: &[f64], omega: f64, turns
 #[test]
 fn crank_angle_motions_balance_work_and_dissipation_and_keep_the_frequency_bound() {
     let (_, ca) = fig15();
-    let turning = StartPoint {
-        omega: 0.7,
-        amplitude: 2.6214,
-        sine: 0.974,
-    };
     let families = [
-        (hb_phi(&ca, &request(0.3, 2.0, vec![turning]), 1), 1),
+        (turning_crank(&ca), 1),
         (hb_phi(&ca, &request(0.3, 2.0, Vec::new()), 0), 0),
     ];
     let bound = ca.f_e / (2.0 * ca.xi);

@@ -23,7 +23,9 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::sweep::{self, Settled, SweepEnd, SweepError, SweepModel, SweepOptions, SweepPoint};
+use crate::sweep::{
+    self, Integrator, Settled, SweepEnd, SweepError, SweepModel, SweepOptions, SweepPoint,
+};
 
 /// Options of a basin census.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,7 +49,16 @@ pub struct BasinOptions {
     /// batch captures more (1: every state against all before it) and runs in parallel less;
     /// a caller that runs censuses side by side (one per frequency) wants 1.
     pub batch: usize,
+    /// The integrator a state is settled again by when its integration by `settle`'s diverged
+    /// (a fixed RK4 step chosen for the motion near rest can be unstable where the motion is
+    /// far faster: a light flywheel's crank spinning through a dead point); None keeps the
+    /// divergence as a failure. Default Dopri5 at relative tolerance 1e-11. Retried states
+    /// are counted ([`BasinCensus::retried`]).
+    pub retry: Option<Integrator>,
 }
+
+/// The relative tolerance of the default retry ([`BasinOptions::retry`]).
+pub const RETRY_RTOL: f64 = 1e-11;
 
 impl Default for BasinOptions {
     fn default() -> Self {
@@ -60,6 +71,7 @@ impl Default for BasinOptions {
             z: 1.96,
             capture_tol: 1e-4,
             batch: 8,
+            retry: Some(Integrator::Adaptive { rtol: RETRY_RTOL }),
         }
     }
 }
@@ -97,6 +109,9 @@ pub struct BasinCensus {
     pub failed: usize,
     /// How the first failed state ended.
     pub first_failure: Option<SweepEnd>,
+    /// States whose first integration diverged and that were settled again by the options'
+    /// `retry` integrator (counted where the retry ended: an attractor, unsettled or failed).
+    pub retried: usize,
     /// Forcing periods integrated over the states that did not fail (to steadiness or to an
     /// attractor found before), not counting the recorded cycles.
     pub periods: usize,
@@ -139,16 +154,17 @@ pub fn census<O: SweepModel>(
     // motion has the same measures and a cycle of its own).
     let mut known: Vec<SweepPoint> = Vec::new();
     let mut cycles: Vec<Vec<Vec<f64>>> = Vec::new();
-    let (mut ends, mut periods) = (Vec::with_capacity(states.len()), 0);
+    let (mut ends, mut periods, mut retried) = (Vec::with_capacity(states.len()), 0, 0);
     for batch in states.chunks(opts.batch) {
         let settled: Vec<_> = batch
             .par_iter()
             .map(|z| {
                 let known = (cycles.as_slice(), opts.capture_tol);
-                sweep::settle_or_reach(model, omega, z, &opts.settle, known)
+                settle_with_retry(model, omega, z, opts, known)
             })
             .collect::<Result<_, _>>()?;
-        for end in settled {
+        for (end, again) in settled {
+            retried += usize::from(again);
             ends.push(match end {
                 Ok(Settled::Steady { point, cycle }) => {
                     periods += point.periods;
@@ -169,7 +185,34 @@ pub fn census<O: SweepModel>(
             });
         }
     }
-    Ok(count(omega, ends, periods, opts))
+    Ok(count(omega, ends, (periods, retried), opts))
+}
+
+/// Settles z by the census's integrator and, if that diverged, once more by the options'
+/// `retry` integrator (true then).
+fn settle_with_retry<O: SweepModel>(
+    model: &O,
+    omega: f64,
+    z: &[f64],
+    opts: &BasinOptions,
+    known: (&[Vec<Vec<f64>>], f64),
+) -> Result<(Result<Settled, SweepEnd>, bool), SweepError> {
+    let first = sweep::settle_or_reach(model, omega, z, &opts.settle, known)?;
+    match (&first, opts.retry) {
+        (Err(SweepEnd::Diverged { .. }), Some(integrator))
+            if integrator != opts.settle.integrator =>
+        {
+            let settle = SweepOptions {
+                integrator,
+                ..opts.settle.clone()
+            };
+            Ok((
+                sweep::settle_or_reach(model, omega, z, &settle, known)?,
+                true,
+            ))
+        }
+        _ => Ok((first, false)),
+    }
 }
 
 fn check<O: SweepModel>(
@@ -196,6 +239,13 @@ fn check<O: SweepModel>(
     if !(1..=1 << 20).contains(&opts.batch) {
         return invalid("batch", opts.batch as f64, "1 to 1048576");
     }
+    if let Some(integrator) = opts.retry {
+        let settle = SweepOptions {
+            integrator,
+            ..opts.settle.clone()
+        };
+        settle.validate()?;
+    }
     if states.is_empty() {
         return invalid("states", 0.0, "at least one initial state");
     }
@@ -216,7 +266,7 @@ fn check<O: SweepModel>(
 fn count(
     omega: f64,
     ends: Vec<Result<SweepPoint, SweepEnd>>,
-    periods: usize,
+    (periods, retried): (usize, usize),
     opts: &BasinOptions,
 ) -> BasinCensus {
     let n = ends.len();
@@ -257,6 +307,7 @@ fn count(
         unsettled_interval: wilson(unsettled, n, opts.z),
         failed,
         first_failure,
+        retried,
         periods,
     }
 }

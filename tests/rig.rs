@@ -281,3 +281,58 @@ fn the_rig_integrator_is_a_key_that_names_its_choices() {
         "{e}"
     );
 }
+
+/// The least-violating design of `motions = "all"` (r 30, l 90, R 50 mm, m0 0.5 kg, x_B0
+/// 92.48 mm; figures/design_all): a light flywheel (mu_in 0.0052), so near a dead point, where
+/// the slider's share of the inertia vanishes, a fast spin is far faster than the motion near
+/// rest that sets RK4's step.
+fn light_flywheel() -> CrankAngleIsolator {
+    let nd = NondimIsolator::crank(0.00517, 0.02, 3.0, 3.0827, 0.025).unwrap();
+    CrankAngleIsolator::new(&nd).unwrap()
+}
+
+/// Initial states about rest spinning at up to dphi/dtheta 20 either way (25 rad/s at 0.2 Hz).
+fn fast_spins(model: &CrankAngleIsolator) -> Vec<Vec<f64>> {
+    let rest = model.rest_angle();
+    (0..16)
+        .map(|i| {
+            let speed = 20.0 * (i as f64 - 7.5) / 7.5;
+            vec![rest + 0.1 * (i % 4) as f64, speed]
+        })
+        .collect()
+}
+
+#[test]
+fn a_state_whose_rk4_integration_diverges_is_settled_by_dopri5_where_dopri5_alone_settles_it() {
+    let model = light_flywheel();
+    let states = fast_spins(&model);
+    let omega = 0.1;
+    let rk4 = |retry| BasinOptions {
+        retry,
+        ..crank_inerter::study::rig::CensusIntegrator::Rk4.basin_options(omega)
+    };
+    let bare = census(&model, omega, &states, &rk4(None)).unwrap();
+    assert!(bare.failed > 0, "RK4 alone settles every state: {bare:?}");
+    let retried = census(&model, omega, &states, &rk4(BasinOptions::default().retry)).unwrap();
+    assert_eq!(retried.retried, bare.failed);
+    assert_eq!(retried.failed, 0, "{retried:?}");
+    // The same attractors as Dopri5 for every state (the basins' kinds, counts and TR).
+    let dopri5 = crank_inerter::study::rig::CensusIntegrator::Dopri5.basin_options(omega);
+    let truth = census(&model, omega, &states, &dopri5).unwrap();
+    assert_eq!(truth.failed, 0);
+    let kinds = |c: &crank_inerter::basins::BasinCensus| -> Vec<_> {
+        c.basins
+            .iter()
+            .map(|b| (b.point.motion, b.point.period, b.point.turns, b.count))
+            .collect()
+    };
+    assert_eq!(kinds(&retried), kinds(&truth));
+    for (a, b) in retried.basins.iter().zip(&truth.basins) {
+        assert!(
+            (a.point.tr - b.point.tr).abs() < 1e-6 * b.point.tr,
+            "TR {} against Dopri5's {}",
+            a.point.tr,
+            b.point.tr
+        );
+    }
+}

@@ -134,6 +134,9 @@ pub struct CensusPoint {
     pub unsettled: usize,
     /// States whose integration failed.
     pub failed: usize,
+    /// States whose RK4 integration diverged and that Dopri5 settled again.
+    #[serde(default)]
+    pub retried: usize,
 }
 
 /// The crank-angle check of one design.
@@ -351,6 +354,7 @@ fn take_census(
                 attractors: c.basins.iter().map(|b| attractor(&b.point)).collect(),
                 unsettled: c.unsettled,
                 failed: c.failed,
+                retried: c.retried,
             })
         })
         .collect()

@@ -26,6 +26,8 @@ mod colour {
     pub const OVER_DEAD_POINT: usize = 4;
     /// No inerter; in the basins figure, states that did not settle.
     pub const NONE: usize = 7;
+    /// In the basins figure, states whose integration failed.
+    pub const FAILED: usize = 6;
     /// The optimum's swinging motions of two or more periods (rig test).
     pub const SUBHARMONIC: usize = 5;
 }
@@ -332,8 +334,8 @@ fn rig_kind(a: &RigAttractor) -> (usize, &'static str) {
 }
 
 /// The rig test: (a) the basin share of each kind of attractor at each frequency tested, as
-/// stacked bars (states that did not settle in grey on top); (b) the TR of every attractor
-/// found against the peak TR the design reports.
+/// stacked bars (states that did not settle in grey, those whose integration failed in light
+/// blue, on top); (b) the TR of every attractor found against the peak TR the design reports.
 pub fn basins_figure(rig: &RigTest) -> Figure {
     let x = FrequencyBars::of(rig);
     Figure {
@@ -396,12 +398,11 @@ fn shares_panel(rig: &RigTest, x: &FrequencyBars) -> Panel {
     for p in &rig.points {
         let span = (p.hz / x.half, p.hz * x.half);
         let n: usize = p.attractors.iter().map(|a| a.count).sum::<usize>() + p.unsettled + p.failed;
-        let rest = (p.unsettled + p.failed) as f64 / n.max(1) as f64;
-        let layers = p
-            .attractors
-            .iter()
-            .map(|a| (rig_kind(a), a.share))
-            .chain([((colour::NONE, "not settled"), rest)]);
+        let share = |k: usize| k as f64 / n.max(1) as f64;
+        let layers = p.attractors.iter().map(|a| (rig_kind(a), a.share)).chain([
+            ((colour::NONE, "not settled"), share(p.unsettled)),
+            ((colour::FAILED, "integration failed"), share(p.failed)),
+        ]);
         let mut y0 = 0.0;
         for ((c, text), share) in layers.filter(|l| l.1 > 0.0) {
             let label = (!labelled.contains(&c)).then(|| text.to_owned());

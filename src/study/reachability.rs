@@ -274,6 +274,7 @@ mod tests {
             unsettled_interval: (0.0, 0.3),
             failed: 0,
             first_failure: None,
+            retried: 0,
         };
         let rig = RigTest {
             spec: spec().rig(),

@@ -286,6 +286,10 @@ pub struct RigPoint {
     pub failed: usize,
     /// How the first of them ended.
     pub first_failure: Option<SweepEnd>,
+    /// States whose RK4 integration diverged and that Dopri5 settled again (counted where
+    /// that ended: an attractor, unsettled or failed).
+    #[serde(default)]
+    pub retried: usize,
 }
 
 /// The rig test of one design.
@@ -383,6 +387,7 @@ fn rig_point(model: &CrankAngleIsolator, limits: &RigLimits, hz: f64, c: BasinCe
         unsettled_interval: c.unsettled_interval,
         failed,
         first_failure,
+        retried: c.retried,
     }
 }
 

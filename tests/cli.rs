@@ -386,6 +386,40 @@ fn an_infeasible_optimisation_writes_its_least_violating_design() {
     }
 }
 
+/// `crank study` on a design file runs the same optimisation as `crank optimise` (the file's
+/// own `motions`), into the study's named folder: the same design, summary values and files.
+#[test]
+fn study_on_a_design_file_optimises_as_optimise_does_into_its_named_folder() {
+    let dir = scratch("study-design");
+    let spec = short_design_spec(&dir);
+    let (by_study, by_optimise) = (dir.join("study"), dir.join("optimise"));
+    let spec_arg = spec.to_str().unwrap();
+    for args in [
+        ["study", spec_arg, "--out", by_study.to_str().unwrap()],
+        ["optimise", spec_arg, "--out", by_optimise.to_str().unwrap()],
+    ] {
+        let run = crank(&args);
+        assert!(
+            run.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    // The study writes into <out>/<name>/, the file's name being "design".
+    let read = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+    };
+    let (a, b) = (read(&by_study.join("design")), read(&by_optimise));
+    for key in [
+        "design", "peak_tr", "feasible", "motions", "optimum", "starts",
+    ] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+    for f in DESIGN_FILES {
+        assert!(by_study.join("design").join(f).exists(), "{f}");
+    }
+}
+
 /// `crank optimise SPEC --motions swinging --out OUT`, which must succeed.
 fn optimise_swinging(spec: &Path, out: &Path) -> Output {
     let run = crank(&[

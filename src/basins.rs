@@ -60,6 +60,16 @@ pub struct BasinOptions {
 /// The relative tolerance of the default retry ([`BasinOptions::retry`]).
 pub const RETRY_RTOL: f64 = 1e-11;
 
+impl BasinOptions {
+    /// The settling options of a retry: `settle` with the `retry` integrator.
+    fn retry_settle(&self) -> Option<SweepOptions> {
+        self.retry.map(|integrator| SweepOptions {
+            integrator,
+            ..self.settle.clone()
+        })
+    }
+}
+
 impl Default for BasinOptions {
     fn default() -> Self {
         Self {
@@ -198,19 +208,14 @@ fn settle_with_retry<O: SweepModel>(
     known: (&[Vec<Vec<f64>>], f64),
 ) -> Result<(Result<Settled, SweepEnd>, bool), SweepError> {
     let first = sweep::settle_or_reach(model, omega, z, &opts.settle, known)?;
-    match (&first, opts.retry) {
-        (Err(SweepEnd::Diverged { .. }), Some(integrator))
-            if integrator != opts.settle.integrator =>
-        {
-            let settle = SweepOptions {
-                integrator,
-                ..opts.settle.clone()
-            };
-            Ok((
-                sweep::settle_or_reach(model, omega, z, &settle, known)?,
-                true,
-            ))
-        }
+    if !matches!(first, Err(SweepEnd::Diverged { .. })) {
+        return Ok((first, false));
+    }
+    match opts.retry_settle() {
+        Some(settle) if settle.integrator != opts.settle.integrator => Ok((
+            sweep::settle_or_reach(model, omega, z, &settle, known)?,
+            true,
+        )),
         _ => Ok((first, false)),
     }
 }
@@ -239,11 +244,7 @@ fn check<O: SweepModel>(
     if !(1..=1 << 20).contains(&opts.batch) {
         return invalid("batch", opts.batch as f64, "1 to 1048576");
     }
-    if let Some(integrator) = opts.retry {
-        let settle = SweepOptions {
-            integrator,
-            ..opts.settle.clone()
-        };
+    if let Some(settle) = opts.retry_settle() {
         settle.validate()?;
     }
     if states.is_empty() {

@@ -583,13 +583,7 @@ fn turning_crank_counts_with_all_motions_as_shooting_confirms() {
 #[test]
 fn a_turning_isola_is_counted_as_shooting_confirms() {
     let p = problem();
-    let d = Design {
-        r: 0.012687571329599353,
-        l: 0.19768324502272538,
-        flywheel_radius: 0.1215853506757389,
-        m0: 1.9556139469562783,
-        x_b0: 0.20887351172917334,
-    };
+    let d = isola_design();
     let opts = EvalOptions {
         motions: Motions::All,
         ..EvalOptions::default()
@@ -630,6 +624,64 @@ fn shooting_confirms_the_turning_crank(p: &DesignProblem, e: &optimise::Evaluati
         (a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6,
         "{a:?} vs {b:?}"
     );
+}
+
+/// The end of one all-motions SQP start (figures/design_all, the first run), where the turning
+/// crank is an isola and a family over a dead point swings nearly a turn either way.
+fn isola_design() -> Design {
+    Design {
+        r: 0.012687571329599353,
+        l: 0.19768324502272538,
+        flywheel_radius: 0.1215853506757389,
+        m0: 1.9556139469562783,
+        x_b0: 0.20887351172917334,
+    }
+}
+
+/// The families over a dead point are traced with at most 64 harmonics, and again with up to
+/// 128 where a motion they count is not resolved at 64. At the isola design one stable part
+/// of the family that swings nearly a turn either way needs 128 (its tail shares reach 4e-7
+/// there): every motion over a dead point the evaluation counts, and every event bounding one,
+/// is resolved (tail share within the automatic harmonics' tolerance, 1e-6), and shooting in
+/// the crank angle, seeded from the HB's families, gives their peak TR to 1e-6.
+#[test]
+fn every_counted_motion_over_a_dead_point_is_resolved_as_shooting_confirms() {
+    use crank_inerter::hb::DEFAULT_TAIL_TOL;
+    use crank_inerter::optimise::evaluate::{counted_runs, Family};
+    let p = problem();
+    let opts = EvalOptions {
+        motions: Motions::All,
+        ..EvalOptions::default()
+    };
+    let e = evaluate(&p, &p.scaled(&isola_design()), &opts).expect("evaluates");
+    let mut counted = Vec::new();
+    for b in &e.over_dead_point {
+        for (first, last) in counted_runs(b, Family::OverDeadPoint) {
+            counted.extend(&b.points[first..=last]);
+            let bounding = b
+                .events
+                .iter()
+                .filter(|ev| ev.after + 1 >= first && ev.after <= last);
+            counted.extend(bounding.map(|ev| &ev.point));
+        }
+    }
+    let tail = |q: &&crank_inerter::response::ResponsePoint| q.tail_share.expect("HB's tail");
+    let worst = counted.iter().map(tail).fold(0.0, f64::max);
+    assert!(
+        worst <= DEFAULT_TAIL_TOL,
+        "a counted tail share of {worst:e}"
+    );
+    let at_128 = counted.iter().filter(|q| q.harmonics == Some(128)).count();
+    assert!(at_128 > 0, "no counted motion needed 128 harmonics");
+    let peak = e
+        .candidates
+        .iter()
+        .filter(|c| c.functional == Functional::Tr && c.family == Family::OverDeadPoint)
+        .map(|c| c.value)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let check = shooting_check(&p, &e).expect("shooting runs");
+    let shot = check.over_dead_point_peak_tr.expect("shot");
+    assert!((shot - peak).abs() < 1e-6 * peak, "{shot} vs {peak}");
 }
 
 /// The earlier offset optimum (l = 142.18 mm; `tests/subharmonic.rs`,

@@ -465,6 +465,52 @@ fn robust_evaluation_is_the_worst_case_of_its_scenarios_with_their_gradients() {
     }
 }
 
+/// With a stroke limit that no design meets, the robust (worst-case) optimiser says so:
+/// `feasible` is false, the design returned is the least violating of its starts' ends, and
+/// its worst case is what each tolerance scenario evaluated alone gives there (the largest
+/// violation and peak TR over them), the stroke the worst limit.
+#[test]
+fn robust_optimisation_with_no_feasible_design_returns_the_least_violating_worst_case() {
+    let mut s = spec();
+    s.limits.stroke_max = 1e-4;
+    let p = s.problem().expect("each field is valid");
+    let tol = Tolerances {
+        x_b0: 5e-4,
+        r: 2e-4,
+        ..Tolerances::default()
+    };
+    let opts = OptimiseOptions {
+        robust: Some(tol.clone()),
+        ..short_opts(2, 2)
+    };
+    let o = optimise::optimise(&p, &opts, &|| {}).expect("runs");
+    assert!(!o.feasible);
+    let best = &o.best.best;
+    assert_eq!(best.worst_limit, Limit::Stroke);
+    let ends = o.outcomes.iter().filter_map(|r| r.run.as_ref().ok());
+    for run in ends {
+        assert!(
+            run.best.max_violation >= best.max_violation,
+            "{}",
+            run.message
+        );
+    }
+    let ev = Evaluator::robust(&p, &opts.evaluation, &tol);
+    let alone: Vec<optimise::Evaluation> = ev
+        .scenarios()
+        .iter()
+        .map(|sc| {
+            let (ps, ds) = sc.apply(&p, &best.design);
+            evaluate(&ps, &ps.scaled(&ds), &opts.evaluation).expect("evaluates")
+        })
+        .collect();
+    let most =
+        |f: fn(&optimise::Evaluation) -> f64| alone.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(best.max_violation, most(|a| a.max_violation));
+    assert_eq!(best.peak_tr, most(|a| a.peak_tr));
+    assert!(best.max_violation > 1.0, "{}", best.max_violation);
+}
+
 #[test]
 fn robust_tolerances_are_checked_naming_the_key() {
     let p = problem();

@@ -684,12 +684,12 @@ fn isola_design() -> Design {
     }
 }
 
-/// The families over a dead point are traced with at most 64 harmonics, and again with up to
-/// 128 where a motion they count is not resolved at 64. At the isola design one stable part
-/// of the family that swings nearly a turn either way needs 128 (its tail shares reach 4e-7
-/// there): every motion over a dead point the evaluation counts, and every event bounding one,
-/// is resolved (tail share within the automatic harmonics' tolerance, 1e-6), and shooting in
-/// the crank angle, seeded from the HB's families, gives their peak TR to 1e-6.
+/// The families over a dead point take their harmonics as their tails need, up to 128: at the
+/// isola design a stable part of the family that swings nearly a turn either way needs 128
+/// (at 64 its tail share is above the automatic harmonics' tolerance, 1e-6). Every motion over
+/// a dead point the evaluation counts, and every event bounding one, is resolved (tail share
+/// within 1e-6), and shooting in the crank angle, seeded from the HB's families, gives their
+/// peak TR to 1e-6.
 #[test]
 fn every_counted_motion_over_a_dead_point_is_resolved_as_shooting_confirms() {
     use crank_inerter::hb::DEFAULT_TAIL_TOL;

@@ -73,10 +73,6 @@ const MAX_SEED_FREQUENCIES: usize = 8;
 /// other branch through it is traced if it goes over a dead point and is new
 /// ([`switch_at_branch_points`]): a family born at a branch point of another is found whether
 /// or not a seed lands on it. Motions over a dead point of four or more periods are not seeded.
-/// Each family is traced with H up to [`COARSE_MAX_HARMONICS`], and again with H up to
-/// [`OVER_DEAD_POINT_MAX_HARMONICS`] if a motion over a dead point it counts is not resolved
-/// there ([`resolved`]): the stable motions are smooth, while the unstable ones between them
-/// can whip the crank through a dead point and take twice the harmonics.
 /// The families with a stable motion over a dead point are returned (empty if no seed reaches
 /// one).
 pub fn trace_over_dead_point(
@@ -87,12 +83,10 @@ pub fn trace_over_dead_point(
 ) -> Result<Vec<ResponseBranch>, hb::HbError> {
     let phi_model = CrankAngleIsolator::new(model)?;
     let frequencies = seed_frequencies(&phi_model, req, swings);
-    let coarse = family_options(hb_opts, COARSE_MAX_HARMONICS);
-    let fine = family_options(hb_opts, OVER_DEAD_POINT_MAX_HARMONICS);
-    let opts = (&coarse, &fine);
+    let hb_opts = &family_options(hb_opts);
     // The families of one and of two periods are found apart (a solution is compared with
     // families of its own period only): side by side.
-    let of_cycle = |cycle| families_over_dead_point(&phi_model, req, opts, &frequencies, cycle);
+    let of_cycle = |cycle| families_over_dead_point(&phi_model, req, hb_opts, &frequencies, cycle);
     let (one, two) = rayon::join(|| of_cycle(1), || of_cycle(2));
     let over =
         |b: &ResponseBranch| !super::evaluate::counted_runs(b, Family::OverDeadPoint).is_empty();
@@ -100,16 +94,16 @@ pub fn trace_over_dead_point(
 }
 
 /// The families over a dead point of `cycle` forcing periods of [`trace_over_dead_point`],
-/// every one traced (stable or not), by the `(coarse, fine)` options.
+/// every one traced (stable or not).
 fn families_over_dead_point(
     phi_model: &CrankAngleIsolator,
     req: &FrcRequest,
-    (coarse, fine): (&HbOptions, &HbOptions),
+    hb_opts: &HbOptions,
     frequencies: &[f64],
     cycle: usize,
 ) -> Result<Vec<ResponseBranch>, hb::HbError> {
-    let solver = PhiSolver::new(phi_model, 0, cycle, coarse.clone())?;
-    let mut families = Families::default();
+    let solver = PhiSolver::new(phi_model, 0, cycle, hb_opts.clone())?;
+    let mut families: Vec<ResponseBranch> = Vec::new();
     let whole = BranchRequest {
         margin: 0.0,
         max_points: Some(OVER_DEAD_POINT_MAX_POINTS),
@@ -147,59 +141,7 @@ fn families_over_dead_point(
     }
     let requests = (&solver, &probe, &whole);
     switch_at_branch_points(requests, &switch_probe, cycle, &mut families);
-    let fine_solver = PhiSolver::new(phi_model, 0, cycle, fine.clone())?;
-    let tol = tail_tolerance(coarse);
-    let traced = families.branches.into_iter().zip(families.starts);
-    Ok(traced
-        .map(|(b, start)| {
-            if resolved(&b, tol) {
-                return b;
-            }
-            match trace_through(&fine_solver, &start, &whole) {
-                Ok(f) if f.points.len() > 1 => f,
-                _ => b,
-            }
-        })
-        .collect())
-}
-
-/// The families found so far, each with the start it was traced from.
-#[derive(Default)]
-struct Families {
-    branches: Vec<ResponseBranch>,
-    starts: Vec<Start>,
-}
-
-/// The largest H of a family's first trace: the stable motions over a dead point of the bench
-/// design are resolved at 64 (tail share 1e-11 to 1e-13), while the unstable ones between them
-/// take 128 over about two thirds of their points.
-const COARSE_MAX_HARMONICS: usize = 64;
-
-/// The automatic harmonics' tail tolerance (none with fixed harmonics: every point is then
-/// resolved).
-fn tail_tolerance(opts: &HbOptions) -> Option<f64> {
-    match opts.harmonics {
-        hb::Harmonics::Auto { tol, .. } => Some(tol),
-        hb::Harmonics::Fixed(_) => None,
-    }
-}
-
-/// True if every motion over a dead point that `b` counts, and every event bounding one, has
-/// its tail share within `tol` (at the cap of H a larger tail is not resolved).
-fn resolved(b: &ResponseBranch, tol: Option<f64>) -> bool {
-    let Some(tol) = tol else {
-        return true;
-    };
-    let fine = |p: &ResponsePoint| p.tail_share.is_none_or(|t| t <= tol);
-    super::evaluate::counted_runs(b, Family::OverDeadPoint)
-        .into_iter()
-        .all(|(first, last)| {
-            let mut bounding = b
-                .events
-                .iter()
-                .filter(|e| e.after + 1 >= first && e.after <= last);
-            b.points[first..=last].iter().all(fine) && bounding.all(|e| fine(&e.point))
-        })
+    Ok(families)
 }
 
 /// Traces the branch of `start` into `families` if `p` (a point of it, from a probe) goes over
@@ -210,15 +152,14 @@ fn trace_if_new(
     p: &ResponsePoint,
     (solver, probe, whole): (&PhiSolver, &BranchRequest, &BranchRequest),
     cycle: usize,
-    families: &mut Families,
+    families: &mut Vec<ResponseBranch>,
 ) -> bool {
-    if !is_new_motion_over(p, (solver, probe), cycle, &families.branches) {
+    if !is_new_motion_over(p, (solver, probe), cycle, families) {
         return false;
     }
     match trace_through(solver, start, whole) {
         Ok(b) if b.points.len() > 1 => {
-            families.branches.push(b);
-            families.starts.push(start.clone());
+            families.push(b);
             true
         }
         _ => false,
@@ -242,7 +183,7 @@ fn switch_at_branch_points(
     requests: (&PhiSolver, &BranchRequest, &BranchRequest),
     switch_probe: &BranchRequest,
     cycle: usize,
-    families: &mut Families,
+    families: &mut Vec<ResponseBranch>,
 ) {
     let solver = requests.0;
     // The Omega of every branch point switched at: a branch point is met again on the family
@@ -250,8 +191,8 @@ fn switch_at_branch_points(
     let mut switched: Vec<f64> = Vec::new();
     let mut tries = 0;
     let mut k = 0;
-    while k < families.branches.len() && tries < MAX_BRANCH_SWITCHES {
-        for start in branch_point_starts(&families.branches[k]) {
+    while k < families.len() && tries < MAX_BRANCH_SWITCHES {
+        for start in branch_point_starts(&families[k]) {
             let omega = start.omega();
             let seen = switched
                 .iter()
@@ -312,14 +253,14 @@ const OVER_DEAD_POINT_MAX_HARMONICS: usize = 128;
 /// one all-motions SQP start, r 9.95 mm, two families took 10 609 and 15 877 points and 170 s).
 const OVER_DEAD_POINT_MAX_POINTS: usize = 400;
 
-/// The options of a family over a dead point: automatic H allowed up to `cap` (or the
-/// evaluation's largest H, if larger).
-fn family_options(opts: &HbOptions, cap: usize) -> HbOptions {
+/// The options of a family over a dead point: automatic H allowed up to
+/// [`OVER_DEAD_POINT_MAX_HARMONICS`] (or the evaluation's largest H, if larger).
+fn family_options(opts: &HbOptions) -> HbOptions {
     let harmonics = match opts.harmonics {
         hb::Harmonics::Auto { tol, start, max } => hb::Harmonics::Auto {
             tol,
             start,
-            max: max.max(cap),
+            max: max.max(OVER_DEAD_POINT_MAX_HARMONICS),
         },
         fixed => fixed,
     };

@@ -11,13 +11,18 @@ fn crank(args: &[&str]) -> Output {
         .expect("the crank binary runs")
 }
 
-/// The JSON a command that must succeed printed (its stderr in the failure message).
-fn succeeded_json(out: &Output) -> serde_json::Value {
+/// Asserts that a command succeeded, its stderr in the failure message.
+fn assert_succeeded(out: &Output) {
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// The JSON a command that must succeed printed (its stderr in the failure message).
+fn succeeded_json(out: &Output) -> serde_json::Value {
+    assert_succeeded(out);
     serde_json::from_slice(&out.stdout).expect("the command prints JSON")
 }
 
@@ -63,11 +68,7 @@ fn run_loops(dir: &Path, spec: &str) -> Output {
 fn loops_runs_on_a_good_spec() {
     let dir = scratch("good");
     let out = run_loops(&dir, &loops_spec(GOOD_DEVICE, ""));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     assert!(dir.join("out/t.png").exists() && dir.join("out/t.svg").exists());
     assert!(dir.join("out/data/t_record.csv").exists());
 }
@@ -127,8 +128,7 @@ fn loops_rejects_bad_specs_naming_the_field() {
 #[test]
 fn table2_prints_json_beside_the_paper() {
     let out = crank(&["table2", "--json"]);
-    assert!(out.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = succeeded_json(&out);
     let rows = &v["readings"][0]["rows"];
     assert_eq!(rows.as_array().unwrap().len(), 3);
     assert_eq!(rows[1]["paper_inertance_kg"], 356.9);
@@ -170,12 +170,7 @@ fn frc_rejects_bad_flags_naming_the_field() {
 #[test]
 fn frc_json_summary_has_the_documented_keys() {
     let res = crank(&["frc", "--inerter", "classic", "--harmonics", "3", "--json"]);
-    assert!(
-        res.status.success(),
-        "{}",
-        String::from_utf8_lossy(&res.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+    let v = succeeded_json(&res);
     let b = &v["branches"][0];
     for key in [
         "end_reason",
@@ -253,11 +248,7 @@ fn study_rejects_bad_files_and_leaves_nothing() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(
-        res.status.success(),
-        "{}",
-        String::from_utf8_lossy(&res.stderr)
-    );
+    assert_succeeded(&res);
     assert!(out.join("f.png").exists() && out.join("f.svg").exists());
 }
 
@@ -315,12 +306,7 @@ fn sweep_json_has_points_and_jumps() {
         "0.765",
         "--json",
     ]);
-    assert!(
-        res.status.success(),
-        "{}",
-        String::from_utf8_lossy(&res.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+    let v = succeeded_json(&res);
     let p = &v["points"][0];
     for key in ["omega", "tr", "y_max"] {
         assert!(p.get(key).is_some(), "missing {key}");
@@ -430,11 +416,7 @@ fn optimise_swinging(spec: &Path, out: &Path) -> Output {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    assert_succeeded(&run);
     run
 }
 
@@ -706,7 +688,7 @@ fn design_space_shards_merge_to_the_whole_grid() {
     let s = spec.to_str().unwrap();
     let whole = dir.join("whole");
     let sharded = dir.join("sharded");
-    let ok = |o: Output| assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ok = |o: Output| assert_succeeded(&o);
     ok(crank(&["study", s, "--out", whole.to_str().unwrap()]));
     ok(crank(&[
         "study",
@@ -886,11 +868,7 @@ fn crank_angle_commands_trace_and_sweep_past_the_dead_points() {
         "--out",
         dir.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     let header = csv.lines().next().unwrap();
     assert!(
@@ -966,11 +944,7 @@ fn frc_switch_starts_the_period_two_branch_at_fig15s_period_doubling() {
     }
     // In the crank angle --switch switches at branch points (Fig. 15's swing has none located).
     let phi = crank(&["frc", "--switch", "--coordinate", "phi", "--json"]);
-    assert!(
-        phi.status.success(),
-        "{}",
-        String::from_utf8_lossy(&phi.stderr)
-    );
+    assert_succeeded(&phi);
 }
 
 /// A hardening Duffing oscillator (x'' + 0.2 x' + x + x^3 = 20 cos(Omega t)) as a network.
